@@ -11,6 +11,7 @@
 //!   pieces of a path sample, each a pure function of its inputs.
 //! - [`image`]: EXR (RGBA + variance, spp, time layers) and PNG preview output, EXR input.
 //! - [`metrics`]: error of an image against a reference (relMSE, RMSE, bias), as bench/metrics.py.
+//! - [`estimate`]: error of an image estimated from its own per-pixel variance (no reference).
 //! - [`raybench`]: the ray-throughput benchmark's file formats and runner.
 
 #![warn(missing_docs, unreachable_pub)]
@@ -18,6 +19,7 @@
 pub mod bsdf;
 pub mod camera;
 pub mod description;
+pub mod estimate;
 pub mod film;
 pub mod filter;
 pub mod geometry;
