@@ -80,6 +80,8 @@ pub struct JobBuckets {
     pub(crate) tiles_by_worker: std::collections::BTreeMap<WorkerId, Vec<u32>>,
     /// Buckets of each tile, for re-keying when the tile's cost is learned.
     pub(crate) tile_buckets: Vec<Vec<u32>>,
+    /// The tile of each rectangle of the original layout (and of later passes).
+    pub(crate) tile_of_rect: HashMap<Rect, u32>,
     /// `qwork[i]`: the work bucket `i` was queued with (valid while pending).
     pub(crate) qwork: Vec<f64>,
     /// Σ `qwork` over the queue: estimated pending work, in mean pixel-samples.
@@ -116,6 +118,7 @@ impl JobBuckets {
             tile_obs: vec![None; tile_buckets.len()],
             tiles_by_worker: Default::default(),
             tile_buckets,
+            tile_of_rect: tiles,
             tile,
             state: vec![BucketState::Pending; n],
             queue: BTreeSet::new(),
@@ -270,6 +273,23 @@ impl JobBuckets {
         self.tile_buckets[tile as usize].push(i);
         self.enqueue(i, rates);
         i
+    }
+
+    /// Appends `buckets` as pending (a later pass of the job: an adaptive job's next
+    /// samples). A rectangle seen before is the same tile, so its learned cost carries
+    /// over. Returns the new buckets' indices.
+    pub(crate) fn extend(&mut self, buckets: Vec<Bucket>, rates: &Rates) -> std::ops::Range<u32> {
+        let first = self.buckets.len() as u32;
+        for b in buckets {
+            let next = self.tile_of_rect.len() as u32;
+            let t = *self.tile_of_rect.entry(b.rect).or_insert(next);
+            if t as usize == self.tile_buckets.len() {
+                self.tile_buckets.push(Vec::new());
+                self.tile_obs.push(None);
+            }
+            self.push_split(b, t, rates);
+        }
+        first..self.buckets.len() as u32
     }
 
     /// Learns tile `t`'s cost: `secs` per pixel-sample on one thread of `worker` (the

@@ -24,6 +24,7 @@ mod notail;
 mod policy;
 #[cfg(test)]
 mod script;
+mod tail;
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::Duration;
@@ -38,6 +39,9 @@ pub use policy::{Fcfs, LeaseView, Pick, Policy, View};
 
 /// How often progress reports may make idle workers look again.
 const PROGRESS_REFRESH: Duration = Duration::from_millis(10);
+
+/// The change log is cut past this length; a reader that fell behind rescans.
+const CHANGES_MAX: usize = 1 << 16;
 
 /// The policy names `policy_by_name` knows, default first.
 pub const POLICIES: [&str; 2] = ["notail", "fcfs"];
@@ -229,6 +233,12 @@ impl WorkerSlot {
     fn free(&self) -> u32 {
         self.wanted.saturating_sub(self.reserved)
     }
+
+    /// A render thread has nothing to do and nothing promised: its free slots are not
+    /// all prefetch slots.
+    fn has_idle_thread(&self) -> bool {
+        self.free() > 0 && (self.leases.len() as u32 + self.reserved) < self.threads.max(1)
+    }
 }
 
 /// The scheduler's state, apart from its policy (which reads it through a [`View`]).
@@ -242,6 +252,9 @@ struct Core {
     workers: BTreeMap<WorkerId, WorkerSlot>,
     /// Workers with `free() > 0`.
     hungry: BTreeSet<WorkerId>,
+    /// Of `hungry`, those with an idle thread (`has_idle_thread`): with nothing pending,
+    /// only they are asked (for a split or a copy; a prefetch slot waits for the queue).
+    idle: BTreeSet<WorkerId>,
     leases: LeaseTable,
     /// Leases with a deadline.
     live: BTreeSet<LeaseId>,
@@ -250,8 +263,17 @@ struct Core {
     last_lease: u64,
     /// Bumped by every event that changes what a policy would decide.
     generation: u64,
+    /// Bumped when work is queued (a job added, a bucket requeued, split rows queued) or
+    /// the set of workers changes: the events that can turn a refusal into a pick at
+    /// once, where other events only move estimates.
+    queue_epoch: u64,
     /// When progress reports last refreshed the policy's view.
     progress_refresh: Duration,
+    /// Workers whose leases changed (assigned, reported on, ended, shrunk), in event
+    /// order, so a policy that keeps per-lease estimates re-reads those workers instead
+    /// of every lease at every event. Entry 0 has sequence number `changes_base`.
+    changes: Vec<WorkerId>,
+    changes_base: u64,
     out: VecDeque<Output>,
 }
 
@@ -293,12 +315,26 @@ impl Core {
         }
     }
 
+    /// Logs that `worker`'s leases changed (see `changes`).
+    fn note(&mut self, worker: WorkerId) {
+        if self.changes.len() >= CHANGES_MAX {
+            self.changes_base += self.changes.len() as u64;
+            self.changes.clear();
+        }
+        self.changes.push(worker);
+    }
+
     fn touch(&mut self, worker: WorkerId) {
         if let Some(w) = self.workers.get(&worker) {
             if w.free() > 0 {
                 self.hungry.insert(worker);
             } else {
                 self.hungry.remove(&worker);
+            }
+            if w.has_idle_thread() {
+                self.idle.insert(worker);
+            } else {
+                self.idle.remove(&worker);
             }
         }
     }
@@ -314,9 +350,11 @@ impl Core {
         let ask = rec.shrink.take();
         let (worker, job, index) = (rec.worker, rec.job, rec.index);
         self.live.remove(&lease);
+        self.note(worker);
         if let Some(w) = self.workers.get_mut(&worker) {
             w.leases.remove(&lease);
         }
+        self.touch(worker);
         if let Some(jb) = self.jobs.get_mut(&job) {
             jb.holders[index as usize] -= 1;
         }
@@ -347,6 +385,7 @@ impl Core {
             let i = rec.index as usize;
             if jb.state[i] == BucketState::Leased && jb.holders[i] == 0 && !jb.cancelled {
                 jb.enqueue(rec.index, &self.rates);
+                self.queue_epoch += 1;
             }
         }
     }
@@ -389,6 +428,7 @@ impl Core {
             },
         );
         self.live.insert(lease);
+        self.note(worker);
         let w = self.workers.get_mut(&worker).expect("hungry worker exists");
         w.wanted -= 1;
         w.leases.insert(lease);
@@ -403,6 +443,7 @@ impl Core {
     }
 
     fn reorder(&mut self) {
+        self.queue_epoch += 1;
         let mut order: Vec<JobId> = self.jobs.keys().copied().collect();
         order.sort_by_key(|id| (std::cmp::Reverse(self.jobs[id].priority), *id));
         self.order = order;
@@ -419,12 +460,16 @@ impl Scheduler {
                 order: Vec::new(),
                 workers: BTreeMap::new(),
                 hungry: BTreeSet::new(),
+                idle: BTreeSet::new(),
                 leases: LeaseTable::default(),
                 live: BTreeSet::new(),
                 rates: Rates::default(),
                 last_lease: 0,
                 generation: 0,
+                queue_epoch: 0,
                 progress_refresh: Duration::ZERO,
+                changes: Vec::new(),
+                changes_base: 0,
                 out: VecDeque::new(),
             },
             policy,
@@ -451,6 +496,28 @@ impl Scheduler {
             self.core.out.push_back(Output::JobComplete(job));
         }
         self.fill(now);
+    }
+
+    /// Adds buckets to a job, complete or not (an adaptive job's next pass). They go out
+    /// like the job's others; [`Output::JobComplete`] comes again when every bucket,
+    /// old and new, is merged. Returns the new buckets' indices, or `None` for an
+    /// unknown or cancelled job.
+    pub fn extend_job(
+        &mut self,
+        job: JobId,
+        buckets: Vec<Bucket>,
+        now: Duration,
+    ) -> Option<std::ops::Range<u32>> {
+        let core = &mut self.core;
+        let jb = core.jobs.get_mut(&job).filter(|jb| !jb.cancelled)?;
+        let added = jb.extend(buckets, &core.rates);
+        core.generation += 1;
+        core.queue_epoch += 1;
+        if added.is_empty() && jb.is_complete() {
+            core.out.push_back(Output::JobComplete(job));
+        }
+        self.fill(now);
+        Some(added)
     }
 
     /// Stops a job: its pending buckets are withdrawn and its live leases end. Blocks
@@ -497,6 +564,7 @@ impl Scheduler {
     /// A worker with `threads` render threads registered. It gets nothing until it asks.
     pub fn on_worker_joined(&mut self, worker: WorkerId, threads: u32) {
         self.core.generation += 1;
+        self.core.queue_epoch += 1;
         self.core.workers.entry(worker).or_default().threads = threads;
     }
 
@@ -547,6 +615,7 @@ impl Scheduler {
             if started && rec.first_started.is_none() {
                 rec.first_started = Some((now, rec.rows_done));
             }
+            core.note(worker);
             // Progress refines estimates. Idle workers look again at most every
             // PROGRESS_REFRESH: recomputing on every report of a thousand nodes would be
             // most of the scheduler's work.
@@ -588,6 +657,7 @@ impl Scheduler {
         core.rates.observe(worker, samples, render_secs);
         jb.learn_cost(tile, render_secs / samples, worker, &core.rates);
         jb.rekey_worker(worker, &core.rates);
+        core.note(worker);
         if rec.deadline.is_some() {
             core.end_lease(lease);
         }
@@ -649,6 +719,7 @@ impl Scheduler {
         let r = rec.bucket.rect;
         let (job, index) = (rec.job, rec.index);
         core.release(ask.to);
+        core.note(worker);
         if rows_end >= r.y1 {
             core.leases.get_mut(&lease).expect("live").refused = true;
         } else if rows_end <= r.y0 {
@@ -657,6 +728,7 @@ impl Scheduler {
             let jb = core.jobs.get_mut(&job).expect("live lease, live job");
             if jb.holders[index as usize] == 0 && jb.state[index as usize] == BucketState::Leased {
                 jb.enqueue(index, &core.rates);
+                core.queue_epoch += 1;
                 jb.counters.splits += 1;
                 if core.workers.get(&ask.to).is_some_and(|w| w.free() > 0) {
                     core.assign(ask.to, job, index, false, now);
@@ -677,6 +749,7 @@ impl Scheduler {
             jb.buckets[index as usize] = top;
             let tile = jb.tile[index as usize];
             let new = jb.push_split(rest, tile, &core.rates);
+            core.queue_epoch += 1;
             jb.counters.splits += 1;
             if core.workers.get(&ask.to).is_some_and(|w| w.free() > 0) {
                 core.assign(ask.to, job, new, false, now);
@@ -707,7 +780,9 @@ impl Scheduler {
             core.requeue(lease);
         }
         core.workers.remove(&worker);
+        core.queue_epoch += 1;
         core.hungry.remove(&worker);
+        core.idle.remove(&worker);
         core.rates.forget(worker);
         // A split asked on its behalf still completes when the holder answers; with
         // no one to take them, the rows below are queued for anyone.
@@ -759,7 +834,10 @@ impl Scheduler {
 
     /// Hands out work to workers with free slots, in worker-id order, as the policy picks.
     fn fill(&mut self, now: Duration) {
-        let hungry: Vec<WorkerId> = self.core.hungry.iter().copied().collect();
+        let core = &self.core;
+        let pending = core.jobs.values().any(|j| j.pending_count() > 0);
+        let ask = if pending { &core.hungry } else { &core.idle };
+        let hungry: Vec<WorkerId> = ask.iter().copied().collect();
         for worker in hungry {
             while self.core.workers.get(&worker).is_some_and(|w| w.free() > 0) {
                 let view = View {
@@ -803,6 +881,7 @@ impl Scheduler {
                     "policy {name} asked an impossible split of lease {lease} at row {rows_end}"
                 );
                 core.leases.get_mut(&lease).expect("live").shrink = Some(ShrinkAsk { to: worker });
+                core.note(view.worker);
                 let w = core.workers.get_mut(&worker).expect("hungry worker exists");
                 w.reserved += 1;
                 core.touch(worker);

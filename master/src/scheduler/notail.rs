@@ -23,7 +23,8 @@ use std::time::Duration;
 
 use rayfarm_protocol::WorkerId;
 
-use super::policy::{LeaseView, Pick, Policy, View};
+use super::policy::{Pick, Policy, View};
+use super::tail::{Candidate, TailIndex};
 
 /// Tuning of [`NoTail`].
 #[derive(Clone, Copy, Debug)]
@@ -49,17 +50,13 @@ impl Default for NoTailConfig {
     }
 }
 
-/// A live lease with its estimated finish, for the endgame.
-#[derive(Clone, Copy, Debug)]
-struct Candidate {
-    lease: LeaseView,
-    /// Seconds until its holder finishes it.
-    remaining: f64,
-}
-
 /// How long cluster-wide sums stay fresh. Recomputing them at every decision made the
 /// scheduler quadratic in the cluster size (measured on 330 and 1,000 nodes).
 const REFRESH: Duration = Duration::from_millis(5);
+
+/// How long a refusal stands when nothing is queued and the node's own leases stay
+/// as they were.
+const RECHECK: Duration = Duration::from_millis(2);
 
 /// (worker, seconds until one of its threads frees, its rate).
 type Avail = (WorkerId, f64, f64);
@@ -68,9 +65,8 @@ type Avail = (WorkerId, f64, f64);
 #[derive(Debug, Default)]
 pub struct NoTail {
     config: NoTailConfig,
-    /// Latest-finishing live leases, and the balanced finish (seconds from now), computed
-    /// once per view generation.
-    cache: Option<(u64, Vec<Candidate>, f64)>,
+    /// The latest-finishing live leases and the work in flight.
+    tail: TailIndex,
     /// Σ rate × threads over the workers, and when it was computed: rates move slowly,
     /// so it is reused for [`REFRESH`].
     capacity: Option<(Duration, f64)>,
@@ -83,9 +79,11 @@ pub struct NoTail {
     /// the same one or two buckets, and a scan of the whole table per ask made the
     /// scheduler quadratic in the cluster size.
     best_finish: std::collections::BTreeMap<u64, (f64, WorkerId, f64)>,
-    /// A worker that got nothing is not asked again until the view changes: in the
-    /// endgame every event would otherwise re-ask every idle node.
-    asked: std::collections::BTreeMap<WorkerId, u64>,
+    /// A worker that got nothing: when, and the (queue epoch, its lease count) then.
+    /// It is asked again when either changes or after [`RECHECK`]: in the endgame
+    /// every event would otherwise re-ask every idle node, and between those changes
+    /// events only move estimates a little.
+    asked: std::collections::BTreeMap<WorkerId, (Duration, u64, usize)>,
 }
 
 impl NoTail {
@@ -100,14 +98,26 @@ impl NoTail {
     /// Seconds until `worker` could start another bucket: now if a thread is free,
     /// else when its first running lease should finish.
     fn avail(view: &View<'_>, worker: WorkerId) -> f64 {
-        let held: Vec<LeaseView> = view.leases_of(worker).collect();
-        if (held.len() as u32) < view.threads(worker) {
+        if (view.held(worker) as u32) < view.threads(worker) {
             return 0.0;
         }
-        held.iter()
-            .filter_map(|l| view.remaining_secs(l))
-            .fold(f64::INFINITY, f64::min)
-            .min(1e12)
+        // A queued lease finishes after the running one it waits for, so only running
+        // ones count while there are any (and a queued one's estimate scans them all).
+        let mut running = f64::INFINITY;
+        let mut queued = f64::INFINITY;
+        for l in view.leases_of(worker) {
+            if l.started {
+                running = running.min(view.remaining_secs(&l).unwrap_or(f64::INFINITY));
+            } else if running == f64::INFINITY {
+                queued = queued.min(view.remaining_secs(&l).unwrap_or(f64::INFINITY));
+            }
+        }
+        if running < f64::INFINITY {
+            running
+        } else {
+            queued
+        }
+        .min(1e12)
     }
 
     fn gain_ok(&self, before: f64, after: f64) -> bool {
@@ -168,8 +178,7 @@ impl NoTail {
         None
     }
 
-    /// The latest-finishing leases, and when the cluster would finish if the work in
-    /// flight were spread perfectly over every node (idle ones included).
+    /// Σ rate × threads over the workers (pixel-samples per second).
     fn capacity(&mut self, view: &View<'_>) -> f64 {
         match self.capacity {
             Some((t, c)) if view.now() < t + REFRESH => c,
@@ -184,29 +193,13 @@ impl NoTail {
         }
     }
 
-    fn candidates(&mut self, view: &View<'_>) -> (&[Candidate], f64) {
-        let generation = view.generation();
-        if self.cache.as_ref().is_none_or(|(g, _, _)| *g != generation) {
-            let mut all: Vec<Candidate> = view
-                .leases()
-                .filter_map(|lease| {
-                    view.remaining_secs(&lease)
-                        .map(|remaining| Candidate { lease, remaining })
-                })
-                .collect();
-            let work: f64 = all.iter().map(|c| view.remaining_work(&c.lease)).sum();
-            let capacity = self.capacity(view);
-            let balanced = work / capacity.max(1e-12);
-            let k = self.config.candidates.min(all.len());
-            if k > 0 && k < all.len() {
-                all.select_nth_unstable_by(k - 1, |a, b| b.remaining.total_cmp(&a.remaining));
-                all.truncate(k);
-            }
-            all.sort_by(|a, b| b.remaining.total_cmp(&a.remaining));
-            self.cache = Some((generation, all, balanced));
-        }
-        let (_, c, b) = self.cache.as_ref().expect("just set");
-        (c, *b)
+    /// The latest-finishing leases, and when the cluster would finish if the work in
+    /// flight were spread perfectly over every node (idle ones included).
+    fn candidates(&mut self, view: &View<'_>) -> (Vec<Candidate>, f64) {
+        let capacity = self.capacity(view);
+        let (members, work) = self.tail.update(view);
+        let k = self.config.candidates.min(members.len());
+        (members[..k].to_vec(), work / capacity.max(1e-12))
     }
 
     /// A split or copy of a lease expected to finish late (rules 3 and 4).
@@ -220,7 +213,6 @@ impl NoTail {
         }
         let config = self.config;
         let (cands, balanced) = self.candidates(view);
-        let cands = cands.to_vec();
         for c in cands {
             // A lease due before the balanced finish is not the tail: taking work from it
             // would only move idle time from this node to its holder.
@@ -308,7 +300,11 @@ impl Policy for NoTail {
     }
 
     fn pick(&mut self, view: &View<'_>, worker: WorkerId) -> Option<Pick> {
-        if self.asked.get(&worker) == Some(&view.generation()) {
+        let key = (view.queue_epoch(), view.held(worker));
+        if let Some(&(at, epoch, held)) = self.asked.get(&worker)
+            && (epoch, held) == key
+            && view.now() < at + RECHECK
+        {
             return None;
         }
         // When rule 2 holds this node back from the queue, it may still take a piece of
@@ -318,7 +314,7 @@ impl Policy for NoTail {
             .or_else(|| self.endgame(view, worker));
         match pick {
             Some(_) => self.asked.remove(&worker),
-            None => self.asked.insert(worker, view.generation()),
+            None => self.asked.insert(worker, (view.now(), key.0, key.1)),
         };
         pick
     }

@@ -102,10 +102,48 @@ impl<'a> View<'a> {
         self.core.generation
     }
 
+    /// Changes when work is queued or workers come and go (see `Core::queue_epoch`):
+    /// a policy that remembers a refusal must look again when it changes.
+    pub fn queue_epoch(&self) -> u64 {
+        self.core.queue_epoch
+    }
+
+    /// Live leases a worker holds.
+    pub fn held(&self, worker: WorkerId) -> usize {
+        self.core.workers.get(&worker).map_or(0, |w| w.leases.len())
+    }
+
     /// Live leases, in lease order.
     pub fn leases(&self) -> impl Iterator<Item = LeaseView> + 'a {
         let core = self.core;
         core.live.iter().map(move |id| core.lease_view(*id))
+    }
+
+    /// A live lease, as it is now.
+    pub fn lease(&self, id: LeaseId) -> Option<LeaseView> {
+        self.core
+            .live
+            .contains(&id)
+            .then(|| self.core.lease_view(id))
+    }
+
+    /// How many leases are live.
+    pub fn live_count(&self) -> usize {
+        self.core.live.len()
+    }
+
+    /// Workers whose leases changed since change number `seq` (repeats possible), or
+    /// `None` when the log no longer reaches back that far: then rescan everything.
+    pub fn changes_since(&self, seq: u64) -> Option<&'a [WorkerId]> {
+        let core = self.core;
+        let skip = seq.checked_sub(core.changes_base)?;
+        core.changes.get(skip as usize..)
+    }
+
+    /// The change number the next change will get: pass it to
+    /// [`View::changes_since`] next time.
+    pub fn changes_end(&self) -> u64 {
+        self.core.changes_base + self.core.changes.len() as u64
     }
 
     /// Live leases of one worker.

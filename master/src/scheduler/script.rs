@@ -110,6 +110,21 @@ impl Runner {
                 };
                 self.sched.add_job(job, prio, buckets, now);
             }
+            "extend" => {
+                // The next pass of a job: one more sample for columns 0..buckets.
+                let job = JobId(id(args.first().ok_or("missing job")?, 'j')?);
+                let n = num("buckets", 1)? as u32;
+                let pass = num("pass", 1)? as u32;
+                let rows = num("rows", 1)? as u32;
+                let samples = SampleRange {
+                    start: pass,
+                    end: pass + 1,
+                };
+                let buckets = (0..n).map(|i| column(i, rows, samples)).collect();
+                if self.sched.extend_job(job, buckets, now).is_none() {
+                    out.push_str(&format!("no job {job}\n"));
+                }
+            }
             "progress" => {
                 let w = worker()?;
                 let lease = LeaseId(num("lease", 0)?);

@@ -141,7 +141,8 @@ pub struct SimReport {
     pub bytes_to_workers: u64,
     /// Bytes workers → master.
     pub bytes_to_master: u64,
-    /// CPU seconds spent inside the scheduler (measured, not simulated).
+    /// CPU seconds spent inside the scheduler (measured, not simulated): wall time in
+    /// its calls, scaled by the simulator thread's CPU share of the run on Linux.
     pub scheduler_cpu_s: f64,
     /// Running buckets split.
     pub splits: u32,
