@@ -12,10 +12,12 @@
 //! - [`image`]: EXR (RGBA + variance, spp, time layers) and PNG preview output, EXR input.
 //! - [`metrics`]: error of an image against a reference (relMSE, RMSE, bias), as bench/metrics.py.
 //! - [`estimate`]: error of an image estimated from its own per-pixel variance (no reference).
+//! - [`adaptive`]: adaptive sampling's plan: which tiles get more samples after each pass.
 //! - [`raybench`]: the ray-throughput benchmark's file formats and runner.
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod adaptive;
 pub mod bsdf;
 pub mod camera;
 pub mod description;

@@ -151,7 +151,20 @@ pub fn render_film_with_stats(
     progress: &(dyn Fn(&PixelBlock) + Sync),
 ) -> (Film, RenderStats) {
     let (w, h) = scene.resolution();
-    let film = Mutex::new((Film::new(w, h), RenderStats::default()));
+    let mut film = Film::new(w, h);
+    let stats = render_into_film(scene, buckets, threads, &mut film, progress);
+    (film, stats)
+}
+
+/// [`render_film_with_stats`] into an existing film (an adaptive render's next pass).
+pub fn render_into_film(
+    scene: &Scene,
+    buckets: &[Bucket],
+    threads: usize,
+    film: &mut Film,
+    progress: &(dyn Fn(&PixelBlock) + Sync),
+) -> RenderStats {
+    let film = Mutex::new((film, RenderStats::default()));
     let next = AtomicUsize::new(0);
     std::thread::scope(|s| {
         for _ in 0..threads.max(1).min(buckets.len().max(1)) {
@@ -168,7 +181,33 @@ pub fn render_film_with_stats(
             });
         }
     });
-    film.into_inner().unwrap_or_else(|e| e.into_inner())
+    film.into_inner().unwrap_or_else(|e| e.into_inner()).1
+}
+
+/// Renders an adaptive job locally: pass after pass of `plan`, each merged before the
+/// next is planned, until every tile has stopped. The film is the same bit for bit as
+/// the farm's for the same plan (the scene's spp must be the plan's `max_spp`).
+/// `pass_done` sees the plan after each pass is planned.
+pub fn render_adaptive(
+    scene: &Scene,
+    plan: &mut crate::adaptive::Plan,
+    threads: usize,
+    progress: &(dyn Fn(&PixelBlock) + Sync),
+    pass_done: &mut dyn FnMut(&crate::adaptive::Plan),
+) -> Result<(Film, RenderStats), crate::adaptive::AdaptiveError> {
+    let (w, h) = scene.resolution();
+    let mut film = Film::new(w, h);
+    let mut stats = RenderStats::default();
+    loop {
+        let pass = plan.next_pass(&film)?;
+        pass_done(plan);
+        if pass.is_empty() {
+            return Ok((film, stats));
+        }
+        stats.add(&render_into_film(
+            scene, &pass, threads, &mut film, progress,
+        ));
+    }
 }
 
 /// Threads to use when the user did not say: every core.

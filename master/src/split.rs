@@ -118,6 +118,30 @@ pub fn buckets(width: u32, height: u32, spp: u32, split: Split, n: u32) -> Vec<B
         .collect()
 }
 
+/// Most camera samples in one bucket of an adaptive pass: a 16×16 tile at 256 spp.
+/// A tile that needs more (late passes go to 1,024 spp and beyond) is cut into
+/// consecutive sample ranges, so the pass's tail is not one tile on one thread.
+pub const ADAPTIVE_BUCKET_SAMPLES: u64 = 1 << 16;
+
+/// The buckets of one adaptive pass (one bucket per tile, from
+/// [`rayfarm_core::adaptive::Plan::next_pass`]): each cut into as few consecutive
+/// sample ranges as keep it within [`ADAPTIVE_BUCKET_SAMPLES`]. Covers exactly what
+/// the pass covers, in its order; the cut changes nothing in the image.
+pub fn adaptive_pass(pass: Vec<Bucket>) -> Vec<Bucket> {
+    pass.into_iter()
+        .flat_map(|b| {
+            let parts = b.sample_count().div_ceil(ADAPTIVE_BUCKET_SAMPLES).max(1);
+            b.samples
+                .split(parts.min(u32::MAX as u64) as u32)
+                .into_iter()
+                .map(move |samples| Bucket {
+                    rect: b.rect,
+                    samples,
+                })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -204,6 +228,36 @@ mod tests {
         assert_eq!(auto_buckets(900, 900, 1, Split::Tiles, 16), 256);
         assert_eq!(auto_split(16), Split::Pixels);
         assert_eq!(auto_split(256), Split::Tiles);
+    }
+
+    #[test]
+    fn adaptive_pass_cuts_heavy_tiles_into_sample_ranges() {
+        let tile = |x0, start, end| Bucket {
+            rect: Rect {
+                x0,
+                y0: 0,
+                x1: x0 + 16,
+                y1: 16,
+            },
+            samples: SampleRange { start, end },
+        };
+        let pass = vec![tile(0, 16, 64), tile(16, 1024, 4096)];
+        let out = adaptive_pass(pass.clone());
+        // 256 px × 48 samples fits; 256 px × 3072 samples is 12 buckets of 256.
+        assert_eq!(out[0], pass[0]);
+        assert_eq!(out.len(), 13);
+        assert!(
+            out[1..]
+                .iter()
+                .all(|b| b.rect == pass[1].rect && b.sample_count() <= ADAPTIVE_BUCKET_SAMPLES)
+        );
+        assert_eq!(out[1].samples.start, 1024);
+        assert_eq!(out[12].samples.end, 4096);
+        assert!(
+            out[1..]
+                .windows(2)
+                .all(|w| w[0].samples.end == w[1].samples.start)
+        );
     }
 
     #[test]

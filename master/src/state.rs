@@ -9,6 +9,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use rayfarm_core::adaptive::Plan;
 use rayfarm_core::{AssetStore, Film, PixelBlock, SceneDescription};
 use rayfarm_protocol::{
     JobId, JobState, JobStatus, LeaseId, Load, MasterToWorker, NodeReport, NodeState, NodeStatus,
@@ -56,6 +57,9 @@ pub struct Job {
     pub asset_bytes_sent: u64,
     /// Merged buckets: who rendered each, in how long (for `rayfarm report`).
     pub blocks: Vec<rayfarm_protocol::BlockRecord>,
+    /// An adaptive job's plan, read and advanced at each pass boundary (when every
+    /// bucket so far is merged). `None` for a uniform job.
+    pub adaptive: Option<Plan>,
 }
 
 /// A worker connection as the master keeps it.
@@ -155,12 +159,27 @@ impl State {
         let id = JobId(self.last_job);
         let d = sub.description;
         let (w, h, spp) = (d.film.width, d.film.height, d.sampler.samples_per_pixel);
+        // An adaptive job's passes are cut by its plan's tiles (the image's size alone,
+        // never the cluster), so the image does not depend on who is connected.
+        let mut plan = None;
+        let mut error = None;
+        if let Some(e) = sub.target_error {
+            match Plan::new(w, h, e, spp) {
+                Ok(p) => plan = Some(p),
+                Err(e) => error = Some(format!("target_error: {e}")),
+            }
+        }
+        let first_pass = plan
+            .as_mut()
+            .map(|p| p.next_pass(&Film::new(w, h)).unwrap_or_default());
         // `auto` is resolved here, from the samples per pixel and the threads connected now.
         let mode = match sub.split {
+            _ if first_pass.is_some() => Split::Tiles,
             Split::Auto => split::auto_split(spp),
             s => s,
         };
         let n = match sub.buckets {
+            _ if first_pass.is_some() => 0,
             0 => {
                 let threads: u32 = self
                     .nodes
@@ -172,7 +191,13 @@ impl State {
             }
             n => n,
         };
-        let buckets = split::buckets(w, h, spp, mode, n);
+        let buckets = match first_pass {
+            Some(pass) => split::adaptive_pass(pass),
+            None => split::buckets(w, h, spp, mode, n),
+        };
+        let samples_total = plan
+            .as_ref()
+            .map_or(w as u64 * h as u64 * spp as u64, |p| p.samples_planned());
         self.jobs.insert(
             id,
             Job {
@@ -182,10 +207,14 @@ impl State {
                 description: Arc::new(d),
                 assets,
                 film: Film::new(w, h),
-                state: JobState::Queued,
-                error: None,
+                state: if error.is_some() {
+                    JobState::Failed
+                } else {
+                    JobState::Queued
+                },
+                error,
                 buckets: buckets.len() as u32,
-                samples_total: w as u64 * h as u64 * spp as u64,
+                samples_total,
                 samples_done: 0,
                 submitted: Instant::now(),
                 started: None,
@@ -193,8 +222,12 @@ impl State {
                 writing: false,
                 asset_bytes_sent: 0,
                 blocks: Vec::new(),
+                adaptive: plan,
             },
         );
+        if self.jobs[&id].state.is_final() {
+            return id;
+        }
         let now = self.now();
         self.sched.add_job(id, sub.priority, buckets, now);
         self.dispatch();
@@ -484,6 +517,9 @@ impl State {
                     }
                 }
                 Output::JobComplete(job) => {
+                    if self.next_pass(job) {
+                        continue;
+                    }
                     if let Some(j) = self.jobs.get_mut(&job) {
                         j.finished = Some(Instant::now());
                         j.writing = true;
@@ -494,6 +530,36 @@ impl State {
                 }
             }
         }
+    }
+
+    /// An adaptive job's pass ended (every bucket so far merged): plans the next from
+    /// its film and adds it to the job. False when the job is not adaptive or every
+    /// tile has stopped: the job is complete.
+    fn next_pass(&mut self, job: JobId) -> bool {
+        let now = self.now();
+        let Some(j) = self.jobs.get_mut(&job) else {
+            return false;
+        };
+        let Some(plan) = j.adaptive.as_mut() else {
+            return false;
+        };
+        let pass = match plan.next_pass(&j.film) {
+            Ok(pass) if !pass.is_empty() => pass,
+            Ok(_) => return false,
+            Err(e) => {
+                // The plan was made for this film; a mismatch is a bug, not bad input.
+                tracing::error!(%job, "adaptive plan: {e}");
+                return false;
+            }
+        };
+        let buckets = split::adaptive_pass(pass);
+        j.buckets += buckets.len() as u32;
+        j.samples_total = plan.samples_planned();
+        let progress = plan.progress();
+        tracing::info!(%job, pass = progress.pass, converged = progress.converged,
+            capped = progress.capped, tiles = progress.tiles, spp_max = progress.spp_max,
+            "adaptive pass");
+        self.sched.extend_job(job, buckets, now).is_some()
     }
 
     /// Counters and per-bucket merge counts of a job.
@@ -567,6 +633,7 @@ impl State {
                     finished_s: j
                         .finished
                         .map(|t| t.duration_since(self.epoch).as_secs_f64()),
+                    adaptive: j.adaptive.as_ref().map(Plan::progress),
                 }
             })
             .collect();

@@ -66,6 +66,7 @@ pub fn load_with_warnings(
             priority,
             split,
             buckets,
+            target_error: None,
         },
         warnings,
     ))
@@ -81,4 +82,15 @@ pub fn load(
     priority: i32,
 ) -> Result<Submission, LoadError> {
     load_with_warnings(scene, spp, resolution, split, buckets, priority).map(|(s, _)| s)
+}
+
+/// Makes `sub` an adaptive job: each tile sampled until its estimated relative error
+/// at 95% confidence is at most `target_error`, and at most `max_spp` samples per
+/// pixel (default [`rayfarm_core::adaptive::DEFAULT_MAX_SPP`]), which becomes the
+/// description's samples per pixel: the sampler's nominal count, so that a pixel's
+/// sample `i` is the same whichever pass draws it. The master validates both.
+pub fn make_adaptive(sub: &mut Submission, target_error: f64, max_spp: Option<u32>) {
+    sub.target_error = Some(target_error);
+    sub.description.sampler.samples_per_pixel =
+        max_spp.unwrap_or(rayfarm_core::adaptive::DEFAULT_MAX_SPP);
 }

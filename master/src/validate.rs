@@ -64,10 +64,22 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
         )));
     }
     let spp = d.sampler.samples_per_pixel;
+    // An adaptive job's samples per pixel is its cap, `--max-spp`.
+    let spp_field = match sub.target_error {
+        Some(_) => "max_spp",
+        None => "sampler pixelsamples",
+    };
     if spp == 0 || spp > limits.max_spp {
         return Err(bad(format!(
-            "sampler pixelsamples {spp}: must be 1..={}",
+            "{spp_field} {spp}: must be 1..={}",
             limits.max_spp
+        )));
+    }
+    if let Some(e) = sub.target_error
+        && !(e.is_finite() && e > 0.0 && e < 1.0)
+    {
+        return Err(bad(format!(
+            "target_error {e}: must be a finite number in (0, 1)"
         )));
     }
     if sub.buckets > MAX_BUCKETS {
@@ -271,6 +283,7 @@ pub(crate) mod tests {
             priority: 0,
             split: Split::Pixels,
             buckets: 4,
+            target_error: None,
         }
     }
 
@@ -323,6 +336,23 @@ pub(crate) mod tests {
                 .0
                 .contains("shapes[0].material: 3")
         );
+    }
+
+    #[test]
+    fn a_bad_target_error_is_refused_naming_the_field() {
+        for e in [0.0, 1.0, -0.5, 2.0, f64::NAN, f64::INFINITY] {
+            let mut s = sample_submission();
+            s.target_error = Some(e);
+            let msg = validate(&s, &Limits::default()).unwrap_err().0;
+            assert!(msg.starts_with("target_error "), "{e}: {msg}");
+            assert!(msg.contains("(0, 1)"), "{msg}");
+        }
+        let mut s = sample_submission();
+        s.target_error = Some(0.05);
+        assert!(validate(&s, &Limits::default()).is_ok());
+        s.description.sampler.samples_per_pixel = 1 << 21;
+        let msg = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(msg.starts_with("max_spp 2097152: must be 1..="), "{msg}");
     }
 
     #[test]

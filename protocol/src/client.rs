@@ -23,6 +23,12 @@ pub struct Submission {
     pub split: Split,
     /// How many buckets to aim for (0: the master's default for the split).
     pub buckets: u32,
+    /// Adaptive sampling: stop sampling a tile once its estimated relative error at
+    /// 95% confidence (`rayfarm_core::estimate`) is at or below this, a finite number
+    /// in (0, 1). The description's samples per pixel is then the cap (`--max-spp`)
+    /// and the sampler's nominal count; `split` and `buckets` are unused (the passes
+    /// are cut by tile). `None`: every pixel gets the description's samples.
+    pub target_error: Option<f64>,
 }
 
 /// Client → master.
@@ -181,6 +187,10 @@ pub struct JobStatus {
     pub started_s: Option<f64>,
     /// Seconds from the master's start to its last merge (or its failure or cancellation).
     pub finished_s: Option<f64>,
+    /// An adaptive job's plan: pass, tiles converged, spp range. `None` for a uniform
+    /// job. For an adaptive job `spp` is the cap and `samples_total` what is planned
+    /// so far (it grows with each pass).
+    pub adaptive: Option<rayfarm_core::adaptive::Progress>,
 }
 
 /// A worker's connection state, as the master sees it.

@@ -303,6 +303,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
         priority: 0,
         split: rayfarm_protocol::Split::Pixels,
         buckets,
+        target_error: None,
     }
 }
 

@@ -19,6 +19,8 @@ pub(crate) enum Command {
         #[arg(long)]
         hits: Option<std::path::PathBuf>,
     },
+    /// Adaptive against uniform sampling for the same wall time (relMSE vs Tungsten).
+    Adaptive(crate::bench_adaptive::Args),
 }
 
 pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
@@ -41,5 +43,6 @@ pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
+        Command::Adaptive(args) => crate::bench_adaptive::run(args),
     }
 }

@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_adaptive;
 mod demo;
 mod remote;
 mod render;

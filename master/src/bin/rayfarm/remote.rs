@@ -47,6 +47,8 @@ pub(crate) struct SubmitArgs {
     /// Where `--wait` writes the image (a PNG preview goes beside it); default JOB.exr.
     #[arg(short = 'o', long)]
     pub(crate) output: Option<PathBuf>,
+    #[command(flatten)]
+    pub(crate) adaptive: crate::render::AdaptiveArgs,
 }
 
 /// `WxH` → (w, h).
@@ -118,7 +120,7 @@ pub(crate) fn load_submission(
 }
 
 pub(crate) fn submit(args: SubmitArgs) -> anyhow::Result<()> {
-    let sub = load_submission(
+    let mut sub = load_submission(
         &args.scene,
         args.spp,
         args.resolution,
@@ -126,6 +128,9 @@ pub(crate) fn submit(args: SubmitArgs) -> anyhow::Result<()> {
         args.buckets,
         args.priority,
     )?;
+    if let Some(e) = args.adaptive.target_error {
+        rayfarm_master::submission::make_adaptive(&mut sub, e, args.adaptive.max_spp);
+    }
     runtime()?.block_on(async {
         let mut client = Client::connect(&args.master.master).await?;
         let job = match client
@@ -165,7 +170,12 @@ pub(crate) async fn wait_with_progress(client: &mut Client, job: JobId) -> anyho
             .with_context(|| format!("the master forgot job {job}"))?;
         bar.set_length(j.samples_total);
         bar.set_position(j.samples_done);
-        bar.set_message(format!("{:.3} Msamples/s", j.samples_per_sec / 1e6));
+        let pass = j.adaptive.map(|a| format!("  {}", adaptive_words(&a)));
+        bar.set_message(format!(
+            "{:.3} Msamples/s{}",
+            j.samples_per_sec / 1e6,
+            pass.unwrap_or_default()
+        ));
         if j.state.is_final() {
             bar.finish();
             match j.state {
@@ -253,10 +263,21 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
             j.buckets,
             j.samples_per_sec / 1e6
         );
+        if let Some(a) = &j.adaptive {
+            let _ = writeln!(s, "      {}", adaptive_words(a));
+        }
     }
     s.push('\n');
     s.push_str(&format_nodes(r));
     s
+}
+
+/// An adaptive job's plan in words: pass, spp range, tiles stopped.
+pub(crate) fn adaptive_words(a: &rayfarm_core::adaptive::Progress) -> String {
+    format!(
+        "adaptive to {}: pass {}, {}–{} spp (cap {}), {}/{} tiles converged, {} capped",
+        a.target_error, a.pass, a.spp_min, a.spp_max, a.max_spp, a.converged, a.tiles, a.capped
+    )
 }
 
 /// The per-node table.

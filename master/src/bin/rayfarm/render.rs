@@ -27,6 +27,20 @@ pub(crate) struct Args {
     /// Render threads (default: every core).
     #[arg(long)]
     threads: Option<usize>,
+    #[command(flatten)]
+    adaptive: AdaptiveArgs,
+}
+
+/// `--target-error` and `--max-spp`, shared by `render` and `submit`.
+#[derive(clap::Args, Clone, Debug, Default)]
+pub(crate) struct AdaptiveArgs {
+    /// Sample adaptively: passes of 16, 32, 64, … spp per tile, a tile stopping once
+    /// its estimated relative error at 95% confidence is at most this (e.g. 0.05).
+    #[arg(long, conflicts_with = "spp")]
+    pub(crate) target_error: Option<f64>,
+    /// With --target-error: the most samples per pixel any tile gets (default 4096).
+    #[arg(long, requires = "target_error")]
+    pub(crate) max_spp: Option<u32>,
 }
 
 /// Flags that override the scene file, shared by every command that renders.
@@ -75,6 +89,21 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     {
         tracing::warn!("{w}");
     }
+    let target_error = args.adaptive.target_error;
+    let mut plan = None;
+    if let Some(e) = target_error {
+        let max_spp = args
+            .adaptive
+            .max_spp
+            .unwrap_or(rayfarm_core::adaptive::DEFAULT_MAX_SPP);
+        let film = &parsed.description.film;
+        plan = Some(
+            rayfarm_core::adaptive::Plan::new(film.width, film.height, e, max_spp)
+                .map_err(|e| anyhow::anyhow!("--target-error/--max-spp: {e}"))?,
+        );
+        // The cap is the sampler's nominal count: sample i is the same in any pass.
+        parsed.description.sampler.samples_per_pixel = max_spp;
+    }
     let parse_s = t0.elapsed().as_secs_f64();
     let scene = Scene::build(&parsed.description, &parsed.assets)
         .with_context(|| format!("building {}", args.scene.display()))?;
@@ -93,34 +122,62 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             samples: SampleRange::all(spp),
         })
         .collect();
-    let total = width as u64 * height as u64 * spp as u64;
+    let total = match &plan {
+        Some(_) => 0,
+        None => width as u64 * height as u64 * spp as u64,
+    };
     let bar = ProgressBar::new(total).with_style(
         ProgressStyle::with_template(
-            "{bar:40} {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, eta {eta}",
+            "{bar:40} {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, eta {eta} {msg}",
         )
         .expect("valid template"),
     );
+    let spp_words = match target_error {
+        Some(e) => format!("target error {e} (at most {spp} spp)"),
+        None => format!("{spp} spp"),
+    };
     eprintln!(
-        "rendering {} at {width}x{height}, {spp} spp, {} triangles, {} lights, {threads} threads",
+        "rendering {} at {width}x{height}, {spp_words}, {} triangles, {} lights, {threads} threads",
         args.scene.display(),
         scene.triangle_count(),
         scene.light_count()
     );
     let t_render = Instant::now();
-    let (film, stats) = render_film_with_stats(&scene, &buckets, threads, &|b| {
-        bar.inc(b.bucket.sample_count())
-    });
+    let progress = |b: &rayfarm_core::PixelBlock| bar.inc(b.bucket.sample_count());
+    let (film, stats) = match &mut plan {
+        Some(plan) => {
+            rayfarm_core::render::render_adaptive(&scene, plan, threads, &progress, &mut |p| {
+                bar.set_length(p.samples_planned());
+                let g = p.progress();
+                bar.set_message(format!("pass {}, {}–{} spp", g.pass, g.spp_min, g.spp_max));
+            })?
+        }
+        None => render_film_with_stats(&scene, &buckets, threads, &progress),
+    };
     let render_s = t_render.elapsed().as_secs_f64();
     bar.finish_and_clear();
 
     let out = args.output.unwrap_or_else(|| default_output(&args.scene));
-    let meta = ExrMeta {
-        attributes: vec![
-            ("rayfarm:scene".into(), args.scene.display().to_string()),
-            ("rayfarm:spp".into(), spp.to_string()),
-            ("rayfarm:render_seconds".into(), format!("{render_s:.3}")),
-        ],
-    };
+    let mut attributes = vec![
+        ("rayfarm:scene".into(), args.scene.display().to_string()),
+        ("rayfarm:spp".into(), spp.to_string()),
+        ("rayfarm:render_seconds".into(), format!("{render_s:.3}")),
+    ];
+    if let Some(p) = &plan {
+        let g = p.progress();
+        eprintln!(
+            "adaptive: {} passes, {} of {} tiles converged ({} capped at {spp} spp), {}–{} spp, {:.2} spp on average",
+            g.pass,
+            g.converged,
+            g.tiles,
+            g.capped,
+            g.spp_min,
+            g.spp_max,
+            p.samples_planned() as f64 / (width as f64 * height as f64)
+        );
+        attributes.extend(adaptive_attributes(&g));
+    }
+    let meta = ExrMeta { attributes };
     write_exr(&out, &film, &meta)?;
     let png = out.with_extension("png");
     write_png(&png, &film)?;
@@ -137,6 +194,19 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         film.bad_samples()
     );
     Ok(())
+}
+
+/// EXR header attributes of an adaptive render.
+pub(crate) fn adaptive_attributes(g: &rayfarm_core::adaptive::Progress) -> Vec<(String, String)> {
+    vec![
+        ("rayfarm:target_error".into(), g.target_error.to_string()),
+        ("rayfarm:max_spp".into(), g.max_spp.to_string()),
+        ("rayfarm:passes".into(), g.pass.to_string()),
+        (
+            "rayfarm:tiles_converged".into(),
+            format!("{}/{}", g.converged, g.tiles),
+        ),
+    ]
 }
 
 fn default_output(scene: &Path) -> PathBuf {

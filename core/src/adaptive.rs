@@ -1,0 +1,486 @@
+//! Adaptive sampling to a target error: which tiles of an image get more samples, and
+//! how many.
+//!
+//! An adaptive job is rendered in passes over a fixed grid of tiles ([`tile_grid`],
+//! a function of the image size only). After each pass, when every bucket of it is
+//! merged, [`Plan::next_pass`] reads the film: a tile whose estimated relative error
+//! ([`crate::estimate`], `rel_error_95`, at 95% confidence) is at or below the target
+//! stops; the others get their next sample range. Pass boundaries fall on powers of
+//! two of samples per pixel (16, 32, 64, …, and `max_spp` last), where the Sobol'
+//! sampler's prefixes are best stratified. Because decisions read only merged films
+//! and the film's sums are exact, the image is the same bit for bit whoever rendered
+//! what. The job's nominal samples per pixel (the sampler's padded size) must be
+//! `max_spp`, so that sample `i` of a pixel is the same whichever pass draws it.
+//!
+//! This module owns the stopping and growth rules; it must not render, do I/O, read a
+//! clock or know about workers.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::estimate::estimate;
+use crate::film::{Bucket, Film, Rect, SampleRange};
+
+/// Samples per pixel of the first pass: enough for a per-pixel variance estimate that
+/// is not dominated by its own noise (the estimate's relative spread is about
+/// `sqrt(2 / n)`, 35% at 16), and a full 16-point Sobol' net per pixel.
+pub const FIRST_PASS_SPP: u32 = 16;
+
+/// `--max-spp` when none is given: a tile that never reaches the target (a caustic, a
+/// firefly) costs at most 256× the first pass. The scene's own spp plays no part in an
+/// adaptive job; the target error takes its place.
+pub const DEFAULT_MAX_SPP: u32 = 4096;
+
+/// A tile's samples grow by at most this factor per pass: the estimate at few samples
+/// is noisy (one firefly can inflate it tenfold), so a predicted need is trusted only
+/// this far; a larger factor means fewer passes (fewer barriers on a farm).
+pub const MAX_GROWTH: u32 = 4;
+
+/// Preferred tile edge in pixels: small enough to follow the image's features, large
+/// enough (256 pixels) that the tile's estimate averages out per-pixel noise.
+pub const TILE_EDGE: u32 = 16;
+
+/// Most tiles in a grid: the edge doubles until the grid fits, so a large image does
+/// not become tens of thousands of buckets per pass.
+pub const MAX_TILES: usize = 4096;
+
+/// Why a plan could not be made.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum AdaptiveError {
+    /// The target error is not a finite number in (0, 1).
+    #[error("target error {0}: must be a finite number in (0, 1)")]
+    TargetError(f64),
+    /// `max_spp` is zero.
+    #[error("max spp 0: must be at least 1")]
+    MaxSpp,
+    /// The image has no pixels.
+    #[error("image {0}x{1} has no pixels")]
+    EmptyImage(u32, u32),
+    /// The film handed to [`Plan::next_pass`] is not the plan's size.
+    #[error("film is {got:?}, the plan is for {expected:?}")]
+    FilmSize {
+        /// The film's size.
+        got: (u32, u32),
+        /// The plan's size.
+        expected: (u32, u32),
+    },
+}
+
+/// Where a tile stands. Closed set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TileState {
+    /// Has samples planned or still needs more.
+    Open,
+    /// Its estimated error reached the target: no more samples.
+    Converged,
+    /// It reached `max_spp` above the target: no more samples.
+    Capped,
+}
+
+/// One tile of the grid.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tile {
+    /// Its pixels.
+    pub rect: Rect,
+    /// Samples per pixel planned so far: every pixel gets indices `[0, spp)`.
+    pub spp: u32,
+    /// Where it stands.
+    pub state: TileState,
+    /// Its estimated `rel_error_95` at the last pass boundary (`None` before the first).
+    pub error: Option<f64>,
+}
+
+/// An adaptive job's progress, for status lines.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Progress {
+    /// The target relative error at 95% confidence.
+    pub target_error: f64,
+    /// The cap on samples per pixel.
+    pub max_spp: u32,
+    /// Passes planned so far (1 while the first renders).
+    pub pass: u32,
+    /// Tiles in the grid.
+    pub tiles: u32,
+    /// Tiles that reached the target.
+    pub converged: u32,
+    /// Tiles stopped at `max_spp` above the target.
+    pub capped: u32,
+    /// Fewest samples per pixel planned for any tile.
+    pub spp_min: u32,
+    /// Most samples per pixel planned for any tile.
+    pub spp_max: u32,
+    /// Largest estimated `rel_error_95` of any tile at the last pass boundary.
+    pub worst_error: f64,
+}
+
+/// The fixed tile grid of a `width × height` adaptive job: [`TILE_EDGE`]-pixel tiles,
+/// the edge doubled until there are at most [`MAX_TILES`]. Row-major.
+pub fn tile_grid(width: u32, height: u32) -> Vec<Rect> {
+    let mut edge = TILE_EDGE;
+    loop {
+        let n = width.div_ceil(edge) as usize * height.div_ceil(edge) as usize;
+        if n <= MAX_TILES {
+            return Rect::full(width, height).tiles(edge);
+        }
+        edge *= 2;
+    }
+}
+
+/// Samples per pixel a tile at `spp` with estimated error `error` (above `target`)
+/// should have after its next pass: the count the estimate predicts (error falls as
+/// `1/sqrt(n)`), rounded up to a power of two, at least twice and at most
+/// [`MAX_GROWTH`] times `spp`, and never above `max_spp`.
+pub fn next_spp(spp: u32, error: f64, target: f64, max_spp: u32) -> u32 {
+    let need = spp as f64 * (error / target).powi(2);
+    let lo = spp.saturating_mul(2).next_power_of_two() as u64;
+    let hi = (spp as u64 * MAX_GROWTH as u64).next_power_of_two().max(lo);
+    let want = if need.is_finite() {
+        (need.ceil().min(u32::MAX as f64) as u64).next_power_of_two()
+    } else {
+        hi
+    };
+    want.clamp(lo, hi).min(max_spp as u64) as u32
+}
+
+/// The plan of one adaptive job: its tiles and what each has been given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    width: u32,
+    height: u32,
+    /// Finite, in (0, 1).
+    target_error: f64,
+    /// At least 1; the job's nominal samples per pixel.
+    max_spp: u32,
+    /// Passes planned so far.
+    pass: u32,
+    /// The fixed grid, row-major; never changes after `new`.
+    tiles: Vec<Tile>,
+}
+
+impl Plan {
+    /// A plan for a `width × height` image: no samples yet.
+    pub fn new(
+        width: u32,
+        height: u32,
+        target_error: f64,
+        max_spp: u32,
+    ) -> Result<Self, AdaptiveError> {
+        if !(target_error.is_finite() && target_error > 0.0 && target_error < 1.0) {
+            return Err(AdaptiveError::TargetError(target_error));
+        }
+        if max_spp == 0 {
+            return Err(AdaptiveError::MaxSpp);
+        }
+        if width == 0 || height == 0 {
+            return Err(AdaptiveError::EmptyImage(width, height));
+        }
+        let tiles = tile_grid(width, height)
+            .into_iter()
+            .map(|rect| Tile {
+                rect,
+                spp: 0,
+                state: TileState::Open,
+                error: None,
+            })
+            .collect();
+        Ok(Self {
+            width,
+            height,
+            target_error,
+            max_spp,
+            pass: 0,
+            tiles,
+        })
+    }
+
+    /// The next pass, read from `film` holding every sample planned so far: one
+    /// bucket per tile that needs more, its range starting where the tile's samples
+    /// end. The first call plans [`FIRST_PASS_SPP`] (or `max_spp`, if smaller) for
+    /// every tile and reads nothing. Empty when every tile has stopped: the job is done.
+    ///
+    /// A tile stops when its `rel_error_95` is at or below the target (converged) or
+    /// when it has `max_spp` (capped). A tile with a pixel of fewer than two samples
+    /// (its samples were NaN) has no estimate and grows by [`MAX_GROWTH`].
+    pub fn next_pass(&mut self, film: &Film) -> Result<Vec<Bucket>, AdaptiveError> {
+        if (film.width(), film.height()) != (self.width, self.height) {
+            return Err(AdaptiveError::FilmSize {
+                got: (film.width(), film.height()),
+                expected: (self.width, self.height),
+            });
+        }
+        let first = FIRST_PASS_SPP.min(self.max_spp);
+        let mut out = Vec::new();
+        for t in self.tiles.iter_mut().filter(|t| t.state == TileState::Open) {
+            let next = if t.spp == 0 {
+                first
+            } else {
+                let r = t.rect;
+                let e = estimate(
+                    (r.y0..r.y1).flat_map(|y| (r.x0..r.x1).map(move |x| film.pixel(x, y))),
+                );
+                let err = e.rel_error_95();
+                t.error = Some(err);
+                if e.unknown == 0 && err <= self.target_error {
+                    t.state = TileState::Converged;
+                    continue;
+                }
+                if t.spp >= self.max_spp {
+                    t.state = TileState::Capped;
+                    continue;
+                }
+                let err = if e.unknown == 0 { err } else { f64::INFINITY };
+                next_spp(t.spp, err, self.target_error, self.max_spp)
+            };
+            out.push(Bucket {
+                rect: t.rect,
+                samples: SampleRange {
+                    start: t.spp,
+                    end: next,
+                },
+            });
+            t.spp = next;
+        }
+        if !out.is_empty() {
+            self.pass += 1;
+        }
+        Ok(out)
+    }
+
+    /// The tiles, row-major.
+    pub fn tiles(&self) -> &[Tile] {
+        &self.tiles
+    }
+
+    /// Passes planned so far.
+    pub fn pass(&self) -> u32 {
+        self.pass
+    }
+
+    /// The target `rel_error_95`.
+    pub fn target_error(&self) -> f64 {
+        self.target_error
+    }
+
+    /// The cap on samples per pixel (the job's nominal spp).
+    pub fn max_spp(&self) -> u32 {
+        self.max_spp
+    }
+
+    /// Whether every tile has stopped.
+    pub fn is_done(&self) -> bool {
+        self.tiles.iter().all(|t| t.state != TileState::Open)
+    }
+
+    /// Camera samples planned so far over the whole image.
+    pub fn samples_planned(&self) -> u64 {
+        self.tiles
+            .iter()
+            .map(|t| t.rect.area() * t.spp as u64)
+            .sum()
+    }
+
+    /// The plan's progress, for status lines.
+    pub fn progress(&self) -> Progress {
+        let count = |s: TileState| self.tiles.iter().filter(|t| t.state == s).count() as u32;
+        Progress {
+            target_error: self.target_error,
+            max_spp: self.max_spp,
+            pass: self.pass,
+            tiles: self.tiles.len() as u32,
+            converged: count(TileState::Converged),
+            capped: count(TileState::Capped),
+            spp_min: self.tiles.iter().map(|t| t.spp).min().unwrap_or(0),
+            spp_max: self.tiles.iter().map(|t| t.spp).max().unwrap_or(0),
+            worst_error: self
+                .tiles
+                .iter()
+                .filter_map(|t| t.error)
+                .fold(0.0, f64::max),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::film::PixelBlock;
+    use crate::sampler::mix64;
+
+    /// A synthetic renderer: pixel (x, y)'s sample `i` is `1 + noise(x, y) · u`, with
+    /// `u` uniform in [-1, 1) from a hash of (x, y, i): a pure function, like the real one.
+    fn render(film: &mut Film, buckets: &[Bucket], noise: impl Fn(u32, u32) -> f32) {
+        for b in buckets {
+            let mut block = PixelBlock::new(*b);
+            for y in b.rect.y0..b.rect.y1 {
+                for x in b.rect.x0..b.rect.x1 {
+                    for i in b.samples.start..b.samples.end {
+                        let h = mix64((x as u64) << 40 ^ (y as u64) << 20 ^ i as u64);
+                        let u = (h >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
+                        let v = 1.0 + noise(x, y) * u;
+                        block.pixel_mut(x, y).add_sample([v, v, v], 1.0);
+                    }
+                }
+            }
+            film.merge(&block).unwrap();
+        }
+    }
+
+    /// Runs a plan to the end; returns it, the film and every pass's buckets.
+    fn run(
+        w: u32,
+        h: u32,
+        target: f64,
+        max_spp: u32,
+        noise: impl Fn(u32, u32) -> f32 + Copy,
+    ) -> (Plan, Film, Vec<Vec<Bucket>>) {
+        let mut plan = Plan::new(w, h, target, max_spp).unwrap();
+        let mut film = Film::new(w, h);
+        let mut passes = Vec::new();
+        loop {
+            let pass = plan.next_pass(&film).unwrap();
+            if pass.is_empty() {
+                break;
+            }
+            render(&mut film, &pass, noise);
+            passes.push(pass);
+            assert!(passes.len() < 64, "the plan never ends");
+        }
+        (plan, film, passes)
+    }
+
+    #[test]
+    fn first_pass_gives_every_tile_sixteen_samples() {
+        let mut plan = Plan::new(40, 20, 0.05, 1024).unwrap();
+        let pass = plan.next_pass(&Film::new(40, 20)).unwrap();
+        assert_eq!(pass.len(), plan.tiles().len());
+        assert!(pass.iter().all(|b| b.samples == SampleRange::all(16)));
+        assert_eq!(pass.iter().map(|b| b.rect.area()).sum::<u64>(), 800);
+        assert_eq!(plan.pass(), 1);
+        assert_eq!(plan.samples_planned(), 800 * 16);
+    }
+
+    #[test]
+    fn a_constant_tile_converges_after_the_first_pass() {
+        let (plan, film, passes) = run(32, 32, 0.01, 4096, |_, _| 0.0);
+        assert_eq!(passes.len(), 1);
+        assert!(plan.is_done());
+        assert!(
+            plan.tiles()
+                .iter()
+                .all(|t| t.state == TileState::Converged && t.spp == 16 && t.error == Some(0.0))
+        );
+        assert_eq!(film.samples(), 32 * 32 * 16);
+    }
+
+    #[test]
+    fn a_noisy_tile_gets_more_samples_than_a_quiet_one() {
+        // Left half (x < 16) noise-free, right half noisy.
+        let noise = |x: u32, _y: u32| if x < 16 { 0.0 } else { 1.0 };
+        let (plan, film, passes) = run(32, 16, 0.05, 4096, noise);
+        let [quiet, noisy] = plan.tiles() else {
+            panic!("expected two tiles: {:?}", plan.tiles())
+        };
+        assert_eq!((quiet.spp, quiet.state), (16, TileState::Converged));
+        assert_eq!(noisy.state, TileState::Converged);
+        assert!(noisy.spp > 16, "{noisy:?}");
+        assert!(noisy.error.unwrap() <= 0.05, "{noisy:?}");
+        assert!(passes.len() > 1);
+        assert_eq!(film.pixel(0, 0).samples, 16);
+        assert_eq!(film.pixel(31, 15).samples, noisy.spp);
+    }
+
+    #[test]
+    fn passes_end_on_powers_of_two_and_continue_where_the_last_ended() {
+        let (plan, _, passes) = run(48, 16, 0.02, 4096, |x, _| x as f32 / 48.0);
+        let mut covered = vec![0u32; plan.tiles().len()];
+        for pass in &passes {
+            for b in pass {
+                let i = plan.tiles().iter().position(|t| t.rect == b.rect).unwrap();
+                assert_eq!(b.samples.start, covered[i], "a gap or an overlap: {b:?}");
+                assert!(b.samples.end.is_power_of_two(), "{b:?}");
+                assert!(b.samples.end <= b.samples.start.max(4) * MAX_GROWTH);
+                covered[i] = b.samples.end;
+            }
+        }
+        let spp: Vec<u32> = plan.tiles().iter().map(|t| t.spp).collect();
+        assert_eq!(covered, spp);
+    }
+
+    #[test]
+    fn max_spp_caps_a_tile_that_never_converges() {
+        let (plan, film, passes) = run(16, 16, 1e-6, 100, |_, _| 1.0);
+        assert!(
+            plan.tiles()
+                .iter()
+                .all(|t| t.state == TileState::Capped && t.spp == 100)
+        );
+        // 16, 64, 100: the growth cap, then max_spp.
+        let ends: Vec<u32> = passes.iter().map(|p| p[0].samples.end).collect();
+        assert_eq!(ends, vec![16, 64, 100]);
+        assert_eq!(film.pixel(3, 3).samples, 100);
+        assert_eq!(plan.progress().capped, 1);
+    }
+
+    #[test]
+    fn max_spp_below_the_first_pass_is_one_uniform_pass() {
+        let (plan, _, passes) = run(16, 16, 1e-6, 8, |_, _| 1.0);
+        assert_eq!(passes.len(), 1);
+        assert_eq!(passes[0][0].samples, SampleRange::all(8));
+        assert_eq!(plan.tiles()[0].state, TileState::Capped);
+    }
+
+    #[test]
+    fn the_plan_is_a_function_of_the_film_alone() {
+        // A checkerboard of quiet and noisy tiles.
+        let noise = |x: u32, y: u32| if (x / 16 + y / 16) % 2 == 0 { 0.2 } else { 1.0 };
+        let a = run(64, 48, 0.03, 2048, noise);
+        let b = run(64, 48, 0.03, 2048, noise);
+        assert_eq!(a.0, b.0);
+        assert_eq!(a.1, b.1);
+        assert_eq!(a.2, b.2);
+        // Tiles differ in samples: the noise differs between them.
+        let p = a.0.progress();
+        assert!(p.spp_min < p.spp_max, "{p:?}");
+    }
+
+    #[test]
+    fn growth_follows_the_estimate_within_bounds() {
+        // Error 1.2× the target: 16·1.44 = 23 → 32.
+        assert_eq!(next_spp(16, 0.12, 0.1, 4096), 32);
+        // Barely above: still doubles.
+        assert_eq!(next_spp(16, 0.1001, 0.1, 4096), 32);
+        // 2×: 64 exactly.
+        assert_eq!(next_spp(16, 0.2, 0.1, 4096), 64);
+        // Far above: MAX_GROWTH.
+        assert_eq!(next_spp(16, 10.0, 0.1, 4096), 64);
+        assert_eq!(next_spp(16, f64::INFINITY, 0.1, 4096), 64);
+        // The cap.
+        assert_eq!(next_spp(1024, 0.2, 0.1, 3000), 3000);
+    }
+
+    #[test]
+    fn bad_parameters_are_refused() {
+        for e in [0.0, 1.0, -0.1, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                Plan::new(4, 4, e, 16),
+                Err(AdaptiveError::TargetError(_))
+            ));
+        }
+        assert_eq!(Plan::new(4, 4, 0.1, 0), Err(AdaptiveError::MaxSpp));
+        assert!(Plan::new(0, 4, 0.1, 16).is_err());
+        let mut p = Plan::new(4, 4, 0.1, 16).unwrap();
+        assert!(matches!(
+            p.next_pass(&Film::new(5, 4)),
+            Err(AdaptiveError::FilmSize { .. })
+        ));
+    }
+
+    #[test]
+    fn a_large_image_gets_larger_tiles() {
+        assert_eq!(tile_grid(256, 256).len(), 256);
+        let big = tile_grid(4096, 4096);
+        assert!(big.len() <= MAX_TILES && big.len() >= MAX_TILES / 4);
+        assert_eq!(big.iter().map(|t| t.area()).sum::<u64>(), 4096 * 4096);
+    }
+}
