@@ -1,10 +1,18 @@
-//! `rayfarm bench adaptive`: adaptive against uniform sampling for the same wall time,
-//! on Bitterli's scenes against Tungsten's references.
+//! `rayfarm bench adaptive`: adaptive against uniform sampling for the same time, on
+//! Bitterli's scenes against Tungsten's references.
 //!
-//! For each scene: an adaptive render to `--target-error` (wall time `T`, relMSE
-//! against the box-downsampled reference); a uniform render at 16 spp to measure the
-//! time per spp; then a uniform render at the spp that takes `T`. Prints one JSON line
-//! per render and a table. Not a test: the figures depend on the machine and its load.
+//! For each scene: an adaptive render to `--target-error` (time `T`, relMSE against the
+//! box-downsampled reference); a uniform render at 64 spp to measure the time per spp;
+//! then a uniform render at the spp that takes `T`, and the same spp drawn from the
+//! adaptive job's sampler (nominal spp = the cap, `uniform@cap`), which separates the
+//! cost of the sampler's padding from the gain of placing samples.
+//!
+//! Prints one JSON line per render and a table. Times are the process's CPU seconds
+//! (wall seconds are printed too): on a machine shared with other work, wall time
+//! measures the neighbours. Besides the image's relMSE, each row gives its worst
+//! tile's (the adaptive plan's grid) and the share of tiles whose error against the
+//! reference, `Z_95·sqrt(relMSE)`, exceeds the target. Not a test: the figures depend
+//! on the machine.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -50,7 +58,13 @@ struct Row {
     /// Mean samples per pixel.
     spp: f64,
     wall_s: f64,
+    /// CPU seconds of the process (all threads) during the render.
+    cpu_s: f64,
     rel_mse: f64,
+    /// The worst tile's relMSE against the reference.
+    worst_tile_rel_mse: f64,
+    /// Share of tiles whose `Z_95·sqrt(relMSE)` against the reference exceeds the target.
+    tiles_above_target: f64,
     /// The image's own estimate (`core::estimate`) of its relMSE.
     est_rel_mse: f64,
 }
@@ -66,13 +80,29 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         rows.extend(compare_scene(&args, name, res, adjust)?);
     }
     println!(
-        "\n{:<12} {:<10} {:>9} {:>9} {:>11} {:>11}",
-        "scene", "mode", "mean spp", "wall s", "relMSE", "est relMSE"
+        "\n{:<12} {:<12} {:>9} {:>8} {:>8} {:>11} {:>11} {:>11} {:>8}",
+        "scene",
+        "mode",
+        "mean spp",
+        "cpu s",
+        "wall s",
+        "relMSE",
+        "est relMSE",
+        "worst tile",
+        ">target"
     );
     for r in &rows {
         println!(
-            "{:<12} {:<10} {:>9.2} {:>9.2} {:>11.4e} {:>11.4e}",
-            r.scene, r.mode, r.spp, r.wall_s, r.rel_mse, r.est_rel_mse
+            "{:<12} {:<12} {:>9.2} {:>8.2} {:>8.2} {:>11.4e} {:>11.4e} {:>11.4e} {:>7.1}%",
+            r.scene,
+            r.mode,
+            r.spp,
+            r.cpu_s,
+            r.wall_s,
+            r.rel_mse,
+            r.est_rel_mse,
+            r.worst_tile_rel_mse,
+            r.tiles_above_target * 100.0
         );
     }
     Ok(())
@@ -105,8 +135,15 @@ fn compare_scene(
         .map_err(anyhow::Error::msg)?;
         Ok(Scene::build(&desc, &parsed.assets)?)
     };
-    let row = |mode, film: &Film, wall_s: f64| -> anyhow::Result<Row> {
-        let c = compare(&RgbImage::from_film(film), &reference)?;
+    let tiles = rayfarm_core::adaptive::tile_grid(w, h);
+    let row = |mode, film: &Film, (wall_s, cpu_s): (f64, f64)| -> anyhow::Result<Row> {
+        let image = RgbImage::from_film(film);
+        let c = compare(&image, &reference)?;
+        let mut tile_mse = Vec::with_capacity(tiles.len());
+        for t in &tiles {
+            tile_mse.push(compare(&crop(&image, t), &crop(&reference, t))?.rel_mse);
+        }
+        let limit = (args.target_error / rayfarm_core::estimate::Z_95).powi(2);
         let r = Row {
             scene: name.to_string(),
             mode,
@@ -114,7 +151,11 @@ fn compare_scene(
             height: h,
             spp: film.samples() as f64 / (w as f64 * h as f64),
             wall_s,
+            cpu_s,
             rel_mse: c.rel_mse,
+            worst_tile_rel_mse: tile_mse.iter().copied().fold(0.0, f64::max),
+            tiles_above_target: tile_mse.iter().filter(|&&m| m > limit).count() as f64
+                / tiles.len() as f64,
             est_rel_mse: rayfarm_core::estimate::estimate(film.pixels()).rel_mse,
         };
         println!("{}", serde_json::to_string(&r)?);
@@ -125,20 +166,20 @@ fn compare_scene(
     // Adaptive: the scene's nominal spp is the cap.
     let scene = build(args.max_spp)?;
     let mut plan = Plan::new(w, h, args.target_error, args.max_spp)?;
-    let t = Instant::now();
+    let clock = Clock::start();
     let (film, _) = render_adaptive(&scene, &mut plan, args.threads, &|_| {}, &mut |_| {})?;
-    let adaptive_s = t.elapsed().as_secs_f64();
+    let adaptive_t = clock.stop();
     let g = plan.progress();
     eprintln!(
         "{name}: adaptive to {}: {} passes, {}/{} tiles converged, {} capped, {}–{} spp",
         args.target_error, g.pass, g.converged, g.tiles, g.capped, g.spp_min, g.spp_max
     );
-    rows.push(row("adaptive", &film, adaptive_s)?);
+    rows.push(row("adaptive", &film, adaptive_t)?);
 
-    // Uniform: calibrate the time per spp, then match the adaptive render's wall time.
-    let (film16, t16) = uniform(&build(16)?, 16, args.threads);
-    rows.push(row("uniform", &film16, t16)?);
-    let spp = ((16.0 * adaptive_s / t16).round() as u32).max(1);
+    // Uniform: calibrate the time per spp, then match the adaptive render's CPU time.
+    let (film64, t64) = uniform(&build(64)?, 64, args.threads);
+    rows.push(row("uniform", &film64, t64)?);
+    let spp = ((64.0 * adaptive_t.1 / t64.1).round() as u32).max(1);
     let (film_eq, t_eq) = uniform(&build(spp)?, spp, args.threads);
     rows.push(row("uniform", &film_eq, t_eq)?);
     // The same samples drawn from the adaptive job's sampler (nominal spp = the cap):
@@ -148,8 +189,8 @@ fn compare_scene(
     Ok(rows)
 }
 
-/// A uniform render at `spp` on 16-pixel tiles; the film and its wall time.
-fn uniform(scene: &Scene, spp: u32, threads: usize) -> (Film, f64) {
+/// A uniform render at `spp` on 16-pixel tiles; the film and its (wall, CPU) seconds.
+fn uniform(scene: &Scene, spp: u32, threads: usize) -> (Film, (f64, f64)) {
     let (w, h) = scene.resolution();
     let buckets: Vec<Bucket> = Rect::full(w, h)
         .tiles(16)
@@ -159,9 +200,63 @@ fn uniform(scene: &Scene, spp: u32, threads: usize) -> (Film, f64) {
             samples: SampleRange::all(spp),
         })
         .collect();
-    let t = Instant::now();
+    let clock = Clock::start();
     let film = render_film(scene, &buckets, threads, &|_| {});
-    (film, t.elapsed().as_secs_f64())
+    (film, clock.stop())
+}
+
+/// Wall and process CPU time since `start`.
+struct Clock {
+    wall: Instant,
+    cpu: f64,
+}
+
+impl Clock {
+    fn start() -> Self {
+        Self {
+            wall: Instant::now(),
+            cpu: process_cpu_s(),
+        }
+    }
+
+    /// (wall, CPU) seconds.
+    fn stop(&self) -> (f64, f64) {
+        (
+            self.wall.elapsed().as_secs_f64(),
+            process_cpu_s() - self.cpu,
+        )
+    }
+}
+
+/// User + system CPU seconds of this process, every thread (ended ones included), from
+/// `/proc/self/stat` (Linux; 100 ticks per second). 0 elsewhere: then only wall times
+/// mean anything.
+fn process_cpu_s() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+/// The pixels of `r` from `image`.
+fn crop(image: &RgbImage, r: &Rect) -> RgbImage {
+    let data = (r.y0..r.y1)
+        .flat_map(|y| {
+            let row = (y * image.width) as usize;
+            image.data[row + r.x0 as usize..row + r.x1 as usize]
+                .iter()
+                .copied()
+        })
+        .collect();
+    RgbImage {
+        width: r.width(),
+        height: r.height(),
+        data,
+    }
 }
 
 fn reference(dir: &Path, w: u32, h: u32) -> anyhow::Result<RgbImage> {
