@@ -433,7 +433,13 @@ mod tests {
     #[test]
     fn the_plan_is_a_function_of_the_film_alone() {
         // A checkerboard of quiet and noisy tiles.
-        let noise = |x: u32, y: u32| if (x / 16 + y / 16) % 2 == 0 { 0.2 } else { 1.0 };
+        let noise = |x: u32, y: u32| {
+            if (x / 16 + y / 16).is_multiple_of(2) {
+                0.2
+            } else {
+                1.0
+            }
+        };
         let a = run(64, 48, 0.03, 2048, noise);
         let b = run(64, 48, 0.03, 2048, noise);
         assert_eq!(a.0, b.0);
