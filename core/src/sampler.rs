@@ -23,22 +23,21 @@ pub struct PixelSampler {
     pixel_hash: u64,
     /// Sample index within the pixel.
     index: u32,
-    /// log2 of the padded sample count: index permutations act on 2^bits values.
-    bits: u32,
     /// Next dimension to hand out.
     dim: u32,
 }
 
 impl PixelSampler {
-    /// Positions the sampler at sample `index` of pixel (x, y) for a job of `spp` samples per pixel.
+    /// Positions the sampler at sample `index` of pixel (x, y) for a job of `spp` samples
+    /// per pixel. Values do not depend on `spp`: any power-of-two prefix of a pixel's
+    /// samples is stratified, so an adaptive job may stop at any power of two.
     pub fn new(kind: SamplerKind, spp: u32, seed: u64, x: u32, y: u32, index: u32) -> Self {
+        let _ = spp;
         let pixel_hash = mix64(mix64(seed ^ 0x9E37_79B9_7F4A_7C15) ^ ((x as u64) << 32 | y as u64));
-        let bits = spp.max(1).next_power_of_two().trailing_zeros();
         Self {
             kind,
             pixel_hash,
             index,
-            bits,
             dim: 0,
         }
     }
@@ -55,7 +54,7 @@ impl PixelSampler {
         match self.kind {
             SamplerKind::Independent => unit(mix64(h ^ self.index as u64) as u32),
             SamplerKind::Sobol => {
-                let i = permute(self.index, self.bits, h as u32);
+                let i = shuffle(self.index, h as u32);
                 unit(owen_scramble(sobol_dim0(i), (h >> 32) as u32))
             }
         }
@@ -70,7 +69,7 @@ impl PixelSampler {
                 Vec2::new(unit(r as u32), unit((r >> 32) as u32))
             }
             SamplerKind::Sobol => {
-                let i = permute(self.index, self.bits, h as u32);
+                let i = shuffle(self.index, h as u32);
                 let h2 = mix64(h);
                 Vec2::new(
                     unit(owen_scramble(sobol_dim0(i), (h >> 32) as u32)),
@@ -130,55 +129,59 @@ fn owen_scramble(v: u32, seed: u32) -> u32 {
     v.reverse_bits()
 }
 
-/// A pseudo-random bijection of [0, 2^bits) chosen by `seed`, applied to `i`.
-/// Indices at or above 2^bits (more samples than the job declared) pass through a
-/// bijection of the full u32 range instead, so they stay distinct.
+/// Shuffles sample indices per dimension pair (decorrelating the pairs) by nested
+/// uniform scrambling of the index itself (after Burley 2020): each bit of the result
+/// is the index's bit flipped by a hash of the bits above it. The first 2^k indices thus
+/// map onto one aligned block of 2^k Sobol' indices, and such a block of a (0,2)-sequence
+/// is a (0,k,2)-net: every power-of-two prefix of a pixel's samples is stratified,
+/// whatever count the job declared.
 #[inline]
-fn permute(i: u32, bits: u32, seed: u32) -> u32 {
-    if bits == 0 {
-        return i;
-    }
-    let mask = if bits >= 32 {
-        u32::MAX
-    } else {
-        (1u32 << bits) - 1
-    };
-    if i > mask {
-        // Keep the high bits, permute the low ones with a seed that depends on them.
-        let hi = i & !mask;
-        return hi | permute(i & mask, bits, seed ^ mix64(hi as u64) as u32);
-    }
-    // Each step is a bijection on the low `bits` bits: xor with a constant, multiply by
-    // an odd number, xor with a right shift of itself.
-    let mut x = i;
-    let s = seed;
-    x ^= s & mask;
-    x = x.wrapping_mul(0xe170_893d | 1) & mask;
-    x ^= (x >> (bits / 2 + 1)) & mask;
-    x ^= (s >> 8) & mask;
-    x = x.wrapping_mul(0x0929_eb3f | 1) & mask;
-    x ^= x >> (bits / 3 + 1);
-    x = x.wrapping_add(s >> 16) & mask;
-    x = x.wrapping_mul(0x6935_fa69 | 1) & mask;
-    x ^= x >> (bits / 2 + 1);
-    x & mask
+fn shuffle(i: u32, seed: u32) -> u32 {
+    owen_scramble(i, seed)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Whether `pts` (2^k of them) put one point in every elementary interval of area 2^-k.
+    fn is_net(pts: &[Vec2]) -> bool {
+        let k = pts.len().trailing_zeros() as usize;
+        (0..=k).all(|j| {
+            let (nx, ny) = (1usize << j, 1usize << (k - j));
+            let mut cells = vec![0; pts.len()];
+            for p in pts {
+                cells[(p.y * ny as f32) as usize * nx + (p.x * nx as f32) as usize] += 1;
+            }
+            cells.iter().all(|&c| c == 1)
+        })
+    }
+
     #[test]
-    fn permute_is_a_bijection() {
-        for bits in [1, 2, 5, 8] {
-            for seed in [0u32, 1, 0xdead_beef] {
-                let n = 1u32 << bits;
-                let mut seen = vec![false; n as usize];
-                for i in 0..n {
-                    let j = permute(i, bits, seed);
-                    assert!(j < n && !seen[j as usize], "bits {bits} seed {seed}");
-                    seen[j as usize] = true;
-                }
+    fn shuffle_is_a_bijection_of_each_aligned_block() {
+        for seed in [0u32, 1, 0xdead_beef] {
+            let mut seen = std::collections::BTreeSet::new();
+            let block = shuffle(0, seed) >> 8;
+            for i in 0..256 {
+                let j = shuffle(i, seed);
+                assert_eq!(j >> 8, block, "the prefix left its block");
+                assert!(seen.insert(j));
+            }
+        }
+    }
+
+    #[test]
+    fn power_of_two_prefixes_are_stratified_whatever_the_declared_count() {
+        for spp in [16, 64, 4096] {
+            let pts: Vec<Vec2> = (0..64)
+                .map(|i| {
+                    let mut p = PixelSampler::new(SamplerKind::Sobol, spp, 3, 9, 2, i);
+                    p.get_2d();
+                    p.get_2d()
+                })
+                .collect();
+            for n in [4, 16, 64] {
+                assert!(is_net(&pts[..n]), "first {n} of a {spp}-spp job");
             }
         }
     }
