@@ -199,8 +199,8 @@ pub struct Report {
     pub trace_s: f64,
     /// Million closest-hit rays per second in the fastest pass.
     pub mrays_per_s: f64,
-    /// CPU seconds (user + system, all threads) of the pass with the least, where the
-    /// OS reports it (Linux): on a shared machine this is steadier than wall time.
+    /// CPU seconds (all trace threads) of the pass with the least, where the OS reports
+    /// it per thread (Linux): on a shared machine this is steadier than wall time.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub trace_cpu_s: Option<f64>,
     /// Share of rays that hit something.
@@ -216,20 +216,40 @@ pub struct Report {
 
 /// Closest hit (t, triangle) per ray, traced by `threads` threads.
 pub fn trace(accel: &Accel, rays: &[Ray], threads: usize) -> Vec<Option<(f32, u32)>> {
+    trace_timed(accel, rays, threads).0
+}
+
+/// [`trace`], and the CPU seconds its threads spent, summed, where the OS reports them
+/// per thread (Linux): nanosecond counts, so short passes time well.
+fn trace_timed(
+    accel: &Accel,
+    rays: &[Ray],
+    threads: usize,
+) -> (Vec<Option<(f32, u32)>>, Option<f64>) {
     let mut out = vec![None; rays.len()];
     let chunk = rays.len().div_ceil(threads.max(1)).max(1);
-    std::thread::scope(|s| {
-        for (rs, os) in rays.chunks(chunk).zip(out.chunks_mut(chunk)) {
-            s.spawn(move || {
-                for (r, o) in rs.iter().zip(os) {
-                    *o = accel
-                        .intersect_t(r, f32::INFINITY)
-                        .map(|(t, _, prim)| (t, prim));
-                }
-            });
-        }
+    let cpu = std::thread::scope(|s| {
+        let workers: Vec<_> = rays
+            .chunks(chunk)
+            .zip(out.chunks_mut(chunk))
+            .map(|(rs, os)| {
+                s.spawn(move || {
+                    let c0 = thread_cpu_s();
+                    for (r, o) in rs.iter().zip(os) {
+                        *o = accel
+                            .intersect_t(r, f32::INFINITY)
+                            .map(|(t, _, prim)| (t, prim));
+                    }
+                    Some(thread_cpu_s()? - c0?)
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .map(|w| w.join().expect("trace thread panicked"))
+            .sum::<Option<f64>>()
     });
-    out
+    (out, cpu)
 }
 
 /// Whether our hit and the reference's agree (see [`Report::agree`]).
@@ -259,15 +279,12 @@ pub fn hits_agree(
     }
 }
 
-/// CPU time of this process so far (utime + stime from `/proc/self/stat`, in the usual
-/// 100 Hz ticks), or `None` where that file does not exist.
-fn process_cpu_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14, 15.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
+/// CPU time of the calling thread so far, from `/proc/thread-self/schedstat` (its
+/// first field, nanoseconds on the CPU), or `None` where that file does not exist.
+fn thread_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: u64 = stat.split_whitespace().next()?.parse().ok()?;
+    Some(ns as f64 * 1e-9)
 }
 
 /// Loads, builds, traces `repeats` times, and compares.
@@ -296,11 +313,12 @@ pub fn run(opts: &Options) -> Result<Report, BenchError> {
     let mut best_cpu: Option<f64> = None;
     let mut hits = Vec::new();
     for _ in 0..opts.repeats.max(1) {
-        let (t, c) = (Instant::now(), process_cpu_s());
-        hits = trace(&accel, &rays, threads);
+        let t = Instant::now();
+        let cpu;
+        (hits, cpu) = trace_timed(&accel, &rays, threads);
         best = best.min(t.elapsed().as_secs_f64());
-        if let (Some(c0), Some(c1)) = (c, process_cpu_s()) {
-            best_cpu = Some(best_cpu.map_or(c1 - c0, |b| b.min(c1 - c0)));
+        if let Some(c) = cpu {
+            best_cpu = Some(best_cpu.map_or(c, |b: f64| b.min(c)));
         }
     }
     let n = rays.len().max(1) as f64;
@@ -487,5 +505,9 @@ mod tests {
         assert_eq!(rep.n_rays, 16);
         assert_eq!(rep.agree, Some(1.0));
         assert_eq!(rep.hit_fraction, 8.0 / 16.0);
+        if std::path::Path::new("/proc/thread-self/schedstat").exists() {
+            let cpu = rep.trace_cpu_s.expect("per-thread CPU time on Linux");
+            assert!(cpu > 0.0 && cpu < 10.0, "{cpu}");
+        }
     }
 }

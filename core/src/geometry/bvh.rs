@@ -1,32 +1,32 @@
-//! [`Accel`]: one compressed 8-wide BVH over every triangle and analytic shape.
+//! [`Accel`]: one 8-wide BVH over every triangle and analytic shape.
 //!
-//! obvhs builds the tree (PLOC, reinsertion, CWBVH conversion); everything after the
-//! build is ours: the primitive data laid out in leaf order, the node test, and a
-//! traversal whose stack cannot overflow (a fixed inline part that spills to the heap),
-//! so no hit is ever dropped. The traversal is nearest-child-first with entry distances
-//! on the stack (Embree's order rather than the CWBVH paper's octant groups): popped
-//! nodes beyond the closest hit so far are dropped unread. It must not know about
-//! materials or lights: a hit names its shape by index.
+//! obvhs builds the binary tree (PLOC, reinsertion) and decides the SAH-optimal collapse
+//! to eight children; everything after is ours: uncompressed wide nodes ([`super::wide`]),
+//! the leaf triangles in four-lane SoA blocks, the node test, and a traversal whose stack
+//! cannot overflow (a fixed inline part that spills to the heap), so no hit is ever
+//! dropped. The traversal is nearest-child-first with entry distances on the stack
+//! (Embree's order): popped nodes beyond the closest hit so far are dropped unread. It
+//! must not know about materials or lights: a hit names its shape by index.
 
-use glam::{DVec3, Vec3A, Vec4, uvec2};
+use glam::{DVec3, Vec3A, uvec2};
 use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
-use obvhs::cwbvh::bvh2_to_cwbvh::bvh2_to_cwbvh;
-use obvhs::cwbvh::node::CwBvhNode;
 use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 
 use super::disk::DiskAccel;
-use super::node::{ChildTest, NodeRay, robust};
+use super::huge::huge_copy;
+use super::node::{ChildTest, LEAF, LeafRef, NodeRay, WideNode, robust};
 use super::sphere::SphereAccel;
 use super::stack::{INLINE_STACK, SpillStack, TraversalStack};
-use super::triangle::{TriangleHit, WatertightRay, surface_hit};
+use super::triangle::{TriangleBlock, TriangleHit, WatertightRay, surface_hit};
+use super::wide::{LANES, collapse};
 use super::{Ray, Shape, SurfaceHit};
 
 /// Marks a [`PrimRef::prim`] that indexes [`Accel::analytic`] rather than a triangle.
 const ANALYTIC: u32 = 1 << 31;
 
-/// What a leaf slot refers to.
+/// What a leaf lane refers to.
 #[derive(Clone, Copy, Debug)]
 struct PrimRef {
     /// Index into [`Accel::shapes`].
@@ -56,20 +56,19 @@ impl Analytic {
 pub struct Accel {
     /// The shapes, as given to [`Accel::build`].
     shapes: Vec<Shape>,
-    /// CWBVH nodes; node 0 is the root. Empty when there is nothing to hit.
-    nodes: Vec<CwBvhNode>,
-    /// Per leaf slot, in the tree's primitive order: the triangle's corners (x, y, z of
-    /// each), or NaN for an analytic slot (then `refs` says which; a triangle with a
-    /// NaN corner is never built). Keeping the tag here spares the hot loop a second
-    /// memory stream; 36 bytes a slot, for the cache's sake.
-    tris: Vec<[f32; 9]>,
-    /// Per leaf slot: what it refers to.
+    /// Wide nodes; node 0 is the root. Empty when there is nothing to hit.
+    nodes: Vec<WideNode>,
+    /// Leaf blocks: the triangles of block b's lanes (NaN in lanes that hold an
+    /// analytic shape or nothing; the nodes' lane masks say which).
+    blocks: Vec<TriangleBlock>,
+    /// Per block lane ("slot" 4·b + lane): what it refers to (`refs[0]`'s value in
+    /// lanes that hold nothing, never read).
     refs: Vec<PrimRef>,
     /// Spheres and disks, referenced from `refs`.
     analytic: Vec<Analytic>,
     /// World bounds of everything (min > max when empty).
     bounds: (Vec3A, Vec3A),
-    /// The CPU has AVX2 and FMA (detected at build): use the 8-wide node test.
+    /// The CPU has AVX2 and FMA (detected at build): use the 8-lane node test.
     avx2: bool,
 }
 
@@ -151,18 +150,12 @@ impl Accel {
         for b in &aabbs {
             bounds = (bounds.0.min(b.min), bounds.1.max(b.max));
         }
-        if aabbs.len() == 1 {
-            // obvhs' converter wants an inner root: reference the primitive twice.
-            aabbs.push(aabbs[0]);
-            refs.push(refs[0]);
-            tris.push(tris[0]);
-        }
         let bvh2 = build_bvh2(&aabbs);
         Self::assemble(shapes, &bvh2, &tris, &refs, analytic, bounds)
     }
 
-    /// Converts `bvh2` (over the primitives described by `tris` and `refs`) to the
-    /// CWBVH and lays the primitive data out in its leaf order.
+    /// Collapses `bvh2` (over the primitives described by `tris` and `refs`) to the
+    /// wide tree and lays the primitive data out in its leaf blocks.
     fn assemble(
         shapes: Vec<Shape>,
         bvh2: &Bvh2,
@@ -171,23 +164,25 @@ impl Accel {
         analytic: Vec<Analytic>,
         bounds: (Vec3A, Vec3A),
     ) -> Accel {
-        let cw = bvh2_to_cwbvh(bvh2, 3, true, false);
-        let order = cw.primitive_indices;
+        let wide = collapse(bvh2);
+        let mut blocks = vec![TriangleBlock::default(); wide.lanes.len() / LANES];
+        let filler = refs.first().copied().unwrap_or(PrimRef { shape: 0, prim: 0 });
+        let mut lane_refs = Vec::with_capacity(wide.lanes.len());
+        for (slot, p) in wide.lanes.iter().enumerate() {
+            let Some(p) = p.map(|p| p as usize) else {
+                lane_refs.push(filler);
+                continue;
+            };
+            if refs[p].prim & ANALYTIC == 0 {
+                blocks[slot / LANES].set(slot % LANES, tris[p]);
+            }
+            lane_refs.push(refs[p]);
+        }
         Accel {
             shapes,
-            nodes: cw.nodes,
-            tris: order
-                .iter()
-                .map(|&i| {
-                    let [a, b, c] = tris[i as usize];
-                    if refs[i as usize].prim & ANALYTIC != 0 {
-                        [f32::NAN; 9]
-                    } else {
-                        [a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z]
-                    }
-                })
-                .collect(),
-            refs: order.iter().map(|&i| refs[i as usize]).collect(),
+            nodes: huge_copy(&wide.nodes),
+            blocks: huge_copy(&blocks),
+            refs: huge_copy(&lane_refs),
             analytic,
             bounds,
             avx2: super::node::has_avx2(),
@@ -239,41 +234,52 @@ impl Accel {
         }
     }
 
-    /// Tests one leaf slot.
+    /// Tests a leaf's lanes: the nearest hit below t_max, as (slot, hit).
     #[inline(always)]
-    fn test_slot(&self, slot: u32, ray: &Ray, wr: &WatertightRay, t_max: f32) -> Option<Candidate> {
-        let p = &self.tris[slot as usize];
-        if !p[0].is_nan() {
-            // Three overlapping 4-float loads (the fourth lane is ignored).
-            let a = Vec3A::from_vec4(Vec4::from_slice(&p[0..4]));
-            let b = Vec3A::from_vec4(Vec4::from_slice(&p[3..7]));
-            let c = Vec4::from_slice(&p[5..9]);
-            let c = Vec3A::new(c.y, c.z, c.w);
-            wr.intersect(a, b, c, t_max).map(Candidate::Triangle)
-        } else {
-            let r = self.refs[slot as usize];
-            let (t, p) = self.analytic[(r.prim & !ANALYTIC) as usize].intersect_t(ray, t_max)?;
-            Some(Candidate::Analytic(t, p))
+    fn test_leaf(
+        &self,
+        leaf: LeafRef,
+        ray: &Ray,
+        wr: &WatertightRay,
+        t_max: f32,
+    ) -> Option<(u32, Candidate)> {
+        let block_index = leaf.first / LANES as u32;
+        let base = block_index * LANES as u32;
+        let block = &self.blocks[block_index as usize];
+        let lanes = ((1 << leaf.count) - 1) << (leaf.first - base);
+        // Lanes without a triangle in a leaf hold analytic shapes.
+        let analytic = block.empty_lanes() & lanes;
+        let mut best = None;
+        let mut t_max = t_max;
+        if lanes & !analytic != 0
+            && let Some((l, h)) = wr.intersect_block(block, lanes & !analytic, t_max)
+        {
+            t_max = h.t;
+            best = Some((base + l, Candidate::Triangle(h)));
         }
+        let mut m = analytic;
+        while m != 0 {
+            let slot = base + m.trailing_zeros();
+            m &= m - 1;
+            let r = self.refs[slot as usize];
+            let a = &self.analytic[(r.prim & !ANALYTIC) as usize];
+            if let Some((t, p)) = a.intersect_t(ray, t_max) {
+                t_max = t;
+                best = Some((slot, Candidate::Analytic(t, p)));
+            }
+        }
+        best
     }
 
     /// Runs [`Accel::traverse`] with the fastest node test this CPU has.
     #[inline(always)]
     fn query<const ANY: bool>(&self, ray: &Ray, t_max: f32) -> Option<(u32, Candidate)> {
         #[cfg(target_arch = "x86_64")]
-        {
-            if self.avx2 {
-                // SAFETY: `avx2` is set only after run-time detection of AVX2 and FMA.
-                return unsafe { self.traverse_avx2::<ANY>(ray, t_max) };
-            }
-            self.traverse::<ANY, _, super::node::Sse2>(
-                ray,
-                t_max,
-                &mut SpillStack::<INLINE_STACK>::new(),
-            )
+        if self.avx2 {
+            // SAFETY: `avx2` is set only after run-time detection of AVX2 and FMA.
+            return unsafe { self.traverse_avx2::<ANY>(ray, t_max) };
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        self.traverse::<ANY, _, super::node::Scalar>(
+        self.traverse::<ANY, _, super::node::Lanes4>(
             ray,
             t_max,
             &mut SpillStack::<INLINE_STACK>::new(),
@@ -297,10 +303,10 @@ impl Accel {
 
     /// Walks the tree; `ANY` stops at the first hit. Returns the leaf slot and the hit.
     ///
-    /// At each node the leaf children the ray meets are tested at once; of the inner
-    /// children it meets, the nearest by entry t is visited next and the others wait on
-    /// the stack with their entry t, nearest on top, so that an entry beyond the
-    /// closest hit found by the time it is popped is dropped without loading its node.
+    /// Inner nodes and leaves are visited alike, nearest entry t first: of the children
+    /// a node's test meets, the nearest is visited next and the others wait on the
+    /// stack with their entry t, nearest on top, so that an entry beyond the closest
+    /// hit found by the time it is popped is dropped without loading its node or block.
     #[inline(always)]
     fn traverse<const ANY: bool, S: TraversalStack, T: ChildTest>(
         &self,
@@ -317,8 +323,9 @@ impl Accel {
         // Boxes entered beyond this cannot hold a hit nearer than t_max.
         let mut t_cull = t_max * robust();
         let mut best: Option<(u32, Candidate)> = None;
-        // Stack entries, and `next`: x = node index, y = the bits of the t at which the
-        // ray enters that node's box (non-negative, so the bits order like the floats).
+        // Stack entries, and `next`: x = a child word (node index, or leaf code with
+        // bit 31 set), y = the bits of the t at which the ray enters its box
+        // (non-negative, so the bits order like the floats).
         let mut next = Some(uvec2(0, 0));
         loop {
             let e = match next.take() {
@@ -331,29 +338,34 @@ impl Accel {
             if f32::from_bits(e.y) > t_cull {
                 continue;
             }
+            if e.x & LEAF != 0 {
+                if let Some((slot, c)) = self.test_leaf(LeafRef::decode(e.x), ray, &wr, t_max) {
+                    if ANY {
+                        return Some((slot, c));
+                    }
+                    t_max = c.t();
+                    t_cull = t_max * robust();
+                    best = Some((slot, c));
+                }
+                continue;
+            }
             let node = &self.nodes[e.x as usize];
-            let (hits, t_near) = T::child_hits(node, &nr, t_max);
-            let imask = node.imask as u32;
-            // Inner child in slot i is node child_base_idx + (inner slots below i).
-            let child = |i: u32| {
-                let c = node.child_base_idx + (imask & ((1 << i) - 1)).count_ones();
-                uvec2(c, t_near[i as usize].to_bits())
-            };
-            let mut inner = hits & imask;
-            if inner & inner.wrapping_sub(1) == 0 {
+            let (mut hits, t_near) = T::child_hits(node, &nr, t_max);
+            if hits & hits.wrapping_sub(1) == 0 {
                 // None or one.
-                if inner != 0 {
-                    next = Some(child(inner.trailing_zeros()));
+                if hits != 0 {
+                    let i = hits.trailing_zeros() as usize;
+                    next = Some(uvec2(node.child[i], t_near[i].to_bits()));
                 }
             } else {
                 // Several: visit the nearest next; the others wait on the stack, nearest
-                // on top. Keys sort by entry t, then by node.
+                // on top. Keys sort by entry t, then by child word.
                 let mut keys = [0u64; 8];
                 let mut n = 0;
-                while inner != 0 {
-                    let c = child(inner.trailing_zeros());
-                    inner &= inner - 1;
-                    keys[n] = ((c.y as u64) << 32) | c.x as u64;
+                while hits != 0 {
+                    let i = hits.trailing_zeros() as usize;
+                    hits &= hits - 1;
+                    keys[n] = ((t_near[i].to_bits() as u64) << 32) | node.child[i] as u64;
                     n += 1;
                 }
                 let keys = &mut keys[..n];
@@ -373,34 +385,32 @@ impl Accel {
                 }
                 next = Some(uvec2(*nearest as u32, (*nearest >> 32) as u32));
             }
-            // Start fetching the next node, so that its miss overlaps the leaf tests.
+            // Start fetching what comes next, so that its miss overlaps the work here.
             if let Some(n) = next {
-                prefetch(&self.nodes, n.x as usize);
-            }
-            // The leaf slots to test: a leaf's meta byte holds its first slot (offset
-            // from primitive_base_idx) in bits 0..5 and its slot count in unary above.
-            let mut prims = 0u32;
-            let mut m = hits & !imask;
-            while m != 0 {
-                let meta = node.child_meta[m.trailing_zeros() as usize] as u32;
-                m &= m - 1;
-                prims |= (meta >> 5) << (meta & 0x1f);
-            }
-            while prims != 0 {
-                let slot = node.primitive_base_idx + prims.trailing_zeros();
-                prims &= prims - 1;
-                if let Some(c) = self.test_slot(slot, ray, &wr, t_max) {
-                    if ANY {
-                        return Some((slot, c));
-                    }
-                    prefetch(&self.refs, slot as usize);
-                    t_max = c.t();
-                    t_cull = t_max * robust();
-                    best = Some((slot, c));
+                if n.x & LEAF != 0 {
+                    prefetch(&self.blocks, (LeafRef::decode(n.x).first / LANES as u32) as usize);
+                } else {
+                    prefetch(&self.nodes, n.x as usize);
                 }
             }
         }
+        if let Some((slot, _)) = best {
+            prefetch(&self.refs, slot as usize);
+        }
         best
+    }
+
+    /// Tests one leaf slot with the one-triangle (or analytic) test.
+    #[cfg(test)]
+    fn test_slot(&self, slot: u32, ray: &Ray, wr: &WatertightRay, t_max: f32) -> Option<Candidate> {
+        let r = self.refs[slot as usize];
+        if r.prim & ANALYTIC == 0 {
+            let [a, b, c] = self.blocks[slot as usize / LANES].get(slot as usize % LANES);
+            wr.intersect(a, b, c, t_max).map(Candidate::Triangle)
+        } else {
+            let (t, p) = self.analytic[(r.prim & !ANALYTIC) as usize].intersect_t(ray, t_max)?;
+            Some(Candidate::Analytic(t, p))
+        }
     }
 
     /// Brute force over every slot: the reference the tests compare with.
@@ -409,7 +419,20 @@ impl Accel {
         let wr = WatertightRay::new(ray);
         let mut t_max = t_max;
         let mut best = None;
+        // Slots a leaf owns (lanes that hold nothing are skipped).
+        let mut owned = vec![false; self.refs.len()];
+        for n in &self.nodes {
+            for &c in n.child.iter().filter(|&&c| c & LEAF != 0) {
+                let leaf = LeafRef::decode(c);
+                for s in leaf.first..leaf.first + leaf.count {
+                    owned[s as usize] = true;
+                }
+            }
+        }
         for slot in 0..self.refs.len() as u32 {
+            if !owned[slot as usize] {
+                continue;
+            }
             if let Some(c) = self.test_slot(slot, ray, &wr, t_max) {
                 t_max = c.t();
                 best = Some((slot, c));
@@ -419,7 +442,7 @@ impl Accel {
     }
 }
 
-/// Asks the CPU to start loading `v[i]` (both cache lines it may span) into cache; no
+/// Asks the CPU to start loading `v[i]` (every cache line it touches) into cache; no
 /// effect where it cannot, or when `i` is out of range.
 #[inline(always)]
 fn prefetch<T>(v: &[T], i: usize) {
@@ -427,13 +450,17 @@ fn prefetch<T>(v: &[T], i: usize) {
     if let Some(x) = v.get(i) {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         let p = (x as *const T).cast::<i8>();
-        // SAFETY: prefetching is a hint that never faults; both addresses are computed
-        // within or one past `x` (its size is at least 64 bytes for the types used here
-        // or the second line is harmlessly the next element's).
-        unsafe {
-            _mm_prefetch::<_MM_HINT_T0>(p);
-            _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(std::mem::size_of::<T>() - 1));
+        let size = std::mem::size_of::<T>();
+        let mut at = 0;
+        while at < size {
+            // SAFETY: prefetching is a hint that never faults; the addresses lie within
+            // `x`.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(at)) };
+            at += 64;
         }
+        // The last line, where `x` does not start on a line boundary.
+        // SAFETY: as above.
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(size - 1)) };
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (v, i);
@@ -461,7 +488,7 @@ fn push_analytic(
     analytic.push(a);
 }
 
-/// PLOC + reinsertion (obvhs); one primitive per leaf, as the CWBVH converter wants.
+/// PLOC + reinsertion (obvhs); one primitive per leaf, as the collapse wants.
 fn build_bvh2(aabbs: &[Aabb]) -> Bvh2 {
     if aabbs.is_empty() {
         return Bvh2::default();
@@ -480,7 +507,7 @@ fn build_bvh2(aabbs: &[Aabb]) -> Bvh2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::node::Scalar;
+    use crate::geometry::node::{Lanes4, Scalar};
     use crate::geometry::{Disk, Sphere, TriangleMesh};
     use glam::UVec2;
     use glam::{Mat4, Quat, Vec3};
@@ -594,9 +621,8 @@ mod tests {
                 t(accel.traverse::<false, _, Scalar>(&ray, t_max, &mut st)),
                 fast.map(|h| h.t)
             );
-            #[cfg(target_arch = "x86_64")]
             assert_eq!(
-                t(accel.traverse::<false, _, crate::geometry::node::Sse2>(&ray, t_max, &mut st)),
+                t(accel.traverse::<false, _, Lanes4>(&ray, t_max, &mut st)),
                 fast.map(|h| h.t)
             );
             assert_eq!(accel.occluded(&ray, t_max), fast.is_some(), "ray {i}");

@@ -7,23 +7,28 @@
 
 //!
 //! # Layout
-//! - [`triangle`]: Woop–Benthin–Wald watertight ray–triangle test and triangle hits.
+//! - [`triangle`]: Woop–Benthin–Wald watertight ray–triangle test (one triangle, or four
+//!   in SoA at once) and triangle hits.
 //! - [`sphere`], [`disk`]: analytic quadrics, intersected in object space.
 //! - [`transform`]: object ↔ world with pbrt-v4's error bounds.
-//! - [`bvh`]: [`Accel`], one CWBVH (built by obvhs) over every primitive, and its traversal;
-//!   `node` holds the ray–node tests (scalar, SSE2, AVX2), `stack` the spilling stack.
+//! - [`bvh`]: [`Accel`], one 8-wide BVH over every primitive, and its traversal; `wide`
+//!   collapses obvhs' binary tree into it, `node` holds the wide node and the ray–node
+//!   tests (portable, AVX2), `stack` the spilling stack, `huge` the huge-page hint for
+//!   the node and leaf arrays.
 //! - [`spawn`]: [`offset_ray_origin`], [`spawn_ray`], [`spawn_ray_between`].
 
 use glam::{Mat4, Vec2, Vec3A};
 
 pub mod bvh;
 pub mod disk;
+mod huge;
 mod node;
 pub mod spawn;
 pub mod sphere;
 mod stack;
 pub mod transform;
 pub mod triangle;
+mod wide;
 
 #[cfg(test)]
 mod test_rng {

@@ -1,15 +1,86 @@
-//! The ray–node test of the traversal: one ray against the eight quantised child boxes
-//! of an obvhs [`CwBvhNode`].
+//! The wide BVH node and the ray–node test of the traversal: one ray against the eight
+//! child boxes of a [`WideNode`].
 //!
-//! Owns the ray's per-query constants ([`NodeRay`]) and three interchangeable child
-//! tests (portable scalar, SSE2, AVX2+FMA) behind [`ChildTest`]. It must not walk the
-//! tree: [`super::bvh`] does that. Slabs are widened by pbrt's 1 + 2γ(3) on t_far so
-//! that rounding cannot cull a box that the ray grazes.
+//! Owns the node layout (uncompressed f32 boxes in SoA, so one load fetches a plane of
+//! all eight children), the ray's per-query constants ([`NodeRay`]) and three
+//! interchangeable child tests (a per-child reference, a portable 2 × 4-lane one, AVX2)
+//! behind [`ChildTest`]. It must not walk the tree: [`super::bvh`] does that. Slabs are
+//! computed as `(plane − o) · (1/d)` and widened by pbrt's 1 + 2γ(3) on t_far, so that
+//! rounding cannot cull a box that the ray grazes.
 
-use glam::Vec3A;
-use obvhs::cwbvh::node::CwBvhNode;
+use glam::{BVec4A, Vec3A, Vec4};
 
 use super::{Ray, gamma};
+
+/// Children per node.
+pub(super) const WIDTH: usize = 8;
+
+/// One node of the 8-wide BVH: 256 bytes, the six plane arrays in the first three
+/// cache lines and what the children are in the fourth.
+#[repr(C, align(64))]
+#[derive(Clone, Copy, Debug)]
+pub(super) struct WideNode {
+    /// Child boxes, plane by plane: `planes[2k][i]` is child i's min on axis k and
+    /// `planes[2k + 1][i]` its max. Empty slots hold min +∞ and max −∞, which no ray
+    /// meets (so the test needs no validity mask).
+    pub(super) planes: [[f32; WIDTH]; 6],
+    /// Per slot: an inner child's index in the node array, or a [`LeafRef`] code
+    /// (bit 31 set); 0 in empty slots.
+    pub(super) child: [u32; WIDTH],
+}
+
+/// A leaf: `count` (1..=4) consecutive lanes of one block, from lane slot `first`
+/// (slot = 4·block + lane), packed into a node's child word as
+/// `LEAF | first << 2 | (count − 1)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct LeafRef {
+    /// The first lane slot.
+    pub(super) first: u32,
+    /// Lanes, 1..=4, all in the block of `first`.
+    pub(super) count: u32,
+}
+
+/// Bit 31 of a child word: the slot holds a leaf.
+pub(super) const LEAF: u32 = 1 << 31;
+
+impl LeafRef {
+    /// The child word. `first` must be below 2²⁹.
+    pub(super) fn encode(self) -> u32 {
+        debug_assert!(self.first < 1 << 29 && (1..=4).contains(&self.count));
+        LEAF | self.first << 2 | (self.count - 1)
+    }
+
+    /// The leaf of a child word with bit 31 set.
+    #[inline(always)]
+    pub(super) fn decode(code: u32) -> Self {
+        Self {
+            first: (code & !LEAF) >> 2,
+            count: (code & 3) + 1,
+        }
+    }
+}
+
+impl WideNode {
+    /// A node with every slot empty.
+    pub(super) fn empty() -> Self {
+        let mut planes = [[f32::INFINITY; WIDTH]; 6];
+        for k in 0..3 {
+            planes[2 * k + 1] = [f32::NEG_INFINITY; WIDTH];
+        }
+        Self {
+            planes,
+            child: [0; WIDTH],
+        }
+    }
+
+    /// Sets slot `i`'s box.
+    pub(super) fn set_box(&mut self, i: usize, lo: Vec3A, hi: Vec3A) {
+        for k in 0..3 {
+            self.planes[2 * k][i] = lo[k];
+            self.planes[2 * k + 1][i] = hi[k];
+        }
+    }
+}
 
 /// The ray as the node test wants it.
 #[derive(Clone, Copy, Debug)]
@@ -18,8 +89,8 @@ pub(super) struct NodeRay {
     o: [f32; 3],
     /// 1 / d, with zero components replaced by ±1e-30 first (no NaN from 0·∞).
     inv_d: [f32; 3],
-    /// Per axis, which of the node's six plane arrays (min x, max x, min y, …) holds the
-    /// near plane: the max one where d is negative. The far plane is the other one.
+    /// Per axis, which of the node's six plane arrays holds the near plane: the max one
+    /// where d is negative. The far plane is the other one (index ^ 1).
     near: [usize; 3],
 }
 
@@ -52,53 +123,32 @@ pub(super) fn robust() -> f32 {
     1.0 + 2.0 * gamma(3)
 }
 
-/// The node's six quantised plane arrays, in memory order: min x, max x, min y, max y,
-/// min z, max z; byte i of each belongs to child i.
-#[inline(always)]
-fn planes(node: &CwBvhNode) -> &[[u8; 8]; 6] {
-    const _: () = assert!(std::mem::size_of::<CwBvhNode>() == 80);
-    // SAFETY: `CwBvhNode` is `repr(C)`; its last 48 bytes are the six `[u8; 8]` plane
-    // fields, in this order and without padding (alignment 1), so they form one
-    // `[[u8; 8]; 6]` that lives as long as `node`.
-    unsafe { &*(std::ptr::addr_of!(node.child_min_x) as *const [[u8; 8]; 6]) }
-}
-
-/// Per axis, the map from a quantised plane q to the ray parameter at that plane:
-/// t = q·scale + offset (the ray transformed into the node's grid, as Ylitie et al. do).
-#[inline(always)]
-fn axis_map(node: &CwBvhNode, r: &NodeRay, k: usize) -> (f32, f32) {
-    let e = f32::from_bits((node.e[k] as u32) << 23);
-    (e * r.inv_d[k], (node.p[k] - r.o[k]) * r.inv_d[k])
-}
-
 /// One way of testing a ray against a node's eight child boxes.
 pub(super) trait ChildTest {
     /// Bit i set when slot i holds a child whose box meets the ray in
     /// [0, t_max·(1 + 2γ(3))], and each child's entry t (meaningful where the bit is set;
     /// never negative, never NaN there).
-    fn child_hits(node: &CwBvhNode, r: &NodeRay, t_max: f32) -> (u32, [f32; 8]);
+    fn child_hits(node: &WideNode, r: &NodeRay, t_max: f32) -> (u32, [f32; WIDTH]);
 }
 
-/// Portable reference: one child at a time (the node test off x86_64, and in tests).
-#[cfg_attr(target_arch = "x86_64", allow(dead_code))]
+/// The reference: one child at a time (in tests).
+#[cfg(test)]
 pub(super) struct Scalar;
 
+#[cfg(test)]
 impl ChildTest for Scalar {
-    #[inline(always)]
-    fn child_hits(node: &CwBvhNode, r: &NodeRay, t_max: f32) -> (u32, [f32; 8]) {
-        let q = planes(node);
-        let maps = [0, 1, 2].map(|k| axis_map(node, r, k));
+    fn child_hits(node: &WideNode, r: &NodeRay, t_max: f32) -> (u32, [f32; WIDTH]) {
         let mut mask = 0;
-        let mut t_near = [0.0; 8];
-        for i in 0..8 {
+        let mut t_near = [0.0; WIDTH];
+        for i in 0..WIDTH {
             let mut near = 0.0f32;
             let mut far = t_max;
-            for (k, &(scale, offset)) in maps.iter().enumerate() {
+            for k in 0..3 {
                 let n = r.near[k];
-                near = near.max((q[n][i] as f32).mul_add(scale, offset));
-                far = far.min((q[n ^ 1][i] as f32).mul_add(scale, offset));
+                near = near.max((node.planes[n][i] - r.o[k]) * r.inv_d[k]);
+                far = far.min((node.planes[n ^ 1][i] - r.o[k]) * r.inv_d[k]);
             }
-            if node.child_meta[i] != 0 && near <= far * robust() {
+            if near <= far * robust() {
                 mask |= 1 << i;
             }
             t_near[i] = near;
@@ -107,92 +157,62 @@ impl ChildTest for Scalar {
     }
 }
 
-/// SSE2 (the x86_64 baseline): four children at a time.
-#[cfg(target_arch = "x86_64")]
-pub(super) struct Sse2;
+/// Portable: two groups of four children with glam's 4-lane vectors (SSE2 on x86_64,
+/// NEON on aarch64, scalar elsewhere).
+pub(super) struct Lanes4;
 
-#[cfg(target_arch = "x86_64")]
-impl ChildTest for Sse2 {
+impl ChildTest for Lanes4 {
     #[inline(always)]
-    fn child_hits(node: &CwBvhNode, r: &NodeRay, t_max: f32) -> (u32, [f32; 8]) {
-        use std::arch::x86_64::*;
-        let q = planes(node);
-        // SAFETY: SSE2 is in the x86_64 baseline; loads read exactly the 8 bytes of a
-        // `[u8; 8]`, stores write the 8 floats of `t_near` (unaligned access allowed).
-        unsafe {
-            let q8 = |b: &[u8; 8]| {
-                let v = _mm_loadl_epi64(b.as_ptr() as *const __m128i);
-                let z = _mm_setzero_si128();
-                let w = _mm_unpacklo_epi8(v, z);
-                (
-                    _mm_cvtepi32_ps(_mm_unpacklo_epi16(w, z)),
-                    _mm_cvtepi32_ps(_mm_unpackhi_epi16(w, z)),
-                )
-            };
-            // Not fused (SSE2 has no FMA): the robust factor covers the extra rounding.
-            let t = |(a, b): (__m128, __m128), (scale, offset): (f32, f32)| {
-                let (s, o) = (_mm_set1_ps(scale), _mm_set1_ps(offset));
-                (
-                    _mm_add_ps(_mm_mul_ps(a, s), o),
-                    _mm_add_ps(_mm_mul_ps(b, s), o),
-                )
-            };
-            let mut near = (_mm_setzero_ps(), _mm_setzero_ps());
-            let mut far = (_mm_set1_ps(t_max), _mm_set1_ps(t_max));
+    fn child_hits(node: &WideNode, r: &NodeRay, t_max: f32) -> (u32, [f32; WIDTH]) {
+        let half = |h: usize| -> (BVec4A, Vec4) {
+            let plane = |p: usize| Vec4::from_slice(&node.planes[p][4 * h..4 * h + 4]);
+            let mut near = Vec4::ZERO;
+            let mut far = Vec4::splat(t_max);
             for k in 0..3 {
-                let m = axis_map(node, r, k);
-                let n = t(q8(&q[r.near[k]]), m);
-                let f = t(q8(&q[r.near[k] ^ 1]), m);
-                near = (_mm_max_ps(near.0, n.0), _mm_max_ps(near.1, n.1));
-                far = (_mm_min_ps(far.0, f.0), _mm_min_ps(far.1, f.1));
+                let (o, inv) = (Vec4::splat(r.o[k]), Vec4::splat(r.inv_d[k]));
+                near = near.max((plane(r.near[k]) - o) * inv);
+                far = far.min((plane(r.near[k] ^ 1) - o) * inv);
             }
-            let rb = _mm_set1_ps(robust());
-            let hit = _mm_movemask_ps(_mm_cmple_ps(near.0, _mm_mul_ps(far.0, rb)))
-                | (_mm_movemask_ps(_mm_cmple_ps(near.1, _mm_mul_ps(far.1, rb))) << 4);
-            let meta = _mm_loadl_epi64(node.child_meta.as_ptr() as *const __m128i);
-            let empty = _mm_movemask_epi8(_mm_cmpeq_epi8(meta, _mm_setzero_si128()));
-            let mut t_near = [0.0f32; 8];
-            _mm_storeu_ps(t_near.as_mut_ptr(), near.0);
-            _mm_storeu_ps(t_near.as_mut_ptr().add(4), near.1);
-            ((hit & !empty & 0xff) as u32, t_near)
-        }
+            (near.cmple(far * robust()), near)
+        };
+        let (m0, n0) = half(0);
+        let (m1, n1) = half(1);
+        let mut t_near = [0.0; WIDTH];
+        t_near[..4].copy_from_slice(&n0.to_array());
+        t_near[4..].copy_from_slice(&n1.to_array());
+        (m0.bitmask() | (m1.bitmask() << 4), t_near)
     }
 }
 
-/// AVX2 + FMA: all eight children at once. Only inline this into code compiled with
-/// those features (see `Accel`'s dispatch), after detecting them at run time.
+/// AVX2: all eight children at once. Only inline this into code compiled with AVX2
+/// (see `Accel`'s dispatch), after detecting it at run time.
 #[cfg(target_arch = "x86_64")]
 pub(super) struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 impl ChildTest for Avx2 {
     #[inline(always)]
-    fn child_hits(node: &CwBvhNode, r: &NodeRay, t_max: f32) -> (u32, [f32; 8]) {
+    fn child_hits(node: &WideNode, r: &NodeRay, t_max: f32) -> (u32, [f32; WIDTH]) {
         use std::arch::x86_64::*;
-        let q = planes(node);
         // SAFETY: only reached from a `#[target_feature(enable = "avx2,fma")]` function
-        // that runs after run-time detection; loads read exactly the 8 bytes of a
-        // `[u8; 8]`, the store writes the 8 floats of `t_near`.
+        // that runs after run-time detection; each plane array is 32 bytes at a
+        // 32-aligned offset of a 64-aligned node (aligned loads), the store writes the
+        // 8 floats of `t_near`.
         unsafe {
-            let q8 = |b: &[u8; 8]| {
-                let v = _mm_loadl_epi64(b.as_ptr() as *const __m128i);
-                _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(v))
-            };
+            let plane = |p: usize| _mm256_load_ps(node.planes[p].as_ptr());
             let mut near = _mm256_setzero_ps();
             let mut far = _mm256_set1_ps(t_max);
             for k in 0..3 {
-                let (scale, offset) = axis_map(node, r, k);
-                let (s, o) = (_mm256_set1_ps(scale), _mm256_set1_ps(offset));
-                near = _mm256_max_ps(near, _mm256_fmadd_ps(q8(&q[r.near[k]]), s, o));
-                far = _mm256_min_ps(far, _mm256_fmadd_ps(q8(&q[r.near[k] ^ 1]), s, o));
+                let (o, inv) = (_mm256_set1_ps(r.o[k]), _mm256_set1_ps(r.inv_d[k]));
+                let n = r.near[k];
+                near = _mm256_max_ps(near, _mm256_mul_ps(_mm256_sub_ps(plane(n), o), inv));
+                far = _mm256_min_ps(far, _mm256_mul_ps(_mm256_sub_ps(plane(n ^ 1), o), inv));
             }
             let far = _mm256_mul_ps(far, _mm256_set1_ps(robust()));
             let hit = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(near, far));
-            let meta = _mm_loadl_epi64(node.child_meta.as_ptr() as *const __m128i);
-            let empty = _mm_movemask_epi8(_mm_cmpeq_epi8(meta, _mm_setzero_si128()));
-            let mut t_near = [0.0f32; 8];
+            let mut t_near = [0.0f32; WIDTH];
             _mm256_storeu_ps(t_near.as_mut_ptr(), near);
-            ((hit & !empty & 0xff) as u32, t_near)
+            (hit as u32, t_near)
         }
     }
 }
@@ -213,34 +233,29 @@ pub(super) fn has_avx2() -> bool {
 mod tests {
     use super::*;
 
-    /// A node with children at known boxes in a [0, 255]³ grid at the origin, scale 1.
-    fn node(boxes: &[([u8; 3], [u8; 3])]) -> CwBvhNode {
-        let mut n = CwBvhNode {
-            e: [127, 127, 127],
-            ..Default::default()
-        };
+    /// A node with children at the given boxes.
+    fn node(boxes: &[([f32; 3], [f32; 3])]) -> WideNode {
+        let mut n = WideNode::empty();
         for (i, (lo, hi)) in boxes.iter().enumerate() {
-            n.child_meta[i] = 0b0010_0000 | i as u8; // a one-primitive leaf at offset i
-            (n.child_min_x[i], n.child_min_y[i], n.child_min_z[i]) = (lo[0], lo[1], lo[2]);
-            (n.child_max_x[i], n.child_max_y[i], n.child_max_z[i]) = (hi[0], hi[1], hi[2]);
+            n.set_box(i, Vec3A::from(*lo), Vec3A::from(*hi));
         }
         n
     }
 
-    fn masks(n: &CwBvhNode, ray: &Ray, t_max: f32) -> Vec<u32> {
+    fn masks(n: &WideNode, ray: &Ray, t_max: f32) -> Vec<u32> {
         let r = NodeRay::new(ray);
-        let mut out = vec![Scalar::child_hits(n, &r, t_max).0];
+        let mut out = vec![
+            Scalar::child_hits(n, &r, t_max).0,
+            Lanes4::child_hits(n, &r, t_max).0,
+        ];
         #[cfg(target_arch = "x86_64")]
-        {
-            out.push(Sse2::child_hits(n, &r, t_max).0);
-            if has_avx2() {
-                #[target_feature(enable = "avx2,fma")]
-                fn avx(n: &CwBvhNode, r: &NodeRay, t_max: f32) -> u32 {
-                    Avx2::child_hits(n, r, t_max).0
-                }
-                // SAFETY: features detected just above.
-                out.push(unsafe { avx(n, &r, t_max) });
+        if has_avx2() {
+            #[target_feature(enable = "avx2,fma")]
+            fn avx(n: &WideNode, r: &NodeRay, t_max: f32) -> u32 {
+                Avx2::child_hits(n, r, t_max).0
             }
+            // SAFETY: features detected just above.
+            out.push(unsafe { avx(n, &r, t_max) });
         }
         out
     }
@@ -248,10 +263,10 @@ mod tests {
     #[test]
     fn children_on_the_ray_are_hit_by_every_variant_and_others_are_not() {
         // Eight boxes along x at y, z ∈ [10, 20]; every other one offset in y.
-        let boxes: Vec<_> = (0..8u8)
+        let boxes: Vec<_> = (0..8)
             .map(|i| {
-                let y = if i % 2 == 0 { 10 } else { 100 };
-                ([i * 30, y, 10], [i * 30 + 20, y + 10, 20])
+                let (x, y) = (i as f32 * 30.0, if i % 2 == 0 { 10.0 } else { 100.0 });
+                ([x, y, 10.0], [x + 20.0, y + 10.0, 20.0])
             })
             .collect();
         let n = node(&boxes);
@@ -289,16 +304,35 @@ mod tests {
 
     #[test]
     fn empty_slots_are_never_reported() {
-        let n = node(&[([0, 0, 0], [255, 255, 255])]);
-        for m in masks(
-            &n,
-            &Ray {
-                o: Vec3A::splat(-1.0),
-                d: Vec3A::ONE,
-            },
-            f32::INFINITY,
-        ) {
-            assert_eq!(m, 1);
+        let n = node(&[([0.0; 3], [255.0; 3])]);
+        for d in [Vec3A::ONE, -Vec3A::ONE, Vec3A::X, Vec3A::new(-0.0, 1.0, -0.0)] {
+            let ray = Ray {
+                o: Vec3A::splat(1.0),
+                d,
+            };
+            for m in masks(&n, &ray, f32::INFINITY) {
+                assert_eq!(m, 1, "d {d}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_flat_box_is_hit_by_rays_through_it_and_not_before_them() {
+        // Zero thickness in z (one flat triangle's box), crossed at t = 0.7 / |d.z|.
+        let n = node(&[([0.1, 0.2, 0.3], [0.4, 0.5, 0.3])]);
+        for (o, d) in [
+            (Vec3A::new(0.25, 0.35, 1.0), -Vec3A::Z),
+            (Vec3A::new(0.0, 0.0, 1.0), Vec3A::new(0.3, 0.4, -0.7)),
+            (Vec3A::new(0.25, 0.35, -0.3), Vec3A::new(0.01, 0.0, 0.3)),
+        ] {
+            let ray = Ray { o, d };
+            let t = (0.3 - o.z) / d.z;
+            for m in masks(&n, &ray, f32::INFINITY) {
+                assert_eq!(m, 1, "{o} {d}");
+            }
+            for m in masks(&n, &ray, t * 0.99) {
+                assert_eq!(m, 0, "{o} {d} stopped short");
+            }
         }
     }
 }

@@ -1,12 +1,15 @@
 //! Watertight ray–triangle intersection (Woop, Benthin, Wald 2013) and triangle hits.
 //!
-//! Owns the per-ray shear constants ([`WatertightRay`]), the test itself, and turning a
-//! hit into a [`SurfaceHit`] per pbrt-v4's `Triangle::InteractionFromIntersection`. It
-//! must not know about the BVH. Edge functions are computed as plain `a·b − c·d` so that
-//! a shared edge seen from its two triangles gives exactly opposite values; when one is
-//! exactly zero it is recomputed in f64 (exact for products of f32s), as pbrt-v4 does.
+//! Owns the per-ray shear constants ([`WatertightRay`]), the test itself (one triangle,
+//! or four at once from a [`TriangleBlock`] in SoA layout), and turning a hit into a
+//! [`SurfaceHit`] per pbrt-v4's `Triangle::InteractionFromIntersection`. It must not
+//! know about the BVH. Edge functions are computed as plain `a·b − c·d` (never fused) so
+//! that a shared edge seen from its two triangles gives exactly opposite values; when
+//! one is exactly zero it is recomputed in f64 (exact for products of f32s), as pbrt-v4
+//! does. The four-lane test does per lane exactly the arithmetic of the one-triangle
+//! test, so both give bit-identical hits.
 
-use glam::{Vec2, Vec3A, Vec3Swizzles};
+use glam::{Vec2, Vec3A, Vec3Swizzles, Vec4};
 
 use super::transform::coordinate_system;
 use super::{Ray, SurfaceHit, TriangleMesh, gamma};
@@ -19,6 +22,10 @@ pub struct WatertightRay {
     pub o: Vec3A,
     /// Index of the dominant axis of `d`, which becomes z.
     kz: u8,
+    /// The world axes that become x, y and z, in that order (cyclic, ending in `kz`).
+    axes: [usize; 3],
+    /// `o` permuted by `axes`.
+    o_perm: [f32; 3],
     /// (Sx, Sy, 0): `x += Sx·z`, `y += Sy·z` after permutation.
     shear_xy: Vec3A,
     /// Sz = 1 / d_z (permuted).
@@ -48,9 +55,16 @@ impl WatertightRay {
         };
         let d = permute(ray.d, kz);
         let sz = 1.0 / d.z;
+        let axes = match kz {
+            0 => [1, 2, 0],
+            1 => [2, 0, 1],
+            _ => [0, 1, 2],
+        };
         Self {
             o: ray.o,
             kz,
+            axes,
+            o_perm: axes.map(|k| ray.o[k]),
             shear_xy: Vec3A::new(-d.x * sz, -d.y * sz, 0.0),
             sz,
         }
@@ -94,29 +108,194 @@ impl WatertightRay {
         if det > 0.0 && (t_scaled <= 0.0 || t_scaled > t_max * det) {
             return None;
         }
-        let inv_det = 1.0 / det;
-        let t = t_scaled * inv_det;
-        if t >= t_max {
+        finish(
+            [a.x, b.x, c.x],
+            [a.y, b.y, c.y],
+            [az, bz, cz],
+            [e0, e1, e2],
+            t_scaled,
+            det,
+            t_max,
+        )
+    }
+
+    /// Watertight test against the triangles of `block` in the lanes of `mask`
+    /// (bits 0..4): the nearest hit with t in (0, t_max) and its lane; on equal t the
+    /// lowest lane.
+    #[inline(always)]
+    pub fn intersect_block(
+        &self,
+        block: &TriangleBlock,
+        mask: u32,
+        t_max: f32,
+    ) -> Option<(u32, TriangleHit)> {
+        let [kx, ky, kz] = self.axes;
+        let [ox, oy, oz] = self.o_perm.map(Vec4::splat);
+        let (sx, sy) = (
+            Vec4::splat(self.shear_xy.x),
+            Vec4::splat(self.shear_xy.y),
+        );
+        // Corner c relative to the origin, permuted (free in SoA: pick the arrays) and
+        // sheared, as `transform` does.
+        let corner = |c: usize| {
+            let v = &block.v[c];
+            let (x, y, z) = (v[kx] - ox, v[ky] - oy, v[kz] - oz);
+            (x + sx * z, y + sy * z, z)
+        };
+        let (a, b, c) = (corner(0), corner(1), corner(2));
+        let mut e0 = b.0 * c.1 - b.1 * c.0;
+        let mut e1 = c.0 * a.1 - c.1 * a.0;
+        let mut e2 = a.0 * b.1 - a.1 * b.0;
+        let zero = Vec4::ZERO;
+        let on_edge =
+            (e0.cmpeq(zero) | e1.cmpeq(zero) | e2.cmpeq(zero)).bitmask() & mask;
+        if on_edge != 0 {
+            let (ax, ay, bx, by, cx, cy) = (
+                a.0.to_array(),
+                a.1.to_array(),
+                b.0.to_array(),
+                b.1.to_array(),
+                c.0.to_array(),
+                c.1.to_array(),
+            );
+            let (mut f0, mut f1, mut f2) = (e0.to_array(), e1.to_array(), e2.to_array());
+            let dp = |px: f32, py: f32, qx: f32, qy: f32| {
+                (px as f64 * qy as f64 - py as f64 * qx as f64) as f32
+            };
+            let mut m = on_edge;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                f0[l] = dp(bx[l], by[l], cx[l], cy[l]);
+                f1[l] = dp(cx[l], cy[l], ax[l], ay[l]);
+                f2[l] = dp(ax[l], ay[l], bx[l], by[l]);
+            }
+            (e0, e1, e2) = (
+                Vec4::from_array(f0),
+                Vec4::from_array(f1),
+                Vec4::from_array(f2),
+            );
+        }
+        let neg = e0.cmplt(zero) | e1.cmplt(zero) | e2.cmplt(zero);
+        let pos = e0.cmpgt(zero) | e1.cmpgt(zero) | e2.cmpgt(zero);
+        let det = e0 + e1 + e2;
+        let sz = Vec4::splat(self.sz);
+        let (az, bz, cz) = (a.2 * sz, b.2 * sz, c.2 * sz);
+        let t_scaled = e0 * az + e1 * bz + e2 * cz;
+        let t_det = Vec4::splat(t_max) * det;
+        let in_range = (det.cmplt(zero) & t_scaled.cmplt(zero) & t_scaled.cmpge(t_det))
+            | (det.cmpgt(zero) & t_scaled.cmpgt(zero) & t_scaled.cmple(t_det));
+        let mut m = (in_range & !(neg & pos)).bitmask() & mask;
+        if m == 0 {
             return None;
         }
-        // Conservatively reject t that could be ≤ 0 given rounding (pbrt-v4 §6.8.7).
-        let max_zt = az.abs().max(bz.abs()).max(cz.abs());
-        let max_xt = a.x.abs().max(b.x.abs()).max(c.x.abs());
-        let max_yt = a.y.abs().max(b.y.abs()).max(c.y.abs());
-        let delta_z = gamma(3) * max_zt;
-        let delta_x = gamma(5) * (max_xt + max_zt);
-        let delta_y = gamma(5) * (max_yt + max_zt);
-        let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
-        let max_e = e0.abs().max(e1.abs()).max(e2.abs());
-        let delta_t =
-            3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
-        if t <= delta_t {
-            return None;
+        let arr = |v: Vec4| v.to_array();
+        let (ax, bx, cx, ay, by, cy) = (
+            arr(a.0),
+            arr(b.0),
+            arr(c.0),
+            arr(a.1),
+            arr(b.1),
+            arr(c.1),
+        );
+        let (az, bz, cz, e0, e1, e2) = (arr(az), arr(bz), arr(cz), arr(e0), arr(e1), arr(e2));
+        let (t_scaled, det) = (arr(t_scaled), arr(det));
+        let mut t_max = t_max;
+        let mut best = None;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if let Some(h) = finish(
+                [ax[l], bx[l], cx[l]],
+                [ay[l], by[l], cy[l]],
+                [az[l], bz[l], cz[l]],
+                [e0[l], e1[l], e2[l]],
+                t_scaled[l],
+                det[l],
+                t_max,
+            ) {
+                t_max = h.t;
+                best = Some((l as u32, h));
+            }
         }
-        Some(TriangleHit {
-            t,
-            b: [e0 * inv_det, e1 * inv_det, e2 * inv_det],
-        })
+        best
+    }
+}
+
+/// The end of the watertight test, once the ray is known to cross the triangle's
+/// plane inside its edges with scaled t of the right sign and below t_max·det: divides
+/// out det, and rejects t ≥ t_max and t that could be ≤ 0 given rounding (pbrt-v4
+/// §6.8.7). `x`, `y` are the transformed corners' coordinates, `z` their z·Sz.
+#[inline(always)]
+fn finish(
+    x: [f32; 3],
+    y: [f32; 3],
+    z: [f32; 3],
+    e: [f32; 3],
+    t_scaled: f32,
+    det: f32,
+    t_max: f32,
+) -> Option<TriangleHit> {
+    let inv_det = 1.0 / det;
+    let t = t_scaled * inv_det;
+    if t >= t_max {
+        return None;
+    }
+    let max_zt = z[0].abs().max(z[1].abs()).max(z[2].abs());
+    let max_xt = x[0].abs().max(x[1].abs()).max(x[2].abs());
+    let max_yt = y[0].abs().max(y[1].abs()).max(y[2].abs());
+    let delta_z = gamma(3) * max_zt;
+    let delta_x = gamma(5) * (max_xt + max_zt);
+    let delta_y = gamma(5) * (max_yt + max_zt);
+    let delta_e = 2.0 * (gamma(2) * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+    let max_e = e[0].abs().max(e[1].abs()).max(e[2].abs());
+    let delta_t =
+        3.0 * (gamma(3) * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * inv_det.abs();
+    if t <= delta_t {
+        return None;
+    }
+    Some(TriangleHit {
+        t,
+        b: [e[0] * inv_det, e[1] * inv_det, e[2] * inv_det],
+    })
+}
+
+/// Four triangles in SoA layout, for [`WatertightRay::intersect_block`]: 144 bytes.
+#[derive(Clone, Copy, Debug)]
+pub struct TriangleBlock {
+    /// `v[c][k]`: corner c's coordinate on world axis k, one lane per triangle. Lanes
+    /// without a triangle hold NaN (callers mask them anyway).
+    v: [[Vec4; 3]; 3],
+}
+
+impl Default for TriangleBlock {
+    fn default() -> Self {
+        Self {
+            v: [[Vec4::NAN; 3]; 3],
+        }
+    }
+}
+
+impl TriangleBlock {
+    /// Puts triangle `p` in lane `lane` (< 4).
+    pub fn set(&mut self, lane: usize, p: [Vec3A; 3]) {
+        for (c, corner) in p.iter().enumerate() {
+            for k in 0..3 {
+                self.v[c][k][lane] = corner[k];
+            }
+        }
+    }
+
+    /// Bit l set when lane l holds no triangle (its corners are NaN).
+    #[inline(always)]
+    pub fn empty_lanes(&self) -> u32 {
+        self.v[0][0].is_nan_mask().bitmask()
+    }
+
+    /// The triangle in lane `lane` (< 4); NaN corners where there is none.
+    pub fn get(&self, lane: usize) -> [Vec3A; 3] {
+        self.v
+            .map(|c| Vec3A::new(c[0][lane], c[1][lane], c[2][lane]))
     }
 }
 
@@ -310,6 +489,86 @@ mod tests {
         assert!(
             naive_misses > 0,
             "the naive control should miss some of {total} edge rays"
+        );
+    }
+
+    /// The nearest of the one-triangle tests over the lanes of `mask`, lowest lane on ties.
+    fn nearest_one_by_one(
+        wr: &WatertightRay,
+        tris: &[[Vec3A; 3]],
+        mask: u32,
+        t_max: f32,
+    ) -> Option<(u32, TriangleHit)> {
+        let mut best: Option<(u32, TriangleHit)> = None;
+        for (l, t) in tris.iter().enumerate() {
+            let limit = best.map_or(t_max, |b| b.1.t);
+            if mask >> l & 1 == 1
+                && let Some(h) = wr.intersect(t[0], t[1], t[2], limit)
+            {
+                best = Some((l as u32, h));
+            }
+        }
+        best
+    }
+
+    #[test]
+    fn four_lane_test_is_bit_identical_to_one_by_one_on_fans_and_random_triangles() {
+        let mut rng = crate::geometry::test_rng::Rng(5);
+        // Blocks of four fan triangles (rays aimed at shared edges and the centre), and
+        // of four random overlapping ones.
+        let centre = Vec3A::new(0.137, -0.291, 0.05);
+        let fan = fan(centre, 12);
+        let (mut hits, mut edge_hits) = (0, 0);
+        for round in 0..4000 {
+            let tris: Vec<[Vec3A; 3]> = if round % 2 == 0 {
+                let k = 4 * (round / 2 % 3);
+                fan[k..k + 4].to_vec()
+            } else {
+                (0..4)
+                    .map(|_| {
+                        let c = rng.v() - 0.5;
+                        [0, 1, 2].map(|_| c + (rng.v() - 0.5) * 0.8)
+                    })
+                    .collect()
+            };
+            let mut block = TriangleBlock::default();
+            for (l, t) in tris.iter().enumerate() {
+                block.set(l, *t);
+                assert_eq!(block.get(l), *t);
+            }
+            let target = if round % 2 == 0 {
+                let rim = tris[round % 4][1];
+                centre + (rim - centre) * rng.f()
+            } else {
+                // Inside lane (round % 4)'s triangle, masked out when round % 4 == 3.
+                let [p0, p1, p2] = tris[round % 4];
+                let (u, v) = (rng.f(), rng.f());
+                let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+                p0 + (p1 - p0) * u + (p2 - p0) * v
+            };
+            let o = target + (rng.v() - 0.5) * 4.0;
+            let ray = Ray { o, d: target - o };
+            let wr = WatertightRay::new(&ray);
+            let mask = [0b1111, 0b0110, 0b1001, 0b0001][round % 4];
+            let t_max = if round % 3 == 0 { 0.9 } else { f32::INFINITY };
+            let got = wr.intersect_block(&block, mask, t_max);
+            let want = nearest_one_by_one(&wr, &tris, mask, t_max);
+            assert_eq!(got, want, "round {round}");
+            if got.is_some() {
+                hits += 1;
+                edge_hits += usize::from(round % 2 == 0);
+            }
+        }
+        assert!(hits > 1000 && edge_hits > 300, "{hits} hits, {edge_hits} on fan edges");
+        let empty = TriangleBlock::default();
+        assert_eq!(empty.empty_lanes(), 0b1111);
+        let ray = Ray {
+            o: Vec3A::Z,
+            d: -Vec3A::Z,
+        };
+        assert_eq!(
+            WatertightRay::new(&ray).intersect_block(&empty, 0b1111, f32::INFINITY),
+            None
         );
     }
 
