@@ -15,7 +15,7 @@ use obvhs::bvh2::reinsertion::ReinsertionOptimizer;
 use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 
 use super::disk::DiskAccel;
-use super::huge::huge_copy;
+use super::huge::HugeArray;
 use super::node::{ChildTest, LEAF, LeafRef, NodeRay, WideNode, robust};
 use super::sphere::SphereAccel;
 use super::stack::{INLINE_STACK, SpillStack, TraversalStack};
@@ -57,13 +57,13 @@ pub struct Accel {
     /// The shapes, as given to [`Accel::build`].
     shapes: Vec<Shape>,
     /// Wide nodes; node 0 is the root. Empty when there is nothing to hit.
-    nodes: Vec<WideNode>,
+    nodes: HugeArray<WideNode>,
     /// Leaf blocks: the triangles of block b's lanes (NaN in lanes that hold an
     /// analytic shape or nothing; the nodes' lane masks say which).
-    blocks: Vec<TriangleBlock>,
+    blocks: HugeArray<TriangleBlock>,
     /// Per block lane ("slot" 4·b + lane): what it refers to (`refs[0]`'s value in
     /// lanes that hold nothing, never read).
-    refs: Vec<PrimRef>,
+    refs: HugeArray<PrimRef>,
     /// Spheres and disks, referenced from `refs`.
     analytic: Vec<Analytic>,
     /// World bounds of everything (min > max when empty).
@@ -180,9 +180,9 @@ impl Accel {
         }
         Accel {
             shapes,
-            nodes: huge_copy(&wide.nodes),
-            blocks: huge_copy(&blocks),
-            refs: huge_copy(&lane_refs),
+            nodes: HugeArray::new(&wide.nodes),
+            blocks: HugeArray::new(&blocks),
+            refs: HugeArray::new(&lane_refs),
             analytic,
             bounds,
             avx2: super::node::has_avx2(),
@@ -382,22 +382,31 @@ impl Accel {
                 let (nearest, rest) = keys.split_last().expect("two or more");
                 for &k in rest {
                     stack.push(uvec2(k as u32, (k >> 32) as u32));
+                    // Most of what waits is visited (incoherent rays especially): start
+                    // fetching it now, while it is cheap to overlap.
+                    self.prefetch_child(k as u32);
                 }
                 next = Some(uvec2(*nearest as u32, (*nearest >> 32) as u32));
             }
             // Start fetching what comes next, so that its miss overlaps the work here.
             if let Some(n) = next {
-                if n.x & LEAF != 0 {
-                    prefetch(&self.blocks, (LeafRef::decode(n.x).first / LANES as u32) as usize);
-                } else {
-                    prefetch(&self.nodes, n.x as usize);
-                }
+                self.prefetch_child(n.x);
             }
         }
         if let Some((slot, _)) = best {
             prefetch(&self.refs, slot as usize);
         }
         best
+    }
+
+    /// Starts fetching the node or leaf block of child word `code`.
+    #[inline(always)]
+    fn prefetch_child(&self, code: u32) {
+        if code & LEAF != 0 {
+            prefetch(&self.blocks, (LeafRef::decode(code).first / LANES as u32) as usize);
+        } else {
+            prefetch(&self.nodes, code as usize);
+        }
     }
 
     /// Tests one leaf slot with the one-triangle (or analytic) test.
@@ -421,7 +430,7 @@ impl Accel {
         let mut best = None;
         // Slots a leaf owns (lanes that hold nothing are skipped).
         let mut owned = vec![false; self.refs.len()];
-        for n in &self.nodes {
+        for n in self.nodes.iter() {
             for &c in n.child.iter().filter(|&&c| c & LEAF != 0) {
                 let leaf = LeafRef::decode(c);
                 for s in leaf.first..leaf.first + leaf.count {
@@ -458,9 +467,11 @@ fn prefetch<T>(v: &[T], i: usize) {
             unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(at)) };
             at += 64;
         }
-        // The last line, where `x` does not start on a line boundary.
-        // SAFETY: as above.
-        unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(size - 1)) };
+        // The last line, where `x` may not start on a line boundary.
+        if size % 64 != 0 || std::mem::align_of::<T>() < 64 {
+            // SAFETY: as above.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(size - 1)) };
+        }
     }
     #[cfg(not(target_arch = "x86_64"))]
     let _ = (v, i);
