@@ -166,7 +166,10 @@ impl Accel {
     ) -> Accel {
         let wide = collapse(bvh2);
         let mut blocks = vec![TriangleBlock::default(); wide.lanes.len() / LANES];
-        let filler = refs.first().copied().unwrap_or(PrimRef { shape: 0, prim: 0 });
+        let filler = refs
+            .first()
+            .copied()
+            .unwrap_or(PrimRef { shape: 0, prim: 0 });
         let mut lane_refs = Vec::with_capacity(wide.lanes.len());
         for (slot, p) in wide.lanes.iter().enumerate() {
             let Some(p) = p.map(|p| p as usize) else {
@@ -357,6 +360,18 @@ impl Accel {
                     let i = hits.trailing_zeros() as usize;
                     next = Some(uvec2(node.child[i], t_near[i].to_bits()));
                 }
+            } else if hits.count_ones() == 2 {
+                // Two (the common case): the nearer next, the other waits.
+                let key = |i: u32| {
+                    let i = i as usize;
+                    ((t_near[i].to_bits() as u64) << 32) | node.child[i] as u64
+                };
+                let a = key(hits.trailing_zeros());
+                let b = key(31 - hits.leading_zeros());
+                let (near, far) = if a <= b { (a, b) } else { (b, a) };
+                stack.push(uvec2(far as u32, (far >> 32) as u32));
+                self.prefetch_child(far as u32);
+                next = Some(uvec2(near as u32, (near >> 32) as u32));
             } else {
                 // Several: visit the nearest next; the others wait on the stack, nearest
                 // on top. Keys sort by entry t, then by child word.
@@ -403,7 +418,10 @@ impl Accel {
     #[inline(always)]
     fn prefetch_child(&self, code: u32) {
         if code & LEAF != 0 {
-            prefetch(&self.blocks, (LeafRef::decode(code).first / LANES as u32) as usize);
+            prefetch(
+                &self.blocks,
+                (LeafRef::decode(code).first / LANES as u32) as usize,
+            );
         } else {
             prefetch(&self.nodes, code as usize);
         }
@@ -468,7 +486,7 @@ fn prefetch<T>(v: &[T], i: usize) {
             at += 64;
         }
         // The last line, where `x` may not start on a line boundary.
-        if size % 64 != 0 || std::mem::align_of::<T>() < 64 {
+        if !size.is_multiple_of(64) || std::mem::align_of::<T>() < 64 {
             // SAFETY: as above.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(size - 1)) };
         }

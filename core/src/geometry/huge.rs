@@ -92,7 +92,12 @@ impl<T: Copy> Clone for HugeArray<T> {
 
 impl<T: Copy> std::fmt::Debug for HugeArray<T> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "HugeArray({} × {} bytes)", self.len, std::mem::size_of::<T>())
+        write!(
+            f,
+            "HugeArray({} × {} bytes)",
+            self.len,
+            std::mem::size_of::<T>()
+        )
     }
 }
 

@@ -140,7 +140,7 @@ impl ChildTest for Scalar {
     fn child_hits(node: &WideNode, r: &NodeRay, t_max: f32) -> (u32, [f32; WIDTH]) {
         let mut mask = 0;
         let mut t_near = [0.0; WIDTH];
-        for i in 0..WIDTH {
+        for (i, t) in t_near.iter_mut().enumerate() {
             let mut near = 0.0f32;
             let mut far = t_max;
             for k in 0..3 {
@@ -151,7 +151,7 @@ impl ChildTest for Scalar {
             if near <= far * robust() {
                 mask |= 1 << i;
             }
-            t_near[i] = near;
+            *t = near;
         }
         (mask, t_near)
     }
@@ -305,7 +305,12 @@ mod tests {
     #[test]
     fn empty_slots_are_never_reported() {
         let n = node(&[([0.0; 3], [255.0; 3])]);
-        for d in [Vec3A::ONE, -Vec3A::ONE, Vec3A::X, Vec3A::new(-0.0, 1.0, -0.0)] {
+        for d in [
+            Vec3A::ONE,
+            -Vec3A::ONE,
+            Vec3A::X,
+            Vec3A::new(-0.0, 1.0, -0.0),
+        ] {
             let ray = Ray {
                 o: Vec3A::splat(1.0),
                 d,

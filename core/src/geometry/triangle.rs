@@ -131,10 +131,7 @@ impl WatertightRay {
     ) -> Option<(u32, TriangleHit)> {
         let [kx, ky, kz] = self.axes;
         let [ox, oy, oz] = self.o_perm.map(Vec4::splat);
-        let (sx, sy) = (
-            Vec4::splat(self.shear_xy.x),
-            Vec4::splat(self.shear_xy.y),
-        );
+        let (sx, sy) = (Vec4::splat(self.shear_xy.x), Vec4::splat(self.shear_xy.y));
         // Corner c relative to the origin, permuted (free in SoA: pick the arrays) and
         // sheared, as `transform` does.
         let corner = |c: usize| {
@@ -147,8 +144,7 @@ impl WatertightRay {
         let mut e1 = c.0 * a.1 - c.1 * a.0;
         let mut e2 = a.0 * b.1 - a.1 * b.0;
         let zero = Vec4::ZERO;
-        let on_edge =
-            (e0.cmpeq(zero) | e1.cmpeq(zero) | e2.cmpeq(zero)).bitmask() & mask;
+        let on_edge = (e0.cmpeq(zero) | e1.cmpeq(zero) | e2.cmpeq(zero)).bitmask() & mask;
         if on_edge != 0 {
             let (ax, ay, bx, by, cx, cy) = (
                 a.0.to_array(),
@@ -190,14 +186,7 @@ impl WatertightRay {
             return None;
         }
         let arr = |v: Vec4| v.to_array();
-        let (ax, bx, cx, ay, by, cy) = (
-            arr(a.0),
-            arr(b.0),
-            arr(c.0),
-            arr(a.1),
-            arr(b.1),
-            arr(c.1),
-        );
+        let (ax, bx, cx, ay, by, cy) = (arr(a.0), arr(b.0), arr(c.0), arr(a.1), arr(b.1), arr(c.1));
         let (az, bz, cz, e0, e1, e2) = (arr(az), arr(bz), arr(cz), arr(e0), arr(e1), arr(e2));
         let (t_scaled, det) = (arr(t_scaled), arr(det));
         let mut t_max = t_max;
@@ -543,7 +532,11 @@ mod tests {
                 // Inside lane (round % 4)'s triangle, masked out when round % 4 == 3.
                 let [p0, p1, p2] = tris[round % 4];
                 let (u, v) = (rng.f(), rng.f());
-                let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+                let (u, v) = if u + v > 1.0 {
+                    (1.0 - u, 1.0 - v)
+                } else {
+                    (u, v)
+                };
                 p0 + (p1 - p0) * u + (p2 - p0) * v
             };
             let o = target + (rng.v() - 0.5) * 4.0;
@@ -559,7 +552,10 @@ mod tests {
                 edge_hits += usize::from(round % 2 == 0);
             }
         }
-        assert!(hits > 1000 && edge_hits > 300, "{hits} hits, {edge_hits} on fan edges");
+        assert!(
+            hits > 1000 && edge_hits > 300,
+            "{hits} hits, {edge_hits} on fan edges"
+        );
         let empty = TriangleBlock::default();
         assert_eq!(empty.empty_lanes(), 0b1111);
         let ray = Ray {

@@ -263,6 +263,10 @@ mod tests {
         assert!(reached.iter().all(|&r| r), "no orphan nodes");
         assert!(leaves > 5000 / 4 && leaves < 5000, "{leaves} leaves");
         // Leaves share blocks: most lanes are used.
-        assert!(lanes * 10 > w.lanes.len() * 7, "{lanes} of {}", w.lanes.len());
+        assert!(
+            lanes * 10 > w.lanes.len() * 7,
+            "{lanes} of {}",
+            w.lanes.len()
+        );
     }
 }
