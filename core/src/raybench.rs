@@ -220,7 +220,7 @@ pub fn trace(accel: &Accel, rays: &[Ray], threads: usize) -> Vec<Option<(f32, u3
 }
 
 /// [`trace`], and the CPU seconds its threads spent, summed, where the OS reports them
-/// per thread (Linux): nanosecond counts, so short passes time well.
+/// per thread (Linux), to the nanosecond, so short passes time well.
 fn trace_timed(
     accel: &Accel,
     rays: &[Ray],
@@ -279,12 +279,21 @@ pub fn hits_agree(
     }
 }
 
-/// CPU time of the calling thread so far, from `/proc/thread-self/schedstat` (its
-/// first field, nanoseconds on the CPU), or `None` where that file does not exist.
+/// CPU time of the calling thread so far (`CLOCK_THREAD_CPUTIME_ID`, nanosecond
+/// resolution), or `None` off Linux.
 fn thread_cpu_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: u64 = stat.split_whitespace().next()?.parse().ok()?;
-    Some(ns as f64 * 1e-9)
+    #[cfg(target_os = "linux")]
+    {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec for the call's duration.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        (rc == 0).then(|| ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
+    }
+    #[cfg(not(target_os = "linux"))]
+    None
 }
 
 /// Loads, builds, traces `repeats` times, and compares.
@@ -505,7 +514,7 @@ mod tests {
         assert_eq!(rep.n_rays, 16);
         assert_eq!(rep.agree, Some(1.0));
         assert_eq!(rep.hit_fraction, 8.0 / 16.0);
-        if std::path::Path::new("/proc/thread-self/schedstat").exists() {
+        if cfg!(target_os = "linux") {
             let cpu = rep.trace_cpu_s.expect("per-thread CPU time on Linux");
             assert!(cpu > 0.0 && cpu < 10.0, "{cpu}");
         }
