@@ -13,6 +13,9 @@ use rayfarm_protocol::WorkerId;
 
 use super::model::Rates;
 
+/// How far a worker's rate may move before the tiles it measured are re-keyed.
+const REKEY_FRAC: f64 = 0.02;
+
 /// A bucket's state within its job.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BucketState {
@@ -76,8 +79,9 @@ pub struct JobBuckets {
     /// (pixel-samples per second) it is the tile's relative cost (1.0 ≈ the job's mean),
     /// evaluated when used, so costs learned early stay consistent as rates firm up.
     pub(crate) tile_obs: Vec<Option<(f64, WorkerId)>>,
-    /// Tiles learned from each worker, for re-keying when its rate moves.
-    pub(crate) tiles_by_worker: std::collections::BTreeMap<WorkerId, Vec<u32>>,
+    /// Tiles learned from each worker, for re-keying when its rate moves, and the rate
+    /// they were last keyed at.
+    pub(crate) tiles_by_worker: std::collections::BTreeMap<WorkerId, (Vec<u32>, f64)>,
     /// Buckets of each tile, for re-keying when the tile's cost is learned.
     pub(crate) tile_buckets: Vec<Vec<u32>>,
     /// The tile of each rectangle of the original layout (and of later passes).
@@ -299,22 +303,35 @@ impl JobBuckets {
             return;
         }
         self.tile_obs[t as usize] = Some((secs, worker));
-        self.tiles_by_worker.entry(worker).or_default().push(t);
+        let keyed_at = rates.rate(worker).unwrap_or(0.0);
+        self.tiles_by_worker
+            .entry(worker)
+            .or_insert_with(|| (Vec::new(), keyed_at))
+            .0
+            .push(t);
         if self.by_cost {
             self.rekey_tile(t, rates);
         }
     }
 
-    /// `worker`'s rate moved: re-key the pending buckets of the tiles it measured.
+    /// `worker`'s rate moved: re-key the pending buckets of the tiles it measured, once
+    /// it has moved by more than [`REKEY_FRAC`] since they were keyed (a worker measures
+    /// ever more tiles, and re-keying them all at each of its blocks grew with the job).
     pub(crate) fn rekey_worker(&mut self, worker: WorkerId, rates: &Rates) {
         if !self.by_cost {
             return;
         }
-        let tiles = self
-            .tiles_by_worker
-            .get(&worker)
-            .cloned()
-            .unwrap_or_default();
+        let Some(rate) = rates.rate(worker) else {
+            return;
+        };
+        let Some((tiles, keyed_at)) = self.tiles_by_worker.get_mut(&worker) else {
+            return;
+        };
+        if (rate - *keyed_at).abs() <= REKEY_FRAC * keyed_at.abs() {
+            return;
+        }
+        *keyed_at = rate;
+        let tiles = tiles.clone();
         for t in tiles {
             self.rekey_tile(t, rates);
         }

@@ -40,6 +40,11 @@ pub use policy::{Fcfs, LeaseView, Pick, Policy, View};
 /// How often progress reports may make idle workers look again.
 const PROGRESS_REFRESH: Duration = Duration::from_millis(10);
 
+/// How long prefetch slots the policy refused wait to be asked again while neither the
+/// queue nor their worker changes: a round over every waiting node at every event
+/// grew with the cluster (measured on 330 and 1,000 nodes).
+const FULL_ROUND: Duration = Duration::from_millis(100);
+
 /// The change log is cut past this length; a reader that fell behind rescans.
 const CHANGES_MAX: usize = 1 << 16;
 
@@ -227,7 +232,15 @@ struct WorkerSlot {
     reserved: u32,
     /// Live leases.
     leases: BTreeSet<LeaseId>,
+    /// Its key in `Core::hungry` while it has a free slot.
+    hungry_key: Option<SpeedKey>,
+    /// Its key in `Core::idle` while it has an idle thread.
+    idle_key: Option<SpeedKey>,
 }
+
+/// Workers fastest first: (learned rate as f64 bits, reversed; worker). The bits of a
+/// non-negative f64 order as the value does; unknown rates come last, by id.
+type SpeedKey = (std::cmp::Reverse<u64>, WorkerId);
 
 impl WorkerSlot {
     fn free(&self) -> u32 {
@@ -250,11 +263,12 @@ struct Core {
     /// Job ids in run order: priority (higher first), then submission.
     order: Vec<JobId>,
     workers: BTreeMap<WorkerId, WorkerSlot>,
-    /// Workers with `free() > 0`.
-    hungry: BTreeSet<WorkerId>,
-    /// Of `hungry`, those with an idle thread (`has_idle_thread`): with nothing pending,
-    /// only they are asked (for a split or a copy; a prefetch slot waits for the queue).
-    idle: BTreeSet<WorkerId>,
+    /// Workers with `free() > 0`, fastest first.
+    hungry: BTreeSet<SpeedKey>,
+    /// Of `hungry`, those with an idle thread (`has_idle_thread`), fastest first: with
+    /// nothing pending, only they are asked (for a split or a copy; a prefetch slot
+    /// waits for the queue).
+    idle: BTreeSet<SpeedKey>,
     leases: LeaseTable,
     /// Leases with a deadline.
     live: BTreeSet<LeaseId>,
@@ -267,6 +281,12 @@ struct Core {
     /// the set of workers changes: the events that can turn a refusal into a pick at
     /// once, where other events only move estimates.
     queue_epoch: u64,
+    /// Prefetch slots whose worker changed (slots, leases or rate) since the last
+    /// prefetch round: only they are asked again until the queue changes or
+    /// [`FULL_ROUND`] passes.
+    dirty: BTreeSet<SpeedKey>,
+    /// When the last prefetch round asked every hungry worker, at which queue epoch.
+    full_round: Option<(Duration, u64)>,
     /// When progress reports last refreshed the policy's view.
     progress_refresh: Duration,
     /// Workers whose leases changed (assigned, reported on, ended, shrunk), in event
@@ -324,19 +344,35 @@ impl Core {
         self.changes.push(worker);
     }
 
+    /// Files `worker` under `hungry` and `idle` as its slots and rate now say.
     fn touch(&mut self, worker: WorkerId) {
-        if let Some(w) = self.workers.get(&worker) {
-            if w.free() > 0 {
-                self.hungry.insert(worker);
-            } else {
-                self.hungry.remove(&worker);
-            }
-            if w.has_idle_thread() {
-                self.idle.insert(worker);
-            } else {
-                self.idle.remove(&worker);
+        let Some(w) = self.workers.get(&worker) else {
+            return;
+        };
+        let rate = self.rates.rate_or_mean(worker).unwrap_or(0.0).max(0.0);
+        let key = (std::cmp::Reverse(rate.to_bits()), worker);
+        let hungry = (w.free() > 0).then_some(key);
+        let idle = w.has_idle_thread().then_some(key);
+        let (old_hungry, old_idle) = (w.hungry_key, w.idle_key);
+        for (set, old, new) in [
+            (&mut self.hungry, old_hungry, hungry),
+            (&mut self.idle, old_idle, idle),
+        ] {
+            if old != new {
+                if let Some(k) = old {
+                    set.remove(&k);
+                }
+                if let Some(k) = new {
+                    set.insert(k);
+                }
             }
         }
+        if let Some(k) = hungry {
+            self.dirty.insert(k);
+        }
+        let w = self.workers.get_mut(&worker).expect("checked");
+        w.hungry_key = hungry;
+        w.idle_key = idle;
     }
 
     /// Ends a live lease (no requeue). Releases a split reservation made on it.
@@ -467,6 +503,8 @@ impl Scheduler {
                 last_lease: 0,
                 generation: 0,
                 queue_epoch: 0,
+                dirty: BTreeSet::new(),
+                full_round: None,
                 progress_refresh: Duration::ZERO,
                 changes: Vec::new(),
                 changes_base: 0,
@@ -728,10 +766,11 @@ impl Scheduler {
             let jb = core.jobs.get_mut(&job).expect("live lease, live job");
             if jb.holders[index as usize] == 0 && jb.state[index as usize] == BucketState::Leased {
                 jb.enqueue(index, &core.rates);
-                core.queue_epoch += 1;
                 jb.counters.splits += 1;
                 if core.workers.get(&ask.to).is_some_and(|w| w.free() > 0) {
                     core.assign(ask.to, job, index, false, now);
+                } else {
+                    core.queue_epoch += 1;
                 }
             }
         } else {
@@ -749,10 +788,11 @@ impl Scheduler {
             jb.buckets[index as usize] = top;
             let tile = jb.tile[index as usize];
             let new = jb.push_split(rest, tile, &core.rates);
-            core.queue_epoch += 1;
             jb.counters.splits += 1;
             if core.workers.get(&ask.to).is_some_and(|w| w.free() > 0) {
                 core.assign(ask.to, job, new, false, now);
+            } else {
+                core.queue_epoch += 1;
             }
         }
         self.fill(now);
@@ -779,10 +819,11 @@ impl Scheduler {
         for lease in w.leases.clone() {
             core.requeue(lease);
         }
-        core.workers.remove(&worker);
+        if let Some(w) = core.workers.remove(&worker) {
+            w.hungry_key.map(|k| core.hungry.remove(&k));
+            w.idle_key.map(|k| core.idle.remove(&k));
+        }
         core.queue_epoch += 1;
-        core.hungry.remove(&worker);
-        core.idle.remove(&worker);
         core.rates.forget(worker);
         // A split asked on its behalf still completes when the holder answers; with
         // no one to take them, the rows below are queued for anyone.
@@ -832,24 +873,87 @@ impl Scheduler {
         &self.core.rates
     }
 
-    /// Hands out work to workers with free slots, in worker-id order, as the policy picks.
+    /// Hands out work as the policy picks: first to workers with an idle thread, then
+    /// (while anything is queued) to prefetch slots, each fastest first, each round
+    /// until the policy says a slower worker would get nothing either
+    /// ([`Policy::ask_slower`]). A round costs the workers it serves, not the cluster.
     fn fill(&mut self, now: Duration) {
-        let core = &self.core;
-        let pending = core.jobs.values().any(|j| j.pending_count() > 0);
-        let ask = if pending { &core.hungry } else { &core.idle };
-        let hungry: Vec<WorkerId> = ask.iter().copied().collect();
-        for worker in hungry {
-            while self.core.workers.get(&worker).is_some_and(|w| w.free() > 0) {
+        self.fill_round(now, true);
+        if self.core.jobs.values().any(|j| j.pending_count() > 0) {
+            self.fill_round(now, false);
+        }
+    }
+
+    /// One round of [`Scheduler::fill`]: idle threads, or prefetch slots.
+    fn fill_round(&mut self, now: Duration, idle: bool) {
+        use std::ops::Bound::{Excluded, Unbounded};
+        let core = &mut self.core;
+        if !idle {
+            let full = core
+                .full_round
+                .is_none_or(|(t, e)| e != core.queue_epoch || now >= t + FULL_ROUND);
+            if !full {
+                // Only workers that changed. A pick changes what the others would be
+                // offered, so after one the round goes on over everyone.
+                let dirty = std::mem::take(&mut core.dirty);
+                let before = core.generation;
+                for (_, worker) in dirty {
+                    self.serve(now, worker, false);
+                }
+                if self.core.generation == before {
+                    return;
+                }
+            }
+            self.core.full_round = Some((now, self.core.queue_epoch));
+            self.core.dirty.clear();
+        }
+        let mut after = None;
+        loop {
+            let set = if idle {
+                &self.core.idle
+            } else {
+                &self.core.hungry
+            };
+            let next = match after {
+                None => set.first(),
+                Some(a) => set.range((Excluded(a), Unbounded)).next(),
+            };
+            let Some(&key) = next else {
+                return;
+            };
+            after = Some(key);
+            if !self.serve(now, key.1, idle) {
+                return;
+            }
+        }
+    }
+
+    /// Asks the policy for `worker`'s idle threads (or prefetch slots) until it is
+    /// served or refused; returns whether a slower worker should be asked too.
+    fn serve(&mut self, now: Duration, worker: WorkerId, idle: bool) -> bool {
+        {
+            let wants = |core: &Core| {
+                core.workers.get(&worker).is_some_and(|w| {
+                    // The idle round asked those with an idle thread already.
+                    if idle {
+                        w.has_idle_thread()
+                    } else {
+                        w.free() > 0 && !w.has_idle_thread()
+                    }
+                })
+            };
+            while wants(&self.core) {
                 let view = View {
                     core: &self.core,
                     now,
                 };
-                let Some(pick) = self.policy.pick(&view, worker) else {
-                    break;
-                };
-                self.carry_out(worker, pick, now);
+                match self.policy.pick(&view, worker) {
+                    Some(pick) => self.carry_out(worker, pick, now),
+                    None => return self.policy.ask_slower(),
+                }
             }
         }
+        true
     }
 
     fn carry_out(&mut self, worker: WorkerId, pick: Pick, now: Duration) {

@@ -83,7 +83,13 @@ pub struct NoTail {
     /// It is asked again when either changes or after [`RECHECK`]: in the endgame
     /// every event would otherwise re-ask every idle node, and between those changes
     /// events only move estimates a little.
-    asked: std::collections::BTreeMap<WorkerId, (Duration, u64, usize)>,
+    asked: std::collections::BTreeMap<WorkerId, (Duration, u64, usize, bool)>,
+    /// Whether the last refusal passed over a tail lease only because the asking node
+    /// held it: a slower node may take it (see [`Policy::ask_slower`]). Every other
+    /// test of rules 2, 3 and 4 favours the faster node among nodes with an idle
+    /// thread; a prefetch slot refused by rule 2 means the end is near, when no slot
+    /// should prefetch.
+    skipped_own: bool,
 }
 
 impl NoTail {
@@ -213,6 +219,7 @@ impl NoTail {
         }
         let config = self.config;
         let (cands, balanced) = self.candidates(view);
+        let mut skipped_own = false;
         for c in cands {
             // A lease due before the balanced finish is not the tail: taking work from it
             // would only move idle time from this node to its holder.
@@ -220,7 +227,11 @@ impl NoTail {
                 break;
             }
             let l = c.lease;
-            if l.worker == worker || l.shrinking {
+            if l.worker == worker {
+                skipped_own = true;
+                continue;
+            }
+            if l.shrinking {
                 continue;
             }
             let Some(holder_rate) = view.rate(l.worker) else {
@@ -240,6 +251,7 @@ impl NoTail {
                 });
             }
         }
+        self.skipped_own = skipped_own;
         None
     }
 
@@ -301,12 +313,14 @@ impl Policy for NoTail {
 
     fn pick(&mut self, view: &View<'_>, worker: WorkerId) -> Option<Pick> {
         let key = (view.queue_epoch(), view.held(worker));
-        if let Some(&(at, epoch, held)) = self.asked.get(&worker)
+        if let Some(&(at, epoch, held, skipped_own)) = self.asked.get(&worker)
             && (epoch, held) == key
             && view.now() < at + RECHECK
         {
+            self.skipped_own = skipped_own;
             return None;
         }
+        self.skipped_own = view.held(worker) as u32 >= view.threads(worker);
         // When rule 2 holds this node back from the queue, it may still take a piece of
         // a running bucket (measured: waiting instead costs ~1 % on paper-15).
         let pick = self
@@ -314,8 +328,14 @@ impl Policy for NoTail {
             .or_else(|| self.endgame(view, worker));
         match pick {
             Some(_) => self.asked.remove(&worker),
-            None => self.asked.insert(worker, (view.now(), key.0, key.1)),
+            None => self
+                .asked
+                .insert(worker, (view.now(), key.0, key.1, self.skipped_own)),
         };
         pick
+    }
+
+    fn ask_slower(&self) -> bool {
+        self.skipped_own
     }
 }

@@ -246,6 +246,14 @@ pub trait Policy: Send {
     /// `Pending` must name a pending bucket, `Copy` a leased one, `Split` a splittable
     /// live lease of another worker.
     fn pick(&mut self, view: &View<'_>, worker: WorkerId) -> Option<Pick>;
+
+    /// Asked right after [`Policy::pick`] refused a worker (the scheduler asks hungry
+    /// workers fastest first): whether a slower one could still get something. `false`
+    /// ends the round, so a policy whose offers favour faster nodes costs one refusal
+    /// per event, not one per waiting node.
+    fn ask_slower(&self) -> bool {
+        true
+    }
 }
 
 /// The paper's policy: first come, first served, buckets in sequential order.
@@ -262,5 +270,10 @@ impl Policy for Fcfs {
     fn pick(&mut self, view: &View<'_>, _worker: WorkerId) -> Option<Pick> {
         view.jobs()
             .find_map(|(job, jb)| jb.first_pending().map(|index| Pick::Pending { job, index }))
+    }
+
+    fn ask_slower(&self) -> bool {
+        // It refuses only when nothing is queued: then it has nothing for anyone.
+        false
     }
 }
