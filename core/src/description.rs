@@ -240,6 +240,12 @@ pub struct IntegratorDesc {
     /// (default 5) counts the same way.
     #[serde(default = "IntegratorDesc::default_rr_depth")]
     pub rr_depth: u32,
+    /// pbrt-v4's `maxcomponentvalue` (a `Film` parameter there; rayfarm also reads it from
+    /// `Integrator`): a camera sample whose largest RGB component exceeds it is scaled down
+    /// so that it equals it. `None` (pbrt's default, infinity) leaves samples unclamped.
+    /// Clamping trades bias for the variance of fireflies; only a scene that asks gets it.
+    #[serde(default)]
+    pub max_component_value: Option<f32>,
     /// Name the scene asked for, when it was mapped to a different [`IntegratorKind`].
     pub requested: Option<String>,
 }

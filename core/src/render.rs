@@ -5,6 +5,10 @@
 //! description. Because each sample is a pure function of (pixel, index, seed) and the
 //! film sums are exact, any split of the work gives the same film bit for bit. It must
 //! not do I/O.
+//!
+//! Two things happen to a sample between the integrator and the film: the scene's
+//! optional clamp ([`clamp_sample`], pbrt-v4's `maxcomponentvalue`), and the count of
+//! fireflies ([`count_fireflies`]), which only observes.
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -88,6 +92,10 @@ pub struct RenderStats {
     pub rays: u64,
     /// Shadow (any-hit) rays.
     pub shadow_rays: u64,
+    /// Samples that reached the film as fireflies ([`count_fireflies`]). Counted per
+    /// bucket over its samples of each pixel, so unlike the film it depends on how the
+    /// sample range was split; a local render (whole ranges) is deterministic.
+    pub fireflies: u64,
 }
 
 impl RenderStats {
@@ -95,7 +103,49 @@ impl RenderStats {
         self.samples += o.samples;
         self.rays += o.rays;
         self.shadow_rays += o.shadow_rays;
+        self.fireflies += o.fireflies;
     }
+}
+
+/// Fewest samples of a pixel among which an outlier can be told from noise.
+pub const FIREFLY_MIN_SAMPLES: usize = 16;
+
+/// Counts the fireflies among one pixel's sample luminances (non-finite ones excluded).
+///
+/// A firefly is a sample that on its own outweighs all the other samples of its pixel
+/// together (without it the pixel would be less than half as bright: one sample decides
+/// what the pixel shows) *and* whose share of the pixel, `Y / n`, exceeds 1, display white
+/// at unit exposure (so that a lone dim sample on a black pixel, the antialiasing of an
+/// edge, is not one). Luminance is Rec. 709 Y of the sample's RGB. Pixels with fewer than
+/// [`FIREFLY_MIN_SAMPLES`] samples count none. The test scales with the sample count: at
+/// n spp a firefly is at least n − 1 times the mean of the others, so the count measures
+/// what a viewer of the n-sample image would call one, not the estimator's tail alone.
+pub fn count_fireflies(luminances: &[f32]) -> u64 {
+    let n = luminances.len();
+    if n < FIREFLY_MIN_SAMPLES {
+        return 0;
+    }
+    let finite = || luminances.iter().filter(|y| y.is_finite()).map(|&y| y as f64);
+    let sum: f64 = finite().sum();
+    finite()
+        .filter(|&y| y > sum - y && y > n as f64)
+        .count() as u64
+}
+
+/// pbrt-v4's `maxcomponentvalue`: scales `l` so that its largest component is at most
+/// `max` (hue kept). Non-finite samples pass through to be counted as bad.
+#[inline]
+pub fn clamp_sample(l: glam::Vec3, max: Option<f32>) -> glam::Vec3 {
+    match max {
+        Some(max) if l.max_element() > max => l * (max / l.max_element()),
+        _ => l,
+    }
+}
+
+/// Rec. 709 luminance of linear RGB.
+#[inline]
+fn luminance(l: glam::Vec3) -> f32 {
+    l.dot(glam::Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
 /// Renders one bucket on the calling thread.
@@ -107,20 +157,26 @@ pub fn render_bucket(scene: &Scene, bucket: &Bucket) -> PixelBlock {
 pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, RenderStats) {
     let mut block = PixelBlock::new(*bucket);
     let mut stats = PathStats::default();
+    let mut fireflies = 0;
+    let mut luminances = Vec::with_capacity(bucket.samples.len() as usize);
     let spp = scene.spp();
     let r = bucket.rect;
     for y in r.y0..r.y1 {
         for x in r.x0..r.x1 {
             let start = Instant::now();
             let px = block.pixel_mut(x, y);
+            luminances.clear();
             for index in bucket.samples.start..bucket.samples.end {
                 let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, x, y, index);
                 let fs = scene.filter.sample(sampler.get_2d());
                 let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + fs.offset;
                 let ray = scene.camera.ray(film, sampler.get_2d());
                 let l = li(scene, ray, &mut sampler, &mut stats);
+                let l = clamp_sample(l, scene.max_component_value);
+                luminances.push(luminance(l));
                 px.add_sample(l.to_array(), fs.weight);
             }
+            fireflies += count_fireflies(&luminances);
             px.time_ns = start.elapsed().as_nanos() as u64;
         }
     }
@@ -128,6 +184,7 @@ pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, 
         samples: bucket.sample_count(),
         rays: stats.rays,
         shadow_rays: stats.shadow_rays,
+        fireflies,
     };
     (block, stats)
 }
@@ -174,4 +231,42 @@ pub fn render_film_with_stats(
 /// Threads to use when the user did not say: every core.
 pub fn default_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sample_outweighing_all_others_of_its_pixel_is_a_firefly_and_noise_is_not() {
+        let mut y = vec![0.5f32; 64];
+        assert_eq!(count_fireflies(&y), 0);
+        // Outweighs the other 63 (31.5) and its share 100/64 exceeds 1.
+        y[7] = 100.0;
+        assert_eq!(count_fireflies(&y), 1);
+        // Bright, but the others together are brighter: noise, not a firefly.
+        y[7] = 30.0;
+        assert_eq!(count_fireflies(&y), 0);
+        // A lone dim sample on a black pixel (an edge) is not one either.
+        let mut edge = vec![0.0f32; 64];
+        edge[3] = 40.0;
+        assert_eq!(count_fireflies(&edge), 0);
+        edge[3] = 65.0;
+        assert_eq!(count_fireflies(&edge), 1);
+        // Too few samples to tell, and non-finite samples are bad samples, not fireflies.
+        assert_eq!(count_fireflies(&[0.0, 0.0, 1e9]), 0);
+        let mut bad = vec![0.5f32; 64];
+        bad[0] = f32::INFINITY;
+        bad[1] = f32::NAN;
+        assert_eq!(count_fireflies(&bad), 0);
+    }
+
+    #[test]
+    fn clamp_scales_the_largest_component_to_the_bound_and_keeps_the_hue() {
+        let l = glam::Vec3::new(8.0, 4.0, 2.0);
+        assert_eq!(clamp_sample(l, None), l);
+        assert_eq!(clamp_sample(l, Some(10.0)), l);
+        assert_eq!(clamp_sample(l, Some(2.0)), glam::Vec3::new(2.0, 1.0, 0.5));
+        assert!(clamp_sample(glam::Vec3::new(f32::NAN, 1.0, 1.0), Some(1.0)).x.is_nan());
+    }
 }

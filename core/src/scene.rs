@@ -69,6 +69,8 @@ pub struct Scene {
     pub(crate) max_depth: u32,
     /// First depth at which Russian roulette may end a path (`IntegratorDesc::rr_depth`).
     pub(crate) rr_depth: u32,
+    /// Largest RGB component a camera sample may carry (`IntegratorDesc::max_component_value`).
+    pub(crate) max_component_value: Option<f32>,
     width: u32,
     height: u32,
     spp: u32,
@@ -218,6 +220,7 @@ impl Scene {
             seed: desc.sampler.seed,
             max_depth: desc.integrator.max_depth,
             rr_depth: desc.integrator.rr_depth,
+            max_component_value: desc.integrator.max_component_value,
             width,
             height,
             spp: desc.sampler.samples_per_pixel,

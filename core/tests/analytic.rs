@@ -38,6 +38,7 @@ fn base(
             kind: IntegratorKind::Path,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
+            max_component_value: None,
             requested: None,
         },
         textures: vec![],

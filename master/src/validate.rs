@@ -245,6 +245,7 @@ pub(crate) mod tests {
                 kind: IntegratorKind::Path,
                 max_depth: 5,
                 rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
+                max_component_value: None,
                 requested: None,
             },
             textures: vec![],

@@ -280,6 +280,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 kind: IntegratorKind::Path,
                 max_depth: 5,
                 rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
+                max_component_value: None,
                 requested: None,
             },
             textures: vec![],

@@ -50,6 +50,9 @@ pub(crate) struct Builder {
     pub(crate) filter: Option<FilterDesc>,
     /// Set by `Integrator`.
     pub(crate) integrator: Option<IntegratorDesc>,
+    /// `Film "float maxcomponentvalue"` (pbrt-v4's place for it): used when the
+    /// `Integrator` gives none.
+    pub(crate) film_max_component_value: Option<f32>,
     /// Description textures, indexed by `RgbTexture::Texture`.
     pub(crate) textures: Vec<TextureDesc>,
     /// Description materials, indexed by `ShapeDesc::material`.
@@ -78,6 +81,7 @@ impl Builder {
             sampler: None,
             filter: None,
             integrator: None,
+            film_max_component_value: None,
             textures: Vec::new(),
             materials: Vec::new(),
             default_material: None,
@@ -487,10 +491,13 @@ impl Builder {
             Some(f) => f,
             None => self.filter_from("gaussian", &ParamList::default(), &eof)?,
         };
-        let integrator = match self.integrator.take() {
+        let mut integrator = match self.integrator.take() {
             Some(i) => i,
             None => self.integrator_from("volpath", &ParamList::default(), &eof)?,
         };
+        integrator.max_component_value = integrator
+            .max_component_value
+            .or(self.film_max_component_value);
         // Only what a shape references travels with the scene.
         let mut seen = HashSet::new();
         let mut asset_ids = Vec::new();

@@ -240,6 +240,7 @@ pub(crate) fn load_obj_model(path: &Path) -> Result<Parsed, ParseError> {
         kind: IntegratorKind::Path,
         max_depth: 8,
         rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
+        max_component_value: None,
         requested: None,
     });
     b.finish(path)

@@ -125,7 +125,6 @@ impl Builder {
             "sensor",
             "diagonal",
             "savefp16",
-            "maxcomponentvalue",
         ] {
             if params.find(ignored).is_some() {
                 self.warn(
@@ -134,6 +133,8 @@ impl Builder {
                 );
             }
         }
+        // pbrt-v4 reads the clamp from the film; it is applied where the integrator's is.
+        self.film_max_component_value = max_component_value(params)?;
         Ok(FilmDesc {
             width,
             height,
@@ -298,6 +299,7 @@ impl Builder {
                 .error("maxdepth must not be negative")
         })?;
         let rr_depth = positive(params, "rrdepth", IntegratorDesc::DEFAULT_RR_DEPTH)?;
+        let max_component_value = max_component_value(params)?;
         if requested.is_some() {
             params.mark_all_used();
         }
@@ -305,9 +307,22 @@ impl Builder {
             kind: IntegratorKind::Path,
             max_depth,
             rr_depth,
+            max_component_value,
             requested,
         })
     }
+}
+
+/// `"float maxcomponentvalue"`, if given: positive (infinity means no clamp, as in pbrt-v4).
+fn max_component_value(params: &ParamList) -> Result<Option<f32>, ParseError> {
+    let Some(p) = params.find("maxcomponentvalue") else {
+        return Ok(None);
+    };
+    let v = params.float("maxcomponentvalue", f32::INFINITY)?;
+    if v.is_nan() || v <= 0.0 {
+        return Err(p.error(format!("maxcomponentvalue must be positive, found {v}")));
+    }
+    Ok(v.is_finite().then_some(v))
 }
 
 /// A positive `integer` parameter as u32.

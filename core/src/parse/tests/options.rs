@@ -265,3 +265,24 @@ fn environment_maps_are_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn maxcomponentvalue_is_read_from_the_integrator_or_pbrts_film_and_absent_means_unclamped() {
+    let none = parse("Integrator \"path\"\nWorldBegin");
+    assert_eq!(none.description.integrator.max_component_value, None);
+    let integ = parse("Integrator \"path\" \"float maxcomponentvalue\" [ 10 ]\nWorldBegin");
+    assert_eq!(integ.description.integrator.max_component_value, Some(10.0));
+    let film = parse("Film \"rgb\" \"float maxcomponentvalue\" 4\nWorldBegin");
+    assert_eq!(film.description.integrator.max_component_value, Some(4.0));
+    assert!(film.warnings.is_empty(), "{:?}", film.warnings);
+    let both = parse(
+        "Film \"rgb\" \"float maxcomponentvalue\" 4\nIntegrator \"path\" \"float maxcomponentvalue\" 9\nWorldBegin",
+    );
+    assert_eq!(both.description.integrator.max_component_value, Some(9.0));
+}
+
+#[test]
+fn maxcomponentvalue_must_be_positive() {
+    let e = parse_err("Integrator \"path\" \"float maxcomponentvalue\" 0\nWorldBegin");
+    assert!(e.message.contains("maxcomponentvalue"), "{e}");
+}

@@ -126,7 +126,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     write_png(&png, &film)?;
     let secs = render_s.max(1e-9);
     println!(
-        "wrote {} and {}\n{:.3} s render ({parse_s:.3} s parse, {build_s:.3} s build), {:.3} M samples/s, {:.3} M rays/s ({} rays, {} shadow), {} bad samples",
+        "wrote {} and {}\n{:.3} s render ({parse_s:.3} s parse, {build_s:.3} s build), {:.3} M samples/s, {:.3} M rays/s ({} rays, {} shadow), {} bad samples, {} fireflies",
         out.display(),
         png.display(),
         render_s,
@@ -134,7 +134,8 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         (stats.rays + stats.shadow_rays) as f64 / secs / 1e6,
         stats.rays,
         stats.shadow_rays,
-        film.bad_samples()
+        film.bad_samples(),
+        stats.fireflies
     );
     Ok(())
 }
