@@ -125,11 +125,14 @@ pub fn count_fireflies(luminances: &[f32]) -> u64 {
     if n < FIREFLY_MIN_SAMPLES {
         return 0;
     }
-    let finite = || luminances.iter().filter(|y| y.is_finite()).map(|&y| y as f64);
+    let finite = || {
+        luminances
+            .iter()
+            .filter(|y| y.is_finite())
+            .map(|&y| y as f64)
+    };
     let sum: f64 = finite().sum();
-    finite()
-        .filter(|&y| y > sum - y && y > n as f64)
-        .count() as u64
+    finite().filter(|&y| y > sum - y && y > n as f64).count() as u64
 }
 
 /// pbrt-v4's `maxcomponentvalue`: scales `l` so that its largest component is at most
@@ -267,6 +270,10 @@ mod tests {
         assert_eq!(clamp_sample(l, None), l);
         assert_eq!(clamp_sample(l, Some(10.0)), l);
         assert_eq!(clamp_sample(l, Some(2.0)), glam::Vec3::new(2.0, 1.0, 0.5));
-        assert!(clamp_sample(glam::Vec3::new(f32::NAN, 1.0, 1.0), Some(1.0)).x.is_nan());
+        assert!(
+            clamp_sample(glam::Vec3::new(f32::NAN, 1.0, 1.0), Some(1.0))
+                .x
+                .is_nan()
+        );
     }
 }
