@@ -4,14 +4,21 @@
 //! transforming them to world space, building the BVH, resolving materials and lights
 //! and the camera. Workers run it once per job. It must not parse files (that is
 //! [`crate::parse`]) nor render (that is [`crate::render`]).
+//!
+//! Everything is built in pbrt-v4's default rendering space, "cameraworld": world space
+//! translated so that the camera sits at the origin, the translation composed with each
+//! shape's transform in f64. A scene far from the world origin (a Cornell box at 1e5)
+//! then renders with the precision of one at the origin: its vertices are not rounded
+//! to the f32 spacing at 1e5 (1/128), and hit points' error bounds, hence ray-spawn
+//! offsets, stay proportional to the distance from the camera.
 
-use glam::{Mat4, Vec3, Vec3A};
+use glam::{DMat4, DVec3, Mat4, Vec3, Vec3A};
 use thiserror::Error;
 
 use crate::camera::Camera;
 use crate::description::{
-    AssetId, AssetStore, IntegratorKind, LightDesc, MeshData, SamplerKind, SceneDescription,
-    ShapeKind, TextureDesc,
+    AssetId, AssetStore, CameraDesc, IntegratorKind, LightDesc, MeshData, SamplerKind,
+    SceneDescription, ShapeKind, TextureDesc,
 };
 use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
@@ -92,6 +99,7 @@ impl Scene {
             .iter()
             .map(|m| Material::new(m, &mut warnings))
             .collect();
+        let render_from_world = render_from_world(&desc.camera);
         let mut shapes = Vec::with_capacity(desc.shapes.len());
         let mut shape_material = Vec::with_capacity(desc.shapes.len());
         let mut triangles = 0;
@@ -104,6 +112,7 @@ impl Scene {
                 });
             }
             let flip = s.reverse_orientation ^ swaps_handedness(&s.world_from_object);
+            let render_from_object = render_from_world * s.world_from_object.as_dmat4();
             let shape = match &s.kind {
                 ShapeKind::Mesh { asset } => {
                     let bytes = assets
@@ -120,10 +129,10 @@ impl Scene {
                         reason,
                     })?;
                     triangles += mesh.triangle_count();
-                    Shape::Mesh(to_world(&mesh, &s.world_from_object, flip))
+                    Shape::Mesh(to_render(&mesh, &render_from_object, flip))
                 }
                 ShapeKind::Sphere { radius } => Shape::Sphere(Sphere {
-                    world_from_object: s.world_from_object,
+                    world_from_object: render_from_object.as_mat4(),
                     radius: *radius,
                     flip_normals: flip,
                 }),
@@ -132,7 +141,7 @@ impl Scene {
                     radius,
                     inner_radius,
                 } => Shape::Disk(Disk {
-                    world_from_object: s.world_from_object,
+                    world_from_object: render_from_object.as_mat4(),
                     height: *height,
                     radius: *radius,
                     inner_radius: *inner_radius,
@@ -164,13 +173,15 @@ impl Scene {
             );
         }
         let mut infinite_lights = Vec::new();
+        let to_render =
+            |p: Vec3| Vec3A::from(render_from_world.transform_point3(p.as_dvec3()).as_vec3());
         for l in &desc.lights {
             lights.push(match *l {
                 LightDesc::Point {
                     position,
                     intensity,
                 } => Light::Point {
-                    p: position.into(),
+                    p: to_render(position),
                     intensity,
                 },
                 LightDesc::Spot {
@@ -180,7 +191,7 @@ impl Scene {
                     cone_angle_deg,
                     cone_delta_deg,
                 } => Light::Spot {
-                    p: position.into(),
+                    p: to_render(position),
                     axis: Vec3A::from(direction).normalize(),
                     intensity,
                     cos_total: cone_angle_deg.to_radians().cos(),
@@ -214,7 +225,16 @@ impl Scene {
             lights,
             chooser,
             infinite_lights,
-            camera: Camera::new(&desc.camera, width, height),
+            camera: Camera::new(
+                &CameraDesc {
+                    camera_from_world: (desc.camera.camera_from_world.as_dmat4()
+                        * render_from_world.inverse())
+                    .as_mat4(),
+                    ..desc.camera.clone()
+                },
+                width,
+                height,
+            ),
             filter: Filter::new(&desc.filter),
             sampler: desc.sampler.kind,
             seed: desc.sampler.seed,
@@ -250,6 +270,21 @@ impl Scene {
     }
 }
 
+/// pbrt-v4's "cameraworld" rendering space: world space moved so that the camera's
+/// position is the origin (axes unchanged). The identity if the camera matrix is singular.
+fn render_from_world(camera: &CameraDesc) -> DMat4 {
+    let eye = camera
+        .camera_from_world
+        .as_dmat4()
+        .inverse()
+        .transform_point3(DVec3::ZERO);
+    if eye.is_finite() {
+        DMat4::from_translation(-eye)
+    } else {
+        DMat4::IDENTITY
+    }
+}
+
 fn swaps_handedness(m: &Mat4) -> bool {
     glam::Mat3::from_mat4(*m).determinant() < 0.0
 }
@@ -274,13 +309,15 @@ fn check_mesh(m: &MeshData) -> Result<(), String> {
     Ok(())
 }
 
-fn to_world(m: &MeshData, xf: &Mat4, flip: bool) -> TriangleMesh {
-    let normal_xf = glam::Mat3::from_mat4(*xf).inverse().transpose();
+/// The mesh in rendering space: positions through `xf` in f64 (rounded once, at the end),
+/// normals through its inverse transpose.
+fn to_render(m: &MeshData, xf: &DMat4, flip: bool) -> TriangleMesh {
+    let normal_xf = glam::Mat3::from_mat4(xf.as_mat4()).inverse().transpose();
     TriangleMesh {
         positions: m
             .positions
             .iter()
-            .map(|p| Vec3A::from(xf.transform_point3(*p)))
+            .map(|p| Vec3A::from(xf.transform_point3(p.as_dvec3()).as_vec3()))
             .collect(),
         normals: m
             .normals
