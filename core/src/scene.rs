@@ -129,7 +129,13 @@ impl Scene {
                         reason,
                     })?;
                     triangles += mesh.triangle_count();
-                    Shape::Mesh(to_render(&mesh, &render_from_object, flip))
+                    Shape::Mesh(to_render(
+                        &mesh,
+                        &render_from_object,
+                        flip,
+                        i,
+                        &mut warnings,
+                    ))
                 }
                 ShapeKind::Sphere { radius } => Shape::Sphere(Sphere {
                     world_from_object: render_from_object.as_mat4(),
@@ -306,28 +312,124 @@ fn check_mesh(m: &MeshData) -> Result<(), String> {
     if !m.uvs.is_empty() && m.uvs.len() != n {
         return Err(format!("{} uvs for {n} vertices", m.uvs.len()));
     }
+    // The parser refuses these with file:line; a description from elsewhere meets the
+    // same guard here rather than a BVH of NaN boxes.
+    if let Some(i) = m.positions.iter().position(|p| !p.is_finite()) {
+        return Err(format!("vertex {i} is not finite ({})", m.positions[i]));
+    }
     Ok(())
 }
 
 /// The mesh in rendering space: positions through `xf` in f64 (rounded once, at the end),
-/// normals through its inverse transpose.
-fn to_render(m: &MeshData, xf: &DMat4, flip: bool) -> TriangleMesh {
+/// normals through its inverse transpose. Vertex normals and uvs that are not finite (or
+/// normals of zero length) are repaired ([`repair_from_neighbours`]), with a warning
+/// naming shape `shape`.
+fn to_render(
+    m: &MeshData,
+    xf: &DMat4,
+    flip: bool,
+    shape: usize,
+    warnings: &mut Vec<String>,
+) -> TriangleMesh {
     let normal_xf = glam::Mat3::from_mat4(xf.as_mat4()).inverse().transpose();
+    let normals: Vec<Vec3> = m
+        .normals
+        .iter()
+        .map(|n| (normal_xf * *n).normalize_or_zero())
+        .collect();
+    let normals = match repair_from_neighbours(&normals, &m.indices, |n| *n != Vec3::ZERO) {
+        Repair::Clean => normals,
+        Repair::Fixed(fixed, count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} vertex normals are not finite or zero; each takes the mean of its neighbours'"
+            ));
+            fixed.into_iter().map(|n| n.normalize_or_zero()).collect()
+        }
+        Repair::Drop(count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} vertex normals are not finite or zero and have no valid neighbours; the mesh is shaded with its geometric normals"
+            ));
+            Vec::new()
+        }
+    };
+    let uvs3: Vec<Vec3> = m.uvs.iter().map(|uv| uv.extend(0.0)).collect();
+    let uvs = match repair_from_neighbours(&uvs3, &m.indices, |_| true) {
+        Repair::Clean => m.uvs.clone(),
+        Repair::Fixed(fixed, count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} uvs are not finite; each takes the mean of its neighbours'"
+            ));
+            fixed.into_iter().map(|uv| uv.truncate()).collect()
+        }
+        Repair::Drop(count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} uvs are not finite and have no valid neighbours; the mesh uses pbrt's default uvs"
+            ));
+            Vec::new()
+        }
+    };
     TriangleMesh {
         positions: m
             .positions
             .iter()
             .map(|p| Vec3A::from(xf.transform_point3(p.as_dvec3()).as_vec3()))
             .collect(),
-        normals: m
-            .normals
-            .iter()
-            .map(|n| Vec3A::from((normal_xf * *n).normalize_or(Vec3::Z)))
-            .collect(),
-        uvs: m.uvs.clone(),
+        normals: normals.into_iter().map(Vec3A::from).collect(),
+        uvs,
         indices: m.indices.clone(),
         flip_normals: flip,
     }
+}
+
+/// What [`repair_from_neighbours`] did.
+enum Repair {
+    /// Every value was valid.
+    Clean,
+    /// The values with the bad ones replaced, and how many were bad.
+    Fixed(Vec<Vec3>, usize),
+    /// Some bad value had no valid neighbour: drop the attribute (this many were bad).
+    Drop(usize),
+}
+
+/// Replaces each bad per-vertex value (not finite, or failing `valid`) by the mean of the
+/// valid values at the vertices it shares a triangle with. On a smooth mesh that is what
+/// the value would have been to first order; on a flat one it is exact.
+fn repair_from_neighbours(
+    values: &[Vec3],
+    indices: &[u32],
+    valid: impl Fn(&Vec3) -> bool,
+) -> Repair {
+    let good = |v: &Vec3| v.is_finite() && valid(v);
+    let bad = values.iter().filter(|v| !good(v)).count();
+    if bad == 0 {
+        return Repair::Clean;
+    }
+    let mut sum = vec![(Vec3::ZERO, 0u32); values.len()];
+    for t in indices.chunks_exact(3) {
+        for (i, &a) in t.iter().enumerate() {
+            if good(&values[a as usize]) {
+                continue;
+            }
+            for &b in [t[(i + 1) % 3], t[(i + 2) % 3]].iter() {
+                if good(&values[b as usize]) {
+                    sum[a as usize].0 += values[b as usize];
+                    sum[a as usize].1 += 1;
+                }
+            }
+        }
+    }
+    let mut fixed = values.to_vec();
+    for (i, v) in fixed.iter_mut().enumerate() {
+        if !good(v) {
+            let (s, n) = sum[i];
+            let mean = s / n.max(1) as f32;
+            if n == 0 || !good(&mean) {
+                return Repair::Drop(bad);
+            }
+            *v = mean;
+        }
+    }
+    Repair::Fixed(fixed, bad)
 }
 
 fn add_area_lights(
