@@ -121,17 +121,68 @@ pub fn coordinate_system(n: Vec3A) -> (Vec3A, Vec3A) {
 mod tests {
     use super::*;
 
-    #[test]
-    fn coordinate_system_is_orthonormal() {
-        for n in [
+    /// Normals where orthonormal-basis constructions break: ±z exactly (Frisvad's 1/(1 + z)
+    /// divides by zero at −z), a hair from −z (where a branch on z = −1 misses and the
+    /// cancellation in 1 + z is total), the axes, signed zeros, and a generic one.
+    fn hard_normals() -> Vec<Vec3A> {
+        vec![
             Vec3A::Z,
             -Vec3A::Z,
+            Vec3A::new(0.0, 0.0, -1.0),
+            Vec3A::new(1e-7, 1e-7, -1.0).normalize(),
+            Vec3A::new(-1e-7, 1e-7, -1.0).normalize(),
+            Vec3A::new(1e-7, -1e-7, 1.0).normalize(),
+            Vec3A::new(1e-20, 0.0, -1.0).normalize(),
+            Vec3A::new(-0.0, -0.0, -1.0),
             Vec3A::new(0.3, -0.4, 0.5).normalize(),
             Vec3A::X,
-        ] {
+            -Vec3A::X,
+            Vec3A::Y,
+            -Vec3A::Y,
+            Vec3A::new(1.0, -0.0, 0.0),
+            Vec3A::new(0.0, 1.0, -0.0),
+        ]
+    }
+
+    /// Orthonormality of (a, b, n) to `tol`, and right-handedness.
+    fn assert_orthonormal(a: Vec3A, b: Vec3A, n: Vec3A, tol: f32) {
+        assert!(a.is_finite() && b.is_finite(), "n {n}: a {a}, b {b}");
+        for (name, v) in [("|a|", a.length()), ("|b|", b.length())] {
+            assert!((v - 1.0).abs() < tol, "n {n}: {name} = {v}");
+        }
+        for (name, v) in [("a·n", a.dot(n)), ("b·n", b.dot(n)), ("a·b", a.dot(b))] {
+            assert!(v.abs() < tol, "n {n}: {name} = {v}");
+        }
+        assert!((a.cross(b).dot(n) - 1.0).abs() < tol, "n {n}: not right-handed");
+    }
+
+    #[test]
+    fn coordinate_system_is_orthonormal_to_1e_minus_6_even_at_and_near_minus_z() {
+        for n in hard_normals() {
             let (a, b) = coordinate_system(n);
-            assert!((a.length() - 1.0).abs() < 1e-6 && (b.length() - 1.0).abs() < 1e-6);
-            assert!(a.dot(n).abs() < 1e-6 && b.dot(n).abs() < 1e-6 && a.dot(b).abs() < 1e-6);
+            assert_orthonormal(a, b, n, 1e-6);
+        }
+    }
+
+    #[test]
+    fn shading_frames_are_orthonormal_to_1e_minus_6_at_and_near_minus_z() {
+        // The BSDFs' frame (bsdf::Frame), from a normal and a ∂p/∂u that may be anything:
+        // usable, parallel to n, zero, or NaN (a degenerate uv parameterisation).
+        for n in hard_normals() {
+            for dpdu in [
+                Vec3A::X,
+                Vec3A::new(0.3, 0.9, -0.2),
+                n,
+                -n * 1e-30,
+                Vec3A::ZERO,
+                Vec3A::NAN,
+            ] {
+                let f = crate::bsdf::Frame::new(n, dpdu);
+                assert_orthonormal(f.x, f.y, n, 1e-6);
+                // to_local and to_world stay inverses.
+                let v = Vec3A::new(0.2, -0.7, 0.4).normalize();
+                assert!((f.to_world(f.to_local(v)) - v).length() < 1e-6, "n {n}, dpdu {dpdu}");
+            }
         }
     }
 
