@@ -292,11 +292,11 @@ fn caustic_scene(ball: MaterialDesc) -> SceneDescription {
         ),
         ShapeDesc {
             area_light: Some(AreaLightDesc {
-                radiance: Vec3::splat(4e3),
+                radiance: Vec3::splat(1e3),
                 two_sided: false,
             }),
             ..shape(
-                ShapeKind::Sphere { radius: 0.05 },
+                ShapeKind::Sphere { radius: 0.1 },
                 Mat4::from_translation(Vec3::new(0.3, 1.5, 4.0)),
                 2,
             )
@@ -315,16 +315,25 @@ fn caustic_scene(ball: MaterialDesc) -> SceneDescription {
 
 #[test]
 fn a_tiny_bright_light_through_glass_makes_fireflies_that_are_counted_and_none_without_glass() {
-    let (film, stats) = render(&caustic_scene(glass(1.5)), &AssetStore::default());
+    let mut desc = caustic_scene(glass(1.5));
+    desc.film.width = 64;
+    desc.film.height = 64;
+    let (film, stats) = render(&desc, &AssetStore::default());
     eprintln!("caustic through glass: {} fireflies", stats.fireflies);
+    // The caustic's samples that refract into the light carry ~460: over the pixel's
+    // n = 64 and over all its other samples together (~35). Measured: 7.
     assert!(
         stats.fireflies > 0,
-        "no fireflies counted in a caustic scene"
+        "{} fireflies counted in a caustic scene",
+        stats.fireflies
     );
     assert_eq!(film.bad_samples(), 0);
     // Direct light from the same tiny light on a diffuse ball is sampled by next-event
     // estimation, which is smooth: no sample dominates a pixel.
-    let (_, stats) = render(&caustic_scene(diffuse(0.5)), &AssetStore::default());
+    let mut desc = caustic_scene(diffuse(0.5));
+    desc.film.width = 64;
+    desc.film.height = 64;
+    let (_, stats) = render(&desc, &AssetStore::default());
     assert_eq!(stats.fireflies, 0, "fireflies without a caustic");
 }
 

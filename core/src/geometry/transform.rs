@@ -153,7 +153,10 @@ mod tests {
         for (name, v) in [("a·n", a.dot(n)), ("b·n", b.dot(n)), ("a·b", a.dot(b))] {
             assert!(v.abs() < tol, "n {n}: {name} = {v}");
         }
-        assert!((a.cross(b).dot(n) - 1.0).abs() < tol, "n {n}: not right-handed");
+        assert!(
+            (a.cross(b).dot(n) - 1.0).abs() < tol,
+            "n {n}: not right-handed"
+        );
     }
 
     #[test]
@@ -181,7 +184,10 @@ mod tests {
                 assert_orthonormal(f.x, f.y, n, 1e-6);
                 // to_local and to_world stay inverses.
                 let v = Vec3A::new(0.2, -0.7, 0.4).normalize();
-                assert!((f.to_world(f.to_local(v)) - v).length() < 1e-6, "n {n}, dpdu {dpdu}");
+                assert!(
+                    (f.to_world(f.to_local(v)) - v).length() < 1e-6,
+                    "n {n}, dpdu {dpdu}"
+                );
             }
         }
     }
