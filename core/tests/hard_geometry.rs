@@ -503,3 +503,61 @@ fn zero_area_and_duplicate_vertex_triangles_are_never_hit_and_do_not_hide_their_
         assert!(h.n.is_finite() && h.dpdu.is_finite() && h.dpdu != Vec3A::ZERO);
     }
 }
+
+#[test]
+fn at_1e5_from_the_origin_spawned_rays_never_rehit_their_surface_nor_escape_a_closed_cube() {
+    // Hit points 1e5 away carry error bounds of ~0.04 (γ(7)·|p|): the spawn offset must
+    // use them (a fixed epsilon of 1e-4 is a hundredth of the f32 spacing there, 1/128).
+    // What error bounds cannot do is place a point whose error box straddles an edge:
+    // within ~0.04 of one, the rounded hit may lie on (or past) the neighbouring face,
+    // and a ray leaving towards that face escapes (pbrt-v4's method shares this; the
+    // renderer's camera-world space keeps such errors at the camera's scale). Away from
+    // edges by more than twice the bound, nothing may escape.
+    let offset = Vec3A::new(1e5, -1e5, 1e5);
+    let mut cube = grid_cube(2);
+    for p in &mut cube.positions {
+        *p += offset;
+    }
+    let accel = Accel::build(vec![Shape::Mesh(cube)]);
+    let mut rng = Rng(29);
+    let (mut rehits, mut escapes, mut near_edge_escapes) = (0, 0, 0);
+    for k in 0..20_000 {
+        let o = offset + (Vec3A::new(rng.f(), rng.f(), rng.f()) * 1.6 - Vec3A::splat(0.8));
+        let h = accel
+            .intersect(&Ray { o, d: rng.unit() }, f32::INFINITY)
+            .expect("a ray from inside a closed cube hits it");
+        // Back into the cube, grazing every other time.
+        let inward = h.n * h.n.dot(o - h.p).signum();
+        let mut d = rng.unit();
+        if d.dot(inward) < 0.0 {
+            d = -d;
+        }
+        if k % 2 == 0 {
+            d = (d - inward * d.dot(inward) + inward * 1e-3).normalize();
+        }
+        let r = spawn_ray(h.p, h.p_error, h.n, d);
+        match accel.intersect(&r, f32::INFINITY) {
+            Some(h2) if h2.t < 1e-3 => rehits += 1,
+            Some(_) => {}
+            None => {
+                // Distance of the hit from the nearest edge of its face.
+                let q = (h.p - offset).abs();
+                let tangential = q - (q * h.n.abs());
+                let from_edge = 1.0 - tangential.max_element();
+                if from_edge > 2.0 * h.p_error.max_element() {
+                    escapes += 1;
+                } else {
+                    near_edge_escapes += 1;
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{near_edge_escapes} of 20000 spawned rays escaped within the error bound of an edge"
+    );
+    assert_eq!(
+        (rehits, escapes),
+        (0, 0),
+        "re-hits, and escapes away from edges, at 1e5"
+    );
+}
