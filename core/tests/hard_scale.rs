@@ -87,7 +87,8 @@ fn reference(dir: &Path) -> RgbImage {
     downsample_to(&r, SIZE, SIZE).expect("reference downsamples")
 }
 
-/// relMSE against the reference of the transformed render and of the original one.
+/// relMSE against the reference of the transformed render and of the original one;
+/// asserts that their mean biases agree within [`MAX_BIAS_SHIFT`].
 fn rel_mse_transformed_and_original(world: &str, camera: &str) -> Option<(f64, f64)> {
     let dir = cornell_dir()?;
     let reference = reference(&dir);
@@ -110,8 +111,23 @@ fn rel_mse_transformed_and_original(world: &str, camera: &str) -> Option<(f64, f
         b.mean_bias,
         a.mean_bias
     );
+    for c in 0..3 {
+        let shift = b.mean_bias[c] - a.mean_bias[c];
+        assert!(
+            shift.abs() < MAX_BIAS_SHIFT,
+            "{world}: channel {c}'s mean moved by {shift:+.4} against the original's"
+        );
+    }
     Some((b.rel_mse, a.rel_mse))
 }
+
+/// How far the transformed image's mean may move from the original's (relative). The
+/// two share their sample sequences, so the means differ only where paths diverge:
+/// measured 0.25% at the 1e5 offset, under 1e-6 for the scales. A spawn offset of a
+/// fixed 1e-4 in place of the error bounds shifts it by +1.0% at 1e-3 (leaks) and −1.2%
+/// at 1e3 (acne) while relMSE rises by 39% and only 7%: the mean is the finer test of
+/// a small systematic error.
+const MAX_BIAS_SHIFT: f64 = 0.006;
 
 /// The bound. Both renders use the same seed and sample counts, so they draw the same
 /// sample sequences and their noise is nearly the same: their relMSE against the
