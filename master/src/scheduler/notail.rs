@@ -54,6 +54,9 @@ impl Default for NoTailConfig {
 /// scheduler quadratic in the cluster size (measured on 330 and 1,000 nodes).
 const REFRESH: Duration = Duration::from_millis(5);
 
+/// How long the cluster's summed rate stays fresh: it moves only as rates are learned.
+const CAPACITY_REFRESH: Duration = Duration::from_millis(100);
+
 /// How long a refusal stands when nothing is queued and the node's own leases stay
 /// as they were.
 const RECHECK: Duration = Duration::from_millis(2);
@@ -68,7 +71,7 @@ pub struct NoTail {
     /// The latest-finishing live leases and the work in flight.
     tail: TailIndex,
     /// Σ rate × threads over the workers, and when it was computed: rates move slowly,
-    /// so it is reused for [`REFRESH`].
+    /// so it is reused for [`CAPACITY_REFRESH`].
     capacity: Option<(Duration, f64)>,
     /// Per worker with a known rate: (worker, seconds until a thread frees, rate), and
     /// when it was computed (rule 2 compares a node with every other). Reused for
@@ -141,9 +144,20 @@ impl NoTail {
         // Rule 2 applies only when the queue is nearly drained: the rest of the cluster
         // would empty it before this node finished the bucket.
         let cluster = self.capacity(view);
+        let drain = jb.pending_work() / cluster.max(1e-12);
+        let own = jb.work(first, view.rates()) / rate;
+        // Far from the end any bound on when a thread frees will do: one running lease's.
+        let bound = view
+            .leases_of(worker)
+            .find(|l| l.started)
+            .and_then(|l| view.remaining_secs(&l))
+            .unwrap_or(f64::INFINITY);
+        if drain > own + bound {
+            return Some(Pick::Pending { job, index: first });
+        }
         let avail = Self::avail(view, worker);
-        let mine = avail + jb.work(first, view.rates()) / rate;
-        if jb.pending_work() / cluster.max(1e-12) > mine {
+        let mine = avail + own;
+        if drain > mine {
             return Some(Pick::Pending { job, index: first });
         }
         if self
@@ -187,7 +201,7 @@ impl NoTail {
     /// Σ rate × threads over the workers (pixel-samples per second).
     fn capacity(&mut self, view: &View<'_>) -> f64 {
         match self.capacity {
-            Some((t, c)) if view.now() < t + REFRESH => c,
+            Some((t, c)) if view.now() < t + CAPACITY_REFRESH => c,
             _ => {
                 let c = view
                     .workers()
