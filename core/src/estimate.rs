@@ -16,8 +16,9 @@ use crate::metrics::EPS;
 /// Two-sided normal quantile at 95% confidence.
 pub const Z_95: f64 = 1.959_963_984_540_054;
 
-/// An estimate of an image's (or a region's) error from its own variance.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+/// An estimate of an image's (or a region's) error from its own variance. Serialisable:
+/// a finished job's status carries one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ErrorEstimate {
     /// Estimated `mean(Var[value] / (value² + ε))` over pixels and channels: the
     /// relative MSE against the converged image.

@@ -1,11 +1,12 @@
-//! Writing a finished job's image into the data dir: `JOB.exr` and `JOB.png`.
+//! Writing a finished job's image into the data dir: `JOB.exr` (with the job's
+//! attributes and its estimated error) and `JOB.png`.
 //!
 //! Runs on a blocking thread; must not hold the master's state lock.
 
 use std::path::{Path, PathBuf};
 
 use rayfarm_core::Film;
-
+use rayfarm_core::estimate::estimate;
 use rayfarm_core::image;
 
 /// Paths of a job's images.
@@ -16,14 +17,18 @@ pub fn paths(data_dir: &Path, job: rayfarm_protocol::JobId) -> (PathBuf, PathBuf
     )
 }
 
-/// Writes both images, with `attributes` in the EXR header.
+/// Writes both images, with `attributes` in the EXR header followed by the film's
+/// estimated error ([`image::ExrMeta::push_estimate`] of [`estimate`] over its pixels:
+/// the same figure the job's status reports).
 pub fn write(
     exr: &Path,
     png: &Path,
     film: &Film,
     attributes: Vec<(String, String)>,
 ) -> Result<(), String> {
-    image::write_exr(exr, film, &image::ExrMeta { attributes })
+    let mut meta = image::ExrMeta { attributes };
+    meta.push_estimate(&estimate(film.pixels()));
+    image::write_exr(exr, film, &meta)
         .map_err(|e| format!("{}: {e}", exr.display()))?;
     image::write_png(png, film).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(())

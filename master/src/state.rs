@@ -56,6 +56,9 @@ pub struct Job {
     pub asset_bytes_sent: u64,
     /// Merged buckets: who rendered each, in how long (for `rayfarm report`).
     pub blocks: Vec<rayfarm_protocol::BlockRecord>,
+    /// The final film's error estimated from its own variance; set when the last bucket
+    /// merges (the film changes no more), `None` until then.
+    pub estimated_error: Option<rayfarm_core::estimate::ErrorEstimate>,
 }
 
 /// A worker connection as the master keeps it.
@@ -193,6 +196,7 @@ impl State {
                 writing: false,
                 asset_bytes_sent: 0,
                 blocks: Vec::new(),
+                estimated_error: None,
             },
         );
         let now = self.now();
@@ -486,6 +490,8 @@ impl State {
                 Output::JobComplete(job) => {
                     if let Some(j) = self.jobs.get_mut(&job) {
                         j.finished = Some(Instant::now());
+                        j.estimated_error =
+                            Some(rayfarm_core::estimate::estimate(j.film.pixels()));
                         j.writing = true;
                         j.assets = AssetStore::default();
                         self.to_write.push(job);
@@ -567,6 +573,7 @@ impl State {
                     finished_s: j
                         .finished
                         .map(|t| t.duration_since(self.epoch).as_secs_f64()),
+                    estimated_error: j.estimated_error,
                 }
             })
             .collect();

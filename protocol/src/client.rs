@@ -2,6 +2,7 @@
 //!
 //! Every client request gets exactly one reply; the connection may carry many.
 
+use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_core::{AssetId, SceneDescription};
 use serde::{Deserialize, Serialize};
 
@@ -181,6 +182,10 @@ pub struct JobStatus {
     pub started_s: Option<f64>,
     /// Seconds from the master's start to its last merge (or its failure or cancellation).
     pub finished_s: Option<f64>,
+    /// The final image's error estimated from its own per-pixel variance
+    /// ([`rayfarm_core::estimate`]): set once every bucket has merged, `None` before and
+    /// for jobs that failed or were cancelled before that.
+    pub estimated_error: Option<ErrorEstimate>,
 }
 
 /// A worker's connection state, as the master sees it.

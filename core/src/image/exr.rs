@@ -10,7 +10,8 @@
 //! | `spp` | samples that reached the pixel |
 //! | `time` | seconds spent on the pixel's samples |
 //!
-//! plus one text attribute per [`ExrMeta`] entry.
+//! plus one text attribute per [`ExrMeta`] entry, among them the image's estimated error
+//! ([`ExrMeta::push_estimate`], `rayfarm.estimated_*`); [`read_exr_attributes`] reads them back.
 
 use std::collections::HashSet;
 use std::path::Path;
@@ -23,6 +24,7 @@ use exr::prelude::{
 };
 
 use super::{ImageError, RgbImage};
+use crate::estimate::ErrorEstimate;
 use crate::film::Film;
 
 /// Text attributes written into the EXR header beside the pixels.
@@ -32,6 +34,31 @@ pub struct ExrMeta {
     /// Names must be non-empty, unique, and not an attribute OpenEXR reserves
     /// (`channels`, `owner`, `comments`, …); names and values must be Latin-1.
     pub attributes: Vec<(String, String)>,
+}
+
+/// Attribute holding [`ErrorEstimate::rel_mse`]: the image's relative MSE against the
+/// converged image, estimated from its own variance.
+pub const ESTIMATED_REL_MSE: &str = "rayfarm.estimated_rel_mse";
+/// Attribute holding [`ErrorEstimate::rel_error_95`]: the 95% half-width of a pixel's
+/// value, relative to it, RMS over the image.
+pub const ESTIMATED_REL_ERROR_95: &str = "rayfarm.estimated_rel_error_95";
+/// Attribute holding [`ErrorEstimate::unknown`]: pixels with fewer than two samples, for
+/// which no variance is known (the estimate is a lower bound when it is not 0).
+pub const ESTIMATED_UNKNOWN_PIXELS: &str = "rayfarm.estimated_unknown_pixels";
+
+impl ExrMeta {
+    /// Appends the three `rayfarm.estimated_*` attributes of `e`. Floats are written in
+    /// Rust's shortest round-trip form, so they parse back to the same `f64`.
+    pub fn push_estimate(&mut self, e: &ErrorEstimate) {
+        self.attributes.extend([
+            (ESTIMATED_REL_MSE.to_owned(), format!("{:e}", e.rel_mse)),
+            (
+                ESTIMATED_REL_ERROR_95.to_owned(),
+                format!("{:e}", e.rel_error_95()),
+            ),
+            (ESTIMATED_UNKNOWN_PIXELS.to_owned(), e.unknown.to_string()),
+        ]);
+    }
 }
 
 /// Writes `film` to `path` as described in the module documentation.
@@ -113,6 +140,29 @@ fn text_attributes(
         let text = Text::new_or_none(value).ok_or_else(|| refuse(name, "value is not Latin-1"))?;
         out.insert(key, AttributeValue::Text(text));
     }
+    Ok(out)
+}
+
+/// Every text attribute of the file, header-wide and per layer, as `(name, value)`
+/// sorted by name; reads the headers only, not the pixels. Non-text attributes are left out.
+pub fn read_exr_attributes(path: &Path) -> Result<Vec<(String, String)>, ImageError> {
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|source| {
+        ImageError::Exr {
+            path: path.to_owned(),
+            source,
+        }
+    })?;
+    let mut out: Vec<(String, String)> = meta
+        .headers
+        .iter()
+        .flat_map(|h| h.shared_attributes.other.iter().chain(&h.own_attributes.other))
+        .filter_map(|(name, value)| match value {
+            AttributeValue::Text(t) => Some((name.to_string(), t.to_string())),
+            _ => None,
+        })
+        .collect();
+    out.sort();
+    out.dedup();
     Ok(out)
 }
 
@@ -303,6 +353,36 @@ mod tests {
             attr("rayfarm.relMSE.against.TungstenReference"),
             Some(AttributeValue::Text(Text::from("0.0125")))
         );
+    }
+
+    #[test]
+    fn estimated_error_attributes_round_trip_exactly() {
+        let film = known_film();
+        let e = crate::estimate::estimate(film.pixels());
+        // The known film has noisy pixels, one-sample pixels and an empty one.
+        assert!(e.rel_mse > 0.0 && e.unknown > 0, "{e:?}");
+        let mut m = meta();
+        m.push_estimate(&e);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("film.exr");
+        write_exr(&path, &film, &m).unwrap();
+        let attrs = read_exr_attributes(&path).unwrap();
+        let get = |name: &str| {
+            attrs
+                .iter()
+                .find(|(n, _)| n == name)
+                .map(|(_, v)| v.clone())
+                .unwrap_or_else(|| panic!("no attribute {name} in {attrs:?}"))
+        };
+        assert_eq!(get(ESTIMATED_REL_MSE).parse::<f64>().unwrap(), e.rel_mse);
+        assert_eq!(
+            get(ESTIMATED_REL_ERROR_95).parse::<f64>().unwrap(),
+            e.rel_error_95()
+        );
+        assert_eq!(get(ESTIMATED_UNKNOWN_PIXELS), e.unknown.to_string());
+        // The caller's attributes are there too, and nothing that is not text.
+        assert_eq!(get("scene"), "cornell-box");
+        assert_eq!(attrs.len(), 3 + 3, "{attrs:?}");
     }
 
     #[test]

@@ -10,6 +10,7 @@
 //! - [`write_png`]: clamped sRGB 8-bit preview.
 //! - [`read_exr_rgb`]: the first RGB(A) layer of any EXR as linear f32.
 //! - [`read_exr_channel`]: one named channel (`time`, `spp`) as f32.
+//! - [`read_exr_attributes`]: the text attributes (e.g. `rayfarm.estimated_rel_mse`).
 
 mod exr;
 mod png;
@@ -20,7 +21,10 @@ use thiserror::Error;
 
 use crate::film::Film;
 
-pub use self::exr::{ExrMeta, read_exr_channel, read_exr_rgb, write_exr};
+pub use self::exr::{
+    ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta,
+    read_exr_attributes, read_exr_channel, read_exr_rgb, write_exr,
+};
 pub use self::png::{write_png, write_png_rgb8};
 
 /// Why an image could not be written, read or resampled.

@@ -1,5 +1,6 @@
-//! A small hand-written SVG chart writer for the simulator's report: line charts with
-//! error bars (linear or log x) and grouped, stacked bar charts with error bars.
+//! A small hand-written SVG chart writer for the simulator's report and the error
+//! benchmark: line charts with error bars (linear or log x, linear or log y) and grouped,
+//! stacked bar charts with error bars.
 //!
 //! Strings in, a self-contained SVG document out. It knows nothing of simulations and
 //! draws no data it is not given; axis ranges come from the data (and zero).
@@ -70,6 +71,9 @@ pub struct LineChart {
     pub y_label: String,
     /// Logarithmic x axis (every x must be > 0).
     pub log_x: bool,
+    /// Logarithmic y axis, spanning whole decades; points with `y ≤ 0` are left out of
+    /// it and of the lines.
+    pub log_y: bool,
     /// Tick positions on x; empty: chosen from the range.
     pub x_ticks: Vec<f64>,
     /// The lines.
@@ -156,19 +160,70 @@ fn fmt_tick(v: f64) -> String {
     }
 }
 
+/// `10^k` as a tick label: plain from 0.01 to 1000, else `1e-5`.
+fn fmt_decade(k: i32) -> String {
+    match k {
+        0..=3 => 10i64.pow(k as u32).to_string(),
+        -2..=-1 => format!("0.{}1", "0".repeat((-k - 1) as usize)),
+        _ => format!("1e{k}"),
+    }
+}
+
+/// The y axis of a [`Frame`].
+#[derive(Clone, Copy)]
+enum YAxis {
+    /// From 0 to a little above the largest value.
+    Linear {
+        /// The largest value drawn.
+        max: f64,
+    },
+    /// Whole decades `10^lo ..= 10^hi`.
+    Log {
+        /// Exponent of the bottom.
+        lo: f64,
+        /// Exponent of the top, above `lo`.
+        hi: f64,
+    },
+}
+
+impl YAxis {
+    /// The decades covering the positive values of `ys` (one decade when there are none).
+    fn log_of(ys: impl Iterator<Item = f64>) -> Self {
+        let (lo, hi) = ys
+            .filter(|y| *y > 0.0 && y.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+                (a.min(y), b.max(y))
+            });
+        if lo > hi {
+            return YAxis::Log { lo: 0.0, hi: 1.0 };
+        }
+        let (lo, mut hi) = (lo.log10().floor(), hi.log10().ceil());
+        if hi <= lo {
+            hi = lo + 1.0;
+        }
+        YAxis::Log { lo, hi }
+    }
+}
+
 /// The frame shared by both kinds: document head, title, axes box and y ticks.
 struct Frame {
     out: String,
+    /// Bottom and top of the plot, in axis units (exponents on a log axis).
     y0: f64,
     y1: f64,
+    log_y: bool,
 }
 
 impl Frame {
     fn new(title: &str, y_label: &str, y_max: f64) -> Self {
-        let y1 = if y_max > 0.0 && y_max.is_finite() {
-            y_max * 1.08
-        } else {
-            1.0
+        Self::with_axis(title, y_label, YAxis::Linear { max: y_max })
+    }
+
+    fn with_axis(title: &str, y_label: &str, axis: YAxis) -> Self {
+        let (y0, y1, log_y) = match axis {
+            YAxis::Linear { max } if max > 0.0 && max.is_finite() => (0.0, max * 1.08, false),
+            YAxis::Linear { .. } => (0.0, 1.0, false),
+            YAxis::Log { lo, hi } => (lo, hi, true),
         };
         let mut out = String::new();
         let _ = write!(
@@ -180,17 +235,31 @@ impl Frame {
             W / 2.0,
             escape(title)
         );
-        let mut f = Self { out, y0: 0.0, y1 };
+        let mut f = Self {
+            out,
+            y0,
+            y1,
+            log_y,
+        };
         let (px0, px1) = (LEFT, W - RIGHT);
-        for t in nice_ticks(0.0, y1, 6) {
+        let ticks: Vec<(f64, String)> = if log_y {
+            (y0 as i64..=y1 as i64)
+                .map(|k| (10f64.powi(k as i32), fmt_decade(k as i32)))
+                .collect()
+        } else {
+            nice_ticks(0.0, y1, 6)
+                .into_iter()
+                .map(|t| (t, fmt_tick(t)))
+                .collect()
+        };
+        for (t, label) in ticks {
             let y = f.py(t);
             let _ = writeln!(
                 f.out,
                 "<line x1=\"{px0}\" y1=\"{y:.1}\" x2=\"{px1}\" y2=\"{y:.1}\" stroke=\"#e5e5e5\"/>\
-                 <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{}</text>",
+                 <text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{label}</text>",
                 px0 - 6.0,
                 y + 4.0,
-                fmt_tick(t)
             );
         }
         let _ = writeln!(
@@ -203,12 +272,13 @@ impl Frame {
     }
 
     fn py(&self, v: f64) -> f64 {
+        let v = if self.log_y { v.max(1e-300).log10() } else { v };
         let t = (v - self.y0) / (self.y1 - self.y0);
         H - BOTTOM - t * (H - TOP - BOTTOM)
     }
 
     fn error_bar(&mut self, x: f64, lo: f64, hi: f64, color: &str) {
-        if hi - lo <= 0.0 {
+        if hi - lo <= 0.0 || (self.log_y && lo <= 0.0) {
             return;
         }
         let (a, b) = (self.py(lo), self.py(hi));
@@ -261,13 +331,22 @@ impl Frame {
 impl LineChart {
     /// The chart as an SVG document.
     pub fn to_svg(&self) -> String {
+        // A log axis cannot show y ≤ 0: such points are not drawn at all.
+        let shown = |p: &Pt| !self.log_y || p.y > 0.0;
         let all = || {
             self.lines
                 .iter()
                 .flat_map(|l| &l.points)
                 .chain(self.marks.iter().map(|m| &m.at))
+                .filter(|p| shown(p))
         };
-        let y_max = all().map(|p| p.hi.max(p.y)).fold(0.0, f64::max);
+        let axis = if self.log_y {
+            YAxis::log_of(all().flat_map(|p| [p.y, p.lo, p.hi]))
+        } else {
+            YAxis::Linear {
+                max: all().map(|p| p.hi.max(p.y)).fold(0.0, f64::max),
+            }
+        };
         let tx = |x: f64| if self.log_x { x.max(1e-300).log10() } else { x };
         let (mut x0, mut x1) = all().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
             (a.min(tx(p.x)), b.max(tx(p.x)))
@@ -281,7 +360,7 @@ impl LineChart {
         let pad = (x1 - x0) * 0.04;
         let (x0, x1) = (x0 - pad, x1 + pad);
         let px = move |x: f64| LEFT + (tx(x) - x0) / (x1 - x0) * (W - LEFT - RIGHT);
-        let mut f = Frame::new(&self.title, &self.y_label, y_max);
+        let mut f = Frame::with_axis(&self.title, &self.y_label, axis);
         let ticks = if !self.x_ticks.is_empty() {
             self.x_ticks.clone()
         } else if self.log_x {
@@ -308,6 +387,7 @@ impl LineChart {
             let pts: Vec<String> = l
                 .points
                 .iter()
+                .filter(|p| shown(p))
                 .map(|p| format!("{:.1},{:.1}", px(p.x), f.py(p.y)))
                 .collect();
             let dash = if l.dashed {
@@ -322,7 +402,7 @@ impl LineChart {
                 l.color
             );
             if l.markers {
-                for p in &l.points {
+                for p in l.points.iter().filter(|p| shown(p)) {
                     f.error_bar(px(p.x), p.lo, p.hi, &l.color);
                     let _ = writeln!(
                         f.out,
@@ -334,7 +414,7 @@ impl LineChart {
                 }
             }
         }
-        for (i, m) in self.marks.iter().enumerate() {
+        for (i, m) in self.marks.iter().filter(|m| shown(&m.at)).enumerate() {
             let (x, y) = (px(m.at.x), f.py(m.at.y));
             // Stacked labels, so marks at one x stay readable.
             let ty = y - 10.0 - 15.0 * i as f64;
@@ -538,6 +618,47 @@ mod tests {
             .map(|p| p.split(',').next().unwrap().parse().unwrap())
             .collect();
         assert!(((xs[1] - xs[0]) - (xs[2] - xs[1])).abs() < 0.2, "{xs:?}");
+    }
+
+    #[test]
+    fn a_log_y_axis_has_one_tick_per_decade_and_drops_non_positive_points() {
+        let c = LineChart {
+            log_x: true,
+            log_y: true,
+            lines: vec![Line {
+                label: "relMSE".into(),
+                color: "#000".into(),
+                dashed: false,
+                markers: true,
+                points: vec![
+                    pt(1.0, 2e-2, 2e-2, 2e-2),
+                    pt(10.0, 2e-3, 2e-3, 2e-3),
+                    pt(100.0, 2e-4, 2e-4, 2e-4),
+                    pt(1000.0, 0.0, 0.0, 0.0),
+                ],
+            }],
+            ..Default::default()
+        };
+        let svg = c.to_svg();
+        assert_well_formed(&svg);
+        // Decades 1e-4 ..= 1e-1 label the y axis.
+        for label in [">1e-4<", ">1e-3<", ">0.01<", ">0.1<"] {
+            assert!(svg.contains(label), "no tick {label}");
+        }
+        assert_eq!(svg.matches("<circle").count(), 3);
+        let ys: Vec<f64> = svg
+            .split("points=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap()
+            .split(' ')
+            .map(|p| p.split(',').nth(1).unwrap().parse().unwrap())
+            .collect();
+        // Equal ratios are equal steps.
+        assert_eq!(ys.len(), 3);
+        assert!(((ys[1] - ys[0]) - (ys[2] - ys[1])).abs() < 0.2, "{ys:?}");
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! `rayfarm bench …`: benchmarks that print JSON figures.
+//! `rayfarm bench …`: benchmarks that print figures (JSON, or a table and files).
 
 /// Benchmarks.
 #[derive(clap::Subcommand)]
@@ -19,6 +19,9 @@ pub(crate) enum Command {
         #[arg(long)]
         hits: Option<std::path::PathBuf>,
     },
+    /// A scene's error against a reference at several sample counts (locally or on the
+    /// farm), beside its self-estimated error: a table, error.csv and a log–log error.svg.
+    Error(crate::errbench::Args),
 }
 
 pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
@@ -41,5 +44,6 @@ pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(&report)?);
             Ok(())
         }
+        Command::Error(args) => crate::errbench::run(args),
     }
 }

@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod demo;
+mod errbench;
 mod remote;
 mod render;
 mod report;

@@ -6,8 +6,10 @@ use std::time::Duration;
 
 use anyhow::{Context, bail};
 use rayfarm_master::client::Client;
+use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_protocol::{
-    ClientToMaster, JobId, JobState, MasterToClient, NodeState, Split, StatusReport, Submission,
+    ClientToMaster, JobId, JobState, JobStatus, MasterToClient, NodeState, Split, StatusReport,
+    Submission,
 };
 
 /// The master's address: `--master`, else `RAYFARM_MASTER`, else 127.0.0.1:7878.
@@ -128,29 +130,90 @@ pub(crate) fn submit(args: SubmitArgs) -> anyhow::Result<()> {
     )?;
     runtime()?.block_on(async {
         let mut client = Client::connect(&args.master.master).await?;
-        let job = match client
-            .request(ClientToMaster::Submit(Box::new(sub)))
-            .await?
-        {
-            MasterToClient::Submitted { job } => job,
-            MasterToClient::Error { message } => bail!("{}: {message}", args.scene.display()),
-            other => bail!("unexpected reply {other:?}"),
-        };
+        let job = submit_job(&mut client, sub, &args.scene).await?;
         println!("{job}");
         std::io::stdout().flush()?;
         if args.wait {
             let out = args
                 .output
                 .unwrap_or_else(|| PathBuf::from(format!("{job}.exr")));
-            wait_with_progress(&mut client, job).await?;
-            fetch_to(&mut client, job, &out).await?;
+            wait_and_fetch(&mut client, job, &out).await?;
         }
         Ok(())
     })
 }
 
-/// Polls the job's status with a progress bar until it is final; fails unless done.
-pub(crate) async fn wait_with_progress(client: &mut Client, job: JobId) -> anyhow::Result<()> {
+/// Queues `sub` (parsed from `scene`, named in errors); returns the job's id.
+pub(crate) async fn submit_job(
+    client: &mut Client,
+    sub: Submission,
+    scene: &Path,
+) -> anyhow::Result<JobId> {
+    match client
+        .request(ClientToMaster::Submit(Box::new(sub)))
+        .await?
+    {
+        MasterToClient::Submitted { job } => Ok(job),
+        MasterToClient::Error { message } => bail!("{}: {message}", scene.display()),
+        other => bail!("unexpected reply {other:?}"),
+    }
+}
+
+/// What `submit --wait` does once the job is queued: waits with a progress bar, writes
+/// the image to `out` (and the PNG beside it), and prints the job's time and estimated
+/// error. Returns the final status.
+pub(crate) async fn wait_and_fetch(
+    client: &mut Client,
+    job: JobId,
+    out: &Path,
+) -> anyhow::Result<JobStatus> {
+    let done = wait_with_progress(client, job).await?;
+    fetch_to(client, job, out).await?;
+    println!("{}", finished_line(&done));
+    Ok(done)
+}
+
+/// `job 3 done in 12.35 s (11.80 s rendering), 1.234 Msamples/s, estimated error …`.
+pub(crate) fn finished_line(j: &JobStatus) -> String {
+    let render = match (j.started_s, j.finished_s) {
+        (Some(a), Some(b)) => format!(" ({:.2} s rendering)", b - a),
+        _ => String::new(),
+    };
+    let error = j
+        .estimated_error
+        .map_or_else(|| "no error estimate".to_string(), |e| describe_estimate(&e));
+    format!(
+        "job {} {} in {:.2} s{render}, {:.3} Msamples/s, estimated error {error}",
+        j.id,
+        state_word(j.state),
+        j.elapsed_s,
+        j.samples_per_sec / 1e6
+    )
+}
+
+/// `relMSE 1.23e-3, ±6.9% per pixel (95%, RMS)`, and a warning when pixels without a
+/// variance make it a lower bound.
+pub(crate) fn describe_estimate(e: &ErrorEstimate) -> String {
+    let mut s = format!(
+        "relMSE {:.3e}, ±{:.2}% per pixel (95%, RMS)",
+        e.rel_mse,
+        100.0 * e.rel_error_95()
+    );
+    if e.unknown > 0 {
+        s += &format!(
+            "; a lower bound: {} of {} pixels have fewer than 2 samples",
+            e.unknown, e.pixels
+        );
+    }
+    s
+}
+
+/// Polls the job's status with a progress bar until it is final; fails unless done,
+/// else returns its final status.
+pub(crate) async fn wait_with_progress(
+    client: &mut Client,
+    job: JobId,
+) -> anyhow::Result<JobStatus> {
     let bar = indicatif::ProgressBar::new(1);
     bar.set_style(
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} samples  {msg}  ETA {eta}")
@@ -169,7 +232,7 @@ pub(crate) async fn wait_with_progress(client: &mut Client, job: JobId) -> anyho
         if j.state.is_final() {
             bar.finish();
             match j.state {
-                JobState::Done => return Ok(()),
+                JobState::Done => return Ok(j.clone()),
                 s => bail!(
                     "job {job} {}{}",
                     state_word(s),
@@ -237,13 +300,13 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>4}  {:<20} {:<9} {:>6}  {:<7} {:>9}  {:>10}",
-        "JOB", "NAME", "STATE", "DONE", "SPLIT", "BUCKETS", "Msamples/s"
+        "{:>4}  {:<20} {:<9} {:>6}  {:<7} {:>9}  {:>10} {:>9}  {:<18}",
+        "JOB", "NAME", "STATE", "DONE", "SPLIT", "BUCKETS", "Msamples/s", "TIME s", "EST. ERROR (95%)"
     );
     for j in &r.jobs {
         let _ = writeln!(
             s,
-            "{:>4}  {:<20} {:<9} {:>5.1}%  {:<7} {:>4}/{:<4}  {:>10.3}",
+            "{:>4}  {:<20} {:<9} {:>5.1}%  {:<7} {:>4}/{:<4}  {:>10.3} {:>9.2}  {}",
             j.id,
             truncate(&j.name, 20),
             state_word(j.state),
@@ -251,12 +314,25 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
             j.split.word(),
             j.buckets_done,
             j.buckets,
-            j.samples_per_sec / 1e6
+            j.samples_per_sec / 1e6,
+            j.elapsed_s,
+            j.estimated_error.map_or_else(|| "-".to_string(), |e| short_estimate(&e))
         );
     }
     s.push('\n');
     s.push_str(&format_nodes(r));
     s
+}
+
+/// The status table's error cell: `±6.93% 1.25e-3` (the 95% half-width, then the
+/// relMSE), with `≥` when it is a lower bound.
+fn short_estimate(e: &ErrorEstimate) -> String {
+    let bound = if e.unknown > 0 { "≥" } else { "" };
+    format!(
+        "{bound}±{:.2}% {:.2e}",
+        100.0 * e.rel_error_95(),
+        e.rel_mse
+    )
 }
 
 /// The per-node table.
@@ -335,5 +411,58 @@ mod tests {
                 .contains("expected WxH")
         );
         assert!(parse_resolution("0x5").is_err());
+    }
+
+    fn job(estimated_error: Option<ErrorEstimate>) -> JobStatus {
+        JobStatus {
+            id: JobId(7),
+            name: "cornell-box.pbrt".into(),
+            state: JobState::Done,
+            progress: 1.0,
+            priority: 0,
+            split: Split::Tiles,
+            width: 16,
+            height: 16,
+            spp: 8,
+            buckets: 4,
+            buckets_done: 4,
+            samples_done: 2048,
+            samples_total: 2048,
+            reassigned: 0,
+            duplicates: 0,
+            samples_per_sec: 1.5e6,
+            elapsed_s: 12.345,
+            error: None,
+            asset_bytes_sent: 0,
+            started_s: Some(1.0),
+            finished_s: Some(11.5),
+            estimated_error,
+        }
+    }
+
+    #[test]
+    fn status_and_wait_print_time_and_estimated_error() {
+        let e = ErrorEstimate {
+            rel_mse: 1.25e-3,
+            pixels: 256,
+            unknown: 0,
+        };
+        let report = StatusReport {
+            jobs: vec![job(Some(e)), job(None)],
+            nodes: vec![],
+        };
+        let table = format_status(&report);
+        let lines: Vec<&str> = table.lines().collect();
+        assert!(lines[0].contains("TIME s") && lines[0].contains("EST. ERROR"));
+        // 1.96 · sqrt(1.25e-3) = 6.93 %.
+        assert!(lines[1].contains("12.35") && lines[1].contains("±6.93% 1.25e-3"), "{table}");
+        assert!(lines[2].trim_end().ends_with('-'), "{table}");
+
+        let line = finished_line(&job(Some(e)));
+        assert!(line.contains("done in 12.35 s (10.50 s rendering)"), "{line}");
+        assert!(line.contains("relMSE 1.250e-3, ±6.93%"), "{line}");
+        let bound = describe_estimate(&ErrorEstimate { unknown: 3, ..e });
+        assert!(bound.contains("lower bound: 3 of 256 pixels"), "{bound}");
+        assert!(finished_line(&job(None)).contains("no error estimate"));
     }
 }

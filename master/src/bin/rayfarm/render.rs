@@ -1,11 +1,13 @@
 //! `rayfarm render`: parse, build and render a scene locally on all cores, with a
-//! progress bar; write EXR + PNG and print throughput figures.
+//! progress bar; write EXR + PNG and print throughput figures and the image's
+//! estimated error (also written into the EXR).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+use rayfarm_core::estimate::estimate;
 use rayfarm_core::image::{ExrMeta, write_exr, write_png};
 use rayfarm_core::render::{Overrides, default_threads, render_film_with_stats};
 use rayfarm_core::{Rect, SampleRange, Scene};
@@ -61,14 +63,18 @@ impl RenderSettings {
     }
 }
 
-pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+/// Parses `path`, applies `settings`, and builds the scene; logs warnings. Returns the
+/// scene with the seconds spent parsing and building.
+pub(crate) fn load_scene(
+    path: &Path,
+    settings: &RenderSettings,
+) -> anyhow::Result<(Scene, f64, f64)> {
     let t0 = Instant::now();
-    let mut parsed = rayfarm_core::parse::load(&args.scene)?;
+    let mut parsed = rayfarm_core::parse::load(path)?;
     for w in &parsed.warnings {
         tracing::warn!("{w}");
     }
-    for w in args
-        .settings
+    for w in settings
         .overrides()
         .apply(&mut parsed.description)
         .map_err(anyhow::Error::msg)?
@@ -77,22 +83,32 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     }
     let parse_s = t0.elapsed().as_secs_f64();
     let scene = Scene::build(&parsed.description, &parsed.assets)
-        .with_context(|| format!("building {}", args.scene.display()))?;
+        .with_context(|| format!("building {}", path.display()))?;
     for w in &scene.warnings {
         tracing::warn!("{w}");
     }
-    let build_s = t0.elapsed().as_secs_f64() - parse_s;
+    Ok((scene, parse_s, t0.elapsed().as_secs_f64() - parse_s))
+}
+
+/// The whole image at every sample, cut into [`LOCAL_TILE`] tiles.
+pub(crate) fn local_buckets(scene: &Scene) -> Vec<rayfarm_core::Bucket> {
     let (width, height) = scene.resolution();
-    let spp = scene.spp();
-    let threads = args.threads.unwrap_or_else(default_threads);
-    let buckets: Vec<_> = Rect::full(width, height)
+    Rect::full(width, height)
         .tiles(LOCAL_TILE)
         .into_iter()
         .map(|rect| rayfarm_core::Bucket {
             rect,
-            samples: SampleRange::all(spp),
+            samples: SampleRange::all(scene.spp()),
         })
-        .collect();
+        .collect()
+}
+
+pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+    let (scene, parse_s, build_s) = load_scene(&args.scene, &args.settings)?;
+    let (width, height) = scene.resolution();
+    let spp = scene.spp();
+    let threads = args.threads.unwrap_or_else(default_threads);
+    let buckets = local_buckets(&scene);
     let total = width as u64 * height as u64 * spp as u64;
     let bar = ProgressBar::new(total).with_style(
         ProgressStyle::with_template(
@@ -114,13 +130,15 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     let out = args.output.unwrap_or_else(|| default_output(&args.scene));
-    let meta = ExrMeta {
+    let estimated = estimate(film.pixels());
+    let mut meta = ExrMeta {
         attributes: vec![
-            ("rayfarm:scene".into(), args.scene.display().to_string()),
-            ("rayfarm:spp".into(), spp.to_string()),
-            ("rayfarm:render_seconds".into(), format!("{render_s:.3}")),
+            ("rayfarm.scene".into(), args.scene.display().to_string()),
+            ("rayfarm.spp".into(), spp.to_string()),
+            ("rayfarm.render_seconds".into(), format!("{render_s:.3}")),
         ],
     };
+    meta.push_estimate(&estimated);
     write_exr(&out, &film, &meta)?;
     let png = out.with_extension("png");
     write_png(&png, &film)?;
@@ -135,6 +153,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         stats.rays,
         stats.shadow_rays,
         film.bad_samples()
+    );
+    println!(
+        "estimated error: {}",
+        crate::remote::describe_estimate(&estimated)
     );
     Ok(())
 }

@@ -239,6 +239,7 @@ fn fig7(r: &Report) -> LineChart {
         x_label: "number of buckets (◆ = auto)".into(),
         y_label: "render time (s)".into(),
         log_x: true,
+        log_y: false,
         x_ticks: r
             .fig7
             .first()
