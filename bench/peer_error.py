@@ -12,13 +12,15 @@ conversion, same reference and its cache, same ways of running each renderer); f
   (d) prints, per scene:
       - at equal sample counts: render seconds (wall and CPU) and relMSE, for every renderer;
       - at equal time: each renderer's relMSE at the wall time llvm_ad_rgb took for the largest spp,
-        interpolated on its own log-log curve of relMSE against wall seconds;
+        interpolated on its own log-log curve of relMSE against wall seconds, and the same in CPU
+        seconds (on a machine shared with other work the CPU figures are the ones to compare);
       - the time to reach relMSE = --target (default 1e-3), interpolated the same way (wall and CPU),
         with "(extrapolated)" where the target lies outside the measured range.
 relMSE is ../shared/bench/metrics.py's; "net" columns subtract the reference's own noise floor
 (relMSE(half₁, half₂)/4, which every measured relMSE contains), and the time to the target uses the net
 value, since a floor at or above the target would make it unreachable. Results go to
-target/bench/peer_error/results.{md,jsonl}. Figures only; nothing asserts.
+target/bench/peer_error/results.{md,jsonl}; `--table-only` rebuilds the tables from the newest rows
+of results.jsonl without rendering. Figures only; nothing asserts.
 """
 import argparse
 import json
@@ -91,7 +93,10 @@ def main():
     ap.add_argument("--rr-depth", type=int, default=5, help="rayfarm's rrdepth, as paths.py's")
     ap.add_argument("--rayfarm", default=os.path.join(paths.ROOT, "target", "release", "rayfarm"))
     ap.add_argument("--out", default=os.path.join(paths.ROOT, "target", "bench", "peer_error"))
+    ap.add_argument("--table-only", action="store_true", help="tables from results.jsonl; no rendering")
     args = ap.parse_args()
+    if args.table_only:
+        return table_only(args)
     args.mitsuba_sampler = "independent"
     renderers = args.renderers.split(",")
     spps = sorted(int(s) for s in args.spp.split(","))
@@ -137,6 +142,26 @@ def main():
             f.write(json.dumps({"date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **row}) + "\n")
 
 
+def table_only(args):
+    """Prints the tables of the newest row per (scene, renderer, spp) in results.jsonl."""
+    newest = {}
+    with open(os.path.join(args.out, "results.jsonl")) as f:
+        for line in f:
+            r = json.loads(line)
+            newest[(r["scene"], r["renderer"], r["spp"])] = r
+    renderers = args.renderers.split(",")
+    sections = []
+    for scene in args.scenes.split(","):
+        rows = [r for (s, _, _), r in sorted(newest.items()) if s == scene and r["renderer"] in renderers]
+        spps = sorted({r["spp"] for r in rows})
+        curves = {n: sorted((r for r in rows if r["renderer"] == n), key=lambda r: r["spp"]) for n in renderers}
+        floor = rows[0]["floor"]
+        sections.append(scene_section(scene, floor, spps, renderers, curves, args.target))
+    when = sorted(r["date"] for r in newest.values())
+    print(f"from {os.path.join(args.out, 'results.jsonl')}, rendered {when[0]} to {when[-1]}\n\n"
+          + "\n\n".join(sections))
+
+
 def scene_section(scene, floor, spps, renderers, curves, target):
     """Markdown for one scene: equal spp, equal time, time to the target."""
     lines = [f"### {scene} (reference noise floor {floor:.2e})", "", "Equal samples (wall s, cpu s, relMSE):", "",
@@ -146,18 +171,21 @@ def scene_section(scene, floor, spps, renderers, curves, target):
         cells = [f"{c['render_s']:.2f}, {c['cpu_s']:.2f}, {c['relmse']:.2e}" for c in curves[r]]
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     budget_from = "llvm_ad_rgb" if "llvm_ad_rgb" in curves else renderers[0]
-    budget = curves[budget_from][-1]["render_s"]
-    lines += ["", f"Equal time ({budget:.2f} s wall, what {budget_from} took for {spps[-1]} spp), and time to "
-                  f"relMSE {target:g} (net of the floor):", "",
-              "| renderer | relMSE at equal time | wall s to target | cpu s to target |", "|---|---:|---:|---:|"]
+    budget, budget_cpu = curves[budget_from][-1]["render_s"], curves[budget_from][-1]["cpu_s"]
+    lines += ["", f"Equal time (what {budget_from} took for {spps[-1]} spp: {budget:.2f} s wall, {budget_cpu:.2f} s "
+                  f"cpu), and time to relMSE {target:g} (net of the floor):", "",
+              "| renderer | relMSE at equal wall time | relMSE at equal cpu time | wall s to target "
+              "| cpu s to target |", "|---|---:|---:|---:|---:|"]
+    x_ = lambda flag: " (extrapolated)" if flag else ""
     for r in renderers:
         c = curves[r]
         t, cpu = [x["render_s"] for x in c], [x["cpu_s"] for x in c]
         e, net = [x["relmse"] for x in c], [max(x["relmse_net"], 1e-12) for x in c]
         at, at_x = loglog_at(t, e, budget)
+        atc, atc_x = loglog_at(cpu, e, budget_cpu)
         tw, tw_x = time_to(t, net, target)
         tc, tc_x = time_to(cpu, net, target)
-        lines.append(f"| {r} | {at:.2e}{' (extrapolated)' if at_x else ''} | {fmt_t(tw, tw_x)} | {fmt_t(tc, tc_x)} |")
+        lines.append(f"| {r} | {at:.2e}{x_(at_x)} | {atc:.2e}{x_(atc_x)} | {fmt_t(tw, tw_x)} | {fmt_t(tc, tc_x)} |")
     return "\n".join(lines)
 
 
