@@ -106,7 +106,10 @@ mod tests {
         let e = estimate(&ps);
         assert_eq!((e.pixels, e.unknown), (2, 1));
         // Only the second pixel contributes: var of mean 2/2 = 1, value 2.
-        assert!((e.rel_mse - 0.5 * (1.0 / (4.0 + EPS))).abs() < 1e-12, "{e:?}");
+        assert!(
+            (e.rel_mse - 0.5 * (1.0 / (4.0 + EPS))).abs() < 1e-12,
+            "{e:?}"
+        );
     }
 
     #[test]

@@ -28,8 +28,7 @@ pub fn write(
 ) -> Result<(), String> {
     let mut meta = image::ExrMeta { attributes };
     meta.push_estimate(&estimate(film.pixels()));
-    image::write_exr(exr, film, &meta)
-        .map_err(|e| format!("{}: {e}", exr.display()))?;
+    image::write_exr(exr, film, &meta).map_err(|e| format!("{}: {e}", exr.display()))?;
     image::write_png(png, film).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(())
 }

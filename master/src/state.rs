@@ -490,8 +490,7 @@ impl State {
                 Output::JobComplete(job) => {
                     if let Some(j) = self.jobs.get_mut(&job) {
                         j.finished = Some(Instant::now());
-                        j.estimated_error =
-                            Some(rayfarm_core::estimate::estimate(j.film.pixels()));
+                        j.estimated_error = Some(rayfarm_core::estimate::estimate(j.film.pixels()));
                         j.writing = true;
                         j.assets = AssetStore::default();
                         self.to_write.push(job);

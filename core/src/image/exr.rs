@@ -146,16 +146,20 @@ fn text_attributes(
 /// Every text attribute of the file, header-wide and per layer, as `(name, value)`
 /// sorted by name; reads the headers only, not the pixels. Non-text attributes are left out.
 pub fn read_exr_attributes(path: &Path) -> Result<Vec<(String, String)>, ImageError> {
-    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|source| {
-        ImageError::Exr {
+    let meta =
+        exr::meta::MetaData::read_from_file(path, false).map_err(|source| ImageError::Exr {
             path: path.to_owned(),
             source,
-        }
-    })?;
+        })?;
     let mut out: Vec<(String, String)> = meta
         .headers
         .iter()
-        .flat_map(|h| h.shared_attributes.other.iter().chain(&h.own_attributes.other))
+        .flat_map(|h| {
+            h.shared_attributes
+                .other
+                .iter()
+                .chain(&h.own_attributes.other)
+        })
         .filter_map(|(name, value)| match value {
             AttributeValue::Text(t) => Some((name.to_string(), t.to_string())),
             _ => None,

@@ -235,12 +235,7 @@ impl Frame {
             W / 2.0,
             escape(title)
         );
-        let mut f = Self {
-            out,
-            y0,
-            y1,
-            log_y,
-        };
+        let mut f = Self { out, y0, y1, log_y };
         let (px0, px1) = (LEFT, W - RIGHT);
         let ticks: Vec<(f64, String)> = if log_y {
             (y0 as i64..=y1 as i64)

@@ -90,7 +90,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         Some(m) => format!("farm at {m}"),
         None => "local".into(),
     };
-    let title = format!("{}: relMSE against time ({where_})", scene_name(&args.scene));
+    let title = format!(
+        "{}: relMSE against time ({where_})",
+        scene_name(&args.scene)
+    );
     let (csv, svg) = write_outputs(&args.output, &rows, &title)?;
     eprintln!("wrote {} and {}", csv.display(), svg.display());
     Ok(())
@@ -187,11 +190,7 @@ pub(crate) async fn measure_farm(
 }
 
 /// `image` against `reference`, downsampled to its size.
-fn measure(
-    image: &RgbImage,
-    reference: &RgbImage,
-    ref_path: &Path,
-) -> anyhow::Result<Comparison> {
+fn measure(image: &RgbImage, reference: &RgbImage, ref_path: &Path) -> anyhow::Result<Comparison> {
     let r = downsample_to(reference, image.width, image.height)
         .with_context(|| format!("reference {}", ref_path.display()))?;
     Ok(compare(image, &r)?)
@@ -281,7 +280,10 @@ pub(crate) fn csv(rows: &[Row]) -> String {
 /// an unbiased renderer follows (error ∝ 1/time) through the first measured point.
 pub(crate) fn chart(rows: &[Row], title: &str) -> LineChart {
     let pt = |x: f64, y: f64| Pt { x, y, lo: y, hi: y };
-    let measured: Vec<Pt> = rows.iter().map(|r| pt(r.wall_s, r.measured.rel_mse)).collect();
+    let measured: Vec<Pt> = rows
+        .iter()
+        .map(|r| pt(r.wall_s, r.measured.rel_mse))
+        .collect();
     let estimated: Vec<Pt> = rows
         .iter()
         .filter(|r| known(&r.estimated))
@@ -303,16 +305,16 @@ pub(crate) fn chart(rows: &[Row], title: &str) -> LineChart {
             points: estimated,
         },
     ];
-    if let (Some(first), Some(last)) = (measured.first(), measured.last()) {
-        if last.x > first.x {
-            lines.push(Line {
-                label: "∝ 1/time".into(),
-                color: "#999999".into(),
-                dashed: true,
-                markers: false,
-                points: vec![*first, pt(last.x, first.y * first.x / last.x)],
-            });
-        }
+    if let (Some(first), Some(last)) = (measured.first(), measured.last())
+        && last.x > first.x
+    {
+        lines.push(Line {
+            label: "∝ 1/time".into(),
+            color: "#999999".into(),
+            dashed: true,
+            markers: false,
+            points: vec![*first, pt(last.x, first.y * first.x / last.x)],
+        });
     }
     LineChart {
         title: title.into(),
@@ -419,7 +421,8 @@ mod tests {
         assert_eq!(svg.matches("<polyline").count(), 3);
         assert_eq!(svg.matches("<circle").count(), 3 + 2);
         // Every render is kept, with its estimate in the EXR.
-        let attrs = rayfarm_core::image::read_exr_attributes(&dir.path().join("spp64.exr")).unwrap();
+        let attrs =
+            rayfarm_core::image::read_exr_attributes(&dir.path().join("spp64.exr")).unwrap();
         assert!(
             attrs
                 .iter()
@@ -451,9 +454,12 @@ mod tests {
                 })
                 .await
             });
-            let mut wcfg = rayfarm_worker::Config::new(&addr, &data.path().join("cache"));
+            let mut wcfg = rayfarm_worker::Config::new(&addr, data.path().join("cache"));
             wcfg.threads = 2;
-            let worker = rayfarm_worker::Worker::new(wcfg, std::sync::Arc::new(rayfarm_worker::CoreRenderer));
+            let worker = rayfarm_worker::Worker::new(
+                wcfg,
+                std::sync::Arc::new(rayfarm_worker::CoreRenderer),
+            );
             let (drain, drained) = tokio::sync::oneshot::channel::<()>();
             let w = tokio::spawn(worker.run(async {
                 let _ = drained.await;

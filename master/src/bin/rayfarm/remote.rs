@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
-use rayfarm_master::client::Client;
 use rayfarm_core::estimate::ErrorEstimate;
+use rayfarm_master::client::Client;
 use rayfarm_protocol::{
     ClientToMaster, JobId, JobState, JobStatus, MasterToClient, NodeState, Split, StatusReport,
     Submission,
@@ -179,9 +179,10 @@ pub(crate) fn finished_line(j: &JobStatus) -> String {
         (Some(a), Some(b)) => format!(" ({:.2} s rendering)", b - a),
         _ => String::new(),
     };
-    let error = j
-        .estimated_error
-        .map_or_else(|| "no error estimate".to_string(), |e| describe_estimate(&e));
+    let error = j.estimated_error.map_or_else(
+        || "no error estimate".to_string(),
+        |e| describe_estimate(&e),
+    );
     format!(
         "job {} {} in {:.2} s{render}, {:.3} Msamples/s, estimated error {error}",
         j.id,
@@ -301,7 +302,15 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     let _ = writeln!(
         s,
         "{:>4}  {:<20} {:<9} {:>6}  {:<7} {:>9}  {:>10} {:>9}  {:<18}",
-        "JOB", "NAME", "STATE", "DONE", "SPLIT", "BUCKETS", "Msamples/s", "TIME s", "EST. ERROR (95%)"
+        "JOB",
+        "NAME",
+        "STATE",
+        "DONE",
+        "SPLIT",
+        "BUCKETS",
+        "Msamples/s",
+        "TIME s",
+        "EST. ERROR (95%)"
     );
     for j in &r.jobs {
         let _ = writeln!(
@@ -316,7 +325,8 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
             j.buckets,
             j.samples_per_sec / 1e6,
             j.elapsed_s,
-            j.estimated_error.map_or_else(|| "-".to_string(), |e| short_estimate(&e))
+            j.estimated_error
+                .map_or_else(|| "-".to_string(), |e| short_estimate(&e))
         );
     }
     s.push('\n');
@@ -328,11 +338,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
 /// relMSE), with `≥` when it is a lower bound.
 fn short_estimate(e: &ErrorEstimate) -> String {
     let bound = if e.unknown > 0 { "≥" } else { "" };
-    format!(
-        "{bound}±{:.2}% {:.2e}",
-        100.0 * e.rel_error_95(),
-        e.rel_mse
-    )
+    format!("{bound}±{:.2}% {:.2e}", 100.0 * e.rel_error_95(), e.rel_mse)
 }
 
 /// The per-node table.
@@ -455,11 +461,17 @@ mod tests {
         let lines: Vec<&str> = table.lines().collect();
         assert!(lines[0].contains("TIME s") && lines[0].contains("EST. ERROR"));
         // 1.96 · sqrt(1.25e-3) = 6.93 %.
-        assert!(lines[1].contains("12.35") && lines[1].contains("±6.93% 1.25e-3"), "{table}");
+        assert!(
+            lines[1].contains("12.35") && lines[1].contains("±6.93% 1.25e-3"),
+            "{table}"
+        );
         assert!(lines[2].trim_end().ends_with('-'), "{table}");
 
         let line = finished_line(&job(Some(e)));
-        assert!(line.contains("done in 12.35 s (10.50 s rendering)"), "{line}");
+        assert!(
+            line.contains("done in 12.35 s (10.50 s rendering)"),
+            "{line}"
+        );
         assert!(line.contains("relMSE 1.250e-3, ±6.93%"), "{line}");
         let bound = describe_estimate(&ErrorEstimate { unknown: 3, ..e });
         assert!(bound.contains("lower bound: 3 of 256 pixels"), "{bound}");
