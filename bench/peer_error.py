@@ -158,7 +158,7 @@ def table_only(args):
         floor = rows[0]["floor"]
         sections.append(scene_section(scene, floor, spps, renderers, curves, args.target))
     when = sorted(r["date"] for r in newest.values())
-    print(f"from {os.path.join(args.out, 'results.jsonl')}, rendered {when[0]} to {when[-1]}\n\n"
+    print(f"from {os.path.join(args.out, 'results.jsonl')}, rows written {when[0]} to {when[-1]}\n\n"
           + "\n\n".join(sections))
 
 
