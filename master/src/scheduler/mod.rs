@@ -24,6 +24,7 @@ mod notail;
 mod policy;
 #[cfg(test)]
 mod script;
+mod tail;
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::Duration;
@@ -38,6 +39,14 @@ pub use policy::{Fcfs, LeaseView, Pick, Policy, View};
 
 /// How often progress reports may make idle workers look again.
 const PROGRESS_REFRESH: Duration = Duration::from_millis(10);
+
+/// How long prefetch slots the policy refused wait to be asked again while neither the
+/// queue nor their worker changes: a round over every waiting node at every event
+/// grew with the cluster (measured on 330 and 1,000 nodes).
+const FULL_ROUND: Duration = Duration::from_millis(100);
+
+/// The change log is cut past this length; a reader that fell behind rescans.
+const CHANGES_MAX: usize = 1 << 16;
 
 /// The policy names `policy_by_name` knows, default first.
 pub const POLICIES: [&str; 2] = ["notail", "fcfs"];
@@ -223,11 +232,25 @@ struct WorkerSlot {
     reserved: u32,
     /// Live leases.
     leases: BTreeSet<LeaseId>,
+    /// Its key in `Core::hungry` while it has a free slot.
+    hungry_key: Option<SpeedKey>,
+    /// Its key in `Core::idle` while it has an idle thread.
+    idle_key: Option<SpeedKey>,
 }
+
+/// Workers fastest first: (learned rate as f64 bits, reversed; worker). The bits of a
+/// non-negative f64 order as the value does; unknown rates come last, by id.
+type SpeedKey = (std::cmp::Reverse<u64>, WorkerId);
 
 impl WorkerSlot {
     fn free(&self) -> u32 {
         self.wanted.saturating_sub(self.reserved)
+    }
+
+    /// A render thread has nothing to do and nothing promised: its free slots are not
+    /// all prefetch slots.
+    fn has_idle_thread(&self) -> bool {
+        self.free() > 0 && (self.leases.len() as u32 + self.reserved) < self.threads.max(1)
     }
 }
 
@@ -240,8 +263,12 @@ struct Core {
     /// Job ids in run order: priority (higher first), then submission.
     order: Vec<JobId>,
     workers: BTreeMap<WorkerId, WorkerSlot>,
-    /// Workers with `free() > 0`.
-    hungry: BTreeSet<WorkerId>,
+    /// Workers with `free() > 0`, fastest first.
+    hungry: BTreeSet<SpeedKey>,
+    /// Of `hungry`, those with an idle thread (`has_idle_thread`), fastest first: with
+    /// nothing pending, only they are asked (for a split or a copy; a prefetch slot
+    /// waits for the queue).
+    idle: BTreeSet<SpeedKey>,
     leases: LeaseTable,
     /// Leases with a deadline.
     live: BTreeSet<LeaseId>,
@@ -250,8 +277,23 @@ struct Core {
     last_lease: u64,
     /// Bumped by every event that changes what a policy would decide.
     generation: u64,
+    /// Bumped when work is queued (a job added, a bucket requeued, split rows queued) or
+    /// the set of workers changes: the events that can turn a refusal into a pick at
+    /// once, where other events only move estimates.
+    queue_epoch: u64,
+    /// Prefetch slots whose worker changed (slots, leases or rate) since the last
+    /// prefetch round: only they are asked again until the queue changes or
+    /// [`FULL_ROUND`] passes.
+    dirty: BTreeSet<SpeedKey>,
+    /// When the last prefetch round asked every hungry worker, at which queue epoch.
+    full_round: Option<(Duration, u64)>,
     /// When progress reports last refreshed the policy's view.
     progress_refresh: Duration,
+    /// Workers whose leases changed (assigned, reported on, ended, shrunk), in event
+    /// order, so a policy that keeps per-lease estimates re-reads those workers instead
+    /// of every lease at every event. Entry 0 has sequence number `changes_base`.
+    changes: Vec<WorkerId>,
+    changes_base: u64,
     out: VecDeque<Output>,
 }
 
@@ -293,14 +335,44 @@ impl Core {
         }
     }
 
+    /// Logs that `worker`'s leases changed (see `changes`).
+    fn note(&mut self, worker: WorkerId) {
+        if self.changes.len() >= CHANGES_MAX {
+            self.changes_base += self.changes.len() as u64;
+            self.changes.clear();
+        }
+        self.changes.push(worker);
+    }
+
+    /// Files `worker` under `hungry` and `idle` as its slots and rate now say.
     fn touch(&mut self, worker: WorkerId) {
-        if let Some(w) = self.workers.get(&worker) {
-            if w.free() > 0 {
-                self.hungry.insert(worker);
-            } else {
-                self.hungry.remove(&worker);
+        let Some(w) = self.workers.get(&worker) else {
+            return;
+        };
+        let rate = self.rates.rate_or_mean(worker).unwrap_or(0.0).max(0.0);
+        let key = (std::cmp::Reverse(rate.to_bits()), worker);
+        let hungry = (w.free() > 0).then_some(key);
+        let idle = w.has_idle_thread().then_some(key);
+        let (old_hungry, old_idle) = (w.hungry_key, w.idle_key);
+        for (set, old, new) in [
+            (&mut self.hungry, old_hungry, hungry),
+            (&mut self.idle, old_idle, idle),
+        ] {
+            if old != new {
+                if let Some(k) = old {
+                    set.remove(&k);
+                }
+                if let Some(k) = new {
+                    set.insert(k);
+                }
             }
         }
+        if let Some(k) = hungry {
+            self.dirty.insert(k);
+        }
+        let w = self.workers.get_mut(&worker).expect("checked");
+        w.hungry_key = hungry;
+        w.idle_key = idle;
     }
 
     /// Ends a live lease (no requeue). Releases a split reservation made on it.
@@ -314,9 +386,11 @@ impl Core {
         let ask = rec.shrink.take();
         let (worker, job, index) = (rec.worker, rec.job, rec.index);
         self.live.remove(&lease);
+        self.note(worker);
         if let Some(w) = self.workers.get_mut(&worker) {
             w.leases.remove(&lease);
         }
+        self.touch(worker);
         if let Some(jb) = self.jobs.get_mut(&job) {
             jb.holders[index as usize] -= 1;
         }
@@ -347,6 +421,7 @@ impl Core {
             let i = rec.index as usize;
             if jb.state[i] == BucketState::Leased && jb.holders[i] == 0 && !jb.cancelled {
                 jb.enqueue(rec.index, &self.rates);
+                self.queue_epoch += 1;
             }
         }
     }
@@ -389,6 +464,7 @@ impl Core {
             },
         );
         self.live.insert(lease);
+        self.note(worker);
         let w = self.workers.get_mut(&worker).expect("hungry worker exists");
         w.wanted -= 1;
         w.leases.insert(lease);
@@ -403,6 +479,7 @@ impl Core {
     }
 
     fn reorder(&mut self) {
+        self.queue_epoch += 1;
         let mut order: Vec<JobId> = self.jobs.keys().copied().collect();
         order.sort_by_key(|id| (std::cmp::Reverse(self.jobs[id].priority), *id));
         self.order = order;
@@ -419,12 +496,18 @@ impl Scheduler {
                 order: Vec::new(),
                 workers: BTreeMap::new(),
                 hungry: BTreeSet::new(),
+                idle: BTreeSet::new(),
                 leases: LeaseTable::default(),
                 live: BTreeSet::new(),
                 rates: Rates::default(),
                 last_lease: 0,
                 generation: 0,
+                queue_epoch: 0,
+                dirty: BTreeSet::new(),
+                full_round: None,
                 progress_refresh: Duration::ZERO,
+                changes: Vec::new(),
+                changes_base: 0,
                 out: VecDeque::new(),
             },
             policy,
@@ -451,6 +534,28 @@ impl Scheduler {
             self.core.out.push_back(Output::JobComplete(job));
         }
         self.fill(now);
+    }
+
+    /// Adds buckets to a job, complete or not (an adaptive job's next pass). They go out
+    /// like the job's others; [`Output::JobComplete`] comes again when every bucket,
+    /// old and new, is merged. Returns the new buckets' indices, or `None` for an
+    /// unknown or cancelled job.
+    pub fn extend_job(
+        &mut self,
+        job: JobId,
+        buckets: Vec<Bucket>,
+        now: Duration,
+    ) -> Option<std::ops::Range<u32>> {
+        let core = &mut self.core;
+        let jb = core.jobs.get_mut(&job).filter(|jb| !jb.cancelled)?;
+        let added = jb.extend(buckets, &core.rates);
+        core.generation += 1;
+        core.queue_epoch += 1;
+        if added.is_empty() && jb.is_complete() {
+            core.out.push_back(Output::JobComplete(job));
+        }
+        self.fill(now);
+        Some(added)
     }
 
     /// Stops a job: its pending buckets are withdrawn and its live leases end. Blocks
@@ -497,6 +602,7 @@ impl Scheduler {
     /// A worker with `threads` render threads registered. It gets nothing until it asks.
     pub fn on_worker_joined(&mut self, worker: WorkerId, threads: u32) {
         self.core.generation += 1;
+        self.core.queue_epoch += 1;
         self.core.workers.entry(worker).or_default().threads = threads;
     }
 
@@ -547,6 +653,7 @@ impl Scheduler {
             if started && rec.first_started.is_none() {
                 rec.first_started = Some((now, rec.rows_done));
             }
+            core.note(worker);
             // Progress refines estimates. Idle workers look again at most every
             // PROGRESS_REFRESH: recomputing on every report of a thousand nodes would be
             // most of the scheduler's work.
@@ -588,6 +695,7 @@ impl Scheduler {
         core.rates.observe(worker, samples, render_secs);
         jb.learn_cost(tile, render_secs / samples, worker, &core.rates);
         jb.rekey_worker(worker, &core.rates);
+        core.note(worker);
         if rec.deadline.is_some() {
             core.end_lease(lease);
         }
@@ -649,6 +757,7 @@ impl Scheduler {
         let r = rec.bucket.rect;
         let (job, index) = (rec.job, rec.index);
         core.release(ask.to);
+        core.note(worker);
         if rows_end >= r.y1 {
             core.leases.get_mut(&lease).expect("live").refused = true;
         } else if rows_end <= r.y0 {
@@ -660,6 +769,8 @@ impl Scheduler {
                 jb.counters.splits += 1;
                 if core.workers.get(&ask.to).is_some_and(|w| w.free() > 0) {
                     core.assign(ask.to, job, index, false, now);
+                } else {
+                    core.queue_epoch += 1;
                 }
             }
         } else {
@@ -680,6 +791,8 @@ impl Scheduler {
             jb.counters.splits += 1;
             if core.workers.get(&ask.to).is_some_and(|w| w.free() > 0) {
                 core.assign(ask.to, job, new, false, now);
+            } else {
+                core.queue_epoch += 1;
             }
         }
         self.fill(now);
@@ -706,8 +819,11 @@ impl Scheduler {
         for lease in w.leases.clone() {
             core.requeue(lease);
         }
-        core.workers.remove(&worker);
-        core.hungry.remove(&worker);
+        if let Some(w) = core.workers.remove(&worker) {
+            w.hungry_key.map(|k| core.hungry.remove(&k));
+            w.idle_key.map(|k| core.idle.remove(&k));
+        }
+        core.queue_epoch += 1;
         core.rates.forget(worker);
         // A split asked on its behalf still completes when the holder answers; with
         // no one to take them, the rows below are queued for anyone.
@@ -757,21 +873,87 @@ impl Scheduler {
         &self.core.rates
     }
 
-    /// Hands out work to workers with free slots, in worker-id order, as the policy picks.
+    /// Hands out work as the policy picks: first to workers with an idle thread, then
+    /// (while anything is queued) to prefetch slots, each fastest first, each round
+    /// until the policy says a slower worker would get nothing either
+    /// ([`Policy::ask_slower`]). A round costs the workers it serves, not the cluster.
     fn fill(&mut self, now: Duration) {
-        let hungry: Vec<WorkerId> = self.core.hungry.iter().copied().collect();
-        for worker in hungry {
-            while self.core.workers.get(&worker).is_some_and(|w| w.free() > 0) {
+        self.fill_round(now, true);
+        if self.core.jobs.values().any(|j| j.pending_count() > 0) {
+            self.fill_round(now, false);
+        }
+    }
+
+    /// One round of [`Scheduler::fill`]: idle threads, or prefetch slots.
+    fn fill_round(&mut self, now: Duration, idle: bool) {
+        use std::ops::Bound::{Excluded, Unbounded};
+        let core = &mut self.core;
+        if !idle {
+            let full = core
+                .full_round
+                .is_none_or(|(t, e)| e != core.queue_epoch || now >= t + FULL_ROUND);
+            if !full {
+                // Only workers that changed. A pick changes what the others would be
+                // offered, so after one the round goes on over everyone.
+                let dirty = std::mem::take(&mut core.dirty);
+                let before = core.generation;
+                for (_, worker) in dirty {
+                    self.serve(now, worker, false);
+                }
+                if self.core.generation == before {
+                    return;
+                }
+            }
+            self.core.full_round = Some((now, self.core.queue_epoch));
+            self.core.dirty.clear();
+        }
+        let mut after = None;
+        loop {
+            let set = if idle {
+                &self.core.idle
+            } else {
+                &self.core.hungry
+            };
+            let next = match after {
+                None => set.first(),
+                Some(a) => set.range((Excluded(a), Unbounded)).next(),
+            };
+            let Some(&key) = next else {
+                return;
+            };
+            after = Some(key);
+            if !self.serve(now, key.1, idle) {
+                return;
+            }
+        }
+    }
+
+    /// Asks the policy for `worker`'s idle threads (or prefetch slots) until it is
+    /// served or refused; returns whether a slower worker should be asked too.
+    fn serve(&mut self, now: Duration, worker: WorkerId, idle: bool) -> bool {
+        {
+            let wants = |core: &Core| {
+                core.workers.get(&worker).is_some_and(|w| {
+                    // The idle round asked those with an idle thread already.
+                    if idle {
+                        w.has_idle_thread()
+                    } else {
+                        w.free() > 0 && !w.has_idle_thread()
+                    }
+                })
+            };
+            while wants(&self.core) {
                 let view = View {
                     core: &self.core,
                     now,
                 };
-                let Some(pick) = self.policy.pick(&view, worker) else {
-                    break;
-                };
-                self.carry_out(worker, pick, now);
+                match self.policy.pick(&view, worker) {
+                    Some(pick) => self.carry_out(worker, pick, now),
+                    None => return self.policy.ask_slower(),
+                }
             }
         }
+        true
     }
 
     fn carry_out(&mut self, worker: WorkerId, pick: Pick, now: Duration) {
@@ -803,6 +985,7 @@ impl Scheduler {
                     "policy {name} asked an impossible split of lease {lease} at row {rows_end}"
                 );
                 core.leases.get_mut(&lease).expect("live").shrink = Some(ShrinkAsk { to: worker });
+                core.note(view.worker);
                 let w = core.workers.get_mut(&worker).expect("hungry worker exists");
                 w.reserved += 1;
                 core.touch(worker);
