@@ -214,9 +214,6 @@ fn rays_at_shared_vertices_and_edges_of_an_icosphere_never_miss() {
 }
 
 #[test]
-#[ignore = "finds a BVH hole (bvh.rs/node.rs, being rewritten by another helper): a ray from \
-            inside the 4×4 cube to the face vertex (−1, 0, 0) misses the whole cube while each \
-            of the six triangles there, alone in an Accel, is hit at t = 1; 12 of 3088 rays fail"]
 fn rays_at_shared_vertices_and_edges_of_a_triangulated_cube_never_miss() {
     for n in [1, 4] {
         let (fired, misses) = misses_at_shared_points(grid_cube(n), 1.0, Vec3A::ZERO);
@@ -354,8 +351,7 @@ fn grazing_ray(angle: f32, y: f32) -> Ray {
 }
 
 #[test]
-#[ignore = "finds a lost hit in triangle.rs (being rewritten by another helper): pbrt-v4's \
-            conservative `t <= deltaT` rejection, whose bound grows as 1/det, drops every hit \
+#[ignore = "open: pbrt-v4's conservative `t <= deltaT` rejection, whose bound grows as 1/det, drops every hit \
             below ~3e-5 rad on a 200-unit quad met 10 units along (1e-5 rad misses, 3e-5 hits)"]
 fn a_ray_at_1e_7_radians_to_a_plane_hits_it() {
     let accel = big_plane();
