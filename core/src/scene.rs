@@ -4,14 +4,21 @@
 //! transforming them to world space, building the BVH, resolving materials and lights
 //! and the camera. Workers run it once per job. It must not parse files (that is
 //! [`crate::parse`]) nor render (that is [`crate::render`]).
+//!
+//! Everything is built in pbrt-v4's default rendering space, "cameraworld": world space
+//! translated so that the camera sits at the origin, the translation composed with each
+//! shape's transform in f64. A scene far from the world origin (a Cornell box at 1e5)
+//! then renders with the precision of one at the origin: its vertices are not rounded
+//! to the f32 spacing at 1e5 (1/128), and hit points' error bounds, hence ray-spawn
+//! offsets, stay proportional to the distance from the camera.
 
-use glam::{Mat4, Vec3, Vec3A};
+use glam::{DMat4, DVec3, Mat4, Vec3, Vec3A};
 use thiserror::Error;
 
 use crate::camera::Camera;
 use crate::description::{
-    AssetId, AssetStore, IntegratorKind, LightDesc, MeshData, SamplerKind, SceneDescription,
-    ShapeKind, TextureDesc,
+    AssetId, AssetStore, CameraDesc, IntegratorKind, LightDesc, MeshData, SamplerKind,
+    SceneDescription, ShapeKind, TextureDesc,
 };
 use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
@@ -69,6 +76,8 @@ pub struct Scene {
     pub(crate) max_depth: u32,
     /// First depth at which Russian roulette may end a path (`IntegratorDesc::rr_depth`).
     pub(crate) rr_depth: u32,
+    /// Largest RGB component a camera sample may carry (`IntegratorDesc::max_component_value`).
+    pub(crate) max_component_value: Option<f32>,
     width: u32,
     height: u32,
     spp: u32,
@@ -90,6 +99,7 @@ impl Scene {
             .iter()
             .map(|m| Material::new(m, &mut warnings))
             .collect();
+        let render_from_world = render_from_world(&desc.camera);
         let mut shapes = Vec::with_capacity(desc.shapes.len());
         let mut shape_material = Vec::with_capacity(desc.shapes.len());
         let mut triangles = 0;
@@ -102,6 +112,7 @@ impl Scene {
                 });
             }
             let flip = s.reverse_orientation ^ swaps_handedness(&s.world_from_object);
+            let render_from_object = render_from_world * s.world_from_object.as_dmat4();
             let shape = match &s.kind {
                 ShapeKind::Mesh { asset } => {
                     let bytes = assets
@@ -118,10 +129,16 @@ impl Scene {
                         reason,
                     })?;
                     triangles += mesh.triangle_count();
-                    Shape::Mesh(to_world(&mesh, &s.world_from_object, flip))
+                    Shape::Mesh(to_render(
+                        &mesh,
+                        &render_from_object,
+                        flip,
+                        i,
+                        &mut warnings,
+                    ))
                 }
                 ShapeKind::Sphere { radius } => Shape::Sphere(Sphere {
-                    world_from_object: s.world_from_object,
+                    world_from_object: render_from_object.as_mat4(),
                     radius: *radius,
                     flip_normals: flip,
                 }),
@@ -130,7 +147,7 @@ impl Scene {
                     radius,
                     inner_radius,
                 } => Shape::Disk(Disk {
-                    world_from_object: s.world_from_object,
+                    world_from_object: render_from_object.as_mat4(),
                     height: *height,
                     radius: *radius,
                     inner_radius: *inner_radius,
@@ -162,13 +179,15 @@ impl Scene {
             );
         }
         let mut infinite_lights = Vec::new();
+        let to_render =
+            |p: Vec3| Vec3A::from(render_from_world.transform_point3(p.as_dvec3()).as_vec3());
         for l in &desc.lights {
             lights.push(match *l {
                 LightDesc::Point {
                     position,
                     intensity,
                 } => Light::Point {
-                    p: position.into(),
+                    p: to_render(position),
                     intensity,
                 },
                 LightDesc::Spot {
@@ -178,7 +197,7 @@ impl Scene {
                     cone_angle_deg,
                     cone_delta_deg,
                 } => Light::Spot {
-                    p: position.into(),
+                    p: to_render(position),
                     axis: Vec3A::from(direction).normalize(),
                     intensity,
                     cos_total: cone_angle_deg.to_radians().cos(),
@@ -212,12 +231,22 @@ impl Scene {
             lights,
             chooser,
             infinite_lights,
-            camera: Camera::new(&desc.camera, width, height),
+            camera: Camera::new(
+                &CameraDesc {
+                    camera_from_world: (desc.camera.camera_from_world.as_dmat4()
+                        * render_from_world.inverse())
+                    .as_mat4(),
+                    ..desc.camera.clone()
+                },
+                width,
+                height,
+            ),
             filter: Filter::new(&desc.filter),
             sampler: desc.sampler.kind,
             seed: desc.sampler.seed,
             max_depth: desc.integrator.max_depth,
             rr_depth: desc.integrator.rr_depth,
+            max_component_value: desc.integrator.max_component_value,
             width,
             height,
             spp: desc.sampler.samples_per_pixel,
@@ -247,6 +276,21 @@ impl Scene {
     }
 }
 
+/// pbrt-v4's "cameraworld" rendering space: world space moved so that the camera's
+/// position is the origin (axes unchanged). The identity if the camera matrix is singular.
+fn render_from_world(camera: &CameraDesc) -> DMat4 {
+    let eye = camera
+        .camera_from_world
+        .as_dmat4()
+        .inverse()
+        .transform_point3(DVec3::ZERO);
+    if eye.is_finite() {
+        DMat4::from_translation(-eye)
+    } else {
+        DMat4::IDENTITY
+    }
+}
+
 fn swaps_handedness(m: &Mat4) -> bool {
     glam::Mat3::from_mat4(*m).determinant() < 0.0
 }
@@ -268,26 +312,124 @@ fn check_mesh(m: &MeshData) -> Result<(), String> {
     if !m.uvs.is_empty() && m.uvs.len() != n {
         return Err(format!("{} uvs for {n} vertices", m.uvs.len()));
     }
+    // The parser refuses these with file:line; a description from elsewhere meets the
+    // same guard here rather than a BVH of NaN boxes.
+    if let Some(i) = m.positions.iter().position(|p| !p.is_finite()) {
+        return Err(format!("vertex {i} is not finite ({})", m.positions[i]));
+    }
     Ok(())
 }
 
-fn to_world(m: &MeshData, xf: &Mat4, flip: bool) -> TriangleMesh {
-    let normal_xf = glam::Mat3::from_mat4(*xf).inverse().transpose();
+/// The mesh in rendering space: positions through `xf` in f64 (rounded once, at the end),
+/// normals through its inverse transpose. Vertex normals and uvs that are not finite (or
+/// normals of zero length) are repaired ([`repair_from_neighbours`]), with a warning
+/// naming shape `shape`.
+fn to_render(
+    m: &MeshData,
+    xf: &DMat4,
+    flip: bool,
+    shape: usize,
+    warnings: &mut Vec<String>,
+) -> TriangleMesh {
+    let normal_xf = glam::Mat3::from_mat4(xf.as_mat4()).inverse().transpose();
+    let normals: Vec<Vec3> = m
+        .normals
+        .iter()
+        .map(|n| (normal_xf * *n).normalize_or_zero())
+        .collect();
+    let normals = match repair_from_neighbours(&normals, &m.indices, |n| *n != Vec3::ZERO) {
+        Repair::Clean => normals,
+        Repair::Fixed(fixed, count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} vertex normals are not finite or zero; each takes the mean of its neighbours'"
+            ));
+            fixed.into_iter().map(|n| n.normalize_or_zero()).collect()
+        }
+        Repair::Drop(count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} vertex normals are not finite or zero and have no valid neighbours; the mesh is shaded with its geometric normals"
+            ));
+            Vec::new()
+        }
+    };
+    let uvs3: Vec<Vec3> = m.uvs.iter().map(|uv| uv.extend(0.0)).collect();
+    let uvs = match repair_from_neighbours(&uvs3, &m.indices, |_| true) {
+        Repair::Clean => m.uvs.clone(),
+        Repair::Fixed(fixed, count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} uvs are not finite; each takes the mean of its neighbours'"
+            ));
+            fixed.into_iter().map(|uv| uv.truncate()).collect()
+        }
+        Repair::Drop(count) => {
+            warnings.push(format!(
+                "shape {shape}: {count} uvs are not finite and have no valid neighbours; the mesh uses pbrt's default uvs"
+            ));
+            Vec::new()
+        }
+    };
     TriangleMesh {
         positions: m
             .positions
             .iter()
-            .map(|p| Vec3A::from(xf.transform_point3(*p)))
+            .map(|p| Vec3A::from(xf.transform_point3(p.as_dvec3()).as_vec3()))
             .collect(),
-        normals: m
-            .normals
-            .iter()
-            .map(|n| Vec3A::from((normal_xf * *n).normalize_or(Vec3::Z)))
-            .collect(),
-        uvs: m.uvs.clone(),
+        normals: normals.into_iter().map(Vec3A::from).collect(),
+        uvs,
         indices: m.indices.clone(),
         flip_normals: flip,
     }
+}
+
+/// What [`repair_from_neighbours`] did.
+enum Repair {
+    /// Every value was valid.
+    Clean,
+    /// The values with the bad ones replaced, and how many were bad.
+    Fixed(Vec<Vec3>, usize),
+    /// Some bad value had no valid neighbour: drop the attribute (this many were bad).
+    Drop(usize),
+}
+
+/// Replaces each bad per-vertex value (not finite, or failing `valid`) by the mean of the
+/// valid values at the vertices it shares a triangle with. On a smooth mesh that is what
+/// the value would have been to first order; on a flat one it is exact.
+fn repair_from_neighbours(
+    values: &[Vec3],
+    indices: &[u32],
+    valid: impl Fn(&Vec3) -> bool,
+) -> Repair {
+    let good = |v: &Vec3| v.is_finite() && valid(v);
+    let bad = values.iter().filter(|v| !good(v)).count();
+    if bad == 0 {
+        return Repair::Clean;
+    }
+    let mut sum = vec![(Vec3::ZERO, 0u32); values.len()];
+    for t in indices.chunks_exact(3) {
+        for (i, &a) in t.iter().enumerate() {
+            if good(&values[a as usize]) {
+                continue;
+            }
+            for &b in [t[(i + 1) % 3], t[(i + 2) % 3]].iter() {
+                if good(&values[b as usize]) {
+                    sum[a as usize].0 += values[b as usize];
+                    sum[a as usize].1 += 1;
+                }
+            }
+        }
+    }
+    let mut fixed = values.to_vec();
+    for (i, v) in fixed.iter_mut().enumerate() {
+        if !good(v) {
+            let (s, n) = sum[i];
+            let mean = s / n.max(1) as f32;
+            if n == 0 || !good(&mean) {
+                return Repair::Drop(bad);
+            }
+            *v = mean;
+        }
+    }
+    Repair::Fixed(fixed, bad)
 }
 
 fn add_area_lights(

@@ -60,6 +60,9 @@ pub struct Job {
     /// An adaptive job's plan, read and advanced at each pass boundary (when every
     /// bucket so far is merged). `None` for a uniform job.
     pub adaptive: Option<Plan>,
+    /// The final film's error estimated from its own variance; set when the last bucket
+    /// merges (the film changes no more), `None` until then.
+    pub estimated_error: Option<rayfarm_core::estimate::ErrorEstimate>,
 }
 
 /// A worker connection as the master keeps it.
@@ -223,6 +226,7 @@ impl State {
                 asset_bytes_sent: 0,
                 blocks: Vec::new(),
                 adaptive: plan,
+                estimated_error: None,
             },
         );
         if self.jobs[&id].state.is_final() {
@@ -522,6 +526,7 @@ impl State {
                     }
                     if let Some(j) = self.jobs.get_mut(&job) {
                         j.finished = Some(Instant::now());
+                        j.estimated_error = Some(rayfarm_core::estimate::estimate(j.film.pixels()));
                         j.writing = true;
                         j.assets = AssetStore::default();
                         self.to_write.push(job);
@@ -634,6 +639,7 @@ impl State {
                         .finished
                         .map(|t| t.duration_since(self.epoch).as_secs_f64()),
                     adaptive: j.adaptive.as_ref().map(Plan::progress),
+                    estimated_error: j.estimated_error,
                 }
             })
             .collect();

@@ -2,6 +2,7 @@
 //!
 //! Every client request gets exactly one reply; the connection may carry many.
 
+use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_core::{AssetId, SceneDescription};
 use serde::{Deserialize, Serialize};
 
@@ -191,6 +192,10 @@ pub struct JobStatus {
     /// job. For an adaptive job `spp` is the cap and `samples_total` what is planned
     /// so far (it grows with each pass).
     pub adaptive: Option<rayfarm_core::adaptive::Progress>,
+    /// The final image's error estimated from its own per-pixel variance
+    /// ([`rayfarm_core::estimate`]): set once every bucket has merged, `None` before and
+    /// for jobs that failed or were cancelled before that.
+    pub estimated_error: Option<ErrorEstimate>,
 }
 
 /// A worker's connection state, as the master sees it.

@@ -54,6 +54,9 @@ impl Default for NoTailConfig {
 /// scheduler quadratic in the cluster size (measured on 330 and 1,000 nodes).
 const REFRESH: Duration = Duration::from_millis(5);
 
+/// How long the cluster's summed rate stays fresh: it moves only as rates are learned.
+const CAPACITY_REFRESH: Duration = Duration::from_millis(100);
+
 /// How long a refusal stands when nothing is queued and the node's own leases stay
 /// as they were.
 const RECHECK: Duration = Duration::from_millis(2);
@@ -68,7 +71,7 @@ pub struct NoTail {
     /// The latest-finishing live leases and the work in flight.
     tail: TailIndex,
     /// Σ rate × threads over the workers, and when it was computed: rates move slowly,
-    /// so it is reused for [`REFRESH`].
+    /// so it is reused for [`CAPACITY_REFRESH`].
     capacity: Option<(Duration, f64)>,
     /// Per worker with a known rate: (worker, seconds until a thread frees, rate), and
     /// when it was computed (rule 2 compares a node with every other). Reused for
@@ -83,7 +86,13 @@ pub struct NoTail {
     /// It is asked again when either changes or after [`RECHECK`]: in the endgame
     /// every event would otherwise re-ask every idle node, and between those changes
     /// events only move estimates a little.
-    asked: std::collections::BTreeMap<WorkerId, (Duration, u64, usize)>,
+    asked: std::collections::BTreeMap<WorkerId, (Duration, u64, usize, bool)>,
+    /// Whether the last refusal passed over a tail lease only because the asking node
+    /// held it: a slower node may take it (see [`Policy::ask_slower`]). Every other
+    /// test of rules 2, 3 and 4 favours the faster node among nodes with an idle
+    /// thread; a prefetch slot refused by rule 2 means the end is near, when no slot
+    /// should prefetch.
+    skipped_own: bool,
 }
 
 impl NoTail {
@@ -135,9 +144,20 @@ impl NoTail {
         // Rule 2 applies only when the queue is nearly drained: the rest of the cluster
         // would empty it before this node finished the bucket.
         let cluster = self.capacity(view);
+        let drain = jb.pending_work() / cluster.max(1e-12);
+        let own = jb.work(first, view.rates()) / rate;
+        // Far from the end any bound on when a thread frees will do: one running lease's.
+        let bound = view
+            .leases_of(worker)
+            .find(|l| l.started)
+            .and_then(|l| view.remaining_secs(&l))
+            .unwrap_or(f64::INFINITY);
+        if drain > own + bound {
+            return Some(Pick::Pending { job, index: first });
+        }
         let avail = Self::avail(view, worker);
-        let mine = avail + jb.work(first, view.rates()) / rate;
-        if jb.pending_work() / cluster.max(1e-12) > mine {
+        let mine = avail + own;
+        if drain > mine {
             return Some(Pick::Pending { job, index: first });
         }
         if self
@@ -181,7 +201,7 @@ impl NoTail {
     /// Σ rate × threads over the workers (pixel-samples per second).
     fn capacity(&mut self, view: &View<'_>) -> f64 {
         match self.capacity {
-            Some((t, c)) if view.now() < t + REFRESH => c,
+            Some((t, c)) if view.now() < t + CAPACITY_REFRESH => c,
             _ => {
                 let c = view
                     .workers()
@@ -213,6 +233,7 @@ impl NoTail {
         }
         let config = self.config;
         let (cands, balanced) = self.candidates(view);
+        let mut skipped_own = false;
         for c in cands {
             // A lease due before the balanced finish is not the tail: taking work from it
             // would only move idle time from this node to its holder.
@@ -220,7 +241,11 @@ impl NoTail {
                 break;
             }
             let l = c.lease;
-            if l.worker == worker || l.shrinking {
+            if l.worker == worker {
+                skipped_own = true;
+                continue;
+            }
+            if l.shrinking {
                 continue;
             }
             let Some(holder_rate) = view.rate(l.worker) else {
@@ -240,6 +265,7 @@ impl NoTail {
                 });
             }
         }
+        self.skipped_own = skipped_own;
         None
     }
 
@@ -301,12 +327,14 @@ impl Policy for NoTail {
 
     fn pick(&mut self, view: &View<'_>, worker: WorkerId) -> Option<Pick> {
         let key = (view.queue_epoch(), view.held(worker));
-        if let Some(&(at, epoch, held)) = self.asked.get(&worker)
+        if let Some(&(at, epoch, held, skipped_own)) = self.asked.get(&worker)
             && (epoch, held) == key
             && view.now() < at + RECHECK
         {
+            self.skipped_own = skipped_own;
             return None;
         }
+        self.skipped_own = view.held(worker) as u32 >= view.threads(worker);
         // When rule 2 holds this node back from the queue, it may still take a piece of
         // a running bucket (measured: waiting instead costs ~1 % on paper-15).
         let pick = self
@@ -314,8 +342,14 @@ impl Policy for NoTail {
             .or_else(|| self.endgame(view, worker));
         match pick {
             Some(_) => self.asked.remove(&worker),
-            None => self.asked.insert(worker, (view.now(), key.0, key.1)),
+            None => self
+                .asked
+                .insert(worker, (view.now(), key.0, key.1, self.skipped_own)),
         };
         pick
+    }
+
+    fn ask_slower(&self) -> bool {
+        self.skipped_own
     }
 }

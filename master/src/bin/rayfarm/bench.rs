@@ -1,4 +1,4 @@
-//! `rayfarm bench …`: benchmarks that print JSON figures.
+//! `rayfarm bench …`: benchmarks that print figures (JSON, or a table and files).
 
 /// Benchmarks.
 #[derive(clap::Subcommand)]
@@ -21,6 +21,9 @@ pub(crate) enum Command {
     },
     /// Adaptive against uniform sampling for the same wall time (relMSE vs Tungsten).
     Adaptive(crate::bench_adaptive::Args),
+    /// A scene's error against a reference at several sample counts (locally or on the
+    /// farm), beside its self-estimated error: a table, error.csv and a log–log error.svg.
+    Error(crate::errbench::Args),
 }
 
 pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
@@ -44,5 +47,6 @@ pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Adaptive(args) => crate::bench_adaptive::run(args),
+        Command::Error(args) => crate::errbench::run(args),
     }
 }

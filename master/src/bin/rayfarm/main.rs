@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod bench_adaptive;
 mod demo;
+mod errbench;
 mod remote;
 mod render;
 mod report;

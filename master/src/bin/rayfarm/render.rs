@@ -1,11 +1,13 @@
 //! `rayfarm render`: parse, build and render a scene locally on all cores, with a
-//! progress bar; write EXR + PNG and print throughput figures.
+//! progress bar; write EXR + PNG and print throughput figures and the image's
+//! estimated error (also written into the EXR).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+use rayfarm_core::estimate::estimate;
 use rayfarm_core::image::{ExrMeta, write_exr, write_png};
 use rayfarm_core::render::{Overrides, default_threads, render_film_with_stats};
 use rayfarm_core::{Rect, SampleRange, Scene};
@@ -75,53 +77,67 @@ impl RenderSettings {
     }
 }
 
-pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+/// Parses `path`, applies `settings`, and builds the scene; logs warnings. Returns the
+/// scene with the seconds spent parsing and building.
+pub(crate) fn load_scene(
+    path: &Path,
+    settings: &RenderSettings,
+) -> anyhow::Result<(Scene, f64, f64)> {
     let t0 = Instant::now();
-    let mut parsed = rayfarm_core::parse::load(&args.scene)?;
+    let mut parsed = rayfarm_core::parse::load(path)?;
     for w in &parsed.warnings {
         tracing::warn!("{w}");
     }
-    for w in args
-        .settings
+    for w in settings
         .overrides()
         .apply(&mut parsed.description)
         .map_err(anyhow::Error::msg)?
     {
         tracing::warn!("{w}");
     }
-    let target_error = args.adaptive.target_error;
-    let mut plan = None;
-    if let Some(e) = target_error {
-        let max_spp = args
-            .adaptive
-            .max_spp
-            .unwrap_or(rayfarm_core::adaptive::DEFAULT_MAX_SPP);
-        let film = &parsed.description.film;
-        plan = Some(
-            rayfarm_core::adaptive::Plan::new(film.width, film.height, e, max_spp)
-                .map_err(|e| anyhow::anyhow!("--target-error/--max-spp: {e}"))?,
-        );
-        // The cap is the sampler's nominal count: sample i is the same in any pass.
-        parsed.description.sampler.samples_per_pixel = max_spp;
-    }
     let parse_s = t0.elapsed().as_secs_f64();
     let scene = Scene::build(&parsed.description, &parsed.assets)
-        .with_context(|| format!("building {}", args.scene.display()))?;
+        .with_context(|| format!("building {}", path.display()))?;
     for w in &scene.warnings {
         tracing::warn!("{w}");
     }
-    let build_s = t0.elapsed().as_secs_f64() - parse_s;
+    Ok((scene, parse_s, t0.elapsed().as_secs_f64() - parse_s))
+}
+
+/// The whole image at every sample, cut into [`LOCAL_TILE`] tiles.
+pub(crate) fn local_buckets(scene: &Scene) -> Vec<rayfarm_core::Bucket> {
     let (width, height) = scene.resolution();
-    let spp = scene.spp();
-    let threads = args.threads.unwrap_or_else(default_threads);
-    let buckets: Vec<_> = Rect::full(width, height)
+    Rect::full(width, height)
         .tiles(LOCAL_TILE)
         .into_iter()
         .map(|rect| rayfarm_core::Bucket {
             rect,
-            samples: SampleRange::all(spp),
+            samples: SampleRange::all(scene.spp()),
         })
-        .collect();
+        .collect()
+}
+
+pub(crate) fn run(args: Args) -> anyhow::Result<()> {
+    let target_error = args.adaptive.target_error;
+    let mut settings = args.settings.clone();
+    if target_error.is_some() {
+        // The cap is the sampler's nominal count (--spp and --target-error exclude
+        // each other).
+        settings.spp = Some(
+            args.adaptive
+                .max_spp
+                .unwrap_or(rayfarm_core::adaptive::DEFAULT_MAX_SPP),
+        );
+    }
+    let (scene, parse_s, build_s) = load_scene(&args.scene, &settings)?;
+    let (width, height) = scene.resolution();
+    let spp = scene.spp();
+    let threads = args.threads.unwrap_or_else(default_threads);
+    let buckets = local_buckets(&scene);
+    let mut plan = target_error
+        .map(|e| rayfarm_core::adaptive::Plan::new(width, height, e, spp))
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--target-error/--max-spp: {e}"))?;
     let total = match &plan {
         Some(_) => 0,
         None => width as u64 * height as u64 * spp as u64,
@@ -158,11 +174,15 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     let out = args.output.unwrap_or_else(|| default_output(&args.scene));
-    let mut attributes = vec![
-        ("rayfarm:scene".into(), args.scene.display().to_string()),
-        ("rayfarm:spp".into(), spp.to_string()),
-        ("rayfarm:render_seconds".into(), format!("{render_s:.3}")),
-    ];
+    let estimated = estimate(film.pixels());
+    let mut meta = ExrMeta {
+        attributes: vec![
+            ("rayfarm.scene".into(), args.scene.display().to_string()),
+            ("rayfarm.spp".into(), spp.to_string()),
+            ("rayfarm.render_seconds".into(), format!("{render_s:.3}")),
+        ],
+    };
+    meta.push_estimate(&estimated);
     if let Some(p) = &plan {
         let g = p.progress();
         eprintln!(
@@ -175,15 +195,14 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             g.spp_max,
             p.samples_planned() as f64 / (width as f64 * height as f64)
         );
-        attributes.extend(adaptive_attributes(&g));
+        meta.attributes.extend(adaptive_attributes(&g));
     }
-    let meta = ExrMeta { attributes };
     write_exr(&out, &film, &meta)?;
     let png = out.with_extension("png");
     write_png(&png, &film)?;
     let secs = render_s.max(1e-9);
     println!(
-        "wrote {} and {}\n{:.3} s render ({parse_s:.3} s parse, {build_s:.3} s build), {:.3} M samples/s, {:.3} M rays/s ({} rays, {} shadow), {} bad samples",
+        "wrote {} and {}\n{:.3} s render ({parse_s:.3} s parse, {build_s:.3} s build), {:.3} M samples/s, {:.3} M rays/s ({} rays, {} shadow), {} bad samples, {} fireflies",
         out.display(),
         png.display(),
         render_s,
@@ -191,7 +210,12 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         (stats.rays + stats.shadow_rays) as f64 / secs / 1e6,
         stats.rays,
         stats.shadow_rays,
-        film.bad_samples()
+        film.bad_samples(),
+        stats.fireflies
+    );
+    println!(
+        "estimated error: {}",
+        crate::remote::describe_estimate(&estimated)
     );
     Ok(())
 }
@@ -199,11 +223,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
 /// EXR header attributes of an adaptive render.
 pub(crate) fn adaptive_attributes(g: &rayfarm_core::adaptive::Progress) -> Vec<(String, String)> {
     vec![
-        ("rayfarm:target_error".into(), g.target_error.to_string()),
-        ("rayfarm:max_spp".into(), g.max_spp.to_string()),
-        ("rayfarm:passes".into(), g.pass.to_string()),
+        ("rayfarm.target_error".into(), g.target_error.to_string()),
+        ("rayfarm.max_spp".into(), g.max_spp.to_string()),
+        ("rayfarm.passes".into(), g.pass.to_string()),
         (
-            "rayfarm:tiles_converged".into(),
+            "rayfarm.tiles_converged".into(),
             format!("{}/{}", g.converged, g.tiles),
         ),
     ]
