@@ -13,6 +13,7 @@
 //! - [`metrics`]: error of an image against a reference (relMSE, RMSE, bias), as bench/metrics.py.
 //! - [`estimate`]: error of an image estimated from its own per-pixel variance (no reference).
 //! - [`adaptive`]: adaptive sampling's plan: which tiles get more samples after each pass.
+//! - [`reference`]: where the reference images we compare against depart from their scene files.
 //! - [`raybench`]: the ray-throughput benchmark's file formats and runner.
 
 #![warn(missing_docs, unreachable_pub)]
@@ -32,6 +33,7 @@ pub mod material;
 pub mod metrics;
 pub mod parse;
 pub mod raybench;
+pub mod reference;
 pub mod render;
 pub mod sampler;
 pub mod scene;

@@ -9,9 +9,7 @@
 use std::path::PathBuf;
 
 use rayfarm_core::SceneDescription;
-use rayfarm_core::description::{
-    ConductorSpec, FilterDesc, FilterKind, MaterialDesc, MicrofacetKind, Rgb,
-};
+use rayfarm_core::description::{FilterDesc, FilterKind};
 use rayfarm_core::image::{RgbImage, read_exr_rgb};
 use rayfarm_core::metrics::compare;
 use rayfarm_core::render::{Overrides, render_film};
@@ -115,48 +113,17 @@ fn cornell_box_converges_to_tungsten() {
     }
 }
 
-/// What Tungsten rendered for veach-mis, where the pbrt-v4 conversion departs from it.
-/// Each was located by comparing regions of the image (plates, wall, floor, lights):
-///
-/// - Its scene.json gives the four copper plates `"albedo": 0.3`, which the conversion
-///   drops: as written, the plates reflect 3.3× what the reference shows. Tungsten
-///   multiplies its full conductor Fresnel by the albedo, so the plates get
-///   [`ConductorSpec::ScaledEtaK`] with 0.3. pbrt's `reflectance` form with 0.3·F0 (what
-///   this test used before) is not the same model: its Fresnel rises to 1, and loses its
-///   colour, at grazing angles, and the camera sees the lower plates at 68°–83° from their
-///   normals (50°, 68°, 79°, 83° from top to bottom). Measured on the rows of each plate
-///   at `maxdepth 3`: +15%, +49%, +92%, +106% (red) with that form, +1%, +4%, +15%, +21%
-///   with the scaled one; the rest is indirect light, which the reference lacks (below).
-/// - Tungsten's plates are Beckmann, not pbrt's Trowbridge–Reitz, and its roughness is α
-///   as written (like `remaproughness false`).
-/// - The reference holds direct lighting only: rendered with `maxdepth 1` every cell of a
-///   16 × 9 grid over the image matches it to 0.1%, while the file's `maxdepth 3` adds
-///   +2% (near the lights) to +40% (far from them) on the diffuse wall and floor.
-///
-/// Tungsten's masking term is the separable Smith G1·G1 where ours is height-correlated;
-/// here one of the two directions is always near enough the normal for Λ = 0, and the
-/// measured match leaves no room for it to matter.
-fn tungsten_veach_mis(desc: &mut SceneDescription) {
-    desc.integrator.max_depth = 1;
-    for m in &mut desc.materials {
-        if let MaterialDesc::Conductor { spec, roughness } = m {
-            roughness.distribution = MicrofacetKind::Beckmann;
-            if let ConductorSpec::EtaK { eta, k } = *spec {
-                *spec = ConductorSpec::ScaledEtaK {
-                    eta,
-                    k,
-                    scale: Rgb::splat(0.3),
-                };
-            }
-        }
-    }
-}
-
 #[test]
 fn veach_mis_converges_to_tungsten() {
     // Measured: relMSE 4.4e-2, 8.1e-3, 2.2e-3, 1.3e-3; bias at 256 spp −0.66% in every
     // channel (at 64: −0.65%, at 16: +2.4%). The bound leaves twice that for Sobol noise.
-    if let Some(rows) = convergence("veach-mis", 160, 90, &[4, 16, 64, 256], tungsten_veach_mis) {
+    if let Some(rows) = convergence(
+        "veach-mis",
+        160,
+        90,
+        &[4, 16, 64, 256],
+        rayfarm_core::reference::tungsten_veach_mis,
+    ) {
         check("veach-mis", &rows, 0.015);
     }
 }

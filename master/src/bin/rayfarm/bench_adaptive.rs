@@ -19,9 +19,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use rayfarm_core::adaptive::Plan;
-use rayfarm_core::description::{
-    ConductorSpec, FilterDesc, FilterKind, MaterialDesc, MicrofacetKind, Rgb,
-};
+use rayfarm_core::description::{FilterDesc, FilterKind};
 use rayfarm_core::image::{RgbImage, read_exr_rgb};
 use rayfarm_core::metrics::{compare, downsample_to};
 use rayfarm_core::render::{Overrides, render_adaptive, render_film};
@@ -74,7 +72,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     for name in &args.only {
         let (res, adjust): ((u32, u32), fn(&mut SceneDescription)) = match name.as_str() {
             "cornell-box" => ((256, 256), |_| {}),
-            "veach-mis" => ((320, 180), tungsten_veach_mis),
+            "veach-mis" => ((320, 180), rayfarm_core::reference::tungsten_veach_mis),
             other => anyhow::bail!("--only {other}: expected cornell-box or veach-mis"),
         };
         rows.extend(compare_scene(&args, name, res, adjust)?);
@@ -263,23 +261,4 @@ fn reference(dir: &Path, w: u32, h: u32) -> anyhow::Result<RgbImage> {
     let path = dir.join("TungstenRender.exr");
     let full = read_exr_rgb(&path).with_context(|| format!("reading {}", path.display()))?;
     Ok(downsample_to(&full, w, h)?)
-}
-
-/// What Tungsten rendered for veach-mis where the pbrt-v4 conversion departs from it:
-/// direct light only, Beckmann plates, Fresnel scaled by the plates' albedo 0.3. The
-/// same adjustment as `core/tests/bitterli.rs`'s (which says how each was found).
-fn tungsten_veach_mis(desc: &mut SceneDescription) {
-    desc.integrator.max_depth = 1;
-    for m in &mut desc.materials {
-        if let MaterialDesc::Conductor { spec, roughness } = m {
-            roughness.distribution = MicrofacetKind::Beckmann;
-            if let ConductorSpec::EtaK { eta, k } = *spec {
-                *spec = ConductorSpec::ScaledEtaK {
-                    eta,
-                    k,
-                    scale: Rgb::splat(0.3),
-                };
-            }
-        }
-    }
 }
