@@ -162,6 +162,16 @@ pub struct Bucket {
 }
 
 impl Bucket {
+    /// A whole `width`×`height` image as `size`-pixel square tiles (edge tiles clipped),
+    /// each with the same `samples`: how a local render cuts its work.
+    pub fn tiled(width: u32, height: u32, size: u32, samples: SampleRange) -> Vec<Bucket> {
+        Rect::full(width, height)
+            .tiles(size)
+            .into_iter()
+            .map(|rect| Bucket { rect, samples })
+            .collect()
+    }
+
     /// Total number of camera samples.
     pub fn sample_count(&self) -> u64 {
         self.rect.area() * self.samples.len() as u64

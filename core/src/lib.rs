@@ -14,6 +14,7 @@
 //! - [`estimate`]: error of an image estimated from its own per-pixel variance (no reference).
 //! - [`adaptive`]: adaptive sampling's plan: which tiles get more samples after each pass.
 //! - [`reference`]: where the reference images we compare against depart from their scene files.
+//! - [`cputime`]: CPU seconds of this thread or process (benchmarks, the simulator).
 //! - [`raybench`]: the ray-throughput benchmark's file formats and runner.
 
 #![warn(missing_docs, unreachable_pub)]
@@ -21,6 +22,7 @@
 pub mod adaptive;
 pub mod bsdf;
 pub mod camera;
+pub mod cputime;
 pub mod description;
 pub mod estimate;
 pub mod film;

@@ -234,13 +234,13 @@ fn trace_timed(
             .zip(out.chunks_mut(chunk))
             .map(|(rs, os)| {
                 s.spawn(move || {
-                    let c0 = thread_cpu_s();
+                    let c0 = crate::cputime::thread_cpu_s();
                     for (r, o) in rs.iter().zip(os) {
                         *o = accel
                             .intersect_t(r, f32::INFINITY)
                             .map(|(t, _, prim)| (t, prim));
                     }
-                    Some(thread_cpu_s()? - c0?)
+                    Some(crate::cputime::thread_cpu_s()? - c0?)
                 })
             })
             .collect();
@@ -277,23 +277,6 @@ pub fn hits_agree(
         }
         _ => false,
     }
-}
-
-/// CPU time of the calling thread so far (`CLOCK_THREAD_CPUTIME_ID`, nanosecond
-/// resolution), or `None` off Linux.
-fn thread_cpu_s() -> Option<f64> {
-    #[cfg(target_os = "linux")]
-    {
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid, writable timespec for the call's duration.
-        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-        (rc == 0).then_some(ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9)
-    }
-    #[cfg(not(target_os = "linux"))]
-    None
 }
 
 /// Loads, builds, traces `repeats` times, and compares.

@@ -69,14 +69,7 @@ fn diffuse(r: f32) -> MaterialDesc {
 fn render_all(desc: &SceneDescription) -> Film {
     let scene = Scene::build(desc, &AssetStore::default()).expect("builds");
     let (w, h) = scene.resolution();
-    let buckets: Vec<Bucket> = Rect::full(w, h)
-        .tiles(8)
-        .into_iter()
-        .map(|rect| Bucket {
-            rect,
-            samples: SampleRange::all(scene.spp()),
-        })
-        .collect();
+    let buckets: Vec<Bucket> = Bucket::tiled(w, h, 8, SampleRange::all(scene.spp()));
     render_film(&scene, &buckets, 2, &|_| {})
 }
 

@@ -13,7 +13,7 @@ use rayfarm_core::description::{FilterDesc, FilterKind};
 use rayfarm_core::image::{RgbImage, read_exr_rgb};
 use rayfarm_core::metrics::compare;
 use rayfarm_core::render::{Overrides, render_film};
-use rayfarm_core::{Bucket, Rect, SampleRange, Scene};
+use rayfarm_core::{Bucket, SampleRange, Scene};
 
 fn scene_dir(name: &str) -> Option<PathBuf> {
     let dir = PathBuf::from(concat!(
@@ -64,14 +64,7 @@ fn convergence(
         .apply(&mut desc)
         .unwrap();
         let scene = Scene::build(&desc, &parsed.assets).expect("scene builds");
-        let buckets: Vec<Bucket> = Rect::full(width, height)
-            .tiles(16)
-            .into_iter()
-            .map(|rect| Bucket {
-                rect,
-                samples: SampleRange::all(spp),
-            })
-            .collect();
+        let buckets: Vec<Bucket> = Bucket::tiled(width, height, 16, SampleRange::all(spp));
         let film = render_film(&scene, &buckets, 2, &|_| {});
         assert_eq!(
             film.bad_samples(),

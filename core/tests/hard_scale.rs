@@ -18,7 +18,7 @@ use rayfarm_core::description::{FilterDesc, FilterKind};
 use rayfarm_core::image::{RgbImage, read_exr_rgb};
 use rayfarm_core::metrics::{compare, downsample_to};
 use rayfarm_core::render::{Overrides, render_film};
-use rayfarm_core::{Bucket, Film, Rect, SampleRange, Scene};
+use rayfarm_core::{Bucket, Film, SampleRange, Scene};
 
 const SIZE: u32 = 64;
 const SPP: u32 = 32;
@@ -71,14 +71,7 @@ fn render(path: &Path) -> (Film, Scene) {
     .apply(&mut parsed.description)
     .unwrap();
     let scene = Scene::build(&parsed.description, &parsed.assets).expect("scene builds");
-    let buckets: Vec<Bucket> = Rect::full(SIZE, SIZE)
-        .tiles(16)
-        .into_iter()
-        .map(|rect| Bucket {
-            rect,
-            samples: SampleRange::all(SPP),
-        })
-        .collect();
+    let buckets: Vec<Bucket> = Bucket::tiled(SIZE, SIZE, 16, SampleRange::all(SPP));
     (render_film(&scene, &buckets, 2, &|_| {}), scene)
 }
 

@@ -329,14 +329,8 @@ pub fn local_film(sub: &Submission) -> Film {
     }
     let scene = rayfarm_core::Scene::build(&sub.description, &assets).expect("scene builds");
     let (w, h) = scene.resolution();
-    let buckets: Vec<rayfarm_core::Bucket> = rayfarm_core::Rect::full(w, h)
-        .tiles(16)
-        .into_iter()
-        .map(|rect| rayfarm_core::Bucket {
-            rect,
-            samples: rayfarm_core::SampleRange::all(scene.spp()),
-        })
-        .collect();
+    let buckets: Vec<rayfarm_core::Bucket> =
+        rayfarm_core::Bucket::tiled(w, h, 16, rayfarm_core::SampleRange::all(scene.spp()));
     rayfarm_core::render::render_film(&scene, &buckets, 2, &|_| {})
 }
 

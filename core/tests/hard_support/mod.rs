@@ -6,7 +6,7 @@
 use glam::{Mat4, Vec3};
 use rayfarm_core::description::*;
 use rayfarm_core::render::{RenderStats, render_film_with_stats};
-use rayfarm_core::{AssetStore, Bucket, Film, Rect, SampleRange, Scene};
+use rayfarm_core::{AssetStore, Bucket, Film, SampleRange, Scene};
 
 /// A description with a pinhole camera at the origin looking down +z (fov 40°), a box
 /// filter of half a pixel (each sample lands in its own pixel with weight 1), Sobol
@@ -118,14 +118,7 @@ pub(crate) fn box_mesh(lo: Vec3, hi: Vec3, assets: &mut AssetStore) -> ShapeKind
 pub(crate) fn render(desc: &SceneDescription, assets: &AssetStore) -> (Film, RenderStats) {
     let scene = Scene::build(desc, assets).expect("scene builds");
     let (w, h) = scene.resolution();
-    let buckets: Vec<Bucket> = Rect::full(w, h)
-        .tiles(8)
-        .into_iter()
-        .map(|rect| Bucket {
-            rect,
-            samples: SampleRange::all(scene.spp()),
-        })
-        .collect();
+    let buckets: Vec<Bucket> = Bucket::tiled(w, h, 8, SampleRange::all(scene.spp()));
     render_film_with_stats(&scene, &buckets, 2, &|_| {})
 }
 

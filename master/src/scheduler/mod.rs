@@ -931,26 +931,24 @@ impl Scheduler {
     /// Asks the policy for `worker`'s idle threads (or prefetch slots) until it is
     /// served or refused; returns whether a slower worker should be asked too.
     fn serve(&mut self, now: Duration, worker: WorkerId, idle: bool) -> bool {
-        {
-            let wants = |core: &Core| {
-                core.workers.get(&worker).is_some_and(|w| {
-                    // The idle round asked those with an idle thread already.
-                    if idle {
-                        w.has_idle_thread()
-                    } else {
-                        w.free() > 0 && !w.has_idle_thread()
-                    }
-                })
-            };
-            while wants(&self.core) {
-                let view = View {
-                    core: &self.core,
-                    now,
-                };
-                match self.policy.pick(&view, worker) {
-                    Some(pick) => self.carry_out(worker, pick, now),
-                    None => return self.policy.ask_slower(),
+        // The idle round asked those with an idle thread already.
+        let wants = |core: &Core| {
+            core.workers.get(&worker).is_some_and(|w| {
+                if idle {
+                    w.has_idle_thread()
+                } else {
+                    w.free() > 0 && !w.has_idle_thread()
                 }
+            })
+        };
+        while wants(&self.core) {
+            let view = View {
+                core: &self.core,
+                now,
+            };
+            match self.policy.pick(&view, worker) {
+                Some(pick) => self.carry_out(worker, pick, now),
+                None => return self.policy.ask_slower(),
             }
         }
         true

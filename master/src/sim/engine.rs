@@ -255,7 +255,7 @@ pub(super) fn run(cfg: &SimConfig) -> Result<SimReport, SimError> {
         coverage: ((w as u64 * h as u64) <= 1 << 26).then(|| vec![0; (w * h) as usize]),
         job: JobId(1),
     };
-    let (wall0, cpu0) = (Instant::now(), thread_cpu());
+    let (wall0, cpu0) = (Instant::now(), rayfarm_core::cputime::thread_cpu_s());
     sim.timed(|s| s.sched.add_job(JobId(1), 0, buckets, Duration::ZERO));
     sim.dispatch();
     for (i, s) in cfg.cluster.nodes.iter().enumerate() {
@@ -278,25 +278,13 @@ pub(super) fn run(cfg: &SimConfig) -> Result<SimReport, SimError> {
     // Wall time inside the scheduler overstates its CPU time on a loaded machine: scale
     // it by this thread's CPU share over the run.
     let wall = wall0.elapsed().as_secs_f64();
-    if let (Some(c0), Some(c1)) = (cpu0, thread_cpu())
+    if let (Some(c0), Some(c1)) = (cpu0, rayfarm_core::cputime::thread_cpu_s())
         && wall > 0.0
     {
         let share = ((c1 - c0) / wall).clamp(0.0, 1.0);
         sim.sched_cpu = sim.sched_cpu.mul_f64(share);
     }
     Ok(sim.report(initial))
-}
-
-/// This thread's CPU seconds (user + system), from `/proc/thread-self/stat`; `None`
-/// where that is not available (then the scheduler's time is reported as wall time).
-fn thread_cpu() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let mut f = rest.split(' ').skip(11);
-    let ticks: f64 = f.next()?.parse::<f64>().ok()? + f.next()?.parse::<f64>().ok()?;
-    // USER_HZ is 100 on every Linux this runs on.
-    Some(ticks / 100.0)
 }
 
 impl Sim<'_> {

@@ -190,14 +190,7 @@ fn compare_scene(
 /// A uniform render at `spp` on 16-pixel tiles; the film and its (wall, CPU) seconds.
 fn uniform(scene: &Scene, spp: u32, threads: usize) -> (Film, (f64, f64)) {
     let (w, h) = scene.resolution();
-    let buckets: Vec<Bucket> = Rect::full(w, h)
-        .tiles(16)
-        .into_iter()
-        .map(|rect| Bucket {
-            rect,
-            samples: SampleRange::all(spp),
-        })
-        .collect();
+    let buckets: Vec<Bucket> = Bucket::tiled(w, h, 16, SampleRange::all(spp));
     let clock = Clock::start();
     let film = render_film(scene, &buckets, threads, &|_| {});
     (film, clock.stop())
@@ -213,7 +206,7 @@ impl Clock {
     fn start() -> Self {
         Self {
             wall: Instant::now(),
-            cpu: process_cpu_s(),
+            cpu: rayfarm_core::cputime::process_cpu_s().unwrap_or(0.0),
         }
     }
 
@@ -221,23 +214,9 @@ impl Clock {
     fn stop(&self) -> (f64, f64) {
         (
             self.wall.elapsed().as_secs_f64(),
-            process_cpu_s() - self.cpu,
+            rayfarm_core::cputime::process_cpu_s().unwrap_or(0.0) - self.cpu,
         )
     }
-}
-
-/// User + system CPU seconds of this process, every thread (ended ones included), from
-/// `/proc/self/stat` (Linux; 100 ticks per second). 0 elsewhere: then only wall times
-/// mean anything.
-fn process_cpu_s() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return 0.0;
-    };
-    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (ticks(11) + ticks(12)) / 100.0
 }
 
 /// The pixels of `r` from `image`.

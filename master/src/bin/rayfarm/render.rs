@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rayfarm_core::estimate::estimate;
 use rayfarm_core::image::{ExrMeta, write_exr, write_png};
 use rayfarm_core::render::{Overrides, default_threads, render_film_with_stats};
-use rayfarm_core::{Rect, SampleRange, Scene};
+use rayfarm_core::{SampleRange, Scene};
 
 /// Tile edge for local rendering: small enough for an even spread over threads and a
 /// smooth progress bar, large enough that per-tile overhead vanishes.
@@ -107,14 +107,7 @@ pub(crate) fn load_scene(
 /// The whole image at every sample, cut into [`LOCAL_TILE`] tiles.
 pub(crate) fn local_buckets(scene: &Scene) -> Vec<rayfarm_core::Bucket> {
     let (width, height) = scene.resolution();
-    Rect::full(width, height)
-        .tiles(LOCAL_TILE)
-        .into_iter()
-        .map(|rect| rayfarm_core::Bucket {
-            rect,
-            samples: SampleRange::all(scene.spp()),
-        })
-        .collect()
+    rayfarm_core::Bucket::tiled(width, height, LOCAL_TILE, SampleRange::all(scene.spp()))
 }
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
