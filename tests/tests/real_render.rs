@@ -122,7 +122,14 @@ async fn sigterm_drains_the_worker_process_and_it_exits_zero() {
         .unwrap()
         .unwrap();
     assert!(exit.success(), "worker exited with {exit:?}");
-    let nodes = m.master.status().nodes;
+    // The worker has exited, but its last messages (the leases it hands back) may still be
+    // on their way through the master's connection task: give them a bounded moment.
+    let deadline = std::time::Instant::now() + Duration::from_secs(5);
+    let mut nodes = m.master.status().nodes;
+    while nodes.first().is_some_and(|n| n.leases > 0) && std::time::Instant::now() < deadline {
+        tokio::time::sleep(Duration::from_millis(10)).await;
+        nodes = m.master.status().nodes;
+    }
     assert_eq!(
         nodes[0].leases, 0,
         "the drained worker still holds leases: {nodes:?}"
