@@ -1,15 +1,16 @@
 //! A client connection to a master: what the CLI and the tests use.
 //!
-//! Connects, says hello, checks the master's versions, then sends one request at a
-//! time and waits for its one reply.
+//! Connects, says hello, proves it holds the client key and checks that the master
+//! holds it too (and the master's versions), then sends one request at a time and waits
+//! for its one reply.
 
 use futures::{SinkExt, StreamExt};
-use rayfarm_protocol::handshake::check_versions;
-use rayfarm_protocol::{
-    ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, MasterToClient, Role,
-};
+use rayfarm_protocol::handshake::{self, HandshakeError};
+use rayfarm_protocol::{ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Key, MasterToClient, Role};
 use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
+
+use crate::server::BoxStream;
 
 /// Why a client request failed.
 #[derive(Debug, thiserror::Error)]
@@ -22,7 +23,7 @@ pub enum ClientError {
         /// Why.
         source: std::io::Error,
     },
-    /// A version mismatch, either side's verdict.
+    /// A version mismatch or a bad key, either side's verdict.
     #[error("{0}")]
     Refused(String),
     /// The connection broke or a frame was bad.
@@ -32,7 +33,7 @@ pub enum ClientError {
 
 /// An open client connection.
 pub struct Client {
-    conn: Framed<TcpStream, FrameCodec<MasterToClient, ClientToMaster>>,
+    conn: Framed<BoxStream, FrameCodec<MasterToClient, ClientToMaster>>,
 }
 
 impl std::fmt::Debug for Client {
@@ -42,8 +43,8 @@ impl std::fmt::Debug for Client {
 }
 
 impl Client {
-    /// Connects and completes the handshake.
-    pub async fn connect(addr: &str) -> Result<Self, ClientError> {
+    /// Connects and completes the handshake, proving `key` (the master's `client.key`).
+    pub async fn connect(addr: &str, key: &Key) -> Result<Self, ClientError> {
         let socket = TcpStream::connect(addr)
             .await
             .map_err(|source| ClientError::Connect {
@@ -51,27 +52,18 @@ impl Client {
                 source,
             })?;
         let _ = socket.set_nodelay(true);
-        let mut hs = Framed::new(
-            socket,
-            FrameCodec::<HelloReply, Hello>::new(DEFAULT_MAX_FRAME),
-        );
-        let wire = |e: rayfarm_protocol::FrameError| ClientError::Wire(e.to_string());
-        hs.send(Hello::new(Role::Client, "rayfarm"))
+        Self::handshake(Box::new(socket), key).await
+    }
+
+    /// The handshake over an open stream (TCP or TLS).
+    pub(crate) async fn handshake(stream: BoxStream, key: &Key) -> Result<Self, ClientError> {
+        let hs = handshake::offer(stream, Role::Client, "rayfarm", key)
             .await
-            .map_err(wire)?;
-        match hs.next().await {
-            Some(Ok(HelloReply::Welcome { protocol, renderer })) => {
-                check_versions("client", "master", protocol, &renderer)
-                    .map_err(|e| ClientError::Refused(e.to_string()))?;
-            }
-            Some(Ok(HelloReply::Refused { reason })) => {
-                return Err(ClientError::Refused(format!(
-                    "the master refused us: {reason}"
-                )));
-            }
-            Some(Err(e)) => return Err(wire(e)),
-            None => return Err(ClientError::Wire("closed during the handshake".into())),
-        }
+            .map_err(|e| match e {
+                HandshakeError::Refused(m) => ClientError::Refused(m),
+                e @ HandshakeError::Busy(_) => ClientError::Refused(e.to_string()),
+                HandshakeError::Wire(m) => ClientError::Wire(m),
+            })?;
         Ok(Self {
             conn: hs.map_codec(|_| FrameCodec::new(DEFAULT_MAX_FRAME)),
         })

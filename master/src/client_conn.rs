@@ -4,14 +4,13 @@ use std::sync::Arc;
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_protocol::{ClientToMaster, FrameCodec, JobState, MasterToClient};
-use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
 
 use crate::output;
-use crate::server::Shared;
+use crate::server::{BoxStream, Shared};
 use crate::validate::validate;
 
-type Conn = Framed<TcpStream, FrameCodec<ClientToMaster, MasterToClient>>;
+type Conn = Framed<BoxStream, FrameCodec<ClientToMaster, MasterToClient>>;
 
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn) -> Result<(), String> {
     let mut stop = shared.stop.subscribe();

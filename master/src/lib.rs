@@ -9,17 +9,19 @@
 //! - [`validate`]: checks a submission before it is queued.
 //! - [`submission`]: scene file → [`rayfarm_protocol::Submission`] (client side).
 //! - [`state`]: jobs, nodes and the scheduler under one lock; what each event does.
-//! - [`server`]: [`Master::run`]: accept, handshake, per-role connection handlers
+//! - [`server`]: [`Master::run`]: accept, caps, authenticated handshake, per-role connection handlers
 //!   (`worker_conn`, `client_conn`), the lease ticker.
 //! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
+//! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
 
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod cli;
 pub mod client;
 mod client_conn;
+pub mod keys;
 pub mod output;
 pub mod scheduler;
 pub mod server;

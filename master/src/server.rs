@@ -1,25 +1,42 @@
-//! The master daemon's network side: accept, handshake, hand each connection to its
-//! role's handler, and stop when the shutdown future resolves.
+//! The master daemon's network side: accept, cap, handshake, hand each connection to
+//! its role's handler, and stop when the shutdown future resolves.
 //!
 //! `run(listener, config, shutdown)` is what the binary calls with `ctrl_c()` and what
-//! the tests call with their own future on `127.0.0.1:0`. Connections are capped by a
-//! semaphore; a connection that breaks the protocol is closed alone.
+//! the tests call with their own future on `127.0.0.1:0`. Connections are capped per
+//! address and in total: one over a cap is told so and closed. Every peer proves it
+//! holds its role's key ([`crate::keys`]) before anything else is read; a connection
+//! that breaks the protocol is closed alone, with a log line, and never takes the
+//! master down.
 
+use std::collections::HashMap;
 use std::future::Future;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use futures::{SinkExt, StreamExt};
-use rayfarm_protocol::handshake::check_versions;
-use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, Role};
+use rayfarm_protocol::frame::encode_frame;
+use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME, HandshakeError};
+use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, HelloReply, Key, Role};
+use tokio::io::{AsyncRead, AsyncReadExt as _, AsyncWrite, AsyncWriteExt as _};
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{Semaphore, watch};
-use tokio_util::codec::Framed;
+use tokio::sync::watch;
 
+use crate::keys::Keys;
 use crate::state::State;
 use crate::validate::Limits;
 use crate::{client_conn, output, worker_conn};
+
+/// A connection's byte stream after accept: plain TCP, or TLS over it.
+pub(crate) trait Stream: AsyncRead + AsyncWrite + Unpin + Send {}
+impl<T: AsyncRead + AsyncWrite + Unpin + Send> Stream for T {}
+
+/// What the connection handlers read and write through.
+pub(crate) type BoxStream = Box<dyn Stream>;
+
+/// Refusals of connections over a cap that may be in progress at once; beyond that a
+/// connection is dropped without a word, so a flood costs no more than that.
+const MAX_REFUSING: usize = 64;
 
 /// How the master runs.
 #[derive(Clone, Debug)]
@@ -32,6 +49,8 @@ pub struct Config {
     pub max_frame: usize,
     /// Most simultaneous connections (workers and clients together).
     pub max_connections: usize,
+    /// Most simultaneous connections from one IP address.
+    pub max_connections_per_addr: usize,
     /// Bounds on submissions.
     pub limits: Limits,
     /// Scheduling policy ([`crate::scheduler::POLICIES`]); unknown names fall back to the
@@ -40,14 +59,15 @@ pub struct Config {
 }
 
 impl Config {
-    /// Defaults for a data dir: 2 s heartbeats, 256 MiB frames, 256 connections, the
-    /// default policy.
+    /// Defaults for a data dir: 2 s heartbeats, 256 MiB frames, 256 connections (64 from
+    /// one address), the default policy.
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         Self {
             data_dir: data_dir.into(),
             heartbeat: Duration::from_secs(2),
             max_frame: DEFAULT_MAX_FRAME,
             max_connections: 256,
+            max_connections_per_addr: 64,
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
         }
@@ -63,6 +83,12 @@ pub struct Master {
 pub(crate) struct Shared {
     pub(crate) state: Mutex<State>,
     pub(crate) config: Config,
+    /// The roles' keys, from the data dir.
+    pub(crate) keys: Keys,
+    /// Open connections per address; the sum is the total.
+    conns: Mutex<HashMap<IpAddr, usize>>,
+    /// Refusals in progress (bounded by `MAX_REFUSING`).
+    refusing: std::sync::atomic::AtomicUsize,
     /// Flips to true when the master stops; connection tasks watch it.
     pub(crate) stop: watch::Sender<bool>,
 }
@@ -117,29 +143,39 @@ impl Shared {
 }
 
 impl Master {
-    /// A master for `config`; creates the data dir.
+    /// A master for `config`; creates the data dir, and the role keys in it on first start.
     pub fn new(config: Config) -> std::io::Result<Self> {
         std::fs::create_dir_all(&config.data_dir)?;
+        let keys = Keys::load_or_create(&config.data_dir).map_err(std::io::Error::other)?;
         let state = State::new(config.heartbeat, &config.policy);
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),
                 config,
+                keys,
+                conns: Mutex::default(),
+                refusing: Default::default(),
                 stop: watch::channel(false).0,
             }),
         })
     }
 
+    /// The key `role` must present (for the demo and the tests, which run master and
+    /// peers in one process).
+    pub fn key(&self, role: Role) -> Key {
+        self.shared.keys.for_role(role).clone()
+    }
+
+    /// Where `role`'s key file is: what to hand the people who run workers or the CLI.
+    pub fn key_file(&self, role: Role) -> PathBuf {
+        crate::keys::key_path(&self.shared.config.data_dir, role)
+    }
+
     /// Serves `listener` until `shutdown` resolves, then closes every connection.
     pub async fn run(&self, listener: TcpListener, shutdown: impl Future) -> std::io::Result<()> {
-        let limit = Arc::new(Semaphore::new(self.shared.config.max_connections));
         let ticker = tokio::spawn(tick_loop(self.shared.clone()));
         tokio::pin!(shutdown);
         let result = loop {
-            let permit = tokio::select! {
-                p = limit.clone().acquire_owned() => p.expect("semaphore never closed"),
-                _ = &mut shutdown => break Ok(()),
-            };
             let (socket, peer) = tokio::select! {
                 r = listener.accept() => match r {
                     Ok(x) => x,
@@ -153,12 +189,19 @@ impl Master {
                 _ = &mut shutdown => break Ok(()),
             };
             let _ = socket.set_nodelay(true);
+            let slot = match Slot::take(&self.shared, peer.ip()) {
+                Ok(slot) => slot,
+                Err(why) => {
+                    refuse_over_cap(&self.shared, socket, peer, why);
+                    continue;
+                }
+            };
             let shared = self.shared.clone();
             tokio::spawn(async move {
-                if let Err(e) = serve(shared, socket).await {
+                if let Err(e) = serve(shared, Box::new(socket), peer).await {
                     tracing::info!(%peer, "connection closed: {e}");
                 }
-                drop(permit);
+                drop(slot);
             });
         };
         let _ = self.shared.stop.send(true);
@@ -194,31 +237,88 @@ async fn tick_loop(shared: Arc<Shared>) {
     }
 }
 
-/// Handshake, then the role's handler.
-async fn serve(shared: Arc<Shared>, socket: TcpStream) -> Result<(), String> {
-    let max = shared.config.max_frame;
-    let mut framed = Framed::new(socket, FrameCodec::<Hello, HelloReply>::new(max));
-    let hello = tokio::time::timeout(Duration::from_secs(10), framed.next())
-        .await
-        .map_err(|_| "no hello within 10 s".to_string())?
-        .ok_or("closed before hello")?
-        .map_err(|e| e.to_string())?;
-    if let Err(mismatch) =
-        check_versions("master", hello.role.word(), hello.protocol, &hello.renderer)
-    {
-        let reason = mismatch.to_string();
-        tracing::warn!(name = %hello.name, "refused: {reason}");
-        let _ = framed
-            .send(HelloReply::Refused {
-                reason: reason.clone(),
-            })
-            .await;
-        return Err(reason);
+/// One connection counted against the caps; dropping it gives the place back.
+struct Slot {
+    shared: Arc<Shared>,
+    ip: IpAddr,
+}
+
+impl Slot {
+    /// Counts a connection from `ip`, or says which cap it would exceed.
+    fn take(shared: &Arc<Shared>, ip: IpAddr) -> Result<Self, String> {
+        let cfg = &shared.config;
+        let mut conns = shared.conns.lock().expect("connection counts lock");
+        let total: usize = conns.values().sum();
+        if total >= cfg.max_connections {
+            return Err(format!(
+                "too many connections: the master serves at most {} at once",
+                cfg.max_connections
+            ));
+        }
+        let here = conns.entry(ip).or_insert(0);
+        if *here >= cfg.max_connections_per_addr {
+            return Err(format!(
+                "too many connections from {ip}: at most {} per address",
+                cfg.max_connections_per_addr
+            ));
+        }
+        *here += 1;
+        Ok(Self {
+            shared: shared.clone(),
+            ip,
+        })
     }
-    framed
-        .send(HelloReply::welcome())
-        .await
-        .map_err(|e| e.to_string())?;
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        let mut conns = self.shared.conns.lock().expect("connection counts lock");
+        if let Some(n) = conns.get_mut(&self.ip) {
+            *n -= 1;
+            if *n == 0 {
+                conns.remove(&self.ip);
+            }
+        }
+    }
+}
+
+/// Tells a connection over a cap why (after reading what hello it sent within a
+/// second, so that closing does not reset the refusal away), then closes it.
+fn refuse_over_cap(shared: &Arc<Shared>, mut socket: TcpStream, peer: SocketAddr, why: String) {
+    use std::sync::atomic::Ordering::Relaxed;
+    tracing::warn!(%peer, "refused: {why}");
+    if shared.refusing.fetch_add(1, Relaxed) >= MAX_REFUSING {
+        shared.refusing.fetch_sub(1, Relaxed);
+        return;
+    }
+    let shared = shared.clone();
+    tokio::spawn(async move {
+        let _ = tokio::time::timeout(Duration::from_secs(2), async {
+            let mut hello = [0u8; HANDSHAKE_MAX_FRAME];
+            let _ = tokio::time::timeout(Duration::from_secs(1), socket.read(&mut hello)).await;
+            let reply = HelloReply::Busy { reason: why };
+            if let Ok(frame) = encode_frame(&reply, HANDSHAKE_MAX_FRAME) {
+                let _ = socket.write_all(&frame).await;
+            }
+            let _ = socket.shutdown().await;
+        })
+        .await;
+        shared.refusing.fetch_sub(1, Relaxed);
+    });
+}
+
+/// Handshake, then the role's handler.
+async fn serve(shared: Arc<Shared>, stream: BoxStream, peer: SocketAddr) -> Result<(), String> {
+    let max = shared.config.max_frame;
+    let keys = &shared.keys;
+    let (framed, hello) = match handshake::admit(stream, |role| keys.for_role(role).clone()).await {
+        Ok(x) => x,
+        Err(HandshakeError::Refused(reason)) => {
+            tracing::warn!(%peer, "refused: {reason}");
+            return Err(format!("refused: {reason}"));
+        }
+        Err(e) => return Err(e.to_string()),
+    };
     match hello.role {
         Role::Worker => {
             worker_conn::serve(shared, framed.map_codec(|_| FrameCodec::new(max)), hello).await

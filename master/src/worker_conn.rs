@@ -5,14 +5,13 @@ use std::sync::Arc;
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_protocol::{FrameCodec, Hello, MasterToWorker, WorkerToMaster};
-use tokio::net::TcpStream;
 use tokio::sync::mpsc;
 use tokio_util::codec::Framed;
 
-use crate::server::Shared;
+use crate::server::{BoxStream, Shared};
 use crate::state::Reply;
 
-type Conn = Framed<TcpStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
+type Conn = Framed<BoxStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
 
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> Result<(), String> {
     let report = match conn.next().await {

@@ -104,8 +104,13 @@ pub enum HelloReply {
     },
     /// Refused; the master closes the connection after sending this.
     Refused {
-        /// Human-readable reason: both sides' versions, `bad key for role worker`, or
-        /// which connection cap was reached.
+        /// Human-readable reason: both sides' versions, or `bad key for role worker`.
+        reason: String,
+    },
+    /// The master serves as many connections as it may (in total, or from the peer's
+    /// address); sent instead of a challenge, then the connection is closed. Try later.
+    Busy {
+        /// Which cap, with its number.
         reason: String,
     },
     /// The answer to a [`Hello`] whose versions match: prove you hold the role's key.
@@ -193,13 +198,16 @@ impl Role {
 /// Why a handshake failed.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum HandshakeError {
-    /// One side refused the other: versions differ, a key is wrong, or a cap was hit.
-    /// Trying again will not help.
+    /// One side refused the other: versions differ or a key is wrong. Trying again
+    /// will not help.
     #[error("{0}")]
     Refused(String),
     /// The connection broke, timed out, or carried something that is no handshake.
     #[error("handshake: {0}")]
     Wire(String),
+    /// The master is at a connection cap: try again later.
+    #[error("the master is busy: {0}")]
+    Busy(String),
 }
 
 fn wire(e: impl std::fmt::Display) -> HandshakeError {
@@ -271,6 +279,7 @@ where
             (nonce, proof)
         }
         HelloReply::Refused { reason } => return Err(refused(reason)),
+        HelloReply::Busy { reason } => return Err(HandshakeError::Busy(reason)),
         HelloReply::Welcome { protocol, renderer } => {
             versions(protocol, &renderer)?;
             return Err(HandshakeError::Refused(format!(
@@ -301,7 +310,7 @@ where
             Ok(f)
         }
         HelloReply::Refused { reason } => Err(refused(reason)),
-        HelloReply::Challenge { .. } => Err(wire("a second challenge")),
+        HelloReply::Challenge { .. } | HelloReply::Busy { .. } => Err(wire("a second challenge")),
     }
 }
 

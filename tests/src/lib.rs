@@ -1,22 +1,66 @@
 //! Helpers shared by the integration tests: a master and workers on loopback, port 0,
 //! each bounded in time.
+//!
+//! Keys are on, as everywhere: each master makes its own in its temporary data dir, and
+//! the helpers that take a master's address ([`TestWorker::start`], [`submit`],
+//! [`client`]) find its keys by that address, so a test never handles them unless it
+//! means to.
 
 #![warn(missing_docs, unreachable_pub)]
 
-use std::path::Path;
-use std::sync::Arc;
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rayfarm_core::{Film, PixelSums};
 use rayfarm_master::client::Client;
 use rayfarm_master::{Config, Master};
-use rayfarm_protocol::{ClientToMaster, JobId, JobStatus, MasterToClient, Submission};
+use rayfarm_protocol::{ClientToMaster, JobId, JobStatus, Key, MasterToClient, Role, Submission};
 use rayfarm_worker::{Renderer, Stats, Worker, WorkerError};
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
 /// How long any test waits for a job before failing.
 pub const JOB_TIMEOUT: Duration = Duration::from_secs(120);
+
+/// Every running test master's data dir, by address: where its keys are.
+static DATA_DIRS: Mutex<Option<HashMap<String, PathBuf>>> = Mutex::new(None);
+
+/// Records that the master at `addr` keeps its keys in `data_dir` (for a master that
+/// runs as its own process; [`TestMaster::start`] does it itself).
+pub fn register_master(addr: &str, data_dir: &Path) {
+    DATA_DIRS
+        .lock()
+        .unwrap()
+        .get_or_insert_with(HashMap::new)
+        .insert(addr.to_string(), data_dir.to_path_buf());
+}
+
+/// The key file `role` must present to the master at `addr`.
+///
+/// # Panics
+/// When no master at `addr` was started or registered by this process.
+pub fn key_file(addr: &str, role: Role) -> PathBuf {
+    let dirs = DATA_DIRS.lock().unwrap();
+    let dir = dirs
+        .as_ref()
+        .and_then(|d| d.get(addr))
+        .unwrap_or_else(|| panic!("no test master at {addr}"));
+    rayfarm_master::keys::key_path(dir, role)
+}
+
+/// The key `role` must present to the master at `addr`.
+pub fn key(addr: &str, role: Role) -> Key {
+    Key::load(&key_file(addr, role)).expect("the master wrote its keys")
+}
+
+/// A client connection to the master at `addr`, with its client key.
+pub async fn client(addr: &str) -> Client {
+    Client::connect(addr, &key(addr, Role::Client))
+        .await
+        .expect("client connects")
+}
 
 /// A master on `127.0.0.1:0` with a temporary data dir.
 pub struct TestMaster {
@@ -38,15 +82,21 @@ impl TestMaster {
 
     /// Starts a master scheduling with `policy`.
     pub async fn start_with_policy(heartbeat: Duration, policy: &str) -> Self {
+        Self::start_with(heartbeat, |c| c.policy = policy.to_string()).await
+    }
+
+    /// Starts a master, with a last say on its configuration.
+    pub async fn start_with(heartbeat: Duration, tweak: impl FnOnce(&mut Config)) -> Self {
         let dir = tempfile::tempdir().expect("temp dir");
         let mut config = Config::new(dir.path());
         config.heartbeat = heartbeat;
-        config.policy = policy.to_string();
+        tweak(&mut config);
         let master = Master::new(config).expect("master");
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .expect("bind");
         let addr = listener.local_addr().unwrap().to_string();
+        register_master(&addr, dir.path());
         let (tx, rx) = oneshot::channel::<()>();
         let m = master.clone();
         let handle = tokio::spawn(async move {
@@ -159,7 +209,8 @@ impl TestWorker {
         Self::start_with(addr, name, threads, renderer, cache_dir, |_| {})
     }
 
-    /// Like [`TestWorker::start`], with a last say on the worker's configuration.
+    /// Like [`TestWorker::start`], with a last say on the worker's configuration (its
+    /// key is the master's worker key unless `tweak` changes it).
     pub fn start_with(
         addr: &str,
         name: &str,
@@ -172,6 +223,7 @@ impl TestWorker {
         cfg.threads = threads;
         cfg.name = name.to_string();
         cfg.backoff_min = Duration::from_millis(20);
+        cfg.key = Some(key(addr, Role::Worker));
         tweak(&mut cfg);
         let w = Worker::new(cfg, renderer);
         let stats = w.stats();
@@ -196,9 +248,9 @@ impl TestWorker {
     }
 }
 
-/// Submits through a real client connection.
+/// Submits through a real client connection, with the master's client key.
 pub async fn submit(addr: &str, sub: Submission) -> JobId {
-    let mut c = Client::connect(addr).await.expect("client connects");
+    let mut c = client(addr).await;
     match c
         .request(ClientToMaster::Submit(Box::new(sub)))
         .await

@@ -6,7 +6,6 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use rayfarm_master::client::Client;
 use rayfarm_master::submission::make_adaptive;
 use rayfarm_protocol::{ClientToMaster, MasterToClient, Split, Submission};
 use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, submit};
@@ -103,7 +102,7 @@ async fn one_worker_and_three_give_the_same_adaptive_image() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_bad_target_error_is_refused_at_submit() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
-    let mut c = Client::connect(&m.addr).await.unwrap();
+    let mut c = rayfarm_tests::client(&m.addr).await;
     for e in [0.0, 1.5, f64::NAN] {
         let mut sub = adaptive_cornell();
         sub.target_error = Some(e);

@@ -48,6 +48,7 @@ impl MasterProcess {
             }
         };
         std::thread::spawn(move || for _ in lines {});
+        rayfarm_tests::register_master(&addr, dir.path());
         Self {
             child,
             addr,
@@ -73,7 +74,7 @@ impl Drop for MasterProcess {
 }
 
 async fn wait_done(addr: &str, job: JobId) -> rayfarm_protocol::JobStatus {
-    let mut c = rayfarm_master::client::Client::connect(addr).await.unwrap();
+    let mut c = rayfarm_tests::client(addr).await;
     loop {
         let MasterToClient::Status(r) = c
             .request(rayfarm_protocol::ClientToMaster::Status)

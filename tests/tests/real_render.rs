@@ -58,6 +58,11 @@ fn spawn_worker_process(addr: &str, name: &str, cache: &std::path::Path) -> std:
             "--cache-dir",
         ])
         .arg(cache)
+        .arg("--key-file")
+        .arg(rayfarm_tests::key_file(
+            addr,
+            rayfarm_protocol::Role::Worker,
+        ))
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())

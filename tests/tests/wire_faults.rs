@@ -66,7 +66,8 @@ async fn worker_refuses_a_master_of_another_version_and_stops() {
         tokio::time::sleep(Duration::from_secs(30)).await;
     });
     let cache = tempfile::tempdir().unwrap();
-    let cfg = rayfarm_worker::Config::new(addr, cache.path());
+    let mut cfg = rayfarm_worker::Config::new(addr, cache.path());
+    cfg.key = Some(rayfarm_protocol::Key::generate().unwrap());
     let w = rayfarm_worker::Worker::new(cfg, Arc::new(FakeRenderer::default()));
     let err = tokio::time::timeout(Duration::from_secs(10), w.run(std::future::pending()))
         .await

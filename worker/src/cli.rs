@@ -30,6 +30,10 @@ struct Args {
     #[arg(long, value_name = "PCT", default_value_t = 100,
           value_parser = clap::value_parser!(u32).range(1..=100))]
     cpu_limit: u32,
+    /// The master's worker key (`worker.key` in its data dir; default: that file under
+    /// ./rayfarm-data when it exists).
+    #[arg(long, env = "RAYFARM_KEY_FILE", value_name = "PATH")]
+    key_file: Option<PathBuf>,
 }
 
 /// `rayfarm-worker`'s `main`.
@@ -49,6 +53,18 @@ pub async fn main() -> std::process::ExitCode {
     }
     config.name = args.name;
     config.cpu_limit = args.cpu_limit;
+    let key_file = args
+        .key_file
+        .or_else(|| Some(PathBuf::from("rayfarm-data/worker.key")).filter(|p| p.exists()));
+    if let Some(path) = key_file {
+        match rayfarm_protocol::Key::load(&path) {
+            Ok(k) => config.key = Some(k),
+            Err(e) => {
+                eprintln!("rayfarm-worker: {e}");
+                return std::process::ExitCode::FAILURE;
+            }
+        }
+    }
     match Worker::new(config, Arc::new(CoreRenderer))
         .run(shutdown_signal())
         .await

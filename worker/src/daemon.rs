@@ -6,7 +6,7 @@
 //! fetches missing assets by hash into the on-disk cache, reports progress, shrinks and
 //! cancels buckets on request) and **draining** (after SIGTERM/SIGINT: hands back
 //! queued buckets, finishes those on the render threads, says goodbye). A version
-//! mismatch is the one error that ends the daemon: retrying cannot fix it.
+//! mismatch or a bad key is the one error that ends the daemon: retrying cannot fix it.
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -43,6 +43,9 @@ pub struct Config {
     /// Percent of the time each render thread may be busy, 1–100: after each row it
     /// sleeps so that busy / (busy + sleep) = `cpu_limit` / 100.
     pub cpu_limit: u32,
+    /// The master's worker key (its `worker.key`); without one the daemon stops at the
+    /// first handshake, saying so.
+    pub key: Option<rayfarm_protocol::Key>,
 }
 
 impl Config {
@@ -57,6 +60,7 @@ impl Config {
             backoff_max: Duration::from_secs(10),
             progress_interval: Duration::from_millis(100),
             cpu_limit: 100,
+            key: None,
         }
     }
 }
@@ -83,7 +87,9 @@ pub struct Stats {
 /// Why the daemon stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
-    /// The master refused us, or we refused it: a version mismatch, naming both versions.
+    /// The master refused us, or we refused it: a version mismatch naming both versions,
+    /// a bad or missing key (`the master refused: bad key for role worker`), or a master
+    /// that does not hold the key.
     #[error("{0}")]
     Refused(String),
     /// The cache directory could not be created.

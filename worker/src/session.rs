@@ -13,10 +13,10 @@ use std::time::{Duration, Instant};
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_core::{AssetId, AssetStore, Bucket, SceneDescription};
-use rayfarm_protocol::handshake::check_versions;
+use rayfarm_protocol::handshake::{self, HandshakeError};
 use rayfarm_protocol::{
-    DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, JobId, LeaseId, LeaseProgress,
-    MasterToWorker, Role, WorkerToMaster,
+    DEFAULT_MAX_FRAME, FrameCodec, JobId, LeaseId, LeaseProgress, MasterToWorker, Role,
+    WorkerToMaster,
 };
 use tokio::net::TcpStream;
 use tokio::sync::{mpsc, watch};
@@ -31,6 +31,10 @@ use crate::sysreport::SysProbe;
 
 /// How many finished leases a session remembers the end row of (see `Session::finished`).
 const FINISHED_KEPT: usize = 1024;
+
+/// Why a worker without a key stops at once.
+const NO_KEY: &str = "no worker key: pass --key-file or set RAYFARM_KEY_FILE \
+                      (the master writes worker.key in its data dir)";
 
 /// How a session ended.
 pub(crate) enum End {
@@ -132,31 +136,21 @@ impl<'a> Session<'a> {
         let worker = self.worker;
         let cfg = &worker.config;
         let threads = cfg.threads.max(1) as u32;
-        let mut hs = Framed::new(
-            socket,
-            FrameCodec::<HelloReply, Hello>::new(DEFAULT_MAX_FRAME),
-        );
         let name = if cfg.name.is_empty() {
             "worker"
         } else {
             &cfg.name
         };
-        if let Err(e) = hs.send(Hello::new(Role::Worker, name)).await {
-            return Ok(End::Lost(e.to_string()));
-        }
-        match hs.next().await {
-            Some(Ok(HelloReply::Welcome { protocol, renderer })) => {
-                check_versions("worker", "master", protocol, &renderer)
-                    .map_err(|e| WorkerError::Refused(e.to_string()))?;
+        let Some(key) = &cfg.key else {
+            return Err(WorkerError::Refused(NO_KEY.into()));
+        };
+        let hs = match handshake::offer(socket, Role::Worker, name, key).await {
+            Ok(hs) => hs,
+            Err(HandshakeError::Refused(m)) => return Err(WorkerError::Refused(m)),
+            Err(e @ (HandshakeError::Wire(_) | HandshakeError::Busy(_))) => {
+                return Ok(End::Lost(e.to_string()));
             }
-            Some(Ok(HelloReply::Refused { reason })) => {
-                return Err(WorkerError::Refused(format!(
-                    "the master refused us: {reason}"
-                )));
-            }
-            Some(Err(e)) => return Ok(End::Lost(e.to_string())),
-            None => return Ok(End::Lost("closed during the handshake".into())),
-        }
+        };
         let mut conn: Conn = hs.map_codec(|_| FrameCodec::new(DEFAULT_MAX_FRAME));
         let report = probe.report(&cfg.name, threads);
         if let Err(e) = conn.send(WorkerToMaster::Register(report)).await {

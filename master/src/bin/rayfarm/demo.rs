@@ -1,5 +1,6 @@
 //! `rayfarm demo [--workers N]`: a master and N workers on loopback render our Cornell
-//! box to demo.exr / demo.png and print the per-node table.
+//! box to demo.exr / demo.png and print the per-node table. The master makes its keys in
+//! demo-data/ as it would anywhere; the workers and the client are handed them.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -8,7 +9,7 @@ use std::time::Instant;
 use anyhow::Context;
 use rayfarm_master::client::Client;
 use rayfarm_master::{Config, Master};
-use rayfarm_protocol::{ClientToMaster, MasterToClient, Split};
+use rayfarm_protocol::{ClientToMaster, MasterToClient, Role, Split};
 use rayfarm_worker::{CoreRenderer, Worker};
 
 use crate::remote;
@@ -78,6 +79,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             let mut cfg = rayfarm_worker::Config::new(addr.clone(), "demo-data/cache");
             cfg.threads = 1;
             cfg.name = format!("demo-{}", i + 1);
+            cfg.key = Some(master.key(Role::Worker));
             let (tx, rx) = tokio::sync::oneshot::channel::<()>();
             drains.push(tx);
             let w = Worker::new(cfg, Arc::new(CoreRenderer));
@@ -85,7 +87,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 let _ = rx.await;
             })));
         }
-        let mut client = Client::connect(&addr).await?;
+        let mut client = Client::connect(&addr, &master.key(Role::Client)).await?;
         let job = match client
             .request(ClientToMaster::Submit(Box::new(sub)))
             .await?

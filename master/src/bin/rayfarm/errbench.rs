@@ -39,6 +39,9 @@ pub(crate) struct Args {
     /// Render on the farm of this master instead of locally.
     #[arg(long)]
     master: Option<String>,
+    /// The master's client key, with `--master` (see `rayfarm submit --help`).
+    #[arg(long, env = "RAYFARM_KEY_FILE", value_name = "PATH")]
+    key_file: Option<PathBuf>,
     /// Local render threads (default: every core).
     #[arg(long)]
     threads: Option<usize>,
@@ -81,6 +84,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         Some(addr) => crate::remote::runtime()?.block_on(measure_farm(
             &args,
             addr,
+            &crate::remote::client_key(args.key_file.as_deref())?.0,
             &spps,
             &reference,
             &mut print_row,
@@ -154,11 +158,12 @@ pub(crate) fn measure_local(
 pub(crate) async fn measure_farm(
     args: &Args,
     addr: &str,
+    key: &rayfarm_protocol::Key,
     spps: &[u32],
     reference: &RgbImage,
     each: &mut dyn FnMut(&Row),
 ) -> anyhow::Result<Vec<Row>> {
-    let mut client = Client::connect(addr).await?;
+    let mut client = Client::connect(addr, key).await?;
     let mut rows = Vec::new();
     for &spp in spps {
         let sub = crate::remote::load_submission(
@@ -356,6 +361,7 @@ mod tests {
             spp: vec![1, 8, 64],
             resolution: Some((16, 16)),
             master,
+            key_file: None,
             threads: Some(2),
             output: dir.to_owned(),
         }
@@ -456,6 +462,7 @@ mod tests {
             });
             let mut wcfg = rayfarm_worker::Config::new(&addr, data.path().join("cache"));
             wcfg.threads = 2;
+            wcfg.key = Some(master.key(rayfarm_protocol::Role::Worker));
             let worker = rayfarm_worker::Worker::new(
                 wcfg,
                 std::sync::Arc::new(rayfarm_worker::CoreRenderer),
@@ -469,7 +476,14 @@ mod tests {
             let reference = read_exr_rgb(&a.reference).unwrap();
             let rows = tokio::time::timeout(
                 std::time::Duration::from_secs(120),
-                measure_farm(&a, &addr, &[4, 64], &reference, &mut |_| {}),
+                measure_farm(
+                    &a,
+                    &addr,
+                    &master.key(rayfarm_protocol::Role::Client),
+                    &[4, 64],
+                    &reference,
+                    &mut |_| {},
+                ),
             )
             .await
             .expect("the farm finished in time")

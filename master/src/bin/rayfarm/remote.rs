@@ -8,16 +8,52 @@ use anyhow::{Context, bail};
 use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_master::client::Client;
 use rayfarm_protocol::{
-    ClientToMaster, JobId, JobState, JobStatus, MasterToClient, NodeState, Split, StatusReport,
-    Submission,
+    ClientToMaster, JobId, JobState, JobStatus, Key, MasterToClient, NodeState, Split,
+    StatusReport, Submission,
 };
 
-/// The master's address: `--master`, else `RAYFARM_MASTER`, else 127.0.0.1:7878.
+/// The master's address: `--master`, else `RAYFARM_MASTER`, else 127.0.0.1:7878; and
+/// the client key that proves we may use it.
 #[derive(clap::Args, Clone)]
 pub(crate) struct MasterArg {
     /// The master's address.
     #[arg(long, env = "RAYFARM_MASTER", default_value = "127.0.0.1:7878")]
     pub(crate) master: String,
+    /// The master's client key (`client.key` in its data dir; default: that file under
+    /// ./rayfarm-data when it exists).
+    #[arg(long, env = "RAYFARM_KEY_FILE", value_name = "PATH")]
+    pub(crate) key_file: Option<PathBuf>,
+}
+
+impl MasterArg {
+    /// Connects to the master with the client key.
+    pub(crate) async fn connect(&self) -> anyhow::Result<Client> {
+        connect(&self.master, self.key_file.as_deref()).await
+    }
+}
+
+/// Where a master run from this directory keeps its client key.
+const DEFAULT_CLIENT_KEY: &str = "rayfarm-data/client.key";
+
+/// The client key: `path`, else the default file when it exists.
+pub(crate) fn client_key(path: Option<&Path>) -> anyhow::Result<(Key, PathBuf)> {
+    let path = match path {
+        Some(p) => p.to_path_buf(),
+        None if Path::new(DEFAULT_CLIENT_KEY).exists() => PathBuf::from(DEFAULT_CLIENT_KEY),
+        None => bail!(
+            "no client key: pass --key-file or set RAYFARM_KEY_FILE \
+             (the master writes client.key in its data dir)"
+        ),
+    };
+    Ok((Key::load(&path)?, path))
+}
+
+/// Connects to the master at `addr` with the client key in `key_file` (or the default).
+pub(crate) async fn connect(addr: &str, key_file: Option<&Path>) -> anyhow::Result<Client> {
+    let (key, path) = client_key(key_file)?;
+    Client::connect(addr, &key)
+        .await
+        .with_context(|| format!("the master at {addr}, with the key in {}", path.display()))
 }
 
 /// Arguments of `rayfarm submit`.
@@ -134,7 +170,7 @@ pub(crate) fn submit(args: SubmitArgs) -> anyhow::Result<()> {
         rayfarm_master::submission::make_adaptive(&mut sub, e, args.adaptive.max_spp);
     }
     runtime()?.block_on(async {
-        let mut client = Client::connect(&args.master.master).await?;
+        let mut client = args.master.connect().await?;
         let job = submit_job(&mut client, sub, &args.scene).await?;
         println!("{job}");
         std::io::stdout().flush()?;
@@ -294,7 +330,7 @@ pub(crate) fn state_word(s: JobState) -> &'static str {
 
 pub(crate) fn run_status(args: StatusArgs) -> anyhow::Result<()> {
     let report = runtime()?.block_on(async {
-        let mut client = Client::connect(&args.master.master).await?;
+        let mut client = args.master.connect().await?;
         status(&mut client).await
     })?;
     if args.json {
@@ -403,7 +439,7 @@ fn truncate(s: &str, n: usize) -> String {
 
 pub(crate) fn cancel(args: CancelArgs) -> anyhow::Result<()> {
     runtime()?.block_on(async {
-        let mut client = Client::connect(&args.master.master).await?;
+        let mut client = args.master.connect().await?;
         match client
             .request(ClientToMaster::Cancel { job: args.job })
             .await?
@@ -420,7 +456,7 @@ pub(crate) fn cancel(args: CancelArgs) -> anyhow::Result<()> {
 
 pub(crate) fn fetch(args: FetchArgs) -> anyhow::Result<()> {
     runtime()?.block_on(async {
-        let mut client = Client::connect(&args.master.master).await?;
+        let mut client = args.master.connect().await?;
         fetch_to(&mut client, args.job, &args.output).await
     })
 }

@@ -9,7 +9,6 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
-use rayfarm_master::client::Client;
 use rayfarm_protocol::{ClientToMaster, JobId, JobReport, MasterToClient, WorkerId};
 use serde::Serialize;
 
@@ -65,7 +64,7 @@ const PALETTE: [[u8; 3]; 12] = [
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let report = runtime()?.block_on(async {
-        let mut client = Client::connect(&args.master.master).await?;
+        let mut client = args.master.connect().await?;
         match client
             .request(ClientToMaster::Report { job: args.job })
             .await?
