@@ -5,11 +5,17 @@
 //! checks every asset's hash, that every referenced asset and index exists, that each
 //! mesh decodes and its indices are in range, and that sizes are within the master's
 //! limits. It builds nothing heavy (no BVH) and must not touch the network or disk.
+//!
+//! A worker is not trusted either: [`check_block`] refuses a block whose sums no honest
+//! render of its bucket could hold (more samples than its range, sums beyond what
+//! finite samples reach, which would overflow the film). That the block is the one its
+//! lease asked for is the scheduler's check.
 
 use std::collections::BTreeSet;
 
 use rayfarm_core::description::{MaterialDesc, RgbTexture, ShapeKind, TextureDesc};
-use rayfarm_core::{AssetStore, MeshData, SceneDescription};
+use rayfarm_core::film::{FIXED_FRAC_BITS, MAX_SAMPLE};
+use rayfarm_core::{AssetStore, MeshData, PixelBlock, SceneDescription};
 use rayfarm_protocol::Submission;
 
 use crate::split::MAX_BUCKETS;
@@ -25,6 +31,8 @@ pub struct Limits {
     pub max_spp: u32,
     /// Largest total asset bytes.
     pub max_asset_bytes: u64,
+    /// Largest scene: its description and assets, as they travel.
+    pub max_scene_bytes: u64,
 }
 
 impl Default for Limits {
@@ -34,6 +42,7 @@ impl Default for Limits {
             max_pixels: 64 << 20,
             max_spp: 1 << 20,
             max_asset_bytes: 2 << 30,
+            max_scene_bytes: rayfarm_protocol::DEFAULT_MAX_FRAME as u64,
         }
     }
 }
@@ -104,6 +113,14 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             limits.max_asset_bytes
         )));
     }
+    let description_bytes = postcard::experimental::serialized_size(d).unwrap_or(usize::MAX);
+    let scene = total.saturating_add(description_bytes as u64);
+    if scene > limits.max_scene_bytes {
+        return Err(bad(format!(
+            "scene: {scene} bytes (description and assets), more than {}",
+            limits.max_scene_bytes
+        )));
+    }
     let mut store = AssetStore::default();
     for (i, (id, bytes)) in sub.assets.iter().enumerate() {
         store
@@ -130,6 +147,65 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
     }
     check_indices(d, &listed)?;
     Ok(store)
+}
+
+/// Longest one pixel of one block may have taken (about 4.9 hours): enough for any
+/// honest render, and MAX_BUCKETS such blocks still sum within a pixel's `u64`.
+const MAX_PIXEL_TIME_NS: u64 = 1 << 44;
+
+/// Checks that `block` could come from an honest render of its bucket: one entry per
+/// pixel of its rectangle, no more samples per pixel than its sample range, and sums
+/// within what that many finite samples reach. The message names the first bad pixel.
+pub fn check_block(block: &PixelBlock) -> Result<(), Invalid> {
+    let b = &block.bucket;
+    let (r, range) = (b.rect, b.samples);
+    if r.x1 <= r.x0 || r.y1 <= r.y0 || range.end <= range.start {
+        return Err(bad(format!("block for an empty bucket {b:?}")));
+    }
+    if block.pixels.len() as u64 != r.area() {
+        return Err(bad(format!(
+            "block for {r:?} holds {} pixels, its rectangle {}",
+            block.pixels.len(),
+            r.area()
+        )));
+    }
+    let n = range.len();
+    // Each sample adds at most MAX_SAMPLE (and rounding) to a sum in fixed point.
+    let bound = (n as u128) * ((MAX_SAMPLE as u128 + 1) << FIXED_FRAC_BITS);
+    for (i, p) in block.pixels.iter().enumerate() {
+        let at = || {
+            let w = r.width() as usize;
+            format!(
+                "block for {b:?}: pixel ({}, {})",
+                r.x0 as usize + i % w,
+                r.y0 as usize + i / w
+            )
+        };
+        if p.samples as u64 + p.bad_samples as u64 > n as u64 {
+            return Err(bad(format!(
+                "{}: {} samples and {} bad ones, its range has {n}",
+                at(),
+                p.samples,
+                p.bad_samples
+            )));
+        }
+        let sums_ok = p
+            .rgb
+            .iter()
+            .chain([&p.weight])
+            .all(|v| v.unsigned_abs() <= bound)
+            && p.rgb_sq.iter().all(|&v| v >= 0);
+        if !sums_ok {
+            return Err(bad(format!(
+                "{}: sums beyond what {n} finite samples reach",
+                at()
+            )));
+        }
+        if p.time_ns > MAX_PIXEL_TIME_NS {
+            return Err(bad(format!("{}: render time {} ns", at(), p.time_ns)));
+        }
+    }
+    Ok(())
 }
 
 fn check_mesh(m: &MeshData) -> Result<(), String> {
@@ -354,6 +430,83 @@ pub(crate) mod tests {
         s.description.sampler.samples_per_pixel = 1 << 21;
         let msg = validate(&s, &Limits::default()).unwrap_err().0;
         assert!(msg.starts_with("max_spp 2097152: must be 1..="), "{msg}");
+    }
+
+    fn block() -> PixelBlock {
+        use rayfarm_core::{Bucket, Rect, SampleRange};
+        let mut b = PixelBlock::new(Bucket {
+            rect: Rect {
+                x0: 2,
+                y0: 3,
+                x1: 4,
+                y1: 5,
+            },
+            samples: SampleRange { start: 0, end: 4 },
+        });
+        for p in &mut b.pixels {
+            for _ in 0..4 {
+                p.add_sample([MAX_SAMPLE as f32, 0.5, 0.0], 1.0);
+            }
+        }
+        b
+    }
+
+    #[test]
+    fn an_honest_block_passes_even_at_the_largest_samples() {
+        assert_eq!(check_block(&block()), Ok(()));
+    }
+
+    #[test]
+    fn a_block_no_render_could_make_is_refused_naming_the_pixel() {
+        let mut b = block();
+        b.pixels[3].samples += 1;
+        let e = check_block(&b).unwrap_err().0;
+        assert!(
+            e.contains("pixel (3, 4): 5 samples") && e.contains("range has 4"),
+            "{e}"
+        );
+
+        let mut b = block();
+        b.pixels[1].rgb[2] = i128::MAX;
+        let e = check_block(&b).unwrap_err().0;
+        assert!(e.contains("pixel (3, 3): sums beyond"), "{e}");
+
+        let mut b = block();
+        b.pixels[0].weight = i128::MIN;
+        assert!(
+            check_block(&b).is_err(),
+            "a weight that would overflow the film"
+        );
+
+        let mut b = block();
+        b.pixels[0].rgb_sq[0] = -1;
+        assert!(check_block(&b).is_err(), "a negative second moment");
+
+        let mut b = block();
+        b.pixels[0].time_ns = u64::MAX;
+        assert!(check_block(&b).unwrap_err().0.contains("render time"));
+
+        let mut b = block();
+        b.pixels.pop();
+        assert!(check_block(&b).unwrap_err().0.contains("holds 3 pixels"));
+
+        let mut b = block();
+        b.bucket.samples.end = 0;
+        assert!(check_block(&b).unwrap_err().0.contains("empty bucket"));
+    }
+
+    #[test]
+    fn a_scene_over_the_size_limit_is_refused() {
+        let s = sample_submission();
+        let limits = Limits {
+            max_scene_bytes: 100,
+            ..Limits::default()
+        };
+        let e = validate(&s, &limits).unwrap_err().0;
+        assert!(
+            e.starts_with("scene: ") && e.contains("more than 100"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -1,5 +1,7 @@
 //! One worker connection: registration, then messages both ways until either side
-//! ends it. The state changes live in [`crate::state`]; this file only moves frames.
+//! ends it. The state changes live in [`crate::state`]; this file moves frames, and
+//! refuses a block no honest render could make ([`crate::validate::check_block`])
+//! before it reaches the state.
 
 use std::sync::Arc;
 
@@ -10,6 +12,7 @@ use tokio_util::codec::Framed;
 
 use crate::server::{BoxStream, Shared};
 use crate::state::Reply;
+use crate::validate::check_block;
 
 type Conn = Framed<BoxStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
 
@@ -28,7 +31,14 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
         tokio::select! {
             msg = conn.next() => match msg {
                 Some(Ok(m)) => {
-                    let reply = shared.lock().on_worker_message(id, m);
+                    let reply = match &m {
+                        WorkerToMaster::BlockDone { lease, block, .. } => match check_block(block) {
+                            Ok(()) => None,
+                            Err(e) => Some(Reply::Close(format!("lease {lease}: {e}"))),
+                        },
+                        _ => None,
+                    };
+                    let reply = reply.unwrap_or_else(|| shared.lock().on_worker_message(id, m));
                     shared.write_finished();
                     match reply {
                         Reply::Continue => {}

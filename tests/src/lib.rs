@@ -238,6 +238,14 @@ impl TestWorker {
         }
     }
 
+    /// Waits for it to stop on its own (a refusal), without asking it to drain.
+    pub async fn exit(self) -> Result<(), WorkerError> {
+        tokio::time::timeout(JOB_TIMEOUT, self.handle)
+            .await
+            .expect("worker stopped in time")
+            .expect("worker task")
+    }
+
     /// Asks it to drain and waits for it to exit.
     pub async fn drain(mut self) -> Result<(), WorkerError> {
         let _ = self.drain.take().unwrap().send(());
