@@ -2,6 +2,8 @@
 //! apply command-line overrides, and pack the assets the description lists.
 //!
 //! Runs on the client, never on the master: the master only validates what arrives.
+//! The scene is read as a bundle ([`rayfarm_core::parse::load_bundle`]): it may name
+//! only files inside its own directory.
 
 use std::path::Path;
 
@@ -33,7 +35,7 @@ pub fn load_with_warnings(
     buckets: u32,
     priority: i32,
 ) -> Result<(Submission, Vec<String>), LoadError> {
-    let parsed = rayfarm_core::parse::load(scene)?;
+    let parsed = rayfarm_core::parse::load_bundle(scene)?;
     let mut warnings = parsed.warnings;
     let mut description = parsed.description;
     let overrides = rayfarm_core::render::Overrides {

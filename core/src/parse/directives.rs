@@ -25,6 +25,39 @@ use crate::description::{
 /// Deepest `Include` nesting accepted (a cycle would otherwise recurse forever).
 const MAX_INCLUDE_DEPTH: u32 = 32;
 
+/// `name` (from a scene file) resolved inside `root`, the bundle's directory: refused
+/// when absolute, when its `..` climb out of `root`, or when it exists and a symbolic
+/// link takes it out. A submitted scene may carry only its own files.
+pub(crate) fn confined(root: &Path, name: &str) -> Result<PathBuf, String> {
+    use std::path::Component;
+    let outside = |why: &str| {
+        Err(format!(
+            "\"{name}\": {why}; a submitted scene may use only files inside its directory {}",
+            root.display()
+        ))
+    };
+    let mut rel = PathBuf::new();
+    for c in Path::new(name).components() {
+        match c {
+            Component::Normal(part) => rel.push(part),
+            Component::CurDir => {}
+            Component::ParentDir => {
+                if !rel.pop() {
+                    return outside("climbs out of the scene's directory");
+                }
+            }
+            Component::RootDir | Component::Prefix(_) => return outside("is an absolute path"),
+        }
+    }
+    let path = root.join(&rel);
+    if let (Ok(real), Ok(real_root)) = (path.canonicalize(), root.canonicalize())
+        && !real.starts_with(&real_root)
+    {
+        return outside("is a link to a file outside the scene's directory");
+    }
+    Ok(path)
+}
+
 /// Accumulates a scene while directives are read.
 pub(crate) struct Builder {
     /// Graphics state and named tables.
@@ -64,6 +97,9 @@ pub(crate) struct Builder {
     /// Lights not bound to shapes.
     pub(crate) lights: Vec<LightDesc>,
     include_depth: u32,
+    /// Set for a scene that is submitted as a bundle: every file it names must resolve
+    /// inside this directory (the top-level file's), else an error (see [`confined`]).
+    pub(crate) confine: Option<PathBuf>,
 }
 
 impl Builder {
@@ -88,17 +124,22 @@ impl Builder {
             shapes: Vec::new(),
             lights: Vec::new(),
             include_depth: 0,
+            confine: None,
         }
     }
 
-    /// Resolves a file name from the scene against [`Builder::base_dir`].
-    pub(crate) fn resolve(&self, name: &str) -> PathBuf {
+    /// Resolves a file name from the scene against [`Builder::base_dir`]; in a bundle,
+    /// refuses one outside it (the message quotes the name).
+    pub(crate) fn resolve(&self, name: &str) -> Result<PathBuf, String> {
+        if let Some(root) = &self.confine {
+            return confined(root, name);
+        }
         let p = Path::new(name);
-        if p.is_absolute() {
+        Ok(if p.is_absolute() {
             p.to_path_buf()
         } else {
             self.base_dir.join(p)
-        }
+        })
     }
 
     /// Pushes a warning at `loc`.
@@ -141,7 +182,9 @@ impl Builder {
         match name {
             "Include" | "Import" => {
                 let (file, _) = expect_string(lx, name)?;
-                let path = self.resolve(&file);
+                let path = self
+                    .resolve(&file)
+                    .map_err(|m| loc.error(format!("{name} {m}")))?;
                 self.include(&path, &loc)?;
             }
             "AttributeBegin" => self.state.push(Scope::Attribute, loc),

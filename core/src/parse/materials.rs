@@ -325,7 +325,9 @@ impl Builder {
         name: &str,
         usage: SpectrumUse,
     ) -> Result<Rgb, ParseError> {
-        let path = self.resolve(name);
+        let path = self
+            .resolve(name)
+            .map_err(|m| p.error(format!("spectrum {m}")))?;
         let text = std::fs::read_to_string(&path).map_err(|e| {
             p.error(format!(
                 "\"{name}\" is neither a known named spectrum nor a readable file: {e}"

@@ -16,7 +16,10 @@
 //! - `shapes`: shapes and lights; `ply`, `obj`: mesh files.
 //!
 //! Relative file names (`Include`, `plymesh`, `objmesh`) resolve against the directory
-//! of the top-level file, as in pbrt-v4.
+//! of the top-level file, as in pbrt-v4. A scene loaded to be submitted
+//! ([`load_bundle`]) may name only files inside that directory: absolute names, `..`
+//! that climb out and links that lead out are errors naming file and line, so that a
+//! scene from elsewhere cannot make a client send `/etc/passwd` as a mesh.
 
 mod args;
 mod directives;
@@ -76,6 +79,29 @@ pub fn load(path: &Path) -> Result<Parsed, ParseError> {
     }
 }
 
+/// Like [`load`], for a scene that is submitted as a bundle: every file it names
+/// (`Include`, `Import`, `plymesh`, `objmesh`, spectrum files, an OBJ's MTL) must lie
+/// inside the top-level file's directory.
+pub fn load_bundle(path: &Path) -> Result<Parsed, ParseError> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("pbrt") => {
+            let src = std::fs::read_to_string(path)
+                .map_err(|e| whole_file_error(path, format!("cannot read the scene: {e}")))?;
+            parse_pbrt(&src, path, true)
+        }
+        Some("obj") => obj::load_obj_model(path, true),
+        _ => Err(whole_file_error(
+            path,
+            "expected a .pbrt scene or an .obj model",
+        )),
+    }
+}
+
 /// Parses the pbrt-v4 scene file at `path` (and everything it includes).
 pub fn parse_pbrt_file(path: &Path) -> Result<Parsed, ParseError> {
     let src = std::fs::read_to_string(path)
@@ -86,8 +112,20 @@ pub fn parse_pbrt_file(path: &Path) -> Result<Parsed, ParseError> {
 /// Parses pbrt-v4 source `src` as if read from `file`: locations name `file`, and
 /// relative file names resolve against its directory.
 pub fn parse_pbrt_str(src: &str, file: &Path) -> Result<Parsed, ParseError> {
+    parse_pbrt(src, file, false)
+}
+
+/// [`parse_pbrt_str`], confined to `file`'s directory when `confine`.
+fn parse_pbrt(src: &str, file: &Path, confine: bool) -> Result<Parsed, ParseError> {
     let base = file.parent().map(Path::to_path_buf).unwrap_or_default();
-    let mut builder = directives::Builder::new(base);
+    let mut builder = directives::Builder::new(base.clone());
+    if confine {
+        builder.confine = Some(if base.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            base
+        });
+    }
     builder.parse_source(src, file)?;
     builder.finish(file)
 }
@@ -96,7 +134,33 @@ pub fn parse_pbrt_str(src: &str, file: &Path) -> Result<Parsed, ParseError> {
 /// 800×600 film, Sobol' 64 spp, a Gaussian filter, path tracing to depth 8, and a uniform
 /// environment light when the model has no emitters.
 pub fn load_obj_model(path: &Path) -> Result<Parsed, ParseError> {
-    obj::load_obj_model(path)
+    obj::load_obj_model(path, false)
+}
+
+/// Entry points for the fuzz targets (`fuzz/`) and their regression tests: each parser
+/// fed bytes from memory. Not an API to build on.
+#[doc(hidden)]
+pub mod fuzzing {
+    use std::path::Path;
+
+    use super::{ParseError, Parsed};
+    use crate::MeshData;
+
+    /// A PLY file's bytes → its mesh.
+    pub fn ply(bytes: &[u8]) -> Result<MeshData, String> {
+        super::ply::parse_ply(bytes)
+    }
+
+    /// An OBJ file's bytes → its merged mesh (MTL files are not read).
+    pub fn obj(bytes: &[u8]) -> Result<MeshData, String> {
+        super::obj::obj_mesh(&mut std::io::BufReader::new(bytes))
+    }
+
+    /// pbrt-v4 source → a scene, as a bundle in a directory that does not exist, so
+    /// that whatever it names, nothing is read from the disk.
+    pub fn pbrt(src: &str) -> Result<Parsed, ParseError> {
+        super::parse_pbrt(src, Path::new("/nonexistent-rayfarm-fuzz/scene.pbrt"), true)
+    }
 }
 
 /// An error about a file as a whole (it cannot be read, or has the wrong kind).

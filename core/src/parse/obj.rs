@@ -6,7 +6,7 @@
 //! model → dielectric; Ke → an area light on those faces), and framing a model with a
 //! camera. It must not know the pbrt syntax.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use glam::{Mat4, Vec2, Vec3};
@@ -64,9 +64,20 @@ fn to_mesh(m: &tobj::Mesh) -> MeshData {
 
 /// All models of the OBJ file at `path` merged into one mesh (for `Shape "objmesh"`).
 /// Normals and uvs are kept only when every model has them.
+/// Its MTL files are not read: a mesh shape takes the scene's material.
 pub(crate) fn read_obj_mesh(path: &Path) -> Result<MeshData, String> {
-    let (models, _materials) = tobj::load_obj(path, &load_options())
+    let file = std::fs::File::open(path)
         .map_err(|e| format!("cannot load OBJ {}: {e}", path.display()))?;
+    obj_mesh(&mut std::io::BufReader::new(file))
+        .map_err(|e| format!("cannot load OBJ {}: {e}", path.display()))
+}
+
+/// [`read_obj_mesh`] from OBJ text in memory (and the fuzz target's entry point).
+pub(crate) fn obj_mesh(reader: &mut impl std::io::BufRead) -> Result<MeshData, String> {
+    let (models, _) = tobj::load_obj_buf(reader, &load_options(), |_| {
+        Ok((Vec::new(), Default::default()))
+    })
+    .map_err(|e| e.to_string())?;
     let meshes: Vec<MeshData> = models.iter().map(|m| to_mesh(&m.mesh)).collect();
     let keep_normals = meshes.iter().all(|m| !m.normals.is_empty());
     let keep_uvs = meshes.iter().all(|m| !m.uvs.is_empty());
@@ -146,15 +157,41 @@ fn framing_camera(lo: Vec3, hi: Vec3) -> Result<CameraDesc, &'static str> {
 }
 
 /// Loads an OBJ model (with its MTL) as a complete scene with a framing camera.
-pub(crate) fn load_obj_model(path: &Path) -> Result<Parsed, ParseError> {
+/// With `confine`, its MTL files must lie inside its directory (a submitted bundle).
+pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, ParseError> {
     let loc = FileLoc {
         file: Arc::from(path),
         line: 1,
         column: 1,
     };
-    let (models, materials) = tobj::load_obj(path, &load_options())
-        .map_err(|e| loc.error(format!("cannot load OBJ: {e}")))?;
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    let (models, materials) = if confine {
+        let root = if base.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            base.clone()
+        };
+        let file =
+            std::fs::File::open(path).map_err(|e| loc.error(format!("cannot load OBJ: {e}")))?;
+        let escaped = std::cell::RefCell::new(None);
+        let loaded =
+            tobj::load_obj_buf(&mut std::io::BufReader::new(file), &load_options(), |mtl| {
+                match super::directives::confined(&root, &mtl.to_string_lossy()) {
+                    Ok(p) => tobj::load_mtl(p),
+                    Err(m) => {
+                        *escaped.borrow_mut() = Some(m);
+                        Err(tobj::LoadError::OpenFileFailed)
+                    }
+                }
+            });
+        if let Some(m) = escaped.into_inner() {
+            return Err(loc.error(format!("mtllib {m}")));
+        }
+        loaded
+    } else {
+        tobj::load_obj(path, &load_options())
+    }
+    .map_err(|e| loc.error(format!("cannot load OBJ: {e}")))?;
     let mut b = Builder::new(base);
     b.in_world = true;
     let materials = materials.unwrap_or_else(|e| {

@@ -70,7 +70,9 @@ impl Builder {
                         }
                     }
                 }
-                let path = self.resolve(&name);
+                let path = self
+                    .resolve(&name)
+                    .map_err(|m| loc.error(format!("{ty} {m}")))?;
                 if let Some(id) = self.mesh_files.get(&path) {
                     return Ok(ShapeKind::Mesh { asset: *id });
                 }

@@ -2,6 +2,7 @@
 //! `core/testdata/parse/`, and small inline scenes.
 
 mod bitterli;
+mod bundle;
 mod meshes;
 mod options;
 mod syntax;
