@@ -451,8 +451,8 @@ mod tests {
         });
         let err = offer(a, Role::Client, "c", &k)
             .await
-            .err()
-            .expect("refused");
+            .map(|_| ())
+            .expect_err("refused");
         assert!(
             matches!(&err, HandshakeError::Refused(m) if m.contains("did not prove it holds the client key")),
             "{err}"
@@ -472,7 +472,7 @@ mod tests {
             a.write_all(&[0, 0, 0, 2, 0xff, 0xff]).await.unwrap();
             a
         });
-        let err = admit(b, |_| k).await.err().expect("refused");
+        let err = admit(b, |_| k).await.map(|_| ()).expect_err("refused");
         assert!(
             matches!(err, HandshakeError::Wire(ref m) if m.contains("reading the proof")),
             "{err}"
