@@ -27,6 +27,10 @@ struct Args {
     /// speed-aware assignment, splitting, endgame copies) or fcfs (first come, first served).
     #[arg(long, default_value = "notail", value_parser = clap::builder::PossibleValuesParser::new(crate::scheduler::POLICIES))]
     policy: String,
+    /// Serve TLS only (for links that leave the office LAN): a self-signed certificate is
+    /// made in the data dir, and peers pin its fingerprint (tls.pin there) with --tls-pin.
+    #[arg(long)]
+    tls: bool,
 }
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`); shared by the master package's binaries.
@@ -48,6 +52,7 @@ pub async fn main() -> ExitCode {
     let mut config = Config::new(&args.data_dir);
     config.heartbeat = std::time::Duration::from_millis(args.heartbeat_ms.max(50));
     config.policy = args.policy;
+    config.tls = args.tls;
     let master = match Master::new(config) {
         Ok(m) => m,
         Err(e) => {
@@ -65,6 +70,14 @@ pub async fn main() -> ExitCode {
     if let Ok(addr) = listener.local_addr() {
         // Tests and scripts read this line to learn a port-0 address.
         eprintln!("rayfarm-master listening on {addr}");
+        eprintln!(
+            "keys for workers and clients: {} and {}",
+            master.key_file(rayfarm_protocol::Role::Worker).display(),
+            master.key_file(rayfarm_protocol::Role::Client).display()
+        );
+        if let Some(pin) = master.tls_pin() {
+            eprintln!("TLS on; peers pin --tls-pin {pin}");
+        }
     }
     match master.run(listener, shutdown_signal()).await {
         Ok(()) => ExitCode::SUCCESS,

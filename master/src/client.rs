@@ -10,7 +10,7 @@ use rayfarm_protocol::{ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Key, Maste
 use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
 
-use crate::server::BoxStream;
+use rayfarm_protocol::tls::{BoxStream, Pin};
 
 /// Why a client request failed.
 #[derive(Debug, thiserror::Error)]
@@ -45,6 +45,16 @@ impl std::fmt::Debug for Client {
 impl Client {
     /// Connects and completes the handshake, proving `key` (the master's `client.key`).
     pub async fn connect(addr: &str, key: &Key) -> Result<Self, ClientError> {
+        Self::connect_with(addr, key, None).await
+    }
+
+    /// Like [`Client::connect`], over TLS to the master whose certificate is `tls`
+    /// (its `tls.pin`) when given.
+    pub async fn connect_with(
+        addr: &str,
+        key: &Key,
+        tls: Option<Pin>,
+    ) -> Result<Self, ClientError> {
         let socket = TcpStream::connect(addr)
             .await
             .map_err(|source| ClientError::Connect {
@@ -52,7 +62,15 @@ impl Client {
                 source,
             })?;
         let _ = socket.set_nodelay(true);
-        Self::handshake(Box::new(socket), key).await
+        let stream: BoxStream = match tls {
+            None => Box::new(socket),
+            Some(pin) => Box::new(
+                rayfarm_protocol::tls::connect(socket, pin)
+                    .await
+                    .map_err(|e| ClientError::Refused(format!("TLS to {addr}: {e}")))?,
+            ),
+        };
+        Self::handshake(stream, key).await
     }
 
     /// The handshake over an open stream (TCP or TLS).

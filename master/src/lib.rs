@@ -15,6 +15,7 @@
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
 //! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
+//! - [`tls`]: the master's self-signed certificate and its pin, for `--tls`.
 
 #![warn(missing_docs, unreachable_pub)]
 
@@ -29,6 +30,7 @@ pub mod sim;
 pub mod split;
 pub mod state;
 pub mod submission;
+pub mod tls;
 pub mod validate;
 mod worker_conn;
 

@@ -16,23 +16,20 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use rayfarm_protocol::frame::encode_frame;
-use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME, HandshakeError};
+use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME, HANDSHAKE_TIMEOUT, HandshakeError};
 use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, HelloReply, Key, Role};
-use tokio::io::{AsyncRead, AsyncReadExt as _, AsyncWrite, AsyncWriteExt as _};
+use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
 
 use crate::keys::Keys;
 use crate::state::State;
+use crate::tls::MasterTls;
 use crate::validate::Limits;
 use crate::{client_conn, output, worker_conn};
 
-/// A connection's byte stream after accept: plain TCP, or TLS over it.
-pub(crate) trait Stream: AsyncRead + AsyncWrite + Unpin + Send {}
-impl<T: AsyncRead + AsyncWrite + Unpin + Send> Stream for T {}
-
-/// What the connection handlers read and write through.
-pub(crate) type BoxStream = Box<dyn Stream>;
+/// What the connection handlers read and write through: plain TCP, or TLS over it.
+pub(crate) use rayfarm_protocol::tls::BoxStream;
 
 /// Refusals of connections over a cap that may be in progress at once; beyond that a
 /// connection is dropped without a word, so a flood costs no more than that.
@@ -56,6 +53,9 @@ pub struct Config {
     /// Scheduling policy ([`crate::scheduler::POLICIES`]); unknown names fall back to the
     /// default, with a warning.
     pub policy: String,
+    /// Serve TLS only, with the certificate in the data dir ([`crate::tls`]); peers must
+    /// be given its pin.
+    pub tls: bool,
 }
 
 impl Config {
@@ -70,6 +70,7 @@ impl Config {
             max_connections_per_addr: 64,
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
+            tls: false,
         }
     }
 }
@@ -85,6 +86,8 @@ pub(crate) struct Shared {
     pub(crate) config: Config,
     /// The roles' keys, from the data dir.
     pub(crate) keys: Keys,
+    /// With `config.tls`: the acceptor and the certificate's pin.
+    tls: Option<MasterTls>,
     /// Open connections per address; the sum is the total.
     conns: Mutex<HashMap<IpAddr, usize>>,
     /// Refusals in progress (bounded by `MAX_REFUSING`).
@@ -147,12 +150,19 @@ impl Master {
     pub fn new(config: Config) -> std::io::Result<Self> {
         std::fs::create_dir_all(&config.data_dir)?;
         let keys = Keys::load_or_create(&config.data_dir).map_err(std::io::Error::other)?;
+        let tls = match config.tls {
+            true => {
+                Some(MasterTls::load_or_create(&config.data_dir).map_err(std::io::Error::other)?)
+            }
+            false => None,
+        };
         let state = State::new(config.heartbeat, &config.policy);
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),
                 config,
                 keys,
+                tls,
                 conns: Mutex::default(),
                 refusing: Default::default(),
                 stop: watch::channel(false).0,
@@ -164,6 +174,12 @@ impl Master {
     /// peers in one process).
     pub fn key(&self, role: Role) -> Key {
         self.shared.keys.for_role(role).clone()
+    }
+
+    /// With TLS on, the fingerprint of the master's certificate, which peers pin (also in
+    /// the data dir's `tls.pin`).
+    pub fn tls_pin(&self) -> Option<rayfarm_protocol::tls::Pin> {
+        self.shared.tls.as_ref().map(|t| t.pin)
     }
 
     /// Where `role`'s key file is: what to hand the people who run workers or the CLI.
@@ -198,7 +214,7 @@ impl Master {
             };
             let shared = self.shared.clone();
             tokio::spawn(async move {
-                if let Err(e) = serve(shared, Box::new(socket), peer).await {
+                if let Err(e) = serve(shared, socket, peer).await {
                     tracing::info!(%peer, "connection closed: {e}");
                 }
                 drop(slot);
@@ -307,9 +323,22 @@ fn refuse_over_cap(shared: &Arc<Shared>, mut socket: TcpStream, peer: SocketAddr
     });
 }
 
-/// Handshake, then the role's handler.
-async fn serve(shared: Arc<Shared>, stream: BoxStream, peer: SocketAddr) -> Result<(), String> {
+/// TLS (when on), the handshake, then the role's handler.
+async fn serve(shared: Arc<Shared>, socket: TcpStream, peer: SocketAddr) -> Result<(), String> {
     let max = shared.config.max_frame;
+    let stream: BoxStream = match &shared.tls {
+        None => Box::new(socket),
+        Some(tls) => {
+            match tokio::time::timeout(HANDSHAKE_TIMEOUT, tls.acceptor.accept(socket)).await {
+                Ok(Ok(s)) => Box::new(s),
+                Ok(Err(e)) => {
+                    tracing::warn!(%peer, "refused: TLS handshake: {e}");
+                    return Err(format!("TLS handshake: {e}"));
+                }
+                Err(_) => return Err(format!("no TLS handshake within {HANDSHAKE_TIMEOUT:?}")),
+            }
+        }
+    };
     let keys = &shared.keys;
     let (framed, hello) = match handshake::admit(stream, |role| keys.for_role(role).clone()).await {
         Ok(x) => x,

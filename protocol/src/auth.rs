@@ -91,6 +91,11 @@ impl Key {
         Self(bytes)
     }
 
+    /// The key's bytes (for parsers of other 32-byte hex values).
+    pub(crate) fn bytes(&self) -> [u8; KEY_LEN] {
+        self.0
+    }
+
     /// The key as 64 lowercase hex digits, as its file holds it.
     pub fn to_hex(&self) -> String {
         self.0.iter().map(|b| format!("{b:02x}")).collect()

@@ -13,6 +13,8 @@
 //! - [`handshake`]: [`Hello`], [`HelloReply`], [`Proof`], the version constants and their
 //!   check, and the two sides' drivers ([`handshake::offer`], [`handshake::admit`]).
 //! - [`auth`]: [`Key`]s, nonces and HMAC proofs: a key never crosses the wire.
+//! - [`tls`]: the optional TLS link: the certificate [`tls::Pin`], the peer's verifier and
+//!   connector.
 //! - [`ids`]: [`JobId`], [`WorkerId`], [`LeaseId`], [`Split`].
 //! - [`worker`]: [`WorkerToMaster`] and [`MasterToWorker`], node reports.
 //! - [`client`]: [`ClientToMaster`] and [`MasterToClient`], the status report.
@@ -22,8 +24,11 @@
 pub mod auth;
 pub mod client;
 pub mod frame;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod handshake;
 pub mod ids;
+pub mod tls;
 pub mod worker;
 
 pub use auth::{Key, KeyError};

@@ -398,3 +398,65 @@ async fn the_total_cap_refuses_below_the_per_address_cap() {
     assert!(err.contains("at most 2 at once"), "{err}");
     m.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() {
+    use rayfarm_protocol::tls::Pin;
+    let m = TestMaster::start_with(Duration::from_millis(200), |c| c.tls = true).await;
+    let pin = m.master.tls_pin().expect("TLS is on");
+    let client_key = key(&m.addr, Role::Client);
+    // Plain TCP to a TLS master gets nowhere.
+    assert!(Client::connect(&m.addr, &client_key).await.is_err());
+    // A certificate other than the pinned one is refused, both fingerprints named.
+    let wrong = Pin::of(b"some other certificate");
+    let err = Client::connect_with(&m.addr, &client_key, Some(wrong))
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains(&format!("not the pinned {wrong}")) && err.contains(&pin.to_string()),
+        "{err}"
+    );
+    let cache = tempfile::tempdir().unwrap();
+    let stranger = TestWorker::start_with(
+        &m.addr,
+        "wrong-pin",
+        1,
+        Arc::new(FakeRenderer::default()),
+        &cache.path().join("x"),
+        |cfg| cfg.tls_pin = Some(wrong),
+    );
+    let err = stranger.exit().await.unwrap_err().to_string();
+    assert!(
+        err.starts_with("TLS to ") && err.contains("not the pinned"),
+        "{err}"
+    );
+
+    // With the pin, a worker renders and a client submits, watches and fetches.
+    let w = TestWorker::start_with(
+        &m.addr,
+        "pinned",
+        1,
+        Arc::new(FakeRenderer::default()),
+        &cache.path().join("w"),
+        |cfg| cfg.tls_pin = Some(pin),
+    );
+    let mut c = Client::connect_with(&m.addr, &client_key, Some(pin))
+        .await
+        .expect("a pinned client connects");
+    let reply = c
+        .request(ClientToMaster::Submit(Box::new(quad_submission(
+            16, 16, 4, 4,
+        ))))
+        .await
+        .unwrap();
+    let MasterToClient::Submitted { job } = reply else {
+        panic!("submit refused: {reply:?}");
+    };
+    m.wait_done(job).await;
+    m.assert_exactly_once(job);
+    let image = c.request(ClientToMaster::Fetch { job }).await.unwrap();
+    assert!(matches!(image, MasterToClient::Image { .. }), "{image:?}");
+    w.drain().await.unwrap();
+    m.stop().await;
+}

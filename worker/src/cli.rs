@@ -34,6 +34,11 @@ struct Args {
     /// ./rayfarm-data when it exists).
     #[arg(long, env = "RAYFARM_KEY_FILE", value_name = "PATH")]
     key_file: Option<PathBuf>,
+    /// Speak TLS to a master started with --tls, trusting only the certificate with this
+    /// SHA-256 fingerprint: the hex digits, or a file holding them (its tls.pin).
+    #[arg(long, env = "RAYFARM_TLS_PIN", value_name = "PIN|PATH",
+          value_parser = rayfarm_protocol::tls::Pin::from_arg)]
+    tls_pin: Option<rayfarm_protocol::tls::Pin>,
 }
 
 /// `rayfarm-worker`'s `main`.
@@ -53,6 +58,7 @@ pub async fn main() -> std::process::ExitCode {
     }
     config.name = args.name;
     config.cpu_limit = args.cpu_limit;
+    config.tls_pin = args.tls_pin;
     let key_file = args
         .key_file
         .or_else(|| Some(PathBuf::from("rayfarm-data/worker.key")).filter(|p| p.exists()));

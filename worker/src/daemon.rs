@@ -46,6 +46,9 @@ pub struct Config {
     /// The master's worker key (its `worker.key`); without one the daemon stops at the
     /// first handshake, saying so.
     pub key: Option<rayfarm_protocol::Key>,
+    /// TLS to the master whose certificate has this fingerprint (its `tls.pin`); `None`:
+    /// plain TCP.
+    pub tls_pin: Option<rayfarm_protocol::tls::Pin>,
 }
 
 impl Config {
@@ -61,6 +64,7 @@ impl Config {
             progress_interval: Duration::from_millis(100),
             cpu_limit: 100,
             key: None,
+            tls_pin: None,
         }
     }
 }

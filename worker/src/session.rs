@@ -14,6 +14,7 @@ use std::time::{Duration, Instant};
 use futures::{SinkExt, StreamExt};
 use rayfarm_core::{AssetId, AssetStore, Bucket, SceneDescription};
 use rayfarm_protocol::handshake::{self, HandshakeError};
+use rayfarm_protocol::tls::BoxStream;
 use rayfarm_protocol::{
     DEFAULT_MAX_FRAME, FrameCodec, JobId, LeaseId, LeaseProgress, MasterToWorker, Role,
     WorkerToMaster,
@@ -59,7 +60,7 @@ struct JobSlot {
 /// Where finished scene builds report: the job and the scene or the build error.
 type BuiltTx = mpsc::UnboundedSender<(JobId, Result<Arc<dyn BuiltScene>, String>)>;
 
-type Conn = Framed<Counting<TcpStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
+type Conn = Framed<Counting<BoxStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
 /// A lease handed to the pool (queued or on a render thread).
 struct Held {
@@ -119,8 +120,21 @@ impl<'a> Session<'a> {
         drain: &mut watch::Receiver<bool>,
     ) -> Result<End, WorkerError> {
         let _ = socket.set_nodelay(true);
+        let stream: BoxStream = match self.worker.config.tls_pin {
+            None => Box::new(socket),
+            Some(pin) => match rayfarm_protocol::tls::connect(socket, pin).await {
+                Ok(s) => Box::new(s),
+                // A certificate that is not the pinned one, or a master without TLS:
+                // another try meets the same.
+                Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
+                    let master = &self.worker.config.master;
+                    return Err(WorkerError::Refused(format!("TLS to {master}: {e}")));
+                }
+                Err(e) => return Ok(End::Lost(format!("TLS: {e}"))),
+            },
+        };
         let socket = Counting {
-            inner: socket,
+            inner: stream,
             stats: self.worker.stats.clone(),
         };
         self.session(socket, probe, done_rx, drain).await
@@ -128,7 +142,7 @@ impl<'a> Session<'a> {
 
     async fn session(
         &mut self,
-        socket: Counting<TcpStream>,
+        socket: Counting<BoxStream>,
         probe: &mut SysProbe,
         done_rx: &mut mpsc::UnboundedReceiver<Done>,
         drain: &mut watch::Receiver<bool>,

@@ -3,6 +3,7 @@
 
 mod bitterli;
 mod bundle;
+mod fuzzed;
 mod meshes;
 mod options;
 mod syntax;

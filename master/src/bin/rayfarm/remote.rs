@@ -23,12 +23,17 @@ pub(crate) struct MasterArg {
     /// ./rayfarm-data when it exists).
     #[arg(long, env = "RAYFARM_KEY_FILE", value_name = "PATH")]
     pub(crate) key_file: Option<PathBuf>,
+    /// Speak TLS to a master started with --tls, trusting only the certificate with this
+    /// SHA-256 fingerprint: the hex digits, or a file holding them (its tls.pin).
+    #[arg(long, env = "RAYFARM_TLS_PIN", value_name = "PIN|PATH",
+          value_parser = rayfarm_protocol::tls::Pin::from_arg)]
+    pub(crate) tls_pin: Option<rayfarm_protocol::tls::Pin>,
 }
 
 impl MasterArg {
-    /// Connects to the master with the client key.
+    /// Connects to the master with the client key (over TLS with a pin).
     pub(crate) async fn connect(&self) -> anyhow::Result<Client> {
-        connect(&self.master, self.key_file.as_deref()).await
+        connect(&self.master, self.key_file.as_deref(), self.tls_pin).await
     }
 }
 
@@ -48,10 +53,15 @@ pub(crate) fn client_key(path: Option<&Path>) -> anyhow::Result<(Key, PathBuf)> 
     Ok((Key::load(&path)?, path))
 }
 
-/// Connects to the master at `addr` with the client key in `key_file` (or the default).
-pub(crate) async fn connect(addr: &str, key_file: Option<&Path>) -> anyhow::Result<Client> {
+/// Connects to the master at `addr` with the client key in `key_file` (or the default),
+/// over TLS when `tls_pin` is given.
+pub(crate) async fn connect(
+    addr: &str,
+    key_file: Option<&Path>,
+    tls_pin: Option<rayfarm_protocol::tls::Pin>,
+) -> anyhow::Result<Client> {
     let (key, path) = client_key(key_file)?;
-    Client::connect(addr, &key)
+    Client::connect_with(addr, &key, tls_pin)
         .await
         .with_context(|| format!("the master at {addr}, with the key in {}", path.display()))
 }
