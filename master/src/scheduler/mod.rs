@@ -18,6 +18,8 @@
 //!   below as a new bucket, so no row is ever rendered into the film twice;
 //! - per job, `merges[i]` counts how often bucket `i` was merged: at most once, ever.
 
+mod avail;
+mod idmap;
 mod job;
 mod model;
 mod notail;
@@ -152,7 +154,9 @@ struct LeaseRecord {
     worker: WorkerId,
     /// The bucket as leased now (a split shrinks it).
     bucket: Bucket,
-    /// `Some(deadline)` while live; `None` once it ended (block, expiry, return, loss).
+    /// `Some(assigned + lease_ttl)` while live; `None` once it ended (block, expiry,
+    /// return, loss). Heartbeats renew the worker ([`WorkerSlot::heard`]), not each
+    /// lease: the lease lives until the later of the two.
     deadline: Option<Duration>,
     started: bool,
     rows_done: u32,
@@ -226,6 +230,9 @@ impl std::ops::Index<&LeaseId> for LeaseTable {
 struct WorkerSlot {
     /// Render threads it reported (for policies that weigh nodes).
     threads: u32,
+    /// Its last heartbeat: every lease it holds lives until `lease_ttl` after it (or
+    /// after its assignment, if later). One write per heartbeat, whatever it holds.
+    heard: Option<Duration>,
     /// Buckets requested and not yet assigned.
     wanted: u32,
     /// Of `wanted`, slots waiting for the answer to a split asked on their behalf.
@@ -262,7 +269,8 @@ struct Core {
     jobs: BTreeMap<JobId, JobBuckets>,
     /// Job ids in run order: priority (higher first), then submission.
     order: Vec<JobId>,
-    workers: BTreeMap<WorkerId, WorkerSlot>,
+    /// By id; iterated in no meaningful order (see `idmap`).
+    workers: idmap::IdMap<WorkerId, WorkerSlot>,
     /// Workers with `free() > 0`, fastest first.
     hungry: BTreeSet<SpeedKey>,
     /// Of `hungry`, those with an idle thread (`has_idle_thread`), fastest first: with
@@ -294,6 +302,9 @@ struct Core {
     /// of every lease at every event. Entry 0 has sequence number `changes_base`.
     changes: Vec<WorkerId>,
     changes_base: u64,
+    /// Whether a policy took [`View::changes_end`] since the last entry: then a repeat
+    /// must be logged again, or that reader would miss it.
+    changes_read: std::cell::Cell<bool>,
     out: VecDeque<Output>,
 }
 
@@ -335,13 +346,19 @@ impl Core {
         }
     }
 
-    /// Logs that `worker`'s leases changed (see `changes`).
+    /// Logs that `worker`'s leases changed (see `changes`). A repeat of the last entry
+    /// is dropped unless someone read the log since (a progress report names each of
+    /// a worker's leases in turn).
     fn note(&mut self, worker: WorkerId) {
+        if !self.changes_read.get() && self.changes.last() == Some(&worker) {
+            return;
+        }
         if self.changes.len() >= CHANGES_MAX {
             self.changes_base += self.changes.len() as u64;
             self.changes.clear();
         }
         self.changes.push(worker);
+        self.changes_read.set(false);
     }
 
     /// Files `worker` under `hungry` and `idle` as its slots and rate now say.
@@ -494,7 +511,7 @@ impl Scheduler {
                 lease_ttl,
                 jobs: BTreeMap::new(),
                 order: Vec::new(),
-                workers: BTreeMap::new(),
+                workers: idmap::IdMap::default(),
                 hungry: BTreeSet::new(),
                 idle: BTreeSet::new(),
                 leases: LeaseTable::default(),
@@ -508,6 +525,7 @@ impl Scheduler {
                 progress_refresh: Duration::ZERO,
                 changes: Vec::new(),
                 changes_base: 0,
+                changes_read: std::cell::Cell::new(false),
                 out: VecDeque::new(),
             },
             policy,
@@ -622,14 +640,8 @@ impl Scheduler {
 
     /// The worker is alive: its leases live another `lease_ttl`.
     pub fn on_heartbeat(&mut self, worker: WorkerId, now: Duration) {
-        let core = &mut self.core;
-        let Some(w) = core.workers.get(&worker) else {
-            return;
-        };
-        for id in &w.leases {
-            if let Some(rec) = core.leases.get_mut(id) {
-                rec.deadline = Some(now + core.lease_ttl);
-            }
+        if let Some(w) = self.core.workers.get_mut(&worker) {
+            w.heard = Some(now);
         }
     }
 
@@ -834,12 +846,16 @@ impl Scheduler {
     pub fn tick(&mut self, now: Duration) {
         let core = &mut self.core;
         core.generation += 1;
-        let expired: Vec<LeaseId> = core
-            .live
-            .iter()
+        let ttl = core.lease_ttl;
+        // A worker heard from within the TTL keeps all its leases alive.
+        let mut expired: Vec<LeaseId> = core
+            .workers
+            .values()
+            .filter(|w| w.heard.is_none_or(|h| h + ttl <= now))
+            .flat_map(|w| w.leases.iter().copied())
             .filter(|id| core.leases[id].deadline.is_some_and(|d| d <= now))
-            .copied()
             .collect();
+        expired.sort_unstable();
         for lease in expired {
             let rec = core.leases[&lease];
             core.requeue(lease);

@@ -7,9 +7,9 @@
 //! and work in *mean pixel-samples* divided by a rate is seconds. Estimates only steer
 //! policies; nothing that makes results correct depends on them.
 
-use std::collections::BTreeMap;
-
 use rayfarm_protocol::WorkerId;
+
+use super::idmap::IdMap;
 
 /// Throughput observations of one worker.
 #[derive(Clone, Copy, Debug, Default)]
@@ -23,7 +23,7 @@ struct Observed {
 /// Per-worker rates, in pixel-samples per thread-second.
 #[derive(Clone, Debug, Default)]
 pub struct Rates {
-    workers: BTreeMap<WorkerId, Observed>,
+    workers: IdMap<WorkerId, Observed>,
     /// Σ of the known rates and their count, for the mean.
     sum: f64,
     known: u32,

@@ -23,6 +23,8 @@ use std::time::Duration;
 
 use rayfarm_protocol::WorkerId;
 
+use super::avail::AvailIndex;
+use super::idmap::IdMap;
 use super::policy::{Pick, Policy, View};
 use super::tail::{Candidate, TailIndex};
 
@@ -55,14 +57,11 @@ impl Default for NoTailConfig {
 const REFRESH: Duration = Duration::from_millis(5);
 
 /// How long the cluster's summed rate stays fresh: it moves only as rates are learned.
-const CAPACITY_REFRESH: Duration = Duration::from_millis(100);
+const CAPACITY_REFRESH: Duration = Duration::from_secs(1);
 
 /// How long a refusal stands when nothing is queued and the node's own leases stay
 /// as they were.
 const RECHECK: Duration = Duration::from_millis(2);
-
-/// (worker, seconds until one of its threads frees, its rate).
-type Avail = (WorkerId, f64, f64);
 
 /// The default policy. See the module docs.
 #[derive(Debug, Default)]
@@ -73,25 +72,26 @@ pub struct NoTail {
     /// Σ rate × threads over the workers, and when it was computed: rates move slowly,
     /// so it is reused for [`CAPACITY_REFRESH`].
     capacity: Option<(Duration, f64)>,
-    /// Per worker with a known rate: (worker, seconds until a thread frees, rate), and
-    /// when it was computed (rule 2 compares a node with every other). Reused for
-    /// [`REFRESH`], with the seconds counted from then.
-    avail_table: Option<(Duration, Vec<Avail>)>,
-    /// Per bucket work (as f64 bits), the two earliest finishes over the table: (best,
-    /// its worker, second best). Valid while the table is; every idle node asks about
+    /// When each worker's thread frees (rule 2 compares a node with every other).
+    avail: AvailIndex,
+    /// When `avail` was last brought up to date: it is reused for [`REFRESH`].
+    avail_at: Option<Duration>,
+    /// Per bucket work (as f64 bits), the two earliest finishes over `avail`: (best,
+    /// its worker, second best). Valid until `avail` is next updated; every idle node asks about
     /// the same one or two buckets, and a scan of the whole table per ask made the
     /// scheduler quadratic in the cluster size.
-    best_finish: std::collections::BTreeMap<u64, (f64, WorkerId, f64)>,
+    best_finish: IdMap<u64, (f64, WorkerId, f64)>,
     /// A worker that got nothing: when, and the (queue epoch, its lease count) then.
     /// It is asked again when either changes or after [`RECHECK`]: in the endgame
     /// every event would otherwise re-ask every idle node, and between those changes
     /// events only move estimates a little.
-    asked: std::collections::BTreeMap<WorkerId, (Duration, u64, usize, bool)>,
+    asked: IdMap<WorkerId, (Duration, u64, usize, bool)>,
     /// Whether the last refusal passed over a tail lease only because the asking node
     /// held it: a slower node may take it (see [`Policy::ask_slower`]). Every other
     /// test of rules 2, 3 and 4 favours the faster node among nodes with an idle
     /// thread; a prefetch slot refused by rule 2 means the end is near, when no slot
-    /// should prefetch.
+    /// should prefetch (measured on 1,000 nodes: asking every slower prefetch slot
+    /// after such a refusal cost 2.7 million refusals and gained nothing).
     skipped_own: bool,
 }
 
@@ -102,31 +102,6 @@ impl NoTail {
             config,
             ..Self::default()
         }
-    }
-
-    /// Seconds until `worker` could start another bucket: now if a thread is free,
-    /// else when its first running lease should finish.
-    fn avail(view: &View<'_>, worker: WorkerId) -> f64 {
-        if (view.held(worker) as u32) < view.threads(worker) {
-            return 0.0;
-        }
-        // A queued lease finishes after the running one it waits for, so only running
-        // ones count while there are any (and a queued one's estimate scans them all).
-        let mut running = f64::INFINITY;
-        let mut queued = f64::INFINITY;
-        for l in view.leases_of(worker) {
-            if l.started {
-                running = running.min(view.remaining_secs(&l).unwrap_or(f64::INFINITY));
-            } else if running == f64::INFINITY {
-                queued = queued.min(view.remaining_secs(&l).unwrap_or(f64::INFINITY));
-            }
-        }
-        if running < f64::INFINITY {
-            running
-        } else {
-            queued
-        }
-        .min(1e12)
     }
 
     fn gain_ok(&self, before: f64, after: f64) -> bool {
@@ -155,35 +130,28 @@ impl NoTail {
         if drain > own + bound {
             return Some(Pick::Pending { job, index: first });
         }
-        let avail = Self::avail(view, worker);
+        let avail = AvailIndex::of(view, worker);
         let mine = avail + own;
         if drain > mine {
             return Some(Pick::Pending { job, index: first });
         }
-        if self
-            .avail_table
-            .as_ref()
-            .is_none_or(|(t, _)| view.now() >= *t + REFRESH)
-        {
-            let table = view
-                .workers()
-                .filter_map(|w| view.rate(w).map(|r| (w, Self::avail(view, w), r)))
-                .collect();
-            self.avail_table = Some((view.now(), table));
+        if self.avail_at.is_none_or(|t| view.now() >= t + REFRESH) {
+            self.avail.update(view);
+            self.avail_at = Some(view.now());
             self.best_finish.clear();
         }
-        let (built, table) = self.avail_table.as_ref().expect("just set");
-        let age = view.now().saturating_sub(*built).as_secs_f64();
+        let now_s = view.now().as_secs_f64();
         for index in [first, jb.last_pending()?] {
             let work = jb.work(index, view.rates());
             let mine = avail + work / rate;
+            let rows = self.avail.rows();
             let (best, best_worker, second) =
                 *self.best_finish.entry(work.to_bits()).or_insert_with(|| {
                     let mut top = (f64::INFINITY, WorkerId(0), f64::INFINITY);
-                    for (w, avail, r) in table {
-                        let t = (avail - age).max(0.0) + work / r;
+                    for &(w, free_at, r) in rows {
+                        let t = (free_at - now_s).max(0.0) + work / r;
                         if t < top.0 {
-                            top = (t, *w, top.0);
+                            top = (t, w, top.0);
                         } else if t < top.2 {
                             top.2 = t;
                         }
@@ -225,7 +193,7 @@ impl NoTail {
     /// A split or copy of a lease expected to finish late (rules 3 and 4).
     fn endgame(&mut self, view: &View<'_>, worker: WorkerId) -> Option<Pick> {
         let rate = view.rate(worker)?;
-        let avail = Self::avail(view, worker);
+        let avail = AvailIndex::of(view, worker);
         if avail > 0.0 {
             // Only a node with an idle thread takes over work: handing pieces to prefetch
             // slots just moves them from queue to queue (measured: thousands of moves).
@@ -334,7 +302,7 @@ impl Policy for NoTail {
             self.skipped_own = skipped_own;
             return None;
         }
-        self.skipped_own = view.held(worker) as u32 >= view.threads(worker);
+        self.skipped_own = false;
         // When rule 2 holds this node back from the queue, it may still take a piece of
         // a running bucket (measured: waiting instead costs ~1 % on paper-15).
         let pick = self

@@ -143,6 +143,7 @@ impl<'a> View<'a> {
     /// The change number the next change will get: pass it to
     /// [`View::changes_since`] next time.
     pub fn changes_end(&self) -> u64 {
+        self.core.changes_read.set(true);
         self.core.changes_base + self.core.changes.len() as u64
     }
 
@@ -159,6 +160,16 @@ impl<'a> View<'a> {
     /// Registered workers.
     pub fn workers(&self) -> impl Iterator<Item = WorkerId> + 'a {
         self.core.workers.keys().copied()
+    }
+
+    /// How many workers are registered.
+    pub fn worker_count(&self) -> usize {
+        self.core.workers.len()
+    }
+
+    /// Whether `worker` is registered.
+    pub fn is_worker(&self, worker: WorkerId) -> bool {
+        self.core.workers.contains_key(&worker)
     }
 
     /// Render threads of a worker.

@@ -13,11 +13,11 @@
 //! Learned mean rates drift for every lease at once, so a full rescan still runs every
 //! [`FULL_EVERY`]. This module owns estimates only; it decides nothing.
 
-use std::collections::BTreeMap;
 use std::time::Duration;
 
 use rayfarm_protocol::{LeaseId, WorkerId};
 
+use super::idmap::IdMap;
 use super::policy::{LeaseView, View};
 
 /// Leases the index keeps as members; the endgame considers the first few.
@@ -49,7 +49,7 @@ pub(super) struct TailIndex {
     /// when last seen.
     floor: f64,
     /// Estimated remaining work (mean pixel-samples) of each worker's live leases.
-    work: BTreeMap<WorkerId, f64>,
+    work: IdMap<WorkerId, f64>,
     /// Σ `work`.
     total_work: f64,
 }
@@ -77,6 +77,9 @@ impl TailIndex {
             view.changes_since(self.seq)
         };
         let mut ids: Vec<LeaseId> = self.members.iter().map(|c| c.lease.lease).collect();
+        // Members whose worker changed are estimated afresh; the others keep their
+        // absolute finish (see the module docs), unless their estimate grows with time.
+        let mut fresh: Vec<WorkerId> = Vec::new();
         match changed {
             None => {
                 self.full_at = Some(now);
@@ -103,7 +106,7 @@ impl TailIndex {
                 let mut workers = workers.to_vec();
                 workers.sort_unstable();
                 workers.dedup();
-                for w in workers {
+                for &w in &workers {
                     let mut sum = 0.0;
                     for l in view.leases_of(w) {
                         sum += view.remaining_work(&l);
@@ -122,15 +125,32 @@ impl TailIndex {
                     self.total_work += sum - old.unwrap_or(0.0);
                 }
                 self.total_work = self.total_work.max(0.0);
+                fresh = workers;
             }
         }
+        let full = changed.is_none();
         self.seq = view.changes_end();
-        // Members are always estimated afresh: the endgame acts on them.
+        // Members' leases are always read afresh (the endgame acts on them: a copy
+        // elsewhere makes one unsplittable without its holder changing).
+        let before: IdMap<LeaseId, f64> = self
+            .members
+            .iter()
+            .map(|c| (c.lease.lease, now_s + c.remaining))
+            .collect();
         self.members = ids
             .into_iter()
             .filter_map(|id| {
                 let lease = view.lease(id)?;
-                let remaining = view.remaining_secs(&lease)?;
+                let remaining = match before.get(&id) {
+                    Some(&at)
+                        if !full
+                            && !grows(&lease)
+                            && fresh.binary_search(&lease.worker).is_err() =>
+                    {
+                        (at - now_s).max(0.0)
+                    }
+                    _ => view.remaining_secs(&lease)?,
+                };
                 Some(Candidate { lease, remaining })
             })
             .collect();
@@ -141,4 +161,10 @@ impl TailIndex {
             self.members.truncate(KEEP);
         }
     }
+}
+
+/// Whether a lease's estimated finish moves later as time passes with no report: it
+/// started and no row finished since its first report (see `View::remaining_secs`).
+fn grows(l: &LeaseView) -> bool {
+    l.started && l.first_started.is_none_or(|(_, rows)| l.rows_done <= rows)
 }

@@ -14,8 +14,9 @@ use std::time::{Duration, Instant};
 use rayfarm_core::{Bucket, PixelBlock, PixelSums};
 use rayfarm_protocol::{JobId, LeaseId, WorkerId};
 
+use super::trace::{Call, Trace};
 use super::{NodeResult, SimConfig, SimError, SimReport};
-use crate::scheduler::{Output, Scheduler, policy_by_name};
+use crate::scheduler::{Output, Scheduler, Verdict, policy_by_name};
 use crate::split;
 
 /// Seconds between progress reports of a node holding leases.
@@ -150,7 +151,10 @@ struct Sim<'a> {
     bytes_per_pixel: f64,
     bytes_to_workers: u64,
     bytes_to_master: u64,
+    /// Wall time inside scheduler calls, scaled by the thread's CPU share.
     sched_cpu: Duration,
+    /// Every scheduler call, for [`Trace::replay`].
+    trace: Trace,
     done_at: Option<f64>,
     /// Reference-core seconds of the merged blocks as rendered (jitter included).
     realized_work: f64,
@@ -209,7 +213,7 @@ pub(super) fn run(cfg: &SimConfig) -> Result<SimReport, SimError> {
     let mut sim = Sim {
         cfg,
         split: split_mode,
-        sched: Scheduler::new(secs(3.0 * HEARTBEAT_S), policy),
+        sched: Scheduler::new(lease_ttl(), policy),
         nodes: cfg
             .cluster
             .nodes
@@ -250,13 +254,17 @@ pub(super) fn run(cfg: &SimConfig) -> Result<SimReport, SimError> {
         bytes_to_workers: 0,
         bytes_to_master: 0,
         sched_cpu: Duration::ZERO,
+        trace: Trace::default(),
         done_at: None,
         realized_work: 0.0,
         coverage: ((w as u64 * h as u64) <= 1 << 26).then(|| vec![0; (w * h) as usize]),
         job: JobId(1),
     };
     let (wall0, cpu0) = (Instant::now(), rayfarm_core::cputime::thread_cpu_s());
-    sim.timed(|s| s.sched.add_job(JobId(1), 0, buckets, Duration::ZERO));
+    sim.call(Call::AddJob {
+        job: JobId(1),
+        buckets,
+    });
     sim.dispatch();
     for (i, s) in cfg.cluster.nodes.iter().enumerate() {
         sim.at(s.join_at_s, Ev::Join(i));
@@ -284,7 +292,18 @@ pub(super) fn run(cfg: &SimConfig) -> Result<SimReport, SimError> {
         let share = ((c1 - c0) / wall).clamp(0.0, 1.0);
         sim.sched_cpu = sim.sched_cpu.mul_f64(share);
     }
-    Ok(sim.report(initial))
+    let trace = std::mem::take(&mut sim.trace);
+    let policy = policy_by_name(&cfg.policy).ok_or_else(|| SimError::Policy(cfg.policy.clone()))?;
+    let replayed = trace
+        .replay(lease_ttl(), policy)
+        .map_err(SimError::Replay)?;
+    drop(trace);
+    Ok(sim.report(initial, replayed))
+}
+
+/// Leases live three heartbeats without one, as in the master.
+fn lease_ttl() -> Duration {
+    secs(3.0 * HEARTBEAT_S)
 }
 
 impl Sim<'_> {
@@ -297,12 +316,15 @@ impl Sim<'_> {
         });
     }
 
-    /// Runs a scheduler call, counting its CPU time.
-    fn timed<R>(&mut self, f: impl FnOnce(&mut Self) -> R) -> R {
+    /// Makes a scheduler call at the current time, timing it and recording it in the
+    /// trace. A block's verdict comes back.
+    fn call(&mut self, call: Call) -> Option<Verdict> {
+        let now = secs(self.now);
         let start = Instant::now();
-        let r = f(self);
+        let v = call.apply(&mut self.sched, now);
         self.sched_cpu += start.elapsed();
-        r
+        self.trace.call(now, call);
+        v
     }
 
     fn jitter(&mut self) -> f64 {
@@ -378,6 +400,7 @@ impl Sim<'_> {
 
     fn dispatch(&mut self) {
         while let Some(out) = self.sched.poll() {
+            self.trace.output(out);
             match out {
                 Output::Assign(a) => {
                     let i = self.node_of(a.worker);
@@ -433,8 +456,7 @@ impl Sim<'_> {
                 }
             }
             Ev::Tick => {
-                let now = secs(self.now);
-                self.timed(|s| s.sched.tick(now));
+                self.call(Call::Tick);
                 self.dispatch();
                 self.at(self.now + HEARTBEAT_S, Ev::Tick);
             }
@@ -443,29 +465,36 @@ impl Sim<'_> {
 
     fn at_master(&mut self, i: usize, m: Up) {
         let w = self.nodes[i].id;
-        let now = secs(self.now);
         if !matches!(m, Up::Join | Up::Gone) {
-            self.timed(|s| s.sched.on_heartbeat(w, now));
+            self.call(Call::Heartbeat { worker: w });
         }
         match m {
             Up::Join => {
                 let cores = self.cfg.cluster.nodes[i].cores;
-                self.timed(|s| s.sched.on_worker_joined(w, cores));
+                self.call(Call::Joined {
+                    worker: w,
+                    threads: cores,
+                });
             }
-            Up::Request(n) => self.timed(|s| s.sched.on_bucket_requested(w, n, now)),
+            Up::Request(count) => {
+                self.call(Call::Requested { worker: w, count });
+            }
             Up::Heartbeat => {}
-            Up::Progress(list) => self.timed(|s| {
-                for (lease, started, rows) in list {
-                    s.sched.on_progress(w, lease, started, rows, now);
-                }
-            }),
+            Up::Progress(leases) => {
+                self.call(Call::Progress { worker: w, leases });
+            }
             Up::Block {
                 lease,
                 bucket,
                 secs: took,
             } => {
-                let v = self.timed(|s| s.sched.on_block_done(w, lease, &bucket, took, now));
-                if let crate::scheduler::Verdict::Merge { .. } = v {
+                let v = self.call(Call::BlockDone {
+                    worker: w,
+                    lease,
+                    bucket,
+                    secs: took,
+                });
+                if let Some(crate::scheduler::Verdict::Merge { .. }) = v {
                     let spec = &self.cfg.cluster.nodes[i];
                     self.realized_work += took * spec.speed / spec.cores as f64;
                     let r = &mut self.nodes[i].result;
@@ -484,14 +513,18 @@ impl Sim<'_> {
                 }
             }
             Up::Shrunk { lease, rows_end } => {
-                self.timed(|s| s.sched.on_shrunk(w, lease, rows_end, now));
+                self.call(Call::Shrunk {
+                    worker: w,
+                    lease,
+                    rows_end,
+                });
             }
-            Up::Return(leases) => self.timed(|s| {
-                for l in leases {
-                    s.sched.on_lease_returned(w, l, now);
-                }
-            }),
-            Up::Gone => self.timed(|s| s.sched.on_worker_lost(w, now)),
+            Up::Return(leases) => {
+                self.call(Call::Returned { worker: w, leases });
+            }
+            Up::Gone => {
+                self.call(Call::Lost { worker: w });
+            }
         }
         self.dispatch();
     }
@@ -765,7 +798,7 @@ impl Sim<'_> {
         self.at(now + lat, Ev::ToMaster(i, Up::Gone));
     }
 
-    fn report(mut self, initial: u32) -> SimReport {
+    fn report(mut self, initial: u32, scheduler_cpu_s: f64) -> SimReport {
         let end = self.done_at.unwrap_or(self.now);
         let cfg = self.cfg;
         let nominal = cfg.cost.total(cfg.width, cfg.height, cfg.spp);
@@ -814,7 +847,8 @@ impl Sim<'_> {
             nominal_work_s: nominal,
             bytes_to_workers: self.bytes_to_workers,
             bytes_to_master: self.bytes_to_master,
-            scheduler_cpu_s: self.sched_cpu.as_secs_f64(),
+            scheduler_cpu_s,
+            scheduler_inline_s: self.sched_cpu.as_secs_f64(),
             splits: c.splits,
             copies: c.copies,
             cancelled: c.cancelled,

@@ -18,6 +18,7 @@ pub mod cost;
 mod engine;
 pub mod report;
 pub mod svg;
+mod trace;
 
 use rayfarm_protocol::Split;
 use serde::Serialize;
@@ -84,6 +85,10 @@ pub enum SimError {
     /// The image is empty.
     #[error("empty image or zero samples per pixel")]
     Empty,
+    /// The scheduler gave other outputs when its calls were replayed: it is not
+    /// deterministic, which the simulator's figures rely on.
+    #[error("scheduler replay: {0}")]
+    Replay(String),
 }
 
 /// One node's share.
@@ -141,9 +146,14 @@ pub struct SimReport {
     pub bytes_to_workers: u64,
     /// Bytes workers → master.
     pub bytes_to_master: u64,
-    /// CPU seconds spent inside the scheduler (measured, not simulated): wall time in
-    /// its calls, scaled by the simulator thread's CPU share of the run on Linux.
+    /// CPU seconds the scheduler took (measured, not simulated): every call the
+    /// simulation made, replayed back to back against a fresh scheduler, on this
+    /// thread's CPU clock (see `trace`). The replay reproduces every output, checked.
     pub scheduler_cpu_s: f64,
+    /// The same calls timed where they happened: wall time in each, scaled by the
+    /// simulator thread's CPU share of the run. Higher than `scheduler_cpu_s` by the
+    /// timer's own cost and the caches the simulator evicts between calls.
+    pub scheduler_inline_s: f64,
     /// Running buckets split.
     pub splits: u32,
     /// Endgame copies issued.
