@@ -121,10 +121,13 @@ impl<'a> View<'a> {
 
     /// A live lease, as it is now.
     pub fn lease(&self, id: LeaseId) -> Option<LeaseView> {
-        self.core
-            .live
-            .contains(&id)
-            .then(|| self.core.lease_view(id))
+        // Live means it has a deadline (the table lookup is an index; `live` is a tree).
+        let live = self
+            .core
+            .leases
+            .get(&id)
+            .is_some_and(|r| r.deadline.is_some());
+        live.then(|| self.core.lease_view(id))
     }
 
     /// How many leases are live.

@@ -292,11 +292,17 @@ pub(super) fn run(cfg: &SimConfig) -> Result<SimReport, SimError> {
         let share = ((c1 - c0) / wall).clamp(0.0, 1.0);
         sim.sched_cpu = sim.sched_cpu.mul_f64(share);
     }
+    // Best of three replays: the machine's noise only ever adds time.
     let trace = std::mem::take(&mut sim.trace);
-    let policy = policy_by_name(&cfg.policy).ok_or_else(|| SimError::Policy(cfg.policy.clone()))?;
-    let replayed = trace
-        .replay(lease_ttl(), policy)
-        .map_err(SimError::Replay)?;
+    let mut replayed = f64::INFINITY;
+    for _ in 0..3 {
+        let policy =
+            policy_by_name(&cfg.policy).ok_or_else(|| SimError::Policy(cfg.policy.clone()))?;
+        let secs = trace
+            .replay(lease_ttl(), policy)
+            .map_err(SimError::Replay)?;
+        replayed = replayed.min(secs);
+    }
     drop(trace);
     Ok(sim.report(initial, replayed))
 }

@@ -148,7 +148,8 @@ pub struct SimReport {
     pub bytes_to_master: u64,
     /// CPU seconds the scheduler took (measured, not simulated): every call the
     /// simulation made, replayed back to back against a fresh scheduler, on this
-    /// thread's CPU clock (see `trace`). The replay reproduces every output, checked.
+    /// thread's CPU clock, best of three (see `trace`). Each replay reproduces every
+    /// output, checked.
     pub scheduler_cpu_s: f64,
     /// The same calls timed where they happened: wall time in each, scaled by the
     /// simulator thread's CPU share of the run. Higher than `scheduler_cpu_s` by the
