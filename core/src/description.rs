@@ -221,10 +221,26 @@ pub struct FilterDesc {
 }
 
 /// Integrators we implement.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum IntegratorKind {
     /// Unidirectional path tracing with MIS and Russian roulette.
     Path,
+    /// pbrt-v4's `"sppm"`, rendered as probabilistic progressive photon mapping: one photon
+    /// pass per sample index, with a shrinking radius ([`crate::photon`]).
+    Sppm(PhotonDesc),
+    /// `"photonmap"`, a rayfarm name (pbrt-v4 has none): Jensen's photon mapping, one
+    /// photon pass, caustics from a caustic map, indirect light by final gather.
+    PhotonMap(PhotonDesc),
+}
+
+/// Photon-mapping parameters, with pbrt-v4's `SPPMIntegrator` names.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhotonDesc {
+    /// `"float radius"` (default 1): the search radius of the first pass, in world units.
+    pub radius: f32,
+    /// `"integer photonsperiteration"`: photons shot per pass; `None` (pbrt's −1, the
+    /// default) means as many as the film has pixels.
+    pub photons_per_pass: Option<u32>,
 }
 
 /// `Integrator`.

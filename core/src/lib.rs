@@ -9,6 +9,8 @@
 //! - [`render`]: [`render_bucket`], the pure function from (scene, bucket) to a block.
 //! - [`sampler`], [`filter`], [`camera`], [`bsdf`], [`material`], [`light`], [`integrator`]: the
 //!   pieces of a path sample, each a pure function of its inputs.
+//! - [`photon`]: photon mapping (`sppm` as progressive photon mapping, `photonmap` as
+//!   Jensen's final gather): photons, their maps, the camera-side estimators.
 //! - [`image`]: EXR (RGBA + variance, spp, time layers) and PNG preview output, EXR input.
 //! - [`metrics`]: error of an image against a reference (relMSE, RMSE, bias), as bench/metrics.py.
 //! - [`estimate`]: error of an image estimated from its own per-pixel variance (no reference).
@@ -34,6 +36,7 @@ pub mod light;
 pub mod material;
 pub mod metrics;
 pub mod parse;
+pub mod photon;
 pub mod raybench;
 pub mod reference;
 pub mod render;

@@ -17,8 +17,9 @@ use std::time::Instant;
 use glam::Vec2;
 
 use crate::description::{IntegratorKind, SceneDescription};
-use crate::film::{Bucket, Film, PixelBlock};
+use crate::film::{Bucket, Film, PixelBlock, SampleRange};
 use crate::integrator::{PathStats, li};
+use crate::photon::{Method, PassMaps, gather};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 
@@ -67,17 +68,29 @@ impl Overrides {
             desc.sampler.seed = s;
         }
         if let Some(name) = &self.integrator {
-            match name.as_str() {
-                "path" => {}
-                "volpath" | "bdpt" | "mlt" | "sppm" | "simplepath" | "lightpath" => {
+            // Photon parameters survive a switch between the two photon integrators.
+            let photons = match desc.integrator.kind {
+                IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => p,
+                IntegratorKind::Path => crate::photon::DEFAULT_PHOTON_DESC,
+            };
+            desc.integrator.kind = match name.as_str() {
+                "path" => IntegratorKind::Path,
+                "sppm" => IntegratorKind::Sppm(photons),
+                "photonmap" => IntegratorKind::PhotonMap(photons),
+                "volpath" | "bdpt" | "mlt" | "simplepath" | "lightpath" => {
                     warnings.push(format!(
                         "integrator \"{name}\" is not implemented; using \"path\""
                     ));
+                    IntegratorKind::Path
                 }
-                other => return Err(format!("unknown integrator \"{other}\" (expected path)")),
-            }
-            desc.integrator.kind = IntegratorKind::Path;
-            desc.integrator.requested = (name != "path").then(|| name.clone());
+                other => {
+                    return Err(format!(
+                        "unknown integrator \"{other}\" (expected path, sppm or photonmap)"
+                    ));
+                }
+            };
+            desc.integrator.requested =
+                (!matches!(name.as_str(), "path" | "sppm" | "photonmap")).then(|| name.clone());
         }
         Ok(warnings)
     }
@@ -156,31 +169,23 @@ pub fn render_bucket(scene: &Scene, bucket: &Bucket) -> PixelBlock {
     render_bucket_with_stats(scene, bucket).0
 }
 
-/// Renders one bucket on the calling thread, with its ray counts.
+/// Renders one bucket on the calling thread, with its ray counts. A photon-mapped
+/// scene's bucket shoots, on this thread, the photon passes its samples read (a farm
+/// worker is handed them instead: [`render_bucket_photons`]).
 pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, RenderStats) {
     let mut block = PixelBlock::new(*bucket);
     let mut stats = PathStats::default();
     let mut fireflies = 0;
-    let mut luminances = Vec::with_capacity(bucket.samples.len() as usize);
-    let spp = scene.spp();
-    let r = bucket.rect;
-    for y in r.y0..r.y1 {
-        for x in r.x0..r.x1 {
-            let start = Instant::now();
-            let px = block.pixel_mut(x, y);
-            luminances.clear();
-            for index in bucket.samples.start..bucket.samples.end {
-                let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, x, y, index);
-                let fs = scene.filter.sample(sampler.get_2d());
-                let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + fs.offset;
-                let ray = scene.camera.ray(film, sampler.get_2d());
-                let l = li(scene, ray, &mut sampler, &mut stats);
-                let l = clamp_sample(l, scene.max_component_value);
-                luminances.push(luminance(l));
-                px.add_sample(l.to_array(), fs.weight);
+    match scene.photon_setup() {
+        None => {
+            fireflies += render_samples(scene, &mut block, bucket.samples, None, &mut stats);
+        }
+        Some(setup) => {
+            for pass in setup.passes_of(bucket.samples) {
+                let (maps, _) = PassMaps::shoot(scene, pass, 1);
+                let samples = intersect(bucket.samples, setup.samples_of_pass(pass, scene.spp()));
+                fireflies += render_samples(scene, &mut block, samples, Some(&maps), &mut stats);
             }
-            fireflies += count_fireflies(&luminances);
-            px.time_ns = start.elapsed().as_nanos() as u64;
         }
     }
     let stats = RenderStats {
@@ -190,6 +195,109 @@ pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, 
         fireflies,
     };
     (block, stats)
+}
+
+/// Why a bucket cannot be rendered with the photon maps given.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PhotonBucketError {
+    /// The scene is path traced.
+    #[error("the scene has no photon integrator")]
+    NotPhotonScene,
+    /// Some sample of the bucket reads another pass than the maps'.
+    #[error("bucket samples {start}..{end} do not all read photon pass {pass}")]
+    WrongPass {
+        /// The maps' pass.
+        pass: u32,
+        /// First sample of the bucket.
+        start: u32,
+        /// End of the bucket's samples.
+        end: u32,
+    },
+}
+
+/// Renders a bucket of a photon-mapped scene whose samples all read the pass of `maps`.
+pub fn render_bucket_photons(
+    scene: &Scene,
+    bucket: &Bucket,
+    maps: &PassMaps,
+) -> Result<(PixelBlock, RenderStats), PhotonBucketError> {
+    let setup = scene
+        .photon_setup()
+        .ok_or(PhotonBucketError::NotPhotonScene)?;
+    let own = setup.samples_of_pass(maps.pass, scene.spp());
+    let s = bucket.samples;
+    if !s.is_empty() && (s.start < own.start || s.end > own.end) {
+        return Err(PhotonBucketError::WrongPass {
+            pass: maps.pass,
+            start: s.start,
+            end: s.end,
+        });
+    }
+    let mut block = PixelBlock::new(*bucket);
+    let mut stats = PathStats::default();
+    let fireflies = render_samples(scene, &mut block, s, Some(maps), &mut stats);
+    Ok((
+        block,
+        RenderStats {
+            samples: bucket.sample_count(),
+            rays: stats.rays,
+            shadow_rays: stats.shadow_rays,
+            fireflies,
+        },
+    ))
+}
+
+/// The samples both ranges hold (empty, at `a.start`, when none).
+fn intersect(a: SampleRange, b: SampleRange) -> SampleRange {
+    let start = a.start.max(b.start);
+    SampleRange {
+        start,
+        end: a.end.min(b.end).max(start),
+    }
+}
+
+/// Adds samples `samples` of every pixel of `block` (whose rect it renders) to its sums;
+/// returns the fireflies counted. `maps` must be given for a photon-mapped scene.
+fn render_samples(
+    scene: &Scene,
+    block: &mut PixelBlock,
+    samples: SampleRange,
+    maps: Option<&PassMaps>,
+    stats: &mut PathStats,
+) -> u64 {
+    let mut fireflies = 0;
+    let mut luminances = Vec::with_capacity(samples.len() as usize);
+    let spp = scene.spp();
+    let method = scene.photon_setup().map(|s| s.method);
+    let r = block.bucket.rect;
+    for y in r.y0..r.y1 {
+        for x in r.x0..r.x1 {
+            let start = Instant::now();
+            let px = block.pixel_mut(x, y);
+            luminances.clear();
+            for index in samples.start..samples.end {
+                let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, x, y, index);
+                let fs = scene.filter.sample(sampler.get_2d());
+                let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + fs.offset;
+                let ray = scene.camera.ray(film, sampler.get_2d());
+                let l = match (method, maps) {
+                    (Some(Method::Progressive), Some(m)) => {
+                        gather::li_progressive(scene, ray, &mut sampler, m, stats)
+                    }
+                    (Some(Method::FinalGather), Some(m)) => {
+                        gather::li_final_gather(scene, ray, &mut sampler, m, stats)
+                    }
+                    _ => li(scene, ray, &mut sampler, stats),
+                };
+                let l = clamp_sample(l, scene.max_component_value);
+                luminances.push(luminance(l));
+                px.add_sample(l.to_array(), fs.weight);
+            }
+            fireflies += count_fireflies(&luminances);
+            px.time_ns += start.elapsed().as_nanos() as u64;
+        }
+    }
+    fireflies
 }
 
 /// Renders `buckets` on `threads` threads (one bucket per thread at a time) and merges
@@ -217,12 +325,50 @@ pub fn render_film_with_stats(
 }
 
 /// [`render_film_with_stats`] into an existing film (an adaptive render's next pass).
+/// A photon-mapped scene renders pass by pass: each photon pass is shot on all threads,
+/// then the buckets' samples that read it are rendered.
 pub fn render_into_film(
     scene: &Scene,
     buckets: &[Bucket],
     threads: usize,
     film: &mut Film,
     progress: &(dyn Fn(&PixelBlock) + Sync),
+) -> RenderStats {
+    let Some(setup) = scene.photon_setup() else {
+        return render_parallel(buckets, threads, film, progress, &|b| {
+            render_bucket_with_stats(scene, b)
+        });
+    };
+    let passes: std::collections::BTreeSet<u32> = buckets
+        .iter()
+        .flat_map(|b| setup.passes_of(b.samples))
+        .collect();
+    let mut stats = RenderStats::default();
+    for pass in passes {
+        let (maps, _) = PassMaps::shoot(scene, pass, threads);
+        let own = setup.samples_of_pass(pass, scene.spp());
+        let part: Vec<Bucket> = buckets
+            .iter()
+            .map(|b| Bucket {
+                rect: b.rect,
+                samples: intersect(b.samples, own),
+            })
+            .filter(|b| !b.samples.is_empty())
+            .collect();
+        stats.add(&render_parallel(&part, threads, film, progress, &|b| {
+            render_bucket_photons(scene, b, &maps).expect("buckets cut to the pass")
+        }));
+    }
+    stats
+}
+
+/// Renders `buckets` with `render` on `threads` threads, merging each block into `film`.
+fn render_parallel(
+    buckets: &[Bucket],
+    threads: usize,
+    film: &mut Film,
+    progress: &(dyn Fn(&PixelBlock) + Sync),
+    render: &(dyn Fn(&Bucket) -> (PixelBlock, RenderStats) + Sync),
 ) -> RenderStats {
     let film = Mutex::new((film, RenderStats::default()));
     let next = AtomicUsize::new(0);
@@ -232,7 +378,7 @@ pub fn render_into_film(
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
                     let Some(bucket) = buckets.get(i) else { break };
-                    let (block, stats) = render_bucket_with_stats(scene, bucket);
+                    let (block, stats) = render(bucket);
                     progress(&block);
                     let mut guard = film.lock().unwrap_or_else(|e| e.into_inner());
                     guard.0.merge(&block).expect("buckets lie inside the film");

@@ -17,8 +17,8 @@ use thiserror::Error;
 
 use crate::camera::Camera;
 use crate::description::{
-    AssetId, AssetStore, CameraDesc, IntegratorKind, LightDesc, MeshData, SamplerKind,
-    SceneDescription, ShapeKind, TextureDesc,
+    AssetId, AssetStore, CameraDesc, LightDesc, MeshData, SamplerKind, SceneDescription, ShapeKind,
+    TextureDesc,
 };
 use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
@@ -78,6 +78,8 @@ pub struct Scene {
     pub(crate) rr_depth: u32,
     /// Largest RGB component a camera sample may carry (`IntegratorDesc::max_component_value`).
     pub(crate) max_component_value: Option<f32>,
+    /// Photon settings; `None` for path tracing (no photon is ever shot).
+    photons: Option<crate::photon::PhotonSetup>,
     width: u32,
     height: u32,
     spp: u32,
@@ -221,7 +223,8 @@ impl Scene {
         if lights.is_empty() {
             warnings.push("the scene has no lights: the image will be black".into());
         }
-        let IntegratorKind::Path = desc.integrator.kind;
+        let photons =
+            crate::photon::PhotonSetup::new(&desc.integrator.kind, width as u64 * height as u64);
         Ok(Scene {
             accel,
             textures: desc.textures.clone(),
@@ -247,6 +250,7 @@ impl Scene {
             max_depth: desc.integrator.max_depth,
             rr_depth: desc.integrator.rr_depth,
             max_component_value: desc.integrator.max_component_value,
+            photons,
             width,
             height,
             spp: desc.sampler.samples_per_pixel,
@@ -263,6 +267,11 @@ impl Scene {
     /// Samples per pixel the job asks for.
     pub fn spp(&self) -> u32 {
         self.spp
+    }
+
+    /// Photon-mapping settings, or `None` when the scene is path traced.
+    pub fn photon_setup(&self) -> Option<crate::photon::PhotonSetup> {
+        self.photons
     }
 
     /// Number of triangles in the scene.

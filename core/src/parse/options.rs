@@ -12,8 +12,8 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::state;
 use crate::description::{
-    CameraDesc, FilmDesc, FilterDesc, FilterKind, IntegratorDesc, IntegratorKind, SamplerDesc,
-    SamplerKind,
+    CameraDesc, FilmDesc, FilterDesc, FilterKind, IntegratorDesc, IntegratorKind, PhotonDesc,
+    SamplerDesc, SamplerKind,
 };
 
 impl Builder {
@@ -271,8 +271,9 @@ impl Builder {
         Ok(())
     }
 
-    /// An integrator from `ty`: "path" and "volpath" (pbrt's default) are path tracing;
-    /// the others map to it with a warning and `requested` set.
+    /// An integrator from `ty`: "path" and "volpath" (pbrt's default) are path tracing,
+    /// "sppm" and "photonmap" (a rayfarm name) photon mapping; the others map to path
+    /// tracing with a warning and `requested` set.
     pub(crate) fn integrator_from(
         &mut self,
         ty: &str,
@@ -280,8 +281,8 @@ impl Builder {
         loc: &FileLoc,
     ) -> Result<IntegratorDesc, ParseError> {
         let requested = match ty {
-            "path" | "volpath" => None,
-            "bdpt" | "mlt" | "sppm" | "ambientocclusion" | "aov" | "lightpath" | "randomwalk"
+            "path" | "volpath" | "sppm" | "photonmap" => None,
+            "bdpt" | "mlt" | "ambientocclusion" | "aov" | "lightpath" | "randomwalk"
             | "simplepath" | "simplevolpath" | "function" => {
                 self.warn(
                     loc,
@@ -303,8 +304,13 @@ impl Builder {
         if requested.is_some() {
             params.mark_all_used();
         }
+        let kind = match ty {
+            "sppm" => IntegratorKind::Sppm(photon_desc(params)?),
+            "photonmap" => IntegratorKind::PhotonMap(photon_desc(params)?),
+            _ => IntegratorKind::Path,
+        };
         Ok(IntegratorDesc {
-            kind: IntegratorKind::Path,
+            kind,
             max_depth,
             rr_depth,
             max_component_value,
@@ -323,6 +329,36 @@ fn max_component_value(params: &ParamList) -> Result<Option<f32>, ParseError> {
         return Err(p.error(format!("maxcomponentvalue must be positive, found {v}")));
     }
     Ok(v.is_finite().then_some(v))
+}
+
+/// `"float radius"` and `"integer photonsperiteration"` (pbrt-v4's names and defaults).
+fn photon_desc(params: &ParamList) -> Result<PhotonDesc, ParseError> {
+    let radius = params.float("radius", 1.0)?;
+    if !(radius.is_finite() && radius > 0.0) {
+        let p = params
+            .find("radius")
+            .expect("an invalid value means it was given");
+        return Err(p.error(format!("radius must be positive, found {radius}")));
+    }
+    let photons = params.int("photonsperiteration", -1)?;
+    let photons_per_pass = match photons {
+        -1 => None,
+        n => match u32::try_from(n) {
+            Ok(n) if n > 0 => Some(n),
+            _ => {
+                let p = params
+                    .find("photonsperiteration")
+                    .expect("an invalid value means it was given");
+                return Err(p.error(format!(
+                    "photonsperiteration must be -1 (one per pixel) or in 1..=2^32-1, found {n}"
+                )));
+            }
+        },
+    };
+    Ok(PhotonDesc {
+        radius,
+        photons_per_pass,
+    })
 }
 
 /// A positive `integer` parameter as u32.

@@ -1,6 +1,7 @@
 //! The four Bitterli scenes (skipped with a note when ../shared is absent).
 
 use super::*;
+use crate::description::{IntegratorKind, PhotonDesc};
 
 // --- The Bitterli scenes -------------------------------------------------------------
 
@@ -95,7 +96,7 @@ fn veach_mis_loads() {
 }
 
 #[test]
-fn water_caustic_loads_with_its_binary_ply_and_sppm_substitution() {
+fn water_caustic_loads_with_its_binary_ply_and_sppm_parameters() {
     let Some(path) = bitterli("water-caustic") else {
         return;
     };
@@ -105,14 +106,16 @@ fn water_caustic_loads_with_its_binary_ply_and_sppm_substitution() {
     assert_eq!(d.materials.len(), 9);
     assert_eq!(d.sampler.kind, SamplerKind::Independent);
     assert_eq!(d.sampler.samples_per_pixel, 32);
-    assert_eq!(d.integrator.requested.as_deref(), Some("sppm"));
-    assert_eq!(d.integrator.max_depth, 9);
-    assert!(
-        has_warning(&p, "Integrator \"sppm\" substituted by \"path\""),
-        "{:?}",
-        p.warnings
+    assert_eq!(d.integrator.requested, None);
+    assert_eq!(
+        d.integrator.kind,
+        IntegratorKind::Sppm(PhotonDesc {
+            radius: 0.01,
+            photons_per_pass: None
+        })
     );
-    assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+    assert_eq!(d.integrator.max_depth, 9);
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
     let water = mesh(&p, 8);
     assert_eq!(water.triangle_count(), 102_938);
     assert_eq!(water.positions.len(), 63_768);

@@ -1,0 +1,204 @@
+//! The camera side of photon mapping: radiance along a camera ray from a pass's maps.
+//!
+//! Owns the two estimators. [`li_progressive`] (pbrt-v4's SPPM camera pass): follow
+//! specular bounces to the first non-specular surface, add emission seen directly or
+//! through specular chains, direct light by light sampling at every non-specular vertex,
+//! and there the density estimate of the pass's photons (all but the direct ones, which
+//! light sampling already counts). [`li_final_gather`] (Jensen): the same direct light,
+//! caustics from the caustic map, and indirect light from one gather ray whose first
+//! non-specular hit reads the global map. Every number comes from the
+//! [`PixelSampler`] in a fixed order. It must not shoot photons or know about buckets.
+
+use glam::Vec3A;
+
+use super::PassMaps;
+use crate::bsdf::{Bsdf, Frame};
+use crate::description::Rgb;
+use crate::geometry::{Ray, SurfaceHit, spawn_ray, spawn_ray_between};
+use crate::integrator::PathStats;
+use crate::sampler::PixelSampler;
+use crate::scene::Scene;
+
+/// Interfaces a ray may cross without scattering before it is given up.
+const MAX_SKIPS: u32 = 256;
+
+/// A camera ray's first non-specular hit, and what it gathered on the way.
+struct Visible {
+    hit: SurfaceHit,
+    bsdf: Bsdf,
+    frame: Frame,
+    /// Outgoing direction, local.
+    wo: Vec3A,
+    /// Throughput from the camera to the hit.
+    beta: Rgb,
+}
+
+/// Follows `ray` through specular bounces. Adds to `l` emission seen directly or through
+/// specular chains. Returns the first non-specular hit, or `None` if the path ended.
+fn walk_to_diffuse(
+    scene: &Scene,
+    mut ray: Ray,
+    sampler: &mut PixelSampler,
+    stats: &mut PathStats,
+    l: &mut Rgb,
+) -> Option<Visible> {
+    let mut beta = Rgb::ONE;
+    let mut skips = 0u32;
+    let mut depth = 0u32;
+    loop {
+        stats.rays += 1;
+        let Some(hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
+            for &i in &scene.infinite_lights {
+                *l += beta * scene.lights[i as usize].emitted(Vec3A::ZERO, Vec3A::ZERO);
+            }
+            return None;
+        };
+        let wo = -ray.d;
+        if let Some(first) = scene.shape_light[hit.shape as usize] {
+            *l += beta * scene.lights[(first + hit.prim) as usize].emitted(hit.n, wo);
+        }
+        let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
+        let Some(bsdf) = material.bsdf(hit.uv, &scene.textures) else {
+            skips += 1;
+            if skips > MAX_SKIPS {
+                return None;
+            }
+            ray = spawn_ray(hit.p, hit.p_error, hit.n, ray.d);
+            continue;
+        };
+        if depth == scene.max_depth {
+            return None;
+        }
+        depth += 1;
+        let frame = Frame::new(hit.ns, hit.dpdu);
+        let wo_local = frame.to_local(wo);
+        if !bsdf.is_specular() {
+            return Some(Visible {
+                hit,
+                bsdf,
+                frame,
+                wo: wo_local,
+                beta,
+            });
+        }
+        let uc = sampler.get_1d();
+        let u = sampler.get_2d();
+        let bs = bsdf.sample(wo_local, uc, u)?;
+        let wi = frame.to_world(bs.wi);
+        beta *= bs.f * (wi.dot(hit.ns).abs() / bs.pdf);
+        if !beta.is_finite() || beta == Rgb::ZERO {
+            return None;
+        }
+        ray = spawn_ray(hit.p, hit.p_error, hit.n, wi);
+    }
+}
+
+/// Probabilistic progressive photon mapping's estimate along `ray` for the pass of `maps`.
+pub fn li_progressive(
+    scene: &Scene,
+    ray: Ray,
+    sampler: &mut PixelSampler,
+    maps: &PassMaps,
+    stats: &mut PathStats,
+) -> Rgb {
+    let mut l = Rgb::ZERO;
+    let Some(v) = walk_to_diffuse(scene, ray, sampler, stats, &mut l) else {
+        return l;
+    };
+    let (u1, u2) = (sampler.get_1d(), sampler.get_2d());
+    l += v.beta * direct(scene, &v.hit, &v.bsdf, &v.frame, v.wo, u1, u2, stats);
+    l += v.beta * reflected(&maps.global, &v);
+    l
+}
+
+/// Jensen's estimate along `ray`: direct light by light sampling, caustics from the caustic
+/// map, everything else from one final-gather ray that reads the global map.
+pub fn li_final_gather(
+    scene: &Scene,
+    ray: Ray,
+    sampler: &mut PixelSampler,
+    maps: &PassMaps,
+    stats: &mut PathStats,
+) -> Rgb {
+    let mut l = Rgb::ZERO;
+    let Some(v) = walk_to_diffuse(scene, ray, sampler, stats, &mut l) else {
+        return l;
+    };
+    let (u1, u2) = (sampler.get_1d(), sampler.get_2d());
+    l += v.beta * direct(scene, &v.hit, &v.bsdf, &v.frame, v.wo, u1, u2, stats);
+    if let Some(caustic) = &maps.caustic {
+        l += v.beta * reflected(caustic, &v);
+    }
+    // The gather ray: a BSDF sample, through specular surfaces, to a non-specular hit,
+    // whose outgoing radiance the global map estimates. Emission it meets is not counted:
+    // light sampling (seen directly) and the caustic map (through specular) hold it.
+    let uc = sampler.get_1d();
+    let u = sampler.get_2d();
+    let Some(bs) = v.bsdf.sample(v.wo, uc, u) else {
+        return l;
+    };
+    let wi = v.frame.to_world(bs.wi);
+    let beta = v.beta * bs.f * (wi.dot(v.hit.ns).abs() / bs.pdf);
+    if !beta.is_finite() || beta == Rgb::ZERO {
+        return l;
+    }
+    let gather = spawn_ray(v.hit.p, v.hit.p_error, v.hit.n, wi);
+    let mut ignored = Rgb::ZERO;
+    if let Some(g) = walk_to_diffuse(scene, gather, sampler, stats, &mut ignored) {
+        l += beta * g.beta * reflected(&maps.global, &g);
+    }
+    l
+}
+
+/// The map's estimate of radiance reflected towards `v.wo` at `v`'s hit. Photons arriving
+/// from behind the surface (its geometric normal) do not count.
+fn reflected(map: &super::PhotonMap, v: &Visible) -> Rgb {
+    let side = v.frame.to_world(v.wo).dot(v.hit.n).signum();
+    map.estimate(v.hit.p, |wi| {
+        if wi.dot(v.hit.n) * side <= 0.0 {
+            return Rgb::ZERO;
+        }
+        v.bsdf.f(v.wo, v.frame.to_local(wi))
+    })
+}
+
+/// Light sampling without MIS (emission met by BSDF sampling is counted only after
+/// specular bounces, so nothing is counted twice).
+#[allow(clippy::too_many_arguments)]
+fn direct(
+    scene: &Scene,
+    hit: &SurfaceHit,
+    bsdf: &Bsdf,
+    frame: &Frame,
+    wo: Vec3A,
+    u_choose: f32,
+    u: glam::Vec2,
+    stats: &mut PathStats,
+) -> Rgb {
+    let Some((index, pmf)) = scene.chooser.sample(u_choose) else {
+        return Rgb::ZERO;
+    };
+    let Some(ls) = scene.lights[index as usize].sample_li(hit.p, u) else {
+        return Rgb::ZERO;
+    };
+    if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {
+        return Rgb::ZERO;
+    }
+    let f = bsdf.f(wo, frame.to_local(ls.wi)) * ls.wi.dot(hit.ns).abs();
+    if f == Rgb::ZERO {
+        return Rgb::ZERO;
+    }
+    stats.shadow_rays += 1;
+    let occluded = if ls.at_infinity {
+        scene
+            .accel
+            .occluded(&spawn_ray(hit.p, hit.p_error, hit.n, ls.wi), f32::INFINITY)
+    } else {
+        let (ray, t_max) = spawn_ray_between(hit.p, hit.p_error, hit.n, ls.p, ls.p_error, ls.n);
+        scene.accel.occluded(&ray, t_max)
+    };
+    if occluded {
+        return Rgb::ZERO;
+    }
+    f * ls.li / (pmf * ls.pdf)
+}

@@ -1,0 +1,182 @@
+//! Photon mapping on `water-caustic` (Bitterli's water surface in a Cornell box under a
+//! 5 mm light), against Tungsten's reference: the caustic on the floor under the water
+//! is where path tracing fails and photon mapping must not.
+//!
+//! Skips (passing, with a note) when `../shared` is absent. Set `RAYFARM_PHOTON_PNG=DIR`
+//! to write the images compared (sRGB PNGs) into `DIR`.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use rayfarm_core::description::{FilterDesc, FilterKind, IntegratorKind, PhotonDesc};
+use rayfarm_core::image::{RgbImage, read_exr_rgb, write_png_rgb8};
+use rayfarm_core::metrics::compare;
+use rayfarm_core::parse::Parsed;
+use rayfarm_core::render::{Overrides, render_film};
+use rayfarm_core::{Bucket, SampleRange, Scene};
+
+const W: u32 = 128;
+const H: u32 = 128;
+const THREADS: usize = 2;
+
+fn load() -> Option<(Parsed, RgbImage)> {
+    let dir = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/scenes/bitterli/water-caustic"
+    ));
+    if !dir.join("scene-v4.pbrt").exists() {
+        eprintln!("note: {} is absent (no ../shared); skipping", dir.display());
+        return None;
+    }
+    let mut parsed = rayfarm_core::parse::load(&dir.join("scene-v4.pbrt")).expect("scene loads");
+    // Box-filtered pixels compare with the box-downsampled reference (as core/tests/bitterli.rs).
+    parsed.description.filter = FilterDesc {
+        kind: FilterKind::Box,
+        radius: [0.5, 0.5],
+    };
+    let reference = read_exr_rgb(&dir.join("TungstenRender.exr"))
+        .expect("reference reads")
+        .box_downsample(W, H)
+        .expect("reference downsamples");
+    Some((parsed, reference))
+}
+
+/// Renders with `integrator` at `spp`; (image, wall seconds).
+fn render(
+    parsed: &Parsed,
+    integrator: &str,
+    spp: u32,
+    photons: Option<PhotonDesc>,
+) -> (RgbImage, f64) {
+    let mut desc = parsed.description.clone();
+    Overrides {
+        spp: Some(spp),
+        resolution: Some((W, H)),
+        integrator: Some(integrator.into()),
+        ..Default::default()
+    }
+    .apply(&mut desc)
+    .unwrap();
+    if let (Some(p), IntegratorKind::Sppm(d) | IntegratorKind::PhotonMap(d)) =
+        (photons, &mut desc.integrator.kind)
+    {
+        *d = p;
+    }
+    let t = Instant::now();
+    let scene = Scene::build(&desc, &parsed.assets).expect("scene builds");
+    let buckets = Bucket::tiled(W, H, 16, SampleRange::all(spp));
+    let film = render_film(&scene, &buckets, THREADS, &|_| {});
+    let secs = t.elapsed().as_secs_f64();
+    assert_eq!(film.bad_samples(), 0, "{integrator}: NaN/inf samples");
+    (RgbImage::from_film(&film), secs)
+}
+
+fn save(name: &str, img: &RgbImage) {
+    let Some(dir) = std::env::var_os("RAYFARM_PHOTON_PNG") else {
+        return;
+    };
+    let bytes: Vec<u8> = img
+        .data
+        .iter()
+        .flat_map(|p| p.map(|v| (v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0).round() as u8))
+        .collect();
+    let k = 4usize;
+    let w = img.width as usize;
+    let mut big = Vec::new();
+    for y in 0..img.height as usize * k {
+        for x in 0..w * k {
+            let i = 3 * ((y / k) * w + x / k);
+            big.extend_from_slice(&bytes[i..i + 3]);
+        }
+    }
+    write_png_rgb8(
+        &PathBuf::from(dir).join(name),
+        img.width * 4,
+        img.height * 4,
+        &big,
+    )
+    .unwrap();
+}
+
+/// Mean luminance of `img` over the rectangle, and its pixels' luminances.
+fn region(img: &RgbImage, (x0, x1, y0, y1): (u32, u32, u32, u32)) -> (f64, Vec<f64>) {
+    let mut v = Vec::new();
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let p = img.data[(y * img.width + x) as usize];
+            v.push((0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]) as f64);
+        }
+    }
+    (v.iter().sum::<f64>() / v.len() as f64, v)
+}
+
+/// Pearson correlation of two equally long lists.
+fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len() as f64;
+    let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+    let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+    cov / (va * vb).sqrt()
+}
+
+/// Under the water, at 128×128: the back wall with its caustic network, and the floor.
+const BACK_WALL: (u32, u32, u32, u32) = (30, 98, 60, 90);
+const FLOOR: (u32, u32, u32, u32) = (20, 108, 100, 124);
+
+#[test]
+fn sppm_lights_the_water_as_the_reference_does_and_beats_path_tracing_at_equal_time() {
+    let Some((parsed, reference)) = load() else {
+        return;
+    };
+    save("reference.png", &reference);
+    // The scene's radius (0.01) is sized for its 1024² film; at 128² a pixel is 8× wider,
+    // and so is the radius that gathers as many photons per pixel.
+    let photons = PhotonDesc {
+        radius: 0.08,
+        photons_per_pass: None,
+    };
+    let passes = 16;
+    let (sppm, t_sppm) = render(&parsed, "sppm", passes, Some(photons));
+    save("sppm.png", &sppm);
+    // Path tracing given the same wall time (its spp scaled from a 4-spp render).
+    let (_, t4) = render(&parsed, "path", 4, None);
+    let spp = ((4.0 * t_sppm / t4).round() as u32).clamp(4, 1024);
+    let (path, t_path) = render(&parsed, "path", spp, None);
+    save("path.png", &path);
+    let cs = compare(&sppm, &reference).unwrap();
+    let cp = compare(&path, &reference).unwrap();
+    eprintln!(
+        "water-caustic {W}x{H}: sppm {passes} passes of {} photons in {t_sppm:.2} s: relMSE {:.4e}; \
+         path {spp} spp in {t_path:.2} s: relMSE {:.4e} ({:.1}x sppm's)",
+        W * H,
+        cs.rel_mse,
+        cp.rel_mse,
+        cp.rel_mse / cs.rel_mse
+    );
+    for (name, rect, min_corr) in [("back wall", BACK_WALL, 0.6), ("floor", FLOOR, 0.9)] {
+        let (mr, vr) = region(&reference, rect);
+        let (ms, vs) = region(&sppm, rect);
+        let (mp, vp) = region(&path, rect);
+        let (ks, kp) = (correlation(&vr, &vs), correlation(&vr, &vp));
+        eprintln!(
+            "  {name} under water: mean luminance reference {mr:.4}, sppm {ms:.4}, path {mp:.4}; \
+             correlation with the reference sppm {ks:.3}, path {kp:.3}"
+        );
+        // Measured: back wall 0.1451 / 0.1500 (+3%), correlation 0.77; floor 0.1527 /
+        // 0.1599 (+5%), 0.96. Path tracing: 3–4% of the reference's light.
+        assert!((ms / mr - 1.0).abs() < 0.15, "{name}: sppm {ms} vs {mr}");
+        assert!(ks > min_corr, "{name}: the pattern differs ({ks})");
+        assert!(
+            mp < 0.5 * mr,
+            "{name}: path tracing found the caustic? {mp} vs {mr}"
+        );
+    }
+    // Measured 1.49e-2 against 0.376 at 16 spp (path tracing barely improves with time here).
+    assert!(
+        cs.rel_mse * 5.0 < cp.rel_mse,
+        "sppm {} vs path {}",
+        cs.rel_mse,
+        cp.rel_mse
+    );
+}
