@@ -8,6 +8,7 @@
 //! - [`sim`]: the cluster simulator, which drives the same scheduler with modelled nodes.
 //! - [`validate`]: checks a submission before it is queued.
 //! - [`submission`]: scene file → [`rayfarm_protocol::Submission`] (client side).
+//! - [`photon`]: a photon-mapped job's stages (photon buckets, merged map, gather).
 //! - [`state`]: jobs, nodes and the scheduler under one lock; what each event does.
 //! - [`server`]: [`Master::run`]: accept, handshake, per-role connection handlers
 //!   (`worker_conn`, `client_conn`), the lease ticker.
@@ -21,6 +22,7 @@ pub mod cli;
 pub mod client;
 mod client_conn;
 pub mod output;
+pub mod photon;
 pub mod scheduler;
 pub mod server;
 pub mod sim;

@@ -63,6 +63,10 @@ pub struct Job {
     /// The final film's error estimated from its own variance; set when the last bucket
     /// merges (the film changes no more), `None` until then.
     pub estimated_error: Option<rayfarm_core::estimate::ErrorEstimate>,
+    /// A photon-mapped job's stages; `None` for a path-traced one.
+    pub photons: Option<crate::photon::PhotonJob>,
+    /// Content hash of the current photon pass's merged map (an asset in `assets`).
+    pub photon_map: Option<rayfarm_core::AssetId>,
 }
 
 /// A worker connection as the master keeps it.
@@ -84,6 +88,8 @@ pub struct Node {
     pub samples_done: u64,
     /// Σ render time of its merged buckets, one thread each.
     pub render_ns: u128,
+    /// Photon maps announced to it ([`MasterToWorker::PhotonMap`]).
+    pub photon_maps: BTreeSet<rayfarm_core::AssetId>,
 }
 
 impl Node {
@@ -194,9 +200,15 @@ impl State {
             }
             n => n,
         };
-        let buckets = match first_pass {
-            Some(pass) => split::adaptive_pass(pass),
-            None => split::buckets(w, h, spp, mode, n),
+        // A photon-mapped job starts with its first pass's photon buckets.
+        let photons = match first_pass {
+            Some(_) => None,
+            None => crate::photon::PhotonJob::new(&d),
+        };
+        let buckets = match (first_pass, &photons) {
+            (Some(pass), _) => split::adaptive_pass(pass),
+            (None, Some(p)) => p.photon_buckets(),
+            (None, None) => split::buckets(w, h, spp, mode, n),
         };
         let samples_total = plan
             .as_ref()
@@ -227,6 +239,8 @@ impl State {
                 blocks: Vec::new(),
                 adaptive: plan,
                 estimated_error: None,
+                photons,
+                photon_map: None,
             },
         );
         if self.jobs[&id].state.is_final() {
@@ -265,6 +279,7 @@ impl State {
                 buckets_done: 0,
                 samples_done: 0,
                 render_ns: 0,
+                photon_maps: BTreeSet::new(),
             },
         );
         id
@@ -339,6 +354,12 @@ impl State {
                 self.sched.on_shrunk(id, lease, rows_end, now);
                 Reply::Continue
             }
+            W::PhotonsDone {
+                lease,
+                bucket,
+                photons,
+                render_ns,
+            } => self.photons_done(id, lease, bucket, &photons, render_ns, now),
         };
         self.dispatch();
         reply
@@ -424,6 +445,77 @@ impl State {
         }
     }
 
+    /// A photon bucket's batch: merged (kept for the pass's map) if the scheduler says so.
+    fn photons_done(
+        &mut self,
+        id: WorkerId,
+        lease: LeaseId,
+        bucket: rayfarm_protocol::PhotonBucket,
+        photons: &[u8],
+        render_ns: u64,
+        now: Duration,
+    ) -> Reply {
+        let as_bucket = bucket.as_bucket();
+        match self
+            .sched
+            .on_block_done(id, lease, &as_bucket, render_ns as f64 * 1e-9, now)
+        {
+            Verdict::Merge { job, .. } => {
+                let Some(stage) = self.jobs.get_mut(&job).and_then(|j| j.photons.as_mut()) else {
+                    return Reply::Close(format!("photons for lease {lease} of a path-traced job"));
+                };
+                match stage.add_batch(bucket, photons, render_ns) {
+                    Ok(()) => Reply::Continue,
+                    Err(e) => Reply::Close(format!("photons for lease {lease}: {e}")),
+                }
+            }
+            Verdict::Duplicate { .. } | Verdict::Unknown => Reply::Continue,
+            Verdict::Mismatch { expected } => Reply::Close(format!(
+                "photons for lease {lease} cover {as_bucket:?}, the lease is for {expected:?}"
+            )),
+        }
+    }
+
+    /// A photon job's stage ended (every bucket so far merged): after photons, the map
+    /// becomes an asset and the pass's gather buckets are added; after a gather, the
+    /// next pass's photon buckets. False when the job has no further stage.
+    fn next_photon_stage(&mut self, job: JobId) -> bool {
+        use crate::photon::Stage;
+        let now = self.now();
+        let Some(j) = self.jobs.get_mut(&job) else {
+            return false;
+        };
+        let Some(stage) = j.photons.as_mut() else {
+            return false;
+        };
+        let buckets = match stage.stage {
+            Stage::Shooting => {
+                let bytes = stage.finish_shooting();
+                // The previous pass's map is read no more.
+                let old = j.photon_map.take();
+                let mut kept = AssetStore::default();
+                for id in j.assets.ids() {
+                    if Some(*id) != old {
+                        let b = j.assets.get(id).expect("listed").to_vec();
+                        kept.insert_verified(*id, b).expect("same bytes");
+                    }
+                }
+                j.assets = kept;
+                j.photon_map = Some(j.assets.insert(bytes));
+                stage.gather_buckets()
+            }
+            Stage::Gathering => {
+                if !stage.finish_gathering() {
+                    return false;
+                }
+                stage.photon_buckets()
+            }
+        };
+        tracing::debug!(%job, pass = stage.pass, stage = ?stage.stage, buckets = buckets.len(), "photon stage");
+        j.buckets += buckets.len() as u32;
+        self.sched.extend_job(job, buckets, now).is_some()
+    }
+
     /// Cancels a job; returns its state afterwards, or `None` if unknown.
     pub fn cancel(&mut self, job: JobId) -> Option<JobState> {
         let state = self.jobs.get(&job)?.state;
@@ -492,6 +584,24 @@ impl State {
                             description: Box::new((*j.description).clone()),
                         });
                     }
+                    match (&j.photons, j.photon_map) {
+                        (Some(p), _) if p.stage == crate::photon::Stage::Shooting => {
+                            n.send(MasterToWorker::Photons {
+                                lease: a.lease,
+                                job: a.job,
+                                bucket: rayfarm_protocol::PhotonBucket::from_bucket(&a.bucket),
+                            });
+                            continue;
+                        }
+                        (Some(p), Some(id)) if n.photon_maps.insert(id) => {
+                            n.send(MasterToWorker::PhotonMap {
+                                job: a.job,
+                                pass: p.pass,
+                                id,
+                            });
+                        }
+                        _ => {}
+                    }
                     n.send(MasterToWorker::Assign {
                         lease: a.lease,
                         job: a.job,
@@ -521,7 +631,7 @@ impl State {
                     }
                 }
                 Output::JobComplete(job) => {
-                    if self.next_pass(job) {
+                    if self.next_photon_stage(job) || self.next_pass(job) {
                         continue;
                     }
                     if let Some(j) = self.jobs.get_mut(&job) {

@@ -29,4 +29,4 @@ pub use client::{
 pub use frame::{DEFAULT_MAX_FRAME, FrameCodec, FrameError, HEADER_LEN};
 pub use handshake::{Hello, HelloReply, PROTOCOL_VERSION, RENDERER_VERSION, Role, VersionMismatch};
 pub use ids::{JobId, LeaseId, Split, WorkerId};
-pub use worker::{LeaseProgress, Load, MasterToWorker, NodeReport, WorkerToMaster};
+pub use worker::{LeaseProgress, Load, MasterToWorker, NodeReport, PhotonBucket, WorkerToMaster};

@@ -102,6 +102,62 @@ pub enum WorkerToMaster {
         /// Where its block will end.
         rows_end: u32,
     },
+    /// As soon as a photon bucket ([`MasterToWorker::Photons`]) is shot: its photons,
+    /// in photon-index order, as `rayfarm_core::photon::record::encode_photons` bytes
+    /// (20 per photon). Idempotent on the master's side, like `BlockDone`.
+    PhotonsDone {
+        /// The lease the bucket was assigned under.
+        lease: LeaseId,
+        /// The photon bucket, as it was assigned.
+        bucket: PhotonBucket,
+        /// The encoded photons.
+        photons: Vec<u8>,
+        /// Wall-clock nanoseconds the worker spent shooting them.
+        render_ns: u64,
+    },
+}
+
+/// A photon bucket: photon indices `start..end` of photon pass `pass`. The master's
+/// scheduler leases it as the one-row [`Bucket`] of [`PhotonBucket::as_bucket`], so
+/// that it is lost, expired, copied and reassigned like a pixel bucket (and, one row
+/// tall, never split).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PhotonBucket {
+    /// The photon pass (for `sppm`, the sample index whose camera rays read it).
+    pub pass: u32,
+    /// First photon index.
+    pub start: u32,
+    /// One past the last photon index; more than `start`.
+    pub end: u32,
+}
+
+impl PhotonBucket {
+    /// The scheduler's view: columns `start..end` of row 0, sample `pass`. Its area is
+    /// the photon count, so the scheduler's rates (pixel-samples per second) count a
+    /// photon path as one camera sample, which costs about as much.
+    pub fn as_bucket(&self) -> Bucket {
+        Bucket {
+            rect: rayfarm_core::Rect {
+                x0: self.start,
+                y0: 0,
+                x1: self.end,
+                y1: 1,
+            },
+            samples: rayfarm_core::SampleRange {
+                start: self.pass,
+                end: self.pass + 1,
+            },
+        }
+    }
+
+    /// Inverse of [`PhotonBucket::as_bucket`].
+    pub fn from_bucket(b: &Bucket) -> Self {
+        Self {
+            pass: b.samples.start,
+            start: b.rect.x0,
+            end: b.rect.x1,
+        }
+    }
 }
 
 /// How far one lease got.
@@ -173,6 +229,27 @@ pub enum MasterToWorker {
     Cancel {
         /// The lease.
         lease: LeaseId,
+    },
+    /// A photon bucket to shoot, under a lease (instead of `Assign`, in a photon-mapped
+    /// job's photon stage). Answered by [`WorkerToMaster::PhotonsDone`].
+    Photons {
+        /// The lease.
+        lease: LeaseId,
+        /// The job ([`MasterToWorker::Job`] came first).
+        job: JobId,
+        /// What to shoot.
+        bucket: PhotonBucket,
+    },
+    /// Before the first gather bucket of a photon pass reaches this worker: the merged
+    /// photon map of that pass, an asset of the job, to fetch by hash if not cached
+    /// ([`WorkerToMaster::AssetRequest`]). The job's later buckets read it.
+    PhotonMap {
+        /// The job.
+        job: JobId,
+        /// The photon pass.
+        pass: u32,
+        /// Content hash of the map's bytes.
+        id: AssetId,
     },
 }
 

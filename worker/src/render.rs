@@ -5,11 +5,14 @@
 //! renderer must give the same sums for a row whether it renders it alone or as part of
 //! its bucket: each sample is a pure function of (pixel, sample index, seed).
 //!
-//! [`CoreRenderer`] is rayfarm-core's path tracer. [`FakeRenderer`] is a fast,
+//! [`CoreRenderer`] is rayfarm-core's renderer; for a photon-mapped job it also shoots
+//! photon buckets and holds the photon maps the master merged. [`FakeRenderer`] is a fast,
 //! deterministic stand-in for tests of the daemon's plumbing (not of images).
 
 use std::sync::Arc;
 
+use rayfarm_core::photon::PassMaps;
+use rayfarm_core::photon::record::{decode_photons, encode_photons};
 use rayfarm_core::{AssetStore, Bucket, PixelBlock, PixelSums, Rect, SceneDescription};
 
 /// A scene built for rendering. Shared by every render thread of a job.
@@ -23,6 +26,20 @@ pub trait BuiltScene: Send + Sync {
     /// bucket.
     fn render_row(&self, bucket: &Bucket, y: u32) -> Vec<PixelSums> {
         self.render(&row_bucket(bucket, y)).pixels
+    }
+
+    /// Shoots photon indices `range` of photon pass `pass`: the photons as map bytes
+    /// (`rayfarm_core::photon::record::encode_photons`). The default shoots none.
+    fn shoot_photons(&self, pass: u32, range: std::ops::Range<u32>) -> Result<Vec<u8>, String> {
+        let _ = (pass, range);
+        Err("this renderer shoots no photons".into())
+    }
+
+    /// Takes the merged photon map of a pass (the master's `PhotonMap` asset): later
+    /// buckets whose samples read that pass use it. The default ignores it.
+    fn load_photons(&self, bytes: &[u8]) -> Result<(), String> {
+        let _ = bytes;
+        Ok(())
     }
 }
 
@@ -56,11 +73,70 @@ pub trait Renderer: Send + Sync {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct CoreRenderer;
 
-struct CoreScene(rayfarm_core::Scene);
+struct CoreScene {
+    scene: rayfarm_core::Scene,
+    /// Photon maps the master sent, by pass; the newest [`MAPS_KEPT`] (a photon job
+    /// gathers one pass at a time).
+    maps: std::sync::Mutex<std::collections::BTreeMap<u32, Arc<PassMaps>>>,
+}
+
+/// Photon passes a worker keeps the maps of.
+const MAPS_KEPT: usize = 2;
 
 impl BuiltScene for CoreScene {
     fn render(&self, bucket: &Bucket) -> PixelBlock {
-        rayfarm_core::render::render_bucket(&self.0, bucket)
+        if let Some(setup) = self.scene.photon_setup() {
+            let passes = setup.passes_of(bucket.samples);
+            if passes.len() == 1 {
+                let maps = self
+                    .maps
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .get(&passes.start)
+                    .cloned();
+                if let Some(maps) = maps
+                    && let Ok((block, _)) =
+                        rayfarm_core::render::render_bucket_photons(&self.scene, bucket, &maps)
+                {
+                    return block;
+                }
+            }
+            // Without the master's map the bucket shoots its passes itself: the same
+            // photons, so the same block, only slower.
+        }
+        rayfarm_core::render::render_bucket(&self.scene, bucket)
+    }
+
+    fn shoot_photons(&self, pass: u32, range: std::ops::Range<u32>) -> Result<Vec<u8>, String> {
+        let setup = self
+            .scene
+            .photon_setup()
+            .ok_or("the scene has no photon integrator")?;
+        if range.end > setup.photons_per_pass || pass >= setup.passes(self.scene.spp()) {
+            return Err(format!(
+                "photon bucket {range:?} of pass {pass} lies outside the job's {} passes of {} photons",
+                setup.passes(self.scene.spp()),
+                setup.photons_per_pass
+            ));
+        }
+        let mut photons = Vec::new();
+        rayfarm_core::photon::shoot(&self.scene, pass, range, &mut photons);
+        Ok(encode_photons(pass, &photons))
+    }
+
+    fn load_photons(&self, bytes: &[u8]) -> Result<(), String> {
+        let setup = self
+            .scene
+            .photon_setup()
+            .ok_or("the scene has no photon integrator")?;
+        let (pass, photons) = decode_photons(bytes).map_err(|e| e.to_string())?;
+        let maps = Arc::new(PassMaps::build(&setup, pass, &photons));
+        let mut held = self.maps.lock().unwrap_or_else(|e| e.into_inner());
+        held.insert(pass, maps);
+        while held.len() > MAPS_KEPT {
+            held.pop_first();
+        }
+        Ok(())
     }
 }
 
@@ -71,7 +147,12 @@ impl Renderer for CoreRenderer {
         assets: &AssetStore,
     ) -> Result<Arc<dyn BuiltScene>, String> {
         rayfarm_core::Scene::build(description, assets)
-            .map(|s| Arc::new(CoreScene(s)) as Arc<dyn BuiltScene>)
+            .map(|scene| {
+                Arc::new(CoreScene {
+                    scene,
+                    maps: Default::default(),
+                }) as Arc<dyn BuiltScene>
+            })
             .map_err(|e| e.to_string())
     }
 }

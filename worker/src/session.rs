@@ -16,7 +16,7 @@ use rayfarm_core::{AssetId, AssetStore, Bucket, SceneDescription};
 use rayfarm_protocol::handshake::check_versions;
 use rayfarm_protocol::{
     DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, JobId, LeaseId, LeaseProgress,
-    MasterToWorker, Role, WorkerToMaster,
+    MasterToWorker, PhotonBucket, Role, WorkerToMaster,
 };
 use tokio::net::TcpStream;
 use tokio::sync::{mpsc, watch};
@@ -48,8 +48,25 @@ struct JobSlot {
     missing: BTreeSet<AssetId>,
     /// Built once; `None` while assets arrive or the build runs.
     scene: Option<Arc<dyn BuiltScene>>,
-    /// Buckets assigned before the scene was ready.
+    /// Buckets assigned before the scene (and the photon maps it waits for) was ready.
     waiting: Vec<(LeaseId, Bucket)>,
+    /// Photon maps announced ([`MasterToWorker::PhotonMap`]) and not yet received; the
+    /// job's buckets wait for them.
+    maps_pending: BTreeSet<AssetId>,
+    /// Photon maps received before the scene was built, loaded once it is.
+    maps_ready: Vec<Vec<u8>>,
+    /// Photon buckets assigned before the scene was ready.
+    photons_waiting: Vec<(LeaseId, PhotonBucket)>,
+}
+
+/// A photon bucket shot on a blocking thread, on its way back to the session.
+struct Shot {
+    session: u64,
+    lease: LeaseId,
+    job: JobId,
+    bucket: PhotonBucket,
+    result: Result<Vec<u8>, String>,
+    render_ns: u64,
 }
 
 /// Where finished scene builds report: the job and the scene or the build error.
@@ -82,6 +99,11 @@ pub(crate) struct Session<'a> {
     /// answer a shrink that crossed the block on the wire.
     finished: BTreeMap<LeaseId, u32>,
     draining: bool,
+    /// Photon buckets being shot, by lease (a photon bucket is short and not stoppable:
+    /// a cancelled one is forgotten here and its result dropped).
+    photon_leases: BTreeMap<LeaseId, JobId>,
+    /// Where shot photon buckets report; set when the session starts.
+    shots: Option<mpsc::UnboundedSender<Shot>>,
 }
 
 impl<'a> Session<'a> {
@@ -103,6 +125,8 @@ impl<'a> Session<'a> {
             in_pool: BTreeMap::new(),
             finished: BTreeMap::new(),
             draining: false,
+            photon_leases: BTreeMap::new(),
+            shots: None,
         }
     }
 
@@ -178,6 +202,8 @@ impl<'a> Session<'a> {
         // Keep one bucket more than the threads can render, so none waits on a round trip.
         let mut out = vec![WorkerToMaster::Request { count: threads + 1 }];
         let (built_tx, mut built_rx) = mpsc::unbounded_channel();
+        let (shot_tx, mut shot_rx) = mpsc::unbounded_channel();
+        self.shots = Some(shot_tx);
         let mut beat = tokio::time::interval(heartbeat);
         beat.tick().await;
         let mut progress =
@@ -195,7 +221,7 @@ impl<'a> Session<'a> {
             if let Err(e) = conn.flush().await {
                 return Ok(End::Lost(e.to_string()));
             }
-            if self.draining && self.in_pool.is_empty() {
+            if self.draining && self.in_pool.is_empty() && self.photon_leases.is_empty() {
                 let _ = conn.send(WorkerToMaster::Goodbye).await;
                 let _ = conn.close().await;
                 tracing::info!("drained; goodbye");
@@ -213,6 +239,7 @@ impl<'a> Session<'a> {
                 },
                 Some(done) = done_rx.recv() => self.on_done(done, &mut out),
                 Some((job, result)) = built_rx.recv() => self.on_built(job, result, &mut out),
+                Some(shot) = shot_rx.recv() => self.on_shot(shot, &mut out),
                 _ = beat.tick() => out.push(WorkerToMaster::Heartbeat(probe.load())),
                 _ = progress.tick() => out.extend(self.progress()),
                 r = drain.changed(), if !self.draining => {
@@ -248,6 +275,7 @@ impl<'a> Session<'a> {
         }
         for slot in self.jobs.values_mut() {
             leases.extend(slot.waiting.drain(..).map(|(l, _)| l));
+            leases.extend(slot.photons_waiting.drain(..).map(|(l, _)| l));
         }
         if !leases.is_empty() {
             out.push(WorkerToMaster::Return { leases });
@@ -276,6 +304,9 @@ impl<'a> Session<'a> {
                     missing: BTreeSet::new(),
                     scene: None,
                     waiting: Vec::new(),
+                    maps_pending: BTreeSet::new(),
+                    maps_ready: Vec::new(),
+                    photons_waiting: Vec::new(),
                 };
                 for id in &slot.description.assets {
                     match self.cache.get(id) {
@@ -313,6 +344,7 @@ impl<'a> Session<'a> {
                     tracing::warn!(dir = %self.cache.dir().display(), "cannot cache asset: {e}");
                 }
                 let mut waiting = Vec::new();
+                let mut maps = Vec::new();
                 for (job, slot) in &mut self.jobs {
                     if slot.missing.remove(&id) {
                         slot.assets
@@ -320,9 +352,15 @@ impl<'a> Session<'a> {
                             .expect("hash checked");
                         waiting.push(*job);
                     }
+                    if slot.maps_pending.remove(&id) {
+                        maps.push(*job);
+                    }
                 }
                 for job in waiting {
                     self.maybe_build(job, built_tx);
+                }
+                for job in maps {
+                    self.take_map(job, bytes.clone(), out);
                 }
             }
             MasterToWorker::Assign { lease, job, bucket } => {
@@ -334,11 +372,11 @@ impl<'a> Session<'a> {
                 }
                 match self.jobs.get_mut(&job) {
                     Some(slot) => match &slot.scene {
-                        Some(scene) => {
+                        Some(scene) if slot.maps_pending.is_empty() => {
                             let scene = scene.clone();
                             self.push(lease, job, bucket, scene);
                         }
-                        None => slot.waiting.push((lease, bucket)),
+                        _ => slot.waiting.push((lease, bucket)),
                     },
                     None => {
                         return Some(End::Lost(format!(
@@ -350,8 +388,13 @@ impl<'a> Session<'a> {
             MasterToWorker::DropJob { job } => {
                 let mut freed = 0;
                 if let Some(slot) = self.jobs.remove(&job) {
-                    freed += slot.waiting.len() as u32;
+                    freed += slot.waiting.len() as u32 + slot.photons_waiting.len() as u32;
                 }
+                self.photon_leases.retain(|_, j| {
+                    let keep = *j != job;
+                    freed += u32::from(!keep);
+                    keep
+                });
                 // Queued buckets are taken back, running ones abandoned at their next row:
                 // the master would ignore their blocks.
                 let no = self.no;
@@ -373,8 +416,114 @@ impl<'a> Session<'a> {
                     "the master closed the connection: {message}"
                 )));
             }
+            MasterToWorker::Photons { lease, job, bucket } => {
+                if self.draining {
+                    out.push(WorkerToMaster::Return {
+                        leases: vec![lease],
+                    });
+                    return None;
+                }
+                let Some(slot) = self.jobs.get_mut(&job) else {
+                    return Some(End::Lost(format!(
+                        "photon bucket for job {job}, which we were never sent"
+                    )));
+                };
+                match &slot.scene {
+                    Some(scene) => {
+                        let scene = scene.clone();
+                        self.shoot(lease, job, bucket, scene);
+                    }
+                    None => slot.photons_waiting.push((lease, bucket)),
+                }
+            }
+            MasterToWorker::PhotonMap { job, pass, id } => {
+                let Some(slot) = self.jobs.get_mut(&job) else {
+                    return None;
+                };
+                tracing::debug!(%job, pass, map = %id.to_hex(), "photon map announced");
+                match self.cache.get(&id) {
+                    Some(bytes) => self.take_map(job, bytes.to_vec(), out),
+                    None => {
+                        if slot.maps_pending.insert(id) {
+                            out.push(WorkerToMaster::AssetRequest { job, ids: vec![id] });
+                        }
+                    }
+                }
+            }
         }
         None
+    }
+
+    /// Shoots a photon bucket on a blocking thread; [`Session::on_shot`] sends the result.
+    fn shoot(
+        &mut self,
+        lease: LeaseId,
+        job: JobId,
+        bucket: PhotonBucket,
+        scene: Arc<dyn BuiltScene>,
+    ) {
+        let Some(tx) = self.shots.clone() else {
+            return;
+        };
+        self.photon_leases.insert(lease, job);
+        let session = self.no;
+        tokio::task::spawn_blocking(move || {
+            let start = Instant::now();
+            let result = scene.shoot_photons(bucket.pass, bucket.start..bucket.end);
+            let _ = tx.send(Shot {
+                session,
+                lease,
+                job,
+                bucket,
+                result,
+                render_ns: start.elapsed().as_nanos() as u64,
+            });
+        });
+    }
+
+    fn on_shot(&mut self, shot: Shot, out: &mut Vec<WorkerToMaster>) {
+        if shot.session != self.no || self.photon_leases.remove(&shot.lease).is_none() {
+            // An old session's, or cancelled (the slot was refilled then).
+            return;
+        }
+        self.refill(1, out);
+        match shot.result {
+            Ok(photons) if self.jobs.contains_key(&shot.job) => {
+                out.push(WorkerToMaster::PhotonsDone {
+                    lease: shot.lease,
+                    bucket: shot.bucket,
+                    photons,
+                    render_ns: shot.render_ns,
+                });
+            }
+            Ok(_) => {}
+            Err(error) => out.push(WorkerToMaster::JobFailed {
+                job: shot.job,
+                error,
+            }),
+        }
+    }
+
+    /// A photon map's bytes arrived (or were cached): load it into the job's scene, or
+    /// keep it until the scene is built; release the buckets that waited for it.
+    fn take_map(&mut self, job: JobId, bytes: Vec<u8>, out: &mut Vec<WorkerToMaster>) {
+        let Some(slot) = self.jobs.get_mut(&job) else {
+            return;
+        };
+        let Some(scene) = slot.scene.clone() else {
+            slot.maps_ready.push(bytes);
+            return;
+        };
+        if let Err(error) = scene.load_photons(&bytes) {
+            tracing::error!(%job, "cannot load a photon map: {error}");
+            out.push(WorkerToMaster::JobFailed { job, error });
+        }
+        if slot.maps_pending.is_empty() {
+            let waiting = std::mem::take(&mut slot.waiting);
+            for (lease, bucket) in waiting {
+                self.push(lease, job, bucket, scene.clone());
+            }
+        }
     }
 
     fn push(&mut self, lease: LeaseId, job: JobId, bucket: Bucket, scene: Arc<dyn BuiltScene>) {
@@ -405,6 +554,14 @@ impl<'a> Session<'a> {
         })
     }
 
+    /// Takes `lease` out of a job's waiting photon buckets.
+    fn take_waiting_photons(&mut self, lease: LeaseId) -> bool {
+        self.jobs.values_mut().any(|slot| {
+            let i = slot.photons_waiting.iter().position(|(l, _)| *l == lease);
+            i.map(|i| slot.photons_waiting.remove(i)).is_some()
+        })
+    }
+
     /// Takes `lease` out of the pool's queue, if no thread has started it.
     fn take_queued(&mut self, lease: LeaseId) -> bool {
         let no = self.no;
@@ -421,6 +578,11 @@ impl<'a> Session<'a> {
     /// Answers `Shrink`: see `docs/protocol.md`. A lease this session never held, or
     /// has forgotten, gets no answer (the master has its block or never leased it here).
     fn on_shrink(&mut self, lease: LeaseId, rows_end: u32, out: &mut Vec<WorkerToMaster>) {
+        if self.photon_leases.contains_key(&lease) {
+            // A photon bucket is one row: it ends where it ends.
+            out.push(WorkerToMaster::Shrunk { lease, rows_end: 1 });
+            return;
+        }
         let not_started = self.take_waiting(lease).or_else(|| {
             let bucket = self.in_pool.get(&lease)?.bucket;
             self.take_queued(lease).then_some(bucket)
@@ -456,7 +618,10 @@ impl<'a> Session<'a> {
     /// Answers `Cancel`: drops or abandons the lease, sends nothing for it, asks for
     /// another. Unknown leases (finished or never held) are ignored.
     fn on_cancel(&mut self, lease: LeaseId, out: &mut Vec<WorkerToMaster>) {
-        let held = self.take_waiting(lease).is_some() || self.take_queued(lease);
+        let held = self.photon_leases.remove(&lease).is_some()
+            || self.take_waiting_photons(lease)
+            || self.take_waiting(lease).is_some()
+            || self.take_queued(lease);
         let held = held
             || match self.in_pool.remove(&lease) {
                 Some(h) => {
@@ -521,16 +686,33 @@ impl<'a> Session<'a> {
             Ok(scene) => {
                 slot.scene = Some(scene.clone());
                 slot.assets = AssetStore::default();
-                let waiting = std::mem::take(&mut slot.waiting);
+                for bytes in std::mem::take(&mut slot.maps_ready) {
+                    if let Err(error) = scene.load_photons(&bytes) {
+                        tracing::error!(%job, "cannot load a photon map: {error}");
+                        out.push(WorkerToMaster::JobFailed { job, error });
+                    }
+                }
+                let photons = std::mem::take(&mut slot.photons_waiting);
+                let waiting = if slot.maps_pending.is_empty() {
+                    std::mem::take(&mut slot.waiting)
+                } else {
+                    Vec::new()
+                };
                 for (lease, bucket) in waiting {
                     self.push(lease, job, bucket, scene.clone());
+                }
+                for (lease, bucket) in photons {
+                    self.shoot(lease, job, bucket, scene.clone());
                 }
             }
             Err(error) => {
                 tracing::error!(%job, "cannot build the scene: {error}");
                 let slot = self.jobs.remove(&job).expect("present");
                 out.push(WorkerToMaster::JobFailed { job, error });
-                self.refill(slot.waiting.len() as u32, out);
+                self.refill(
+                    (slot.waiting.len() + slot.photons_waiting.len()) as u32,
+                    out,
+                );
             }
         }
     }

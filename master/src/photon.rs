@@ -1,0 +1,291 @@
+//! A photon-mapped job's stages: for each photon pass, its photon buckets, then the
+//! gather buckets that read the merged map.
+//!
+//! Pure state, like the scheduler it feeds: photon buckets are leased by the scheduler
+//! as one-row buckets ([`PhotonBucket::as_bucket`]), so a lost or slow worker's photon
+//! bucket is reassigned, copied and merged exactly once like a pixel bucket. Batches are
+//! kept by first photon index and concatenated in that order, so the map's bytes (and
+//! its content hash, under which workers fetch and cache it) do not depend on which
+//! worker shot what or in which order the batches came. Between a pass's stages the
+//! merged map becomes an asset of the job. It must not touch sockets or the scheduler.
+
+use std::collections::BTreeMap;
+
+use rayfarm_core::photon::record::{PHOTON_BYTES, Photon, decode_photons, encode_photons};
+use rayfarm_core::photon::{PhotonSetup, shoot::split_range};
+use rayfarm_core::{Bucket, SceneDescription};
+use rayfarm_protocol::PhotonBucket;
+
+/// Photon paths per photon bucket: a few milliseconds of one thread's work.
+const PHOTONS_PER_BUCKET: u32 = 8192;
+/// Most photon buckets per pass.
+const MAX_PHOTON_BUCKETS: u32 = 1024;
+/// Side of a gather bucket's tile, in pixels.
+const GATHER_TILE: u32 = 32;
+
+/// Which half of a pass a job is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Photon buckets are leased; their batches arrive.
+    Shooting,
+    /// The pass's map is out; the pixel buckets that read it are leased.
+    Gathering,
+}
+
+/// Figures of a photon job, for status and benchmarks.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PhotonFigures {
+    /// Photon paths shot (merged batches only).
+    pub emitted: u64,
+    /// Photons stored in the merged maps, over all passes.
+    pub stored: u64,
+    /// Bytes of merged photon batches received (photon payload only).
+    pub wire_bytes: u64,
+    /// Σ worker-side nanoseconds of the merged photon buckets.
+    pub shoot_ns: u64,
+    /// Bytes of the largest merged map.
+    pub max_map_bytes: u64,
+}
+
+/// Why a photon batch was refused.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum BatchError {
+    /// The batch does not decode.
+    #[error("photon batch: {0}")]
+    Decode(#[from] rayfarm_core::photon::record::PhotonDecodeError),
+    /// The batch names another pass than its bucket.
+    #[error("photon batch of pass {found} for a bucket of pass {expected}")]
+    WrongPass {
+        /// The bucket's pass.
+        expected: u32,
+        /// The batch's.
+        found: u32,
+    },
+    /// More photons than the paths could have stored.
+    #[error("{count} photons from {paths} paths of at most {depth} bounces")]
+    TooMany {
+        /// Photons in the batch.
+        count: usize,
+        /// Paths in the bucket.
+        paths: u32,
+        /// The scene's maximum depth.
+        depth: u32,
+    },
+}
+
+/// A photon job's progress through its passes.
+#[derive(Debug)]
+pub struct PhotonJob {
+    /// The scene's photon settings.
+    pub setup: PhotonSetup,
+    /// Samples per pixel.
+    spp: u32,
+    /// Film size.
+    width: u32,
+    height: u32,
+    /// Bounces a photon path may make (bounds a batch's size).
+    max_depth: u32,
+    /// The pass in progress.
+    pub pass: u32,
+    /// Which half of it.
+    pub stage: Stage,
+    /// Merged batches of the pass, by first photon index.
+    batches: BTreeMap<u32, Vec<Photon>>,
+    /// Figures so far.
+    pub figures: PhotonFigures,
+}
+
+impl PhotonJob {
+    /// The stages of `desc`, or `None` when it is path traced (or has no samples).
+    pub fn new(desc: &SceneDescription) -> Option<Self> {
+        let (w, h) = (desc.film.width, desc.film.height);
+        let setup = PhotonSetup::new(&desc.integrator.kind, w as u64 * h as u64)?;
+        let spp = desc.sampler.samples_per_pixel;
+        (setup.passes(spp) > 0).then_some(Self {
+            setup,
+            spp,
+            width: w,
+            height: h,
+            max_depth: desc.integrator.max_depth,
+            pass: 0,
+            stage: Stage::Shooting,
+            batches: BTreeMap::new(),
+            figures: PhotonFigures::default(),
+        })
+    }
+
+    /// The photon buckets of the current pass, as the scheduler leases them.
+    pub fn photon_buckets(&self) -> Vec<Bucket> {
+        let n = self.setup.photons_per_pass;
+        let count = n.div_ceil(PHOTONS_PER_BUCKET).clamp(1, MAX_PHOTON_BUCKETS);
+        split_range(0..n, count)
+            .into_iter()
+            .map(|r| {
+                PhotonBucket {
+                    pass: self.pass,
+                    start: r.start,
+                    end: r.end,
+                }
+                .as_bucket()
+            })
+            .collect()
+    }
+
+    /// The pixel buckets that read the current pass's map.
+    pub fn gather_buckets(&self) -> Vec<Bucket> {
+        let samples = self.setup.samples_of_pass(self.pass, self.spp);
+        Bucket::tiled(self.width, self.height, GATHER_TILE, samples)
+    }
+
+    /// Keeps the photons of a merged photon bucket (the scheduler said merge).
+    pub fn add_batch(
+        &mut self,
+        bucket: PhotonBucket,
+        bytes: &[u8],
+        render_ns: u64,
+    ) -> Result<(), BatchError> {
+        let (pass, photons) = decode_photons(bytes)?;
+        if pass != bucket.pass {
+            return Err(BatchError::WrongPass {
+                expected: bucket.pass,
+                found: pass,
+            });
+        }
+        let paths = bucket.end - bucket.start;
+        if photons.len() as u64 > paths as u64 * self.max_depth as u64 {
+            return Err(BatchError::TooMany {
+                count: photons.len(),
+                paths,
+                depth: self.max_depth,
+            });
+        }
+        self.figures.emitted += paths as u64;
+        self.figures.wire_bytes += (photons.len() * PHOTON_BYTES) as u64;
+        self.figures.shoot_ns += render_ns;
+        self.batches.insert(bucket.start, photons);
+        Ok(())
+    }
+
+    /// Every photon bucket of the pass merged: the pass's map as asset bytes, in
+    /// photon-index order. The job moves to gathering.
+    pub fn finish_shooting(&mut self) -> Vec<u8> {
+        let photons: Vec<Photon> = std::mem::take(&mut self.batches)
+            .into_values()
+            .flatten()
+            .collect();
+        self.figures.stored += photons.len() as u64;
+        let bytes = encode_photons(self.pass, &photons);
+        self.figures.max_map_bytes = self.figures.max_map_bytes.max(bytes.len() as u64);
+        self.stage = Stage::Gathering;
+        bytes
+    }
+
+    /// Every gather bucket of the pass merged: moves to the next pass's photons, or
+    /// returns false when that was the last pass.
+    pub fn finish_gathering(&mut self) -> bool {
+        if self.pass + 1 >= self.setup.passes(self.spp) {
+            return false;
+        }
+        self.pass += 1;
+        self.stage = Stage::Shooting;
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::{Vec3, Vec3A};
+    use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+
+    fn job() -> PhotonJob {
+        let mut desc = rayfarm_core::parse::parse_pbrt_str(
+            "Film \"rgb\" \"integer xresolution\" [64] \"integer yresolution\" [40]\nSampler \"independent\" \"integer pixelsamples\" [3]\nWorldBegin\n",
+            std::path::Path::new("."),
+        )
+        .unwrap()
+        .description;
+        desc.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+            radius: 0.1,
+            photons_per_pass: Some(20_000),
+        });
+        PhotonJob::new(&desc).unwrap()
+    }
+
+    fn batch(pass: u32, start: u32, n: u32) -> Vec<u8> {
+        let photons: Vec<Photon> = (start..start + n)
+            .map(|i| Photon::new(Vec3A::splat(i as f32), Vec3::ONE, Vec3A::Z, false, false))
+            .collect();
+        encode_photons(pass, &photons)
+    }
+
+    #[test]
+    fn a_merged_map_does_not_depend_on_the_order_batches_arrive_in() {
+        let buckets: Vec<PhotonBucket> = job()
+            .photon_buckets()
+            .iter()
+            .map(PhotonBucket::from_bucket)
+            .collect();
+        assert_eq!(buckets.len(), 3);
+        assert_eq!(buckets.last().unwrap().end, 20_000);
+        let merged = |order: &[usize]| {
+            let mut j = job();
+            for &i in order {
+                let b = buckets[i];
+                j.add_batch(b, &batch(0, b.start, (b.end - b.start) / 100), 5)
+                    .unwrap();
+            }
+            j.finish_shooting()
+        };
+        let a = merged(&[0, 1, 2]);
+        assert_eq!(a, merged(&[2, 0, 1]));
+        assert_eq!(a, merged(&[1, 2, 0]));
+        let (_, photons) = decode_photons(&a).unwrap();
+        assert!(
+            photons
+                .windows(2)
+                .all(|w| w[0].position().x < w[1].position().x)
+        );
+    }
+
+    #[test]
+    fn passes_alternate_photons_and_gathers_to_the_last_sample() {
+        let mut j = job();
+        for pass in 0..3 {
+            assert_eq!((j.pass, j.stage), (pass, Stage::Shooting));
+            assert!(j.photon_buckets().iter().all(|b| b.samples.start == pass));
+            j.finish_shooting();
+            assert_eq!(j.stage, Stage::Gathering);
+            let g = j.gather_buckets();
+            assert_eq!(g.iter().map(|b| b.rect.area()).sum::<u64>(), 64 * 40);
+            assert!(
+                g.iter()
+                    .all(|b| b.samples.start == pass && b.samples.end == pass + 1)
+            );
+            assert_eq!(j.finish_gathering(), pass < 2);
+        }
+    }
+
+    #[test]
+    fn bad_batches_are_refused() {
+        let mut j = job();
+        let b = PhotonBucket {
+            pass: 0,
+            start: 0,
+            end: 10,
+        };
+        assert!(matches!(
+            j.add_batch(b, &batch(1, 0, 1), 0),
+            Err(BatchError::WrongPass { .. })
+        ));
+        assert!(matches!(
+            j.add_batch(b, &batch(0, 0, 10 * 5 + 1), 0),
+            Err(BatchError::TooMany { .. })
+        ));
+        assert!(matches!(
+            j.add_batch(b, b"junk", 0),
+            Err(BatchError::Decode(_))
+        ));
+        assert!(j.add_batch(b, &batch(0, 0, 10), 0).is_ok());
+    }
+}

@@ -1,0 +1,157 @@
+//! The photon pass across the farm: workers shoot photon buckets, the master merges them
+//! into one map per pass and hands it out by content hash before the pass's gather
+//! buckets. Three workers give the local render's image bit for bit, for both photon
+//! integrators, and a worker lost holding photon buckets mid-pass loses nothing: they
+//! are shot again elsewhere and the image does not change.
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use futures::{SinkExt, StreamExt};
+use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+use rayfarm_protocol::{
+    DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, MasterToWorker, NodeReport, Role, Split,
+    Submission, WorkerToMaster,
+};
+use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, local_film, submit};
+use rayfarm_worker::CoreRenderer;
+use tokio::net::TcpStream;
+use tokio_util::codec::Framed;
+
+/// Photon paths per pass: three photon buckets of the master's 8192.
+const PHOTONS: u32 = 20_000;
+
+/// Our Cornell box, 40×30 at `spp`, with a photon integrator.
+fn photon_box(spp: u32, sppm: bool) -> Submission {
+    let mut sub = cornell(spp, (40, 30), Split::Pixels, 8);
+    let photons = PhotonDesc {
+        radius: 30.0,
+        photons_per_pass: Some(PHOTONS),
+    };
+    sub.description.integrator.kind = if sppm {
+        IntegratorKind::Sppm(photons)
+    } else {
+        IntegratorKind::PhotonMap(photons)
+    };
+    sub
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers: Vec<_> = (0..3)
+        .map(|i| {
+            TestWorker::start(
+                &m.addr,
+                &format!("w{i}"),
+                1,
+                Arc::new(CoreRenderer),
+                &cache.path().join(i.to_string()),
+            )
+        })
+        .collect();
+    m.wait_job_nodes(3).await;
+    for (sppm, spp, passes) in [(true, 3, 3), (false, 2, 1)] {
+        let sub = photon_box(spp, sppm);
+        let local = local_film(&sub);
+        assert!(local.mean_rgb().iter().all(|&c| c > 0.01), "black box");
+        let received: u64 = workers
+            .iter()
+            .map(|w| w.stats.asset_bytes_received.load(Ordering::Relaxed))
+            .sum();
+        let job = submit(&m.addr, sub).await;
+        let status = m.wait_done(job).await;
+        m.assert_exactly_once(job);
+        // Per pass: three photon buckets and the 32-pixel tiles of the gather (2 × 1).
+        assert_eq!(status.buckets, passes * (3 + 2), "{status:?}");
+        assert_same_image(&m.master.film(job).unwrap(), &local);
+        // The maps went out as assets (at least one worker fetched each pass's).
+        let after: u64 = workers
+            .iter()
+            .map(|w| w.stats.asset_bytes_received.load(Ordering::Relaxed))
+            .sum();
+        assert!(
+            after - received > passes as u64 * PHOTONS as u64,
+            "no photon map was fetched: {} bytes",
+            after - received
+        );
+    }
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}
+
+/// A worker that registers, takes photon buckets, and vanishes without shooting them.
+async fn take_photons_and_vanish(addr: &str) -> usize {
+    let s = TcpStream::connect(addr).await.unwrap();
+    let mut hs = Framed::new(s, FrameCodec::<HelloReply, Hello>::new(DEFAULT_MAX_FRAME));
+    hs.send(Hello::new(Role::Worker, "vanishing"))
+        .await
+        .unwrap();
+    assert!(matches!(
+        hs.next().await,
+        Some(Ok(HelloReply::Welcome { .. }))
+    ));
+    let mut conn =
+        hs.map_codec(|_| FrameCodec::<MasterToWorker, WorkerToMaster>::new(DEFAULT_MAX_FRAME));
+    let report = NodeReport {
+        name: "vanishing".into(),
+        cores: 2,
+        threads: 2,
+        ..Default::default()
+    };
+    conn.send(WorkerToMaster::Register(report)).await.unwrap();
+    conn.send(WorkerToMaster::Request { count: 2 })
+        .await
+        .unwrap();
+    let mut held = 0;
+    tokio::time::timeout(Duration::from_secs(20), async {
+        while let Some(Ok(msg)) = conn.next().await {
+            if let MasterToWorker::Photons { bucket, .. } = msg {
+                assert_eq!(bucket.pass, 0);
+                held += 1;
+                if held == 2 {
+                    break;
+                }
+            }
+        }
+    })
+    .await
+    .expect("photon buckets were assigned");
+    // Gone mid-pass: no goodbye, no photons.
+    drop(conn);
+    held
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn photon_buckets_of_a_lost_worker_are_shot_again_and_the_image_is_unchanged() {
+    let m = TestMaster::start(Duration::from_millis(100)).await;
+    let sub = photon_box(2, true);
+    let local = local_film(&sub);
+    let job = submit(&m.addr, sub).await;
+    assert_eq!(take_photons_and_vanish(&m.addr).await, 2);
+    let cache = tempfile::tempdir().unwrap();
+    let workers: Vec<_> = (0..2)
+        .map(|i| {
+            TestWorker::start(
+                &m.addr,
+                &format!("w{i}"),
+                1,
+                Arc::new(CoreRenderer),
+                &cache.path().join(i.to_string()),
+            )
+        })
+        .collect();
+    m.wait_done(job).await;
+    m.assert_exactly_once(job);
+    let (c, _) = m.master.counters(job).unwrap();
+    assert!(c.reassigned >= 2, "{c:?}");
+    assert_same_image(&m.master.film(job).unwrap(), &local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}
