@@ -41,7 +41,7 @@ fn load() -> Option<(Parsed, RgbImage)> {
     Some((parsed, reference))
 }
 
-/// Renders with `integrator` at `spp`; (image, wall seconds).
+/// Renders with `integrator` at `spp`; (image, wall seconds of the render, build excluded).
 fn render(
     parsed: &Parsed,
     integrator: &str,
@@ -62,9 +62,10 @@ fn render(
     {
         *d = p;
     }
-    let t = Instant::now();
     let scene = Scene::build(&desc, &parsed.assets).expect("scene builds");
     let buckets = Bucket::tiled(W, H, 16, SampleRange::all(spp));
+    // The render alone: the scene build (the water's BVH) is the same for both.
+    let t = Instant::now();
     let film = render_film(&scene, &buckets, THREADS, &|_| {});
     let secs = t.elapsed().as_secs_f64();
     assert_eq!(film.bad_samples(), 0, "{integrator}: NaN/inf samples");
@@ -179,4 +180,61 @@ fn sppm_lights_the_water_as_the_reference_does_and_beats_path_tracing_at_equal_t
         cs.rel_mse,
         cp.rel_mse
     );
+}
+
+/// Figures (run with `--nocapture`): photons per second per core, bytes per photon on the
+/// wire, map size, and the photon pass's time against the gather pass's, on one thread.
+#[test]
+fn water_caustic_photon_figures() {
+    use rayfarm_core::photon::record::{PHOTON_BYTES, encode_photons};
+    use rayfarm_core::photon::{PassMaps, shoot_pass};
+    use rayfarm_core::render::render_bucket_photons;
+    let Some((parsed, _)) = load() else {
+        return;
+    };
+    let mut desc = parsed.description.clone();
+    Overrides {
+        spp: Some(1),
+        resolution: Some((W, H)),
+        ..Default::default()
+    }
+    .apply(&mut desc)
+    .unwrap();
+    let scene = Scene::build(&desc, &parsed.assets).expect("scene builds");
+    let setup = scene.photon_setup().expect("the scene asks for sppm");
+    let n = setup.photons_per_pass;
+    let t = Instant::now();
+    let (photons, stats) = shoot_pass(&scene, 0, n, 1);
+    let shoot_s = t.elapsed().as_secs_f64();
+    let bytes = encode_photons(0, &photons);
+    let maps = PassMaps::build(&setup, 0, &photons);
+    let t = Instant::now();
+    let bucket = Bucket {
+        rect: rayfarm_core::Rect::full(W, H),
+        samples: SampleRange::all(1),
+    };
+    render_bucket_photons(&scene, &bucket, &maps).unwrap();
+    let gather_s = t.elapsed().as_secs_f64();
+    eprintln!(
+        "water-caustic {W}x{H}, one pass of {n} photon paths on one thread:\n  \
+         photons: {:.0} paths/s/core ({} stored, {:.2} per path, {} rays)\n  \
+         wire: {PHOTON_BYTES} bytes per stored photon, {:.1} per path shot; map asset {} bytes\n  \
+         map in memory: {} bytes ({} photons, direct ones left to light sampling)\n  \
+         photon pass {:.3} s, gather pass {:.3} s ({:.1}% of the pass in photons)",
+        n as f64 / shoot_s,
+        stats.stored,
+        stats.stored as f64 / n as f64,
+        stats.rays,
+        bytes.len() as f64 / n as f64,
+        bytes.len(),
+        maps.global.memory_bytes(),
+        maps.len(),
+        shoot_s,
+        gather_s,
+        100.0 * shoot_s / (shoot_s + gather_s)
+    );
+    assert_eq!(stats.emitted, n as u64);
+    assert_eq!(stats.stored, photons.len() as u64);
+    assert_eq!(bytes.len(), 17 + PHOTON_BYTES * photons.len());
+    assert!(!maps.is_empty() && maps.len() <= photons.len());
 }

@@ -437,9 +437,8 @@ impl<'a> Session<'a> {
                 }
             }
             MasterToWorker::PhotonMap { job, pass, id } => {
-                let Some(slot) = self.jobs.get_mut(&job) else {
-                    return None;
-                };
+                // A dropped job's map: nothing to do (None goes on with the session).
+                let slot = self.jobs.get_mut(&job)?;
                 tracing::debug!(%job, pass, map = %id.to_hex(), "photon map announced");
                 match self.cache.get(&id) {
                     Some(bytes) => self.take_map(job, bytes.to_vec(), out),
