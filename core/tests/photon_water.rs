@@ -173,6 +173,25 @@ fn sppm_lights_the_water_as_the_reference_does_and_beats_path_tracing_at_equal_t
             "{name}: path tracing found the caustic? {mp} vs {mr}"
         );
     }
+    // Jensen's final gather with the photons of all 16 passes in one map.
+    let jensen = PhotonDesc {
+        radius: 0.05,
+        photons_per_pass: Some(16 * W * H),
+    };
+    let (pm, t_pm) = render(&parsed, "photonmap", passes, Some(jensen));
+    save("photonmap.png", &pm);
+    let cj = compare(&pm, &reference).unwrap();
+    let (mr, _) = region(&reference, FLOOR);
+    let (mj, _) = region(&pm, FLOOR);
+    eprintln!(
+        "  photonmap: {passes} spp, one pass of {} photons in {t_pm:.2} s: relMSE {:.4e}; \
+         floor {mj:.4} (reference {mr:.4})",
+        16 * W * H,
+        cj.rel_mse
+    );
+    // Measured 2.48e-2 in 12.3 s (not equal time: the gather ray doubles the camera
+    // paths); still far below path tracing's.
+    assert!(cj.rel_mse * 5.0 < cp.rel_mse, "photonmap {}", cj.rel_mse);
     // Measured 1.49e-2 against 0.376 at 16 spp (path tracing barely improves with time here).
     assert!(
         cs.rel_mse * 5.0 < cp.rel_mse,

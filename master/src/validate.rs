@@ -38,6 +38,10 @@ impl Default for Limits {
     }
 }
 
+/// Most photon paths a photon-mapped job may shoot per pass: the master holds a pass's
+/// merged photons (20 bytes each, a few per path) while its map is out.
+pub const MAX_PHOTONS_PER_PASS: u32 = 1 << 24;
+
 /// A submission that may not be queued; the message names the field.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("invalid scene: {0}")]
@@ -87,6 +91,23 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             "buckets {}: at most {MAX_BUCKETS}",
             sub.buckets
         )));
+    }
+    if let rayfarm_core::description::IntegratorKind::Sppm(p)
+    | rayfarm_core::description::IntegratorKind::PhotonMap(p) = &d.integrator.kind
+    {
+        if !(p.radius.is_finite() && p.radius > 0.0) {
+            return Err(bad(format!(
+                "integrator radius {}: must be positive and finite",
+                p.radius
+            )));
+        }
+        if let Some(n) = p.photons_per_pass
+            && (n == 0 || n > MAX_PHOTONS_PER_PASS)
+        {
+            return Err(bad(format!(
+                "integrator photonsperiteration {n}: must be 1..={MAX_PHOTONS_PER_PASS}"
+            )));
+        }
     }
     let fov = d.camera.fov_deg;
     if !(fov > 0.0 && fov < 180.0) {
@@ -354,6 +375,25 @@ pub(crate) mod tests {
         s.description.sampler.samples_per_pixel = 1 << 21;
         let msg = validate(&s, &Limits::default()).unwrap_err().0;
         assert!(msg.starts_with("max_spp 2097152: must be 1..="), "{msg}");
+    }
+
+    #[test]
+    fn bad_photon_parameters_are_refused_naming_the_field() {
+        use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+        let with = |radius: f32, photons_per_pass| {
+            let mut s = sample_submission();
+            s.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+                radius,
+                photons_per_pass,
+            });
+            validate(&s, &Limits::default())
+        };
+        assert!(with(0.5, None).is_ok());
+        assert!(with(0.5, Some(1000)).is_ok());
+        let e = with(f32::NAN, None).unwrap_err().0;
+        assert!(e.contains("radius"), "{e}");
+        let e = with(0.5, Some(MAX_PHOTONS_PER_PASS + 1)).unwrap_err().0;
+        assert!(e.contains("photonsperiteration"), "{e}");
     }
 
     #[test]

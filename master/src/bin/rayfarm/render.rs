@@ -60,7 +60,8 @@ pub(crate) struct RenderSettings {
     /// Sampler seed.
     #[arg(long)]
     pub(crate) seed: Option<u64>,
-    /// Integrator (path; others map to it with a warning).
+    /// Integrator: path, sppm (progressive photon mapping) or photonmap (photon mapping
+    /// with final gather); other pbrt names map to path with a warning.
     #[arg(long)]
     pub(crate) integrator: Option<String>,
 }
