@@ -257,3 +257,49 @@ fn water_caustic_photon_figures() {
     assert_eq!(bytes.len(), 17 + PHOTON_BYTES * photons.len());
     assert!(!maps.is_empty() && maps.len() <= photons.len());
 }
+
+/// Progressive photon mapping is consistent: at 64×64, the error against the reference
+/// falls as passes are added (the radius shrinking as it does). Measured: 3.70e-2 at 4
+/// passes, 1.89e-2 at 16, 1.28e-2 at 64.
+#[test]
+fn sppm_error_falls_with_passes() {
+    let Some((parsed, _)) = load() else {
+        return;
+    };
+    let dir = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../shared/scenes/bitterli/water-caustic"
+    ));
+    let reference = read_exr_rgb(&dir.join("TungstenRender.exr"))
+        .unwrap()
+        .box_downsample(64, 64)
+        .unwrap();
+    let photons = PhotonDesc {
+        radius: 0.16,
+        photons_per_pass: None,
+    };
+    let mut last = f64::INFINITY;
+    for passes in [4, 16, 64] {
+        let mut desc = parsed.description.clone();
+        Overrides {
+            spp: Some(passes),
+            resolution: Some((64, 64)),
+            integrator: Some("sppm".into()),
+            ..Default::default()
+        }
+        .apply(&mut desc)
+        .unwrap();
+        desc.integrator.kind = IntegratorKind::Sppm(photons);
+        let scene = Scene::build(&desc, &parsed.assets).unwrap();
+        let film = render_film(
+            &scene,
+            &Bucket::tiled(64, 64, 16, SampleRange::all(passes)),
+            THREADS,
+            &|_| {},
+        );
+        let c = compare(&RgbImage::from_film(&film), &reference).unwrap();
+        eprintln!("water-caustic 64x64 sppm {passes:>2} passes: relMSE {:.4e}", c.rel_mse);
+        assert!(c.rel_mse < last, "{passes} passes: {} after {last}", c.rel_mse);
+        last = c.rel_mse;
+    }
+}
