@@ -96,6 +96,11 @@ impl AssetStore {
         Ok(())
     }
 
+    /// Drops `id` (a photon job's map once its pass is gathered); returns its bytes.
+    pub fn remove(&mut self, id: &AssetId) -> Option<Arc<[u8]>> {
+        self.assets.remove(id)
+    }
+
     /// The bytes of `id`, if held.
     pub fn get(&self, id: &AssetId) -> Option<&Arc<[u8]>> {
         self.assets.get(id)

@@ -298,8 +298,15 @@ fn sppm_error_falls_with_passes() {
             &|_| {},
         );
         let c = compare(&RgbImage::from_film(&film), &reference).unwrap();
-        eprintln!("water-caustic 64x64 sppm {passes:>2} passes: relMSE {:.4e}", c.rel_mse);
-        assert!(c.rel_mse < last, "{passes} passes: {} after {last}", c.rel_mse);
+        eprintln!(
+            "water-caustic 64x64 sppm {passes:>2} passes: relMSE {:.4e}",
+            c.rel_mse
+        );
+        assert!(
+            c.rel_mse < last,
+            "{passes} passes: {} after {last}",
+            c.rel_mse
+        );
         last = c.rel_mse;
     }
 }

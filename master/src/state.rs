@@ -491,16 +491,11 @@ impl State {
         let buckets = match stage.stage {
             Stage::Shooting => {
                 let bytes = stage.finish_shooting();
-                // The previous pass's map is read no more.
-                let old = j.photon_map.take();
-                let mut kept = AssetStore::default();
-                for id in j.assets.ids() {
-                    if Some(*id) != old {
-                        let b = j.assets.get(id).expect("listed").to_vec();
-                        kept.insert_verified(*id, b).expect("same bytes");
-                    }
+                // The previous pass's map is read no more (unless a scene mesh has the
+                // same bytes, which a map's header rules out).
+                if let Some(old) = j.photon_map.take() {
+                    j.assets.remove(&old);
                 }
-                j.assets = kept;
                 j.photon_map = Some(j.assets.insert(bytes));
                 stage.gather_buckets()
             }

@@ -72,6 +72,12 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
             .iter()
             .map(|w| w.stats.asset_bytes_received.load(Ordering::Relaxed))
             .sum();
+        eprintln!(
+            "{} {spp} spp: {} photon passes of {PHOTONS} paths; {} map bytes fetched by 3 workers",
+            if sppm { "sppm" } else { "photonmap" },
+            passes,
+            after - received
+        );
         assert!(
             after - received > passes as u64 * PHOTONS as u64,
             "no photon map was fetched: {} bytes",
