@@ -630,6 +630,13 @@ impl State {
                         continue;
                     }
                     if let Some(j) = self.jobs.get_mut(&job) {
+                        if let Some(p) = &j.photons {
+                            let f = p.figures;
+                            tracing::info!(%job, passes = p.pass + 1, emitted = f.emitted,
+                                stored = f.stored, wire_bytes = f.wire_bytes,
+                                shoot_s = f.shoot_ns as f64 * 1e-9,
+                                max_map_bytes = f.max_map_bytes, "photon figures");
+                        }
                         j.finished = Some(Instant::now());
                         j.estimated_error = Some(rayfarm_core::estimate::estimate(j.film.pixels()));
                         j.writing = true;
