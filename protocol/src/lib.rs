@@ -42,4 +42,4 @@ pub use handshake::{
     VersionMismatch,
 };
 pub use ids::{JobId, LeaseId, Split, WorkerId};
-pub use worker::{LeaseProgress, Load, MasterToWorker, NodeReport, WorkerToMaster};
+pub use worker::{LeaseProgress, Load, MasterToWorker, NodeReport, PhotonBucket, WorkerToMaster};

@@ -62,6 +62,27 @@ pub async fn client(addr: &str) -> Client {
         .expect("client connects")
 }
 
+/// A connection that speaks the worker protocol by hand (for tests that play a worker
+/// message by message), past the handshake with the master's worker key.
+pub async fn raw_worker(
+    addr: &str,
+    name: &str,
+) -> tokio_util::codec::Framed<
+    tokio::net::TcpStream,
+    rayfarm_protocol::FrameCodec<
+        rayfarm_protocol::MasterToWorker,
+        rayfarm_protocol::WorkerToMaster,
+    >,
+> {
+    let s = tokio::net::TcpStream::connect(addr)
+        .await
+        .expect("connects");
+    let hs = rayfarm_protocol::handshake::offer(s, Role::Worker, name, &key(addr, Role::Worker))
+        .await
+        .expect("the worker key is accepted");
+    hs.map_codec(|_| rayfarm_protocol::FrameCodec::new(rayfarm_protocol::DEFAULT_MAX_FRAME))
+}
+
 /// A master on `127.0.0.1:0` with a temporary data dir.
 pub struct TestMaster {
     /// The master, for inspecting its state.

@@ -12,8 +12,8 @@ use rayfarm_core::PixelBlock;
 use rayfarm_master::client::{Client, ClientError};
 use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME};
 use rayfarm_protocol::{
-    ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, Key, LeaseId, MasterToClient,
-    MasterToWorker, NodeReport, Role, WorkerToMaster,
+    ClientToMaster, FrameCodec, Hello, HelloReply, Key, LeaseId, MasterToClient, MasterToWorker,
+    NodeReport, Role, WorkerToMaster,
 };
 use rayfarm_tests::{TestMaster, TestWorker, client, key, quad_submission, submit};
 use rayfarm_worker::{FakeRenderer, WorkerError};
@@ -106,11 +106,7 @@ type RawWorker = Framed<TcpStream, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
 /// A worker speaking the protocol by hand, authenticated with the real worker key.
 async fn raw_worker(addr: &str) -> RawWorker {
-    let s = TcpStream::connect(addr).await.unwrap();
-    let hs = handshake::offer(s, Role::Worker, "rogue", &key(addr, Role::Worker))
-        .await
-        .expect("the rogue holds the worker key");
-    hs.map_codec(|_| FrameCodec::new(DEFAULT_MAX_FRAME))
+    rayfarm_tests::raw_worker(addr, "rogue").await
 }
 
 /// The next message that is not a job description or an asset.

@@ -121,10 +121,13 @@ impl<'a> View<'a> {
 
     /// A live lease, as it is now.
     pub fn lease(&self, id: LeaseId) -> Option<LeaseView> {
-        self.core
-            .live
-            .contains(&id)
-            .then(|| self.core.lease_view(id))
+        // Live means it has a deadline (the table lookup is an index; `live` is a tree).
+        let live = self
+            .core
+            .leases
+            .get(&id)
+            .is_some_and(|r| r.deadline.is_some());
+        live.then(|| self.core.lease_view(id))
     }
 
     /// How many leases are live.
@@ -143,6 +146,7 @@ impl<'a> View<'a> {
     /// The change number the next change will get: pass it to
     /// [`View::changes_since`] next time.
     pub fn changes_end(&self) -> u64 {
+        self.core.changes_read.set(true);
         self.core.changes_base + self.core.changes.len() as u64
     }
 
@@ -159,6 +163,16 @@ impl<'a> View<'a> {
     /// Registered workers.
     pub fn workers(&self) -> impl Iterator<Item = WorkerId> + 'a {
         self.core.workers.keys().copied()
+    }
+
+    /// How many workers are registered.
+    pub fn worker_count(&self) -> usize {
+        self.core.workers.len()
+    }
+
+    /// Whether `worker` is registered.
+    pub fn is_worker(&self, worker: WorkerId) -> bool {
+        self.core.workers.contains_key(&worker)
     }
 
     /// Render threads of a worker.
