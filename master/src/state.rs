@@ -116,6 +116,8 @@ pub struct State {
     pub nodes: BTreeMap<WorkerId, Node>,
     /// Jobs whose last bucket merged; the server writes their images.
     pub to_write: Vec<JobId>,
+    /// Workers that declined a job, with their reasons (see `decline`).
+    declined: BTreeMap<JobId, BTreeMap<WorkerId, String>>,
     /// Time zero for the scheduler's `now`.
     epoch: Instant,
     /// How often workers heartbeat.
@@ -145,6 +147,7 @@ impl State {
             jobs: BTreeMap::new(),
             nodes: BTreeMap::new(),
             to_write: Vec::new(),
+            declined: BTreeMap::new(),
             epoch: Instant::now(),
             heartbeat,
             last_job: 0,
@@ -327,6 +330,10 @@ impl State {
                 self.end_job(job, JobState::Failed, Some(error));
                 Reply::Continue
             }
+            W::JobDeclined { job, reason } => {
+                self.decline(id, job, reason);
+                Reply::Continue
+            }
             W::Goodbye => Reply::Goodbye,
             W::Progress { leases } => {
                 for p in leases {
@@ -342,6 +349,32 @@ impl State {
         };
         self.dispatch();
         reply
+    }
+
+    /// Worker `id` will not render `job`: its buckets go elsewhere. When every
+    /// connected worker has declined it, nobody can render it: it fails, with their
+    /// reasons.
+    fn decline(&mut self, id: WorkerId, job: JobId, reason: String) {
+        tracing::warn!(%job, worker = %id, "worker declined the job: {reason}");
+        self.sched.exclude(job, id);
+        let declined = self.declined.entry(job).or_default();
+        declined.insert(id, reason);
+        let everyone = self
+            .nodes
+            .iter()
+            .filter(|(_, n)| n.outbox.is_some())
+            .all(|(w, _)| declined.contains_key(w));
+        if everyone {
+            let reasons: Vec<String> = declined
+                .iter()
+                .map(|(w, r)| {
+                    let name = self.nodes.get(w).map_or("?", |n| n.report.name.as_str());
+                    format!("{name}: {r}")
+                })
+                .collect();
+            let error = format!("every worker declined it ({})", reasons.join("; "));
+            self.end_job(job, JobState::Failed, Some(error));
+        }
     }
 
     fn serve_assets(&mut self, id: WorkerId, job: JobId, ids: Vec<rayfarm_core::AssetId>) -> Reply {

@@ -102,6 +102,16 @@ pub enum WorkerToMaster {
         /// Where its block will end.
         rows_end: u32,
     },
+    /// The worker will not render this job (its scene would not fit in the worker's
+    /// memory): the master must not give it the job's buckets, and tells the job's
+    /// status why when no connected worker will. The leases it held for the job follow
+    /// in a [`WorkerToMaster::Return`].
+    JobDeclined {
+        /// The job.
+        job: JobId,
+        /// Why, for the log and the job's status.
+        reason: String,
+    },
 }
 
 /// How far one lease got.

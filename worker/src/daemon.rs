@@ -17,7 +17,10 @@ use std::time::{Duration, Instant};
 use tokio::net::TcpStream;
 use tokio::sync::{mpsc, watch};
 
+use crate::activity::{Activity, MachineActivity};
 use crate::cache::AssetCache;
+use crate::manners::{Manners, MannersConfig, Observation, PauseReason};
+use crate::notify::{Notice, Notifier};
 use crate::pool::Pool;
 use crate::render::Renderer;
 use crate::session::{End, Session};
@@ -43,6 +46,23 @@ pub struct Config {
     /// Percent of the time each render thread may be busy, 1–100: after each row it
     /// sleeps so that busy / (busy + sleep) = `cpu_limit` / 100.
     pub cpu_limit: u32,
+    /// What a running worker takes without a restart (see [`Worker::live`]).
+    pub live: LiveSettings,
+    /// How often the worker looks at the machine's load and the clock.
+    pub manners_interval: Duration,
+    /// Where readiness goes (systemd); off by default.
+    pub notify: Notifier,
+}
+
+/// The settings a running worker applies when they change (SIGHUP).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LiveSettings {
+    /// When to render and when to pause.
+    pub manners: MannersConfig,
+    /// Nice level for every thread (`None`: leave it).
+    pub nice: Option<i32>,
+    /// Most memory a scene may take here, in bytes, besides the machine's free memory.
+    pub max_memory: Option<u64>,
 }
 
 impl Config {
@@ -57,6 +77,9 @@ impl Config {
             backoff_max: Duration::from_secs(10),
             progress_interval: Duration::from_millis(100),
             cpu_limit: 100,
+            live: LiveSettings::default(),
+            manners_interval: Duration::from_secs(1),
+            notify: Notifier::default(),
         }
     }
 }
@@ -101,6 +124,13 @@ pub struct Worker {
     pub(crate) config: Config,
     pub(crate) renderer: Arc<dyn Renderer>,
     pub(crate) stats: Arc<Stats>,
+    /// The settings in force; the manners task and sessions read them.
+    pub(crate) live: Arc<watch::Sender<LiveSettings>>,
+    /// `Some(why)` while the worker must not render (the manners task writes it).
+    pub(crate) pause: watch::Receiver<Option<PauseReason>>,
+    pause_tx: Option<watch::Sender<Option<PauseReason>>>,
+    /// Where the manners task looks.
+    activity: Option<Box<dyn Activity>>,
 }
 
 impl std::fmt::Debug for Worker {
@@ -114,11 +144,27 @@ impl std::fmt::Debug for Worker {
 impl Worker {
     /// A worker for `config` rendering with `renderer`.
     pub fn new(config: Config, renderer: Arc<dyn Renderer>) -> Self {
+        let (pause_tx, pause) = watch::channel(None);
         Self {
+            live: Arc::new(watch::channel(config.live.clone()).0),
             config,
             renderer,
             stats: Arc::default(),
+            pause,
+            pause_tx: Some(pause_tx),
+            activity: None,
         }
+    }
+
+    /// Looks at `activity` instead of the machine (tests play a busy user with it).
+    pub fn with_activity(mut self, activity: Box<dyn Activity>) -> Self {
+        self.activity = Some(activity);
+        self
+    }
+
+    /// Where to send new [`LiveSettings`] while it runs (the CLI does on SIGHUP).
+    pub fn live(&self) -> Arc<watch::Sender<LiveSettings>> {
+        self.live.clone()
     }
 
     /// Live counters.
@@ -129,7 +175,7 @@ impl Worker {
     /// Runs until `shutdown` resolves (then drains and returns `Ok`) or a version
     /// mismatch (`Err`). Survives the master going away by reconnecting.
     pub async fn run(
-        self,
+        mut self,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> Result<(), WorkerError> {
         let start = Instant::now();
@@ -139,10 +185,38 @@ impl Worker {
                 source,
             })?;
         let (drain_tx, mut drain) = watch::channel(false);
+        let notify = self.config.notify.clone();
         tokio::spawn(async move {
             shutdown.await;
+            notify.tell(&[Notice::Stopping, Notice::Status("draining".into())]);
             let _ = drain_tx.send(true);
         });
+        // Ended with the daemon, however it returns.
+        let _tasks = AbortOnDrop(
+            [
+                Some(tokio::spawn(manners_task(
+                    self.activity
+                        .take()
+                        .unwrap_or_else(|| Box::new(MachineActivity::new())),
+                    self.live.subscribe(),
+                    self.pause_tx.take().expect("run once"),
+                    self.config.manners_interval,
+                ))),
+                self.config.notify.watchdog_interval().map(|every| {
+                    let n = self.config.notify.clone();
+                    tokio::spawn(async move {
+                        let mut t = tokio::time::interval(every);
+                        loop {
+                            t.tick().await;
+                            n.tell(&[Notice::Watchdog]);
+                        }
+                    })
+                }),
+            ]
+            .into_iter()
+            .flatten()
+            .collect(),
+        );
         let (done_tx, mut done_rx) = mpsc::unbounded_channel();
         let pool = Pool::new(
             self.config.threads,
@@ -190,6 +264,63 @@ impl Worker {
                 _ = drain.changed() => return Ok(()),
             }
             backoff = (backoff * 2).min(self.config.backoff_max);
+        }
+    }
+}
+
+/// Aborts its tasks when dropped.
+struct AbortOnDrop(Vec<tokio::task::JoinHandle<()>>);
+
+impl Drop for AbortOnDrop {
+    fn drop(&mut self) {
+        for t in &self.0 {
+            t.abort();
+        }
+    }
+}
+
+/// Looks at the machine every `every`, applies nice levels, and says when to pause.
+async fn manners_task(
+    mut activity: Box<dyn Activity>,
+    mut live: watch::Receiver<LiveSettings>,
+    pause: watch::Sender<Option<PauseReason>>,
+    every: Duration,
+) {
+    let mut manners = Manners::new(live.borrow().manners.clone());
+    let mut nice = None;
+    let mut tick = tokio::time::interval(every.max(Duration::from_millis(1)));
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tick.tick().await;
+        let settings = live.borrow_and_update().clone();
+        if settings.manners != *manners.config() {
+            manners.set_config(settings.manners.clone());
+        }
+        if settings.nice != nice {
+            nice = settings.nice;
+            if let Some(n) = nice {
+                match crate::activity::set_nice(n) {
+                    Ok(()) => tracing::info!(nice = n, "nice level set"),
+                    Err(e) => tracing::warn!(nice = n, "cannot set the nice level: {e}"),
+                }
+            }
+        }
+        let decision = manners.observe(Observation {
+            now: activity.now(),
+            week_minute: activity.week_minute(),
+            other_load: activity.other_load(),
+        });
+        // Log and tell the sessions only when the decision changes between render and
+        // pause (or its kind of reason): not at every look at a busy machine.
+        let kind = |p: &Option<PauseReason>| p.as_ref().map(std::mem::discriminant);
+        if kind(&pause.borrow()) != kind(&decision) {
+            match &decision {
+                Some(why) => tracing::info!("pausing: {why}"),
+                None => tracing::info!("resuming"),
+            }
+            if pause.send(decision).is_err() {
+                return;
+            }
         }
     }
 }

@@ -10,18 +10,26 @@
 //! - [`cli`]: the `rayfarm-worker` command line (the binary is a one-line `main`).
 //! - [`cache`]: the on-disk asset cache, by content hash.
 //! - [`sysreport`]: the node report and load, from sysinfo.
+//! - [`manners`]: when a desktop's worker may render (schedule, busy user, memory);
+//!   [`activity`] measures the machine for it.
+//! - [`config`]: layered settings (file, environment, flags), shared with the master.
+//! - [`notify`]: systemd's readiness and watchdog notices.
 //! - `counting`: a byte-counting socket wrapper for the wire figures.
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod activity;
 pub mod cache;
 pub mod cli;
+pub mod config;
 mod counting;
 pub mod daemon;
+pub mod manners;
+pub mod notify;
 mod pool;
 pub mod render;
 mod session;
 pub mod sysreport;
 
-pub use daemon::{Config, Stats, Worker, WorkerError};
+pub use daemon::{Config, LiveSettings, Stats, Worker, WorkerError};
 pub use render::{BuiltScene, CoreRenderer, FakeRenderer, Renderer};

@@ -82,6 +82,12 @@ pub(crate) struct Session<'a> {
     /// answer a shrink that crossed the block on the wire.
     finished: BTreeMap<LeaseId, u32>,
     draining: bool,
+    /// Paused by good manners (`crate::manners`): holds nothing, asks for nothing.
+    paused: bool,
+    /// Buckets asked for and not yet assigned, so a resume asks only for the rest.
+    owed: u32,
+    /// Jobs this worker declined (not enough memory): their assignments go back.
+    declined: BTreeSet<JobId>,
 }
 
 impl<'a> Session<'a> {
@@ -103,6 +109,9 @@ impl<'a> Session<'a> {
             in_pool: BTreeMap::new(),
             finished: BTreeMap::new(),
             draining: false,
+            paused: false,
+            owed: 0,
+            declined: BTreeSet::new(),
         }
     }
 
@@ -168,6 +177,8 @@ impl<'a> Session<'a> {
                 heartbeat_ms,
             })) => {
                 tracing::info!(%worker, master = %cfg.master, threads, cpu_limit = cfg.cpu_limit, "registered");
+                let status = crate::notify::Notice::Status(format!("registered with {} as {worker}", cfg.master));
+                cfg.notify.tell(&[crate::notify::Notice::Ready, status]);
                 Duration::from_millis(heartbeat_ms.max(50) as u64)
             }
             Some(Ok(other)) => return Ok(End::Lost(format!("expected Registered, got {other:?}"))),
@@ -176,7 +187,13 @@ impl<'a> Session<'a> {
         };
         self.worker.stats.sessions.fetch_add(1, Ordering::Relaxed);
         // Keep one bucket more than the threads can render, so none waits on a round trip.
-        let mut out = vec![WorkerToMaster::Request { count: threads + 1 }];
+        let mut out = Vec::new();
+        let mut pause = worker.pause.clone();
+        if pause.borrow_and_update().is_some() {
+            self.paused = true;
+        } else {
+            self.refill(threads + 1, &mut out);
+        }
         let (built_tx, mut built_rx) = mpsc::unbounded_channel();
         let mut beat = tokio::time::interval(heartbeat);
         beat.tick().await;
@@ -215,6 +232,14 @@ impl<'a> Session<'a> {
                 Some((job, result)) = built_rx.recv() => self.on_built(job, result, &mut out),
                 _ = beat.tick() => out.push(WorkerToMaster::Heartbeat(probe.load())),
                 _ = progress.tick() => out.extend(self.progress()),
+                Ok(()) = pause.changed() => {
+                    let now = pause.borrow_and_update().clone();
+                    match now {
+                        Some(why) if !self.paused => self.start_pause(&why, &mut out),
+                        None if self.paused => self.resume(threads, &mut out),
+                        _ => {}
+                    }
+                }
                 r = drain.changed(), if !self.draining => {
                     if r.is_ok() {
                         self.start_drain(&mut out);
@@ -254,11 +279,69 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// One lease left our hands: ask for another, unless draining.
-    fn refill(&self, n: u32, out: &mut Vec<WorkerToMaster>) {
-        if !self.draining && n > 0 {
+    /// Good manners say stop: every lease goes back at once, queued or running (a
+    /// running bucket is abandoned at its next row), and nothing is asked for.
+    fn start_pause(&mut self, why: &crate::manners::PauseReason, out: &mut Vec<WorkerToMaster>) {
+        tracing::info!("paused ({why}): handing back every lease");
+        self.paused = true;
+        let no = self.no;
+        self.pool.take_queued(|t| t.session == no);
+        let mut leases: Vec<LeaseId> = Vec::new();
+        for (lease, held) in std::mem::take(&mut self.in_pool) {
+            held.control.cancel();
+            leases.push(lease);
+        }
+        for slot in self.jobs.values_mut() {
+            leases.extend(slot.waiting.drain(..).map(|(l, _)| l));
+        }
+        if !leases.is_empty() {
+            out.push(WorkerToMaster::Return { leases });
+        }
+    }
+
+    /// Rendering is allowed again: ask for what the threads can take.
+    fn resume(&mut self, threads: u32, out: &mut Vec<WorkerToMaster>) {
+        tracing::info!("resumed");
+        self.paused = false;
+        let held = self.in_pool.len() as u32 + self.jobs.values().map(|s| s.waiting.len() as u32).sum::<u32>();
+        self.refill((threads + 1).saturating_sub(held + self.owed), out);
+    }
+
+    /// One lease left our hands: ask for another, unless draining or paused.
+    fn refill(&mut self, n: u32, out: &mut Vec<WorkerToMaster>) {
+        if !self.draining && !self.paused && n > 0 {
+            self.owed += n;
             out.push(WorkerToMaster::Request { count: n });
         }
+    }
+
+    /// Declines `job` when its scene would not fit here: tells the master why, hands
+    /// back its leases and asks for as many elsewhere. True when declined.
+    fn decline_if_too_big(&mut self, job: JobId, out: &mut Vec<WorkerToMaster>) -> bool {
+        let Some(slot) = self.jobs.get(&job) else {
+            return false;
+        };
+        let needed = crate::manners::scene_memory_estimate(
+            slot.assets.total_bytes() as u64,
+            slot.description.shapes.len(),
+            slot.description.lights.len(),
+        );
+        let available = crate::activity::available_memory().unwrap_or(u64::MAX);
+        let cap = self.worker.live.borrow().max_memory;
+        let Some(reason) = crate::manners::memory_refusal(needed, available, cap) else {
+            return false;
+        };
+        tracing::warn!(%job, "declining the job: {reason}");
+        let slot = self.jobs.remove(&job).expect("present");
+        self.declined.insert(job);
+        out.push(WorkerToMaster::JobDeclined { job, reason });
+        let leases: Vec<LeaseId> = slot.waiting.iter().map(|&(l, _)| l).collect();
+        if !leases.is_empty() {
+            let n = leases.len() as u32;
+            out.push(WorkerToMaster::Return { leases });
+            self.refill(n, out);
+        }
+        true
     }
 
     fn on_message(
@@ -296,7 +379,7 @@ impl<'a> Session<'a> {
                     });
                 }
                 self.jobs.insert(job, slot);
-                self.maybe_build(job, built_tx);
+                self.maybe_build(job, built_tx, out);
             }
             MasterToWorker::Asset { id, bytes } => {
                 self.worker
@@ -322,14 +405,18 @@ impl<'a> Session<'a> {
                     }
                 }
                 for job in waiting {
-                    self.maybe_build(job, built_tx);
+                    self.maybe_build(job, built_tx, out);
                 }
             }
             MasterToWorker::Assign { lease, job, bucket } => {
-                if self.draining {
+                self.owed = self.owed.saturating_sub(1);
+                if self.draining || self.paused || self.declined.contains(&job) {
                     out.push(WorkerToMaster::Return {
                         leases: vec![lease],
                     });
+                    if self.declined.contains(&job) {
+                        self.refill(1, out);
+                    }
                     return None;
                 }
                 match self.jobs.get_mut(&job) {
@@ -493,13 +580,19 @@ impl<'a> Session<'a> {
     }
 
     /// Builds a job's scene once all its assets are here, off the async threads.
-    fn maybe_build(&mut self, job: JobId, built_tx: &BuiltTx) {
+    fn maybe_build(&mut self, job: JobId, built_tx: &BuiltTx, out: &mut Vec<WorkerToMaster>) {
         let Some(slot) = self.jobs.get(&job) else {
             return;
         };
         if !slot.missing.is_empty() || slot.scene.is_some() {
             return;
         }
+        if self.decline_if_too_big(job, out) {
+            return;
+        }
+        let Some(slot) = self.jobs.get(&job) else {
+            return;
+        };
         let (desc, assets) = (slot.description.clone(), slot.assets.clone());
         let renderer = self.worker.renderer.clone();
         let tx = built_tx.clone();

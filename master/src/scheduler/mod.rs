@@ -295,6 +295,9 @@ struct Core {
     changes: Vec<WorkerId>,
     changes_base: u64,
     out: VecDeque<Output>,
+    /// (job, worker) pairs the worker declined ([`Scheduler::exclude`]): a pick of that
+    /// job for that worker is not carried out.
+    excluded: BTreeSet<(JobId, WorkerId)>,
 }
 
 /// The scheduler. See the module docs.
@@ -426,6 +429,18 @@ impl Core {
         }
     }
 
+    /// Whether `pick` would give `worker` work of a job it declined.
+    fn excludes(&self, worker: WorkerId, pick: &Pick) -> bool {
+        if self.excluded.is_empty() {
+            return false;
+        }
+        let job = match *pick {
+            Pick::Pending { job, .. } | Pick::Copy { job, .. } => job,
+            Pick::Split { lease, .. } => self.leases[&lease].job,
+        };
+        self.excluded.contains(&(job, worker))
+    }
+
     fn assign(&mut self, worker: WorkerId, job: JobId, index: u32, copy: bool, now: Duration) {
         let jb = self.jobs.get_mut(&job).expect("policy picked a known job");
         if copy {
@@ -509,6 +524,7 @@ impl Scheduler {
                 changes: Vec::new(),
                 changes_base: 0,
                 out: VecDeque::new(),
+                excluded: BTreeSet::new(),
             },
             policy,
         }
@@ -798,6 +814,14 @@ impl Scheduler {
         self.fill(now);
     }
 
+    /// `worker` declined `job` (its scene will not fit there): from now on no bucket,
+    /// copy or split rows of it go to that worker. The worker hands back what it holds
+    /// of the job itself. While the policy's first choice for the worker is that job,
+    /// the worker waits (other workers take the job).
+    pub fn exclude(&mut self, job: JobId, worker: WorkerId) {
+        self.core.excluded.insert((job, worker));
+    }
+
     /// The worker hands a lease back unrendered.
     pub fn on_lease_returned(&mut self, worker: WorkerId, lease: LeaseId, now: Duration) {
         self.core.generation += 1;
@@ -947,6 +971,7 @@ impl Scheduler {
                 now,
             };
             match self.policy.pick(&view, worker) {
+                Some(pick) if self.core.excludes(worker, &pick) => return true,
                 Some(pick) => self.carry_out(worker, pick, now),
                 None => return self.policy.ask_slower(),
             }
