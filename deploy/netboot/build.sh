@@ -52,20 +52,26 @@ fi
 rootfs="$out/rootfs"
 mkdir -p "$out"
 
-# 1. The base system, once: debootstrap is the slow, network-bound step.
-if [ ! -e "$rootfs/.rayfarm-debootstrap-done" ]; then
+# 1. The base system and the kernel, once each: the slow, network-bound steps.
+if [ ! -e "$rootfs/.rayfarm-base" ]; then
     rm -rf "$rootfs"
     echo "== debootstrap $suite from $mirror"
     debootstrap --variant=minbase \
         --include=systemd,systemd-sysv,dbus,systemd-resolved,udev,kmod,iproute2,procps,ca-certificates \
         "$suite" "$rootfs" "$mirror"
+    touch "$rootfs/.rayfarm-base"
+fi
+if [ ! -e "$rootfs/.rayfarm-kernel" ]; then
     echo "== kernel"
+    # apt in the chroot resolves the mirror with the build machine's resolver.
+    rm -f "$rootfs/etc/resolv.conf"
+    cp -L /etc/resolv.conf "$rootfs/etc/resolv.conf"
     # The kernel package pulls initramfs-tools, whose initrd we do not use: the whole
     # root file system is the initramfs.
     chroot "$rootfs" env DEBIAN_FRONTEND=noninteractive \
         apt-get install -y --no-install-recommends linux-image-amd64
     chroot "$rootfs" apt-get clean
-    touch "$rootfs/.rayfarm-debootstrap-done"
+    touch "$rootfs/.rayfarm-kernel"
 fi
 
 # 2. rayfarm on top, every build (cheap): binary, unit, the boot-parameter hook, network.
@@ -91,7 +97,7 @@ ln -sf /lib/systemd/systemd "$rootfs/init"
 # 3. Pack: the kernel as is; the root file system, less what a node never reads
 # (documentation, locales, apt's lists, the kernel's unused drivers), as a gzip'd cpio.
 echo "== pack"
-kver=$(basename "$(ls -d "$rootfs"/lib/modules/* | sort -V | tail -n 1)")
+kver=$(find "$rootfs/lib/modules" -mindepth 1 -maxdepth 1 -printf '%f\n' | sort -V | tail -n 1)
 cp "$rootfs/boot/vmlinuz-$kver" "$out/vmlinuz"
 stage="$out/stage"
 rm -rf "$stage"
@@ -100,7 +106,7 @@ tar -C "$rootfs" \
     --exclude=./boot --exclude=./usr/share/doc --exclude=./usr/share/man \
     --exclude=./usr/share/info --exclude=./usr/share/locale --exclude=./var/lib/apt/lists \
     --exclude=./var/cache/apt --exclude=./lib/modules --exclude=./usr/lib/modules \
-    --exclude=./.rayfarm-debootstrap-done -cf - . | tar -C "$stage" -xf -
+    --exclude=./.rayfarm-base --exclude=./.rayfarm-kernel -cf - . | tar -C "$stage" -xf -
 # Network drivers only (and what they depend on): a render node needs no sound, video
 # or file-system modules.
 moddir=lib/modules/$kver

@@ -1,4 +1,6 @@
-//! The `rayfarm-master` command line: parse, bind, run until Ctrl-C or SIGTERM.
+//! The `rayfarm-master` command line: settings (flag > `RAYFARM_*` > `/etc/rayfarm/
+//! master.toml` > default), bind, tell systemd it is ready, run until Ctrl-C or SIGTERM.
+//! SIGHUP re-reads the file: the log filter changes at once, the rest at a restart.
 //!
 //! Lives in the library so the integration tests can build the very same binary
 //! under their own package.
@@ -7,71 +9,126 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
+use rayfarm_worker::cli::{LogReload, read_layers};
+use rayfarm_worker::config::Layers;
+use rayfarm_worker::notify::{Notice, Notifier};
 
-use crate::{Config, Master};
+use crate::Master;
+use crate::config::{DEFAULT_CONFIG, KEYS, Resolved, Settings, resolve};
 
 /// The rayfarm master daemon: queues scenes and schedules buckets on workers.
 #[derive(Parser)]
 #[command(name = "rayfarm-master", version)]
 struct Args {
-    /// Address to listen on for workers and clients.
-    #[arg(long, default_value = "0.0.0.0:7878")]
-    listen: String,
-    /// Directory for finished images (JOB.exr, JOB.png).
-    #[arg(long, default_value = "rayfarm-data")]
-    data_dir: PathBuf,
-    /// Worker heartbeat interval in milliseconds; leases expire after three missed.
-    #[arg(long, default_value_t = 2000)]
-    heartbeat_ms: u64,
-    /// Scheduling policy: notail (keeps every node busy to the last bucket: cost order,
-    /// speed-aware assignment, splitting, endgame copies) or fcfs (first come, first served).
-    #[arg(long, default_value = "notail", value_parser = clap::builder::PossibleValuesParser::new(crate::scheduler::POLICIES))]
-    policy: String,
+    /// Settings file (TOML, the keys are the long flags' names with `_`)
+    /// [default: /etc/rayfarm/master.toml if it exists].
+    #[arg(long, value_name = "PATH")]
+    config: Option<PathBuf>,
+    #[command(flatten)]
+    settings: Settings,
 }
 
 /// Logs to stderr, filtered by `RUST_LOG` (default `info`); shared by the master package's binaries.
 pub fn init_logging() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    let _ = rayfarm_worker::cli::init_logging(None);
 }
 
 /// `rayfarm-master`'s `main`.
 #[tokio::main]
 pub async fn main() -> ExitCode {
-    init_logging();
     let args = Args::parse();
-    let mut config = Config::new(&args.data_dir);
-    config.heartbeat = std::time::Duration::from_millis(args.heartbeat_ms.max(50));
-    config.policy = args.policy;
+    let fail = |e: &dyn std::fmt::Display| {
+        eprintln!("rayfarm-master: {e}");
+        ExitCode::FAILURE
+    };
+    let layers = match read_layers::<Settings>(
+        KEYS,
+        &args.settings,
+        args.config.as_deref(),
+        DEFAULT_CONFIG,
+    ) {
+        Ok(l) => l,
+        Err(e) => return fail(&e),
+    };
+    let Resolved {
+        config,
+        listen,
+        log,
+    } = match resolve(&layers) {
+        Ok(r) => r,
+        Err(e) => return fail(&e),
+    };
+    let set_log = rayfarm_worker::cli::init_logging(log.as_deref());
+    let data_dir = config.data_dir.clone();
     let master = match Master::new(config) {
         Ok(m) => m,
-        Err(e) => {
-            eprintln!("rayfarm-master: data dir {}: {e}", args.data_dir.display());
-            return ExitCode::FAILURE;
-        }
+        Err(e) => return fail(&format!("data dir {}: {e}", data_dir.display())),
     };
-    let listener = match tokio::net::TcpListener::bind(&args.listen).await {
+    let listener = match tokio::net::TcpListener::bind(&listen).await {
         Ok(l) => l,
-        Err(e) => {
-            eprintln!("rayfarm-master: listening on {}: {e}", args.listen);
-            return ExitCode::FAILURE;
-        }
+        Err(e) => return fail(&format!("listening on {listen}: {e}")),
     };
+    let notify = Notifier::from_env();
     if let Ok(addr) = listener.local_addr() {
         // Tests and scripts read this line to learn a port-0 address.
         eprintln!("rayfarm-master listening on {addr}");
+        notify.tell(&[Notice::Ready, Notice::Status(format!("listening on {addr}"))]);
     }
-    match master.run(listener, shutdown_signal()).await {
+    let _watchdog = notify.watchdog_interval().map(|every| {
+        let n = notify.clone();
+        tokio::spawn(async move {
+            let mut t = tokio::time::interval(every);
+            loop {
+                t.tick().await;
+                n.tell(&[Notice::Watchdog]);
+            }
+        })
+    });
+    #[cfg(unix)]
+    tokio::spawn(reload_on_sighup(layers, notify.clone(), set_log));
+    let stopping = notify.clone();
+    let shutdown = async move {
+        shutdown_signal().await;
+        stopping.tell(&[Notice::Stopping]);
+    };
+    match master.run(listener, shutdown).await {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("rayfarm-master: {e}");
-            ExitCode::FAILURE
+        Err(e) => fail(&e),
+    }
+}
+
+/// On each SIGHUP: re-read the file, apply the log filter, name what needs a restart.
+#[cfg(unix)]
+async fn reload_on_sighup(mut layers: Layers, notify: Notifier, set_log: LogReload) {
+    use tokio::signal::unix::{SignalKind, signal};
+    let Ok(mut hup) = signal(SignalKind::hangup()) else {
+        tracing::warn!("cannot install the SIGHUP handler: no live reloads");
+        return;
+    };
+    while hup.recv().await.is_some() {
+        notify.tell(&[Notice::Reloading]);
+        let before = layers.merged();
+        match layers
+            .reread_file::<Settings>()
+            .and_then(|()| resolve(&layers))
+        {
+            Err(e) => tracing::error!("reload refused, settings unchanged: {e}"),
+            Ok(r) => {
+                let (changed, restart) = layers.changes(&before, &layers.merged());
+                if changed.contains(&"log") {
+                    let f = r.log.as_deref().unwrap_or("info");
+                    if let Err(e) = set_log(f) {
+                        tracing::error!("log filter {f:?}: {e}");
+                    }
+                }
+                if changed.is_empty() && restart.is_empty() {
+                    tracing::info!("reloaded: nothing changed");
+                } else {
+                    tracing::info!(?changed, needs_restart = ?restart, "reloaded");
+                }
+            }
         }
+        notify.tell(&[Notice::Ready]);
     }
 }
 

@@ -11,7 +11,8 @@
 //! - [`state`]: jobs, nodes and the scheduler under one lock; what each event does.
 //! - [`server`]: [`Master::run`]: accept, handshake, per-role connection handlers
 //!   (`worker_conn`, `client_conn`), the lease ticker.
-//! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`).
+//! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`);
+//!   [`config`]: its settings (file, environment, flags).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
 
@@ -19,6 +20,7 @@
 
 pub mod cli;
 pub mod client;
+pub mod config;
 mod client_conn;
 pub mod output;
 pub mod scheduler;

@@ -199,7 +199,12 @@ pub fn init_logging(filter: Option<&str>) -> LogReload {
     let (layer, handle) = reload::Layer::new(initial);
     tracing_subscriber::registry()
         .with(layer)
-        .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+        .with(
+            tracing_subscriber::fmt::layer()
+                .with_writer(std::io::stderr)
+                // Colours for a person at a terminal, plain text for the journal.
+                .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr())),
+        )
         .init();
     Box::new(move |f: &str| {
         let filter = EnvFilter::try_new(f).map_err(|e| e.to_string())?;

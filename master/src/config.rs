@@ -1,0 +1,161 @@
+//! The master's settings: `/etc/rayfarm/master.toml`, `RAYFARM_*` variables and flags,
+//! flag > environment > file > default (the layering is [`rayfarm_worker::config`]'s).
+//!
+//! Owns the master's key table and resolving the merged settings into a [`Config`] and
+//! a listening address. It must not bind, read signals or start anything (the CLI does).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use rayfarm_worker::config::{ConfigError, Key, Kind, Layers};
+use serde::{Deserialize, Serialize};
+
+use crate::Config;
+
+/// Where the settings file is looked for when `--config` is not given.
+pub const DEFAULT_CONFIG: &str = "/etc/rayfarm/master.toml";
+
+/// Every setting, as the file, the environment and the flags give it (unset: `None`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
+    /// Address to listen on for workers and clients [env: RAYFARM_LISTEN]
+    /// [default: 0.0.0.0:7878].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub listen: Option<String>,
+    /// Directory for finished images (JOB.exr, JOB.png) [env: RAYFARM_DATA_DIR]
+    /// [default: rayfarm-data].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub data_dir: Option<PathBuf>,
+    /// Worker heartbeat interval in milliseconds; leases expire after three missed
+    /// [env: RAYFARM_HEARTBEAT_MS] [default: 2000].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heartbeat_ms: Option<u64>,
+    /// Scheduling policy: notail (keeps every node busy to the last bucket: cost order,
+    /// speed-aware assignment, splitting, endgame copies) or fcfs (first come, first
+    /// served) [env: RAYFARM_POLICY] [default: notail].
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::scheduler::POLICIES))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub policy: Option<String>,
+    /// Log filter, as RUST_LOG [env: RAYFARM_LOG] [default: RUST_LOG, else info].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub log: Option<String>,
+}
+
+/// The keys of [`Settings`]; only the log filter changes without a restart.
+pub const KEYS: &[Key] = &[
+    key("listen", Kind::Str, false),
+    key("data_dir", Kind::Str, false),
+    key("heartbeat_ms", Kind::Int, false),
+    key("policy", Kind::Str, false),
+    key("log", Kind::Str, true),
+];
+
+const fn key(name: &'static str, kind: Kind, live: bool) -> Key {
+    Key { name, kind, live }
+}
+
+/// The merged settings, resolved.
+#[derive(Debug)]
+pub struct Resolved {
+    /// The daemon's configuration.
+    pub config: Config,
+    /// Where to listen.
+    pub listen: String,
+    /// The log filter, when a layer sets one.
+    pub log: Option<String>,
+}
+
+/// Resolves `layers`, refusing bad values by where they came from.
+pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
+    let s: Settings = layers.settings()?;
+    let mut config = Config::new(s.data_dir.unwrap_or_else(|| "rayfarm-data".into()));
+    if let Some(ms) = s.heartbeat_ms {
+        if !(50..=3_600_000).contains(&ms) {
+            return Err(layers.refuse("heartbeat_ms", format!("{ms}: from 50 to 3600000")));
+        }
+        config.heartbeat = Duration::from_millis(ms);
+    }
+    if let Some(p) = s.policy {
+        if !crate::scheduler::POLICIES.contains(&p.as_str()) {
+            return Err(layers.refuse(
+                "policy",
+                format!("{p:?}: one of {}", crate::scheduler::POLICIES.join(", ")),
+            ));
+        }
+        config.policy = p;
+    }
+    if let Some(l) = &s.log {
+        tracing_subscriber::EnvFilter::try_new(l).map_err(|e| layers.refuse("log", e))?;
+    }
+    Ok(Resolved {
+        config,
+        listen: s.listen.unwrap_or_else(|| "0.0.0.0:7878".into()),
+        log: s.log,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn layers(flags: Settings, file: &str, env: &[(&str, &str)]) -> Result<Layers, ConfigError> {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("master.toml");
+        std::fs::write(&path, file).unwrap();
+        let env: Vec<(String, String)> = env
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        Layers::read::<Settings>(KEYS, &flags, Some(&path), Path::new("/x"), |k| {
+            env.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone())
+        })
+    }
+
+    #[test]
+    fn flags_beat_the_environment_which_beats_the_file_which_beats_the_defaults() {
+        let flags = Settings {
+            policy: Some("fcfs".into()),
+            ..Settings::default()
+        };
+        let r = resolve(
+            &layers(
+                flags,
+                "policy = \"notail\"\nheartbeat_ms = 500\nlisten = \"0.0.0.0:1\"\n",
+                &[("RAYFARM_LISTEN", "127.0.0.1:9"), ("RAYFARM_HEARTBEAT_MS", "")],
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r.config.policy, "fcfs");
+        assert_eq!(r.listen, "127.0.0.1:9");
+        assert_eq!(r.config.heartbeat, Duration::from_millis(500), "an empty variable is unset");
+        assert_eq!(r.config.data_dir, PathBuf::from("rayfarm-data"));
+        let d = resolve(&layers(Settings::default(), "", &[]).unwrap()).unwrap();
+        assert_eq!(d.listen, "0.0.0.0:7878");
+        assert_eq!(d.config.heartbeat, Duration::from_secs(2));
+    }
+
+    #[test]
+    fn bad_values_are_refused_naming_the_file_line_key_or_variable() {
+        let err = resolve(&layers(Settings::default(), "\n\npolicy = \"fastest\"\n", &[]).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("master.toml:3: key `policy`") && err.contains("fastest"), "{err}");
+        let err = layers(Settings::default(), "heartbeat_ms = \"soon\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("master.toml:1: key `heartbeat_ms`"), "{err}");
+        let err = resolve(
+            &layers(Settings::default(), "", &[("RAYFARM_HEARTBEAT_MS", "1")]).unwrap(),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.starts_with("RAYFARM_HEARTBEAT_MS"), "{err}");
+    }
+}
