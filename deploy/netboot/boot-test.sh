@@ -96,7 +96,15 @@ qemu=$!
 while true; do
     if line=$(grep -m1 "worker joined" "$mlog"); then
         echo "== registered after $(( $(date +%s) - start )) s: $line"
-        exit 0
+        # Type=notify: systemd reports the unit started only once the worker said READY=1.
+        for _ in $(seq 30); do
+            if grep -a -q "Started.*rayfarm-worker" "$console"; then
+                echo "== systemd saw READY=1: $(grep -a -m1 "Started.*rayfarm-worker" "$console" | sed 's/\x1b\[[0-9;]*m//g')"
+                exit 0
+            fi
+            sleep 2
+        done
+        die "registered, but systemd never reported rayfarm-worker.service started (READY=1)"
     fi
     kill -0 "$qemu" 2>/dev/null || die "QEMU exited; console in $console"
     if [ $(( $(date +%s) - start )) -ge "$timeout" ]; then

@@ -13,7 +13,6 @@
 #   RAYFARM_WORKER    the rayfarm-worker binary (default: the one on PATH)
 #SBATCH --job-name=rayfarm-workers
 #SBATCH --ntasks-per-node=1
-#SBATCH --cpus-per-task=1
 #SBATCH --exclusive
 #SBATCH --time=08:00:00
 #SBATCH --signal=TERM@120
@@ -34,12 +33,14 @@ if [ ! -r "$RAYFARM_KEY_FILE" ]; then
 fi
 
 echo "rayfarm-workers: ${SLURM_JOB_NUM_NODES:-?} nodes (${SLURM_JOB_NODELIST:-?}) against $RAYFARM_MASTER"
-# One task per node; each worker takes every CPU of its node (--exclusive), keeps its
+# One task per node, given all the node's CPUs (--exclusive; the batch node's count:
+# a partition of like nodes), so a cgroup-confined task still has every core; each
+# worker runs a thread per CPU it may use (nproc honours the confinement), keeps its
 # asset cache in node-local scratch, and is named after the node and the job.
-# --cpus-per-task=1 above only places the task: the worker counts the node's cores.
 # shellcheck disable=SC2016  # expanded by the task's shell on each node
-srun --ntasks-per-node=1 --kill-on-bad-exit=0 bash -c '
+srun --ntasks-per-node=1 --cpus-per-task="${SLURM_CPUS_ON_NODE:-1}" --kill-on-bad-exit=0 bash -c '
     exec "$0" \
+        --threads "$(nproc)" \
         --name "$(hostname -s)-slurm${SLURM_JOB_ID}" \
         --cache-dir "${TMPDIR:-/tmp}/rayfarm-cache-${SLURM_JOB_ID}"
 ' "$worker" &

@@ -9,8 +9,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use rayfarm_worker::cli::{LogReload, read_layers};
-use rayfarm_worker::config::Layers;
+use rayfarm_worker::cli::read_layers;
 use rayfarm_worker::notify::{Notice, Notifier};
 
 use crate::Master;
@@ -41,15 +40,12 @@ pub async fn main() -> ExitCode {
         eprintln!("rayfarm-master: {e}");
         ExitCode::FAILURE
     };
-    let layers = match read_layers::<Settings>(
-        KEYS,
-        &args.settings,
-        args.config.as_deref(),
-        DEFAULT_CONFIG,
-    ) {
-        Ok(l) => l,
-        Err(e) => return fail(&e),
-    };
+    let layers =
+        match read_layers::<Settings>(KEYS, &args.settings, args.config.as_deref(), DEFAULT_CONFIG)
+        {
+            Ok(l) => l,
+            Err(e) => return fail(&e),
+        };
     let Resolved {
         config,
         listen,
@@ -72,7 +68,10 @@ pub async fn main() -> ExitCode {
     if let Ok(addr) = listener.local_addr() {
         // Tests and scripts read this line to learn a port-0 address.
         eprintln!("rayfarm-master listening on {addr}");
-        notify.tell(&[Notice::Ready, Notice::Status(format!("listening on {addr}"))]);
+        notify.tell(&[
+            Notice::Ready,
+            Notice::Status(format!("listening on {addr}")),
+        ]);
     }
     let _watchdog = notify.watchdog_interval().map(|every| {
         let n = notify.clone();
@@ -84,8 +83,14 @@ pub async fn main() -> ExitCode {
             }
         })
     });
+    // Only the log filter changes live; the rest is named as needing a restart.
     #[cfg(unix)]
-    tokio::spawn(reload_on_sighup(layers, notify.clone(), set_log));
+    tokio::spawn(rayfarm_worker::cli::reload_on_sighup::<Settings, _>(
+        layers,
+        notify.clone(),
+        resolve,
+        move |r, changed| rayfarm_worker::cli::apply_log(&set_log, r.log.as_deref(), changed),
+    ));
     let stopping = notify.clone();
     let shutdown = async move {
         shutdown_signal().await;
@@ -94,41 +99,6 @@ pub async fn main() -> ExitCode {
     match master.run(listener, shutdown).await {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => fail(&e),
-    }
-}
-
-/// On each SIGHUP: re-read the file, apply the log filter, name what needs a restart.
-#[cfg(unix)]
-async fn reload_on_sighup(mut layers: Layers, notify: Notifier, set_log: LogReload) {
-    use tokio::signal::unix::{SignalKind, signal};
-    let Ok(mut hup) = signal(SignalKind::hangup()) else {
-        tracing::warn!("cannot install the SIGHUP handler: no live reloads");
-        return;
-    };
-    while hup.recv().await.is_some() {
-        notify.tell(&[Notice::Reloading]);
-        let before = layers.merged();
-        match layers
-            .reread_file::<Settings>()
-            .and_then(|()| resolve(&layers))
-        {
-            Err(e) => tracing::error!("reload refused, settings unchanged: {e}"),
-            Ok(r) => {
-                let (changed, restart) = layers.changes(&before, &layers.merged());
-                if changed.contains(&"log") {
-                    let f = r.log.as_deref().unwrap_or("info");
-                    if let Err(e) = set_log(f) {
-                        tracing::error!("log filter {f:?}: {e}");
-                    }
-                }
-                if changed.is_empty() && restart.is_empty() {
-                    tracing::info!("reloaded: nothing changed");
-                } else {
-                    tracing::info!(?changed, needs_restart = ?restart, "reloaded");
-                }
-            }
-        }
-        notify.tell(&[Notice::Ready]);
     }
 }
 

@@ -127,14 +127,21 @@ mod tests {
             &layers(
                 flags,
                 "policy = \"notail\"\nheartbeat_ms = 500\nlisten = \"0.0.0.0:1\"\n",
-                &[("RAYFARM_LISTEN", "127.0.0.1:9"), ("RAYFARM_HEARTBEAT_MS", "")],
+                &[
+                    ("RAYFARM_LISTEN", "127.0.0.1:9"),
+                    ("RAYFARM_HEARTBEAT_MS", ""),
+                ],
             )
             .unwrap(),
         )
         .unwrap();
         assert_eq!(r.config.policy, "fcfs");
         assert_eq!(r.listen, "127.0.0.1:9");
-        assert_eq!(r.config.heartbeat, Duration::from_millis(500), "an empty variable is unset");
+        assert_eq!(
+            r.config.heartbeat,
+            Duration::from_millis(500),
+            "an empty variable is unset"
+        );
         assert_eq!(r.config.data_dir, PathBuf::from("rayfarm-data"));
         let d = resolve(&layers(Settings::default(), "", &[]).unwrap()).unwrap();
         assert_eq!(d.listen, "0.0.0.0:7878");
@@ -146,16 +153,18 @@ mod tests {
         let err = resolve(&layers(Settings::default(), "\n\npolicy = \"fastest\"\n", &[]).unwrap())
             .unwrap_err()
             .to_string();
-        assert!(err.contains("master.toml:3: key `policy`") && err.contains("fastest"), "{err}");
+        assert!(
+            err.contains("master.toml:3: key `policy`") && err.contains("fastest"),
+            "{err}"
+        );
         let err = layers(Settings::default(), "heartbeat_ms = \"soon\"\n", &[])
             .unwrap_err()
             .to_string();
         assert!(err.contains("master.toml:1: key `heartbeat_ms`"), "{err}");
-        let err = resolve(
-            &layers(Settings::default(), "", &[("RAYFARM_HEARTBEAT_MS", "1")]).unwrap(),
-        )
-        .unwrap_err()
-        .to_string();
+        let err =
+            resolve(&layers(Settings::default(), "", &[("RAYFARM_HEARTBEAT_MS", "1")]).unwrap())
+                .unwrap_err()
+                .to_string();
         assert!(err.starts_with("RAYFARM_HEARTBEAT_MS"), "{err}");
     }
 }

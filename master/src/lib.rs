@@ -20,8 +20,8 @@
 
 pub mod cli;
 pub mod client;
-pub mod config;
 mod client_conn;
+pub mod config;
 pub mod output;
 pub mod scheduler;
 pub mod server;

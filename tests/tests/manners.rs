@@ -62,8 +62,22 @@ async fn a_job_declined_for_memory_finishes_on_the_other_worker() {
 async fn a_job_every_worker_declines_fails_with_their_reasons() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
-    let a = TestWorker::start_with(&m.addr, "a", 1, Arc::new(SLOW), &cache.path().join("a"), tiny);
-    let b = TestWorker::start_with(&m.addr, "b", 1, Arc::new(SLOW), &cache.path().join("b"), tiny);
+    let a = TestWorker::start_with(
+        &m.addr,
+        "a",
+        1,
+        Arc::new(SLOW),
+        &cache.path().join("a"),
+        tiny,
+    );
+    let b = TestWorker::start_with(
+        &m.addr,
+        "b",
+        1,
+        Arc::new(SLOW),
+        &cache.path().join("b"),
+        tiny,
+    );
     m.wait_job_nodes(2).await;
     let job = submit(&m.addr, quad_submission(32, 32, 4, 8)).await;
     let j = m.wait_job(job, "failed", |j| j.state.is_final()).await;

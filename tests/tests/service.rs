@@ -64,7 +64,12 @@ fn wait(mut child: Child) -> (std::process::ExitStatus, String) {
     loop {
         if let Some(status) = child.try_wait().unwrap() {
             let mut err = String::new();
-            child.stderr.take().unwrap().read_to_string(&mut err).unwrap();
+            child
+                .stderr
+                .take()
+                .unwrap()
+                .read_to_string(&mut err)
+                .unwrap();
             return (status, err);
         }
         if start.elapsed() > Duration::from_secs(30) {
@@ -112,7 +117,10 @@ fn the_master_notifies_readiness_watchdog_reload_and_stopping() {
     assert_eq!(m.next(Duration::from_secs(10), &mut pings), "STOPPING=1\n");
     let (status, err) = wait(child);
     assert!(status.success(), "{status}: {err}");
-    let line = err.lines().find(|l| l.contains("reloaded")).unwrap_or_default();
+    let line = err
+        .lines()
+        .find(|l| l.contains("reloaded"))
+        .unwrap_or_default();
     assert!(
         line.contains("changed=[\"log\"]") && line.contains("needs_restart=[\"heartbeat_ms\"]"),
         "{err}"
@@ -123,7 +131,11 @@ fn the_master_notifies_readiness_watchdog_reload_and_stopping() {
 fn a_bad_settings_file_stops_the_master_naming_file_line_and_key() {
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("master.toml");
-    std::fs::write(&config, "listen = \"127.0.0.1:0\"\nheartbeat_ms = \"fast\"\n").unwrap();
+    std::fs::write(
+        &config,
+        "listen = \"127.0.0.1:0\"\nheartbeat_ms = \"fast\"\n",
+    )
+    .unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_test-master"))
         .arg("--config")
         .arg(&config)

@@ -178,10 +178,7 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
     if let Some(l) = &s.log {
         tracing_subscriber::EnvFilter::try_new(l).map_err(|e| layers.refuse("log", e))?;
     }
-    Ok(Resolved {
-        config,
-        log: s.log,
-    })
+    Ok(Resolved { config, log: s.log })
 }
 
 /// Changes the log filter of a running daemon.
@@ -249,21 +246,33 @@ pub async fn main() -> std::process::ExitCode {
     config.notify = Notifier::from_env();
     let notify = config.notify.clone();
     let worker = Worker::new(config, Arc::new(CoreRenderer));
+    let live = worker.live();
     #[cfg(unix)]
-    tokio::spawn(reload_on_sighup(layers, worker.live(), notify, set_log));
+    tokio::spawn(reload_on_sighup::<Settings, _>(
+        layers,
+        notify,
+        resolve,
+        move |r, changed| {
+            live.send_replace(r.config.live);
+            apply_log(&set_log, r.log.as_deref(), changed);
+        },
+    ));
     match worker.run(shutdown_signal()).await {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => fail(&e),
     }
 }
 
-/// On each SIGHUP: re-read the file, apply the live keys, say which need a restart.
+/// On each SIGHUP: RELOADING=1, re-read the file (checked as `T`), `resolve` the
+/// layers and `apply` the result with the live keys that changed, log those and the
+/// ones that need a restart, READY=1. A file that no longer parses or resolves changes
+/// nothing. Shared with the master.
 #[cfg(unix)]
-async fn reload_on_sighup(
+pub async fn reload_on_sighup<T: serde::de::DeserializeOwned, R>(
     mut layers: Layers,
-    live: Arc<tokio::sync::watch::Sender<LiveSettings>>,
     notify: Notifier,
-    set_log: LogReload,
+    resolve: impl Fn(&Layers) -> Result<R, ConfigError>,
+    mut apply: impl FnMut(R, &[&'static str]),
 ) {
     use tokio::signal::unix::{SignalKind, signal};
     let Ok(mut hup) = signal(SignalKind::hangup()) else {
@@ -273,20 +282,11 @@ async fn reload_on_sighup(
     while hup.recv().await.is_some() {
         notify.tell(&[Notice::Reloading]);
         let before = layers.merged();
-        let result = layers
-            .reread_file::<Settings>()
-            .and_then(|()| resolve(&layers));
-        match result {
+        match layers.reread_file::<T>().and_then(|()| resolve(&layers)) {
             Err(e) => tracing::error!("reload refused, settings unchanged: {e}"),
             Ok(r) => {
                 let (changed, restart) = layers.changes(&before, &layers.merged());
-                live.send_replace(r.config.live);
-                if changed.contains(&"log") {
-                    let f = r.log.as_deref().unwrap_or("info");
-                    if let Err(e) = set_log(f) {
-                        tracing::error!("log filter {f:?}: {e}");
-                    }
-                }
+                apply(r, &changed);
                 if changed.is_empty() && restart.is_empty() {
                     tracing::info!("reloaded: nothing changed");
                 } else {
@@ -295,6 +295,16 @@ async fn reload_on_sighup(
             }
         }
         notify.tell(&[Notice::Ready]);
+    }
+}
+
+/// Applies a reloaded log filter when `log` changed (back to `info` when unset).
+pub fn apply_log(set_log: &LogReload, log: Option<&str>, changed: &[&str]) {
+    if changed.contains(&"log") {
+        let f = log.unwrap_or("info");
+        if let Err(e) = set_log(f) {
+            tracing::error!("log filter {f:?}: {e}");
+        }
     }
 }
 
@@ -341,7 +351,10 @@ mod tests {
     fn cpu_limit_defaults_to_100_and_refuses_values_outside_1_to_100() {
         let r = resolve(&layers(&[], "", &[]).unwrap()).unwrap();
         assert_eq!(r.config.cpu_limit, 100);
-        assert_eq!(parse(&["--cpu-limit", "25"]).unwrap().settings.cpu_limit, Some(25));
+        assert_eq!(
+            parse(&["--cpu-limit", "25"]).unwrap().settings.cpu_limit,
+            Some(25)
+        );
         for bad in ["0", "101", "-5", "half"] {
             let arg = format!("--cpu-limit={bad}");
             let err = parse(&[&arg]).err().expect(bad).to_string();
@@ -349,7 +362,10 @@ mod tests {
         }
         // The file and the environment are held to the same range, and named.
         let err = resolve(&layers(&[], "cpu_limit = 150\n", &[]).unwrap()).unwrap_err();
-        assert!(err.to_string().contains("worker.toml:1: key `cpu_limit`"), "{err}");
+        assert!(
+            err.to_string().contains("worker.toml:1: key `cpu_limit`"),
+            "{err}"
+        );
         let err = resolve(&layers(&[], "", &[("RAYFARM_CPU_LIMIT", "0")]).unwrap()).unwrap_err();
         assert!(err.to_string().starts_with("RAYFARM_CPU_LIMIT"), "{err}");
     }
@@ -389,22 +405,31 @@ mod tests {
         assert_eq!(r.config.master, "env:1", "env over file");
         assert_eq!(r.config.name, "file");
         assert_eq!(r.config.live.nice, Some(5));
-        assert!(!r.config.live.manners.schedule.allows(0), "Monday is not sat-sun");
+        assert!(
+            !r.config.live.manners.schedule.allows(0),
+            "Monday is not sat-sun"
+        );
         assert_eq!(r.config.live.manners.busy_threshold, None);
-        assert_eq!(r.config.cache_dir, PathBuf::from("rayfarm-cache"), "default");
+        assert_eq!(
+            r.config.cache_dir,
+            PathBuf::from("rayfarm-cache"),
+            "default"
+        );
     }
 
     #[test]
     fn a_bad_schedule_or_threshold_is_refused_naming_its_origin() {
         let err = resolve(&layers(&[], "\nschedule = \"mon 9-5\"\n", &[]).unwrap()).unwrap_err();
         let msg = err.to_string();
-        assert!(msg.contains("worker.toml:2: key `schedule`") && msg.contains("mon 9-5"), "{msg}");
+        assert!(
+            msg.contains("worker.toml:2: key `schedule`") && msg.contains("mon 9-5"),
+            "{msg}"
+        );
         let err = resolve(&layers(&["--busy-threshold", "150"], "", &[]).unwrap()).unwrap_err();
         assert!(err.to_string().starts_with("--busy-threshold"), "{err}");
-        let r = resolve(
-            &layers(&[], "busy_threshold = 30.0\nmax_memory_mib = 512\n", &[]).unwrap(),
-        )
-        .unwrap();
+        let r =
+            resolve(&layers(&[], "busy_threshold = 30.0\nmax_memory_mib = 512\n", &[]).unwrap())
+                .unwrap();
         assert_eq!(r.config.live.manners.busy_threshold, Some(0.3));
         assert_eq!(r.config.live.max_memory, Some(512 << 20));
     }

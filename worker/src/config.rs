@@ -276,11 +276,12 @@ fn parse_file<T: DeserializeOwned>(path: &Path, text: &str) -> Result<Table, Con
 
 /// The 1-based line where `key = …` is set in `text`.
 fn line_of_key(text: &str, key: &str) -> Option<usize> {
-    text.lines().position(|l| {
-        l.split_once('=')
-            .is_some_and(|(k, _)| k.trim().trim_matches('"') == key)
-    })
-    .map(|i| i + 1)
+    text.lines()
+        .position(|l| {
+            l.split_once('=')
+                .is_some_and(|(k, _)| k.trim().trim_matches('"') == key)
+        })
+        .map(|i| i + 1)
 }
 
 #[cfg(test)]

@@ -77,9 +77,8 @@ impl Schedule {
             let (Some(days), Some(hours), None) = (parts.next(), parts.next(), parts.next()) else {
                 return Err(err("expected DAYS HOURS, e.g. `mon-fri 18:00-08:00`"));
             };
-            let days = parse_days(days).ok_or_else(|| {
-                err("days are mon…sun, a range such as mon-fri, or daily")
-            })?;
+            let days = parse_days(days)
+                .ok_or_else(|| err("days are mon…sun, a range such as mon-fri, or daily"))?;
             let (start, len) = if hours == "all" {
                 (0, 24 * 60)
             } else {
@@ -265,9 +264,8 @@ impl Manners {
         if !self.config.schedule.allows(o.week_minute) {
             return Some(PauseReason::Schedule);
         }
-        self.busy.then_some(PauseReason::Busy {
-            load: o.other_load,
-        })
+        self.busy
+            .then_some(PauseReason::Busy { load: o.other_load })
     }
 }
 
@@ -335,7 +333,10 @@ mod tests {
         }
         assert!(!s.allows(at(1, 12, 30)));
         let sun_night = Schedule::parse("sun 22:00-02:00").unwrap();
-        assert!(sun_night.allows(at(0, 1, 0)), "wraps from Sunday into Monday");
+        assert!(
+            sun_night.allows(at(0, 1, 0)),
+            "wraps from Sunday into Monday"
+        );
         assert!((0..WEEK_MINUTES).all(|m| Schedule::default().allows(m)));
         assert!((0..WEEK_MINUTES).all(|m| !Schedule::parse("never").unwrap().allows(m)));
         let daily = Schedule::parse("daily 00:00-24:00").unwrap();
@@ -378,7 +379,11 @@ mod tests {
         let mut m = Manners::new(busy_config());
         assert_eq!(look(&mut m, 0, 0.9), None);
         assert_eq!(look(&mut m, 2, 0.9), None);
-        assert_eq!(look(&mut m, 3, 0.1), None, "the burst ended before busy_for");
+        assert_eq!(
+            look(&mut m, 3, 0.1),
+            None,
+            "the burst ended before busy_for"
+        );
         assert_eq!(look(&mut m, 4, 0.9), None, "the clock starts again");
         assert_eq!(look(&mut m, 6, 0.9), None);
         assert_eq!(look(&mut m, 7, 0.8), Some(PauseReason::Busy { load: 0.8 }));

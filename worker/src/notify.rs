@@ -54,8 +54,8 @@ impl Notifier {
     /// `$WATCHDOG_PID` names another process.
     pub fn from_env() -> Self {
         let var = |k: &str| std::env::var(k).ok().filter(|v| !v.is_empty());
-        let for_us = var("WATCHDOG_PID")
-            .is_none_or(|p| p.parse::<u32>().ok() == Some(std::process::id()));
+        let for_us =
+            var("WATCHDOG_PID").is_none_or(|p| p.parse::<u32>().ok() == Some(std::process::id()));
         Self {
             socket: var("NOTIFY_SOCKET"),
             watchdog: var("WATCHDOG_USEC")
@@ -99,7 +99,9 @@ impl Notifier {
         let sock = UnixDatagram::unbound()?;
         match socket.strip_prefix('@') {
             Some(name) => send_abstract(&sock, name, msg.as_bytes()),
-            None => sock.send_to(msg.as_bytes(), PathBuf::from(socket)).map(drop),
+            None => sock
+                .send_to(msg.as_bytes(), PathBuf::from(socket))
+                .map(drop),
         }
     }
 

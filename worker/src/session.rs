@@ -177,7 +177,10 @@ impl<'a> Session<'a> {
                 heartbeat_ms,
             })) => {
                 tracing::info!(%worker, master = %cfg.master, threads, cpu_limit = cfg.cpu_limit, "registered");
-                let status = crate::notify::Notice::Status(format!("registered with {} as {worker}", cfg.master));
+                let status = crate::notify::Notice::Status(format!(
+                    "registered with {} as {worker}",
+                    cfg.master
+                ));
                 cfg.notify.tell(&[crate::notify::Notice::Ready, status]);
                 Duration::from_millis(heartbeat_ms.max(50) as u64)
             }
@@ -303,7 +306,12 @@ impl<'a> Session<'a> {
     fn resume(&mut self, threads: u32, out: &mut Vec<WorkerToMaster>) {
         tracing::info!("resumed");
         self.paused = false;
-        let held = self.in_pool.len() as u32 + self.jobs.values().map(|s| s.waiting.len() as u32).sum::<u32>();
+        let held = self.in_pool.len() as u32
+            + self
+                .jobs
+                .values()
+                .map(|s| s.waiting.len() as u32)
+                .sum::<u32>();
         self.refill((threads + 1).saturating_sub(held + self.owed), out);
     }
 
