@@ -19,7 +19,7 @@ pub trait Activity: Send + Sync {
     fn now(&self) -> Duration;
 }
 
-/// The real machine: `/proc/stat` for every process, `CLOCK_PROCESS_CPUTIME_ID` for
+/// The real machine: `/proc/stat` for every process, [`rayfarm_core::cputime`] for
 /// ours, local time from the C library (so `/etc/localtime` or `$TZ`).
 #[derive(Debug)]
 pub struct MachineActivity {
@@ -124,16 +124,7 @@ fn parse_meminfo(text: &str) -> Option<u64> {
 
 /// CPU time this process used, all threads.
 fn process_cpu_time() -> Duration {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid timespec to write to.
-    let r = unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
-    if r != 0 {
-        return Duration::ZERO;
-    }
-    Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+    rayfarm_core::cputime::process_cpu_s().map_or(Duration::ZERO, Duration::from_secs_f64)
 }
 
 /// Local minute of the week, 0 = Monday 00:00.
