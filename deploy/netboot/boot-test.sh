@@ -2,13 +2,14 @@
 # Boots the netboot image under QEMU (software emulation, no KVM needed) and waits for
 # its worker to register with a master running here, on the host.
 #
-#   deploy/netboot/boot-test.sh [--image DIR] [--master BIN] [--ipxe] [--timeout SECS]
+#   deploy/netboot/boot-test.sh [--image DIR] [--master BIN] [--ipxe|--pxelinux] [--timeout SECS]
 #
 # The guest reaches the host through QEMU's user-mode network: the host's loopback is
 # 10.0.2.2 there. By default QEMU loads vmlinuz and initrd.img itself and passes
 # rayfarm.master= on the kernel command line; with --ipxe the guest boots from the
 # network instead: QEMU's built-in iPXE ROM gets boot.ipxe by TFTP from the image
-# folder, the way a real machine would from the office's TFTP server.
+# folder, the way a real machine would from the office's TFTP server; with --pxelinux
+# it chains Debian's PXELINUX (package pxelinux) and reads pxelinux.cfg/default.
 #
 # Exit 0 when the master logs the registration; the serial console is in
 # DIR/boot-test-console.log and the master's log in DIR/boot-test-master.log.
@@ -19,16 +20,17 @@ here=$(cd "$(dirname "$0")" && pwd)
 repo=$(cd "$here/../.." && pwd)
 image="$repo/target/netboot"
 master_bin="$repo/target/release/rayfarm-master"
-ipxe=0
+mode=direct
 timeout=900
 
 while [ $# -gt 0 ]; do
     case "$1" in
         --image) image=$2; shift 2 ;;
         --master) master_bin=$2; shift 2 ;;
-        --ipxe) ipxe=1; shift ;;
+        --ipxe) mode=ipxe; shift ;;
+        --pxelinux) mode=pxelinux; shift ;;
         --timeout) timeout=$2; shift 2 ;;
-        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,21p' "$0"; exit 0 ;;
         *) echo "boot-test.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -72,19 +74,32 @@ key=""
 
 append="console=ttyS0,115200 rayfarm.master=10.0.2.2:$port${key:+ rayfarm.key=$key}"
 accel=(-machine q35 -cpu max -m 1536 -smp 2 -nographic -no-reboot)
-if [ "$ipxe" = 1 ]; then
-    tftp=$(mktemp -d -p "$image" tftp.XXXX)
-    ln -s "$image/vmlinuz" "$tftp/vmlinuz"
-    ln -s "$image/initrd.img" "$tftp/initrd.img"
-    # The script as shipped, pointed at this master.
-    sed -e "s|^set rayfarm-master .*|set rayfarm-master 10.0.2.2:$port|" \
-        -e "s|^set rayfarm-key.*|set rayfarm-key $key|" "$here/boot.ipxe" > "$tftp/boot.ipxe"
-    sed -i 's/console=tty0 //g' "$tftp/boot.ipxe"
-    net=(-netdev "user,id=n0,tftp=$tftp,bootfile=boot.ipxe" -device "e1000,netdev=n0" -boot n)
-    boot=()
-else
+if [ "$mode" = direct ]; then
     net=(-netdev "user,id=n0" -device "virtio-net-pci,netdev=n0,romfile=")
     boot=(-kernel "$image/vmlinuz" -initrd "$image/initrd.img" -append "$append")
+else
+    # A TFTP root as the office's server would hold it, pointed at this master.
+    tftp="$data/tftp"
+    mkdir -p "$tftp/pxelinux.cfg"
+    ln -s "$image/vmlinuz" "$tftp/vmlinuz"
+    ln -s "$image/initrd.img" "$tftp/initrd.img"
+    if [ "$mode" = ipxe ]; then
+        sed -e "s|^set rayfarm-master .*|set rayfarm-master 10.0.2.2:$port|" \
+            -e "s|^set rayfarm-key.*|set rayfarm-key $key|" \
+            -e 's/console=tty0 //g' "$here/boot.ipxe" > "$tftp/boot.ipxe"
+        bootfile=boot.ipxe
+    else
+        for f in /usr/lib/PXELINUX/pxelinux.0 /usr/lib/syslinux/modules/bios/ldlinux.c32; do
+            [ -f "$f" ] || die "no $f: apt-get install pxelinux syslinux-common"
+            cp "$f" "$tftp/"
+        done
+        sed -e "s|rayfarm.master=[^ ]*|rayfarm.master=10.0.2.2:$port|" \
+            -e "s|rayfarm.key=[^ ]*|${key:+rayfarm.key=$key}|" \
+            -e 's/console=tty0 //g' "$here/pxelinux.cfg/default" > "$tftp/pxelinux.cfg/default"
+        bootfile=pxelinux.0
+    fi
+    net=(-netdev "user,id=n0,tftp=$tftp,bootfile=$bootfile" -device "e1000,netdev=n0" -boot n)
+    boot=()
 fi
 
 echo "== booting (software emulation: minutes)"

@@ -269,17 +269,33 @@ impl Manners {
     }
 }
 
-/// Bytes of memory a built scene takes, from its description's size: the encoded
-/// assets (meshes) grow about sixfold once decoded into world space with per-triangle
-/// records and a BVH over them; each shape, material and light costs a little; a fixed
-/// allowance covers the renderer's own buffers.
-pub fn scene_memory_estimate(asset_bytes: u64, shapes: usize, lights: usize) -> u64 {
-    const ASSET_GROWTH: u64 = 6;
+/// What a job's scene is made of, for [`scene_memory_estimate`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SceneSize {
+    /// Encoded bytes of its assets (held while the scene builds).
+    pub asset_bytes: u64,
+    /// Triangles in world space: each mesh counted once per shape that places it.
+    pub triangles: u64,
+    /// Their vertices, counted the same way.
+    pub vertices: u64,
+    /// Shapes, materials and lights (small, but each costs something).
+    pub items: u64,
+}
+
+/// Bytes a built scene takes at its peak: the encoded assets, plus per triangle and
+/// vertex what the build makes of them (world-space copies, per-triangle records, the
+/// BVH), plus a fixed allowance for the renderer's own buffers. The per-triangle and
+/// per-vertex figures were measured (a worker's resident memory with grids of 180 k and
+/// 2 M triangles, see the crate's tests) and rounded up.
+pub fn scene_memory_estimate(size: SceneSize) -> u64 {
+    const PER_TRIANGLE: u64 = 256;
+    const PER_VERTEX: u64 = 64;
     const PER_ITEM: u64 = 4 << 10;
     const FIXED: u64 = 64 << 20;
-    asset_bytes
-        .saturating_mul(ASSET_GROWTH)
-        .saturating_add((shapes + lights) as u64 * PER_ITEM)
+    size.asset_bytes
+        .saturating_add(size.triangles.saturating_mul(PER_TRIANGLE))
+        .saturating_add(size.vertices.saturating_mul(PER_VERTEX))
+        .saturating_add(size.items.saturating_mul(PER_ITEM))
         .saturating_add(FIXED)
 }
 
@@ -435,15 +451,21 @@ mod tests {
     #[test]
     fn memory_is_refused_when_the_scene_exceeds_free_memory_or_the_cap() {
         let mib = 1u64 << 20;
-        let need = scene_memory_estimate(100 * mib, 10, 2);
+        // A million triangles on half a million vertices, 16 MiB encoded.
+        let need = scene_memory_estimate(SceneSize {
+            asset_bytes: 16 * mib,
+            triangles: 1_000_000,
+            vertices: 500_000,
+            items: 3,
+        });
         assert!(
-            need > 600 * mib && need < 700 * mib,
-            "{need}: six times the assets plus 64 MiB"
+            need > 350 * mib && need < 360 * mib,
+            "{need}: 16 + 244 + 30.5 + 64 MiB"
         );
         assert_eq!(memory_refusal(need, 8 << 30, None), None);
-        let r = memory_refusal(need, 512 * mib, None).unwrap();
-        assert!(r.contains("664 MiB") && r.contains("512 MiB free"), "{r}");
-        let r = memory_refusal(need, 8 << 30, Some(256 * mib)).unwrap();
-        assert!(r.contains("limit of 256 MiB"), "{r}");
+        let r = memory_refusal(need, 256 * mib, None).unwrap();
+        assert!(r.contains("355 MiB") && r.contains("256 MiB free"), "{r}");
+        let r = memory_refusal(need, 8 << 30, Some(300 * mib)).unwrap();
+        assert!(r.contains("limit of 300 MiB"), "{r}");
     }
 }
