@@ -285,11 +285,12 @@ pub struct SceneSize {
 /// Bytes a built scene takes at its peak: the encoded assets, plus per triangle and
 /// vertex what the build makes of them (world-space copies, per-triangle records, the
 /// BVH), plus a fixed allowance for the renderer's own buffers. The per-triangle and
-/// per-vertex figures were measured (a worker's resident memory with grids of 180 k and
-/// 2 M triangles, see the crate's tests) and rounded up.
+/// per-vertex figures come from a worker's peak resident memory rendering grids of
+/// 180 k and 2 M triangles (82 and 772 MB: 379 bytes per triangle with its half
+/// vertex), rounded up by about a tenth.
 pub fn scene_memory_estimate(size: SceneSize) -> u64 {
-    const PER_TRIANGLE: u64 = 256;
-    const PER_VERTEX: u64 = 64;
+    const PER_TRIANGLE: u64 = 320;
+    const PER_VERTEX: u64 = 112;
     const PER_ITEM: u64 = 4 << 10;
     const FIXED: u64 = 64 << 20;
     size.asset_bytes
@@ -459,12 +460,12 @@ mod tests {
             items: 3,
         });
         assert!(
-            need > 350 * mib && need < 360 * mib,
-            "{need}: 16 + 244 + 30.5 + 64 MiB"
+            need > 430 * mib && need < 445 * mib,
+            "{need}: 16 + 305 + 53 + 64 MiB"
         );
         assert_eq!(memory_refusal(need, 8 << 30, None), None);
         let r = memory_refusal(need, 256 * mib, None).unwrap();
-        assert!(r.contains("355 MiB") && r.contains("256 MiB free"), "{r}");
+        assert!(r.contains("439 MiB") && r.contains("256 MiB free"), "{r}");
         let r = memory_refusal(need, 8 << 30, Some(300 * mib)).unwrap();
         assert!(r.contains("limit of 300 MiB"), "{r}");
     }
