@@ -5,8 +5,11 @@
 //! `session`: keeps `threads + 1` buckets in flight, builds each job's scene once,
 //! fetches missing assets by hash into the on-disk cache, reports progress, shrinks and
 //! cancels buckets on request) and **draining** (after SIGTERM/SIGINT: hands back
-//! queued buckets, finishes those on the render threads, says goodbye). A version
-//! mismatch is the one error that ends the daemon: retrying cannot fix it.
+//! queued buckets, finishes those on the render threads, says goodbye). While awake it
+//! may be **paused** by good manners (a task here looks at the machine through
+//! [`crate::activity`] and asks [`crate::manners`]): the session hands back every lease
+//! and asks for nothing until it resumes. A version mismatch is the one error that
+//! ends the daemon: retrying cannot fix it.
 
 use std::future::Future;
 use std::path::PathBuf;

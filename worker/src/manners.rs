@@ -7,8 +7,12 @@
 //! a monotonic `now` and the measured load ([`crate::activity`] reads them from the
 //! machine); what a pause does to leases is the session's business.
 
+use std::collections::HashMap;
 use std::fmt;
 use std::time::Duration;
+
+use rayfarm_core::description::ShapeKind;
+use rayfarm_core::{AssetId, AssetStore, MeshData, SceneDescription};
 
 /// Minutes in a week; minute 0 is Monday 00:00, local time.
 pub const WEEK_MINUTES: u32 = 7 * 24 * 60;
@@ -282,6 +286,34 @@ pub struct SceneSize {
     pub items: u64,
 }
 
+/// What `description` is made of: each mesh asset in `assets` decoded once for its
+/// counts (one at a time, freed at once), counted once per shape that places it. An
+/// asset that is missing or does not decode counts nothing here: the build reports it.
+pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneSize {
+    let d = description;
+    let mut counts: HashMap<AssetId, (u64, u64)> = HashMap::new();
+    let mut size = SceneSize {
+        asset_bytes: assets.total_bytes() as u64,
+        items: (d.shapes.len() + d.materials.len() + d.lights.len()) as u64,
+        ..SceneSize::default()
+    };
+    for shape in &d.shapes {
+        if let ShapeKind::Mesh { asset } = &shape.kind {
+            let (t, v) = *counts.entry(*asset).or_insert_with(|| {
+                assets
+                    .get(asset)
+                    .and_then(|b| MeshData::decode(b).ok())
+                    .map_or((0, 0), |m| {
+                        (m.triangle_count() as u64, m.positions.len() as u64)
+                    })
+            });
+            size.triangles += t;
+            size.vertices += v;
+        }
+    }
+    size
+}
+
 /// Bytes a built scene takes at its peak: the encoded assets, plus per triangle and
 /// vertex what the build makes of them (world-space copies, per-triangle records, the
 /// BVH), plus a fixed allowance for the renderer's own buffers. The per-triangle and
@@ -447,6 +479,36 @@ mod tests {
         assert!(look(&mut m, 3, 0.9).is_some());
         m.set_config(MannersConfig::default());
         assert_eq!(look(&mut m, 4, 0.9), None);
+    }
+
+    #[test]
+    fn a_mesh_placed_twice_counts_twice_and_its_bytes_once() {
+        let src = r#"
+            LookAt 0 0 5  0 0 0  0 1 0
+            Camera "perspective"
+            WorldBegin
+            AttributeBegin
+              Translate 1 0 0
+              Shape "trianglemesh" "integer indices" [0 1 2 0 2 3]
+                "point3 P" [0 0 0  1 0 0  1 1 0  0 1 0]
+            AttributeEnd
+            Shape "sphere" "float radius" 1
+        "#;
+        let parsed =
+            rayfarm_core::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt")).unwrap();
+        let mut d = parsed.description.clone();
+        let one = scene_size(&d, &parsed.assets);
+        assert_eq!((one.triangles, one.vertices), (2, 4));
+        assert_eq!(one.asset_bytes, parsed.assets.total_bytes() as u64);
+        let mesh = d.shapes[0].clone();
+        d.shapes.push(mesh);
+        let two = scene_size(&d, &parsed.assets);
+        assert_eq!((two.triangles, two.vertices), (4, 8));
+        assert_eq!(two.asset_bytes, one.asset_bytes);
+        assert_eq!(two.items, one.items + 1);
+        // Without its assets the meshes count nothing (the build will say why).
+        let none = scene_size(&d, &AssetStore::default());
+        assert_eq!((none.triangles, none.asset_bytes), (0, 0));
     }
 
     #[test]

@@ -329,7 +329,10 @@ impl<'a> Session<'a> {
         let Some(slot) = self.jobs.get(&job) else {
             return false;
         };
-        let needed = crate::manners::scene_memory_estimate(scene_size(slot));
+        let needed = crate::manners::scene_memory_estimate(crate::manners::scene_size(
+            &slot.description,
+            &slot.assets,
+        ));
         let available = crate::activity::available_memory().unwrap_or(u64::MAX);
         let cap = self.worker.live.borrow().max_memory;
         let Some(reason) = crate::manners::memory_refusal(needed, available, cap) else {
@@ -661,32 +664,4 @@ impl<'a> Session<'a> {
             });
         }
     }
-}
-
-/// What a job's scene is made of: each mesh asset decoded once for its counts (one at a
-/// time, freed at once), counted once per shape that places it. An asset that does not
-/// decode counts nothing here: the build reports it.
-fn scene_size(slot: &JobSlot) -> crate::manners::SceneSize {
-    let d = &slot.description;
-    let mut counts: HashMap<AssetId, (u64, u64)> = HashMap::new();
-    let mut size = crate::manners::SceneSize {
-        asset_bytes: slot.assets.total_bytes() as u64,
-        items: (d.shapes.len() + d.materials.len() + d.lights.len()) as u64,
-        ..Default::default()
-    };
-    for shape in &d.shapes {
-        if let rayfarm_core::description::ShapeKind::Mesh { asset } = &shape.kind {
-            let (t, v) = *counts.entry(*asset).or_insert_with(|| {
-                slot.assets
-                    .get(asset)
-                    .and_then(|b| rayfarm_core::MeshData::decode(b).ok())
-                    .map_or((0, 0), |m| {
-                        (m.triangle_count() as u64, m.positions.len() as u64)
-                    })
-            });
-            size.triangles += t;
-            size.vertices += v;
-        }
-    }
-    size
 }
