@@ -12,7 +12,8 @@
 //! - [`state`]: jobs, nodes and the scheduler under one lock; what each event does.
 //! - [`server`]: [`Master::run`]: accept, caps, authenticated handshake, per-role connection handlers
 //!   (`worker_conn`, `client_conn`), the lease ticker.
-//! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`).
+//! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`);
+//!   [`config`]: its settings (file, environment, flags).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
 //! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
@@ -23,6 +24,7 @@
 pub mod cli;
 pub mod client;
 mod client_conn;
+pub mod config;
 pub mod keys;
 pub mod output;
 pub mod photon;
