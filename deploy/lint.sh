@@ -31,7 +31,7 @@ else
 fi
 
 scripts=(netboot/build.sh netboot/boot-test.sh netboot/rootfs-overlay/usr/local/sbin/rayfarm-netboot-config
-    slurm/rayfarm-workers.sbatch lint.sh)
+    netboot/test-config.sh slurm/rayfarm-workers.sbatch lint.sh)
 if command -v shellcheck >/dev/null; then
     echo "== shellcheck ${scripts[*]}"
     shellcheck "${scripts[@]}" || status=1
@@ -39,6 +39,9 @@ else
     echo "== shellcheck not found: scripts not linted"
     for s in "${scripts[@]}"; do bash -n "$s" || status=1; done
 fi
+
+echo "== netboot/test-config.sh (the boot hook: kernel command line, DHCP lease)"
+sh netboot/test-config.sh || status=1
 
 if command -v yamllint >/dev/null; then
     echo "== yamllint kubernetes/"
