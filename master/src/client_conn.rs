@@ -33,7 +33,11 @@ async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
     match req {
         ClientToMaster::Submit(sub) => match validate(&sub, &shared.config.limits) {
             Ok(assets) => {
-                let job = shared.lock().submit(*sub, assets);
+                let (job, on_disk) = shared.lock().submit_durably(*sub, assets);
+                // The id is the client's to wait on: answer once the job survives a crash.
+                if on_disk.await.is_err() {
+                    tracing::warn!(%job, "job queued, but not written to the data dir");
+                }
                 tracing::info!(%job, "job queued");
                 MasterToClient::Submitted { job }
             }

@@ -14,12 +14,17 @@
 //! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
+//! - [`journal`], [`checkpoint`], [`durable`]: the job state kept in the data dir
+//!   (append-only journal, per-job bundles and film checkpoints) and its recovery.
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod checkpoint;
 pub mod cli;
 pub mod client;
 mod client_conn;
+pub mod durable;
+pub mod journal;
 pub mod output;
 pub mod scheduler;
 pub mod server;

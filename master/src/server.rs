@@ -37,6 +37,8 @@ pub struct Config {
     /// Scheduling policy ([`crate::scheduler::POLICIES`]); unknown names fall back to the
     /// default, with a warning.
     pub policy: String,
+    /// When the job state in the data dir is checkpointed and compacted.
+    pub durability: crate::durable::Durability,
 }
 
 impl Config {
@@ -50,6 +52,7 @@ impl Config {
             max_connections: 256,
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
+            durability: Default::default(),
         }
     }
 }
@@ -117,10 +120,17 @@ impl Shared {
 }
 
 impl Master {
-    /// A master for `config`; creates the data dir.
+    /// A master for `config`; creates the data dir, or resumes the jobs a previous
+    /// master left in it.
     pub fn new(config: Config) -> std::io::Result<Self> {
         std::fs::create_dir_all(&config.data_dir)?;
-        let state = State::new(config.heartbeat, &config.policy);
+        let state = State::open(
+            config.heartbeat,
+            &config.policy,
+            &config.data_dir,
+            config.durability,
+        )
+        .map_err(std::io::Error::other)?;
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),
@@ -163,6 +173,9 @@ impl Master {
         };
         let _ = self.shared.stop.send(true);
         ticker.abort();
+        // What was journalled goes to disk before the master says it stopped.
+        let shared = self.shared.clone();
+        let _ = tokio::task::spawn_blocking(move || shared.lock().flush()).await;
         result
     }
 

@@ -3,21 +3,39 @@
 //! One `std::sync::Mutex` guards it all; every method here is short and never awaits
 //! or touches a socket or the disk. Connection tasks call in with an event and get
 //! their answers through the per-worker outboxes ([`Node::outbox`]). Images are
-//! written elsewhere ([`crate::output`]), after the lock is released.
+//! written elsewhere ([`crate::output`]), after the lock is released. What must survive
+//! a crash goes, in event order, to the data dir's writer ([`crate::durable`]) as
+//! entries on a channel; a restarted master is rebuilt from it by `State::open`
+//! (in `recovery`).
+//!
+//! Blocks from earlier connections: a worker keeps every block until the master
+//! acknowledges it (`BlockAck`, sent once the block is journalled and synced, or at once
+//! when it is dropped) and re-sends the rest on its next connection. A block of this
+//! incarnation's lease is judged by the scheduler under the lease's first holder, after
+//! checking that the bucket was not cut differently since (a split); a block of an
+//! earlier incarnation's lease (the master restarted) is merged if its bucket is
+//! exactly one the scheduler has pending (sampling is deterministic, so its pixels are
+//! the ones a new render would give) and dropped otherwise: committed, taken by a live
+//! lease, or cut differently.
 
-use std::collections::{BTreeMap, BTreeSet};
+mod recovery;
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rayfarm_core::adaptive::Plan;
-use rayfarm_core::{AssetStore, Film, PixelBlock, SceneDescription};
+use rayfarm_core::{AssetStore, Bucket, Film, PixelBlock, SceneDescription};
 use rayfarm_protocol::{
     JobId, JobState, JobStatus, LeaseId, Load, MasterToWorker, NodeReport, NodeState, NodeStatus,
-    Split, StatusReport, Submission, WorkerId,
+    Recovery, Split, StatusReport, Submission, WorkerId,
 };
 use tokio::sync::mpsc::UnboundedSender;
+use tokio::sync::oneshot;
 
-use crate::scheduler::{JobCounters, Output, Scheduler, Verdict, policy_by_name};
+use crate::durable::{Bundle, Entry, Writer};
+use crate::journal::{JobMeta, Record};
+use crate::scheduler::{BucketState, JobCounters, Output, Scheduler, Verdict, policy_by_name};
 use crate::split;
 
 /// A job as the master keeps it.
@@ -63,6 +81,13 @@ pub struct Job {
     /// The final film's error estimated from its own variance; set when the last bucket
     /// merges (the film changes no more), `None` until then.
     pub estimated_error: Option<rayfarm_core::estimate::ErrorEstimate>,
+    /// What restarts and re-delivered blocks did to the job.
+    pub recovery: Recovery,
+    /// Buckets in flight at the last restart (re-rendering them is counted).
+    pub in_flight: Vec<Bucket>,
+    /// Buckets merged before this incarnation (reloaded from the data dir): status adds
+    /// them to the scheduler's count.
+    pub buckets_recovered: u32,
 }
 
 /// A worker connection as the master keeps it.
@@ -122,6 +147,16 @@ pub struct State {
     heartbeat: Duration,
     last_job: u64,
     last_worker: u64,
+    /// The data dir's writer; `None` for a state that keeps nothing on disk.
+    writer: Option<Writer>,
+    /// This master's incarnation: the epoch of every lease it grants.
+    incarnation: u64,
+    /// Every lease this incarnation granted: its first holder, job and bucket index.
+    leases: HashMap<LeaseId, (WorkerId, JobId, u32)>,
+    /// Blocks of earlier incarnations merged while the scheduler still had their bucket
+    /// pending, with their render seconds: the scheduler's next assignment of such a
+    /// bucket is settled at once instead of being sent.
+    adopted: HashMap<(JobId, Bucket), f64>,
 }
 
 impl std::fmt::Debug for State {
@@ -134,7 +169,8 @@ impl std::fmt::Debug for State {
 }
 
 impl State {
-    /// Empty state scheduling by `policy`. Leases live three heartbeats.
+    /// Empty state scheduling by `policy`, keeping nothing on disk. Leases live three
+    /// heartbeats.
     pub fn new(heartbeat: Duration, policy: &str) -> Self {
         let policy = policy_by_name(policy).unwrap_or_else(|| {
             tracing::warn!("unknown policy {policy:?}; using the default");
@@ -149,6 +185,42 @@ impl State {
             heartbeat,
             last_job: 0,
             last_worker: 0,
+            writer: None,
+            incarnation: 1,
+            leases: HashMap::new(),
+            adopted: HashMap::new(),
+        }
+    }
+
+    /// This master's incarnation.
+    pub fn incarnation(&self) -> u64 {
+        self.incarnation
+    }
+
+    /// Sends a record to the data dir's writer.
+    fn journal(&self, r: Record) {
+        if let Some(w) = &self.writer {
+            w.send(Entry::Record(r));
+        }
+    }
+
+    /// Acknowledges a block to worker `id`: once what was journalled before is on disk.
+    fn ack(&self, id: WorkerId, epoch: u64, lease: LeaseId) {
+        let Some(to) = self.nodes.get(&id).and_then(|n| n.outbox.clone()) else {
+            return;
+        };
+        match &self.writer {
+            Some(w) => w.send(Entry::Ack { to, epoch, lease }),
+            None => {
+                let _ = to.send(MasterToWorker::BlockAck { epoch, lease });
+            }
+        }
+    }
+
+    /// Blocks until everything sent to the writer so far is on disk.
+    pub fn flush(&self) {
+        if let Some(w) = &self.writer {
+            w.flush();
         }
     }
 
@@ -158,8 +230,81 @@ impl State {
 
     /// Queues a validated submission.
     pub fn submit(&mut self, sub: Submission, assets: AssetStore) -> JobId {
+        self.submit_durably(sub, assets).0
+    }
+
+    /// Queues a validated submission; the receiver fires once the job is on disk (at
+    /// once when nothing is kept on disk).
+    pub fn submit_durably(
+        &mut self,
+        sub: Submission,
+        assets: AssetStore,
+    ) -> (JobId, oneshot::Receiver<()>) {
         self.last_job += 1;
         let id = JobId(self.last_job);
+        let (tx, rx) = oneshot::channel();
+        let bundle = Bundle {
+            name: sub.name.clone(),
+            priority: sub.priority,
+            split: sub.split,
+            buckets: sub.buckets,
+            target_error: sub.target_error,
+            description: Arc::new(sub.description.clone()),
+            assets: assets.clone(),
+        };
+        let buckets = self.queue(id, sub, assets, None);
+        let j = &self.jobs[&id];
+        let meta = JobMeta {
+            job: id,
+            name: j.name.clone(),
+            priority: j.priority,
+            split: j.split,
+            width: j.film.width(),
+            height: j.film.height(),
+            spp: j.description.sampler.samples_per_pixel,
+            buckets: if j.adaptive.is_some() {
+                Vec::new()
+            } else {
+                buckets
+            },
+            adaptive: j.adaptive.is_some(),
+            epoch: self.incarnation,
+            description: (*j.description).clone(),
+        };
+        let ended = j.state.is_final().then(|| (j.state, j.error.clone()));
+        match &self.writer {
+            Some(w) => {
+                w.send(Entry::Submitted {
+                    meta,
+                    bundle,
+                    done: Some(tx),
+                });
+                if let Some((state, error)) = ended {
+                    self.journal(Record::JobEnded {
+                        job: id,
+                        state,
+                        error,
+                    });
+                }
+            }
+            None => {
+                let _ = tx.send(());
+            }
+        }
+        self.dispatch();
+        (id, rx)
+    }
+
+    /// Makes job `id` of `sub` and hands its first buckets to the scheduler (unless the
+    /// submission is refused); returns those buckets. `film`, when given, is what the
+    /// job had merged before a restart.
+    fn queue(
+        &mut self,
+        id: JobId,
+        sub: Submission,
+        assets: AssetStore,
+        film: Option<Film>,
+    ) -> Vec<Bucket> {
         let d = sub.description;
         let (w, h, spp) = (d.film.width, d.film.height, d.sampler.samples_per_pixel);
         // An adaptive job's passes are cut by its plan's tiles (the image's size alone,
@@ -209,7 +354,7 @@ impl State {
                 split: mode,
                 description: Arc::new(d),
                 assets,
-                film: Film::new(w, h),
+                film: film.unwrap_or_else(|| Film::new(w, h)),
                 state: if error.is_some() {
                     JobState::Failed
                 } else {
@@ -227,15 +372,17 @@ impl State {
                 blocks: Vec::new(),
                 adaptive: plan,
                 estimated_error: None,
+                recovery: Recovery::default(),
+                in_flight: Vec::new(),
+                buckets_recovered: 0,
             },
         );
         if self.jobs[&id].state.is_final() {
-            return id;
+            return buckets;
         }
         let now = self.now();
-        self.sched.add_job(id, sub.priority, buckets, now);
-        self.dispatch();
-        id
+        self.sched.add_job(id, sub.priority, buckets.clone(), now);
+        buckets
     }
 
     /// A worker registered; returns its id.
@@ -250,6 +397,7 @@ impl State {
         let _ = outbox.send(MasterToWorker::Registered {
             worker: id,
             heartbeat_ms: self.heartbeat.as_millis() as u32,
+            epoch: self.incarnation,
         });
         self.nodes.insert(
             id,
@@ -313,9 +461,11 @@ impl State {
             W::AssetRequest { job, ids } => self.serve_assets(id, job, ids),
             W::BlockDone {
                 lease,
+                epoch,
+                job,
                 block,
                 render_ns,
-            } => self.block_done(id, lease, block, render_ns, now),
+            } => self.block_done(id, (epoch, lease), job, block, render_ns, now),
             W::Return { leases } => {
                 for l in leases {
                     self.sched.on_lease_returned(id, l, now);
@@ -372,7 +522,8 @@ impl State {
     fn block_done(
         &mut self,
         id: WorkerId,
-        lease: LeaseId,
+        (epoch, lease): (u64, LeaseId),
+        job: JobId,
         block: PixelBlock,
         render_ns: u64,
         now: Duration,
@@ -385,43 +536,150 @@ impl State {
             ));
         }
         let render_secs = render_ns as f64 * 1e-9;
+        if epoch != self.incarnation {
+            self.earlier_block(id, (epoch, lease), job, block, render_ns);
+            return Reply::Continue;
+        }
+        let Some(&(holder, ljob, index)) = self.leases.get(&lease) else {
+            // Not a lease we granted (or its job was forgotten): nothing to merge.
+            self.ack(id, epoch, lease);
+            return Reply::Continue;
+        };
+        // Re-sent on a later connection than the one it was leased to: merge it only if
+        // its bucket is still cut the way the lease had it.
+        let resent = holder != id;
+        if resent {
+            let current = self
+                .sched
+                .job(ljob)
+                .and_then(|jb| jb.buckets().get(index as usize).copied());
+            if ljob != job || current != Some(block.bucket) {
+                self.stale(job);
+                self.ack(id, epoch, lease);
+                return Reply::Continue;
+            }
+        }
         match self
             .sched
-            .on_block_done(id, lease, &block.bucket, render_secs, now)
+            .on_block_done(holder, lease, &block.bucket, render_secs, now)
         {
             Verdict::Merge { job, .. } => {
-                let j = self
-                    .jobs
-                    .get_mut(&job)
-                    .expect("scheduler knows only our jobs");
-                if let Err(e) = j.film.merge(&block) {
-                    // The lease's bucket lies inside the film by construction.
-                    return Reply::Close(format!("block for lease {lease}: {e}"));
+                if let Err(why) = self.commit(job, id, (epoch, lease), block, render_ns) {
+                    return Reply::Close(why);
                 }
-                let samples = block.bucket.sample_count();
-                j.samples_done += samples;
-                j.blocks.push(rayfarm_protocol::BlockRecord {
-                    bucket: block.bucket,
-                    worker: id,
-                    render_s: render_secs as f32,
-                });
-                if let Some(n) = self.nodes.get_mut(&id) {
-                    n.buckets_done += 1;
-                    n.samples_done += samples;
-                    n.render_ns += render_ns as u128;
-                }
+                self.ack(id, epoch, lease);
                 Reply::Continue
             }
             Verdict::Duplicate { job, index } => {
                 tracing::debug!(%job, index, %lease, "duplicate block dropped");
+                self.ack(id, epoch, lease);
                 Reply::Continue
             }
-            Verdict::Unknown => Reply::Continue,
+            Verdict::Unknown => {
+                self.ack(id, epoch, lease);
+                Reply::Continue
+            }
+            Verdict::Mismatch { .. } if resent => {
+                self.stale(job);
+                self.ack(id, epoch, lease);
+                Reply::Continue
+            }
             Verdict::Mismatch { expected } => Reply::Close(format!(
                 "block for lease {lease} covers {:?}, the lease is for {expected:?}",
                 block.bucket
             )),
         }
+    }
+
+    /// A block of a lease an earlier incarnation granted: merged if the scheduler has its
+    /// bucket, exactly, pending (then the bucket's next assignment is settled at once),
+    /// dropped otherwise. Acknowledged either way.
+    fn earlier_block(
+        &mut self,
+        id: WorkerId,
+        (epoch, lease): (u64, LeaseId),
+        job: JobId,
+        block: PixelBlock,
+        render_ns: u64,
+    ) {
+        let live = self.jobs.get(&job).is_some_and(|j| !j.state.is_final());
+        let pending =
+            live && epoch < self.incarnation
+                && !self.adopted.contains_key(&(job, block.bucket))
+                && self.sched.job(job).is_some_and(|jb| {
+                    jb.buckets().iter().enumerate().any(|(i, b)| {
+                        *b == block.bucket && jb.state(i as u32) == BucketState::Pending
+                    })
+                });
+        if !pending {
+            tracing::debug!(%job, epoch, %lease, "block of an earlier lease dropped");
+            self.stale(job);
+            self.ack(id, epoch, lease);
+            return;
+        }
+        let bucket = block.bucket;
+        if let Err(why) = self.commit(job, id, (epoch, lease), block, render_ns) {
+            tracing::warn!(%job, "held block of an earlier lease: {why}");
+            self.ack(id, epoch, lease);
+            return;
+        }
+        self.adopted
+            .insert((job, bucket), (render_ns as f64 * 1e-9).max(1e-6));
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.recovery.blocks_adopted += 1;
+        }
+        tracing::info!(%job, epoch, %lease, "held block of an earlier incarnation merged");
+        self.ack(id, epoch, lease);
+    }
+
+    fn stale(&mut self, job: JobId) {
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.recovery.blocks_stale += 1;
+        }
+    }
+
+    /// Merges a block the scheduler (or recovery) said to merge, and journals it.
+    fn commit(
+        &mut self,
+        job: JobId,
+        id: WorkerId,
+        (epoch, lease): (u64, LeaseId),
+        block: PixelBlock,
+        render_ns: u64,
+    ) -> Result<(), String> {
+        let j = self
+            .jobs
+            .get_mut(&job)
+            .expect("scheduler knows only our jobs");
+        // The lease's bucket lies inside the film by construction.
+        j.film
+            .merge(&block)
+            .map_err(|e| format!("block for lease {lease}: {e}"))?;
+        let samples = block.bucket.sample_count();
+        j.samples_done += samples;
+        j.blocks.push(rayfarm_protocol::BlockRecord {
+            bucket: block.bucket,
+            worker: id,
+            render_s: (render_ns as f64 * 1e-9) as f32,
+        });
+        if j.in_flight
+            .iter()
+            .any(|f| crate::durable::inside(&block.bucket, f))
+        {
+            j.recovery.samples_rerendered += samples;
+        }
+        if let Some(n) = self.nodes.get_mut(&id) {
+            n.buckets_done += 1;
+            n.samples_done += samples;
+            n.render_ns += render_ns as u128;
+        }
+        self.journal(Record::BlockCommitted {
+            job,
+            epoch,
+            lease,
+            block,
+        });
+        Ok(())
     }
 
     /// Cancels a job; returns its state afterwards, or `None` if unknown.
@@ -443,9 +701,10 @@ impl State {
             return;
         }
         j.state = state;
-        j.error = error;
+        j.error = error.clone();
         j.finished = Some(Instant::now());
         j.assets = AssetStore::default();
+        self.journal(Record::JobEnded { job, state, error });
         self.sched.cancel_job(job);
         self.drop_job_on_workers(job);
     }
@@ -469,6 +728,8 @@ impl State {
                     j.error = Some(format!("writing the image: {e}"));
                 }
             }
+            let (state, error) = (j.state, j.error.clone());
+            self.journal(Record::JobEnded { job, state, error });
         }
     }
 
@@ -477,6 +738,24 @@ impl State {
         while let Some(out) = self.sched.poll() {
             match out {
                 Output::Assign(a) => {
+                    self.leases.insert(a.lease, (a.worker, a.job, a.index));
+                    if let Some(secs) = self.adopted.remove(&(a.job, a.bucket)) {
+                        // Its block is merged already (held through a restart): settle
+                        // the lease at once and give the worker its slot back.
+                        let now = self.now();
+                        let v = self
+                            .sched
+                            .on_block_done(a.worker, a.lease, &a.bucket, secs, now);
+                        debug_assert!(matches!(v, Verdict::Merge { .. }), "{v:?}");
+                        self.sched.on_bucket_requested(a.worker, 1, now);
+                        continue;
+                    }
+                    self.journal(Record::LeaseGranted {
+                        job: a.job,
+                        epoch: self.incarnation,
+                        lease: a.lease,
+                        bucket: a.bucket,
+                    });
                     let (Some(j), Some(n)) =
                         (self.jobs.get_mut(&a.job), self.nodes.get_mut(&a.worker))
                     else {
@@ -619,7 +898,7 @@ impl State {
                     height: j.film.height(),
                     spp: j.description.sampler.samples_per_pixel,
                     buckets: j.buckets,
-                    buckets_done: c.merged,
+                    buckets_done: c.merged + j.buckets_recovered,
                     samples_done: j.samples_done,
                     samples_total: j.samples_total,
                     reassigned: c.reassigned,
@@ -640,6 +919,7 @@ impl State {
                         .map(|t| t.duration_since(self.epoch).as_secs_f64()),
                     adaptive: j.adaptive.as_ref().map(Plan::progress),
                     estimated_error: j.estimated_error,
+                    recovery: (j.recovery != Recovery::default()).then_some(j.recovery),
                 }
             })
             .collect();

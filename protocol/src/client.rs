@@ -196,6 +196,35 @@ pub struct JobStatus {
     /// ([`rayfarm_core::estimate`]): set once every bucket has merged, `None` before and
     /// for jobs that failed or were cancelled before that.
     pub estimated_error: Option<ErrorEstimate>,
+    /// What master restarts did to this job; `None` for a job that lived through none.
+    #[serde(default)]
+    pub recovery: Option<Recovery>,
+}
+
+/// A job's account of master restarts: what was reloaded from the data dir, what had
+/// to be rendered again, and what workers delivered from before the restart.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Recovery {
+    /// Master restarts the job lived through.
+    pub restarts: u32,
+    /// Committed blocks reloaded from the checkpoint and journal (never rendered again).
+    pub blocks_recovered: u32,
+    /// Samples in those.
+    pub samples_recovered: u64,
+    /// Buckets queued again because their lease was in flight (granted, not committed)
+    /// at the restart; they are the only work a restart can make the farm redo.
+    pub in_flight: u32,
+    /// Samples in those.
+    pub samples_in_flight: u64,
+    /// Of the in-flight samples, those rendered again since (not delivered by a worker
+    /// that held them).
+    pub samples_rerendered: u64,
+    /// Blocks of leases from an earlier incarnation that workers held and delivered,
+    /// merged instead of being rendered again.
+    pub blocks_adopted: u32,
+    /// Blocks of earlier leases dropped (their bucket was committed, taken by another
+    /// lease, or cut differently since).
+    pub blocks_stale: u32,
 }
 
 /// A worker's connection state, as the master sees it.

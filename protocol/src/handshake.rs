@@ -10,7 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Version of the message set. Bumped whenever any message changes shape.
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;
 
 /// Version of the renderer whose blocks may be merged together. The workspace
 /// shares one version number, so this tracks `rayfarm-core`'s.

@@ -24,7 +24,7 @@ pub mod worker;
 
 pub use client::{
     BlockRecord, ClientToMaster, JobReport, JobState, JobStatus, MasterToClient, NodeState,
-    NodeStatus, StatusReport, Submission,
+    NodeStatus, Recovery, StatusReport, Submission,
 };
 pub use frame::{DEFAULT_MAX_FRAME, FrameCodec, FrameError, HEADER_LEN};
 pub use handshake::{Hello, HelloReply, PROTOCOL_VERSION, RENDERER_VERSION, Role, VersionMismatch};

@@ -61,10 +61,17 @@ pub enum WorkerToMaster {
         /// Content hashes wanted.
         ids: Vec<AssetId>,
     },
-    /// As soon as a bucket is rendered: its sums. Idempotent on the master's side.
+    /// As soon as a bucket is rendered: its sums. Idempotent on the master's side. The
+    /// worker holds the block until [`MasterToWorker::BlockAck`] and sends it again on
+    /// its next connection if none came (to the same master or one restarted since).
     BlockDone {
         /// The lease the bucket was assigned under.
         lease: LeaseId,
+        /// The master incarnation that issued the lease ([`MasterToWorker::Registered`]):
+        /// `(epoch, lease)` is the lease's fencing token, unique across master restarts.
+        epoch: u64,
+        /// The lease's job (a restarted master no longer knows the lease).
+        job: JobId,
         /// The sums; `block.bucket` must equal the lease's bucket.
         block: PixelBlock,
         /// Wall-clock nanoseconds the worker spent rendering it.
@@ -124,6 +131,9 @@ pub enum MasterToWorker {
         worker: WorkerId,
         /// How often to heartbeat, in milliseconds.
         heartbeat_ms: u32,
+        /// The master's incarnation: increases at every master start on the same data
+        /// dir. Every lease of this connection belongs to it.
+        epoch: u64,
     },
     /// Before the first bucket of a job reaches this worker: the scene, as data.
     Job {
@@ -174,6 +184,16 @@ pub enum MasterToWorker {
         /// The lease.
         lease: LeaseId,
     },
+    /// The master is done with the block of lease `(epoch, lease)`: merged and on disk
+    /// (journalled and synced), or dropped for good (a duplicate, a stale lease, a job
+    /// gone). The worker forgets the block; until then it keeps it and re-sends it on
+    /// every new connection.
+    BlockAck {
+        /// The block's master incarnation.
+        epoch: u64,
+        /// Its lease.
+        lease: LeaseId,
+    },
 }
 
 #[cfg(test)]
@@ -197,6 +217,8 @@ mod tests {
         let payload = postcard::to_stdvec(&block.pixels).unwrap().len();
         let msg = WorkerToMaster::BlockDone {
             lease: LeaseId(7),
+            epoch: 3,
+            job: JobId(2),
             block,
             render_ns: 123_456,
         };

@@ -5,13 +5,19 @@
 //! `session`: keeps `threads + 1` buckets in flight, builds each job's scene once,
 //! fetches missing assets by hash into the on-disk cache, reports progress, shrinks and
 //! cancels buckets on request) and **draining** (after SIGTERM/SIGINT: hands back
-//! queued buckets, finishes those on the render threads, says goodbye). A version
-//! mismatch is the one error that ends the daemon: retrying cannot fix it.
+//! queued buckets, finishes those on the render threads, waits a little for the
+//! acknowledgement of its last blocks, says goodbye). A version mismatch is the one
+//! error that ends the daemon: retrying cannot fix it.
+//!
+//! Losing the master does not stop the work: what the render threads hold goes on
+//! rendering while the daemon is offline, and the finished blocks are kept (large
+//! ones on disk) until a master acknowledges them — the same one after a network cut,
+//! or a restarted one on the same address ([`crate::session`] has the details).
 
 use std::future::Future;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::AtomicU64;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use tokio::net::TcpStream;
@@ -20,7 +26,7 @@ use tokio::sync::{mpsc, watch};
 use crate::cache::AssetCache;
 use crate::pool::Pool;
 use crate::render::Renderer;
-use crate::session::{End, Session};
+use crate::session::{End, Holdings, Session};
 use crate::sysreport::SysProbe;
 
 /// How a worker runs.
@@ -43,6 +49,9 @@ pub struct Config {
     /// Percent of the time each render thread may be busy, 1–100: after each row it
     /// sleeps so that busy / (busy + sleep) = `cpu_limit` / 100.
     pub cpu_limit: u32,
+    /// Unacknowledged blocks larger than this many bytes (in memory) are spilled to
+    /// `cache_dir/held/` while the master is unreachable.
+    pub spill_over: usize,
 }
 
 impl Config {
@@ -57,6 +66,7 @@ impl Config {
             backoff_max: Duration::from_secs(10),
             progress_interval: Duration::from_millis(100),
             cpu_limit: 100,
+            spill_over: 1 << 20,
         }
     }
 }
@@ -78,6 +88,11 @@ pub struct Stats {
     pub first_block_ns: AtomicU64,
     /// Sessions established with a master.
     pub sessions: AtomicU64,
+    /// Blocks sent again on a later connection (held while the master was unreachable
+    /// or before it acknowledged them).
+    pub blocks_resent: AtomicU64,
+    /// Blocks finished while no master was connected.
+    pub blocks_offline: AtomicU64,
 }
 
 /// Why the daemon stopped with an error.
@@ -149,9 +164,24 @@ impl Worker {
             self.config.cpu_limit.clamp(1, 100),
             done_tx,
         );
+        let spill_dir = self.config.cache_dir.join("held");
+        let mut held =
+            Holdings::open(spill_dir.clone(), self.config.spill_over).map_err(|source| {
+                WorkerError::Cache {
+                    path: spill_dir,
+                    source,
+                }
+            })?;
         let mut probe = SysProbe::new();
         let mut backoff = self.config.backoff_min;
         let mut session_no = 0u64;
+        // Offline, finished blocks are kept for the next master (large ones on disk).
+        let offline = |held: &mut Holdings, done| {
+            if held.finish(done).is_some() {
+                self.stats.blocks_offline.fetch_add(1, Ordering::Relaxed);
+                held.spill_large();
+            }
+        };
         loop {
             if *drain.borrow() {
                 return Ok(());
@@ -160,34 +190,41 @@ impl Worker {
                 Duration::from_secs(5),
                 TcpStream::connect(&self.config.master),
             );
-            let attempt = tokio::select! {
-                r = connect => r.map_err(|_| "connect timed out".to_string()).and_then(|r| r.map_err(|e| e.to_string())),
-                _ = drain.changed() => return Ok(()),
+            tokio::pin!(connect);
+            let attempt = loop {
+                tokio::select! {
+                    r = &mut connect => break r.map_err(|_| "connect timed out".to_string()).and_then(|r| r.map_err(|e| e.to_string())),
+                    Some(done) = done_rx.recv() => offline(&mut held, done),
+                    _ = drain.changed() => return Ok(()),
+                }
             };
             match attempt {
                 Ok(socket) => {
                     session_no += 1;
-                    let mut s = Session::new(session_no, &self, &cache, &pool, start);
+                    let mut s = Session::new(session_no, &self, &cache, &pool, start, &mut held);
                     match s.run(socket, &mut probe, &mut done_rx, &mut drain).await {
                         Ok(End::Drained) => return Ok(()),
                         Ok(End::Lost(why)) => {
-                            tracing::warn!(master = %self.config.master, "connection lost: {why}");
+                            tracing::warn!(master = %self.config.master, held = held.unacked(), "connection lost: {why}");
                             backoff = self.config.backoff_min;
                         }
                         Err(e) => return Err(e),
                     }
-                    // Whatever the lost session had queued or running belongs to leases
-                    // the master will reassign.
-                    s.abandon();
-                    pool.take_queued(|t| t.session == session_no);
+                    // The leases on the threads and in the queue go on rendering.
+                    held.went_offline();
                 }
                 Err(e) => {
                     tracing::info!(master = %self.config.master, "cannot connect: {e}; retrying in {backoff:?}")
                 }
             }
-            tokio::select! {
-                _ = tokio::time::sleep(backoff) => {}
-                _ = drain.changed() => return Ok(()),
+            let sleep = tokio::time::sleep(backoff);
+            tokio::pin!(sleep);
+            loop {
+                tokio::select! {
+                    _ = &mut sleep => break,
+                    Some(done) = done_rx.recv() => offline(&mut held, done),
+                    _ = drain.changed() => return Ok(()),
+                }
             }
             backoff = (backoff * 2).min(self.config.backoff_max);
         }

@@ -1,18 +1,26 @@
-//! The awake state: one connection's worth of work with a master.
+//! The awake state: one connection's worth of work with a master, and what the worker
+//! holds from one connection to the next.
 //!
-//! Owns the handshake and registration, the in-flight leases (waiting for a scene,
-//! queued, or on a render thread), asset fetching, per-job scene builds, heartbeats and
-//! progress reports, and the answers to shrink and cancel. It holds no state across
-//! connections: a new session starts empty, and the daemon clears what the old one
-//! left queued. It must not render (the pool does) nor touch the disk (the cache does).
+//! A [`Session`] owns the handshake and registration, asset fetching, per-job scene
+//! builds, heartbeats and progress reports, and the answers to shrink and cancel.
+//! [`Holdings`] outlive it: the leases on the render threads or queued for them
+//! (they keep rendering while the master is unreachable), the built scenes they need,
+//! and every finished block the master has not acknowledged (`BlockAck`). A new
+//! session sends those blocks again first, then asks only for the slots the held
+//! leases leave free. Leases are keyed by `(epoch, lease)`, the master incarnation
+//! and the lease id, since a restarted master counts lease ids from 1 again. Large
+//! blocks finished while offline are spilled to `CACHE_DIR/held/` (and delivered by
+//! the next worker process on this cache dir if this one dies). Rendering is the
+//! pool's; the asset files are the cache's.
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use futures::{SinkExt, StreamExt};
-use rayfarm_core::{AssetId, AssetStore, Bucket, SceneDescription};
+use rayfarm_core::{AssetId, AssetStore, Bucket, PixelBlock, SceneDescription};
 use rayfarm_protocol::handshake::check_versions;
 use rayfarm_protocol::{
     DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, JobId, LeaseId, LeaseProgress,
@@ -57,31 +65,228 @@ type BuiltTx = mpsc::UnboundedSender<(JobId, Result<Arc<dyn BuiltScene>, String>
 
 type Conn = Framed<Counting<TcpStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
+/// How long a drain waits for the acknowledgement of its last blocks.
+const ACK_PATIENCE: Duration = Duration::from_secs(5);
+
+/// A lease as the worker keeps it: `(master epoch, lease id)`.
+pub(crate) type Key = (u64, LeaseId);
+
 /// A lease handed to the pool (queued or on a render thread).
 struct Held {
     job: JobId,
     bucket: Bucket,
+    /// The session that was assigned it: only that session reports its progress.
+    session: u64,
     /// The pool's task shares it: shrink, cancel and progress go through it.
     control: Arc<Control>,
 }
 
+/// A finished block the master has not acknowledged.
+enum Unacked {
+    /// In memory.
+    Memory {
+        job: JobId,
+        block: PixelBlock,
+        render_ns: u64,
+    },
+    /// Spilled: the file holds the encoded `BlockDone`.
+    Disk { job: JobId, path: PathBuf },
+}
+
+/// What the worker holds across connections. See the module docs.
+pub(crate) struct Holdings {
+    jobs: HashMap<JobId, JobSlot>,
+    /// Leases on the render threads or queued for them; a lease leaves when its block
+    /// is finished, or at once when it is cancelled or shrunk to nothing.
+    in_pool: BTreeMap<Key, Held>,
+    /// Where the blocks of recently finished leases ended (`FINISHED_KEPT` newest), to
+    /// answer a shrink that crossed the block on the wire.
+    finished: BTreeMap<Key, u32>,
+    /// Finished blocks not yet acknowledged, oldest lease first.
+    unacked: BTreeMap<Key, Unacked>,
+    /// `CACHE_DIR/held`.
+    spill_dir: PathBuf,
+    /// Blocks larger than this (in memory) are spilled while offline.
+    spill_over: usize,
+}
+
+impl Holdings {
+    /// Nothing held yet but the blocks a previous process spilled to `spill_dir`.
+    pub(crate) fn open(spill_dir: PathBuf, spill_over: usize) -> std::io::Result<Self> {
+        std::fs::create_dir_all(&spill_dir)?;
+        let mut unacked = BTreeMap::new();
+        for entry in std::fs::read_dir(&spill_dir)? {
+            let path = entry?.path();
+            let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            let parts: Vec<u64> = name
+                .strip_suffix(".blk")
+                .map(|n| n.split('-').filter_map(|p| p.parse().ok()).collect())
+                .unwrap_or_default();
+            match parts[..] {
+                [epoch, lease, job] => {
+                    let job = JobId(job);
+                    unacked.insert((epoch, LeaseId(lease)), Unacked::Disk { job, path });
+                }
+                // A spill cut short by a crash, or not ours.
+                _ => {
+                    let _ = std::fs::remove_file(&path);
+                }
+            }
+        }
+        if !unacked.is_empty() {
+            tracing::info!(blocks = unacked.len(), dir = %spill_dir.display(), "blocks held from before");
+        }
+        Ok(Self {
+            jobs: HashMap::new(),
+            in_pool: BTreeMap::new(),
+            finished: BTreeMap::new(),
+            unacked,
+            spill_dir,
+            spill_over,
+        })
+    }
+
+    /// Blocks waiting for the master's acknowledgement.
+    pub(crate) fn unacked(&self) -> usize {
+        self.unacked.len()
+    }
+
+    /// A render thread is done with a task: records its block as unacknowledged;
+    /// returns its key when there is a block to send.
+    pub(crate) fn finish(&mut self, done: Done) -> Option<Key> {
+        let key = (done.session, done.lease);
+        self.in_pool.remove(&key)?;
+        let block = done.block.filter(|_| self.jobs.contains_key(&done.job))?;
+        self.finished.insert(key, block.bucket.rect.y1);
+        if self.finished.len() > FINISHED_KEPT {
+            self.finished.pop_first();
+        }
+        self.unacked.insert(
+            key,
+            Unacked::Memory {
+                job: done.job,
+                block,
+                render_ns: done.render_ns,
+            },
+        );
+        Some(key)
+    }
+
+    /// The connection is gone: forget jobs whose scene is not built (the master
+    /// requeues their leases), spill large blocks.
+    pub(crate) fn went_offline(&mut self) {
+        self.jobs.retain(|_, slot| slot.scene.is_some());
+        self.spill_large();
+    }
+
+    /// Writes blocks larger than `spill_over` to `spill_dir` (temporary name, then
+    /// renamed, so a crash never leaves half a block under a real name).
+    pub(crate) fn spill_large(&mut self) {
+        let size = std::mem::size_of::<rayfarm_core::PixelSums>();
+        for (&(epoch, lease), u) in self.unacked.iter_mut() {
+            let Unacked::Memory {
+                job,
+                block,
+                render_ns,
+            } = u
+            else {
+                continue;
+            };
+            if block.pixels.len() * size <= self.spill_over {
+                continue;
+            }
+            let (job, path) = (
+                *job,
+                self.spill_dir
+                    .join(format!("{epoch}-{}-{}.blk", lease.0, job.0)),
+            );
+            let msg = block_done((epoch, lease), job, block.clone(), *render_ns);
+            let tmp = path.with_extension("tmp");
+            let written = postcard::to_stdvec(&msg)
+                .map_err(std::io::Error::other)
+                .and_then(|bytes| std::fs::write(&tmp, bytes))
+                .and_then(|()| std::fs::rename(&tmp, &path));
+            match written {
+                Ok(()) => *u = Unacked::Disk { job, path },
+                Err(e) => tracing::warn!(path = %path.display(), "cannot spill a held block: {e}"),
+            }
+        }
+    }
+
+    /// The message that delivers `key`'s block, read back from disk if spilled.
+    fn message(&self, key: Key) -> Option<WorkerToMaster> {
+        match self.unacked.get(&key)? {
+            Unacked::Memory {
+                job,
+                block,
+                render_ns,
+            } => Some(block_done(key, *job, block.clone(), *render_ns)),
+            Unacked::Disk { path, .. } => match std::fs::read(path)
+                .map_err(|e| e.to_string())
+                .and_then(|b| postcard::from_bytes(&b).map_err(|e| e.to_string()))
+            {
+                Ok(m) => Some(m),
+                Err(e) => {
+                    tracing::warn!(path = %path.display(), "held block unreadable, dropped: {e}");
+                    None
+                }
+            },
+        }
+    }
+
+    /// The master acknowledged `key`'s block.
+    fn acked(&mut self, key: Key) {
+        if let Some(Unacked::Disk { path, .. }) = self.unacked.remove(&key) {
+            let _ = std::fs::remove_file(path);
+        }
+    }
+
+    /// Forgets the blocks of a job the master dropped.
+    fn drop_job_blocks(&mut self, job: JobId) {
+        let keys: Vec<Key> = self
+            .unacked
+            .iter()
+            .filter(|(_, u)| match u {
+                Unacked::Memory { job: j, .. } | Unacked::Disk { job: j, .. } => *j == job,
+            })
+            .map(|(k, _)| *k)
+            .collect();
+        for k in keys {
+            self.acked(k);
+        }
+    }
+}
+
+fn block_done(
+    (epoch, lease): Key,
+    job: JobId,
+    block: PixelBlock,
+    render_ns: u64,
+) -> WorkerToMaster {
+    WorkerToMaster::BlockDone {
+        lease,
+        epoch,
+        job,
+        block,
+        render_ns,
+    }
+}
+
 /// One connection's worth of state.
 pub(crate) struct Session<'a> {
-    /// Tags this session's tasks; results tagged otherwise are dropped.
+    /// This session's number: tells its leases from those held over.
     no: u64,
+    /// The master's incarnation, from `Registered`: every lease of this session has it.
+    epoch: u64,
     worker: &'a Worker,
     cache: &'a AssetCache,
     pool: &'a Pool,
     /// When the daemon started, for the first-block figure.
     start: Instant,
-    jobs: HashMap<JobId, JobSlot>,
-    /// Leases on the render threads or queued for them; a lease leaves when its block
-    /// is sent, or at once when it is cancelled or shrunk to nothing.
-    in_pool: BTreeMap<LeaseId, Held>,
-    /// Where the blocks of recently finished leases ended (`FINISHED_KEPT` newest), to
-    /// answer a shrink that crossed the block on the wire.
-    finished: BTreeMap<LeaseId, u32>,
+    held: &'a mut Holdings,
     draining: bool,
+    /// When the render threads emptied during a drain (acknowledgements awaited since).
+    drained_at: Option<Instant>,
 }
 
 impl<'a> Session<'a> {
@@ -92,17 +297,18 @@ impl<'a> Session<'a> {
         cache: &'a AssetCache,
         pool: &'a Pool,
         start: Instant,
+        held: &'a mut Holdings,
     ) -> Self {
         Self {
             no,
+            epoch: 0,
             worker,
             cache,
             pool,
             start,
-            jobs: HashMap::new(),
-            in_pool: BTreeMap::new(),
-            finished: BTreeMap::new(),
+            held,
             draining: false,
+            drained_at: None,
         }
     }
 
@@ -166,8 +372,10 @@ impl<'a> Session<'a> {
             Some(Ok(MasterToWorker::Registered {
                 worker,
                 heartbeat_ms,
+                epoch,
             })) => {
-                tracing::info!(%worker, master = %cfg.master, threads, cpu_limit = cfg.cpu_limit, "registered");
+                tracing::info!(%worker, epoch, master = %cfg.master, threads, cpu_limit = cfg.cpu_limit, "registered");
+                self.epoch = epoch;
                 Duration::from_millis(heartbeat_ms.max(50) as u64)
             }
             Some(Ok(other)) => return Ok(End::Lost(format!("expected Registered, got {other:?}"))),
@@ -175,8 +383,30 @@ impl<'a> Session<'a> {
             None => return Ok(End::Lost("closed before registering us".into())),
         };
         self.worker.stats.sessions.fetch_add(1, Ordering::Relaxed);
-        // Keep one bucket more than the threads can render, so none waits on a round trip.
-        let mut out = vec![WorkerToMaster::Request { count: threads + 1 }];
+        // Blocks held from before first, oldest lease first.
+        let keep: BTreeSet<JobId> = self.held.in_pool.values().map(|h| h.job).collect();
+        self.held.jobs.retain(|job, _| keep.contains(job));
+        let mut out = Vec::new();
+        let keys: Vec<Key> = self.held.unacked.keys().copied().collect();
+        for key in keys {
+            match self.held.message(key) {
+                Some(m) => out.push(m),
+                None => self.held.acked(key),
+            }
+        }
+        if !out.is_empty() {
+            tracing::info!(blocks = out.len(), "delivering held blocks");
+            let stats = &self.worker.stats;
+            stats
+                .blocks_resent
+                .fetch_add(out.len() as u64, Ordering::Relaxed);
+        }
+        // Keep one bucket more than the threads can render, so none waits on a round
+        // trip; leases held over from before take their share.
+        let free = (threads + 1).saturating_sub(self.held.in_pool.len() as u32);
+        if free > 0 {
+            out.push(WorkerToMaster::Request { count: free });
+        }
         let (built_tx, mut built_rx) = mpsc::unbounded_channel();
         let mut beat = tokio::time::interval(heartbeat);
         beat.tick().await;
@@ -195,11 +425,20 @@ impl<'a> Session<'a> {
             if let Err(e) = conn.flush().await {
                 return Ok(End::Lost(e.to_string()));
             }
-            if self.draining && self.in_pool.is_empty() {
-                let _ = conn.send(WorkerToMaster::Goodbye).await;
-                let _ = conn.close().await;
-                tracing::info!("drained; goodbye");
-                return Ok(End::Drained);
+            if self.draining && self.held.in_pool.is_empty() {
+                let since = *self.drained_at.get_or_insert_with(Instant::now);
+                if self.held.unacked.is_empty() || since.elapsed() > ACK_PATIENCE {
+                    if !self.held.unacked.is_empty() {
+                        tracing::warn!(
+                            blocks = self.held.unacked.len(),
+                            "leaving without the master's acknowledgement of these blocks"
+                        );
+                    }
+                    let _ = conn.send(WorkerToMaster::Goodbye).await;
+                    let _ = conn.close().await;
+                    tracing::info!("drained; goodbye");
+                    return Ok(End::Drained);
+                }
             }
             tokio::select! {
                 msg = conn.next() => match msg {
@@ -224,29 +463,24 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// The connection is gone: abandon what runs for it (the master reassigns its
-    /// leases). The daemon takes back what is queued.
-    pub(crate) fn abandon(&mut self) {
-        for held in std::mem::take(&mut self.in_pool).into_values() {
-            held.control.cancel();
-        }
-    }
-
-    /// Hands back every lease not yet on a render thread.
+    /// Hands back every lease of this session not yet on a render thread; drops queued
+    /// leases held over from before (the master has requeued them).
     fn start_drain(&mut self, out: &mut Vec<WorkerToMaster>) {
         tracing::info!("draining: returning queued buckets, finishing the rest");
         self.draining = true;
-        let no = self.no;
-        let mut leases: Vec<LeaseId> = self
-            .pool
-            .take_queued(|t| t.session == no)
-            .into_iter()
-            .map(|t| t.lease)
-            .collect();
-        for l in &leases {
-            self.in_pool.remove(l);
+        let mut leases = Vec::new();
+        for t in self.pool.take_queued(|_| true) {
+            let key = (t.session, t.lease);
+            if self
+                .held
+                .in_pool
+                .remove(&key)
+                .is_some_and(|h| h.session == self.no)
+            {
+                leases.push(t.lease);
+            }
         }
-        for slot in self.jobs.values_mut() {
+        for slot in self.held.jobs.values_mut() {
             leases.extend(slot.waiting.drain(..).map(|(l, _)| l));
         }
         if !leases.is_empty() {
@@ -270,6 +504,15 @@ impl<'a> Session<'a> {
         match msg {
             MasterToWorker::Registered { .. } => return Some(End::Lost("registered twice".into())),
             MasterToWorker::Job { job, description } => {
+                if self
+                    .held
+                    .jobs
+                    .get(&job)
+                    .is_some_and(|s| s.scene.is_some() && *s.description == *description)
+                {
+                    // Built before a reconnection: nothing to fetch or build.
+                    return None;
+                }
                 let mut slot = JobSlot {
                     description: Arc::new(*description),
                     assets: AssetStore::default(),
@@ -295,7 +538,7 @@ impl<'a> Session<'a> {
                         ids: slot.missing.iter().copied().collect(),
                     });
                 }
-                self.jobs.insert(job, slot);
+                self.held.jobs.insert(job, slot);
                 self.maybe_build(job, built_tx);
             }
             MasterToWorker::Asset { id, bytes } => {
@@ -313,7 +556,7 @@ impl<'a> Session<'a> {
                     tracing::warn!(dir = %self.cache.dir().display(), "cannot cache asset: {e}");
                 }
                 let mut waiting = Vec::new();
-                for (job, slot) in &mut self.jobs {
+                for (job, slot) in &mut self.held.jobs {
                     if slot.missing.remove(&id) {
                         slot.assets
                             .insert_verified(id, bytes.clone())
@@ -332,7 +575,7 @@ impl<'a> Session<'a> {
                     });
                     return None;
                 }
-                match self.jobs.get_mut(&job) {
+                match self.held.jobs.get_mut(&job) {
                     Some(slot) => match &slot.scene {
                         Some(scene) => {
                             let scene = scene.clone();
@@ -349,14 +592,14 @@ impl<'a> Session<'a> {
             }
             MasterToWorker::DropJob { job } => {
                 let mut freed = 0;
-                if let Some(slot) = self.jobs.remove(&job) {
+                if let Some(slot) = self.held.jobs.remove(&job) {
                     freed += slot.waiting.len() as u32;
                 }
                 // Queued buckets are taken back, running ones abandoned at their next row:
                 // the master would ignore their blocks.
-                let no = self.no;
-                self.pool.take_queued(|t| t.session == no && t.job == job);
-                self.in_pool.retain(|_, held| {
+                self.pool.take_queued(|t| t.job == job);
+                self.held.drop_job_blocks(job);
+                self.held.in_pool.retain(|_, held| {
                     let keep = held.job != job;
                     if !keep {
                         held.control.cancel();
@@ -368,6 +611,7 @@ impl<'a> Session<'a> {
             }
             MasterToWorker::Shrink { lease, rows_end } => self.on_shrink(lease, rows_end, out),
             MasterToWorker::Cancel { lease } => self.on_cancel(lease, out),
+            MasterToWorker::BlockAck { epoch, lease } => self.held.acked((epoch, lease)),
             MasterToWorker::Error { message } => {
                 return Some(End::Lost(format!(
                     "the master closed the connection: {message}"
@@ -379,16 +623,18 @@ impl<'a> Session<'a> {
 
     fn push(&mut self, lease: LeaseId, job: JobId, bucket: Bucket, scene: Arc<dyn BuiltScene>) {
         let control = Arc::new(Control::new(&bucket));
-        self.in_pool.insert(
-            lease,
+        self.held.in_pool.insert(
+            (self.epoch, lease),
             Held {
                 job,
                 bucket,
+                session: self.no,
                 control: control.clone(),
             },
         );
+        // The pool's tag is the epoch: with the lease id, unique across master restarts.
         self.pool.push(Task {
-            session: self.no,
+            session: self.epoch,
             lease,
             job,
             bucket,
@@ -399,7 +645,7 @@ impl<'a> Session<'a> {
 
     /// Takes `lease` out of a job's waiting list (its scene is not built yet).
     fn take_waiting(&mut self, lease: LeaseId) -> Option<Bucket> {
-        self.jobs.values_mut().find_map(|slot| {
+        self.held.jobs.values_mut().find_map(|slot| {
             let i = slot.waiting.iter().position(|(l, _)| *l == lease)?;
             Some(slot.waiting.remove(i).1)
         })
@@ -407,13 +653,13 @@ impl<'a> Session<'a> {
 
     /// Takes `lease` out of the pool's queue, if no thread has started it.
     fn take_queued(&mut self, lease: LeaseId) -> bool {
-        let no = self.no;
+        let epoch = self.epoch;
         let taken = !self
             .pool
-            .take_queued(|t| t.session == no && t.lease == lease)
+            .take_queued(|t| t.session == epoch && t.lease == lease)
             .is_empty();
         if taken {
-            self.in_pool.remove(&lease);
+            self.held.in_pool.remove(&(epoch, lease));
         }
         taken
     }
@@ -422,7 +668,7 @@ impl<'a> Session<'a> {
     /// has forgotten, gets no answer (the master has its block or never leased it here).
     fn on_shrink(&mut self, lease: LeaseId, rows_end: u32, out: &mut Vec<WorkerToMaster>) {
         let not_started = self.take_waiting(lease).or_else(|| {
-            let bucket = self.in_pool.get(&lease)?.bucket;
+            let bucket = self.held.in_pool.get(&(self.epoch, lease))?.bucket;
             self.take_queued(lease).then_some(bucket)
         });
         if let Some(bucket) = not_started {
@@ -433,10 +679,11 @@ impl<'a> Session<'a> {
             self.refill(1, out);
             return;
         }
-        let (rows_end, ended) = if let Some(held) = self.in_pool.get(&lease) {
+        let key = (self.epoch, lease);
+        let (rows_end, ended) = if let Some(held) = self.held.in_pool.get(&key) {
             let end = held.control.shrink(rows_end);
             (end, end == held.bucket.rect.y0)
-        } else if let Some(&end) = self.finished.get(&lease) {
+        } else if let Some(&end) = self.held.finished.get(&key) {
             (end, false)
         } else {
             tracing::debug!(%lease, "shrink of a lease we do not hold: ignored");
@@ -446,7 +693,7 @@ impl<'a> Session<'a> {
         out.push(WorkerToMaster::Shrunk { lease, rows_end });
         if ended {
             // Taken by a thread but no row started: it stops at once and sends nothing.
-            if let Some(held) = self.in_pool.remove(&lease) {
+            if let Some(held) = self.held.in_pool.remove(&key) {
                 held.control.cancel();
             }
             self.refill(1, out);
@@ -458,7 +705,7 @@ impl<'a> Session<'a> {
     fn on_cancel(&mut self, lease: LeaseId, out: &mut Vec<WorkerToMaster>) {
         let held = self.take_waiting(lease).is_some() || self.take_queued(lease);
         let held = held
-            || match self.in_pool.remove(&lease) {
+            || match self.held.in_pool.remove(&(self.epoch, lease)) {
                 Some(h) => {
                     h.control.cancel();
                     true
@@ -473,15 +720,17 @@ impl<'a> Session<'a> {
     /// One entry per held lease, `None` when there are none.
     fn progress(&self) -> Option<WorkerToMaster> {
         let mut leases: Vec<LeaseProgress> = self
+            .held
             .in_pool
             .iter()
-            .map(|(&lease, held)| LeaseProgress {
+            .filter(|(_, held)| held.session == self.no)
+            .map(|(&(_, lease), held)| LeaseProgress {
                 lease,
                 started: held.control.started(),
                 rows_done: held.control.rows_done(),
             })
             .collect();
-        for slot in self.jobs.values() {
+        for slot in self.held.jobs.values() {
             leases.extend(slot.waiting.iter().map(|&(lease, _)| LeaseProgress {
                 lease,
                 started: false,
@@ -494,7 +743,7 @@ impl<'a> Session<'a> {
 
     /// Builds a job's scene once all its assets are here, off the async threads.
     fn maybe_build(&mut self, job: JobId, built_tx: &BuiltTx) {
-        let Some(slot) = self.jobs.get(&job) else {
+        let Some(slot) = self.held.jobs.get(&job) else {
             return;
         };
         if !slot.missing.is_empty() || slot.scene.is_some() {
@@ -514,7 +763,7 @@ impl<'a> Session<'a> {
         result: Result<Arc<dyn BuiltScene>, String>,
         out: &mut Vec<WorkerToMaster>,
     ) {
-        let Some(slot) = self.jobs.get_mut(&job) else {
+        let Some(slot) = self.held.jobs.get_mut(&job) else {
             return;
         };
         match result {
@@ -528,7 +777,7 @@ impl<'a> Session<'a> {
             }
             Err(error) => {
                 tracing::error!(%job, "cannot build the scene: {error}");
-                let slot = self.jobs.remove(&job).expect("present");
+                let slot = self.held.jobs.remove(&job).expect("present");
                 out.push(WorkerToMaster::JobFailed { job, error });
                 self.refill(slot.waiting.len() as u32, out);
             }
@@ -536,18 +785,17 @@ impl<'a> Session<'a> {
     }
 
     fn on_done(&mut self, done: Done, out: &mut Vec<WorkerToMaster>) {
-        if done.session != self.no || self.in_pool.remove(&done.lease).is_none() {
-            // An old session's, or cancelled (the slot was refilled then).
+        let Some(key) = self.held.finish(done) else {
+            // Cancelled or dropped (the slot was refilled then).
             return;
-        }
+        };
         // Ask for the next bucket before sending this one: the request is a few bytes
         // and must not wait behind a large block on a slow link.
         self.refill(1, out);
-        if let Some(block) = done.block.filter(|_| self.jobs.contains_key(&done.job)) {
-            self.finished.insert(done.lease, block.bucket.rect.y1);
-            if self.finished.len() > FINISHED_KEPT {
-                self.finished.pop_first();
-            }
+        let Some(msg) = self.held.message(key) else {
+            return;
+        };
+        if let WorkerToMaster::BlockDone { block, .. } = &msg {
             let stats = &self.worker.stats;
             if stats.blocks_sent.fetch_add(1, Ordering::Relaxed) == 0 {
                 let ns = self.start.elapsed().as_nanos() as u64;
@@ -557,11 +805,7 @@ impl<'a> Session<'a> {
             stats
                 .samples_sent
                 .fetch_add(block.bucket.sample_count(), Ordering::Relaxed);
-            out.push(WorkerToMaster::BlockDone {
-                lease: done.lease,
-                block,
-                render_ns: done.render_ns,
-            });
         }
+        out.push(msg);
     }
 }

@@ -1,4 +1,5 @@
-//! The worker's side of progress, shrink and cancel (protocol 2), against a scripted
+//! The worker's side of progress, shrink and cancel (protocol 2), and of holding work
+//! through a lost connection or a master restart (protocol 5), against a scripted
 //! master on loopback: each test says what the master sends and checks, message by
 //! message, what the worker answers.
 
@@ -101,26 +102,29 @@ impl Script {
 
     /// Registers the worker on `self.conn`, checks its first request, sends the job.
     async fn register(&mut self) {
+        self.welcome(1).await;
+        self.expect_request(self.threads + 1).await;
+        self.send_job().await;
+    }
+
+    /// Answers the worker's `Register` as master incarnation `epoch`.
+    async fn welcome(&mut self, epoch: u64) {
         assert!(matches!(self.next().await, WorkerToMaster::Register(_)));
         self.send(MasterToWorker::Registered {
-            worker: WorkerId(1),
+            worker: WorkerId(epoch),
             heartbeat_ms: 60_000,
+            epoch,
         })
         .await;
-        self.expect_request(self.threads + 1).await;
+    }
+
+    async fn send_job(&mut self) {
         let description = Box::new(self.description.clone());
         self.send(MasterToWorker::Job {
             job: JOB,
             description,
         })
         .await;
-    }
-
-    /// Closes the connection and takes the worker's next one.
-    async fn reconnect(&mut self) {
-        let _ = self.conn.close().await;
-        self.conn = accept(&self.listener).await;
-        self.register().await;
     }
 
     async fn send(&mut self, msg: MasterToWorker) {
@@ -155,10 +159,17 @@ impl Script {
         }
     }
 
-    /// A finished bucket: the worker asks for the next one first, then sends the block.
+    /// A finished bucket: the worker asks for the next one first, then sends the block,
+    /// which the master acknowledges.
     async fn block(&mut self) -> (LeaseId, PixelBlock) {
         self.expect_request(1).await;
-        block_done(self.next().await)
+        let (lease, block) = block_done(self.next().await);
+        self.ack(1, lease).await;
+        (lease, block)
+    }
+
+    async fn ack(&mut self, epoch: u64, lease: LeaseId) {
+        self.send(MasterToWorker::BlockAck { epoch, lease }).await;
     }
 
     async fn expect_request(&mut self, count: u32) {
@@ -411,17 +422,50 @@ async fn cancel_of_queued_and_running_buckets_sends_nothing_and_frees_their_slot
 }
 
 #[tokio::test]
-async fn a_lost_connection_abandons_its_running_bucket() {
+async fn a_lost_connection_keeps_rendering_and_delivers_the_block_until_acknowledged() {
     let mut s = Script::start(1).await;
-    s.assign(1, bucket(0, 200)).await;
+    let b = bucket(0, 40);
+    s.assign(1, b).await;
     s.running(1, 1).await;
-    let lost = Instant::now();
-    s.reconnect().await;
-    // The one thread dropped the old session's bucket at its next row.
+    let _ = s.conn.close().await;
+    // The master comes back restarted (incarnation 2): the thread still holds lease 1
+    // of incarnation 1, so the worker asks for one slot, not two.
+    s.conn = accept(&s.listener).await;
+    s.welcome(2).await;
+    s.expect_request(1).await;
+    s.expect_request(1).await;
+    let m = s.next().await;
+    let WorkerToMaster::BlockDone {
+        lease,
+        epoch,
+        job,
+        block,
+        ..
+    } = m
+    else {
+        panic!("expected the held block, got {m:?}");
+    };
+    assert_eq!((lease, epoch, job), (LeaseId(1), 1, JOB));
+    assert_eq!(
+        block,
+        expected(&s.description, &b),
+        "rendered whole, not abandoned"
+    );
+    // Not acknowledged: the next connection gets it again, before anything else.
+    let _ = s.conn.close().await;
+    s.conn = accept(&s.listener).await;
+    s.welcome(3).await;
+    assert_eq!(block_done(s.next().await), (LeaseId(1), block));
+    s.expect_request(2).await;
+    s.ack(1, LeaseId(1)).await;
+    // Acknowledged: the connection after that starts clean.
+    let _ = s.conn.close().await;
+    s.conn = accept(&s.listener).await;
+    s.welcome(4).await;
+    s.expect_request(2).await;
+    s.send_job().await;
     s.assign(2, bucket(0, 1)).await;
     assert_eq!(s.block().await.0, LeaseId(2));
-    let t = lost.elapsed();
-    assert!(t < Duration::from_millis(1000), "lease 2 waited {t:?}");
     s.expect_silence(Duration::from_millis(100)).await;
     s.finish().await;
 }

@@ -465,6 +465,7 @@ mod tests {
             finished_s: Some(11.5),
             estimated_error,
             adaptive: None,
+            recovery: None,
         }
     }
 
