@@ -564,7 +564,7 @@ impl State {
             .on_block_done(holder, lease, &block.bucket, render_secs, now)
         {
             Verdict::Merge { job, .. } => {
-                if let Err(why) = self.commit(job, id, (epoch, lease), block, render_ns) {
+                if let Err(why) = self.commit(job, id, (epoch, lease), block, render_ns, true) {
                     return Reply::Close(why);
                 }
                 self.ack(id, epoch, lease);
@@ -618,7 +618,7 @@ impl State {
             return;
         }
         let bucket = block.bucket;
-        if let Err(why) = self.commit(job, id, (epoch, lease), block, render_ns) {
+        if let Err(why) = self.commit(job, id, (epoch, lease), block, render_ns, false) {
             tracing::warn!(%job, "held block of an earlier lease: {why}");
             self.ack(id, epoch, lease);
             return;
@@ -638,7 +638,9 @@ impl State {
         }
     }
 
-    /// Merges a block the scheduler (or recovery) said to merge, and journals it.
+    /// Merges a block the scheduler said to merge (or one held through a restart), and
+    /// journals it. `rendered_now`: rendered in this incarnation (so, if it was in
+    /// flight at the restart, rendered again).
     fn commit(
         &mut self,
         job: JobId,
@@ -646,6 +648,7 @@ impl State {
         (epoch, lease): (u64, LeaseId),
         block: PixelBlock,
         render_ns: u64,
+        rendered_now: bool,
     ) -> Result<(), String> {
         let j = self
             .jobs
@@ -662,9 +665,10 @@ impl State {
             worker: id,
             render_s: (render_ns as f64 * 1e-9) as f32,
         });
-        if j.in_flight
-            .iter()
-            .any(|f| crate::durable::inside(&block.bucket, f))
+        if rendered_now
+            && j.in_flight
+                .iter()
+                .any(|f| crate::durable::inside(&block.bucket, f))
         {
             j.recovery.samples_rerendered += samples;
         }

@@ -3,6 +3,9 @@
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod farm;
+pub mod proxy;
+
 use std::path::Path;
 use std::sync::Arc;
 use std::time::{Duration, Instant};

@@ -1,0 +1,217 @@
+//! Masters and workers as real processes, for the tests that kill them with SIGKILL,
+//! and the client-side checks those tests make (status over the wire, the fetched
+//! image against a film). Every wait is bounded by [`crate::JOB_TIMEOUT`].
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use rayfarm_core::Film;
+use rayfarm_master::client::Client;
+use rayfarm_protocol::{ClientToMaster, JobId, JobStatus, MasterToClient, StatusReport};
+
+use crate::JOB_TIMEOUT;
+
+/// A `rayfarm-master` process on loopback.
+pub struct MasterProcess {
+    child: Child,
+    /// `127.0.0.1:PORT`, read from the process's "listening on" line.
+    pub addr: String,
+}
+
+impl MasterProcess {
+    /// Starts the master binary `bin` on `data_dir`, listening on `listen` (`127.0.0.1:0`
+    /// for a fresh port, or a port a killed master held), with `heartbeat_ms`.
+    /// Retries a port still in use for a few seconds.
+    pub fn spawn(bin: &str, data_dir: &Path, listen: &str, heartbeat_ms: u64) -> Self {
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let mut child = Command::new(bin)
+                .args([
+                    "--listen",
+                    listen,
+                    "--heartbeat-ms",
+                    &heartbeat_ms.to_string(),
+                ])
+                .arg("--data-dir")
+                .arg(data_dir)
+                .env(
+                    "RUST_LOG",
+                    std::env::var("RAYFARM_TEST_LOG").unwrap_or_else(|_| "warn".into()),
+                )
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("spawning the master binary");
+            let stderr = child.stderr.take().expect("piped");
+            let (tx, rx) = mpsc::channel();
+            // Reads the address, then keeps draining (and echoing) the log.
+            std::thread::spawn(move || {
+                for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                    if let Some(a) = line.strip_prefix("rayfarm-master listening on ") {
+                        let _ = tx.send(a.trim().to_string());
+                    } else {
+                        eprintln!("[master] {line}");
+                    }
+                }
+            });
+            match rx.recv_timeout(Duration::from_secs(30)) {
+                Ok(addr) => return Self { child, addr },
+                Err(_) => {
+                    let status = child.try_wait().ok().flatten();
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    assert!(
+                        Instant::now() < deadline,
+                        "the master on {} never listened on {listen} ({status:?})",
+                        data_dir.display()
+                    );
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+            }
+        }
+    }
+
+    /// SIGKILL: no flush, no goodbye.
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for MasterProcess {
+    fn drop(&mut self) {
+        self.kill9();
+    }
+}
+
+/// A `rayfarm-worker` process.
+pub struct WorkerProcess {
+    child: Child,
+}
+
+impl WorkerProcess {
+    /// Starts the worker binary `bin` for `master` with one thread, its cache in
+    /// `cache`, each thread busy at most `cpu_limit` percent.
+    pub fn spawn(bin: &str, master: &str, name: &str, cache: &Path, cpu_limit: u32) -> Self {
+        let child = Command::new(bin)
+            .args(["--master", master, "--threads", "1", "--name", name])
+            .args(["--cpu-limit", &cpu_limit.to_string(), "--cache-dir"])
+            .arg(cache)
+            .env("RUST_LOG", "error")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawning the worker binary");
+        Self { child }
+    }
+
+    /// SIGKILL.
+    pub fn kill9(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Drop for WorkerProcess {
+    fn drop(&mut self) {
+        self.kill9();
+    }
+}
+
+/// The farm's status, or `None` while the master is unreachable.
+pub async fn status(addr: &str) -> Option<StatusReport> {
+    let ask = async {
+        let mut c = Client::connect(addr).await.ok()?;
+        match c.request(ClientToMaster::Status).await.ok()? {
+            MasterToClient::Status(s) => Some(s),
+            _ => None,
+        }
+    };
+    tokio::time::timeout(Duration::from_secs(5), ask)
+        .await
+        .ok()
+        .flatten()
+}
+
+/// Polls the master at `addr` until job `job`'s status satisfies `pred`.
+pub async fn wait_status(
+    addr: &str,
+    job: JobId,
+    what: &str,
+    pred: impl Fn(&JobStatus) -> bool,
+) -> JobStatus {
+    let start = Instant::now();
+    let mut last = None;
+    loop {
+        if let Some(j) = status(addr)
+            .await
+            .and_then(|s| s.jobs.into_iter().find(|j| j.id == job))
+        {
+            if pred(&j) {
+                return j;
+            }
+            last = Some(j);
+        }
+        assert!(
+            start.elapsed() < JOB_TIMEOUT,
+            "job {job} never {what}: {last:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// Fetches a done job's EXR into `dir`; returns its path.
+pub async fn fetch_exr(addr: &str, job: JobId, dir: &Path) -> PathBuf {
+    let mut c = Client::connect(addr).await.expect("client connects");
+    match c
+        .request(ClientToMaster::Fetch { job })
+        .await
+        .expect("fetch")
+    {
+        MasterToClient::Image { exr, .. } => {
+            let path = dir.join(format!("fetched-{job}.exr"));
+            std::fs::write(&path, exr).unwrap();
+            path
+        }
+        other => panic!("fetch refused: {other:?}"),
+    }
+}
+
+/// The channels of a job's EXR that depend only on the film's sums (render times aside).
+const IMAGE_CHANNELS: [&str; 7] = [
+    "R",
+    "G",
+    "B",
+    "variance.R",
+    "variance.G",
+    "variance.B",
+    "spp",
+];
+
+/// Asserts the EXR at `exr` holds `film`'s image bit for bit: every channel but `time`
+/// equals what the master writes for `film`.
+pub fn assert_exr_is_film(exr: &Path, film: &Film) {
+    let dir = tempfile::tempdir().unwrap();
+    let (want, png) = (dir.path().join("want.exr"), dir.path().join("want.png"));
+    rayfarm_master::output::write(&want, &png, film, vec![]).unwrap();
+    for ch in IMAGE_CHANNELS {
+        let (w1, h1, a) = rayfarm_core::image::read_exr_channel(exr, ch).unwrap();
+        let (w2, h2, b) = rayfarm_core::image::read_exr_channel(&want, ch).unwrap();
+        assert_eq!((w1, h1), (w2, h2), "{ch}: size");
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        if let Some(i) = bits(&a).iter().zip(bits(&b)).position(|(x, y)| *x != y) {
+            panic!(
+                "channel {ch} differs first at pixel ({}, {}): {} vs {}",
+                i as u32 % w1,
+                i as u32 / w1,
+                a[i],
+                b[i]
+            );
+        }
+    }
+}
