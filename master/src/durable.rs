@@ -26,7 +26,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 use rayfarm_core::{AssetStore, Bucket, Film, Rect, SceneDescription};
@@ -53,6 +53,30 @@ impl Default for Durability {
             checkpoint_every: 256,
             compact_bytes: 256 << 20,
         }
+    }
+}
+
+/// Blocks and samples on disk per job (this incarnation's and those recovered), kept by
+/// the writer after each sync; what status reports as progress.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Synced(Arc<Mutex<BTreeMap<JobId, (u32, u64)>>>);
+
+impl Synced {
+    /// A job's blocks and samples on disk.
+    pub(crate) fn get(&self, job: JobId) -> (u32, u64) {
+        let m = self.0.lock().expect("synced counts");
+        m.get(&job).copied().unwrap_or_default()
+    }
+
+    fn set(&self, job: JobId, v: (u32, u64)) {
+        self.0.lock().expect("synced counts").insert(job, v);
+    }
+
+    fn add(&self, job: JobId, samples: u64) {
+        let mut m = self.0.lock().expect("synced counts");
+        let e = m.entry(job).or_default();
+        e.0 += 1;
+        e.1 += samples;
     }
 }
 
@@ -212,14 +236,20 @@ pub(crate) fn spawn_writer(
     shadows: BTreeMap<JobId, Shadow>,
     job_records: Vec<(u64, Record)>,
     cfg: Durability,
+    synced: Synced,
 ) -> Writer {
     let (tx, rx) = mpsc::channel();
+    for (&job, s) in &shadows {
+        let samples = s.committed.iter().map(|c| c.bucket.sample_count()).sum();
+        synced.set(job, (s.committed.len() as u32, samples));
+    }
     let mut w = WriterThread {
         data_dir,
         journal,
         shadows,
         job_records,
         cfg,
+        synced,
     };
     std::thread::Builder::new()
         .name("rayfarm-journal".into())
@@ -235,6 +265,7 @@ struct WriterThread {
     /// The job-level records (submitted, reset, ended), kept through compaction.
     job_records: Vec<(u64, Record)>,
     cfg: Durability,
+    synced: Synced,
 }
 
 /// What is done once a batch is on disk.
@@ -307,6 +338,7 @@ impl WriterThread {
                     (&r, self.shadows.get_mut(&job))
                 {
                     *s = Shadow::new(*width, *height);
+                    self.synced.set(job, (0, 0));
                 }
                 self.job_records.push((seq, r));
             }
@@ -316,6 +348,9 @@ impl WriterThread {
                 self.job_records.push((seq, r));
             }
             Record::LeaseGranted { .. } | Record::BlockCommitted { .. } => {
+                if let Record::BlockCommitted { block, .. } = &r {
+                    self.synced.add(job, block.bucket.sample_count());
+                }
                 if let Some(s) = self.shadows.get_mut(&job)
                     && !s.apply(&r)
                 {

@@ -107,7 +107,13 @@ impl Shared {
             };
             let shared = self.clone();
             let (exr, png) = output::paths(&self.config.data_dir, job);
+            let writer = self.lock().writer();
             tokio::task::spawn_blocking(move || {
+                // Every block of the image on disk first: a job is done only once its
+                // progress would survive a crash.
+                if let Some(w) = writer {
+                    w.flush();
+                }
                 let result = output::write(&exr, &png, &film, attrs);
                 match &result {
                     Ok(()) => tracing::info!(%job, path = %exr.display(), "job done"),
@@ -174,8 +180,10 @@ impl Master {
         let _ = self.shared.stop.send(true);
         ticker.abort();
         // What was journalled goes to disk before the master says it stopped.
-        let shared = self.shared.clone();
-        let _ = tokio::task::spawn_blocking(move || shared.lock().flush()).await;
+        let writer = self.shared.lock().writer();
+        if let Some(w) = writer {
+            let _ = tokio::task::spawn_blocking(move || w.flush()).await;
+        }
         result
     }
 

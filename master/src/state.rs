@@ -149,6 +149,8 @@ pub struct State {
     last_worker: u64,
     /// The data dir's writer; `None` for a state that keeps nothing on disk.
     writer: Option<Writer>,
+    /// Blocks and samples per job on disk, as the writer counts them.
+    synced: Option<crate::durable::Synced>,
     /// This master's incarnation: the epoch of every lease it grants.
     incarnation: u64,
     /// Every lease this incarnation granted: its first holder, job and bucket index.
@@ -186,6 +188,7 @@ impl State {
             last_job: 0,
             last_worker: 0,
             writer: None,
+            synced: None,
             incarnation: 1,
             leases: HashMap::new(),
             adopted: HashMap::new(),
@@ -222,6 +225,11 @@ impl State {
         if let Some(w) = &self.writer {
             w.flush();
         }
+    }
+
+    /// The data dir's writer, to wait on outside the lock.
+    pub(crate) fn writer(&self) -> Option<Writer> {
+        self.writer.clone()
     }
 
     fn now(&self) -> Duration {
@@ -882,6 +890,11 @@ impl State {
             .iter()
             .map(|(&id, j)| {
                 let c = self.counters(id).map(|c| c.0).unwrap_or_default();
+                // Progress is what is on disk: a merge shows once it would survive a crash.
+                let (buckets_done, samples_done) = match &self.synced {
+                    Some(s) => s.get(id),
+                    None => (c.merged + j.buckets_recovered, j.samples_done),
+                };
                 let end = j.finished.unwrap_or_else(Instant::now);
                 let running = j
                     .started
@@ -895,20 +908,20 @@ impl State {
                     } else {
                         j.state
                     },
-                    progress: j.samples_done as f64 / j.samples_total.max(1) as f64,
+                    progress: samples_done as f64 / j.samples_total.max(1) as f64,
                     priority: j.priority,
                     split: j.split,
                     width: j.film.width(),
                     height: j.film.height(),
                     spp: j.description.sampler.samples_per_pixel,
                     buckets: j.buckets,
-                    buckets_done: c.merged + j.buckets_recovered,
-                    samples_done: j.samples_done,
+                    buckets_done,
+                    samples_done,
                     samples_total: j.samples_total,
                     reassigned: c.reassigned,
                     duplicates: c.duplicates,
                     samples_per_sec: if running > 0.0 {
-                        j.samples_done as f64 / running
+                        samples_done as f64 / running
                     } else {
                         0.0
                     },

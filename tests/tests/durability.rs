@@ -175,7 +175,9 @@ async fn blocks_finished_while_the_master_is_down_are_delivered_to_the_restarted
     .await;
     tokio::time::sleep(Duration::from_millis(300)).await;
     m.kill9();
-    // The worker renders on, with no master to deliver to…
+    // Once the worker has seen its connection go, it renders on with no master to
+    // deliver to…
+    tokio::time::sleep(Duration::from_millis(300)).await;
     gate.open();
     let start = std::time::Instant::now();
     while w

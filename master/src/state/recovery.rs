@@ -36,13 +36,16 @@ impl State {
                 resets.push(reset);
             }
         }
+        let synced = durable::Synced::default();
         let writer = durable::spawn_writer(
             data_dir.to_owned(),
             rec.journal,
             shadows,
             rec.job_records,
             durability,
+            synced.clone(),
         );
+        st.synced = Some(synced);
         for r in resets {
             writer.send(durable::Entry::Record(r));
         }
