@@ -84,8 +84,8 @@ impl Synced {
 pub(crate) enum Entry {
     /// A job was queued: write its bundle, then its record; then wake `done`.
     Submitted {
-        meta: JobMeta,
-        bundle: Bundle,
+        meta: Box<JobMeta>,
+        bundle: Box<Bundle>,
         done: Option<oneshot::Sender<()>>,
     },
     /// Journal this.
@@ -250,6 +250,7 @@ pub(crate) fn spawn_writer(
         job_records,
         cfg,
         synced,
+        compacted_len: 0,
     };
     std::thread::Builder::new()
         .name("rayfarm-journal".into())
@@ -266,6 +267,8 @@ struct WriterThread {
     job_records: Vec<(u64, Record)>,
     cfg: Durability,
     synced: Synced,
+    /// The journal's length after the last compaction.
+    compacted_len: u64,
 }
 
 /// What is done once a batch is on disk.
@@ -313,6 +316,7 @@ impl WriterThread {
         for (i, r) in records.into_iter().enumerate() {
             self.applied(first + i as u64, r);
         }
+        let mut flushed = Vec::new();
         for a in after {
             match a {
                 After::Ack(to, epoch, lease) => {
@@ -321,12 +325,15 @@ impl WriterThread {
                 After::Wake(tx) => {
                     let _ = tx.send(());
                 }
-                After::Flush(tx) => {
-                    let _ = tx.send(());
-                }
+                After::Flush(tx) => flushed.push(tx),
             }
         }
-        self.maintain()
+        let result = self.maintain();
+        // A flush waits for the checkpoints and compaction too.
+        for tx in flushed {
+            let _ = tx.send(());
+        }
+        result
     }
 
     /// Updates the shadows for a record now on disk.
@@ -363,7 +370,10 @@ impl WriterThread {
     /// Periodic checkpoints, and compaction.
     fn maintain(&mut self) -> Result<(), String> {
         let seq = self.journal.next_seq() - 1;
-        let compact = self.journal.len() > self.cfg.compact_bytes;
+        // Past the limit, and (so that job records alone never make it rewrite at every
+        // batch) twice what the last compaction left.
+        let compact = self.journal.len() > self.cfg.compact_bytes
+            && self.journal.len() > 2 * self.compacted_len;
         for (&job, s) in &mut self.shadows {
             if compact || s.since_checkpoint >= self.cfg.checkpoint_every.max(1) {
                 s.checkpoint(job, seq)
@@ -377,7 +387,8 @@ impl WriterThread {
             self.journal
                 .rewrite(&self.job_records)
                 .map_err(|e| e.to_string())?;
-            tracing::info!(before, after = self.journal.len(), "journal compacted");
+            self.compacted_len = self.journal.len();
+            tracing::info!(before, after = self.compacted_len, "journal compacted");
         }
         Ok(())
     }
@@ -479,7 +490,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                 jobs.insert(
                     job,
                     Building {
-                        meta,
+                        meta: *meta,
                         ended: None,
                         shadow,
                         covered,

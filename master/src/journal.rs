@@ -60,7 +60,7 @@ pub struct JobMeta {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Record {
     /// A job was queued; its bundle (`jobs/ID/bundle`) was synced before this record.
-    JobSubmitted(JobMeta),
+    JobSubmitted(Box<JobMeta>),
     /// A lease was granted. Not synced on its own: it only tells recovery which
     /// buckets were in flight (and so are the only ones re-rendered).
     LeaseGranted {
@@ -186,9 +186,12 @@ fn encode(seq: u64, rec: &Record, out: &mut Vec<u8>) -> Result<(), postcard::Err
     Ok(())
 }
 
+/// Where and why reading stopped before the end.
+type Stop = (usize, &'static str);
+
 /// Reads whole frames from `bytes`; returns them and where and why reading stopped
 /// early, if it did.
-fn decode_all(bytes: &[u8]) -> (Vec<(u64, Record)>, Option<(usize, &'static str)>) {
+fn decode_all(bytes: &[u8]) -> (Vec<(u64, Record)>, Option<Stop>) {
     let mut records = Vec::new();
     let mut at = 0;
     while at < bytes.len() {

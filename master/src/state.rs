@@ -283,8 +283,8 @@ impl State {
         match &self.writer {
             Some(w) => {
                 w.send(Entry::Submitted {
-                    meta,
-                    bundle,
+                    meta: Box::new(meta),
+                    bundle: Box::new(bundle),
                     done: Some(tx),
                 });
                 if let Some((state, error)) = ended {

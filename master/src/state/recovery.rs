@@ -193,3 +193,169 @@ impl State {
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayfarm_core::{Bucket, PixelBlock, Rect, SampleRange};
+    use rayfarm_protocol::{LeaseId, MasterToWorker, NodeReport, Split, WorkerToMaster as W};
+    use rayfarm_worker::{FakeRenderer, Renderer};
+    use tokio::sync::mpsc;
+
+    const HB: Duration = Duration::from_secs(60);
+
+    fn submission() -> (rayfarm_protocol::Submission, AssetStore) {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/cornell-box.pbrt");
+        let sub = crate::submission::load(
+            Path::new(path),
+            Some(4),
+            Some((32, 16)),
+            Split::Pixels,
+            16,
+            0,
+        )
+        .unwrap();
+        let assets = crate::validate::validate(&sub, &Default::default()).unwrap();
+        (sub, assets)
+    }
+
+    /// What the fake renderer gives for `bucket`.
+    fn render(st: &State, job: JobId, bucket: &Bucket) -> PixelBlock {
+        let d = &st.jobs[&job].description;
+        let assets = st.jobs[&job].assets.clone();
+        FakeRenderer::default()
+            .build(d, &assets)
+            .unwrap()
+            .render(bucket)
+    }
+
+    /// Registers a worker that wants `want` buckets; returns it and its outbox.
+    fn worker(
+        st: &mut State,
+        want: u32,
+    ) -> (
+        rayfarm_protocol::WorkerId,
+        mpsc::UnboundedReceiver<MasterToWorker>,
+    ) {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let report = NodeReport {
+            threads: 1,
+            ..Default::default()
+        };
+        let id = st.register(report, tx);
+        st.on_worker_message(id, W::Request { count: want });
+        (id, rx)
+    }
+
+    fn assigned(rx: &mut mpsc::UnboundedReceiver<MasterToWorker>) -> Vec<(LeaseId, Bucket)> {
+        let mut out = Vec::new();
+        while let Ok(m) = rx.try_recv() {
+            if let MasterToWorker::Assign { lease, bucket, .. } = m {
+                out.push((lease, bucket));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_crash_after_checkpoints_and_compaction_recovers_the_film_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = Durability {
+            checkpoint_every: 3,
+            compact_bytes: 6 << 10,
+        };
+        let (sub, assets) = submission();
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let job = st.submit(sub, assets);
+        let (w, mut rx) = worker(&mut st, 16);
+        let leases = assigned(&mut rx);
+        let total = st.jobs[&job].buckets as usize;
+        assert!(leases.len() == 16 && total > 16, "{total} buckets");
+        // Ten blocks come back; six leases are in flight when the master dies.
+        for &(lease, bucket) in &leases[..10] {
+            let block = render(&st, job, &bucket);
+            let r = st.on_worker_message(
+                w,
+                W::BlockDone {
+                    lease,
+                    epoch: 1,
+                    job,
+                    block,
+                    render_ns: 1,
+                },
+            );
+            assert_eq!(r, super::super::Reply::Continue);
+        }
+        st.flush();
+        let film = st.jobs[&job].film.clone();
+        let (_, replay) = crate::journal::Journal::open(dir.path().join("journal")).unwrap();
+        let blocks = replay
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::BlockCommitted { .. }))
+            .count();
+        assert!(
+            blocks < 10,
+            "the journal was not compacted: {blocks} blocks in it"
+        );
+        assert!(crate::checkpoint::checkpoint_path(dir.path(), job).exists());
+        drop((st, rx));
+
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        assert_eq!(st.incarnation(), 2);
+        let j = &st.jobs[&job];
+        assert_eq!(j.film, film, "the recovered film differs");
+        assert_eq!(j.recovery.blocks_recovered, 10);
+        assert_eq!(j.recovery.in_flight, 6);
+        let status = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
+        assert_eq!(status.buckets_done, 10);
+        // A worker that held lease 11 through the crash delivers it (merged); one that
+        // never heard the ack of lease 1 sends it again (dropped: committed).
+        let (w2, mut rx2) = worker(&mut st, 0);
+        let full = Bucket {
+            rect: Rect::full(32, 16),
+            samples: SampleRange::all(4),
+        };
+        let mut want = Film::new(32, 16);
+        want.merge(&render(&st, job, &full)).unwrap();
+        for &(lease, bucket) in [leases[10], leases[0]].iter() {
+            let block = render(&st, job, &bucket);
+            st.on_worker_message(
+                w2,
+                W::BlockDone {
+                    lease,
+                    epoch: 1,
+                    job,
+                    block,
+                    render_ns: 1,
+                },
+            );
+        }
+        let r = st.jobs[&job].recovery;
+        assert_eq!((r.blocks_adopted, r.blocks_stale), (1, 1), "{r:?}");
+        // The rest is rendered anew (the in-flight five and the never leased); the
+        // adopted bucket is not sent out again.
+        st.on_worker_message(w2, W::Request { count: 32 });
+        let again = assigned(&mut rx2);
+        assert_eq!(again.len(), total - 11, "{again:?}");
+        assert!(!again.iter().any(|(_, b)| *b == leases[10].1));
+        for (lease, bucket) in again {
+            let block = render(&st, job, &bucket);
+            st.on_worker_message(
+                w2,
+                W::BlockDone {
+                    lease,
+                    epoch: 2,
+                    job,
+                    block,
+                    render_ns: 1,
+                },
+            );
+        }
+        assert_eq!(st.jobs[&job].film, want);
+        assert_eq!(st.to_write, vec![job], "the job completed");
+        let r = st.jobs[&job].recovery;
+        let in_flight: u64 = leases[11..].iter().map(|l| l.1.sample_count()).sum();
+        assert_eq!(r.samples_rerendered, in_flight);
+    }
+}
