@@ -562,7 +562,7 @@ impl State {
                 .job(ljob)
                 .and_then(|jb| jb.buckets().get(index as usize).copied());
             if ljob != job || current != Some(block.bucket) {
-                self.stale(job);
+                self.stale(job, block.bucket.sample_count());
                 self.ack(id, epoch, lease);
                 return Reply::Continue;
             }
@@ -580,6 +580,7 @@ impl State {
             }
             Verdict::Duplicate { job, index } => {
                 tracing::debug!(%job, index, %lease, "duplicate block dropped");
+                self.dropped(job, block.bucket.sample_count());
                 self.ack(id, epoch, lease);
                 Reply::Continue
             }
@@ -588,7 +589,7 @@ impl State {
                 Reply::Continue
             }
             Verdict::Mismatch { .. } if resent => {
-                self.stale(job);
+                self.stale(job, block.bucket.sample_count());
                 self.ack(id, epoch, lease);
                 Reply::Continue
             }
@@ -621,7 +622,7 @@ impl State {
                 });
         if !pending {
             tracing::debug!(%job, epoch, %lease, "block of an earlier lease dropped");
-            self.stale(job);
+            self.stale(job, block.bucket.sample_count());
             self.ack(id, epoch, lease);
             return;
         }
@@ -640,9 +641,17 @@ impl State {
         self.ack(id, epoch, lease);
     }
 
-    fn stale(&mut self, job: JobId) {
+    fn stale(&mut self, job: JobId, samples: u64) {
         if let Some(j) = self.jobs.get_mut(&job) {
             j.recovery.blocks_stale += 1;
+            j.recovery.samples_dropped += samples;
+        }
+    }
+
+    /// A block of this incarnation's lease that was not merged (a later copy).
+    fn dropped(&mut self, job: JobId, samples: u64) {
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.recovery.samples_dropped += samples;
         }
     }
 

@@ -196,7 +196,8 @@ pub struct JobStatus {
     /// ([`rayfarm_core::estimate`]): set once every bucket has merged, `None` before and
     /// for jobs that failed or were cancelled before that.
     pub estimated_error: Option<ErrorEstimate>,
-    /// What master restarts did to this job; `None` for a job that lived through none.
+    /// What master restarts and re-delivered blocks did to this job; `None` when
+    /// nothing of the sort happened.
     #[serde(default)]
     pub recovery: Option<Recovery>,
 }
@@ -225,6 +226,9 @@ pub struct Recovery {
     /// Blocks of earlier leases dropped (their bucket was committed, taken by another
     /// lease, or cut differently since).
     pub blocks_stale: u32,
+    /// Samples in every block received for this job and not merged (duplicates and
+    /// stale blocks): work the farm did twice.
+    pub samples_dropped: u64,
 }
 
 /// A worker's connection state, as the master sees it.

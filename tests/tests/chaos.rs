@@ -147,13 +147,15 @@ async fn chaos(run: Run) {
             .load(std::sync::atomic::Ordering::Relaxed)
     );
     println!(
-        "re-done: {} leases reassigned (their partial work lost), {} duplicate blocks dropped, \
-         {} stale blocks dropped; at the restart {} blocks recovered ({:.1}% of the samples), \
-         {} buckets in flight ({:.1}%), of which {:.1}% rendered again and {} blocks \
-         delivered by the workers that held them",
-        done.reassigned,
+        "re-done: {:.1}% of the image's samples rendered twice and dropped ({} duplicate, \
+         {} stale blocks), plus the unfinished rows of {} leases lost with their worker or \
+         connection; at the restart {} blocks recovered from disk ({:.1}% of the samples), \
+         {} buckets in flight ({:.1}%): {:.1}% rendered again, {} blocks delivered by the \
+         workers that held them",
+        pct(r.samples_dropped),
         done.duplicates,
         r.blocks_stale,
+        done.reassigned,
         r.blocks_recovered,
         pct(r.samples_recovered),
         r.in_flight,
