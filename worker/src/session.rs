@@ -65,6 +65,9 @@ type BuiltTx = mpsc::UnboundedSender<(JobId, Result<Arc<dyn BuiltScene>, String>
 
 type Conn = Framed<Counting<TcpStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
+/// How long the master may take to welcome and register us.
+const HANDSHAKE_PATIENCE: Duration = Duration::from_secs(10);
+
 /// How long a drain waits for the acknowledgement of its last blocks.
 const ACK_PATIENCE: Duration = Duration::from_secs(5);
 
@@ -350,7 +353,13 @@ impl<'a> Session<'a> {
         if let Err(e) = hs.send(Hello::new(Role::Worker, name)).await {
             return Ok(End::Lost(e.to_string()));
         }
-        match hs.next().await {
+        // A peer that accepts and never answers must not hold the worker (and the blocks
+        // its threads finish meanwhile) in a session that never starts.
+        let reply = match tokio::time::timeout(HANDSHAKE_PATIENCE, hs.next()).await {
+            Ok(r) => r,
+            Err(_) => return Ok(End::Lost("no welcome in time".into())),
+        };
+        match reply {
             Some(Ok(HelloReply::Welcome { protocol, renderer })) => {
                 check_versions("worker", "master", protocol, &renderer)
                     .map_err(|e| WorkerError::Refused(e.to_string()))?;
@@ -368,7 +377,11 @@ impl<'a> Session<'a> {
         if let Err(e) = conn.send(WorkerToMaster::Register(report)).await {
             return Ok(End::Lost(e.to_string()));
         }
-        let heartbeat = match conn.next().await {
+        let registered = match tokio::time::timeout(HANDSHAKE_PATIENCE, conn.next()).await {
+            Ok(r) => r,
+            Err(_) => return Ok(End::Lost("not registered in time".into())),
+        };
+        let heartbeat = match registered {
             Some(Ok(MasterToWorker::Registered {
                 worker,
                 heartbeat_ms,

@@ -522,3 +522,145 @@ async fn leases_waiting_for_their_scene_report_queued_and_shrink_or_cancel_to_no
     s.expect_idle(Duration::from_millis(150)).await;
     s.finish().await;
 }
+
+/// The next message on `conn` other than progress reports and heartbeats.
+async fn next_msg(
+    conn: &mut Framed<TcpStream, FrameCodec<WorkerToMaster, MasterToWorker>>,
+) -> WorkerToMaster {
+    loop {
+        let m = tokio::time::timeout(PATIENCE, conn.next())
+            .await
+            .expect("the worker says something")
+            .expect("the worker stays connected")
+            .unwrap();
+        if !matches!(
+            m,
+            WorkerToMaster::Progress { .. } | WorkerToMaster::Heartbeat(_)
+        ) {
+            return m;
+        }
+    }
+}
+
+/// Waits until `pred` holds for the `.blk` files in `dir`.
+async fn spilled_until(dir: &std::path::Path, pred: impl Fn(usize) -> bool) {
+    let start = Instant::now();
+    loop {
+        let n = std::fs::read_dir(dir).map_or(0, |d| {
+            d.filter_map(Result::ok)
+                .filter(|e| e.path().extension().is_some_and(|x| x == "blk"))
+                .count()
+        });
+        if pred(n) {
+            return;
+        }
+        assert!(
+            start.elapsed() < PATIENCE,
+            "{n} spilled blocks in {}",
+            dir.display()
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_block_finished_offline_is_spilled_and_delivered_by_the_next_worker_on_that_cache() {
+    let cache = tempfile::tempdir().unwrap();
+    let start = |addr: String| {
+        let mut cfg = Config::new(addr, cache.path());
+        cfg.threads = 1;
+        cfg.backoff_min = Duration::from_millis(20);
+        cfg.backoff_max = Duration::from_millis(100);
+        // Spill every block held offline, however small.
+        cfg.spill_over = 0;
+        let renderer = Arc::new(FakeRenderer {
+            ns_per_sample: NS_PER_SAMPLE,
+        });
+        tokio::spawn(Worker::new(cfg, renderer).run(std::future::pending()))
+    };
+    let d = description();
+    let b = bucket(0, 20);
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let first = start(listener.local_addr().unwrap().to_string());
+    let mut conn = accept(&listener).await;
+    assert!(matches!(
+        next_msg(&mut conn).await,
+        WorkerToMaster::Register(_)
+    ));
+    for m in [
+        MasterToWorker::Registered {
+            worker: WorkerId(1),
+            heartbeat_ms: 60_000,
+            epoch: 1,
+        },
+        MasterToWorker::Job {
+            job: JOB,
+            description: Box::new(d.clone()),
+        },
+        MasterToWorker::Assign {
+            lease: LeaseId(1),
+            job: JOB,
+            bucket: b,
+        },
+    ] {
+        conn.send(m).await.unwrap();
+    }
+    assert_eq!(
+        next_msg(&mut conn).await,
+        WorkerToMaster::Request { count: 2 }
+    );
+    // Once the bucket is on the render thread, the master goes away for good: the block
+    // is finished with no one to take it.
+    loop {
+        let m = tokio::time::timeout(PATIENCE, conn.next()).await.unwrap();
+        if let Some(Ok(WorkerToMaster::Progress { leases })) = m
+            && leases.iter().any(|p| p.started)
+        {
+            break;
+        }
+    }
+    drop((conn, listener));
+    let held = cache.path().join("held");
+    spilled_until(&held, |n| n == 1).await;
+    // The worker dies; another starts on the same cache dir, for a new master.
+    first.abort();
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let second = start(listener.local_addr().unwrap().to_string());
+    let mut conn = accept(&listener).await;
+    assert!(matches!(
+        next_msg(&mut conn).await,
+        WorkerToMaster::Register(_)
+    ));
+    conn.send(MasterToWorker::Registered {
+        worker: WorkerId(1),
+        heartbeat_ms: 60_000,
+        epoch: 2,
+    })
+    .await
+    .unwrap();
+    let m = next_msg(&mut conn).await;
+    let WorkerToMaster::BlockDone {
+        lease,
+        epoch,
+        job,
+        block,
+        ..
+    } = m
+    else {
+        panic!("expected the spilled block, got {m:?}");
+    };
+    assert_eq!((lease, epoch, job), (LeaseId(1), 1, JOB));
+    assert_eq!(block, expected(&d, &b));
+    assert_eq!(
+        next_msg(&mut conn).await,
+        WorkerToMaster::Request { count: 2 }
+    );
+    conn.send(MasterToWorker::BlockAck {
+        epoch: 1,
+        lease: LeaseId(1),
+    })
+    .await
+    .unwrap();
+    spilled_until(&held, |n| n == 0).await;
+    second.abort();
+}
