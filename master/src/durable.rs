@@ -524,6 +524,20 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
             }
         }
     }
+    // Job dirs the journal does not know (a crash between a bundle and its record) or
+    // whose job ended (a crash before their removal) hold nothing anyone will read.
+    if let Ok(dirs) = std::fs::read_dir(data_dir.join("jobs")) {
+        for d in dirs.filter_map(Result::ok) {
+            let id = d
+                .file_name()
+                .to_str()
+                .and_then(|n| n.parse().ok())
+                .map(JobId);
+            if id.is_none_or(|id| jobs.get(&id).is_none_or(|b| b.ended.is_some())) {
+                let _ = std::fs::remove_dir_all(d.path());
+            }
+        }
+    }
     let mut out = Vec::new();
     for (job, b) in jobs {
         let mut rj = RecoveredJob {
