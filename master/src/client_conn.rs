@@ -38,6 +38,7 @@ async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
                 if on_disk.await.is_err() {
                     tracing::warn!(%job, "job queued, but not written to the data dir");
                 }
+                shared.lock().schedule(job);
                 tracing::info!(%job, "job queued");
                 MasterToClient::Submitted { job }
             }

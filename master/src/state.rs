@@ -153,6 +153,9 @@ pub struct State {
     synced: Option<crate::durable::Synced>,
     /// This master's incarnation: the epoch of every lease it grants.
     incarnation: u64,
+    /// Jobs queued and not yet handed to the scheduler (waiting to be on disk), with
+    /// their first buckets.
+    unscheduled: HashMap<JobId, Vec<Bucket>>,
     /// Every lease this incarnation granted: its first holder, job and bucket index.
     leases: HashMap<LeaseId, (WorkerId, JobId, u32)>,
     /// Blocks of earlier incarnations merged while the scheduler still had their bucket
@@ -190,6 +193,7 @@ impl State {
             writer: None,
             synced: None,
             incarnation: 1,
+            unscheduled: HashMap::new(),
             leases: HashMap::new(),
             adopted: HashMap::new(),
         }
@@ -238,11 +242,13 @@ impl State {
 
     /// Queues a validated submission.
     pub fn submit(&mut self, sub: Submission, assets: AssetStore) -> JobId {
-        self.submit_durably(sub, assets).0
+        let id = self.submit_durably(sub, assets).0;
+        self.schedule(id);
+        id
     }
 
     /// Queues a validated submission; the receiver fires once the job is on disk (at
-    /// once when nothing is kept on disk).
+    /// once when nothing is kept on disk), and then [`State::schedule`] starts it.
     pub fn submit_durably(
         &mut self,
         sub: Submission,
@@ -303,9 +309,9 @@ impl State {
         (id, rx)
     }
 
-    /// Makes job `id` of `sub` and hands its first buckets to the scheduler (unless the
-    /// submission is refused); returns those buckets. `film`, when given, is what the
-    /// job had merged before a restart.
+    /// Makes job `id` of `sub` with its first buckets, for [`State::schedule`] to start
+    /// (unless the submission is refused); returns those buckets. `film`, when given, is
+    /// what the job had merged before a restart.
     fn queue(
         &mut self,
         id: JobId,
@@ -388,9 +394,22 @@ impl State {
         if self.jobs[&id].state.is_final() {
             return buckets;
         }
-        let now = self.now();
-        self.sched.add_job(id, sub.priority, buckets.clone(), now);
+        self.unscheduled.insert(id, buckets.clone());
         buckets
+    }
+
+    /// Hands a queued job's buckets to the scheduler: the client connection calls it
+    /// once the job is on disk, so nothing renders for a job a crash would forget.
+    pub fn schedule(&mut self, job: JobId) {
+        let Some(buckets) = self.unscheduled.remove(&job) else {
+            return;
+        };
+        let Some(j) = self.jobs.get(&job).filter(|j| !j.state.is_final()) else {
+            return;
+        };
+        let now = self.now();
+        self.sched.add_job(job, j.priority, buckets, now);
+        self.dispatch();
     }
 
     /// A worker registered; returns its id.

@@ -134,6 +134,7 @@ impl State {
             let mut sub = sub;
             sub.assets = Vec::new();
             self.queue(id, sub, assets, None);
+            self.schedule(id);
             shadows.insert(id, durable::Shadow::empty(w, h));
             let j = self.jobs.get_mut(&id).expect("queued");
             j.recovery.restarts = restarts;
