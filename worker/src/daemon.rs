@@ -12,7 +12,7 @@
 //! Losing the master does not stop the work: what the render threads hold goes on
 //! rendering while the daemon is offline, and the finished blocks are kept (large
 //! ones on disk) until a master acknowledges them — the same one after a network cut,
-//! or a restarted one on the same address ([`crate::session`] has the details).
+//! or a restarted one on the same address ([`crate::holdings`] has the details).
 
 use std::future::Future;
 use std::path::PathBuf;
@@ -24,9 +24,10 @@ use tokio::net::TcpStream;
 use tokio::sync::{mpsc, watch};
 
 use crate::cache::AssetCache;
+use crate::holdings::Holdings;
 use crate::pool::Pool;
 use crate::render::Renderer;
-use crate::session::{End, Holdings, Session};
+use crate::session::{End, Session};
 use crate::sysreport::SysProbe;
 
 /// How a worker runs.

@@ -5,6 +5,8 @@
 //! - `session`: the awake state, one per connection: the in-flight leases, asset
 //!   fetching, per-job scene builds, progress reports, shrink and cancel.
 //! - [`render`]: the [`Renderer`] seam: rayfarm-core's renderer, and a fake for tests.
+//! - `holdings`: what the worker keeps across connections (leases still rendering,
+//!   built scenes, blocks not yet acknowledged, spilled to disk when large).
 //! - `pool`: render threads, one bucket each, row by row, with a queue that can be
 //!   taken back and a per-task control to shrink or abandon a running bucket.
 //! - [`cli`]: the `rayfarm-worker` command line (the binary is a one-line `main`).
@@ -18,6 +20,7 @@ pub mod cache;
 pub mod cli;
 mod counting;
 pub mod daemon;
+mod holdings;
 mod pool;
 pub mod render;
 mod session;
