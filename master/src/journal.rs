@@ -46,8 +46,8 @@ pub struct JobMeta {
     pub spp: u32,
     /// The buckets of a uniform job, in scheduler order; empty for an adaptive one.
     pub buckets: Vec<Bucket>,
-    /// Whether the job samples adaptively (then it is re-planned from its first pass on
-    /// recovery).
+    /// Whether the job is planned pass by pass (adaptive sampling or photon mapping):
+    /// then it starts over from its first pass on recovery.
     pub adaptive: bool,
     /// The master incarnation it was submitted under.
     pub epoch: u64,

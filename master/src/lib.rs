@@ -8,14 +8,17 @@
 //! - [`sim`]: the cluster simulator, which drives the same scheduler with modelled nodes.
 //! - [`validate`]: checks a submission before it is queued.
 //! - [`submission`]: scene file → [`rayfarm_protocol::Submission`] (client side).
+//! - [`photon`]: a photon-mapped job's stages (photon buckets, merged map, gather).
 //! - [`state`]: jobs, nodes and the scheduler under one lock; what each event does.
-//! - [`server`]: [`Master::run`]: accept, handshake, per-role connection handlers
+//! - [`server`]: [`Master::run`]: accept, caps, authenticated handshake, per-role connection handlers
 //!   (`worker_conn`, `client_conn`), the lease ticker.
 //! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
 //! - [`journal`], [`checkpoint`], [`durable`]: the job state kept in the data dir
 //!   (append-only journal, per-job bundles and film checkpoints) and its recovery.
+//! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
+//! - [`tls`]: the master's self-signed certificate and its pin, for `--tls`.
 
 #![warn(missing_docs, unreachable_pub)]
 
@@ -25,13 +28,16 @@ pub mod client;
 mod client_conn;
 pub mod durable;
 pub mod journal;
+pub mod keys;
 pub mod output;
+pub mod photon;
 pub mod scheduler;
 pub mod server;
 pub mod sim;
 pub mod split;
 pub mod state;
 pub mod submission;
+pub mod tls;
 pub mod validate;
 mod worker_conn;
 

@@ -89,6 +89,10 @@ pub struct Job {
     /// Buckets merged before this incarnation (reloaded from the data dir): status adds
     /// them to the scheduler's count.
     pub buckets_recovered: u32,
+    /// A photon-mapped job's stages; `None` for a path-traced one.
+    pub photons: Option<crate::photon::PhotonJob>,
+    /// Content hash of the current photon pass's merged map (an asset in `assets`).
+    pub photon_map: Option<rayfarm_core::AssetId>,
 }
 
 /// A worker connection as the master keeps it.
@@ -110,6 +114,8 @@ pub struct Node {
     pub samples_done: u64,
     /// Σ render time of its merged buckets, one thread each.
     pub render_ns: u128,
+    /// Photon maps announced to it ([`MasterToWorker::PhotonMap`]).
+    pub photon_maps: BTreeSet<rayfarm_core::AssetId>,
 }
 
 impl Node {
@@ -277,12 +283,12 @@ impl State {
             width: j.film.width(),
             height: j.film.height(),
             spp: j.description.sampler.samples_per_pixel,
-            buckets: if j.adaptive.is_some() {
+            buckets: if j.adaptive.is_some() || j.photons.is_some() {
                 Vec::new()
             } else {
                 buckets
             },
-            adaptive: j.adaptive.is_some(),
+            adaptive: j.adaptive.is_some() || j.photons.is_some(),
             epoch: self.incarnation,
             description: (*j.description).clone(),
         };
@@ -354,9 +360,15 @@ impl State {
             }
             n => n,
         };
-        let buckets = match first_pass {
-            Some(pass) => split::adaptive_pass(pass),
-            None => split::buckets(w, h, spp, mode, n),
+        // A photon-mapped job starts with its first pass's photon buckets.
+        let photons = match first_pass {
+            Some(_) => None,
+            None => crate::photon::PhotonJob::new(&d),
+        };
+        let buckets = match (first_pass, &photons) {
+            (Some(pass), _) => split::adaptive_pass(pass),
+            (None, Some(p)) => p.photon_buckets(),
+            (None, None) => split::buckets(w, h, spp, mode, n),
         };
         let samples_total = plan
             .as_ref()
@@ -390,6 +402,8 @@ impl State {
                 recovery: Recovery::default(),
                 in_flight: Vec::new(),
                 buckets_recovered: 0,
+                photons,
+                photon_map: None,
             },
         );
         if self.jobs[&id].state.is_final() {
@@ -441,6 +455,7 @@ impl State {
                 buckets_done: 0,
                 samples_done: 0,
                 render_ns: 0,
+                photon_maps: BTreeSet::new(),
             },
         );
         id
@@ -517,6 +532,12 @@ impl State {
                 self.sched.on_shrunk(id, lease, rows_end, now);
                 Reply::Continue
             }
+            W::PhotonsDone {
+                lease,
+                bucket,
+                photons,
+                render_ns,
+            } => self.photons_done(id, lease, bucket, &photons, render_ns, now),
         };
         self.dispatch();
         reply
@@ -545,6 +566,72 @@ impl State {
             }
         }
         Reply::Continue
+    }
+
+    /// A photon bucket's batch: merged (kept for the pass's map) if the scheduler says so.
+    fn photons_done(
+        &mut self,
+        id: WorkerId,
+        lease: LeaseId,
+        bucket: rayfarm_protocol::PhotonBucket,
+        photons: &[u8],
+        render_ns: u64,
+        now: Duration,
+    ) -> Reply {
+        let as_bucket = bucket.as_bucket();
+        match self
+            .sched
+            .on_block_done(id, lease, &as_bucket, render_ns as f64 * 1e-9, now)
+        {
+            Verdict::Merge { job, .. } => {
+                let Some(stage) = self.jobs.get_mut(&job).and_then(|j| j.photons.as_mut()) else {
+                    return Reply::Close(format!("photons for lease {lease} of a path-traced job"));
+                };
+                match stage.add_batch(bucket, photons, render_ns) {
+                    Ok(()) => Reply::Continue,
+                    Err(e) => Reply::Close(format!("photons for lease {lease}: {e}")),
+                }
+            }
+            Verdict::Duplicate { .. } | Verdict::Unknown => Reply::Continue,
+            Verdict::Mismatch { expected } => Reply::Close(format!(
+                "photons for lease {lease} cover {as_bucket:?}, the lease is for {expected:?}"
+            )),
+        }
+    }
+
+    /// A photon job's stage ended (every bucket so far merged): after photons, the map
+    /// becomes an asset and the pass's gather buckets are added; after a gather, the
+    /// next pass's photon buckets. False when the job has no further stage.
+    fn next_photon_stage(&mut self, job: JobId) -> bool {
+        use crate::photon::Stage;
+        let now = self.now();
+        let Some(j) = self.jobs.get_mut(&job) else {
+            return false;
+        };
+        let Some(stage) = j.photons.as_mut() else {
+            return false;
+        };
+        let buckets = match stage.stage {
+            Stage::Shooting => {
+                let bytes = stage.finish_shooting();
+                // The previous pass's map is read no more (unless a scene mesh has the
+                // same bytes, which a map's header rules out).
+                if let Some(old) = j.photon_map.take() {
+                    j.assets.remove(&old);
+                }
+                j.photon_map = Some(j.assets.insert(bytes));
+                stage.gather_buckets()
+            }
+            Stage::Gathering => {
+                if !stage.finish_gathering() {
+                    return false;
+                }
+                stage.photon_buckets()
+            }
+        };
+        tracing::debug!(%job, pass = stage.pass, stage = ?stage.stage, buckets = buckets.len(), "photon stage");
+        j.buckets += buckets.len() as u32;
+        self.sched.extend_job(job, buckets, now).is_some()
     }
 
     /// Cancels a job; returns its state afterwards, or `None` if unknown.
@@ -636,6 +723,24 @@ impl State {
                             description: Box::new((*j.description).clone()),
                         });
                     }
+                    match (&j.photons, j.photon_map) {
+                        (Some(p), _) if p.stage == crate::photon::Stage::Shooting => {
+                            n.send(MasterToWorker::Photons {
+                                lease: a.lease,
+                                job: a.job,
+                                bucket: rayfarm_protocol::PhotonBucket::from_bucket(&a.bucket),
+                            });
+                            continue;
+                        }
+                        (Some(p), Some(id)) if n.photon_maps.insert(id) => {
+                            n.send(MasterToWorker::PhotonMap {
+                                job: a.job,
+                                pass: p.pass,
+                                id,
+                            });
+                        }
+                        _ => {}
+                    }
                     n.send(MasterToWorker::Assign {
                         lease: a.lease,
                         job: a.job,
@@ -665,10 +770,17 @@ impl State {
                     }
                 }
                 Output::JobComplete(job) => {
-                    if self.next_pass(job) {
+                    if self.next_photon_stage(job) || self.next_pass(job) {
                         continue;
                     }
                     if let Some(j) = self.jobs.get_mut(&job) {
+                        if let Some(p) = &j.photons {
+                            let f = p.figures;
+                            tracing::info!(%job, passes = p.pass + 1, emitted = f.emitted,
+                                stored = f.stored, wire_bytes = f.wire_bytes,
+                                shoot_s = f.shoot_ns as f64 * 1e-9,
+                                max_map_bytes = f.max_map_bytes, "photon figures");
+                        }
                         j.finished = Some(Instant::now());
                         j.estimated_error = Some(rayfarm_core::estimate::estimate(j.film.pixels()));
                         j.writing = true;

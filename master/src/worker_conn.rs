@@ -1,18 +1,20 @@
 //! One worker connection: registration, then messages both ways until either side
-//! ends it. The state changes live in [`crate::state`]; this file only moves frames.
+//! ends it. The state changes live in [`crate::state`]; this file moves frames, and
+//! refuses a block no honest render could make ([`crate::validate::check_block`])
+//! before it reaches the state.
 
 use std::sync::Arc;
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_protocol::{FrameCodec, Hello, MasterToWorker, WorkerToMaster};
-use tokio::net::TcpStream;
 use tokio::sync::mpsc;
 use tokio_util::codec::Framed;
 
-use crate::server::Shared;
+use crate::server::{BoxStream, Shared};
 use crate::state::Reply;
+use crate::validate::check_block;
 
-type Conn = Framed<TcpStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
+type Conn = Framed<BoxStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
 
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> Result<(), String> {
     let report = match conn.next().await {
@@ -29,7 +31,14 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
         tokio::select! {
             msg = conn.next() => match msg {
                 Some(Ok(m)) => {
-                    let reply = shared.lock().on_worker_message(id, m);
+                    let reply = match &m {
+                        WorkerToMaster::BlockDone { lease, block, .. } => match check_block(block) {
+                            Ok(()) => None,
+                            Err(e) => Some(Reply::Close(format!("lease {lease}: {e}"))),
+                        },
+                        _ => None,
+                    };
+                    let reply = reply.unwrap_or_else(|| shared.lock().on_worker_message(id, m));
                     shared.write_finished();
                     match reply {
                         Reply::Continue => {}

@@ -59,7 +59,11 @@ impl MasterProcess {
                 }
             });
             match rx.recv_timeout(Duration::from_secs(30)) {
-                Ok(addr) => return Self { child, addr },
+                Ok(addr) => {
+                    // Its keys are in its data dir, made on its first start.
+                    crate::register_master(&addr, data_dir);
+                    return Self { child, addr };
+                }
                 Err(_) => {
                     let status = child.try_wait().ok().flatten();
                     let _ = child.kill();
@@ -94,13 +98,16 @@ pub struct WorkerProcess {
 }
 
 impl WorkerProcess {
-    /// Starts the worker binary `bin` for `master` with one thread, its cache in
-    /// `cache`, each thread busy at most `cpu_limit` percent.
+    /// Starts the worker binary `bin` for `master` (a test master, or a proxy in front of
+    /// one, known to [`crate::register_master`]) with one thread, its cache in `cache`,
+    /// each thread busy at most `cpu_limit` percent.
     pub fn spawn(bin: &str, master: &str, name: &str, cache: &Path, cpu_limit: u32) -> Self {
         let child = Command::new(bin)
             .args(["--master", master, "--threads", "1", "--name", name])
             .args(["--cpu-limit", &cpu_limit.to_string(), "--cache-dir"])
             .arg(cache)
+            .arg("--key-file")
+            .arg(crate::key_file(master, rayfarm_protocol::Role::Worker))
             .env("RUST_LOG", "error")
             .stdin(Stdio::null())
             .stdout(Stdio::null())
@@ -126,7 +133,8 @@ impl Drop for WorkerProcess {
 /// The farm's status, or `None` while the master is unreachable.
 pub async fn status(addr: &str) -> Option<StatusReport> {
     let ask = async {
-        let mut c = Client::connect(addr).await.ok()?;
+        let key = crate::key(addr, rayfarm_protocol::Role::Client);
+        let mut c = Client::connect(addr, &key).await.ok()?;
         match c.request(ClientToMaster::Status).await.ok()? {
             MasterToClient::Status(s) => Some(s),
             _ => None,
@@ -167,7 +175,7 @@ pub async fn wait_status(
 
 /// Fetches a done job's EXR into `dir`; returns its path.
 pub async fn fetch_exr(addr: &str, job: JobId, dir: &Path) -> PathBuf {
-    let mut c = Client::connect(addr).await.expect("client connects");
+    let mut c = crate::client(addr).await;
     match c
         .request(ClientToMaster::Fetch { job })
         .await

@@ -64,6 +64,8 @@ async fn chaos(run: Run) {
     let data = dir.path().join("data");
     let mut master = MasterProcess::spawn(MASTER, &data, "127.0.0.1:0", 200);
     let proxy = Proxy::start(&master.addr).await;
+    // Workers find the master's keys by the address they are given: the proxy's.
+    rayfarm_tests::register_master(&proxy.addr, &data);
     let sub = cornell(run.spp, run.resolution, Split::Pixels, run.buckets);
     let clean = local_film(&sub);
     let job = submit(&master.addr, sub).await;

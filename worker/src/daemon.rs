@@ -6,8 +6,8 @@
 //! fetches missing assets by hash into the on-disk cache, reports progress, shrinks and
 //! cancels buckets on request) and **draining** (after SIGTERM/SIGINT: hands back
 //! queued buckets, finishes those on the render threads, waits a little for the
-//! acknowledgement of its last blocks, says goodbye). A version mismatch is the one
-//! error that ends the daemon: retrying cannot fix it.
+//! acknowledgement of its last blocks, says goodbye). A version mismatch or a bad
+//! key is the one error that ends the daemon: retrying cannot fix it.
 //!
 //! Losing the master does not stop the work: what the render threads hold goes on
 //! rendering while the daemon is offline, and the finished blocks are kept (large
@@ -53,6 +53,12 @@ pub struct Config {
     /// Unacknowledged blocks larger than this many bytes (in memory) are spilled to
     /// `cache_dir/held/` while the master is unreachable.
     pub spill_over: usize,
+    /// The master's worker key (its `worker.key`); without one the daemon stops at the
+    /// first handshake, saying so.
+    pub key: Option<rayfarm_protocol::Key>,
+    /// TLS to the master whose certificate has this fingerprint (its `tls.pin`); `None`:
+    /// plain TCP.
+    pub tls_pin: Option<rayfarm_protocol::tls::Pin>,
 }
 
 impl Config {
@@ -68,6 +74,8 @@ impl Config {
             progress_interval: Duration::from_millis(100),
             cpu_limit: 100,
             spill_over: 1 << 20,
+            key: None,
+            tls_pin: None,
         }
     }
 }
@@ -99,7 +107,9 @@ pub struct Stats {
 /// Why the daemon stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
-    /// The master refused us, or we refused it: a version mismatch, naming both versions.
+    /// The master refused us, or we refused it: a version mismatch naming both versions,
+    /// a bad or missing key (`the master refused: bad key for role worker`), or a master
+    /// that does not hold the key.
     #[error("{0}")]
     Refused(String),
     /// The cache directory could not be created.

@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use rayfarm_core::{AssetId, AssetStore, Bucket, PixelBlock, SceneDescription};
-use rayfarm_protocol::{JobId, LeaseId, WorkerToMaster};
+use rayfarm_protocol::{JobId, LeaseId, PhotonBucket, WorkerToMaster};
 
 use crate::pool::{Control, Done};
 use crate::render::BuiltScene;
@@ -21,7 +21,7 @@ use crate::render::BuiltScene;
 /// `Holdings::finished`).
 const FINISHED_KEPT: usize = 1024;
 
-/// A job as this session knows it.
+/// A job as the worker knows it (kept across connections once its scene is built).
 pub(crate) struct JobSlot {
     pub(crate) description: Arc<SceneDescription>,
     pub(crate) assets: AssetStore,
@@ -29,8 +29,15 @@ pub(crate) struct JobSlot {
     pub(crate) missing: BTreeSet<AssetId>,
     /// Built once; `None` while assets arrive or the build runs.
     pub(crate) scene: Option<Arc<dyn BuiltScene>>,
-    /// Buckets assigned before the scene was ready.
+    /// Buckets assigned before the scene (and the photon maps it waits for) was ready.
     pub(crate) waiting: Vec<(LeaseId, Bucket)>,
+    /// Photon maps announced ([`MasterToWorker::PhotonMap`]) and not yet received; the
+    /// job's buckets wait for them.
+    pub(crate) maps_pending: BTreeSet<AssetId>,
+    /// Photon maps received before the scene was built, loaded once it is.
+    pub(crate) maps_ready: Vec<Vec<u8>>,
+    /// Photon buckets assigned before the scene was ready.
+    pub(crate) photons_waiting: Vec<(LeaseId, PhotonBucket)>,
 }
 
 /// A lease as the worker keeps it: `(master epoch, lease id)`.

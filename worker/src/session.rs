@@ -7,17 +7,18 @@
 //! the slots the held leases leave free. Rendering is the pool's; the asset files are
 //! the cache's.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_core::{AssetId, AssetStore, Bucket};
-use rayfarm_protocol::handshake::check_versions;
+use rayfarm_protocol::handshake::{self, HandshakeError};
+use rayfarm_protocol::tls::BoxStream;
 use rayfarm_protocol::{
-    DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, JobId, LeaseId, LeaseProgress,
-    MasterToWorker, Role, WorkerToMaster,
+    DEFAULT_MAX_FRAME, FrameCodec, JobId, LeaseId, LeaseProgress, MasterToWorker, PhotonBucket,
+    Role, WorkerToMaster,
 };
 use tokio::net::TcpStream;
 use tokio::sync::{mpsc, watch};
@@ -31,6 +32,10 @@ use crate::pool::{Control, Done, Pool, Task};
 use crate::render::BuiltScene;
 use crate::sysreport::SysProbe;
 
+/// Why a worker without a key stops at once.
+const NO_KEY: &str = "no worker key: pass --key-file or set RAYFARM_KEY_FILE \
+                      (the master writes worker.key in its data dir)";
+
 /// How a session ended.
 pub(crate) enum End {
     /// Drained and said goodbye: the daemon exits.
@@ -39,10 +44,20 @@ pub(crate) enum End {
     Lost(String),
 }
 
+/// A photon bucket shot on a blocking thread, on its way back to the session.
+struct Shot {
+    session: u64,
+    lease: LeaseId,
+    job: JobId,
+    bucket: PhotonBucket,
+    result: Result<Vec<u8>, String>,
+    render_ns: u64,
+}
+
 /// Where finished scene builds report: the job and the scene or the build error.
 type BuiltTx = mpsc::UnboundedSender<(JobId, Result<Arc<dyn BuiltScene>, String>)>;
 
-type Conn = Framed<Counting<TcpStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
+type Conn = Framed<Counting<BoxStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
 /// How long the master may take to welcome and register us.
 const HANDSHAKE_PATIENCE: Duration = Duration::from_secs(10);
@@ -65,6 +80,11 @@ pub(crate) struct Session<'a> {
     draining: bool,
     /// When the render threads emptied during a drain (acknowledgements awaited since).
     drained_at: Option<Instant>,
+    /// Photon buckets being shot, by lease (a photon bucket is short and not stoppable:
+    /// a cancelled one is forgotten here and its result dropped).
+    photon_leases: BTreeMap<LeaseId, JobId>,
+    /// Where shot photon buckets report; set when the session starts.
+    shots: Option<mpsc::UnboundedSender<Shot>>,
 }
 
 impl<'a> Session<'a> {
@@ -87,6 +107,8 @@ impl<'a> Session<'a> {
             held,
             draining: false,
             drained_at: None,
+            photon_leases: BTreeMap::new(),
+            shots: None,
         }
     }
 
@@ -99,8 +121,21 @@ impl<'a> Session<'a> {
         drain: &mut watch::Receiver<bool>,
     ) -> Result<End, WorkerError> {
         let _ = socket.set_nodelay(true);
+        let stream: BoxStream = match self.worker.config.tls_pin {
+            None => Box::new(socket),
+            Some(pin) => match rayfarm_protocol::tls::connect(socket, pin).await {
+                Ok(s) => Box::new(s),
+                // A certificate that is not the pinned one, or a master without TLS:
+                // another try meets the same.
+                Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
+                    let master = &self.worker.config.master;
+                    return Err(WorkerError::Refused(format!("TLS to {master}: {e}")));
+                }
+                Err(e) => return Ok(End::Lost(format!("TLS: {e}"))),
+            },
+        };
         let socket = Counting {
-            inner: socket,
+            inner: stream,
             stats: self.worker.stats.clone(),
         };
         self.session(socket, probe, done_rx, drain).await
@@ -108,7 +143,7 @@ impl<'a> Session<'a> {
 
     async fn session(
         &mut self,
-        socket: Counting<TcpStream>,
+        socket: Counting<BoxStream>,
         probe: &mut SysProbe,
         done_rx: &mut mpsc::UnboundedReceiver<Done>,
         drain: &mut watch::Receiver<bool>,
@@ -116,37 +151,21 @@ impl<'a> Session<'a> {
         let worker = self.worker;
         let cfg = &worker.config;
         let threads = cfg.threads.max(1) as u32;
-        let mut hs = Framed::new(
-            socket,
-            FrameCodec::<HelloReply, Hello>::new(DEFAULT_MAX_FRAME),
-        );
         let name = if cfg.name.is_empty() {
             "worker"
         } else {
             &cfg.name
         };
-        if let Err(e) = hs.send(Hello::new(Role::Worker, name)).await {
-            return Ok(End::Lost(e.to_string()));
-        }
-        // A peer that accepts and never answers must not hold the worker (and the blocks
-        // its threads finish meanwhile) in a session that never starts.
-        let reply = match tokio::time::timeout(HANDSHAKE_PATIENCE, hs.next()).await {
-            Ok(r) => r,
-            Err(_) => return Ok(End::Lost("no welcome in time".into())),
+        let Some(key) = &cfg.key else {
+            return Err(WorkerError::Refused(NO_KEY.into()));
         };
-        match reply {
-            Some(Ok(HelloReply::Welcome { protocol, renderer })) => {
-                check_versions("worker", "master", protocol, &renderer)
-                    .map_err(|e| WorkerError::Refused(e.to_string()))?;
+        let hs = match handshake::offer(socket, Role::Worker, name, key).await {
+            Ok(hs) => hs,
+            Err(HandshakeError::Refused(m)) => return Err(WorkerError::Refused(m)),
+            Err(e @ (HandshakeError::Wire(_) | HandshakeError::Busy(_))) => {
+                return Ok(End::Lost(e.to_string()));
             }
-            Some(Ok(HelloReply::Refused { reason })) => {
-                return Err(WorkerError::Refused(format!(
-                    "the master refused us: {reason}"
-                )));
-            }
-            Some(Err(e)) => return Ok(End::Lost(e.to_string())),
-            None => return Ok(End::Lost("closed during the handshake".into())),
-        }
+        };
         let mut conn: Conn = hs.map_codec(|_| FrameCodec::new(DEFAULT_MAX_FRAME));
         let report = probe.report(&cfg.name, threads);
         if let Err(e) = conn.send(WorkerToMaster::Register(report)).await {
@@ -196,6 +215,8 @@ impl<'a> Session<'a> {
             out.push(WorkerToMaster::Request { count: free });
         }
         let (built_tx, mut built_rx) = mpsc::unbounded_channel();
+        let (shot_tx, mut shot_rx) = mpsc::unbounded_channel();
+        self.shots = Some(shot_tx);
         let mut beat = tokio::time::interval(heartbeat);
         beat.tick().await;
         let mut progress =
@@ -213,7 +234,7 @@ impl<'a> Session<'a> {
             if let Err(e) = conn.flush().await {
                 return Ok(End::Lost(e.to_string()));
             }
-            if self.draining && self.held.in_pool.is_empty() {
+            if self.draining && self.held.in_pool.is_empty() && self.photon_leases.is_empty() {
                 let since = *self.drained_at.get_or_insert_with(Instant::now);
                 if self.held.unacked.is_empty() || since.elapsed() > ACK_PATIENCE {
                     if !self.held.unacked.is_empty() {
@@ -240,6 +261,7 @@ impl<'a> Session<'a> {
                 },
                 Some(done) = done_rx.recv() => self.on_done(done, &mut out),
                 Some((job, result)) = built_rx.recv() => self.on_built(job, result, &mut out),
+                Some(shot) = shot_rx.recv() => self.on_shot(shot, &mut out),
                 _ = beat.tick() => out.push(WorkerToMaster::Heartbeat(probe.load())),
                 _ = progress.tick() => out.extend(self.progress()),
                 r = drain.changed(), if !self.draining => {
@@ -270,6 +292,7 @@ impl<'a> Session<'a> {
         }
         for slot in self.held.jobs.values_mut() {
             leases.extend(slot.waiting.drain(..).map(|(l, _)| l));
+            leases.extend(slot.photons_waiting.drain(..).map(|(l, _)| l));
         }
         if !leases.is_empty() {
             out.push(WorkerToMaster::Return { leases });
@@ -307,6 +330,9 @@ impl<'a> Session<'a> {
                     missing: BTreeSet::new(),
                     scene: None,
                     waiting: Vec::new(),
+                    maps_pending: BTreeSet::new(),
+                    maps_ready: Vec::new(),
+                    photons_waiting: Vec::new(),
                 };
                 for id in &slot.description.assets {
                     match self.cache.get(id) {
@@ -344,6 +370,7 @@ impl<'a> Session<'a> {
                     tracing::warn!(dir = %self.cache.dir().display(), "cannot cache asset: {e}");
                 }
                 let mut waiting = Vec::new();
+                let mut maps = Vec::new();
                 for (job, slot) in &mut self.held.jobs {
                     if slot.missing.remove(&id) {
                         slot.assets
@@ -351,9 +378,15 @@ impl<'a> Session<'a> {
                             .expect("hash checked");
                         waiting.push(*job);
                     }
+                    if slot.maps_pending.remove(&id) {
+                        maps.push(*job);
+                    }
                 }
                 for job in waiting {
                     self.maybe_build(job, built_tx);
+                }
+                for job in maps {
+                    self.take_map(job, bytes.clone(), out);
                 }
             }
             MasterToWorker::Assign { lease, job, bucket } => {
@@ -365,11 +398,11 @@ impl<'a> Session<'a> {
                 }
                 match self.held.jobs.get_mut(&job) {
                     Some(slot) => match &slot.scene {
-                        Some(scene) => {
+                        Some(scene) if slot.maps_pending.is_empty() => {
                             let scene = scene.clone();
                             self.push(lease, job, bucket, scene);
                         }
-                        None => slot.waiting.push((lease, bucket)),
+                        _ => slot.waiting.push((lease, bucket)),
                     },
                     None => {
                         return Some(End::Lost(format!(
@@ -381,8 +414,13 @@ impl<'a> Session<'a> {
             MasterToWorker::DropJob { job } => {
                 let mut freed = 0;
                 if let Some(slot) = self.held.jobs.remove(&job) {
-                    freed += slot.waiting.len() as u32;
+                    freed += slot.waiting.len() as u32 + slot.photons_waiting.len() as u32;
                 }
+                self.photon_leases.retain(|_, j| {
+                    let keep = *j != job;
+                    freed += u32::from(!keep);
+                    keep
+                });
                 // Queued buckets are taken back, running ones abandoned at their next row:
                 // the master would ignore their blocks.
                 self.pool.take_queued(|t| t.job == job);
@@ -405,8 +443,113 @@ impl<'a> Session<'a> {
                     "the master closed the connection: {message}"
                 )));
             }
+            MasterToWorker::Photons { lease, job, bucket } => {
+                if self.draining {
+                    out.push(WorkerToMaster::Return {
+                        leases: vec![lease],
+                    });
+                    return None;
+                }
+                let Some(slot) = self.held.jobs.get_mut(&job) else {
+                    return Some(End::Lost(format!(
+                        "photon bucket for job {job}, which we were never sent"
+                    )));
+                };
+                match &slot.scene {
+                    Some(scene) => {
+                        let scene = scene.clone();
+                        self.shoot(lease, job, bucket, scene);
+                    }
+                    None => slot.photons_waiting.push((lease, bucket)),
+                }
+            }
+            MasterToWorker::PhotonMap { job, pass, id } => {
+                // A dropped job's map: nothing to do (None goes on with the session).
+                let slot = self.held.jobs.get_mut(&job)?;
+                tracing::debug!(%job, pass, map = %id.to_hex(), "photon map announced");
+                match self.cache.get(&id) {
+                    Some(bytes) => self.take_map(job, bytes.to_vec(), out),
+                    None => {
+                        if slot.maps_pending.insert(id) {
+                            out.push(WorkerToMaster::AssetRequest { job, ids: vec![id] });
+                        }
+                    }
+                }
+            }
         }
         None
+    }
+
+    /// Shoots a photon bucket on a blocking thread; [`Session::on_shot`] sends the result.
+    fn shoot(
+        &mut self,
+        lease: LeaseId,
+        job: JobId,
+        bucket: PhotonBucket,
+        scene: Arc<dyn BuiltScene>,
+    ) {
+        let Some(tx) = self.shots.clone() else {
+            return;
+        };
+        self.photon_leases.insert(lease, job);
+        let session = self.no;
+        tokio::task::spawn_blocking(move || {
+            let start = Instant::now();
+            let result = scene.shoot_photons(bucket.pass, bucket.start..bucket.end);
+            let _ = tx.send(Shot {
+                session,
+                lease,
+                job,
+                bucket,
+                result,
+                render_ns: start.elapsed().as_nanos() as u64,
+            });
+        });
+    }
+
+    fn on_shot(&mut self, shot: Shot, out: &mut Vec<WorkerToMaster>) {
+        if shot.session != self.no || self.photon_leases.remove(&shot.lease).is_none() {
+            // An old session's, or cancelled (the slot was refilled then).
+            return;
+        }
+        self.refill(1, out);
+        match shot.result {
+            Ok(photons) if self.held.jobs.contains_key(&shot.job) => {
+                out.push(WorkerToMaster::PhotonsDone {
+                    lease: shot.lease,
+                    bucket: shot.bucket,
+                    photons,
+                    render_ns: shot.render_ns,
+                });
+            }
+            Ok(_) => {}
+            Err(error) => out.push(WorkerToMaster::JobFailed {
+                job: shot.job,
+                error,
+            }),
+        }
+    }
+
+    /// A photon map's bytes arrived (or were cached): load it into the job's scene, or
+    /// keep it until the scene is built; release the buckets that waited for it.
+    fn take_map(&mut self, job: JobId, bytes: Vec<u8>, out: &mut Vec<WorkerToMaster>) {
+        let Some(slot) = self.held.jobs.get_mut(&job) else {
+            return;
+        };
+        let Some(scene) = slot.scene.clone() else {
+            slot.maps_ready.push(bytes);
+            return;
+        };
+        if let Err(error) = scene.load_photons(&bytes) {
+            tracing::error!(%job, "cannot load a photon map: {error}");
+            out.push(WorkerToMaster::JobFailed { job, error });
+        }
+        if slot.maps_pending.is_empty() {
+            let waiting = std::mem::take(&mut slot.waiting);
+            for (lease, bucket) in waiting {
+                self.push(lease, job, bucket, scene.clone());
+            }
+        }
     }
 
     fn push(&mut self, lease: LeaseId, job: JobId, bucket: Bucket, scene: Arc<dyn BuiltScene>) {
@@ -439,6 +582,14 @@ impl<'a> Session<'a> {
         })
     }
 
+    /// Takes `lease` out of a job's waiting photon buckets.
+    fn take_waiting_photons(&mut self, lease: LeaseId) -> bool {
+        self.held.jobs.values_mut().any(|slot| {
+            let i = slot.photons_waiting.iter().position(|(l, _)| *l == lease);
+            i.map(|i| slot.photons_waiting.remove(i)).is_some()
+        })
+    }
+
     /// Takes `lease` out of the pool's queue, if no thread has started it.
     fn take_queued(&mut self, lease: LeaseId) -> bool {
         let epoch = self.epoch;
@@ -455,6 +606,11 @@ impl<'a> Session<'a> {
     /// Answers `Shrink`: see `docs/protocol.md`. A lease this session never held, or
     /// has forgotten, gets no answer (the master has its block or never leased it here).
     fn on_shrink(&mut self, lease: LeaseId, rows_end: u32, out: &mut Vec<WorkerToMaster>) {
+        if self.photon_leases.contains_key(&lease) {
+            // A photon bucket is one row: it ends where it ends.
+            out.push(WorkerToMaster::Shrunk { lease, rows_end: 1 });
+            return;
+        }
         let not_started = self.take_waiting(lease).or_else(|| {
             let bucket = self.held.in_pool.get(&(self.epoch, lease))?.bucket;
             self.take_queued(lease).then_some(bucket)
@@ -491,7 +647,10 @@ impl<'a> Session<'a> {
     /// Answers `Cancel`: drops or abandons the lease, sends nothing for it, asks for
     /// another. Unknown leases (finished or never held) are ignored.
     fn on_cancel(&mut self, lease: LeaseId, out: &mut Vec<WorkerToMaster>) {
-        let held = self.take_waiting(lease).is_some() || self.take_queued(lease);
+        let held = self.photon_leases.remove(&lease).is_some()
+            || self.take_waiting_photons(lease)
+            || self.take_waiting(lease).is_some()
+            || self.take_queued(lease);
         let held = held
             || match self.held.in_pool.remove(&(self.epoch, lease)) {
                 Some(h) => {
@@ -558,16 +717,33 @@ impl<'a> Session<'a> {
             Ok(scene) => {
                 slot.scene = Some(scene.clone());
                 slot.assets = AssetStore::default();
-                let waiting = std::mem::take(&mut slot.waiting);
+                for bytes in std::mem::take(&mut slot.maps_ready) {
+                    if let Err(error) = scene.load_photons(&bytes) {
+                        tracing::error!(%job, "cannot load a photon map: {error}");
+                        out.push(WorkerToMaster::JobFailed { job, error });
+                    }
+                }
+                let photons = std::mem::take(&mut slot.photons_waiting);
+                let waiting = if slot.maps_pending.is_empty() {
+                    std::mem::take(&mut slot.waiting)
+                } else {
+                    Vec::new()
+                };
                 for (lease, bucket) in waiting {
                     self.push(lease, job, bucket, scene.clone());
+                }
+                for (lease, bucket) in photons {
+                    self.shoot(lease, job, bucket, scene.clone());
                 }
             }
             Err(error) => {
                 tracing::error!(%job, "cannot build the scene: {error}");
                 let slot = self.held.jobs.remove(&job).expect("present");
                 out.push(WorkerToMaster::JobFailed { job, error });
-                self.refill(slot.waiting.len() as u32, out);
+                self.refill(
+                    (slot.waiting.len() + slot.photons_waiting.len()) as u32,
+                    out,
+                );
             }
         }
     }

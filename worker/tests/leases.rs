@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use futures::{SinkExt, StreamExt};
 use rayfarm_core::{Bucket, PixelBlock, Rect, SampleRange, SceneDescription};
 use rayfarm_protocol::{
-    DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, JobId, LeaseId, LeaseProgress,
-    MasterToWorker, PROTOCOL_VERSION, RENDERER_VERSION, WorkerId, WorkerToMaster,
+    DEFAULT_MAX_FRAME, FrameCodec, JobId, Key, LeaseId, LeaseProgress, MasterToWorker, WorkerId,
+    WorkerToMaster,
 };
 use rayfarm_worker::{Config, FakeRenderer, Renderer, Worker, WorkerError};
 use tokio::net::{TcpListener, TcpStream};
@@ -25,6 +25,11 @@ const PATIENCE: Duration = Duration::from_secs(20);
 const NS_PER_SAMPLE: u64 = 1_000_000;
 
 const JOB: JobId = JobId(1);
+
+/// The scripted master's worker key, which the worker is given.
+fn key() -> Key {
+    Key::from_bytes([0x5a; 32])
+}
 
 /// One worker and the master's end of its connection.
 struct Script {
@@ -79,6 +84,7 @@ impl Script {
         cfg.threads = threads;
         cfg.progress_interval = Duration::from_millis(20);
         cfg.backoff_min = Duration::from_millis(20);
+        cfg.key = Some(key());
         let renderer = Arc::new(FakeRenderer {
             ns_per_sample: NS_PER_SAMPLE,
         });
@@ -247,17 +253,9 @@ async fn accept(
         .await
         .expect("the worker connects")
         .unwrap();
-    let mut hs = Framed::new(
-        socket,
-        FrameCodec::<Hello, HelloReply>::new(DEFAULT_MAX_FRAME),
-    );
-    hs.next().await.expect("hello").unwrap();
-    hs.send(HelloReply::Welcome {
-        protocol: PROTOCOL_VERSION,
-        renderer: RENDERER_VERSION.into(),
-    })
-    .await
-    .unwrap();
+    let (hs, _hello) = rayfarm_protocol::handshake::admit(socket, |_| key())
+        .await
+        .expect("the worker proves the key");
     hs.map_codec(|_| FrameCodec::new(DEFAULT_MAX_FRAME))
 }
 
@@ -573,6 +571,7 @@ async fn a_block_finished_offline_is_spilled_and_delivered_by_the_next_worker_on
         cfg.backoff_max = Duration::from_millis(100);
         // Spill every block held offline, however small.
         cfg.spill_over = 0;
+        cfg.key = Some(key());
         let renderer = Arc::new(FakeRenderer {
             ns_per_sample: NS_PER_SAMPLE,
         });

@@ -96,7 +96,12 @@ impl State {
         block: PixelBlock,
         render_ns: u64,
     ) {
-        let live = self.jobs.get(&job).is_some_and(|j| !j.state.is_final());
+        // Only a uniform job's buckets are the same after a restart (an adaptive or
+        // photon job starts over, its passes planned anew).
+        let live = self
+            .jobs
+            .get(&job)
+            .is_some_and(|j| !j.state.is_final() && j.adaptive.is_none() && j.photons.is_none());
         let pending =
             live && epoch < self.incarnation
                 && !self.adopted.contains_key(&(job, block.bucket))

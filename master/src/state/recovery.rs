@@ -116,6 +116,8 @@ impl State {
                     },
                     in_flight: Vec::new(),
                     buckets_recovered: 0,
+                    photons: None,
+                    photon_map: None,
                 },
             );
             return None;
@@ -184,6 +186,8 @@ impl State {
             },
             in_flight: rj.in_flight,
             buckets_recovered: committed,
+            photons: None,
+            photon_map: None,
         };
         tracing::info!(job = %id, committed, remaining = rj.remaining.len(),
             in_flight = j.recovery.in_flight, "job resumed");

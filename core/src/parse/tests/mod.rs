@@ -2,6 +2,8 @@
 //! `core/testdata/parse/`, and small inline scenes.
 
 mod bitterli;
+mod bundle;
+mod fuzzed;
 mod meshes;
 mod options;
 mod syntax;
