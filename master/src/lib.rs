@@ -16,15 +16,20 @@
 //!   [`config`]: its settings (file, environment, flags).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
 //! - [`output`]: writes `JOB.exr` / `JOB.png` into the data dir.
+//! - [`journal`], [`checkpoint`], [`durable`]: the job state kept in the data dir
+//!   (append-only journal, per-job bundles and film checkpoints) and its recovery.
 //! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
 //! - [`tls`]: the master's self-signed certificate and its pin, for `--tls`.
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod checkpoint;
 pub mod cli;
 pub mod client;
 mod client_conn;
 pub mod config;
+pub mod durable;
+pub mod journal;
 pub mod keys;
 pub mod output;
 pub mod photon;

@@ -53,6 +53,8 @@ pub struct Config {
     /// Scheduling policy ([`crate::scheduler::POLICIES`]); unknown names fall back to the
     /// default, with a warning.
     pub policy: String,
+    /// When the job state in the data dir is checkpointed and compacted.
+    pub durability: crate::durable::Durability,
     /// Serve TLS only, with the certificate in the data dir ([`crate::tls`]); peers must
     /// be given its pin.
     pub tls: bool,
@@ -70,6 +72,7 @@ impl Config {
             max_connections_per_addr: 64,
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
+            durability: Default::default(),
             tls: false,
         }
     }
@@ -133,7 +136,13 @@ impl Shared {
             };
             let shared = self.clone();
             let (exr, png) = output::paths(&self.config.data_dir, job);
+            let writer = self.lock().writer();
             tokio::task::spawn_blocking(move || {
+                // Every block of the image on disk first: a job is done only once its
+                // progress would survive a crash.
+                if let Some(w) = writer {
+                    w.flush();
+                }
                 let result = output::write(&exr, &png, &film, attrs);
                 match &result {
                     Ok(()) => tracing::info!(%job, path = %exr.display(), "job done"),
@@ -146,7 +155,8 @@ impl Shared {
 }
 
 impl Master {
-    /// A master for `config`; creates the data dir, and the role keys in it on first start.
+    /// A master for `config`; creates the data dir, and the role keys in it on first start,
+    /// or resumes the jobs a previous master left in it.
     pub fn new(config: Config) -> std::io::Result<Self> {
         std::fs::create_dir_all(&config.data_dir)?;
         let keys = Keys::load_or_create(&config.data_dir).map_err(std::io::Error::other)?;
@@ -156,7 +166,13 @@ impl Master {
             }
             false => None,
         };
-        let state = State::new(config.heartbeat, &config.policy);
+        let state = State::open(
+            config.heartbeat,
+            &config.policy,
+            &config.data_dir,
+            config.durability,
+        )
+        .map_err(std::io::Error::other)?;
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),
@@ -222,6 +238,11 @@ impl Master {
         };
         let _ = self.shared.stop.send(true);
         ticker.abort();
+        // What was journalled goes to disk before the master says it stopped.
+        let writer = self.shared.lock().writer();
+        if let Some(w) = writer {
+            let _ = tokio::task::spawn_blocking(move || w.flush()).await;
+        }
         result
     }
 

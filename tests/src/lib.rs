@@ -8,6 +8,9 @@
 
 #![warn(missing_docs, unreachable_pub)]
 
+pub mod farm;
+pub mod proxy;
+
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};

@@ -109,7 +109,8 @@ async fn raw_worker(addr: &str) -> RawWorker {
     rayfarm_tests::raw_worker(addr, "rogue").await
 }
 
-/// The next message that is not a job description or an asset.
+/// The next message that is not a job description, a registration or a block's
+/// acknowledgement.
 async fn next_interesting(w: &mut RawWorker) -> Option<MasterToWorker> {
     loop {
         let m = tokio::time::timeout(CLOSE_WITHIN, w.next())
@@ -118,7 +119,9 @@ async fn next_interesting(w: &mut RawWorker) -> Option<MasterToWorker> {
             .ok()?;
         if !matches!(
             m,
-            MasterToWorker::Job { .. } | MasterToWorker::Registered { .. }
+            MasterToWorker::Job { .. }
+                | MasterToWorker::Registered { .. }
+                | MasterToWorker::BlockAck { .. }
         ) {
             return Some(m);
         }
@@ -159,10 +162,12 @@ async fn a_block_for_another_lease_is_dropped_and_its_worker_closed() {
         }
         b
     };
-    // A lease that does not exist: dropped without a word.
+    // A lease that does not exist: dropped (and acknowledged, so it is not re-sent).
     rogue
         .send(WorkerToMaster::BlockDone {
             lease: LeaseId(u64::MAX),
+            epoch: 1,
+            job,
             block: filled(leases[0].1),
             render_ns: 1,
         })
@@ -173,6 +178,8 @@ async fn a_block_for_another_lease_is_dropped_and_its_worker_closed() {
     rogue
         .send(WorkerToMaster::BlockDone {
             lease: leases[0].0,
+            epoch: 1,
+            job,
             block: filled(leases[1].1),
             render_ns: 1,
         })
@@ -230,6 +237,8 @@ async fn a_block_no_render_could_make_is_refused_before_the_film() {
     rogue
         .send(WorkerToMaster::BlockDone {
             lease,
+            epoch: 1,
+            job,
             block,
             render_ns: 1,
         })

@@ -5,6 +5,8 @@
 //! - `session`: the awake state, one per connection: the in-flight leases, asset
 //!   fetching, per-job scene builds, progress reports, shrink and cancel.
 //! - [`render`]: the [`Renderer`] seam: rayfarm-core's renderer, and a fake for tests.
+//! - `holdings`: what the worker keeps across connections (leases still rendering,
+//!   built scenes, blocks not yet acknowledged, spilled to disk when large).
 //! - `pool`: render threads, one bucket each, row by row, with a queue that can be
 //!   taken back and a per-task control to shrink or abandon a running bucket.
 //! - [`cli`]: the `rayfarm-worker` command line (the binary is a one-line `main`).
@@ -24,6 +26,7 @@ pub mod cli;
 pub mod config;
 mod counting;
 pub mod daemon;
+mod holdings;
 pub mod manners;
 pub mod notify;
 mod pool;

@@ -1,18 +1,19 @@
 //! The awake state: one connection's worth of work with a master.
 //!
-//! Owns the handshake and registration, the in-flight leases (waiting for a scene,
-//! queued, or on a render thread), asset fetching, per-job scene builds, heartbeats and
-//! progress reports, and the answers to shrink and cancel. It holds no state across
-//! connections: a new session starts empty, and the daemon clears what the old one
-//! left queued. It must not render (the pool does) nor touch the disk (the cache does).
+//! A [`Session`] owns the handshake and registration, asset fetching, per-job scene
+//! builds, heartbeats and progress reports, and the answers to shrink and cancel. What
+//! outlives it (leases still rendering, built scenes, unacknowledged blocks) is in
+//! [`Holdings`]: a new session sends the held blocks again first, then asks only for
+//! the slots the held leases leave free. Rendering is the pool's; the asset files are
+//! the cache's.
 
-use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use futures::{SinkExt, StreamExt};
-use rayfarm_core::{AssetId, AssetStore, Bucket, SceneDescription};
+use rayfarm_core::{AssetId, AssetStore, Bucket};
 use rayfarm_protocol::handshake::{self, HandshakeError};
 use rayfarm_protocol::tls::BoxStream;
 use rayfarm_protocol::{
@@ -26,12 +27,10 @@ use tokio_util::codec::Framed;
 use crate::cache::AssetCache;
 use crate::counting::Counting;
 use crate::daemon::{Worker, WorkerError};
+use crate::holdings::{Held, Holdings, JobSlot, Key};
 use crate::pool::{Control, Done, Pool, Task};
 use crate::render::BuiltScene;
 use crate::sysreport::SysProbe;
-
-/// How many finished leases a session remembers the end row of (see `Session::finished`).
-const FINISHED_KEPT: usize = 1024;
 
 /// Why a worker without a key stops at once.
 const NO_KEY: &str = "no worker key: pass --key-file or set RAYFARM_KEY_FILE \
@@ -43,25 +42,6 @@ pub(crate) enum End {
     Drained,
     /// The connection broke or the master closed it: reconnect.
     Lost(String),
-}
-
-/// A job as this session knows it.
-struct JobSlot {
-    description: Arc<SceneDescription>,
-    assets: AssetStore,
-    /// Assets requested and not yet received.
-    missing: BTreeSet<AssetId>,
-    /// Built once; `None` while assets arrive or the build runs.
-    scene: Option<Arc<dyn BuiltScene>>,
-    /// Buckets assigned before the scene (and the photon maps it waits for) was ready.
-    waiting: Vec<(LeaseId, Bucket)>,
-    /// Photon maps announced ([`MasterToWorker::PhotonMap`]) and not yet received; the
-    /// job's buckets wait for them.
-    maps_pending: BTreeSet<AssetId>,
-    /// Photon maps received before the scene was built, loaded once it is.
-    maps_ready: Vec<Vec<u8>>,
-    /// Photon buckets assigned before the scene was ready.
-    photons_waiting: Vec<(LeaseId, PhotonBucket)>,
 }
 
 /// A photon bucket shot on a blocking thread, on its way back to the session.
@@ -79,30 +59,24 @@ type BuiltTx = mpsc::UnboundedSender<(JobId, Result<Arc<dyn BuiltScene>, String>
 
 type Conn = Framed<Counting<BoxStream>, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
-/// A lease handed to the pool (queued or on a render thread).
-struct Held {
-    job: JobId,
-    bucket: Bucket,
-    /// The pool's task shares it: shrink, cancel and progress go through it.
-    control: Arc<Control>,
-}
+/// How long the master may take to welcome and register us.
+const HANDSHAKE_PATIENCE: Duration = Duration::from_secs(10);
+
+/// How long a drain waits for the acknowledgement of its last blocks.
+const ACK_PATIENCE: Duration = Duration::from_secs(5);
 
 /// One connection's worth of state.
 pub(crate) struct Session<'a> {
-    /// Tags this session's tasks; results tagged otherwise are dropped.
+    /// This session's number: tells its leases from those held over.
     no: u64,
+    /// The master's incarnation, from `Registered`: every lease of this session has it.
+    epoch: u64,
     worker: &'a Worker,
     cache: &'a AssetCache,
     pool: &'a Pool,
     /// When the daemon started, for the first-block figure.
     start: Instant,
-    jobs: HashMap<JobId, JobSlot>,
-    /// Leases on the render threads or queued for them; a lease leaves when its block
-    /// is sent, or at once when it is cancelled or shrunk to nothing.
-    in_pool: BTreeMap<LeaseId, Held>,
-    /// Where the blocks of recently finished leases ended (`FINISHED_KEPT` newest), to
-    /// answer a shrink that crossed the block on the wire.
-    finished: BTreeMap<LeaseId, u32>,
+    held: &'a mut Holdings,
     draining: bool,
     /// Paused by good manners (`crate::manners`): holds nothing, asks for nothing.
     paused: bool,
@@ -110,6 +84,8 @@ pub(crate) struct Session<'a> {
     owed: u32,
     /// Jobs this worker declined (not enough memory): their assignments go back.
     declined: BTreeSet<JobId>,
+    /// When the render threads emptied during a drain (acknowledgements awaited since).
+    drained_at: Option<Instant>,
     /// Photon buckets being shot, by lease (a photon bucket is short and not stoppable:
     /// a cancelled one is forgotten here and its result dropped).
     photon_leases: BTreeMap<LeaseId, JobId>,
@@ -125,20 +101,21 @@ impl<'a> Session<'a> {
         cache: &'a AssetCache,
         pool: &'a Pool,
         start: Instant,
+        held: &'a mut Holdings,
     ) -> Self {
         Self {
             no,
+            epoch: 0,
             worker,
             cache,
             pool,
             start,
-            jobs: HashMap::new(),
-            in_pool: BTreeMap::new(),
-            finished: BTreeMap::new(),
+            held,
             draining: false,
             paused: false,
             owed: 0,
             declined: BTreeSet::new(),
+            drained_at: None,
             photon_leases: BTreeMap::new(),
             shots: None,
         }
@@ -203,12 +180,18 @@ impl<'a> Session<'a> {
         if let Err(e) = conn.send(WorkerToMaster::Register(report)).await {
             return Ok(End::Lost(e.to_string()));
         }
-        let heartbeat = match conn.next().await {
+        let registered = match tokio::time::timeout(HANDSHAKE_PATIENCE, conn.next()).await {
+            Ok(r) => r,
+            Err(_) => return Ok(End::Lost("not registered in time".into())),
+        };
+        let heartbeat = match registered {
             Some(Ok(MasterToWorker::Registered {
                 worker,
                 heartbeat_ms,
+                epoch,
             })) => {
-                tracing::info!(%worker, master = %cfg.master, threads, cpu_limit = cfg.cpu_limit, "registered");
+                tracing::info!(%worker, epoch, master = %cfg.master, threads, cpu_limit = cfg.cpu_limit, "registered");
+                self.epoch = epoch;
                 let status = crate::notify::Notice::Status(format!(
                     "registered with {} as {worker}",
                     cfg.master
@@ -221,13 +204,32 @@ impl<'a> Session<'a> {
             None => return Ok(End::Lost("closed before registering us".into())),
         };
         self.worker.stats.sessions.fetch_add(1, Ordering::Relaxed);
-        // Keep one bucket more than the threads can render, so none waits on a round trip.
+        // Blocks held from before first, oldest lease first.
+        let keep: BTreeSet<JobId> = self.held.in_pool.values().map(|h| h.job).collect();
+        self.held.jobs.retain(|job, _| keep.contains(job));
         let mut out = Vec::new();
+        let keys: Vec<Key> = self.held.unacked.keys().copied().collect();
+        for key in keys {
+            match self.held.message(key) {
+                Some(m) => out.push(m),
+                None => self.held.acked(key),
+            }
+        }
+        if !out.is_empty() {
+            tracing::info!(blocks = out.len(), "delivering held blocks");
+            let stats = &self.worker.stats;
+            stats
+                .blocks_resent
+                .fetch_add(out.len() as u64, Ordering::Relaxed);
+        }
+        // Keep one bucket more than the threads can render, so none waits on a round
+        // trip; leases held over from before take their share.
         let mut pause = worker.pause.clone();
         if pause.borrow_and_update().is_some() {
             self.paused = true;
         } else {
-            self.refill(threads + 1, &mut out);
+            let free = (threads + 1).saturating_sub(self.held.in_pool.len() as u32);
+            self.refill(free, &mut out);
         }
         let (built_tx, mut built_rx) = mpsc::unbounded_channel();
         let (shot_tx, mut shot_rx) = mpsc::unbounded_channel();
@@ -249,11 +251,20 @@ impl<'a> Session<'a> {
             if let Err(e) = conn.flush().await {
                 return Ok(End::Lost(e.to_string()));
             }
-            if self.draining && self.in_pool.is_empty() && self.photon_leases.is_empty() {
-                let _ = conn.send(WorkerToMaster::Goodbye).await;
-                let _ = conn.close().await;
-                tracing::info!("drained; goodbye");
-                return Ok(End::Drained);
+            if self.draining && self.held.in_pool.is_empty() && self.photon_leases.is_empty() {
+                let since = *self.drained_at.get_or_insert_with(Instant::now);
+                if self.held.unacked.is_empty() || since.elapsed() > ACK_PATIENCE {
+                    if !self.held.unacked.is_empty() {
+                        tracing::warn!(
+                            blocks = self.held.unacked.len(),
+                            "leaving without the master's acknowledgement of these blocks"
+                        );
+                    }
+                    let _ = conn.send(WorkerToMaster::Goodbye).await;
+                    let _ = conn.close().await;
+                    tracing::info!("drained; goodbye");
+                    return Ok(End::Drained);
+                }
             }
             tokio::select! {
                 msg = conn.next() => match msg {
@@ -287,29 +298,24 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// The connection is gone: abandon what runs for it (the master reassigns its
-    /// leases). The daemon takes back what is queued.
-    pub(crate) fn abandon(&mut self) {
-        for held in std::mem::take(&mut self.in_pool).into_values() {
-            held.control.cancel();
-        }
-    }
-
-    /// Hands back every lease not yet on a render thread.
+    /// Hands back every lease of this session not yet on a render thread; drops queued
+    /// leases held over from before (the master has requeued them).
     fn start_drain(&mut self, out: &mut Vec<WorkerToMaster>) {
         tracing::info!("draining: returning queued buckets, finishing the rest");
         self.draining = true;
-        let no = self.no;
-        let mut leases: Vec<LeaseId> = self
-            .pool
-            .take_queued(|t| t.session == no)
-            .into_iter()
-            .map(|t| t.lease)
-            .collect();
-        for l in &leases {
-            self.in_pool.remove(l);
+        let mut leases = Vec::new();
+        for t in self.pool.take_queued(|_| true) {
+            let key = (t.session, t.lease);
+            if self
+                .held
+                .in_pool
+                .remove(&key)
+                .is_some_and(|h| h.session == self.no)
+            {
+                leases.push(t.lease);
+            }
         }
-        for slot in self.jobs.values_mut() {
+        for slot in self.held.jobs.values_mut() {
             leases.extend(slot.waiting.drain(..).map(|(l, _)| l));
             leases.extend(slot.photons_waiting.drain(..).map(|(l, _)| l));
         }
@@ -326,13 +332,16 @@ impl<'a> Session<'a> {
         let no = self.no;
         self.pool.take_queued(|t| t.session == no);
         let mut leases: Vec<LeaseId> = Vec::new();
-        for (lease, held) in std::mem::take(&mut self.in_pool) {
+        for ((epoch, lease), held) in std::mem::take(&mut self.held.in_pool) {
             held.control.cancel();
-            leases.push(lease);
+            // A lease of an earlier master incarnation means nothing to this one.
+            if epoch == self.epoch {
+                leases.push(lease);
+            }
         }
         // A photon bucket being shot cannot stop; it is forgotten and its result dropped.
         leases.extend(std::mem::take(&mut self.photon_leases).into_keys());
-        for slot in self.jobs.values_mut() {
+        for slot in self.held.jobs.values_mut() {
             leases.extend(slot.waiting.drain(..).map(|(l, _)| l));
             leases.extend(slot.photons_waiting.drain(..).map(|(l, _)| l));
         }
@@ -345,8 +354,9 @@ impl<'a> Session<'a> {
     fn resume(&mut self, threads: u32, out: &mut Vec<WorkerToMaster>) {
         tracing::info!("resumed");
         self.paused = false;
-        let held = (self.in_pool.len() + self.photon_leases.len()) as u32
+        let held = (self.held.in_pool.len() + self.photon_leases.len()) as u32
             + self
+                .held
                 .jobs
                 .values()
                 .map(|s| (s.waiting.len() + s.photons_waiting.len()) as u32)
@@ -365,7 +375,7 @@ impl<'a> Session<'a> {
     /// Declines `job` when its scene would not fit here: tells the master why, hands
     /// back its leases and asks for as many elsewhere. True when declined.
     fn decline_if_too_big(&mut self, job: JobId, out: &mut Vec<WorkerToMaster>) -> bool {
-        let Some(slot) = self.jobs.get(&job) else {
+        let Some(slot) = self.held.jobs.get(&job) else {
             return false;
         };
         let needed = crate::manners::scene_memory_estimate(crate::manners::scene_size(
@@ -378,7 +388,7 @@ impl<'a> Session<'a> {
             return false;
         };
         tracing::warn!(%job, "declining the job: {reason}");
-        let slot = self.jobs.remove(&job).expect("present");
+        let slot = self.held.jobs.remove(&job).expect("present");
         self.declined.insert(job);
         out.push(WorkerToMaster::JobDeclined { job, reason });
         let leases: Vec<LeaseId> = (slot.waiting.iter().map(|&(l, _)| l))
@@ -401,6 +411,15 @@ impl<'a> Session<'a> {
         match msg {
             MasterToWorker::Registered { .. } => return Some(End::Lost("registered twice".into())),
             MasterToWorker::Job { job, description } => {
+                if self
+                    .held
+                    .jobs
+                    .get(&job)
+                    .is_some_and(|s| s.scene.is_some() && *s.description == *description)
+                {
+                    // Built before a reconnection: nothing to fetch or build.
+                    return None;
+                }
                 let mut slot = JobSlot {
                     description: Arc::new(*description),
                     assets: AssetStore::default(),
@@ -429,7 +448,7 @@ impl<'a> Session<'a> {
                         ids: slot.missing.iter().copied().collect(),
                     });
                 }
-                self.jobs.insert(job, slot);
+                self.held.jobs.insert(job, slot);
                 self.maybe_build(job, built_tx, out);
             }
             MasterToWorker::Asset { id, bytes } => {
@@ -448,7 +467,7 @@ impl<'a> Session<'a> {
                 }
                 let mut waiting = Vec::new();
                 let mut maps = Vec::new();
-                for (job, slot) in &mut self.jobs {
+                for (job, slot) in &mut self.held.jobs {
                     if slot.missing.remove(&id) {
                         slot.assets
                             .insert_verified(id, bytes.clone())
@@ -477,7 +496,7 @@ impl<'a> Session<'a> {
                     }
                     return None;
                 }
-                match self.jobs.get_mut(&job) {
+                match self.held.jobs.get_mut(&job) {
                     Some(slot) => match &slot.scene {
                         Some(scene) if slot.maps_pending.is_empty() => {
                             let scene = scene.clone();
@@ -494,7 +513,7 @@ impl<'a> Session<'a> {
             }
             MasterToWorker::DropJob { job } => {
                 let mut freed = 0;
-                if let Some(slot) = self.jobs.remove(&job) {
+                if let Some(slot) = self.held.jobs.remove(&job) {
                     freed += slot.waiting.len() as u32 + slot.photons_waiting.len() as u32;
                 }
                 self.photon_leases.retain(|_, j| {
@@ -504,9 +523,9 @@ impl<'a> Session<'a> {
                 });
                 // Queued buckets are taken back, running ones abandoned at their next row:
                 // the master would ignore their blocks.
-                let no = self.no;
-                self.pool.take_queued(|t| t.session == no && t.job == job);
-                self.in_pool.retain(|_, held| {
+                self.pool.take_queued(|t| t.job == job);
+                self.held.drop_job_blocks(job);
+                self.held.in_pool.retain(|_, held| {
                     let keep = held.job != job;
                     if !keep {
                         held.control.cancel();
@@ -518,6 +537,7 @@ impl<'a> Session<'a> {
             }
             MasterToWorker::Shrink { lease, rows_end } => self.on_shrink(lease, rows_end, out),
             MasterToWorker::Cancel { lease } => self.on_cancel(lease, out),
+            MasterToWorker::BlockAck { epoch, lease } => self.held.acked((epoch, lease)),
             MasterToWorker::Error { message } => {
                 return Some(End::Lost(format!(
                     "the master closed the connection: {message}"
@@ -534,7 +554,7 @@ impl<'a> Session<'a> {
                     }
                     return None;
                 }
-                let Some(slot) = self.jobs.get_mut(&job) else {
+                let Some(slot) = self.held.jobs.get_mut(&job) else {
                     return Some(End::Lost(format!(
                         "photon bucket for job {job}, which we were never sent"
                     )));
@@ -549,7 +569,7 @@ impl<'a> Session<'a> {
             }
             MasterToWorker::PhotonMap { job, pass, id } => {
                 // A dropped job's map: nothing to do (None goes on with the session).
-                let slot = self.jobs.get_mut(&job)?;
+                let slot = self.held.jobs.get_mut(&job)?;
                 tracing::debug!(%job, pass, map = %id.to_hex(), "photon map announced");
                 match self.cache.get(&id) {
                     Some(bytes) => self.take_map(job, bytes.to_vec(), out),
@@ -598,7 +618,7 @@ impl<'a> Session<'a> {
         }
         self.refill(1, out);
         match shot.result {
-            Ok(photons) if self.jobs.contains_key(&shot.job) => {
+            Ok(photons) if self.held.jobs.contains_key(&shot.job) => {
                 out.push(WorkerToMaster::PhotonsDone {
                     lease: shot.lease,
                     bucket: shot.bucket,
@@ -617,7 +637,7 @@ impl<'a> Session<'a> {
     /// A photon map's bytes arrived (or were cached): load it into the job's scene, or
     /// keep it until the scene is built; release the buckets that waited for it.
     fn take_map(&mut self, job: JobId, bytes: Vec<u8>, out: &mut Vec<WorkerToMaster>) {
-        let Some(slot) = self.jobs.get_mut(&job) else {
+        let Some(slot) = self.held.jobs.get_mut(&job) else {
             return;
         };
         let Some(scene) = slot.scene.clone() else {
@@ -638,16 +658,18 @@ impl<'a> Session<'a> {
 
     fn push(&mut self, lease: LeaseId, job: JobId, bucket: Bucket, scene: Arc<dyn BuiltScene>) {
         let control = Arc::new(Control::new(&bucket));
-        self.in_pool.insert(
-            lease,
+        self.held.in_pool.insert(
+            (self.epoch, lease),
             Held {
                 job,
                 bucket,
+                session: self.no,
                 control: control.clone(),
             },
         );
+        // The pool's tag is the epoch: with the lease id, unique across master restarts.
         self.pool.push(Task {
-            session: self.no,
+            session: self.epoch,
             lease,
             job,
             bucket,
@@ -658,7 +680,7 @@ impl<'a> Session<'a> {
 
     /// Takes `lease` out of a job's waiting list (its scene is not built yet).
     fn take_waiting(&mut self, lease: LeaseId) -> Option<Bucket> {
-        self.jobs.values_mut().find_map(|slot| {
+        self.held.jobs.values_mut().find_map(|slot| {
             let i = slot.waiting.iter().position(|(l, _)| *l == lease)?;
             Some(slot.waiting.remove(i).1)
         })
@@ -666,7 +688,7 @@ impl<'a> Session<'a> {
 
     /// Takes `lease` out of a job's waiting photon buckets.
     fn take_waiting_photons(&mut self, lease: LeaseId) -> bool {
-        self.jobs.values_mut().any(|slot| {
+        self.held.jobs.values_mut().any(|slot| {
             let i = slot.photons_waiting.iter().position(|(l, _)| *l == lease);
             i.map(|i| slot.photons_waiting.remove(i)).is_some()
         })
@@ -674,13 +696,13 @@ impl<'a> Session<'a> {
 
     /// Takes `lease` out of the pool's queue, if no thread has started it.
     fn take_queued(&mut self, lease: LeaseId) -> bool {
-        let no = self.no;
+        let epoch = self.epoch;
         let taken = !self
             .pool
-            .take_queued(|t| t.session == no && t.lease == lease)
+            .take_queued(|t| t.session == epoch && t.lease == lease)
             .is_empty();
         if taken {
-            self.in_pool.remove(&lease);
+            self.held.in_pool.remove(&(epoch, lease));
         }
         taken
     }
@@ -694,7 +716,7 @@ impl<'a> Session<'a> {
             return;
         }
         let not_started = self.take_waiting(lease).or_else(|| {
-            let bucket = self.in_pool.get(&lease)?.bucket;
+            let bucket = self.held.in_pool.get(&(self.epoch, lease))?.bucket;
             self.take_queued(lease).then_some(bucket)
         });
         if let Some(bucket) = not_started {
@@ -705,10 +727,11 @@ impl<'a> Session<'a> {
             self.refill(1, out);
             return;
         }
-        let (rows_end, ended) = if let Some(held) = self.in_pool.get(&lease) {
+        let key = (self.epoch, lease);
+        let (rows_end, ended) = if let Some(held) = self.held.in_pool.get(&key) {
             let end = held.control.shrink(rows_end);
             (end, end == held.bucket.rect.y0)
-        } else if let Some(&end) = self.finished.get(&lease) {
+        } else if let Some(&end) = self.held.finished.get(&key) {
             (end, false)
         } else {
             tracing::debug!(%lease, "shrink of a lease we do not hold: ignored");
@@ -718,7 +741,7 @@ impl<'a> Session<'a> {
         out.push(WorkerToMaster::Shrunk { lease, rows_end });
         if ended {
             // Taken by a thread but no row started: it stops at once and sends nothing.
-            if let Some(held) = self.in_pool.remove(&lease) {
+            if let Some(held) = self.held.in_pool.remove(&key) {
                 held.control.cancel();
             }
             self.refill(1, out);
@@ -733,7 +756,7 @@ impl<'a> Session<'a> {
             || self.take_waiting(lease).is_some()
             || self.take_queued(lease);
         let held = held
-            || match self.in_pool.remove(&lease) {
+            || match self.held.in_pool.remove(&(self.epoch, lease)) {
                 Some(h) => {
                     h.control.cancel();
                     true
@@ -748,15 +771,17 @@ impl<'a> Session<'a> {
     /// One entry per held lease, `None` when there are none.
     fn progress(&self) -> Option<WorkerToMaster> {
         let mut leases: Vec<LeaseProgress> = self
+            .held
             .in_pool
             .iter()
-            .map(|(&lease, held)| LeaseProgress {
+            .filter(|(_, held)| held.session == self.no)
+            .map(|(&(_, lease), held)| LeaseProgress {
                 lease,
                 started: held.control.started(),
                 rows_done: held.control.rows_done(),
             })
             .collect();
-        for slot in self.jobs.values() {
+        for slot in self.held.jobs.values() {
             leases.extend(slot.waiting.iter().map(|&(lease, _)| LeaseProgress {
                 lease,
                 started: false,
@@ -769,7 +794,7 @@ impl<'a> Session<'a> {
 
     /// Builds a job's scene once all its assets are here, off the async threads.
     fn maybe_build(&mut self, job: JobId, built_tx: &BuiltTx, out: &mut Vec<WorkerToMaster>) {
-        let Some(slot) = self.jobs.get(&job) else {
+        let Some(slot) = self.held.jobs.get(&job) else {
             return;
         };
         if !slot.missing.is_empty() || slot.scene.is_some() {
@@ -778,7 +803,7 @@ impl<'a> Session<'a> {
         if self.decline_if_too_big(job, out) {
             return;
         }
-        let Some(slot) = self.jobs.get(&job) else {
+        let Some(slot) = self.held.jobs.get(&job) else {
             return;
         };
         let (desc, assets) = (slot.description.clone(), slot.assets.clone());
@@ -795,7 +820,7 @@ impl<'a> Session<'a> {
         result: Result<Arc<dyn BuiltScene>, String>,
         out: &mut Vec<WorkerToMaster>,
     ) {
-        let Some(slot) = self.jobs.get_mut(&job) else {
+        let Some(slot) = self.held.jobs.get_mut(&job) else {
             return;
         };
         match result {
@@ -823,7 +848,7 @@ impl<'a> Session<'a> {
             }
             Err(error) => {
                 tracing::error!(%job, "cannot build the scene: {error}");
-                let slot = self.jobs.remove(&job).expect("present");
+                let slot = self.held.jobs.remove(&job).expect("present");
                 out.push(WorkerToMaster::JobFailed { job, error });
                 self.refill(
                     (slot.waiting.len() + slot.photons_waiting.len()) as u32,
@@ -834,18 +859,17 @@ impl<'a> Session<'a> {
     }
 
     fn on_done(&mut self, done: Done, out: &mut Vec<WorkerToMaster>) {
-        if done.session != self.no || self.in_pool.remove(&done.lease).is_none() {
-            // An old session's, or cancelled (the slot was refilled then).
+        let Some(key) = self.held.finish(done) else {
+            // Cancelled or dropped (the slot was refilled then).
             return;
-        }
+        };
         // Ask for the next bucket before sending this one: the request is a few bytes
         // and must not wait behind a large block on a slow link.
         self.refill(1, out);
-        if let Some(block) = done.block.filter(|_| self.jobs.contains_key(&done.job)) {
-            self.finished.insert(done.lease, block.bucket.rect.y1);
-            if self.finished.len() > FINISHED_KEPT {
-                self.finished.pop_first();
-            }
+        let Some(msg) = self.held.message(key) else {
+            return;
+        };
+        if let WorkerToMaster::BlockDone { block, .. } = &msg {
             let stats = &self.worker.stats;
             if stats.blocks_sent.fetch_add(1, Ordering::Relaxed) == 0 {
                 let ns = self.start.elapsed().as_nanos() as u64;
@@ -855,11 +879,7 @@ impl<'a> Session<'a> {
             stats
                 .samples_sent
                 .fetch_add(block.bucket.sample_count(), Ordering::Relaxed);
-            out.push(WorkerToMaster::BlockDone {
-                lease: done.lease,
-                block,
-                render_ns: done.render_ns,
-            });
         }
+        out.push(msg);
     }
 }

@@ -1,0 +1,366 @@
+//! Rebuilding the master's state from its data dir at start-up: every job the journal
+//! knows, with its film as committed, and the scheduler given only the buckets that
+//! were never committed. See [`crate::durable`] for what is on disk.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use rayfarm_core::{AssetStore, Film};
+use rayfarm_protocol::{JobId, JobState, Recovery};
+
+use super::{Job, State};
+use crate::durable::{self, Durability, RecoveredJob};
+use crate::journal::Record;
+
+impl State {
+    /// The state kept in `data_dir`: recovers whatever a previous master left there
+    /// (cutting a torn journal tail), bumps the incarnation, and resumes every job that
+    /// had not ended. Errors name the file that could not be read or written.
+    pub fn open(
+        heartbeat: Duration,
+        policy: &str,
+        data_dir: &Path,
+        durability: Durability,
+    ) -> Result<Self, String> {
+        let rec = durable::recover(data_dir)?;
+        let mut st = Self::new(heartbeat, policy);
+        st.incarnation = rec.epoch;
+        let mut shadows = BTreeMap::new();
+        let mut resets = Vec::new();
+        for rj in rec.jobs {
+            let id = rj.meta.job;
+            st.last_job = st.last_job.max(id.0);
+            if let Some(reset) = st.restore(rj, &mut shadows) {
+                resets.push(reset);
+            }
+        }
+        let synced = durable::Synced::default();
+        let writer = durable::spawn_writer(
+            data_dir.to_owned(),
+            rec.journal,
+            shadows,
+            rec.job_records,
+            durability,
+            synced.clone(),
+        );
+        st.synced = Some(synced);
+        for r in resets {
+            writer.send(durable::Entry::Record(r));
+        }
+        st.writer = Some(writer);
+        let live = st.jobs.values().filter(|j| !j.state.is_final()).count();
+        if !st.jobs.is_empty() {
+            tracing::info!(
+                epoch = st.incarnation,
+                jobs = st.jobs.len(),
+                live,
+                "state recovered"
+            );
+        }
+        st.dispatch();
+        Ok(st)
+    }
+
+    /// Puts one recovered job back; returns the record that resets it if it must start
+    /// over (an adaptive job). Its writer shadow goes into `shadows`.
+    fn restore(
+        &mut self,
+        rj: RecoveredJob,
+        shadows: &mut BTreeMap<JobId, durable::Shadow>,
+    ) -> Option<Record> {
+        let id = rj.meta.job;
+        let m = &rj.meta;
+        let restarts = (self.incarnation - m.epoch.min(self.incarnation)) as u32;
+        let (state, error) = match (&rj.ended, &rj.error, &rj.bundle) {
+            (Some((s, e)), _, _) => (*s, e.clone()),
+            (None, Some(e), _) => (JobState::Failed, Some(format!("after a restart: {e}"))),
+            (None, None, None) => (JobState::Failed, Some("after a restart: no bundle".into())),
+            (None, None, Some(_)) => (JobState::Queued, None),
+        };
+        if state.is_final() {
+            if rj.ended.is_none() {
+                self.journal(Record::JobEnded {
+                    job: id,
+                    state,
+                    error: error.clone(),
+                });
+            }
+            let spp = m.spp as u64;
+            self.jobs.insert(
+                id,
+                Job {
+                    name: m.name.clone(),
+                    priority: m.priority,
+                    split: m.split,
+                    description: Arc::new(m.description.clone()),
+                    assets: AssetStore::default(),
+                    film: Film::new(m.width, m.height),
+                    state,
+                    error,
+                    buckets: m.buckets.len() as u32,
+                    samples_total: m.width as u64 * m.height as u64 * spp,
+                    samples_done: 0,
+                    submitted: Instant::now(),
+                    started: None,
+                    finished: Some(Instant::now()),
+                    writing: false,
+                    asset_bytes_sent: 0,
+                    blocks: Vec::new(),
+                    adaptive: None,
+                    estimated_error: None,
+                    recovery: Recovery {
+                        restarts,
+                        ..Recovery::default()
+                    },
+                    in_flight: Vec::new(),
+                    buckets_recovered: 0,
+                    photons: None,
+                    photon_map: None,
+                },
+            );
+            return None;
+        }
+        let sub = rj.bundle.expect("checked above");
+        let mut assets = AssetStore::default();
+        for (a, bytes) in sub.assets.iter().cloned() {
+            // The bundle passed its CRC; a hash mismatch would be a bug of ours.
+            if assets.insert_verified(a, bytes).is_err() {
+                tracing::error!(job = %id, "bundle asset {} has the wrong hash", a.to_hex());
+            }
+        }
+        let (w, h) = (m.width, m.height);
+        if m.adaptive {
+            // The plan is not journalled: start over (same image, more work).
+            let mut sub = sub;
+            sub.assets = Vec::new();
+            self.queue(id, sub, assets, None);
+            self.schedule(id);
+            shadows.insert(id, durable::Shadow::empty(w, h));
+            let j = self.jobs.get_mut(&id).expect("queued");
+            j.recovery.restarts = restarts;
+            tracing::warn!(job = %id, "adaptive job restarted from its first pass");
+            return Some(Record::JobReset {
+                job: id,
+                width: w,
+                height: h,
+            });
+        }
+        let committed = rj.shadow.committed.len() as u32;
+        let samples_recovered: u64 = rj
+            .shadow
+            .committed
+            .iter()
+            .map(|c| c.bucket.sample_count())
+            .sum();
+        let samples_in_flight: u64 = rj.in_flight.iter().map(|b| b.sample_count()).sum();
+        let priority = sub.priority;
+        let j = Job {
+            name: sub.name,
+            priority,
+            split: m.split,
+            description: Arc::new(sub.description),
+            assets,
+            film: rj.shadow.film.clone(),
+            state: JobState::Queued,
+            error: None,
+            buckets: committed + rj.remaining.len() as u32,
+            samples_total: w as u64 * h as u64 * m.spp as u64,
+            samples_done: samples_recovered,
+            submitted: Instant::now(),
+            started: None,
+            finished: None,
+            writing: false,
+            asset_bytes_sent: 0,
+            blocks: Vec::new(),
+            adaptive: None,
+            estimated_error: None,
+            recovery: Recovery {
+                restarts,
+                blocks_recovered: committed,
+                samples_recovered,
+                in_flight: rj.in_flight.len() as u32,
+                samples_in_flight,
+                ..Recovery::default()
+            },
+            in_flight: rj.in_flight,
+            buckets_recovered: committed,
+            photons: None,
+            photon_map: None,
+        };
+        tracing::info!(job = %id, committed, remaining = rj.remaining.len(),
+            in_flight = j.recovery.in_flight, "job resumed");
+        self.jobs.insert(id, j);
+        shadows.insert(id, rj.shadow);
+        let now = self.now();
+        self.sched.add_job(id, priority, rj.remaining, now);
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rayfarm_core::{Bucket, PixelBlock, Rect, SampleRange};
+    use rayfarm_protocol::{LeaseId, MasterToWorker, NodeReport, Split, WorkerToMaster as W};
+    use rayfarm_worker::{FakeRenderer, Renderer};
+    use tokio::sync::mpsc;
+
+    const HB: Duration = Duration::from_secs(60);
+
+    fn submission() -> (rayfarm_protocol::Submission, AssetStore) {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/cornell-box.pbrt");
+        let sub = crate::submission::load(
+            Path::new(path),
+            Some(4),
+            Some((32, 16)),
+            Split::Pixels,
+            16,
+            0,
+        )
+        .unwrap();
+        let assets = crate::validate::validate(&sub, &Default::default()).unwrap();
+        (sub, assets)
+    }
+
+    /// What the fake renderer gives for `bucket`.
+    fn render(st: &State, job: JobId, bucket: &Bucket) -> PixelBlock {
+        let d = &st.jobs[&job].description;
+        let assets = st.jobs[&job].assets.clone();
+        FakeRenderer::default()
+            .build(d, &assets)
+            .unwrap()
+            .render(bucket)
+    }
+
+    /// Registers a worker that wants `want` buckets; returns it and its outbox.
+    fn worker(
+        st: &mut State,
+        want: u32,
+    ) -> (
+        rayfarm_protocol::WorkerId,
+        mpsc::UnboundedReceiver<MasterToWorker>,
+    ) {
+        let (tx, rx) = mpsc::unbounded_channel();
+        let report = NodeReport {
+            threads: 1,
+            ..Default::default()
+        };
+        let id = st.register(report, tx);
+        st.on_worker_message(id, W::Request { count: want });
+        (id, rx)
+    }
+
+    fn assigned(rx: &mut mpsc::UnboundedReceiver<MasterToWorker>) -> Vec<(LeaseId, Bucket)> {
+        let mut out = Vec::new();
+        while let Ok(m) = rx.try_recv() {
+            if let MasterToWorker::Assign { lease, bucket, .. } = m {
+                out.push((lease, bucket));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_crash_after_checkpoints_and_compaction_recovers_the_film_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = Durability {
+            checkpoint_every: 3,
+            compact_bytes: 6 << 10,
+        };
+        let (sub, assets) = submission();
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let job = st.submit(sub, assets);
+        let (w, mut rx) = worker(&mut st, 16);
+        let leases = assigned(&mut rx);
+        let total = st.jobs[&job].buckets as usize;
+        assert!(leases.len() == 16 && total > 16, "{total} buckets");
+        // Ten blocks come back; six leases are in flight when the master dies.
+        for &(lease, bucket) in &leases[..10] {
+            let block = render(&st, job, &bucket);
+            let r = st.on_worker_message(
+                w,
+                W::BlockDone {
+                    lease,
+                    epoch: 1,
+                    job,
+                    block,
+                    render_ns: 1,
+                },
+            );
+            assert_eq!(r, super::super::Reply::Continue);
+        }
+        st.flush();
+        let film = st.jobs[&job].film.clone();
+        let (_, replay) = crate::journal::Journal::open(dir.path().join("journal")).unwrap();
+        let blocks = replay
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::BlockCommitted { .. }))
+            .count();
+        assert!(
+            blocks < 10,
+            "the journal was not compacted: {blocks} blocks in it"
+        );
+        assert!(crate::checkpoint::checkpoint_path(dir.path(), job).exists());
+        drop((st, rx));
+
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        assert_eq!(st.incarnation(), 2);
+        let j = &st.jobs[&job];
+        assert_eq!(j.film, film, "the recovered film differs");
+        assert_eq!(j.recovery.blocks_recovered, 10);
+        assert_eq!(j.recovery.in_flight, 6);
+        let status = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
+        assert_eq!(status.buckets_done, 10);
+        // A worker that held lease 11 through the crash delivers it (merged); one that
+        // never heard the ack of lease 1 sends it again (dropped: committed).
+        let (w2, mut rx2) = worker(&mut st, 0);
+        let full = Bucket {
+            rect: Rect::full(32, 16),
+            samples: SampleRange::all(4),
+        };
+        let mut want = Film::new(32, 16);
+        want.merge(&render(&st, job, &full)).unwrap();
+        for &(lease, bucket) in [leases[10], leases[0]].iter() {
+            let block = render(&st, job, &bucket);
+            st.on_worker_message(
+                w2,
+                W::BlockDone {
+                    lease,
+                    epoch: 1,
+                    job,
+                    block,
+                    render_ns: 1,
+                },
+            );
+        }
+        let r = st.jobs[&job].recovery;
+        assert_eq!((r.blocks_adopted, r.blocks_stale), (1, 1), "{r:?}");
+        // The rest is rendered anew (the in-flight five and the never leased); the
+        // adopted bucket is not sent out again.
+        st.on_worker_message(w2, W::Request { count: 32 });
+        let again = assigned(&mut rx2);
+        assert_eq!(again.len(), total - 11, "{again:?}");
+        assert!(!again.iter().any(|(_, b)| *b == leases[10].1));
+        for (lease, bucket) in again {
+            let block = render(&st, job, &bucket);
+            st.on_worker_message(
+                w2,
+                W::BlockDone {
+                    lease,
+                    epoch: 2,
+                    job,
+                    block,
+                    render_ns: 1,
+                },
+            );
+        }
+        assert_eq!(st.jobs[&job].film, want);
+        assert_eq!(st.to_write, vec![job], "the job completed");
+        let r = st.jobs[&job].recovery;
+        let in_flight: u64 = leases[11..].iter().map(|l| l.1.sample_count()).sum();
+        assert_eq!(r.samples_rerendered, in_flight);
+    }
+}
