@@ -12,6 +12,7 @@ use glam::Vec3A;
 use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
 use crate::geometry::{Ray, SurfaceHit, spawn_ray, spawn_ray_between};
+use crate::light::LightSample;
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 
@@ -112,7 +113,7 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
         if !bsdf.is_specular() {
             l += beta
                 * sample_direct(
-                    scene, &hit, &bsdf, &frame, wo_local, u_light, u_light2, stats,
+                    scene, &hit, &bsdf, &frame, wo_local, u_light, u_light2, stats, true,
                 );
         }
 
@@ -168,8 +169,26 @@ fn emission_weight(
     }
 }
 
+/// Whether the shadow ray from `hit` to the light sample `ls` is blocked (unbounded
+/// towards a light at infinity, else up to the light's point, both ends offset by
+/// their error bounds).
+fn occluded(scene: &Scene, hit: &SurfaceHit, ls: &LightSample) -> bool {
+    if ls.at_infinity {
+        scene
+            .accel
+            .occluded(&spawn_ray(hit.p, hit.p_error, hit.n, ls.wi), f32::INFINITY)
+    } else {
+        let (ray, t_max) = spawn_ray_between(hit.p, hit.p_error, hit.n, ls.p, ls.p_error, ls.n);
+        scene.accel.occluded(&ray, t_max)
+    }
+}
+
+/// One light sample's contribution at `hit`: a light chosen by `u_choose`, a point on
+/// it by `u`, a shadow ray. With `mis` it is weighted by the power heuristic against
+/// BSDF sampling (the path tracer counts emission met by BSDF samples too); without,
+/// it stands alone (the photon gathers count that emission only after specular bounces).
 #[allow(clippy::too_many_arguments)]
-fn sample_direct(
+pub(crate) fn sample_direct(
     scene: &Scene,
     hit: &SurfaceHit,
     bsdf: &Bsdf,
@@ -178,6 +197,7 @@ fn sample_direct(
     u_choose: f32,
     u: glam::Vec2,
     stats: &mut PathStats,
+    mis: bool,
 ) -> Rgb {
     let Some((index, pmf)) = scene.chooser.sample(u_choose) else {
         return Rgb::ZERO;
@@ -195,19 +215,11 @@ fn sample_direct(
         return Rgb::ZERO;
     }
     stats.shadow_rays += 1;
-    let occluded = if ls.at_infinity {
-        scene
-            .accel
-            .occluded(&spawn_ray(hit.p, hit.p_error, hit.n, ls.wi), f32::INFINITY)
-    } else {
-        let (ray, t_max) = spawn_ray_between(hit.p, hit.p_error, hit.n, ls.p, ls.p_error, ls.n);
-        scene.accel.occluded(&ray, t_max)
-    };
-    if occluded {
+    if occluded(scene, hit, &ls) {
         return Rgb::ZERO;
     }
     let p_l = pmf * ls.pdf;
-    let w = if light.is_delta() {
+    let w = if !mis || light.is_delta() {
         1.0
     } else {
         power_heuristic(p_l, bsdf.pdf(wo, wi_local))

@@ -240,17 +240,7 @@ impl Light {
                 area,
                 ..
             } => {
-                let d = crate::camera::concentric_disk(u);
-                // Uniform over the annulus by area.
-                let r2 = inner_radius * inner_radius
-                    + d.length_squared() * (radius * radius - inner_radius * inner_radius);
-                let dir = if d.length_squared() > 0.0 {
-                    d.normalize()
-                } else {
-                    Vec2::X
-                };
-                let local = glam::Vec3::new(dir.x * r2.sqrt(), dir.y * r2.sqrt(), height);
-                let q = Vec3A::from(world_from_object.transform_point3(local));
+                let q = disk_point(&world_from_object, height, radius, inner_radius, u);
                 area_sample(q, n, q.abs() * gamma(6), 1.0 / area)
             }
             Light::Sphere {
@@ -407,6 +397,27 @@ fn smooth_step(a: f32, b: f32, x: f32) -> f32 {
     }
     let t = ((x - a) / (b - a)).clamp(0.0, 1.0);
     t * t * (3.0 - 2.0 * t)
+}
+
+/// A point of a disk light (an annulus at `height` on its object's z axis), uniform by
+/// area for `u` uniform in the unit square, in world space.
+pub(crate) fn disk_point(
+    world_from_object: &Mat4,
+    height: f32,
+    radius: f32,
+    inner_radius: f32,
+    u: Vec2,
+) -> Vec3A {
+    let d = crate::camera::concentric_disk(u);
+    let r2 = inner_radius * inner_radius
+        + d.length_squared() * (radius * radius - inner_radius * inner_radius);
+    let dir = if d.length_squared() > 0.0 {
+        d.normalize()
+    } else {
+        Vec2::X
+    };
+    let local = glam::Vec3::new(dir.x * r2.sqrt(), dir.y * r2.sqrt(), height);
+    Vec3A::from(world_from_object.transform_point3(local))
 }
 
 /// Uniform barycentrics (b0, b1) on a triangle (Heitz's low-distortion map).

@@ -46,6 +46,35 @@ pub struct Settings {
     #[arg(long, num_args = 0..=1, default_missing_value = "true")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tls: Option<bool>,
+    /// Largest image side a submission may ask for, in pixels [env: RAYFARM_MAX_SIDE]
+    /// [default: 16384].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_side: Option<u32>,
+    /// Largest image a submission may ask for, in pixels [env: RAYFARM_MAX_PIXELS]
+    /// [default: 67108864].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_pixels: Option<u64>,
+    /// Most samples per pixel a submission may ask for [env: RAYFARM_MAX_SPP]
+    /// [default: 1048576].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_spp: Option<u32>,
+    /// Largest scene (description and assets as they travel), in MiB; at most the frame
+    /// limit [env: RAYFARM_MAX_SCENE_MIB] [default: the frame limit].
+    #[arg(long, value_name = "MIB")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_scene_mib: Option<u64>,
+    /// Most connections at once [env: RAYFARM_MAX_CONNECTIONS] [default: 256].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_connections: Option<usize>,
+    /// Most connections at once from one address [env: RAYFARM_MAX_CONNECTIONS_PER_ADDR]
+    /// [default: 64].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_connections_per_addr: Option<usize>,
     /// Log filter, as RUST_LOG [env: RAYFARM_LOG] [default: RUST_LOG, else info].
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -59,6 +88,12 @@ pub const KEYS: &[Key] = &[
     key("heartbeat_ms", Kind::Int, false),
     key("policy", Kind::Str, false),
     key("tls", Kind::Bool, false),
+    key("max_side", Kind::Int, false),
+    key("max_pixels", Kind::Int, false),
+    key("max_spp", Kind::Int, false),
+    key("max_scene_mib", Kind::Int, false),
+    key("max_connections", Kind::Int, false),
+    key("max_connections_per_addr", Kind::Int, false),
     key("log", Kind::Str, true),
 ];
 
@@ -97,6 +132,36 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
         config.policy = p;
     }
     config.tls = s.tls.unwrap_or(false);
+    let positive = |k: &str, v: u64| match v {
+        0 => Err(layers.refuse(k, "at least 1")),
+        v => Ok(v),
+    };
+    if let Some(v) = s.max_side {
+        config.limits.max_side = positive("max_side", v.into())? as u32;
+    }
+    if let Some(v) = s.max_pixels {
+        config.limits.max_pixels = positive("max_pixels", v)?;
+    }
+    if let Some(v) = s.max_spp {
+        config.limits.max_spp = positive("max_spp", v.into())? as u32;
+    }
+    if let Some(mib) = s.max_scene_mib {
+        let frame = rayfarm_protocol::DEFAULT_MAX_FRAME as u64;
+        let bytes = positive("max_scene_mib", mib)?.saturating_mul(1 << 20);
+        if bytes > frame {
+            return Err(layers.refuse(
+                "max_scene_mib",
+                format!("{mib}: at most the frame limit, {} MiB", frame >> 20),
+            ));
+        }
+        config.limits.max_scene_bytes = bytes;
+    }
+    if let Some(v) = s.max_connections {
+        config.max_connections = positive("max_connections", v as u64)? as usize;
+    }
+    if let Some(v) = s.max_connections_per_addr {
+        config.max_connections_per_addr = positive("max_connections_per_addr", v as u64)? as usize;
+    }
     if let Some(l) = &s.log {
         tracing_subscriber::EnvFilter::try_new(l).map_err(|e| layers.refuse("log", e))?;
     }
@@ -123,6 +188,38 @@ mod tests {
         Layers::read::<Settings>(KEYS, &flags, Some(&path), Path::new("/x"), |k| {
             env.iter().find(|(n, _)| n == k).map(|(_, v)| v.clone())
         })
+    }
+
+    #[test]
+    fn limits_come_from_the_layers_and_bad_ones_are_refused_by_origin() {
+        let r = resolve(
+            &layers(
+                Settings::default(),
+                "max_spp = 4096\nmax_side = 2048\n",
+                &[("RAYFARM_MAX_CONNECTIONS_PER_ADDR", "8")],
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r.config.limits.max_spp, 4096);
+        assert_eq!(r.config.limits.max_side, 2048);
+        assert_eq!(r.config.max_connections_per_addr, 8);
+        assert_eq!(r.config.max_connections, 256, "default kept");
+        let err = resolve(&layers(Settings::default(), "max_spp = 0\n", &[]).unwrap()).unwrap_err();
+        assert!(
+            err.to_string().contains("master.toml:1: key `max_spp`"),
+            "{err}"
+        );
+        let err = resolve(
+            &layers(
+                Settings::default(),
+                "",
+                &[("RAYFARM_MAX_SCENE_MIB", "100000")],
+            )
+            .unwrap(),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("RAYFARM_MAX_SCENE_MIB"), "{err}");
     }
 
     #[test]

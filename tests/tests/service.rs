@@ -158,6 +158,10 @@ async fn the_worker_is_ready_once_registered_and_says_stopping_when_drained() {
         .arg("--cache-dir")
         .arg(cache.path())
         .env("RAYFARM_MASTER", &master.addr)
+        .env(
+            "RAYFARM_KEY_FILE",
+            rayfarm_tests::key_file(&master.addr, rayfarm_protocol::Role::Worker),
+        )
         .env("NOTIFY_SOCKET", &m.path)
         .stderr(Stdio::piped())
         .spawn()

@@ -14,8 +14,8 @@ use glam::Vec3A;
 use super::PassMaps;
 use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
-use crate::geometry::{Ray, SurfaceHit, spawn_ray, spawn_ray_between};
-use crate::integrator::PathStats;
+use crate::geometry::{Ray, SurfaceHit, spawn_ray};
+use crate::integrator::{PathStats, sample_direct};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 
@@ -93,6 +93,23 @@ fn walk_to_diffuse(
     }
 }
 
+/// Walks `ray` to its first non-specular hit and adds direct light there by light
+/// sampling: the radiance so far, and the hit (`None` if the path ended before one).
+fn direct_at_first_diffuse(
+    scene: &Scene,
+    ray: Ray,
+    sampler: &mut PixelSampler,
+    stats: &mut PathStats,
+) -> (Rgb, Option<Visible>) {
+    let mut l = Rgb::ZERO;
+    let Some(v) = walk_to_diffuse(scene, ray, sampler, stats, &mut l) else {
+        return (l, None);
+    };
+    let (u1, u2) = (sampler.get_1d(), sampler.get_2d());
+    l += v.beta * sample_direct(scene, &v.hit, &v.bsdf, &v.frame, v.wo, u1, u2, stats, false);
+    (l, Some(v))
+}
+
 /// Probabilistic progressive photon mapping's estimate along `ray` for the pass of `maps`.
 pub fn li_progressive(
     scene: &Scene,
@@ -101,12 +118,10 @@ pub fn li_progressive(
     maps: &PassMaps,
     stats: &mut PathStats,
 ) -> Rgb {
-    let mut l = Rgb::ZERO;
-    let Some(v) = walk_to_diffuse(scene, ray, sampler, stats, &mut l) else {
+    let (mut l, v) = direct_at_first_diffuse(scene, ray, sampler, stats);
+    let Some(v) = v else {
         return l;
     };
-    let (u1, u2) = (sampler.get_1d(), sampler.get_2d());
-    l += v.beta * direct(scene, &v.hit, &v.bsdf, &v.frame, v.wo, u1, u2, stats);
     l += v.beta * reflected(&maps.global, &v);
     l
 }
@@ -120,12 +135,10 @@ pub fn li_final_gather(
     maps: &PassMaps,
     stats: &mut PathStats,
 ) -> Rgb {
-    let mut l = Rgb::ZERO;
-    let Some(v) = walk_to_diffuse(scene, ray, sampler, stats, &mut l) else {
+    let (mut l, v) = direct_at_first_diffuse(scene, ray, sampler, stats);
+    let Some(v) = v else {
         return l;
     };
-    let (u1, u2) = (sampler.get_1d(), sampler.get_2d());
-    l += v.beta * direct(scene, &v.hit, &v.bsdf, &v.frame, v.wo, u1, u2, stats);
     if let Some(caustic) = &maps.caustic {
         l += v.beta * reflected(caustic, &v);
     }
@@ -160,45 +173,4 @@ fn reflected(map: &super::PhotonMap, v: &Visible) -> Rgb {
         }
         v.bsdf.f(v.wo, v.frame.to_local(wi))
     })
-}
-
-/// Light sampling without MIS (emission met by BSDF sampling is counted only after
-/// specular bounces, so nothing is counted twice).
-#[allow(clippy::too_many_arguments)]
-fn direct(
-    scene: &Scene,
-    hit: &SurfaceHit,
-    bsdf: &Bsdf,
-    frame: &Frame,
-    wo: Vec3A,
-    u_choose: f32,
-    u: glam::Vec2,
-    stats: &mut PathStats,
-) -> Rgb {
-    let Some((index, pmf)) = scene.chooser.sample(u_choose) else {
-        return Rgb::ZERO;
-    };
-    let Some(ls) = scene.lights[index as usize].sample_li(hit.p, u) else {
-        return Rgb::ZERO;
-    };
-    if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {
-        return Rgb::ZERO;
-    }
-    let f = bsdf.f(wo, frame.to_local(ls.wi)) * ls.wi.dot(hit.ns).abs();
-    if f == Rgb::ZERO {
-        return Rgb::ZERO;
-    }
-    stats.shadow_rays += 1;
-    let occluded = if ls.at_infinity {
-        scene
-            .accel
-            .occluded(&spawn_ray(hit.p, hit.p_error, hit.n, ls.wi), f32::INFINITY)
-    } else {
-        let (ray, t_max) = spawn_ray_between(hit.p, hit.p_error, hit.n, ls.p, ls.p_error, ls.n);
-        scene.accel.occluded(&ray, t_max)
-    };
-    if occluded {
-        return Rgb::ZERO;
-    }
-    f * ls.li / (pmf * ls.pdf)
 }

@@ -239,16 +239,8 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
             radiance,
             two_sided,
         } => {
-            let c = crate::camera::concentric_disk(u_pos);
-            let r2 = inner_radius * inner_radius
-                + c.length_squared() * (radius * radius - inner_radius * inner_radius);
-            let dir = if c.length_squared() > 0.0 {
-                c.normalize()
-            } else {
-                Vec2::X
-            };
-            let local = glam::Vec3::new(dir.x * r2.sqrt(), dir.y * r2.sqrt(), height);
-            let q = Vec3A::from(world_from_object.transform_point3(local));
+            let q =
+                crate::light::disk_point(&world_from_object, height, radius, inner_radius, u_pos);
             let (d, w) = area_dir(n, two_sided);
             Some(Emitted {
                 ray: from_surface(q, n, d, q.abs() * crate::geometry::gamma(6)),
