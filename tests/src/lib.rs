@@ -233,6 +233,26 @@ impl TestWorker {
         Self::start_with(addr, name, threads, renderer, cache_dir, |_| {})
     }
 
+    /// `n` one-thread workers named `w0`, `w1`, …, each with its own cache under `cache`.
+    pub fn start_many(
+        addr: &str,
+        n: usize,
+        renderer: Arc<dyn Renderer>,
+        cache: &Path,
+    ) -> Vec<Self> {
+        (0..n)
+            .map(|i| {
+                Self::start(
+                    addr,
+                    &format!("w{i}"),
+                    1,
+                    renderer.clone(),
+                    &cache.join(i.to_string()),
+                )
+            })
+            .collect()
+    }
+
     /// Like [`TestWorker::start`], with a last say on the worker's configuration (its
     /// key is the master's worker key unless `tweak` changes it).
     pub fn start_with(

@@ -100,17 +100,7 @@ async fn timed_job(
 ) -> f64 {
     let m = MasterProcess::start();
     let cache = tempfile::tempdir().unwrap();
-    let workers: Vec<_> = (0..n)
-        .map(|i| {
-            TestWorker::start(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                renderer.clone(),
-                &cache.path().join(i.to_string()),
-            )
-        })
-        .collect();
+    let workers = TestWorker::start_many(&m.addr, n, renderer.clone(), cache.path());
     tokio::time::sleep(Duration::from_millis(300)).await;
     let t = Instant::now();
     let job = submit(&m.addr, sub).await;

@@ -36,17 +36,7 @@ fn photon_box(spp: u32, sppm: bool) -> Submission {
 async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
-    let workers: Vec<_> = (0..3)
-        .map(|i| {
-            TestWorker::start(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                Arc::new(CoreRenderer),
-                &cache.path().join(i.to_string()),
-            )
-        })
-        .collect();
+    let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
     m.wait_job_nodes(3).await;
     for (sppm, spp, passes) in [(true, 3, 3), (false, 2, 1)] {
         let sub = photon_box(spp, sppm);
@@ -125,17 +115,7 @@ async fn photon_buckets_of_a_lost_worker_are_shot_again_and_the_image_is_unchang
     let job = submit(&m.addr, sub).await;
     assert_eq!(take_photons_and_vanish(&m.addr).await, 2);
     let cache = tempfile::tempdir().unwrap();
-    let workers: Vec<_> = (0..2)
-        .map(|i| {
-            TestWorker::start(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                Arc::new(CoreRenderer),
-                &cache.path().join(i.to_string()),
-            )
-        })
-        .collect();
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
     m.wait_done(job).await;
     m.assert_exactly_once(job);
     let (c, _) = m.master.counters(job).unwrap();

@@ -14,17 +14,7 @@ use rayfarm_worker::CoreRenderer;
 async fn three_workers_match_a_local_render_in_every_split() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
-    let workers: Vec<_> = (0..3)
-        .map(|i| {
-            TestWorker::start(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                Arc::new(CoreRenderer),
-                &cache.path().join(i.to_string()),
-            )
-        })
-        .collect();
+    let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
     for (split, buckets) in [(Split::Pixels, 12), (Split::Samples, 4), (Split::Tiles, 16)] {
         let sub = cornell(8, (40, 30), split, buckets);
         let local = local_film(&sub);
