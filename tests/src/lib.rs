@@ -99,6 +99,19 @@ pub struct TestMaster {
 }
 
 impl TestMaster {
+    /// A 64×64 job under way on two slow one-thread workers (`a` and `b`, 20 µs a sample),
+    /// for tests that attack the master while it has work in flight.
+    pub async fn busy_with_two_workers(&self, cache: &Path) -> (JobId, TestWorker, TestWorker) {
+        let slow = Arc::new(rayfarm_worker::FakeRenderer {
+            ns_per_sample: 20_000,
+        });
+        let job = submit(&self.addr, quad_submission(64, 64, 4, 64)).await;
+        let a = TestWorker::start(&self.addr, "a", 1, slow.clone(), &cache.join("a"));
+        let b = TestWorker::start(&self.addr, "b", 1, slow, &cache.join("b"));
+        self.wait_job(job, "started", |j| j.buckets_done >= 2).await;
+        (job, a, b)
+    }
+
     /// Starts a master whose workers heartbeat every `heartbeat`, with the default policy.
     pub async fn start(heartbeat: Duration) -> Self {
         Self::start_with_policy(heartbeat, rayfarm_master::scheduler::POLICIES[0]).await

@@ -313,13 +313,7 @@ fn noise(len: usize, mut seed: u64) -> Vec<u8> {
 async fn oversized_truncated_and_random_frames_each_close_one_connection_only() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
-    let slow = Arc::new(FakeRenderer {
-        ns_per_sample: 20_000,
-    });
-    let job = submit(&m.addr, quad_submission(64, 64, 4, 64)).await;
-    let a = TestWorker::start(&m.addr, "a", 1, slow.clone(), &cache.path().join("a"));
-    let b = TestWorker::start(&m.addr, "b", 1, slow, &cache.path().join("b"));
-    m.wait_job(job, "started", |j| j.buckets_done >= 2).await;
+    let (job, a, b) = m.busy_with_two_workers(cache.path()).await;
     // A client that stays connected throughout.
     let mut watcher = client(&m.addr).await;
 

@@ -10,7 +10,7 @@ use rayfarm_protocol::frame::encode_frame;
 use rayfarm_protocol::{
     DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, PROTOCOL_VERSION, RENDERER_VERSION, Role,
 };
-use rayfarm_tests::{TestMaster, TestWorker, quad_submission, submit};
+use rayfarm_tests::TestMaster;
 use rayfarm_worker::{FakeRenderer, WorkerError};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
@@ -109,13 +109,7 @@ async fn junk_after_hello(addr: &str, junk: &[u8]) {
 async fn malformed_and_oversized_frames_close_only_their_connection() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
-    let slow = Arc::new(FakeRenderer {
-        ns_per_sample: 20_000,
-    });
-    let job = submit(&m.addr, quad_submission(64, 64, 4, 64)).await;
-    let a = TestWorker::start(&m.addr, "a", 1, slow.clone(), &cache.path().join("a"));
-    let b = TestWorker::start(&m.addr, "b", 1, slow, &cache.path().join("b"));
-    m.wait_job(job, "started", |j| j.buckets_done >= 2).await;
+    let (job, a, b) = m.busy_with_two_workers(cache.path()).await;
 
     // A body that is not a message.
     let mut malformed = 6u32.to_be_bytes().to_vec();
