@@ -22,29 +22,33 @@ run_case() { # name, cmdline, lease file contents ('' for none)
         RAYFARM_NETBOOT_LEASES=$tmp/leases RAYFARM_NETBOOT_LEASE_WAIT=1 sh "$hook" > "$tmp/out" 2>&1
 }
 
-expect() { # name, master, key
+expect() { # name, master, key, what the hook must say (where it found each)
     got_master=$(sed -n 's/^RAYFARM_MASTER=//p' "$tmp/run/worker.env")
     got_key=$(cat "$tmp/run/worker.key")
-    if [ "$got_master" = "$2" ] && [ "$got_key" = "$3" ]; then
+    said=$(sed -n 's/^rayfarm-netboot-config: //p' "$tmp/out")
+    if [ "$got_master" = "$2" ] && [ "$got_key" = "$3" ] && [ "$said" = "$4" ]; then
         echo "ok: $1"
     else
-        echo "FAIL: $1: master '$got_master' key '$got_key', expected '$2' '$3'"
+        echo "FAIL: $1: master '$got_master' key '$got_key' said '$said', expected '$2' '$3' '$4'"
         fails=$((fails + 1))
     fi
 }
 
 key=0123456789abcdef0123456789abcdef0123456789abcdef0123456789abcdef
 run_case "kernel command line" "quiet rayfarm.master=10.0.0.1:7878 rayfarm.key=$key ro" ""
-expect "kernel command line" 10.0.0.1:7878 "$key"
+expect "kernel command line" 10.0.0.1:7878 "$key" \
+    "master 10.0.0.1:7878 (kernel command line), key (kernel command line)"
 
 lease="ADDRESS=10.0.2.15
 OPTION_224=$(hex 10.0.0.9:7878)
 OPTION_225=$(hex "$key")"
 run_case "DHCP lease" "quiet ro" "$lease"
-expect "DHCP options 224 and 225" 10.0.0.9:7878 "$key"
+expect "DHCP options 224 and 225" 10.0.0.9:7878 "$key" \
+    "master 10.0.0.9:7878 (DHCP option 224), key (DHCP option 225)"
 
 run_case "both" "rayfarm.master=10.0.0.1:7878" "$lease"
-expect "the command line wins, the lease fills the key" 10.0.0.1:7878 "$key"
+expect "the command line wins, the lease fills the key" 10.0.0.1:7878 "$key" \
+    "master 10.0.0.1:7878 (kernel command line), key (DHCP option 225)"
 
 printf 'quiet ro\n' > "$tmp/cmdline"
 if RAYFARM_NETBOOT_RUN=$tmp/run2 RAYFARM_NETBOOT_CMDLINE=$tmp/cmdline \
