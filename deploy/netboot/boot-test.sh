@@ -46,7 +46,7 @@ while [ $# -gt 0 ]; do
         --dhcp) dhcp=1; shift ;;
         --no-force) force=0; shift ;;
         --timeout) timeout=$2; shift 2 ;;
-        -h|--help) sed -n '2,29p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,28p' "$0"; exit 0 ;;
         *) echo "boot-test.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -164,12 +164,10 @@ else
             cp "$f" "$tftp/"
         done
         if [ "$dhcp" = 1 ]; then
-            # The entry a DHCP site ships: no master, no key.
-            sed -e 's/ rayfarm\.master=[^ ]*//' -e 's/ rayfarm\.key=[^ ]*//' \
-                -e 's/console=tty0 //g' "$here/pxelinux.cfg/default" > "$tftp/pxelinux.cfg/default"
+            # As shipped: it names no master; DHCP must.
+            sed -e 's/console=tty0 //g' "$here/pxelinux.cfg/default" > "$tftp/pxelinux.cfg/default"
         else
-            sed -e "s|rayfarm.master=[^ ]*|rayfarm.master=$host:$port|" \
-                -e "s|rayfarm.key=[^ ]*|${key:+rayfarm.key=$key}|" \
+            sed -e "s|^\( *APPEND .*\)|\1 rayfarm.master=$host:$port${key:+ rayfarm.key=$key}|" \
                 -e 's/console=tty0 //g' "$here/pxelinux.cfg/default" > "$tftp/pxelinux.cfg/default"
         fi
         bootfile=pxelinux.0
@@ -239,6 +237,10 @@ while true; do
             sleep 2
         done
         die "registered, but systemd never reported rayfarm-worker.service started (READY=1)"
+    fi
+    # A wrong or missing key: the master says so at once.
+    if line=$(grep -m1 "refused" "$mlog"); then
+        die "the master refused the worker: $line"
     fi
     kill -0 "$qemu" 2>/dev/null || die "QEMU exited; console in $console"
     if [ $(( $(date +%s) - start )) -ge "$timeout" ]; then
