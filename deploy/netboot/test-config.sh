@@ -1,7 +1,8 @@
 #!/bin/sh
 # Tests rayfarm-netboot-config, the boot hook that finds the master and the worker key:
 # from the kernel command line, from a systemd-networkd DHCP lease (options 224 and 225,
-# kept as OPTION_<code>=<hex>), the command line winning over the lease, and a clear
+# kept as OPTION_<code>=<hex>, with or without a trailing NUL), the command line winning
+# over the lease, where it says it found each, and a clear
 # failure with neither. Run by deploy/lint.sh; needs only a POSIX shell.
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
@@ -44,6 +45,13 @@ OPTION_224=$(hex 10.0.0.9:7878)
 OPTION_225=$(hex "$key")"
 run_case "DHCP lease" "quiet ro" "$lease"
 expect "DHCP options 224 and 225" 10.0.0.9:7878 "$key" \
+    "master 10.0.0.9:7878 (DHCP option 224), key (DHCP option 225)"
+
+lease="ADDRESS=10.0.2.15
+OPTION_224=$(hex 10.0.0.9:7878)00
+OPTION_225=$(hex "$key")00"
+run_case "NUL-terminated" "quiet ro" "$lease"
+expect "DHCP options sent as C strings, ending in NUL" 10.0.0.9:7878 "$key" \
     "master 10.0.0.9:7878 (DHCP option 224), key (DHCP option 225)"
 
 run_case "both" "rayfarm.master=10.0.0.1:7878" "$lease"
