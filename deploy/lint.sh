@@ -31,7 +31,8 @@ else
 fi
 
 scripts=(netboot/build.sh netboot/boot-test.sh netboot/rootfs-overlay/usr/local/sbin/rayfarm-netboot-config
-    netboot/test-config.sh slurm/rayfarm-workers.sbatch lint.sh)
+    netboot/test-config.sh netboot/master-unit-test.sh
+    netboot/master-unit-overlay/usr/local/sbin/rayfarm-master-check slurm/rayfarm-workers.sbatch lint.sh)
 if command -v shellcheck >/dev/null; then
     echo "== shellcheck ${scripts[*]}"
     shellcheck "${scripts[@]}" || status=1
