@@ -193,6 +193,10 @@ pub struct PixelSums {
     pub bad_samples: u32,
     /// Wall-clock nanoseconds spent on this pixel's samples (not part of the image's identity).
     pub time_ns: u64,
+    /// Rays traced for this pixel's samples (closest-hit and shadow): what they cost,
+    /// measured the same whoever rendered them (unlike `time_ns`), so adaptive sampling
+    /// can weigh a tile's samples by it ([`crate::adaptive`]). Saturating.
+    pub rays: u64,
 }
 
 impl PixelSums {
@@ -227,6 +231,7 @@ impl PixelSums {
         self.samples += o.samples;
         self.bad_samples += o.bad_samples;
         self.time_ns += o.time_ns;
+        self.rays = self.rays.saturating_add(o.rays);
     }
 
     /// The pixel's value: Σ w·L / Σ w (black when no weight).

@@ -273,6 +273,7 @@ fn render_samples(
     for y in r.y0..r.y1 {
         for x in r.x0..r.x1 {
             let start = Instant::now();
+            let rays = stats.rays + stats.shadow_rays;
             let px = block.pixel_mut(x, y);
             luminances.clear();
             for index in samples.start..samples.end {
@@ -295,6 +296,7 @@ fn render_samples(
             }
             fireflies += count_fireflies(&luminances);
             px.time_ns += start.elapsed().as_nanos() as u64;
+            px.rays += stats.rays + stats.shadow_rays - rays;
         }
     }
     fireflies

@@ -29,8 +29,9 @@ pub struct PixelSampler {
 
 impl PixelSampler {
     /// Positions the sampler at sample `index` of pixel (x, y) for a job of `spp` samples
-    /// per pixel. Values do not depend on `spp`: any power-of-two prefix of a pixel's
-    /// samples is stratified, so an adaptive job may stop at any power of two.
+    /// per pixel. Values do not depend on `spp`: any aligned power-of-two block of a
+    /// pixel's samples is stratified, so an adaptive job may stop at a power of two or
+    /// at three times one (a net of 2^k followed by a net of 2^(k−1)).
     pub fn new(kind: SamplerKind, spp: u32, seed: u64, x: u32, y: u32, index: u32) -> Self {
         let _ = spp;
         let pixel_hash = mix64(mix64(seed ^ 0x9E37_79B9_7F4A_7C15) ^ ((x as u64) << 32 | y as u64));
@@ -171,7 +172,7 @@ mod tests {
     }
 
     #[test]
-    fn power_of_two_prefixes_are_stratified_whatever_the_declared_count() {
+    fn aligned_power_of_two_blocks_are_stratified_whatever_the_declared_count() {
         for spp in [16, 64, 4096] {
             let pts: Vec<Vec2> = (0..64)
                 .map(|i| {
@@ -182,6 +183,10 @@ mod tests {
                 .collect();
             for n in [4, 16, 64] {
                 assert!(is_net(&pts[..n]), "first {n} of a {spp}-spp job");
+            }
+            // The blocks an adaptive pass adds: 16..24 (to 24 spp), 32..48 (to 48).
+            for (a, b) in [(16, 24), (32, 48), (48, 64)] {
+                assert!(is_net(&pts[a..b]), "samples {a}..{b} of a {spp}-spp job");
             }
         }
     }

@@ -18,8 +18,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::journal::sync_dir;
 
-/// First bytes of a checkpoint file.
-const CKPT_MAGIC: &[u8; 8] = b"RFCKPT1\n";
+/// First bytes of a checkpoint file; the digit is its format (2: a pixel's sums count
+/// its rays, as [`crate::durable`]'s data format 2).
+const CKPT_MAGIC: &[u8; 8] = b"RFCKPT2\n";
 /// First bytes of a bundle file.
 const BUNDLE_MAGIC: &[u8; 8] = b"RFBNDL1\n";
 

@@ -1,6 +1,7 @@
 //! Keeping the master's state in its data dir, and getting it back after a crash.
 //!
-//! Layout of `DATA_DIR`: `epoch` (the incarnation counter, bumped at every start),
+//! Layout of `DATA_DIR`: `format` ([`DATA_FORMAT`], checked before anything is read),
+//! `epoch` (the incarnation counter, bumped at every start),
 //! `journal` ([`crate::journal`]), and per job `jobs/ID/bundle` and `jobs/ID/film.ckpt`
 //! ([`crate::checkpoint`]).
 //!
@@ -421,6 +422,47 @@ pub(crate) struct Recovered {
     pub(crate) job_records: Vec<(u64, Record)>,
 }
 
+/// Shape of what `DATA_DIR` holds (journal records, checkpoints), kept in
+/// `DATA_DIR/format`. Bumped whenever either changes: a record of another shape would
+/// otherwise read as a torn journal and be cut. 2: a pixel's sums count its rays.
+pub(crate) const DATA_FORMAT: u32 = 2;
+
+/// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
+/// no journal yet. A data dir of another format (or of format 1, which had no such file)
+/// is refused by name, before anything in it is read or cut.
+fn check_format(data_dir: &Path) -> Result<(), String> {
+    let path = data_dir.join("format");
+    let refuse = |found: &str| {
+        format!(
+            "{}: data written in {found}; this master reads format {DATA_FORMAT}. Finish its \
+             jobs with the rayfarm that wrote it, or move the directory aside",
+            data_dir.display()
+        )
+    };
+    match std::fs::read_to_string(&path) {
+        Ok(s) => match s.trim().parse::<u32>() {
+            Ok(DATA_FORMAT) => Ok(()),
+            Ok(n) => Err(refuse(&format!("format {n}"))),
+            Err(e) => Err(format!("{}: {e}", path.display())),
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            let journal = data_dir.join("journal");
+            if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) {
+                return Err(refuse("format 1 (it has a journal and no format file)"));
+            }
+            let tmp = path.with_extension("tmp");
+            let write = || -> std::io::Result<()> {
+                std::fs::write(&tmp, format!("{DATA_FORMAT}\n"))?;
+                std::fs::File::open(&tmp)?.sync_all()?;
+                std::fs::rename(&tmp, &path)?;
+                crate::journal::sync_dir(data_dir)
+            };
+            write().map_err(|e| format!("{}: {e}", path.display()))
+        }
+        Err(e) => Err(format!("{}: {e}", path.display())),
+    }
+}
+
 /// Reads and bumps `DATA_DIR/epoch`.
 fn next_epoch(data_dir: &Path) -> Result<u64, String> {
     let path = data_dir.join("epoch");
@@ -449,6 +491,7 @@ fn next_epoch(data_dir: &Path) -> Result<u64, String> {
 /// rebuilds every job's film and remaining buckets.
 pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
     std::fs::create_dir_all(data_dir).map_err(|e| format!("{}: {e}", data_dir.display()))?;
+    check_format(data_dir)?;
     let epoch = next_epoch(data_dir)?;
     let (journal, replay) = Journal::open(data_dir.join("journal")).map_err(|e| e.to_string())?;
     if let Some(t) = &replay.torn {
@@ -683,5 +726,35 @@ mod tests {
         );
         // Every (pixel, sample) once: done ∪ remaining tile the bucket.
         assert_eq!(remaining(&buckets, &[b(0, 0, 8, 10, 0)], &cuts), vec![]);
+    }
+    #[test]
+    fn a_data_dir_of_another_format_is_refused_by_name_and_left_alone() {
+        let dir = std::env::temp_dir().join(format!("rayfarm-format-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // A new dir gets the format file; reading it again is fine.
+        check_format(&dir).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "2\n");
+        check_format(&dir).unwrap();
+        // Another format: refused, naming the dir and both formats.
+        std::fs::write(dir.join("format"), "3\n").unwrap();
+        let e = check_format(&dir).unwrap_err();
+        assert!(
+            e.contains(&dir.display().to_string()) && e.contains("format 3"),
+            "{e}"
+        );
+        assert!(e.contains("reads format 2"), "{e}");
+        // Format 1: a journal and no format file; the journal is not touched.
+        std::fs::remove_file(dir.join("format")).unwrap();
+        std::fs::write(dir.join("journal"), b"old records").unwrap();
+        let e = check_format(&dir).unwrap_err();
+        assert!(e.contains("format 1"), "{e}");
+        assert_eq!(std::fs::read(dir.join("journal")).unwrap(), b"old records");
+        assert!(recover(&dir).is_err());
+        assert!(
+            !dir.join("epoch").exists(),
+            "nothing written before the check"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -174,6 +174,11 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
 /// honest render, and MAX_BUCKETS such blocks still sum within a pixel's `u64`.
 const MAX_PIXEL_TIME_NS: u64 = 1 << 44;
 
+/// Most rays one sample may trace (a path of pbrt's largest sensible depth with a shadow
+/// ray per vertex is hundreds; a photon gather's final-gather ray is one more): a block
+/// claiming more did not come from an honest render, and would skew adaptive sampling.
+const MAX_RAYS_PER_SAMPLE: u64 = 1 << 16;
+
 /// Checks that `block` could come from an honest render of its bucket: one entry per
 /// pixel of its rectangle, no more samples per pixel than its sample range, and sums
 /// within what that many finite samples reach. The message names the first bad pixel.
@@ -224,6 +229,14 @@ pub fn check_block(block: &PixelBlock) -> Result<(), Invalid> {
         }
         if p.time_ns > MAX_PIXEL_TIME_NS {
             return Err(bad(format!("{}: render time {} ns", at(), p.time_ns)));
+        }
+        let tried = p.samples as u64 + p.bad_samples as u64;
+        if p.rays > tried.saturating_mul(MAX_RAYS_PER_SAMPLE) {
+            return Err(bad(format!(
+                "{}: {} rays for {tried} samples",
+                at(),
+                p.rays
+            )));
         }
     }
     Ok(())
@@ -506,6 +519,10 @@ pub(crate) mod tests {
         let mut b = block();
         b.pixels[0].time_ns = u64::MAX;
         assert!(check_block(&b).unwrap_err().0.contains("render time"));
+
+        let mut b = block();
+        b.pixels[0].rays = u64::MAX;
+        assert!(check_block(&b).unwrap_err().0.contains("rays for"));
 
         let mut b = block();
         b.pixels.pop();

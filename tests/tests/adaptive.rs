@@ -11,8 +11,9 @@ use rayfarm_protocol::{ClientToMaster, MasterToClient, Split, Submission};
 use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, submit};
 use rayfarm_worker::CoreRenderer;
 
-/// Target and cap: measured on this 48×48 box, the walls stop at 16 spp while the
-/// tiles with the light's edge and the shadowed corners go on to 64 (the cap).
+/// Target and cap: measured on this 48×48 box, the quietest tiles stop at 48 spp (the
+/// plan takes them below the target) while the tiles with the light's edge and the
+/// shadowed corners go on to 64 (the cap).
 const TARGET: f64 = 0.15;
 const MAX_SPP: u32 = 64;
 
@@ -78,10 +79,10 @@ async fn one_worker_and_three_give_the_same_adaptive_image() {
     assert_same_image(&film1, &film3);
     assert_same_image(&film1, &local_adaptive(&adaptive_cornell()));
 
-    // Tiles differ in samples: some stopped after the first pass, some went on.
+    // Tiles differ in samples: some stopped early, some went on to the cap.
     let spp: Vec<u32> = film1.pixels().iter().map(|p| p.samples).collect();
-    let (lo, hi) = (spp.iter().min().unwrap(), spp.iter().max().unwrap());
-    assert_eq!((*lo, *hi), (16, MAX_SPP), "per-pixel samples {lo}..{hi}");
+    let (lo, hi) = (*spp.iter().min().unwrap(), *spp.iter().max().unwrap());
+    assert!(lo < hi && hi == MAX_SPP, "per-pixel samples {lo}..{hi}");
     assert_eq!(
         done.samples_total,
         film1.samples() + film1.bad_samples(),
@@ -91,7 +92,7 @@ async fn one_worker_and_three_give_the_same_adaptive_image() {
     let (_, _, exr_spp) =
         rayfarm_core::image::read_exr_channel(&m.dir.path().join(format!("{one}.exr")), "spp")
             .expect("the EXR has an spp layer");
-    assert!(exr_spp.contains(&16.0) && exr_spp.contains(&(MAX_SPP as f32)));
+    assert!(exr_spp.contains(&(lo as f32)) && exr_spp.contains(&(MAX_SPP as f32)));
 
     for w in workers {
         w.drain().await.unwrap();

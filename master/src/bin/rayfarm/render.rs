@@ -36,8 +36,9 @@ pub(crate) struct Args {
 /// `--target-error` and `--max-spp`, shared by `render` and `submit`.
 #[derive(clap::Args, Clone, Debug, Default)]
 pub(crate) struct AdaptiveArgs {
-    /// Sample adaptively: passes of 16, 32, 64, … spp per tile, a tile stopping once
-    /// its estimated relative error at 95% confidence is at most this (e.g. 0.05).
+    /// Sample adaptively: 16 spp per tile, then passes ending on 24, 32, 48, 64, … spp,
+    /// a tile stopping once its estimated relative error at 95% confidence is at most
+    /// this (e.g. 0.05); the noisiest tenth of the tiles stop at it, quieter ones lower.
     #[arg(long, conflicts_with = "spp")]
     pub(crate) target_error: Option<f64>,
     /// With --target-error: the most samples per pixel any tile gets (default 4096).

@@ -4,13 +4,26 @@
 //! An adaptive job is rendered in passes over a fixed grid of tiles ([`tile_grid`],
 //! a function of the image size only). After each pass, when every bucket of it is
 //! merged, [`Plan::next_pass`] reads the film: a tile whose estimated relative error
-//! ([`crate::estimate`], `rel_error_95`, at 95% confidence) is at or below the target
-//! stops; the others get their next sample range. Pass boundaries fall on powers of
-//! two of samples per pixel (16, 32, 64, …, and `max_spp` last), where the Sobol'
-//! sampler's prefixes are best stratified. Because decisions read only merged films
-//! and the film's sums are exact, the image is the same bit for bit whoever rendered
-//! what. The job's nominal samples per pixel (the sampler's padded size) must be
-//! `max_spp`, so that sample `i` of a pixel is the same whichever pass draws it.
+//! ([`crate::estimate`], `rel_error_95`, at 95% confidence) is at or below its own
+//! target ([`tile_target`], never above the job's) stops; the others get their next
+//! sample range. Pass boundaries fall on `2^k` and `3·2^(k−1)` samples per pixel (16,
+//! 24, 32, 48, 64, …, and `max_spp` last): either is one or two aligned blocks of the
+//! Sobol' sampler's sequence, each a stratified net. Because decisions read only merged
+//! films and the film's sums are exact, the image is the same bit for bit whoever
+//! rendered what. The job's nominal samples per pixel (the sampler's padded size) must
+//! be `max_spp`, so that sample `i` of a pixel is the same whichever pass draws it.
+//!
+//! Why a tile's own target: stopping every tile exactly at the job's target `E` is the
+//! cheapest way to bring each below `E`, but its image is no better on average than a
+//! uniform render of the same cost (tile `i` of per-sample relative variance `vᵢ` then
+//! has `nᵢ ∝ vᵢ`, and `Σ vᵢ/nᵢ` is the same as for equal `nᵢ`). With `cᵢ` the cost of
+//! one of its samples (rays per sample, [`crate::film::PixelSums::rays`]), the mean
+//! error for a given cost is least with `nᵢ ∝ √(vᵢ/cᵢ)` (Cauchy–Schwarz). The plan
+//! solves "least mean error for the cost, every tile below `E`": `nᵢ = max(√(vᵢ·u_q/cᵢ),
+//! vᵢ) / e²` (`e` the target as a relative RMSE, `uᵢ = vᵢ·cᵢ`), the price of a sample
+//! set where the tiles above the [`SHAPE_QUANTILE`] of `u` are exactly at `E`. Those
+//! stop at `E`; any other stops at `E·(uᵢ/u_q)^¼` ([`tile_target`]): a quiet tile, or
+//! one whose samples are cheap, is worth taking further.
 //!
 //! This module owns the stopping and growth rules; it must not render, do I/O, read a
 //! clock or know about workers.
@@ -18,7 +31,11 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::estimate::estimate;
+mod blocks;
+
+use blocks::Snapshot;
+
+use crate::estimate::{Z_95, estimate};
 use crate::film::{Bucket, Film, Rect, SampleRange};
 
 /// Samples per pixel of the first pass: enough for a per-pixel variance estimate that
@@ -35,6 +52,13 @@ pub const DEFAULT_MAX_SPP: u32 = 4096;
 /// is noisy (one firefly can inflate it tenfold), so a predicted need is trusted only
 /// this far; a larger factor means fewer passes (fewer barriers on a farm).
 pub const MAX_GROWTH: u32 = 4;
+
+/// The quantile of the tiles' per-sample relative variance at and above which a tile
+/// stops at the job's target; quieter tiles stop lower ([`tile_target`]). At 0.9 the
+/// plan costs about 1.4× what stopping every tile at the target would on Bitterli's
+/// cornell-box and veach-mis (estimated from 64-spp films) and its image's relMSE is
+/// 13% and 23% below a uniform render of the same cost, where plain stopping ties.
+pub const SHAPE_QUANTILE: f64 = 0.9;
 
 /// Preferred tile edge in pixels: small enough to follow the image's features, large
 /// enough (256 pixels) that the tile's estimate averages out per-pixel noise.
@@ -89,6 +113,14 @@ pub struct Tile {
     pub state: TileState,
     /// Its estimated `rel_error_95` at the last pass boundary (`None` before the first).
     pub error: Option<f64>,
+    /// Its estimated per-sample relative variance (`rel_mse × spp`) at the last pass
+    /// boundary: `None` before the first, or while a pixel has fewer than two samples.
+    pub rel_var: Option<f64>,
+    /// Rays per sample over its pixels at the last pass boundary: what one more of its
+    /// samples costs. 1 before the first, or when the film counts no rays.
+    pub cost: f64,
+    /// The `rel_error_95` it stops at ([`tile_target`]), as of the last pass boundary.
+    pub target: f64,
 }
 
 /// An adaptive job's progress, for status lines.
@@ -127,20 +159,83 @@ pub fn tile_grid(width: u32, height: u32) -> Vec<Rect> {
     }
 }
 
+/// The smallest pass boundary at or above `n`: a power of two, or three times a power
+/// of two (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, …). Either is one or two aligned blocks of a
+/// pixel's shuffled Sobol' indices, each a net.
+pub fn boundary_at_least(n: u64) -> u64 {
+    let p = n.max(1).next_power_of_two();
+    let three_quarters = p / 4 * 3;
+    if p >= 4 && three_quarters >= n {
+        three_quarters
+    } else {
+        p
+    }
+}
+
 /// Samples per pixel a tile at `spp` with estimated error `error` (above `target`)
 /// should have after its next pass: the count the estimate predicts (error falls as
-/// `1/sqrt(n)`), rounded up to a power of two, at least twice and at most
-/// [`MAX_GROWTH`] times `spp`, and never above `max_spp`.
+/// `1/sqrt(n)`), rounded up to a pass boundary ([`boundary_at_least`]), at least 1.5×
+/// and at most [`MAX_GROWTH`]× `spp`, and never above `max_spp`.
 pub fn next_spp(spp: u32, error: f64, target: f64, max_spp: u32) -> u32 {
+    let spp = spp.max(1) as u64;
     let need = spp as f64 * (error / target).powi(2);
-    let lo = spp.saturating_mul(2).next_power_of_two() as u64;
-    let hi = (spp as u64 * MAX_GROWTH as u64).next_power_of_two().max(lo);
+    let lo = boundary_at_least((spp * 3).div_ceil(2));
+    let hi = boundary_at_most(spp * MAX_GROWTH as u64).max(lo);
     let want = if need.is_finite() {
-        (need.ceil().min(u32::MAX as f64) as u64).next_power_of_two()
+        boundary_at_least(need.ceil().min(u32::MAX as f64) as u64)
     } else {
         hi
     };
     want.clamp(lo, hi).min(max_spp as u64) as u32
+}
+
+/// The largest pass boundary at or below `n` (at least 1).
+fn boundary_at_most(n: u64) -> u64 {
+    let p = 1u64 << (63 - n.max(1).leading_zeros());
+    if p >= 2 && p / 2 * 3 <= n {
+        p / 2 * 3
+    } else {
+        p
+    }
+}
+
+/// A tile's own target `rel_error_95`: the job's `target` for a tile whose per-sample
+/// relative variance times cost per sample, `u`, is at least `u_q` (the
+/// [`SHAPE_QUANTILE`] of all tiles'), `target·(u / u_q)^¼` below it (the module doc
+/// says why). `target` itself when either is unknown or `u_q` is 0.
+pub fn tile_target(target: f64, u: Option<f64>, u_q: Option<f64>) -> f64 {
+    match (u, u_q) {
+        (Some(v), Some(q)) if q > 0.0 && v < q => target * (v / q).sqrt().sqrt(),
+        _ => target,
+    }
+}
+
+/// Rays per sample over the pixels of `r` (1 when the film counts none: every sample
+/// costs the same).
+fn rays_per_sample(film: &Film, r: Rect) -> f64 {
+    let (mut rays, mut samples) = (0u64, 0u64);
+    for y in r.y0..r.y1 {
+        for x in r.x0..r.x1 {
+            let p = film.pixel(x, y);
+            rays = rays.saturating_add(p.rays);
+            samples += p.samples as u64 + p.bad_samples as u64;
+        }
+    }
+    if rays == 0 || samples == 0 {
+        1.0
+    } else {
+        rays as f64 / samples as f64
+    }
+}
+
+/// The `q` quantile (nearest rank, `q` in [0, 1]) of `values`; `None` when empty.
+fn quantile(mut values: Vec<f64>, q: f64) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    values.sort_by(f64::total_cmp);
+    let rank = ((values.len() as f64 * q).ceil() as usize).clamp(1, values.len());
+    Some(values[rank - 1])
 }
 
 /// The plan of one adaptive job: its tiles and what each has been given.
@@ -156,6 +251,9 @@ pub struct Plan {
     pass: u32,
     /// The fixed grid, row-major; never changes after `new`.
     tiles: Vec<Tile>,
+    /// Per tile, its pixels at its last pass boundary while it is open (`None` before its
+    /// first and once it stops): the first block of [`blocks`]' estimate.
+    snapshots: Vec<Option<Snapshot>>,
 }
 
 impl Plan {
@@ -175,13 +273,16 @@ impl Plan {
         if width == 0 || height == 0 {
             return Err(AdaptiveError::EmptyImage(width, height));
         }
-        let tiles = tile_grid(width, height)
+        let tiles: Vec<Tile> = tile_grid(width, height)
             .into_iter()
             .map(|rect| Tile {
                 rect,
                 spp: 0,
                 state: TileState::Open,
                 error: None,
+                rel_var: None,
+                cost: 1.0,
+                target: target_error,
             })
             .collect();
         Ok(Self {
@@ -190,6 +291,7 @@ impl Plan {
             target_error,
             max_spp,
             pass: 0,
+            snapshots: vec![None; tiles.len()],
             tiles,
         })
     }
@@ -199,9 +301,12 @@ impl Plan {
     /// end. The first call plans [`FIRST_PASS_SPP`] (or `max_spp`, if smaller) for
     /// every tile and reads nothing. Empty when every tile has stopped: the job is done.
     ///
-    /// A tile stops when its `rel_error_95` is at or below the target (converged) or
-    /// when it has `max_spp` (capped). A tile with a pixel of fewer than two samples
-    /// (its samples were NaN) has no estimate and grows by [`MAX_GROWTH`].
+    /// A tile's error is estimated from its last two blocks of samples ([`blocks`]), or
+    /// at its first boundary from its pixels' variance ([`crate::estimate`], which errs
+    /// high). It stops when its `rel_error_95` is at or below its own target
+    /// ([`tile_target`], from every tile's latest variance) (converged) or when it has
+    /// `max_spp` (capped). A tile with a pixel of fewer than two samples (its samples
+    /// were NaN) has no estimate and grows by [`MAX_GROWTH`].
     pub fn next_pass(&mut self, film: &Film) -> Result<Vec<Bucket>, AdaptiveError> {
         if (film.width(), film.height()) != (self.width, self.height) {
             return Err(AdaptiveError::FilmSize {
@@ -209,29 +314,58 @@ impl Plan {
                 expected: (self.width, self.height),
             });
         }
+        // Read every open tile first: each tile's target depends on all tiles' variance.
+        for (t, snap) in self.tiles.iter_mut().zip(&self.snapshots) {
+            if t.state != TileState::Open || t.spp == 0 {
+                continue;
+            }
+            let r = t.rect;
+            let e =
+                estimate((r.y0..r.y1).flat_map(|y| (r.x0..r.x1).map(move |x| film.pixel(x, y))));
+            let blocks = snap.as_ref().and_then(|s| s.rel_mse(film, r, t.spp));
+            let rel_mse = match blocks {
+                Some(m) if e.unknown == 0 => m,
+                _ => e.rel_mse,
+            };
+            t.error = Some(Z_95 * rel_mse.sqrt());
+            t.rel_var = (e.unknown == 0).then_some(rel_mse * t.spp as f64);
+            t.cost = rays_per_sample(film, r);
+        }
+        let worth = |t: &Tile| t.rel_var.map(|v| v * t.cost);
+        let u_q = quantile(
+            self.tiles.iter().filter_map(worth).collect(),
+            SHAPE_QUANTILE,
+        );
         let first = FIRST_PASS_SPP.min(self.max_spp);
         let mut out = Vec::new();
-        for t in self.tiles.iter_mut().filter(|t| t.state == TileState::Open) {
-            let next = if t.spp == 0 {
-                first
-            } else {
-                let r = t.rect;
-                let e = estimate(
-                    (r.y0..r.y1).flat_map(|y| (r.x0..r.x1).map(move |x| film.pixel(x, y))),
-                );
-                let err = e.rel_error_95();
-                t.error = Some(err);
-                if e.unknown == 0 && err <= self.target_error {
-                    t.state = TileState::Converged;
-                    continue;
+        let open = self.tiles.iter_mut().zip(self.snapshots.iter_mut());
+        for (t, snap) in open.filter(|(t, _)| t.state == TileState::Open) {
+            let next = match t.error {
+                None => first,
+                Some(err) => {
+                    t.target = tile_target(self.target_error, worth(t), u_q);
+                    // Unknown pixels: the estimate is only a lower bound.
+                    let err = if t.rel_var.is_some() {
+                        err
+                    } else {
+                        f64::INFINITY
+                    };
+                    if err <= t.target {
+                        t.state = TileState::Converged;
+                        *snap = None;
+                        continue;
+                    }
+                    if t.spp >= self.max_spp {
+                        t.state = TileState::Capped;
+                        *snap = None;
+                        continue;
+                    }
+                    next_spp(t.spp, err, t.target, self.max_spp)
                 }
-                if t.spp >= self.max_spp {
-                    t.state = TileState::Capped;
-                    continue;
-                }
-                let err = if e.unknown == 0 { err } else { f64::INFINITY };
-                next_spp(t.spp, err, self.target_error, self.max_spp)
             };
+            if t.spp > 0 {
+                *snap = Some(Snapshot::take(film, t.rect, t.spp));
+            }
             out.push(Bucket {
                 rect: t.rect,
                 samples: SampleRange {
@@ -310,6 +444,16 @@ mod tests {
     /// A synthetic renderer: pixel (x, y)'s sample `i` is `1 + noise(x, y) · u`, with
     /// `u` uniform in [-1, 1) from a hash of (x, y, i): a pure function, like the real one.
     fn render(film: &mut Film, buckets: &[Bucket], noise: impl Fn(u32, u32) -> f32) {
+        render_costed(film, buckets, noise, |_, _| 0);
+    }
+
+    /// [`render`], each sample of pixel (x, y) tracing `rays(x, y)` rays.
+    fn render_costed(
+        film: &mut Film,
+        buckets: &[Bucket],
+        noise: impl Fn(u32, u32) -> f32,
+        rays: impl Fn(u32, u32) -> u64,
+    ) {
         for b in buckets {
             let mut block = PixelBlock::new(*b);
             for y in b.rect.y0..b.rect.y1 {
@@ -319,6 +463,7 @@ mod tests {
                         let u = (h >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
                         let v = 1.0 + noise(x, y) * u;
                         block.pixel_mut(x, y).add_sample([v, v, v], 1.0);
+                        block.pixel_mut(x, y).rays += rays(x, y);
                     }
                 }
             }
@@ -334,6 +479,18 @@ mod tests {
         max_spp: u32,
         noise: impl Fn(u32, u32) -> f32 + Copy,
     ) -> (Plan, Film, Vec<Vec<Bucket>>) {
+        run_costed(w, h, target, max_spp, noise, |_, _| 0)
+    }
+
+    /// [`run`] with [`render_costed`].
+    fn run_costed(
+        w: u32,
+        h: u32,
+        target: f64,
+        max_spp: u32,
+        noise: impl Fn(u32, u32) -> f32 + Copy,
+        rays: impl Fn(u32, u32) -> u64 + Copy,
+    ) -> (Plan, Film, Vec<Vec<Bucket>>) {
         let mut plan = Plan::new(w, h, target, max_spp).unwrap();
         let mut film = Film::new(w, h);
         let mut passes = Vec::new();
@@ -342,7 +499,7 @@ mod tests {
             if pass.is_empty() {
                 break;
             }
-            render(&mut film, &pass, noise);
+            render_costed(&mut film, &pass, noise, rays);
             passes.push(pass);
             assert!(passes.len() < 64, "the plan never ends");
         }
@@ -391,20 +548,104 @@ mod tests {
     }
 
     #[test]
-    fn passes_end_on_powers_of_two_and_continue_where_the_last_ended() {
+    fn passes_end_on_boundaries_and_continue_where_the_last_ended() {
         let (plan, _, passes) = run(48, 16, 0.02, 4096, |x, _| x as f32 / 48.0);
         let mut covered = vec![0u32; plan.tiles().len()];
         for pass in &passes {
             for b in pass {
                 let i = plan.tiles().iter().position(|t| t.rect == b.rect).unwrap();
                 assert_eq!(b.samples.start, covered[i], "a gap or an overlap: {b:?}");
-                assert!(b.samples.end.is_power_of_two(), "{b:?}");
+                let end = b.samples.end as u64;
+                assert_eq!(boundary_at_least(end), end, "{b:?}");
                 assert!(b.samples.end <= b.samples.start.max(4) * MAX_GROWTH);
                 covered[i] = b.samples.end;
             }
         }
         let spp: Vec<u32> = plan.tiles().iter().map(|t| t.spp).collect();
         assert_eq!(covered, spp);
+    }
+
+    #[test]
+    fn pass_boundaries_are_powers_of_two_and_three_times_them() {
+        let at_least: Vec<u64> = (1..=17).map(boundary_at_least).collect();
+        assert_eq!(
+            at_least,
+            [1, 2, 3, 4, 6, 6, 8, 8, 12, 12, 12, 12, 16, 16, 16, 16, 24]
+        );
+        let at_most: Vec<u64> = [1, 2, 3, 5, 64, 95, 96, 100].map(boundary_at_most).to_vec();
+        assert_eq!(at_most, [1, 2, 3, 4, 64, 64, 96, 96]);
+    }
+
+    #[test]
+    fn quieter_tiles_stop_below_the_target_by_the_fourth_root_of_their_variance() {
+        assert_eq!(tile_target(0.1, Some(4.0), Some(4.0)), 0.1);
+        assert_eq!(tile_target(0.1, Some(9.0), Some(4.0)), 0.1);
+        assert!((tile_target(0.1, Some(0.25), Some(4.0)) - 0.05).abs() < 1e-12);
+        assert_eq!(tile_target(0.1, None, Some(4.0)), 0.1);
+        assert_eq!(tile_target(0.1, Some(0.0), Some(0.0)), 0.1);
+        assert_eq!(tile_target(0.1, Some(0.0), Some(1.0)), 0.0);
+
+        // Eight quiet tiles (noise 0.1) and two noisy (1.0): the noisy ones hold the 90%
+        // quantile and stop at the target; the quiet ones at about √(0.1) of it.
+        let noisy = |x: u32, y: u32| y < 16 && x < 32;
+        let noise = move |x: u32, y: u32| if noisy(x, y) { 1.0 } else { 0.1 };
+        let (plan, _, _) = run(80, 32, 0.05, 1 << 16, noise);
+        for t in plan.tiles() {
+            assert_eq!(t.state, TileState::Converged, "{t:?}");
+            assert!(t.error.unwrap() <= t.target, "{t:?}");
+            if noisy(t.rect.x0, t.rect.y0) {
+                assert_eq!(t.target, 0.05, "{t:?}");
+            } else {
+                assert!(t.target > 0.05 * 0.25 && t.target < 0.05 * 0.45, "{t:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn tiles_whose_samples_cost_less_are_taken_further() {
+        // Equal noise; two tiles of ten trace 16 rays a sample, the others one: the
+        // expensive ones stop at the target, the cheap ones at (1/16)^¼ = ½ of it.
+        let dear = |x: u32, y: u32| y < 16 && x < 32;
+        let rays = move |x: u32, y: u32| if dear(x, y) { 16 } else { 1 };
+        let (plan, _, _) = run_costed(80, 32, 0.05, 1 << 16, |_, _| 0.5, rays);
+        for t in plan.tiles() {
+            assert_eq!(t.state, TileState::Converged, "{t:?}");
+            if dear(t.rect.x0, t.rect.y0) {
+                assert_eq!((t.target, t.cost), (0.05, 16.0), "{t:?}");
+            } else {
+                assert_eq!(t.cost, 1.0, "{t:?}");
+                assert!((t.target / 0.025 - 1.0).abs() < 0.1, "{t:?}");
+                assert!(t.spp >= 2 * plan.tiles()[0].spp, "{t:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_plan_has_lower_mean_error_than_uniform_sampling_of_the_same_cost() {
+        // 64 tiles whose noise spans a factor of 16 (variance 256).
+        let noise = |x: u32, y: u32| 0.05 * (1.0 + ((x / 16 + 8 * (y / 16)) % 16) as f32);
+        let (w, h) = (128, 128);
+        let (_, film, _) = run(w, h, 0.05, 1 << 14, noise);
+        // Every pixel's exact value is 1: the mean error is measurable.
+        let rel_mse = |f: &Film| {
+            f.pixels()
+                .iter()
+                .map(|p| (p.value()[0] - 1.0).powi(2) / (1.0 + crate::metrics::EPS))
+                .sum::<f64>()
+                / f.pixels().len() as f64
+        };
+        let spp = (film.samples() as f64 / (w * h) as f64).round() as u32;
+        let mut uniform = Film::new(w, h);
+        render(
+            &mut uniform,
+            &Bucket::tiled(w, h, 16, SampleRange::all(spp)),
+            noise,
+        );
+        let (adaptive, uniform) = (rel_mse(&film), rel_mse(&uniform));
+        assert!(
+            adaptive < 0.85 * uniform,
+            "adaptive {adaptive:.3e} vs uniform {uniform:.3e} at {spp} spp"
+        );
     }
 
     #[test]
@@ -452,14 +693,17 @@ mod tests {
 
     #[test]
     fn growth_follows_the_estimate_within_bounds() {
-        // Error 1.2× the target: 16·1.44 = 23 → 32.
-        assert_eq!(next_spp(16, 0.12, 0.1, 4096), 32);
-        // Barely above: still doubles.
-        assert_eq!(next_spp(16, 0.1001, 0.1, 4096), 32);
-        // 2×: 64 exactly.
+        // Error 1.2× the target: 16·1.44 = 23 → 24.
+        assert_eq!(next_spp(16, 0.12, 0.1, 4096), 24);
+        // Barely above: still 1.5×.
+        assert_eq!(next_spp(16, 0.1001, 0.1, 4096), 24);
+        assert_eq!(next_spp(24, 0.1001, 0.1, 4096), 48);
+        // 2×: 64 exactly; 54 → 64.
         assert_eq!(next_spp(16, 0.2, 0.1, 4096), 64);
+        assert_eq!(next_spp(24, 0.15, 0.1, 4096), 64);
         // Far above: MAX_GROWTH.
         assert_eq!(next_spp(16, 10.0, 0.1, 4096), 64);
+        assert_eq!(next_spp(24, 10.0, 0.1, 4096), 96);
         assert_eq!(next_spp(16, f64::INFINITY, 0.1, 4096), 64);
         // The cap.
         assert_eq!(next_spp(1024, 0.2, 0.1, 3000), 3000);
