@@ -76,9 +76,11 @@ def mitsuba(args, scene, variant, spp, seed, out, log, sampler=None):
     return res["render_s"], wall, cpu
 
 
-def rayfarm(args, pbrt, spp, out, log):
-    """(render s as rayfarm prints it, process wall s, process cpu s: parse and build are milliseconds)."""
-    cmd = [args.rayfarm, "render", pbrt, "--spp", str(spp), "--threads", str(args.threads), "-o", out]
+def rayfarm(args, pbrt, spp, out, log, extra=()):
+    """(render s as rayfarm prints it, process wall s, process cpu s: parse and build are milliseconds).
+    `spp` None leaves the count to `extra` (e.g. `--target-error`)."""
+    cmd = [args.rayfarm, "render", pbrt, *(["--spp", str(spp)] if spp is not None else []),
+           "--threads", str(args.threads), "-o", out, *extra]
     stdout, stderr, wall, cpu = run(cmd, log)
     m = re.search(r"([0-9.]+) s render", stdout)
     for line in stderr.splitlines():

@@ -1,14 +1,16 @@
 #!/usr/bin/env python3
-"""Error against time: rayfarm (sobol and independent sampler) beside Mitsuba 3 (llvm_ad_rgb, scalar_rgb).
+"""Error against time: rayfarm (sobol and independent sampler, and adaptive to a target error) beside
+Mitsuba 3 (llvm_ad_rgb, scalar_rgb).
 
   target/bench/venv/bin/python bench/peer_error.py [--scenes cornell,cornell_glass] [--spp 16,64,256]
-      [--threads 2] [--target 1e-3] [--ref-dir target/bench/paths]
+      [--threads 2] [--target 1e-3] [--ref-dir target/bench/paths] [--targets 0.4,0.2,0.1 --max-spp 4096]
 
 Run from the project root after the set-up in bench/README.md. Built on bench/paths.py (same scene
 conversion, same reference and its cache, same ways of running each renderer); for each scene it
   (a) writes the scene as pbrt-v4 twice, `Sampler "sobol"` and `Sampler "independent"`,
   (b) takes the reference from paths.py's cache under --ref-dir/ref (renders it there when missing),
-  (c) renders every renderer at every spp with --threads threads,
+  (c) renders every renderer at every spp with --threads threads (rayfarm-adaptive instead renders with
+      `--target-error`, the k-th value of --targets in the k-th spp column, and its spp is its own),
   (d) prints, per scene:
       - at equal sample counts: render seconds (wall and CPU) and relMSE, for every renderer;
       - at equal time: each renderer's relMSE at the wall time llvm_ad_rgb took for the largest spp,
@@ -35,7 +37,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import paths  # noqa: E402  (bench/paths.py: conversion, reference, runners)
 
-RENDERERS = ("llvm_ad_rgb", "scalar_rgb", "rayfarm-sobol", "rayfarm-independent")
+RENDERERS = ("llvm_ad_rgb", "scalar_rgb", "rayfarm-sobol", "rayfarm-independent", "rayfarm-adaptive")
 
 
 def loglog_at(xs, ys, x):
@@ -66,7 +68,14 @@ def time_to(times, errors, target):
 def render(args, scene, renderer, spp, sdir, spec, log):
     """(render wall s, cpu s) of one render, and the EXR path."""
     out = os.path.join(sdir, f"{renderer}_{spp}spp.exr")
-    if renderer.startswith("rayfarm-"):
+    if renderer == "rayfarm-adaptive":
+        # The k-th spp column is the k-th target error: the render decides its own spp.
+        target = args.targets[sorted(args.spp_list).index(spp)]
+        pbrt = os.path.join(sdir, f"{scene}_sobol_adaptive.pbrt")
+        paths.write_pbrt(spec, args.max_spp, "sobol", args.rr_depth, pbrt)
+        extra = ["--target-error", str(target), "--max-spp", str(args.max_spp)]
+        render_s, _, cpu = paths.rayfarm(args, pbrt, None, out, log, extra=extra)
+    elif renderer.startswith("rayfarm-"):
         sampler = renderer.split("-", 1)[1]
         pbrt = os.path.join(sdir, f"{scene}_{sampler}_{spp}spp.pbrt")
         paths.write_pbrt(spec, spp, sampler, args.rr_depth, pbrt)
@@ -74,6 +83,19 @@ def render(args, scene, renderer, spp, sdir, spec, log):
     else:
         render_s, _, cpu = paths.mitsuba(args, scene, renderer, spp, 0, out, log)
     return render_s, cpu, out
+
+
+def mean_spp(exr):
+    """Mean samples per pixel from the EXR's `spp` layer (rayfarm's); None for images without one."""
+    try:
+        import OpenEXR
+        import Imath
+        f = OpenEXR.InputFile(exr)
+        if "spp" not in f.header()["channels"]:
+            return None
+        return float(np.frombuffer(f.channel("spp", Imath.PixelType(Imath.PixelType.FLOAT)), np.float32).mean())
+    except ImportError:
+        return None
 
 
 def fmt_t(v, extrapolated):
@@ -93,6 +115,10 @@ def main():
     ap.add_argument("--rr-depth", type=int, default=5, help="rayfarm's rrdepth, as paths.py's")
     ap.add_argument("--rayfarm", default=os.path.join(paths.ROOT, "target", "release", "rayfarm"))
     ap.add_argument("--out", default=os.path.join(paths.ROOT, "target", "bench", "peer_error"))
+    ap.add_argument("--targets", default="0.4,0.2,0.1",
+                    help="rayfarm-adaptive's --target-error per spp column (as many as --spp), in the "
+                         "order of ascending spp")
+    ap.add_argument("--max-spp", type=int, default=4096, help="rayfarm-adaptive's --max-spp")
     ap.add_argument("--table-only", action="store_true", help="tables from results.jsonl; no rendering")
     args = ap.parse_args()
     if args.table_only:
@@ -100,6 +126,10 @@ def main():
     args.mitsuba_sampler = "independent"
     renderers = args.renderers.split(",")
     spps = sorted(int(s) for s in args.spp.split(","))
+    args.spp_list = spps
+    args.targets = [float(t) for t in args.targets.split(",")]
+    if "rayfarm-adaptive" in renderers and len(args.targets) != len(spps):
+        sys.exit(f"--targets has {len(args.targets)} values, --spp {len(spps)}: one target per column")
     os.makedirs(args.out, exist_ok=True)
     log = os.path.join(args.out, "commands.log")
     if any(r.startswith("rayfarm") for r in renderers) and not os.path.exists(args.rayfarm):
@@ -122,6 +152,7 @@ def main():
                 img = paths.common.read_exr(out).astype(np.float64)
                 m, _, flags = paths.check(img, ref)
                 row = {"scene": scene, "renderer": r, "spp": spp, "render_s": render_s, "cpu_s": cpu,
+                       "mean_spp": mean_spp(out),
                        "relmse": m["relmse"], "relmse_net": m["relmse"] - floor, "floor": floor,
                        "mean_ratio_m1": m["mean_ratio_m1"], "flags": flags, "threads": args.threads}
                 rows.append(row)
@@ -164,11 +195,14 @@ def table_only(args):
 
 def scene_section(scene, floor, spps, renderers, curves, target):
     """Markdown for one scene: equal spp, equal time, time to the target."""
-    lines = [f"### {scene} (reference noise floor {floor:.2e})", "", "Equal samples (wall s, cpu s, relMSE):", "",
+    lines = [f"### {scene} (reference noise floor {floor:.2e})", "", "Equal samples (wall s, cpu s, relMSE; rayfarm-adaptive: "
+             "one --targets value per column, its mean spp in brackets):", "",
              "| renderer | " + " | ".join(f"{s} spp" for s in spps) + " |",
              "|---|" + "---|" * len(spps)]
     for r in renderers:
-        cells = [f"{c['render_s']:.2f}, {c['cpu_s']:.2f}, {c['relmse']:.2e}" for c in curves[r]]
+        cells = [f"{c['render_s']:.2f}, {c['cpu_s']:.2f}, {c['relmse']:.2e}"
+                 + (f" ({c['mean_spp']:.0f} spp)" if r == "rayfarm-adaptive" and c.get("mean_spp") else "")
+                 for c in curves[r]]
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     budget_from = "llvm_ad_rgb" if "llvm_ad_rgb" in curves else renderers[0]
     budget, budget_cpu = curves[budget_from][-1]["render_s"], curves[budget_from][-1]["cpu_s"]

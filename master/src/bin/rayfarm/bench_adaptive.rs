@@ -1,13 +1,15 @@
 //! `rayfarm bench adaptive`: adaptive against uniform sampling for the same time, on
 //! Bitterli's scenes against Tungsten's references.
 //!
-//! For each scene: an adaptive render to `--target-error` (time `T`, relMSE against the
-//! box-downsampled reference); a uniform render at 64 spp to measure the time per spp;
-//! then a uniform render at the spp that takes `T`, and the same spp drawn from the
-//! adaptive job's sampler (nominal spp = the cap, `uniform@cap`), which separates the
-//! cost of the sampler's padding from the gain of placing samples.
+//! For each scene and round: an adaptive render to `--target-error` (time `T`, relMSE
+//! against the box-downsampled reference); a uniform render at 64 spp to measure the
+//! time per spp; then a uniform render at the spp that should take `T`. Since the
+//! match is never exact, the uniform relMSE at exactly `T` is read off the log–log line
+//! through the two uniform renders, and the round's figure is the adaptive relMSE over
+//! it. Images are the same every round (fixed seeds); only the times vary, so rounds
+//! measure how far the machine's noise moves the ratio.
 //!
-//! Prints one JSON line per render and a table. Times are the process's CPU seconds
+//! Prints one JSON line per render, a table and the ratios. Times are the process's CPU seconds
 //! (wall seconds are printed too): on a machine shared with other work, wall time
 //! measures the neighbours. Besides the image's relMSE, each row gives its worst
 //! tile's (the adaptive plan's grid) and the share of tiles whose error against the
@@ -44,6 +46,9 @@ pub(crate) struct Args {
     /// Scenes to run (cornell-box, veach-mis).
     #[arg(long, value_delimiter = ',', default_value = "cornell-box,veach-mis")]
     only: Vec<String>,
+    /// Rounds per scene (the ratio's spread is the machine's noise).
+    #[arg(long, default_value_t = 1)]
+    rounds: u32,
 }
 
 /// One render's figures.
@@ -58,6 +63,8 @@ struct Row {
     wall_s: f64,
     /// CPU seconds of the process (all threads) during the render.
     cpu_s: f64,
+    /// Rays traced (the film's count): the render's cost, free of the machine's noise.
+    rays: u64,
     rel_mse: f64,
     /// The worst tile's relMSE against the reference.
     worst_tile_rel_mse: f64,
@@ -69,13 +76,22 @@ struct Row {
 
 pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let mut rows = Vec::new();
+    let mut ratios: Vec<(String, f64, f64)> = Vec::new();
     for name in &args.only {
         let (res, adjust): ((u32, u32), fn(&mut SceneDescription)) = match name.as_str() {
             "cornell-box" => ((256, 256), |_| {}),
             "veach-mis" => ((320, 180), rayfarm_core::reference::tungsten_veach_mis),
             other => anyhow::bail!("--only {other}: expected cornell-box or veach-mis"),
         };
-        rows.extend(compare_scene(&args, name, res, adjust)?);
+        for _ in 0..args.rounds.max(1) {
+            let round = compare_scene(&args, name, res, adjust)?;
+            let (time, rays) = (
+                equal_cost_ratio(&round, |r| r.cpu_s),
+                equal_cost_ratio(&round, |r| r.rays as f64),
+            );
+            ratios.push((name.clone(), time, rays));
+            rows.extend(round);
+        }
     }
     println!(
         "\n{:<12} {:<12} {:>9} {:>8} {:>8} {:>11} {:>11} {:>11} {:>8}",
@@ -103,7 +119,38 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             r.tiles_above_target * 100.0
         );
     }
+    println!("\nadaptive relMSE / uniform relMSE at the adaptive render's cost:");
+    for name in &args.only {
+        let of = |pick: fn(&(String, f64, f64)) -> f64| -> Vec<f64> {
+            ratios.iter().filter(|x| &x.0 == name).map(pick).collect()
+        };
+        println!("{name:<12} at equal CPU time   {}", spread(&of(|x| x.1)));
+        println!("{name:<12} at equal rays traced {}", spread(&of(|x| x.2)));
+    }
     Ok(())
+}
+
+/// "mean M (min, max; rounds …)" of `r`.
+fn spread(r: &[f64]) -> String {
+    let lo = r.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = r.iter().copied().fold(0.0, f64::max);
+    let mean = r.iter().sum::<f64>() / r.len() as f64;
+    let each: Vec<String> = r.iter().map(|x| format!("{x:.3}")).collect();
+    format!(
+        "mean {mean:.3} (min {lo:.3}, max {hi:.3}; rounds {})",
+        each.join(" ")
+    )
+}
+
+/// A round's adaptive relMSE over the uniform one at the adaptive render's `cost` (CPU
+/// seconds or rays), on the log–log line through the round's two uniform renders.
+fn equal_cost_ratio(round: &[Row], cost: impl Fn(&Row) -> f64) -> f64 {
+    let [a, u0, u1] = round else {
+        return f64::NAN;
+    };
+    let slope = (u1.rel_mse / u0.rel_mse).ln() / (cost(u1) / cost(u0)).ln();
+    let uniform = u1.rel_mse * (cost(a) / cost(u1)).powf(slope);
+    a.rel_mse / uniform
 }
 
 fn compare_scene(
@@ -150,6 +197,7 @@ fn compare_scene(
             spp: film.samples() as f64 / (w as f64 * h as f64),
             wall_s,
             cpu_s,
+            rays: film.pixels().iter().map(|p| p.rays).sum(),
             rel_mse: c.rel_mse,
             worst_tile_rel_mse: tile_mse.iter().copied().fold(0.0, f64::max),
             tiles_above_target: tile_mse.iter().filter(|&&m| m > limit).count() as f64
@@ -180,10 +228,6 @@ fn compare_scene(
     let spp = ((64.0 * adaptive_t.1 / t64.1).round() as u32).max(1);
     let (film_eq, t_eq) = uniform(&build(spp)?, spp, args.threads);
     rows.push(row("uniform", &film_eq, t_eq)?);
-    // The same samples drawn from the adaptive job's sampler (nominal spp = the cap):
-    // what the padding alone costs, apart from where the samples go.
-    let (film_nom, t_nom) = uniform(&scene, spp, args.threads);
-    rows.push(row("uniform@cap", &film_nom, t_nom)?);
     Ok(rows)
 }
 
