@@ -19,16 +19,59 @@ pub struct SphereAccel {
     radius: f64,
     /// Normals point inwards.
     flip: bool,
+    /// World centre, for the f32 rejection test before the f64 solve.
+    center: Vec3A,
+    /// Squared radius of a world sphere that contains the (possibly ellipsoidal) shape,
+    /// rounded up: rays that pass clearly outside it cannot hit.
+    bound_r2: f32,
 }
 
 impl SphereAccel {
     /// Precomputes the transforms.
     pub fn new(s: &Sphere) -> Self {
+        let m = s.world_from_object.as_dmat4();
+        // σ_max² of the linear part is the largest eigenvalue of AᵀA, at most its largest
+        // absolute row sum (Gershgorin): exact for a similarity, an upper bound otherwise.
+        let a = [
+            m.x_axis.truncate(),
+            m.y_axis.truncate(),
+            m.z_axis.truncate(),
+        ];
+        let sigma2 = (0..3)
+            .map(|i| (0..3).map(|j| a[i].dot(a[j]).abs()).sum::<f64>())
+            .fold(0.0, f64::max);
+        let r = s.radius as f64;
         Self {
             xf: ShapeTransform::new(s.world_from_object),
-            radius: s.radius as f64,
+            radius: r,
             flip: s.flip_normals,
+            center: m.w_axis.truncate().as_vec3a(),
+            bound_r2: (r * r * sigma2 * (1.0 + 1e-4)) as f32 * (1.0 + 1e-6),
         }
+    }
+
+    /// Whether the ray clearly misses the bounding sphere (or leaves it behind), by a
+    /// margin far above the rounding of this f32 test: such rays have no root in the
+    /// f64 solve either, and most rays that reach a sphere's leaf miss it. NaN never
+    /// rejects.
+    #[inline(always)]
+    fn clearly_misses(&self, ray: &Ray) -> bool {
+        let oc = ray.o - self.center;
+        let dd = ray.d.length_squared();
+        let b = oc.dot(ray.d);
+        let oc2 = oc.length_squared();
+        // The components of `v` below err by a few ε·|oc|, so |v|² errs by far less
+        // than this slack.
+        let limit = self.bound_r2 + 1e-5 * oc2;
+        if b > 0.0 && oc2 > limit {
+            // Outside and moving away.
+            return true;
+        }
+        if !(dd > 0.0) {
+            return false;
+        }
+        let v = oc - (b / dd) * ray.d;
+        v.length_squared() > limit
     }
 
     /// World-space bounds.
@@ -42,6 +85,16 @@ impl SphereAccel {
     /// The nearest root t in (0, t_max), and the object-space ray.
     #[inline]
     pub fn intersect_t(&self, ray: &Ray, t_max: f32) -> Option<(f32, DVec3)> {
+        if self.clearly_misses(ray) {
+            return None;
+        }
+        self.solve(ray, t_max)
+    }
+
+    /// [`SphereAccel::intersect_t`]'s f64 solve. Kept out of line: the traversal that
+    /// inlines the rejection test stays small.
+    #[inline(never)]
+    fn solve(&self, ray: &Ray, t_max: f32) -> Option<(f32, DVec3)> {
         let r = self.xf.ray_to_object(ray);
         let a = r.d.length_squared();
         if a == 0.0 || !a.is_finite() {
@@ -198,6 +251,32 @@ mod tests {
             assert!((0.0..=1.0).contains(&h.uv.x) && (0.0..=1.0).contains(&h.uv.y));
         }
         assert!(hits > 3000, "{hits}");
+    }
+
+    #[test]
+    fn the_f32_rejection_never_drops_a_ray_the_f64_solve_hits() {
+        let (_, a) = ellipsoid();
+        let mut rng = crate::geometry::test_rng::Rng(17);
+        let (mut hits, mut rejected) = (0, 0);
+        for i in 0..200_000 {
+            // Origins near, on and far from the surface; aimed near its silhouette.
+            let scale = [0.5f32, 3.0, 40.0, 1e4][i % 4];
+            let o = a.center + (rng.v() * 2.0 - Vec3A::ONE) * scale;
+            let target = a.center + (rng.v() * 2.0 - Vec3A::ONE) * 3.0;
+            let ray = Ray { o, d: target - o };
+            if a.clearly_misses(&ray) {
+                rejected += 1;
+                let mut solve = a.clone();
+                solve.bound_r2 = f32::INFINITY;
+                assert!(solve.intersect_t(&ray, f32::INFINITY).is_none(), "{ray:?}");
+            } else if a.intersect_t(&ray, f32::INFINITY).is_some() {
+                hits += 1;
+            }
+        }
+        assert!(
+            hits > 10_000 && rejected > 10_000,
+            "{hits} hits, {rejected} rejected"
+        );
     }
 
     #[test]
