@@ -41,6 +41,12 @@ impl Camera {
         }
     }
 
+    /// Whether rays depend on the lens sample (a thin lens; a pinhole's do not).
+    #[inline]
+    pub fn has_lens(&self) -> bool {
+        self.lens_radius > 0.0
+    }
+
     /// The world-space ray through raster point `film` (pixels, y down), with lens sample `u_lens`.
     pub fn ray(&self, film: Vec2, u_lens: Vec2) -> Ray {
         let [x0, x1, y0, y1] = self.window;

@@ -107,10 +107,13 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
         let frame = Frame::new(hit.ns, hit.dpdu);
         let wo_local = frame.to_local(wo);
 
-        // Next-event estimation; dimensions are drawn even when unused to keep them aligned.
-        let u_light = sampler.get_1d();
-        let u_light2 = sampler.get_2d();
-        if !bsdf.is_specular() {
+        // Next-event estimation. Unused dimensions are skipped, not dropped, so that
+        // every later one keeps its place.
+        if bsdf.is_specular() {
+            sampler.skip(2);
+        } else {
+            let u_light = sampler.get_1d();
+            let u_light2 = sampler.get_2d();
             l += beta
                 * sample_direct(
                     scene, &hit, &bsdf, &frame, wo_local, u_light, u_light2, stats, true,
@@ -119,7 +122,12 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
 
         let uc = sampler.get_1d();
         let u = sampler.get_2d();
-        let u_rr = sampler.get_1d();
+        let u_rr = if depth >= scene.rr_depth {
+            sampler.get_1d()
+        } else {
+            sampler.skip(1);
+            0.0
+        };
         let Some(bs) = bsdf.sample(wo_local, uc, u) else {
             break;
         };

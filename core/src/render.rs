@@ -279,7 +279,13 @@ fn render_samples(
                 let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, x, y, index);
                 let fs = scene.filter.sample(sampler.get_2d());
                 let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + fs.offset;
-                let ray = scene.camera.ray(film, sampler.get_2d());
+                let u_lens = if scene.camera.has_lens() {
+                    sampler.get_2d()
+                } else {
+                    sampler.skip(1);
+                    Vec2::ZERO
+                };
+                let ray = scene.camera.ray(film, u_lens);
                 let l = match (method, maps) {
                     (Some(Method::Progressive), Some(m)) => {
                         gather::li_progressive(scene, ray, &mut sampler, m, stats)

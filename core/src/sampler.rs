@@ -48,6 +48,15 @@ impl PixelSampler {
         mix64(self.pixel_hash ^ (d as u64).wrapping_mul(0xD1B5_4A32_D192_ED03))
     }
 
+    /// Passes over `n` dimensions (each a `get_1d` or a `get_2d`) without computing them:
+    /// the next value drawn is the one it would have been had they been drawn. For
+    /// values a path does not need (light samples at a specular vertex, roulette before
+    /// its depth), so that every later dimension stays where it was.
+    #[inline]
+    pub fn skip(&mut self, n: u32) {
+        self.dim += n;
+    }
+
     /// One uniform value in [0, 1).
     pub fn get_1d(&mut self) -> f32 {
         let h = self.dim_hash();
@@ -179,9 +188,16 @@ mod tests {
             h = mix64(h ^ k);
             h as u32
         })) {
-            assert_eq!(sobol_dim1(i), sobol_dim1_by_direction_numbers(i), "index {i:#x}");
+            assert_eq!(
+                sobol_dim1(i),
+                sobol_dim1_by_direction_numbers(i),
+                "index {i:#x}"
+            );
         }
-        assert_eq!(sobol_dim1(u32::MAX), sobol_dim1_by_direction_numbers(u32::MAX));
+        assert_eq!(
+            sobol_dim1(u32::MAX),
+            sobol_dim1_by_direction_numbers(u32::MAX)
+        );
     }
 
     #[test]
@@ -236,6 +252,19 @@ mod tests {
         }
         s.sort_by(|a, b| a.x.total_cmp(&b.x));
         assert!(s[0].x < 1.0 / 64.0);
+    }
+
+    #[test]
+    fn skipping_dimensions_leaves_the_later_ones_as_drawn() {
+        for kind in [SamplerKind::Sobol, SamplerKind::Independent] {
+            let mut drawn = PixelSampler::new(kind, 16, 4, 7, 1, 5);
+            let mut skipped = drawn.clone();
+            drawn.get_1d();
+            drawn.get_2d();
+            skipped.skip(2);
+            assert_eq!(drawn.get_2d(), skipped.get_2d());
+            assert_eq!(drawn.get_1d(), skipped.get_1d());
+        }
     }
 
     #[test]
