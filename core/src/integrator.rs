@@ -104,7 +104,12 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
             break;
         }
         depth += 1;
-        let frame = Frame::new(hit.ns, hit.dpdu);
+        // pbrt-v4's frame follows ∂p/∂u; only an anisotropic lobe can tell.
+        let frame = if bsdf.is_isotropic() {
+            Frame::around(hit.ns)
+        } else {
+            Frame::new(hit.ns, hit.dpdu)
+        };
         let wo_local = frame.to_local(wo);
 
         // Next-event estimation. Unused dimensions are skipped, not dropped, so that

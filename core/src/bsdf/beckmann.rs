@@ -86,6 +86,14 @@ pub enum Microfacet {
 }
 
 impl Microfacet {
+    /// Equal roughness along both tangents: the lobe is the same about the normal.
+    pub fn is_isotropic(&self) -> bool {
+        match self {
+            Microfacet::TrowbridgeReitz(t) => t.alpha_x == t.alpha_y,
+            Microfacet::Beckmann(b) => b.alpha_x == b.alpha_y,
+        }
+    }
+
     /// Normal density D(wm).
     pub fn d(&self, wm: Vec3A) -> f32 {
         match self {

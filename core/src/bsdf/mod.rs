@@ -45,6 +45,15 @@ impl Frame {
         }
     }
 
+    /// A frame with `z = n` (unit) and some tangent (Duff et al.'s branchless basis): for
+    /// BSDFs that look the same from every tangent, it saves [`Frame::new`]'s two
+    /// square roots and divisions per vertex.
+    #[inline]
+    pub fn around(n: Vec3A) -> Self {
+        let (x, y) = crate::geometry::transform::coordinate_system(n);
+        Self { x, y, z: n }
+    }
+
     /// World → local.
     #[inline]
     pub fn to_local(&self, v: Vec3A) -> Vec3A {
@@ -122,6 +131,15 @@ impl Bsdf {
                 | Bsdf::ThinDielectric { .. }
                 | Bsdf::SmoothConductor { .. }
         )
+    }
+
+    /// Whether rotating the local frame about its normal changes nothing (no
+    /// anisotropic lobe), so that any tangent will do ([`Frame::around`]).
+    pub fn is_isotropic(&self) -> bool {
+        match self {
+            Bsdf::RoughConductor { distrib, .. } => distrib.is_isotropic(),
+            _ => true,
+        }
     }
 
     /// f(wo, wi) for non-delta lobes.

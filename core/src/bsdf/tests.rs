@@ -203,3 +203,37 @@ fn nearly_smooth_conductor_reflects_at_most_its_fresnel() {
         );
     }
 }
+
+#[test]
+fn frame_around_a_normal_is_orthonormal_even_facing_down() {
+    for n in [
+        Vec3A::Z,
+        -Vec3A::Z,
+        Vec3A::new(1e-7, 1e-7, -1.0).normalize(),
+        Vec3A::new(0.3, -0.8, 0.1).normalize(),
+    ] {
+        let f = Frame::around(n);
+        assert_eq!(f.z, n);
+        for (a, b) in [(f.x, f.y), (f.y, f.z), (f.z, f.x)] {
+            assert!(a.dot(b).abs() < 1e-6, "{n}: {a} {b}");
+        }
+        for v in [f.x, f.y] {
+            assert!((v.length() - 1.0).abs() < 1e-6, "{n}: {v}");
+        }
+        let w = Vec3A::new(0.2, 0.7, -0.4);
+        assert!((f.to_world(f.to_local(w)) - w).length() < 1e-6);
+    }
+}
+
+#[test]
+fn only_unequal_roughness_makes_a_lobe_anisotropic() {
+    let conductor = |alpha_x, alpha_y| Bsdf::RoughConductor {
+        eta: Rgb::ONE,
+        k: Rgb::ONE,
+        scale: Rgb::ONE,
+        distrib: Microfacet::TrowbridgeReitz(TrowbridgeReitz { alpha_x, alpha_y }),
+    };
+    assert!(conductor(0.3, 0.3).is_isotropic());
+    assert!(!conductor(0.3, 0.1).is_isotropic());
+    assert!(Bsdf::Diffuse { r: Rgb::ONE }.is_isotropic());
+}
