@@ -67,7 +67,7 @@ impl SphereAccel {
             // Outside and moving away.
             return true;
         }
-        if !(dd > 0.0) {
+        if dd == 0.0 {
             return false;
         }
         let v = oc - (b / dd) * ray.d;
