@@ -432,23 +432,23 @@ pub(crate) const DATA_FORMAT: u32 = 2;
 /// is refused by name, before anything in it is read or cut.
 fn check_format(data_dir: &Path) -> Result<(), String> {
     let path = data_dir.join("format");
-    let refuse = |found: &str| {
+    let refuse = |file: &Path, found: &str| {
         format!(
-            "{}: data written in {found}; this master reads format {DATA_FORMAT}. Finish its \
+            "{}: written in {found}; this master reads format {DATA_FORMAT}. Finish its \
              jobs with the rayfarm that wrote it, or move the directory aside",
-            data_dir.display()
+            file.display()
         )
     };
     match std::fs::read_to_string(&path) {
         Ok(s) => match s.trim().parse::<u32>() {
             Ok(DATA_FORMAT) => Ok(()),
-            Ok(n) => Err(refuse(&format!("format {n}"))),
+            Ok(n) => Err(refuse(&path, &format!("format {n}"))),
             Err(e) => Err(format!("{}: {e}", path.display())),
         },
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
             let journal = data_dir.join("journal");
             if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) {
-                return Err(refuse("format 1 (it has a journal and no format file)"));
+                return Err(refuse(&journal, "format 1 (no format file beside it)"));
             }
             let tmp = path.with_extension("tmp");
             let write = || -> std::io::Result<()> {
