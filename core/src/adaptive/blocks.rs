@@ -80,23 +80,11 @@ fn pixels(film: &Film, rect: Rect) -> impl Iterator<Item = &crate::film::PixelSu
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::film::{Bucket, PixelBlock, SampleRange};
-    use crate::sampler::mix64;
+    use crate::film::{Bucket, SampleRange};
 
-    /// Pixel samples `1 + noise·u`, `u` uniform in [-1, 1) from a hash of (x, y, i).
+    /// The planner tests' synthetic renderer, noise `noise` everywhere in `rect`.
     fn add(film: &mut Film, rect: Rect, samples: SampleRange, noise: f32) {
-        let mut block = PixelBlock::new(Bucket { rect, samples });
-        for y in rect.y0..rect.y1 {
-            for x in rect.x0..rect.x1 {
-                for i in samples.start..samples.end {
-                    let h = mix64((x as u64) << 40 ^ (y as u64) << 20 ^ i as u64);
-                    let u = (h >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0;
-                    let v = 1.0 + noise * u;
-                    block.pixel_mut(x, y).add_sample([v, v, v], 1.0);
-                }
-            }
-        }
-        film.merge(&block).unwrap();
+        crate::adaptive::tests::render(film, &[Bucket { rect, samples }], |_, _| noise);
     }
 
     #[test]

@@ -443,7 +443,7 @@ mod tests {
 
     /// A synthetic renderer: pixel (x, y)'s sample `i` is `1 + noise(x, y) · u`, with
     /// `u` uniform in [-1, 1) from a hash of (x, y, i): a pure function, like the real one.
-    fn render(film: &mut Film, buckets: &[Bucket], noise: impl Fn(u32, u32) -> f32) {
+    pub(super) fn render(film: &mut Film, buckets: &[Bucket], noise: impl Fn(u32, u32) -> f32) {
         render_costed(film, buckets, noise, |_, _| 0);
     }
 
