@@ -95,6 +95,48 @@ pub struct Job {
     pub photon_map: Option<rayfarm_core::AssetId>,
 }
 
+impl Job {
+    /// A job just made (or remade at a restart): queued, no assets, nothing merged,
+    /// sent or recovered; the caller sets what differs (state, assets, progress, plan,
+    /// recovery).
+    pub(crate) fn new(
+        name: String,
+        priority: i32,
+        split: Split,
+        description: SceneDescription,
+        film: Film,
+        buckets: u32,
+        samples_total: u64,
+    ) -> Self {
+        Self {
+            name,
+            priority,
+            split,
+            description: Arc::new(description),
+            assets: AssetStore::default(),
+            film,
+            state: JobState::Queued,
+            error: None,
+            buckets,
+            samples_total,
+            samples_done: 0,
+            submitted: Instant::now(),
+            started: None,
+            finished: None,
+            writing: false,
+            asset_bytes_sent: 0,
+            blocks: Vec::new(),
+            adaptive: None,
+            estimated_error: None,
+            recovery: Recovery::default(),
+            in_flight: Vec::new(),
+            buckets_recovered: 0,
+            photons: None,
+            photon_map: None,
+        }
+    }
+}
+
 /// A worker connection as the master keeps it.
 #[derive(Debug)]
 pub struct Node {
@@ -379,34 +421,24 @@ impl State {
         self.jobs.insert(
             id,
             Job {
-                name: sub.name,
-                priority: sub.priority,
-                split: mode,
-                description: Arc::new(d),
-                assets,
-                film: film.unwrap_or_else(|| Film::new(w, h)),
                 state: if error.is_some() {
                     JobState::Failed
                 } else {
                     JobState::Queued
                 },
                 error,
-                buckets: buckets.len() as u32,
-                samples_total,
-                samples_done: 0,
-                submitted: Instant::now(),
-                started: None,
-                finished: None,
-                writing: false,
-                asset_bytes_sent: 0,
-                blocks: Vec::new(),
                 adaptive: plan,
-                estimated_error: None,
-                recovery: Recovery::default(),
-                in_flight: Vec::new(),
-                buckets_recovered: 0,
                 photons,
-                photon_map: None,
+                assets,
+                ..Job::new(
+                    sub.name,
+                    sub.priority,
+                    mode,
+                    d,
+                    film.unwrap_or_else(|| Film::new(w, h)),
+                    buckets.len() as u32,
+                    samples_total,
+                )
             },
         );
         if self.jobs[&id].state.is_final() {

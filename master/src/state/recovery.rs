@@ -4,7 +4,6 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rayfarm_core::{AssetStore, Film};
@@ -91,33 +90,22 @@ impl State {
             self.jobs.insert(
                 id,
                 Job {
-                    name: m.name.clone(),
-                    priority: m.priority,
-                    split: m.split,
-                    description: Arc::new(m.description.clone()),
-                    assets: AssetStore::default(),
-                    film: Film::new(m.width, m.height),
                     state,
                     error,
-                    buckets: m.buckets.len() as u32,
-                    samples_total: m.width as u64 * m.height as u64 * spp,
-                    samples_done: 0,
-                    submitted: Instant::now(),
-                    started: None,
                     finished: Some(Instant::now()),
-                    writing: false,
-                    asset_bytes_sent: 0,
-                    blocks: Vec::new(),
-                    adaptive: None,
-                    estimated_error: None,
                     recovery: Recovery {
                         restarts,
                         ..Recovery::default()
                     },
-                    in_flight: Vec::new(),
-                    buckets_recovered: 0,
-                    photons: None,
-                    photon_map: None,
+                    ..Job::new(
+                        m.name.clone(),
+                        m.priority,
+                        m.split,
+                        m.description.clone(),
+                        Film::new(m.width, m.height),
+                        m.buckets.len() as u32,
+                        m.width as u64 * m.height as u64 * spp,
+                    )
                 },
             );
             return None;
@@ -157,25 +145,7 @@ impl State {
         let samples_in_flight: u64 = rj.in_flight.iter().map(|b| b.sample_count()).sum();
         let priority = sub.priority;
         let j = Job {
-            name: sub.name,
-            priority,
-            split: m.split,
-            description: Arc::new(sub.description),
-            assets,
-            film: rj.shadow.film.clone(),
-            state: JobState::Queued,
-            error: None,
-            buckets: committed + rj.remaining.len() as u32,
-            samples_total: w as u64 * h as u64 * m.spp as u64,
             samples_done: samples_recovered,
-            submitted: Instant::now(),
-            started: None,
-            finished: None,
-            writing: false,
-            asset_bytes_sent: 0,
-            blocks: Vec::new(),
-            adaptive: None,
-            estimated_error: None,
             recovery: Recovery {
                 restarts,
                 blocks_recovered: committed,
@@ -186,8 +156,16 @@ impl State {
             },
             in_flight: rj.in_flight,
             buckets_recovered: committed,
-            photons: None,
-            photon_map: None,
+            assets,
+            ..Job::new(
+                sub.name,
+                priority,
+                m.split,
+                sub.description,
+                rj.shadow.film.clone(),
+                committed + rj.remaining.len() as u32,
+                w as u64 * h as u64 * m.spp as u64,
+            )
         };
         tracing::info!(job = %id, committed, remaining = rj.remaining.len(),
             in_flight = j.recovery.in_flight, "job resumed");
