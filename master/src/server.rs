@@ -242,6 +242,9 @@ impl Master {
         let writer = self.shared.lock().writer();
         if let Some(w) = writer {
             let _ = tokio::task::spawn_blocking(move || w.flush()).await;
+            tracing::info!("stopped; the data dir holds everything journalled");
+        } else {
+            tracing::info!("stopped");
         }
         result
     }
@@ -251,9 +254,13 @@ impl Master {
         self.shared.lock().status()
     }
 
-    /// A copy of a job's film (finished or not).
+    /// A copy of a job's film (finished or not); `None` for an unknown job, or a finished
+    /// one whose film was released ([`crate::state::FINISHED_FILMS_BYTES`]; a restarted
+    /// master holds none of its finished jobs' films): its images are on disk.
     pub fn film(&self, job: rayfarm_protocol::JobId) -> Option<rayfarm_core::Film> {
-        self.shared.lock().jobs.get(&job).map(|j| j.film.clone())
+        let st = self.shared.lock();
+        let j = st.jobs.get(&job)?;
+        (!j.film_released).then(|| j.film.clone())
     }
 
     /// A job's counters and how often each bucket was merged.

@@ -93,6 +93,12 @@ pub struct Job {
     pub photons: Option<crate::photon::PhotonJob>,
     /// Content hash of the current photon pass's merged map (an asset in `assets`).
     pub photon_map: Option<rayfarm_core::AssetId>,
+    /// The scheduler's counters and per-bucket merge counts, kept when the scheduler
+    /// forgets the job (once it is finished and its images are on disk).
+    pub final_counters: Option<(JobCounters, Vec<u32>)>,
+    /// The film was let go to bound the memory finished jobs hold
+    /// ([`FINISHED_FILMS_BYTES`]); the images on disk remain.
+    pub film_released: bool,
 }
 
 impl Job {
@@ -133,6 +139,8 @@ impl Job {
             buckets_recovered: 0,
             photons: None,
             photon_map: None,
+            final_counters: None,
+            film_released: false,
         }
     }
 }
@@ -184,7 +192,8 @@ pub enum Reply {
 pub struct State {
     /// The bucket scheduler.
     pub sched: Scheduler,
-    /// Jobs by id; never removed while the master runs (status lists them).
+    /// Jobs by id; never removed while the master runs (status lists them), but a
+    /// finished job holds only its summary once its film is released.
     pub jobs: BTreeMap<JobId, Job>,
     /// Nodes by id; offline ones stay for the status table.
     pub nodes: BTreeMap<WorkerId, Node>,
@@ -213,7 +222,16 @@ pub struct State {
     /// pending, with their render seconds: the scheduler's next assignment of such a
     /// bucket is settled at once instead of being sent.
     adopted: HashMap<(JobId, Bucket), f64>,
+    /// How many bytes of finished jobs' films stay in memory ([`FINISHED_FILMS_BYTES`]
+    /// unless set otherwise).
+    finished_films_bytes: u64,
 }
+
+/// Finished jobs keep their films (for [`crate::server::Master::film`] and `rayfarm
+/// report`'s time map) while these hold no more than this many bytes together, newest
+/// first; older ones are released. A film costs 136 bytes a pixel (a 1080p frame 282 MB),
+/// so a master that renders frame after frame would otherwise grow without bound.
+pub const FINISHED_FILMS_BYTES: u64 = 1 << 30;
 
 impl std::fmt::Debug for State {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -248,6 +266,7 @@ impl State {
             unscheduled: HashMap::new(),
             leases: HashMap::new(),
             adopted: HashMap::new(),
+            finished_films_bytes: FINISHED_FILMS_BYTES,
         }
     }
 
@@ -724,6 +743,63 @@ impl State {
         self.journal(Record::JobEnded { job, state, error });
         self.sched.cancel_job(job);
         self.drop_job_on_workers(job);
+        if !self.jobs[&job].writing {
+            self.settle(job);
+        }
+    }
+
+    /// Lets go of what a finished job no longer needs: the scheduler's record of it (its
+    /// counters are kept), its leases and held-over blocks, and, beyond the budget of
+    /// [`FINISHED_FILMS_BYTES`], the oldest finished films. Blocks that still arrive for
+    /// it are acknowledged and dropped, as for any lease the master does not know.
+    fn settle(&mut self, job: JobId) {
+        let counters = self
+            .sched
+            .job(job)
+            .map(|jb| (jb.counters().clone(), jb.merges().to_vec()));
+        let Some(j) = self.jobs.get_mut(&job) else {
+            return;
+        };
+        if counters.is_some() {
+            j.final_counters = counters;
+        }
+        j.in_flight = Vec::new();
+        self.sched.forget_job(job);
+        self.leases.retain(|_, l| l.1 != job);
+        self.adopted.retain(|k, _| k.0 != job);
+        self.declined.remove(&job);
+        self.unscheduled.remove(&job);
+        self.release_films();
+    }
+
+    /// Releases finished jobs' films, oldest first, until the rest fit the budget.
+    fn release_films(&mut self) {
+        let mut held: Vec<(Instant, JobId, u64)> = self
+            .jobs
+            .iter()
+            .filter(|(_, j)| j.state.is_final() && !j.writing && !j.film_released)
+            .map(|(&id, j)| {
+                let bytes = j.film.pixels().len() as u64
+                    * std::mem::size_of::<rayfarm_core::PixelSums>() as u64;
+                (j.finished.unwrap_or(j.submitted), id, bytes)
+            })
+            .collect();
+        held.sort_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)));
+        let mut kept = 0u64;
+        for (_, id, bytes) in held {
+            kept = kept.saturating_add(bytes);
+            if kept > self.finished_films_bytes {
+                let j = self.jobs.get_mut(&id).expect("listed above");
+                j.film = Film::new(0, 0);
+                j.film_released = true;
+            }
+        }
+    }
+
+    /// Sets the budget of finished films ([`FINISHED_FILMS_BYTES`]) and applies it.
+    pub fn set_finished_films_bytes(&mut self, bytes: u64) {
+        self.finished_films_bytes = bytes;
+        self.release_films();
     }
 
     fn drop_job_on_workers(&mut self, job: JobId) {
@@ -737,6 +813,7 @@ impl State {
     /// Marks a job whose images were written (or failed to be).
     pub fn images_written(&mut self, job: JobId, result: Result<(), String>) {
         if let Some(j) = self.jobs.get_mut(&job) {
+            let written = j.writing;
             j.writing = false;
             match result {
                 Ok(()) => j.state = JobState::Done,
@@ -747,6 +824,9 @@ impl State {
             }
             let (state, error) = (j.state, j.error.clone());
             self.journal(Record::JobEnded { job, state, error });
+            if written {
+                self.settle(job);
+            }
         }
     }
 
@@ -893,6 +973,7 @@ impl State {
         self.sched
             .job(job)
             .map(|j| (j.counters().clone(), j.merges().to_vec()))
+            .or_else(|| self.jobs.get(&job)?.final_counters.clone())
     }
 
     /// What `rayfarm report` draws for `job`, or `None` if unknown.
@@ -904,6 +985,7 @@ impl State {
             job: line,
             nodes: status.nodes,
             blocks: j.blocks.clone(),
+            // Empty once the film is released.
             time_s: j
                 .film
                 .pixels()
@@ -941,8 +1023,8 @@ impl State {
                     progress: samples_done as f64 / j.samples_total.max(1) as f64,
                     priority: j.priority,
                     split: j.split,
-                    width: j.film.width(),
-                    height: j.film.height(),
+                    width: j.description.film.width,
+                    height: j.description.film.height,
                     spp: j.description.sampler.samples_per_pixel,
                     buckets: j.buckets,
                     buckets_done,

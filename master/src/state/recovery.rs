@@ -97,12 +97,14 @@ impl State {
                         restarts,
                         ..Recovery::default()
                     },
+                    // Its blocks are not reloaded: the images on disk are what remains.
+                    film_released: true,
                     ..Job::new(
                         m.name.clone(),
                         m.priority,
                         m.split,
                         m.description.clone(),
-                        Film::new(m.width, m.height),
+                        Film::new(0, 0),
                         m.buckets.len() as u32,
                         m.width as u64 * m.height as u64 * spp,
                     )
@@ -340,5 +342,126 @@ mod tests {
         let r = st.jobs[&job].recovery;
         let in_flight: u64 = leases[11..].iter().map(|l| l.1.sample_count()).sum();
         assert_eq!(r.samples_rerendered, in_flight);
+    }
+
+    /// Renders every bucket `w` is given until `job` has merged all of them; returns the
+    /// last lease it used.
+    fn render_all(
+        st: &mut State,
+        job: JobId,
+        w: rayfarm_protocol::WorkerId,
+        rx: &mut mpsc::UnboundedReceiver<MasterToWorker>,
+    ) -> LeaseId {
+        let mut last = None;
+        loop {
+            let mut got = assigned(rx);
+            if got.is_empty() {
+                // The worker asks again, as its prefetch empties.
+                st.on_worker_message(w, W::Request { count: 4 });
+                got = assigned(rx);
+            }
+            if got.is_empty() {
+                break;
+            }
+            for (lease, bucket) in got {
+                let block = render(st, job, &bucket);
+                let done = W::BlockDone {
+                    lease,
+                    epoch: 1,
+                    job,
+                    block,
+                    render_ns: 1,
+                };
+                assert_eq!(st.on_worker_message(w, done), super::super::Reply::Continue);
+                last = Some(lease);
+            }
+        }
+        assert!(st.to_write.contains(&job), "{job} did not finish");
+        last.expect("leases were granted")
+    }
+
+    #[test]
+    fn a_finished_job_lets_go_of_its_scheduling_records_and_beyond_the_budget_of_its_film() {
+        let (sub, assets) = submission();
+        let mut st = State::new(HB, "fcfs");
+        let one = st.submit(sub.clone(), assets.clone());
+        let (w, mut rx) = worker(&mut st, 4);
+        let late = render_all(&mut st, one, w, &mut rx);
+        let buckets = st.jobs[&one].buckets;
+        let film_bytes = st.jobs[&one].film.pixels().len() as u64
+            * std::mem::size_of::<rayfarm_core::PixelSums>() as u64;
+        // Until its images are on disk the scheduler keeps it.
+        assert!(st.sched.job(one).is_some());
+        st.images_written(one, Ok(()));
+        assert!(
+            st.sched.job(one).is_none(),
+            "the scheduler still holds the job"
+        );
+        assert!(
+            st.leases.is_empty(),
+            "{} lease records kept",
+            st.leases.len()
+        );
+        // Its counters survive the scheduler's record: every bucket merged once.
+        let (c, merges) = st.counters(one).expect("counters kept");
+        assert_eq!(c.merged, buckets);
+        assert!(merges.len() == buckets as usize && merges.iter().all(|&m| m == 1));
+        let status = st.status().jobs.into_iter().find(|s| s.id == one).unwrap();
+        assert_eq!(
+            (status.state, status.width, status.height),
+            (JobState::Done, 32, 16)
+        );
+        assert_eq!(status.buckets_done, buckets);
+        // Within the budget, the film stays whole.
+        assert!(!st.jobs[&one].film_released);
+        assert_eq!(st.jobs[&one].film.samples(), 32 * 16 * 4);
+        // A block that still arrives for it is acknowledged and dropped.
+        let block = FakeRenderer::default()
+            .build(&st.jobs[&one].description, &assets)
+            .unwrap()
+            .render(&Bucket {
+                rect: Rect::full(32, 16),
+                samples: SampleRange::all(4),
+            });
+        let resent = W::BlockDone {
+            lease: late,
+            epoch: 1,
+            job: one,
+            block,
+            render_ns: 1,
+        };
+        assert_eq!(
+            st.on_worker_message(w, resent),
+            super::super::Reply::Continue
+        );
+        assert_eq!(
+            st.jobs[&one].film.samples(),
+            32 * 16 * 4,
+            "a late block merged"
+        );
+
+        // Room for one film: the second job's finish releases the first's.
+        st.set_finished_films_bytes(film_bytes);
+        assert!(!st.jobs[&one].film_released);
+        let two = st.submit(sub, assets);
+        st.on_worker_message(w, W::Request { count: 4 });
+        render_all(&mut st, two, w, &mut rx);
+        st.images_written(two, Ok(()));
+        assert!(st.jobs[&one].film_released && st.jobs[&one].film.pixels().is_empty());
+        assert!(!st.jobs[&two].film_released);
+        assert_eq!(st.jobs[&two].film.samples(), 32 * 16 * 4);
+        // What status and report say of the released one is unchanged but the time map.
+        let status = st.status().jobs.into_iter().find(|s| s.id == one).unwrap();
+        assert_eq!(
+            (status.width, status.height, status.buckets_done),
+            (32, 16, buckets)
+        );
+        let report = st.report(one).unwrap();
+        assert!(report.time_s.is_empty() && report.blocks.len() == buckets as usize);
+        assert_eq!(st.report(two).unwrap().time_s.len(), 32 * 16);
+        // No budget: every finished film goes.
+        st.set_finished_films_bytes(0);
+        assert!(st.jobs[&two].film_released);
+        assert!(st.sched.job(two).is_none() && st.leases.is_empty());
     }
 }

@@ -1,8 +1,9 @@
 //! `rayfarm report JOB`: where a job's time went, as the paper's Figure 1 draws it.
 //!
 //! Writes into the output folder: `nodes.svg` (buckets and busy seconds per node),
-//! `time.png` (seconds per pixel, log-scaled heat map), `owners.png` (which node rendered
-//! each pixel's samples, one colour per node) and `report.json` (the numbers).
+//! `time.png` (seconds per pixel, log-scaled heat map; only while the master still holds
+//! the job's film), `owners.png` (which node rendered each pixel's samples, one colour per
+//! node) and `report.json` (the numbers).
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -76,9 +77,10 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     })?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    write_all(&report, &args.out)?;
+    let timed = write_all(&report, &args.out)?;
     eprintln!(
-        "wrote nodes.svg, time.png, owners.png and report.json in {}",
+        "wrote nodes.svg, {}owners.png and report.json in {}",
+        if timed { "time.png, " } else { "" },
         args.out.display()
     );
     Ok(())
@@ -103,27 +105,21 @@ fn shares(r: &JobReport) -> BTreeMap<WorkerId, NodeShare> {
     out
 }
 
-fn write_all(r: &JobReport, dir: &Path) -> anyhow::Result<()> {
+/// Writes the report's files; returns whether `time.png` is among them.
+fn write_all(r: &JobReport, dir: &Path) -> anyhow::Result<bool> {
     let shares = shares(r);
     let (w, h) = (r.job.width, r.job.height);
-    // Heat map: log10 seconds per pixel between the 1st and 100th percentile.
-    let mut sorted: Vec<f32> = r.time_s.iter().copied().filter(|t| *t > 0.0).collect();
-    sorted.sort_by(f32::total_cmp);
-    let lo = sorted
-        .get(sorted.len() / 100)
-        .copied()
-        .unwrap_or(1e-9)
-        .max(1e-9);
-    let hi = sorted.last().copied().unwrap_or(1.0).max(lo * 1.0001);
-    let heat: Vec<u8> = r
-        .time_s
-        .iter()
-        .flat_map(|&t| {
-            let x = ((t.max(lo) / lo).ln() / (hi / lo).ln()).clamp(0.0, 1.0);
-            heat_colour(x)
-        })
-        .collect();
-    rayfarm_core::image::write_png_rgb8(&dir.join("time.png"), w, h, &heat)?;
+    let timed = r.time_s.len() == (w as usize) * (h as usize);
+    if timed {
+        write_time_map(r, &dir.join("time.png"))?;
+    } else {
+        eprintln!(
+            "job {}: the master no longer holds its per-pixel times (it keeps the films of \
+             its newest finished jobs only, or it restarted since): no time.png; the job's \
+             EXR has them in its time layer",
+            r.job.id
+        );
+    }
     // Owners: the node that rendered most samples of each pixel.
     let index: BTreeMap<WorkerId, usize> =
         shares.keys().enumerate().map(|(i, id)| (*id, i)).collect();
@@ -156,17 +152,40 @@ fn write_all(r: &JobReport, dir: &Path) -> anyhow::Result<()> {
     let summary = Summary {
         job: &r.job,
         pixel_seconds_total: r.time_s.iter().map(|&t| t as f64).sum(),
-        pixel_seconds_max: hi as f64,
+        pixel_seconds_max: r.time_s.iter().copied().fold(0.0f32, f32::max) as f64,
         nodes,
     };
     std::fs::write(
         dir.join("report.json"),
         serde_json::to_string_pretty(&summary)?,
     )?;
-    Ok(())
+    Ok(timed)
 }
 
 /// Black → red → yellow → white.
+/// `time.png`: log10 seconds per pixel between the 1st and 100th percentile.
+fn write_time_map(r: &JobReport, path: &Path) -> anyhow::Result<()> {
+    let (w, h) = (r.job.width, r.job.height);
+    let mut sorted: Vec<f32> = r.time_s.iter().copied().filter(|t| *t > 0.0).collect();
+    sorted.sort_by(f32::total_cmp);
+    let lo = sorted
+        .get(sorted.len() / 100)
+        .copied()
+        .unwrap_or(1e-9)
+        .max(1e-9);
+    let hi = sorted.last().copied().unwrap_or(1.0).max(lo * 1.0001);
+    let heat: Vec<u8> = r
+        .time_s
+        .iter()
+        .flat_map(|&t| {
+            let x = ((t.max(lo) / lo).ln() / (hi / lo).ln()).clamp(0.0, 1.0);
+            heat_colour(x)
+        })
+        .collect();
+    rayfarm_core::image::write_png_rgb8(path, w, h, &heat)?;
+    Ok(())
+}
+
 fn heat_colour(x: f32) -> [u8; 3] {
     let c = |v: f32| (v.clamp(0.0, 1.0) * 255.0).round() as u8;
     [c(3.0 * x), c(3.0 * x - 1.0), c(3.0 * x - 2.0)]
