@@ -101,7 +101,11 @@ pub async fn main() -> ExitCode {
     ));
     let stopping = notify.clone();
     let shutdown = async move {
-        shutdown_signal().await;
+        let signal = shutdown_signal().await;
+        tracing::info!(
+            signal,
+            "stopping: closing connections, flushing the journal"
+        );
         stopping.tell(&[Notice::Stopping]);
     };
     match master.run(listener, shutdown).await {
@@ -110,17 +114,20 @@ pub async fn main() -> ExitCode {
     }
 }
 
-/// Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
+/// Ctrl-C or SIGTERM; returns which.
+async fn shutdown_signal() -> &'static str {
     #[cfg(unix)]
     {
         let mut term = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
             .expect("installing the SIGTERM handler");
         tokio::select! {
-            _ = tokio::signal::ctrl_c() => {}
-            _ = term.recv() => {}
+            _ = tokio::signal::ctrl_c() => "SIGINT",
+            _ = term.recv() => "SIGTERM",
         }
     }
     #[cfg(not(unix))]
-    let _ = tokio::signal::ctrl_c().await;
+    {
+        let _ = tokio::signal::ctrl_c().await;
+        "Ctrl-C"
+    }
 }

@@ -125,6 +125,22 @@ fn the_master_notifies_readiness_watchdog_reload_and_stopping() {
         line.contains("changed=[\"log\"]") && line.contains("needs_restart=[\"heartbeat_ms\"]"),
         "{err}"
     );
+    // It says why it stops, and that it stopped with its data dir flushed.
+    let stopping = err
+        .lines()
+        .find(|l| l.contains("stopping: closing connections"))
+        .unwrap_or_default();
+    assert!(
+        stopping.contains("INFO") && stopping.contains("signal=\"SIGTERM\""),
+        "{err}"
+    );
+    let stopping = err
+        .find("stopping: closing connections")
+        .unwrap_or(err.len());
+    assert!(
+        err[stopping..].contains("stopped; the data dir holds everything journalled"),
+        "{err}"
+    );
 }
 
 #[test]
