@@ -2,7 +2,9 @@
 //! that [`PixelSums`] already keeps.
 //!
 //! One definition serves every place that states an error without a reference: a
-//! finished job's report, the EXR metadata, and adaptive sampling's stopping rule. It
+//! finished job's report, the EXR metadata, and adaptive sampling's first pass (later
+//! passes, and an adaptive job's report, use [`crate::adaptive::Plan::estimate`], from
+//! two blocks of samples, which Sobol' points do not fool). It
 //! uses the same `ε` as [`crate::metrics`], so an estimate here and a measurement there
 //! (`mean((a − b)² / (b² + ε))`) are the same quantity: the expected relative MSE of
 //! the image against the converged one, if the estimator is unbiased.

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use rayfarm_core::Film;
-use rayfarm_core::estimate::estimate;
+use rayfarm_core::estimate::{ErrorEstimate, estimate};
 use rayfarm_core::image;
 
 /// Paths of a job's images.
@@ -17,17 +17,18 @@ pub fn paths(data_dir: &Path, job: rayfarm_protocol::JobId) -> (PathBuf, PathBuf
     )
 }
 
-/// Writes both images, with `attributes` in the EXR header followed by the film's
-/// estimated error ([`image::ExrMeta::push_estimate`] of [`estimate`] over its pixels:
-/// the same figure the job's status reports).
+/// Writes both images, with `attributes` in the EXR header followed by the job's
+/// estimated error ([`image::ExrMeta::push_estimate`]): `estimated`, the figure its status
+/// reports, or else [`estimate`] over the film's pixels.
 pub fn write(
     exr: &Path,
     png: &Path,
     film: &Film,
     attributes: Vec<(String, String)>,
+    estimated: Option<ErrorEstimate>,
 ) -> Result<(), String> {
     let mut meta = image::ExrMeta { attributes };
-    meta.push_estimate(&estimate(film.pixels()));
+    meta.push_estimate(&estimated.unwrap_or_else(|| estimate(film.pixels())));
     image::write_exr(exr, film, &meta).map_err(|e| format!("{}: {e}", exr.display()))?;
     image::write_png(png, film).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(())

@@ -110,7 +110,7 @@ impl Shared {
     pub(crate) fn write_finished(self: &Arc<Self>) {
         let jobs: Vec<_> = std::mem::take(&mut self.lock().to_write);
         for job in jobs {
-            let (film, attrs) = {
+            let (film, attrs, estimated) = {
                 let st = self.lock();
                 let j = &st.jobs[&job];
                 let (c, _) = st.counters(job).unwrap_or_default();
@@ -132,7 +132,7 @@ impl Shared {
                         ),
                     ]);
                 }
-                (j.film.clone(), attrs)
+                (j.film.clone(), attrs, j.estimated_error)
             };
             let shared = self.clone();
             let (exr, png) = output::paths(&self.config.data_dir, job);
@@ -143,7 +143,7 @@ impl Shared {
                 if let Some(w) = writer {
                     w.flush();
                 }
-                let result = output::write(&exr, &png, &film, attrs);
+                let result = output::write(&exr, &png, &film, attrs, estimated);
                 match &result {
                     Ok(()) => tracing::info!(%job, path = %exr.display(), "job done"),
                     Err(e) => tracing::error!(%job, "{e}"),

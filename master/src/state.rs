@@ -927,7 +927,11 @@ impl State {
                                 max_map_bytes = f.max_map_bytes, "photon figures");
                         }
                         j.finished = Some(Instant::now());
-                        j.estimated_error = Some(rayfarm_core::estimate::estimate(j.film.pixels()));
+                        // An adaptive job's is its plan's (what its tiles stopped on).
+                        j.estimated_error =
+                            Some(j.adaptive.as_ref().and_then(Plan::estimate).unwrap_or_else(
+                                || rayfarm_core::estimate::estimate(j.film.pixels()),
+                            ));
                         j.writing = true;
                         j.assets = AssetStore::default();
                         self.to_write.push(job);

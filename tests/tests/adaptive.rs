@@ -23,8 +23,9 @@ fn adaptive_cornell() -> Submission {
     sub
 }
 
-/// What `rayfarm render --target-error` computes for the same submission.
-fn local_adaptive(sub: &Submission) -> rayfarm_core::Film {
+/// What `rayfarm render --target-error` computes for the same submission: its film and
+/// the error its plan estimates.
+fn local_adaptive(sub: &Submission) -> (rayfarm_core::Film, rayfarm_core::estimate::ErrorEstimate) {
     let mut assets = rayfarm_core::AssetStore::default();
     for (id, bytes) in &sub.assets {
         assets.insert_verified(*id, bytes.clone()).unwrap();
@@ -32,9 +33,14 @@ fn local_adaptive(sub: &Submission) -> rayfarm_core::Film {
     let scene = rayfarm_core::Scene::build(&sub.description, &assets).expect("scene builds");
     let (w, h) = scene.resolution();
     let mut plan = rayfarm_core::adaptive::Plan::new(w, h, TARGET, MAX_SPP).unwrap();
-    rayfarm_core::render::render_adaptive(&scene, &mut plan, 2, &|_| {}, &mut |_| {})
+    let film = rayfarm_core::render::render_adaptive(&scene, &mut plan, 2, &|_| {}, &mut |_| {})
         .unwrap()
-        .0
+        .0;
+    (
+        film,
+        plan.estimate()
+            .expect("every tile has an estimate at the end"),
+    )
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -77,7 +83,20 @@ async fn one_worker_and_three_give_the_same_adaptive_image() {
     let film1 = m.master.film(one).unwrap();
     let film3 = m.master.film(three).unwrap();
     assert_same_image(&film1, &film3);
-    assert_same_image(&film1, &local_adaptive(&adaptive_cornell()));
+    let (local, local_estimate) = local_adaptive(&adaptive_cornell());
+    assert_same_image(&film1, &local);
+    // The error it reports is its plan's (two-block, what the tiles stopped on), in its
+    // status and in its EXR, not the pixel variance's (which Sobol' points inflate).
+    assert_eq!(done.estimated_error, Some(local_estimate));
+    let attrs =
+        rayfarm_core::image::read_exr_attributes(&m.dir.path().join(format!("{one}.exr"))).unwrap();
+    let written = attrs
+        .iter()
+        .find(|(n, _)| n == rayfarm_core::image::ESTIMATED_REL_MSE)
+        .map(|(_, v)| v.parse::<f64>().unwrap());
+    assert_eq!(written, Some(local_estimate.rel_mse));
+    let pixel_variance = rayfarm_core::estimate::estimate(film1.pixels());
+    assert_ne!(pixel_variance.rel_mse, local_estimate.rel_mse);
 
     // Tiles differ in samples: some stopped early, some went on to the cap.
     let spp: Vec<u32> = film1.pixels().iter().map(|p| p.samples).collect();

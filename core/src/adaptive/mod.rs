@@ -35,7 +35,7 @@ mod blocks;
 
 use blocks::Snapshot;
 
-use crate::estimate::{Z_95, estimate};
+use crate::estimate::{ErrorEstimate, Z_95, estimate};
 use crate::film::{Bucket, Film, Rect, SampleRange};
 
 /// Samples per pixel of the first pass: enough for a per-pixel variance estimate that
@@ -414,6 +414,25 @@ impl Plan {
             .sum()
     }
 
+    /// The image's estimated error as the plan sees it: each tile's last two-block
+    /// estimate (what it was stopped on), as a relative MSE, weighted by its pixels; `None`
+    /// until every tile has one. An adaptive job reports this rather than the pixel
+    /// variance's [`estimate`], which under Sobol' points errs high (1.5–2.5×) and would
+    /// have a job asked for E report more than E.
+    pub fn estimate(&self) -> Option<ErrorEstimate> {
+        let (mut sum, mut pixels) = (0.0, 0u64);
+        for t in &self.tiles {
+            let rel_rmse = t.error? / Z_95;
+            sum += rel_rmse * rel_rmse * t.rect.area() as f64;
+            pixels += t.rect.area();
+        }
+        Some(ErrorEstimate {
+            rel_mse: sum / pixels.max(1) as f64,
+            pixels,
+            unknown: 0,
+        })
+    }
+
     /// The plan's progress, for status lines.
     pub fn progress(&self) -> Progress {
         let count = |s: TileState| self.tiles.iter().filter(|t| t.state == s).count() as u32;
@@ -545,6 +564,31 @@ mod tests {
         assert!(passes.len() > 1);
         assert_eq!(film.pixel(0, 0).samples, 16);
         assert_eq!(film.pixel(31, 15).samples, noisy.spp);
+    }
+
+    #[test]
+    fn the_plans_estimate_is_its_tiles_last_estimates_weighted_by_pixels() {
+        let noise = |x: u32, _y: u32| if x < 16 { 0.0 } else { 1.0 };
+        assert!(
+            Plan::new(32, 16, 0.05, 4096).unwrap().estimate().is_none(),
+            "before any pass"
+        );
+        let (plan, film, _) = run(32, 16, 0.05, 4096, noise);
+        let [quiet, noisy] = plan.tiles() else {
+            panic!("expected two tiles: {:?}", plan.tiles())
+        };
+        let e = plan.estimate().unwrap();
+        // Two tiles of 256 pixels: the quiet one's error is 0.
+        let noisy_rel_mse = (noisy.error.unwrap() / Z_95).powi(2);
+        assert_eq!((quiet.error, e.pixels, e.unknown), (Some(0.0), 512, 0));
+        assert!(
+            (e.rel_mse - noisy_rel_mse / 2.0).abs() <= 1e-15 * noisy_rel_mse,
+            "{e:?}"
+        );
+        // Every tile at its target or below: so is the whole image, at 95%.
+        assert!(e.rel_error_95() <= 0.05, "{e:?}");
+        // The pixel variance gives another figure for the same film.
+        assert!(estimate(film.pixels()).rel_mse != e.rel_mse);
     }
 
     #[test]

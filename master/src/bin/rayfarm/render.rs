@@ -169,7 +169,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     let out = args.output.unwrap_or_else(|| default_output(&args.scene));
-    let estimated = estimate(film.pixels());
+    // An adaptive render's is its plan's (what its tiles stopped on).
+    let estimated = plan
+        .as_ref()
+        .and_then(rayfarm_core::adaptive::Plan::estimate)
+        .unwrap_or_else(|| estimate(film.pixels()));
     let mut meta = ExrMeta {
         attributes: vec![
             ("rayfarm.scene".into(), args.scene.display().to_string()),
