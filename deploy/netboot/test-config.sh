@@ -2,8 +2,8 @@
 # Tests rayfarm-netboot-config, the boot hook that finds the master and the worker key:
 # from the kernel command line, from a systemd-networkd DHCP lease (options 224 and 225,
 # kept as OPTION_<code>=<hex>, with or without a trailing NUL), the command line winning
-# over the lease, where it says it found each, and a clear
-# failure with neither. Run by deploy/lint.sh; needs only a POSIX shell.
+# over the lease, where it says it found each, a clear failure with neither, and the
+# node's name (rayfarm.name=, the lease's host name, or node-<MAC>). Run by deploy/lint.sh; needs only a POSIX shell.
 set -eu
 here=$(cd "$(dirname "$0")" && pwd)
 hook=$here/rootfs-overlay/usr/local/sbin/rayfarm-netboot-config
@@ -20,13 +20,32 @@ run_case() { # name, cmdline, lease file contents ('' for none)
     printf '%s\n' "$2" > "$tmp/cmdline"
     [ -z "$3" ] || printf '%s\n' "$3" > "$tmp/leases/2"
     RAYFARM_NETBOOT_RUN=$tmp/run RAYFARM_NETBOOT_CMDLINE=$tmp/cmdline \
-        RAYFARM_NETBOOT_LEASES=$tmp/leases RAYFARM_NETBOOT_LEASE_WAIT=1 sh "$hook" > "$tmp/out" 2>&1
+        RAYFARM_NETBOOT_LEASES=$tmp/leases RAYFARM_NETBOOT_LEASE_WAIT=1 \
+        RAYFARM_NETBOOT_SYSNET=$tmp/sysnet sh "$hook" > "$tmp/out" 2>&1
+}
+
+# A fake /sys/class/net: lo, and eth0 (ifindex 2, the lease file's name) with its MAC.
+mkdir -p "$tmp/sysnet/lo" "$tmp/sysnet/eth0"
+printf '1\n' > "$tmp/sysnet/lo/ifindex"
+printf '00:00:00:00:00:00\n' > "$tmp/sysnet/lo/address"
+printf '2\n' > "$tmp/sysnet/eth0/ifindex"
+printf '52:54:00:12:34:56\n' > "$tmp/sysnet/eth0/address"
+
+expect_name() { # case, name, where it came from
+    got=$(sed -n 's/^RAYFARM_NAME=//p' "$tmp/run/worker.env")
+    said=$(sed -n 's/^rayfarm-netboot-config: name //p' "$tmp/out")
+    if [ "$got" = "$2" ] && [ "$said" = "$2 ($3)" ]; then
+        echo "ok: $1"
+    else
+        echo "FAIL: $1: name '$got' said '$said', expected '$2' '$2 ($3)'"
+        fails=$((fails + 1))
+    fi
 }
 
 expect() { # name, master, key, what the hook must say (where it found each)
     got_master=$(sed -n 's/^RAYFARM_MASTER=//p' "$tmp/run/worker.env")
     got_key=$(cat "$tmp/run/worker.key")
-    said=$(sed -n 's/^rayfarm-netboot-config: //p' "$tmp/out")
+    said=$(sed -n 's/^rayfarm-netboot-config: \(master .*\)/\1/p' "$tmp/out")
     if [ "$got_master" = "$2" ] && [ "$got_key" = "$3" ] && [ "$said" = "$4" ]; then
         echo "ok: $1"
     else
@@ -57,6 +76,16 @@ expect "DHCP options sent as C strings, ending in NUL" 10.0.0.9:7878 "$key" \
 run_case "both" "rayfarm.master=10.0.0.1:7878" "$lease"
 expect "the command line wins, the lease fills the key" 10.0.0.1:7878 "$key" \
     "master 10.0.0.1:7878 (kernel command line), key (DHCP option 225)"
+
+run_case "named on the command line" "rayfarm.master=10.0.0.1:7878 rayfarm.name=render-07" "$lease"
+expect_name "rayfarm.name= names the node" render-07 "kernel command line"
+run_case "named by DHCP" "quiet" "$lease
+HOSTNAME=desk/42"
+expect_name "the lease's host name, made safe" desk-42 "DHCP host name"
+run_case "named by its MAC" "quiet" "$lease"
+expect_name "no name given: node-MAC of the leased interface" node-525400123456 "MAC of eth0"
+run_case "no lease" "rayfarm.master=10.0.0.1:7878 rayfarm.key=$key" ""
+expect_name "no lease yet: the first interface's MAC" node-525400123456 "MAC of eth0"
 
 printf 'quiet ro\n' > "$tmp/cmdline"
 if RAYFARM_NETBOOT_RUN=$tmp/run2 RAYFARM_NETBOOT_CMDLINE=$tmp/cmdline \
