@@ -75,6 +75,11 @@ pub struct Settings {
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_connections_per_addr: Option<usize>,
+    /// Memory for the films of finished jobs, in MiB, newest kept first (older ones are
+    /// let go; their images stay on disk) [env: RAYFARM_FINISHED_FILMS_MIB] [default: 1024].
+    #[arg(long, value_name = "MIB")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub finished_films_mib: Option<u64>,
     /// Log filter, as RUST_LOG [env: RAYFARM_LOG] [default: RUST_LOG, else info].
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -94,6 +99,7 @@ pub const KEYS: &[Key] = &[
     key("max_scene_mib", Kind::Int, false),
     key("max_connections", Kind::Int, false),
     key("max_connections_per_addr", Kind::Int, false),
+    key("finished_films_mib", Kind::Int, false),
     key("log", Kind::Str, true),
 ];
 
@@ -162,6 +168,10 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
     if let Some(v) = s.max_connections_per_addr {
         config.max_connections_per_addr = positive("max_connections_per_addr", v as u64)? as usize;
     }
+    if let Some(mib) = s.finished_films_mib {
+        // 0 keeps none.
+        config.finished_films_bytes = mib.saturating_mul(1 << 20);
+    }
     if let Some(l) = &s.log {
         tracing_subscriber::EnvFilter::try_new(l).map_err(|e| layers.refuse("log", e))?;
     }
@@ -220,6 +230,28 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("RAYFARM_MAX_SCENE_MIB"), "{err}");
+    }
+
+    #[test]
+    fn the_finished_films_budget_is_a_setting_in_mib() {
+        let r = resolve(&layers(Settings::default(), "", &[]).unwrap()).unwrap();
+        assert_eq!(
+            r.config.finished_films_bytes,
+            crate::state::FINISHED_FILMS_BYTES
+        );
+        let r = resolve(&layers(Settings::default(), "finished_films_mib = 4096\n", &[]).unwrap())
+            .unwrap();
+        assert_eq!(r.config.finished_films_bytes, 4 << 30);
+        let r = resolve(
+            &layers(
+                Settings::default(),
+                "",
+                &[("RAYFARM_FINISHED_FILMS_MIB", "0")],
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r.config.finished_films_bytes, 0, "0 keeps none");
     }
 
     #[test]

@@ -58,6 +58,9 @@ pub struct Config {
     /// Serve TLS only, with the certificate in the data dir ([`crate::tls`]); peers must
     /// be given its pin.
     pub tls: bool,
+    /// Bytes of finished jobs' films kept in memory, newest first
+    /// ([`crate::state::FINISHED_FILMS_BYTES`]).
+    pub finished_films_bytes: u64,
 }
 
 impl Config {
@@ -74,6 +77,7 @@ impl Config {
             policy: crate::scheduler::POLICIES[0].to_owned(),
             durability: Default::default(),
             tls: false,
+            finished_films_bytes: crate::state::FINISHED_FILMS_BYTES,
         }
     }
 }
@@ -166,13 +170,14 @@ impl Master {
             }
             false => None,
         };
-        let state = State::open(
+        let mut state = State::open(
             config.heartbeat,
             &config.policy,
             &config.data_dir,
             config.durability,
         )
         .map_err(std::io::Error::other)?;
+        state.set_finished_films_bytes(config.finished_films_bytes);
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),

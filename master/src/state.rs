@@ -230,7 +230,8 @@ pub struct State {
 /// Finished jobs keep their films (for [`crate::server::Master::film`] and `rayfarm
 /// report`'s time map) while these hold no more than this many bytes together, newest
 /// first; older ones are released. A film costs 136 bytes a pixel (a 1080p frame 282 MB),
-/// so a master that renders frame after frame would otherwise grow without bound.
+/// so a master that renders frame after frame would otherwise grow without bound. The
+/// default of `finished_films_mib` ([`crate::config`]).
 pub const FINISHED_FILMS_BYTES: u64 = 1 << 30;
 
 impl std::fmt::Debug for State {
