@@ -33,3 +33,38 @@ pub fn write(
     image::write_png(png, film).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(())
 }
+
+/// What a finished job's EXR header says of it: its buckets (`rayfarm.buckets`) and its
+/// estimated error (`rayfarm.estimated_*`), for a restarted master's status.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Summary {
+    pub(crate) buckets: u32,
+    pub(crate) estimated_error: Option<ErrorEstimate>,
+}
+
+/// Reads [`Summary`] from `job`'s EXR in `data_dir` (its header only) for an image of
+/// `pixels`; `None` when the file or its `rayfarm.buckets` is missing.
+pub(crate) fn written_summary(
+    data_dir: &Path,
+    job: rayfarm_protocol::JobId,
+    pixels: u64,
+) -> Option<Summary> {
+    let attrs = image::read_exr_attributes(&paths(data_dir, job).0).ok()?;
+    let get = |name: &str| {
+        attrs
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_str())
+    };
+    let estimated_error = (|| {
+        Some(ErrorEstimate {
+            rel_mse: get(image::ESTIMATED_REL_MSE)?.parse().ok()?,
+            pixels,
+            unknown: get(image::ESTIMATED_UNKNOWN_PIXELS)?.parse().ok()?,
+        })
+    })();
+    Some(Summary {
+        buckets: get("rayfarm.buckets")?.parse().ok()?,
+        estimated_error,
+    })
+}

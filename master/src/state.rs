@@ -1008,9 +1008,11 @@ impl State {
             .map(|(&id, j)| {
                 let c = self.counters(id).map(|c| c.0).unwrap_or_default();
                 // Progress is what is on disk: a merge shows once it would survive a crash.
+                // A done job's is its own (on disk before its images were written; after
+                // a restart the writer counts nothing for it).
                 let (buckets_done, samples_done) = match &self.synced {
-                    Some(s) => s.get(id),
-                    None => (c.merged + j.buckets_recovered, j.samples_done),
+                    Some(s) if j.state != JobState::Done || j.writing => s.get(id),
+                    _ => (c.merged + j.buckets_recovered, j.samples_done),
                 };
                 let end = j.finished.unwrap_or_else(Instant::now);
                 let running = j

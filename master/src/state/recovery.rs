@@ -31,7 +31,7 @@ impl State {
         for rj in rec.jobs {
             let id = rj.meta.job;
             st.last_job = st.last_job.max(id.0);
-            if let Some(reset) = st.restore(rj, &mut shadows) {
+            if let Some(reset) = st.restore(rj, data_dir, &mut shadows) {
                 resets.push(reset);
             }
         }
@@ -67,6 +67,7 @@ impl State {
     fn restore(
         &mut self,
         rj: RecoveredJob,
+        data_dir: &Path,
         shadows: &mut BTreeMap<JobId, durable::Shadow>,
     ) -> Option<Record> {
         let id = rj.meta.job;
@@ -87,12 +88,26 @@ impl State {
                 });
             }
             let spp = m.spp as u64;
+            let samples_total = m.width as u64 * m.height as u64 * spp;
+            // A done job's summary is in its EXR's header: its buckets and its estimate.
+            let written = (state == JobState::Done)
+                .then(|| {
+                    crate::output::written_summary(data_dir, id, m.width as u64 * m.height as u64)
+                })
+                .flatten();
             self.jobs.insert(
                 id,
                 Job {
                     state,
                     error,
                     finished: Some(Instant::now()),
+                    samples_done: if state == JobState::Done {
+                        samples_total
+                    } else {
+                        0
+                    },
+                    buckets_recovered: written.map_or(0, |w| w.buckets),
+                    estimated_error: written.and_then(|w| w.estimated_error),
                     recovery: Recovery {
                         restarts,
                         ..Recovery::default()
@@ -105,8 +120,8 @@ impl State {
                         m.split,
                         m.description.clone(),
                         Film::new(0, 0),
-                        m.buckets.len() as u32,
-                        m.width as u64 * m.height as u64 * spp,
+                        written.map_or(m.buckets.len() as u32, |w| w.buckets),
+                        samples_total,
                     )
                 },
             );
@@ -463,5 +478,42 @@ mod tests {
         st.set_finished_films_bytes(0);
         assert!(st.jobs[&two].film_released);
         assert!(st.sched.job(two).is_none() && st.leases.is_empty());
+    }
+
+    #[test]
+    fn a_done_job_reads_as_done_after_a_restart_with_its_buckets_and_estimate() {
+        let dir = tempfile::tempdir().unwrap();
+        let (sub, assets) = submission();
+        let mut st = State::open(HB, "fcfs", dir.path(), Durability::default()).unwrap();
+        let job = st.submit(sub, assets);
+        let (w, mut rx) = worker(&mut st, 4);
+        render_all(&mut st, job, w, &mut rx);
+        // What the server does once the last bucket merged.
+        st.flush();
+        let j = &st.jobs[&job];
+        let attrs = vec![("rayfarm.buckets".to_string(), j.buckets.to_string())];
+        let (exr, png) = crate::output::paths(dir.path(), job);
+        crate::output::write(&exr, &png, &j.film, attrs, j.estimated_error).unwrap();
+        st.images_written(job, Ok(()));
+        st.flush();
+        let before = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
+        assert!(before.progress == 1.0 && before.buckets_done == before.buckets);
+        drop((st, rx));
+
+        let st = State::open(HB, "fcfs", dir.path(), Durability::default()).unwrap();
+        let after = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
+        assert_eq!(after.state, JobState::Done);
+        assert_eq!(after.progress, 1.0, "{after:?}");
+        assert_eq!(
+            (after.buckets, after.buckets_done),
+            (before.buckets, before.buckets)
+        );
+        assert_eq!(after.samples_done, before.samples_total);
+        assert_eq!(after.estimated_error, before.estimated_error);
+        assert!(after.estimated_error.is_some());
+        assert!(
+            st.jobs[&job].film_released,
+            "a restarted master holds no finished film"
+        );
     }
 }
