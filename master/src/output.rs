@@ -50,21 +50,9 @@ pub(crate) fn written_summary(
     pixels: u64,
 ) -> Option<Summary> {
     let attrs = image::read_exr_attributes(&paths(data_dir, job).0).ok()?;
-    let get = |name: &str| {
-        attrs
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, v)| v.as_str())
-    };
-    let estimated_error = (|| {
-        Some(ErrorEstimate {
-            rel_mse: get(image::ESTIMATED_REL_MSE)?.parse().ok()?,
-            pixels,
-            unknown: get(image::ESTIMATED_UNKNOWN_PIXELS)?.parse().ok()?,
-        })
-    })();
+    let buckets = attrs.iter().find(|(n, _)| n == "rayfarm.buckets")?;
     Some(Summary {
-        buckets: get("rayfarm.buckets")?.parse().ok()?,
-        estimated_error,
+        buckets: buckets.1.parse().ok()?,
+        estimated_error: image::estimate_from_attributes(&attrs, pixels),
     })
 }

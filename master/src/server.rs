@@ -265,7 +265,7 @@ impl Master {
     pub fn film(&self, job: rayfarm_protocol::JobId) -> Option<rayfarm_core::Film> {
         let st = self.shared.lock();
         let j = st.jobs.get(&job)?;
-        (!j.film_released).then(|| j.film.clone())
+        (!j.film_released()).then(|| j.film.clone())
     }
 
     /// A job's counters and how often each bucket was merged.

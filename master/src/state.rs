@@ -96,12 +96,21 @@ pub struct Job {
     /// The scheduler's counters and per-bucket merge counts, kept when the scheduler
     /// forgets the job (once it is finished and its images are on disk).
     pub final_counters: Option<(JobCounters, Vec<u32>)>,
-    /// The film was let go to bound the memory finished jobs hold
-    /// ([`FINISHED_FILMS_BYTES`]); the images on disk remain.
-    pub film_released: bool,
 }
 
 impl Job {
+    /// Whether the film was let go ([`State::set_finished_films_bytes`], or a restart):
+    /// it is then empty, which a job's film is not otherwise (submissions have pixels).
+    /// The images on disk remain.
+    pub fn film_released(&self) -> bool {
+        self.film.pixels().is_empty()
+    }
+
+    /// Bytes its film holds.
+    pub fn film_bytes(&self) -> u64 {
+        self.film.pixels().len() as u64 * std::mem::size_of::<rayfarm_core::PixelSums>() as u64
+    }
+
     /// A job just made (or remade at a restart): queued, no assets, nothing merged,
     /// sent or recovered; the caller sets what differs (state, assets, progress, plan,
     /// recovery).
@@ -140,7 +149,6 @@ impl Job {
             photons: None,
             photon_map: None,
             final_counters: None,
-            film_released: false,
         }
     }
 }
@@ -778,21 +786,15 @@ impl State {
         let mut held: Vec<(Instant, JobId, u64)> = self
             .jobs
             .iter()
-            .filter(|(_, j)| j.state.is_final() && !j.writing && !j.film_released)
-            .map(|(&id, j)| {
-                let bytes = j.film.pixels().len() as u64
-                    * std::mem::size_of::<rayfarm_core::PixelSums>() as u64;
-                (j.finished.unwrap_or(j.submitted), id, bytes)
-            })
+            .filter(|(_, j)| j.state.is_final() && !j.writing && !j.film_released())
+            .map(|(&id, j)| (j.finished.unwrap_or(j.submitted), id, j.film_bytes()))
             .collect();
         held.sort_by(|a, b| b.0.cmp(&a.0).then(b.1.cmp(&a.1)));
         let mut kept = 0u64;
         for (_, id, bytes) in held {
             kept = kept.saturating_add(bytes);
             if kept > self.finished_films_bytes {
-                let j = self.jobs.get_mut(&id).expect("listed above");
-                j.film = Film::new(0, 0);
-                j.film_released = true;
+                self.jobs.get_mut(&id).expect("listed above").film = Film::new(0, 0);
             }
         }
     }
@@ -928,11 +930,10 @@ impl State {
                                 max_map_bytes = f.max_map_bytes, "photon figures");
                         }
                         j.finished = Some(Instant::now());
-                        // An adaptive job's is its plan's (what its tiles stopped on).
-                        j.estimated_error =
-                            Some(j.adaptive.as_ref().and_then(Plan::estimate).unwrap_or_else(
-                                || rayfarm_core::estimate::estimate(j.film.pixels()),
-                            ));
+                        j.estimated_error = Some(rayfarm_core::adaptive::image_estimate(
+                            &j.film,
+                            j.adaptive.as_ref(),
+                        ));
                         j.writing = true;
                         j.assets = AssetStore::default();
                         self.to_write.push(job);

@@ -146,6 +146,14 @@ pub struct Progress {
     pub worst_error: f64,
 }
 
+/// The estimated error a finished render reports: its plan's ([`Plan::estimate`], what its
+/// tiles stopped on) when it was sampled adaptively, else the pixel variance's
+/// ([`estimate`]). One rule for the farm and `rayfarm render`.
+pub fn image_estimate(film: &Film, plan: Option<&Plan>) -> ErrorEstimate {
+    plan.and_then(Plan::estimate)
+        .unwrap_or_else(|| estimate(film.pixels()))
+}
+
 /// The fixed tile grid of a `width × height` adaptive job: [`TILE_EDGE`]-pixel tiles,
 /// the edge doubled until there are at most [`MAX_TILES`]. Row-major.
 pub fn tile_grid(width: u32, height: u32) -> Vec<Rect> {

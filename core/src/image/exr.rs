@@ -61,6 +61,26 @@ impl ExrMeta {
     }
 }
 
+/// The estimate [`ExrMeta::push_estimate`] wrote, from `attributes` as
+/// [`read_exr_attributes`] gives them, for an image of `pixels`; `None` if either of its
+/// attributes is missing or unreadable.
+pub fn estimate_from_attributes(
+    attributes: &[(String, String)],
+    pixels: u64,
+) -> Option<ErrorEstimate> {
+    let get = |name: &str| {
+        attributes
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_str())
+    };
+    Some(ErrorEstimate {
+        rel_mse: get(ESTIMATED_REL_MSE)?.parse().ok()?,
+        pixels,
+        unknown: get(ESTIMATED_UNKNOWN_PIXELS)?.parse().ok()?,
+    })
+}
+
 /// Writes `film` to `path` as described in the module documentation.
 pub fn write_exr(path: &Path, film: &Film, meta: &ExrMeta) -> Result<(), ImageError> {
     let attributes = LayerAttributes {
@@ -384,6 +404,8 @@ mod tests {
             e.rel_error_95()
         );
         assert_eq!(get(ESTIMATED_UNKNOWN_PIXELS), e.unknown.to_string());
+        // And they read back as the estimate they were written from.
+        assert_eq!(estimate_from_attributes(&attrs, e.pixels), Some(e));
         // The caller's attributes are there too, and nothing that is not text.
         assert_eq!(get("scene"), "cornell-box");
         assert_eq!(attrs.len(), 3 + 3, "{attrs:?}");

@@ -112,13 +112,12 @@ impl State {
                         restarts,
                         ..Recovery::default()
                     },
-                    // Its blocks are not reloaded: the images on disk are what remains.
-                    film_released: true,
                     ..Job::new(
                         m.name.clone(),
                         m.priority,
                         m.split,
                         m.description.clone(),
+                        // Its blocks are not reloaded: the images on disk are what remains.
                         Film::new(0, 0),
                         written.map_or(m.buckets.len() as u32, |w| w.buckets),
                         samples_total,
@@ -403,8 +402,7 @@ mod tests {
         let (w, mut rx) = worker(&mut st, 4);
         let late = render_all(&mut st, one, w, &mut rx);
         let buckets = st.jobs[&one].buckets;
-        let film_bytes = st.jobs[&one].film.pixels().len() as u64
-            * std::mem::size_of::<rayfarm_core::PixelSums>() as u64;
+        let film_bytes = st.jobs[&one].film_bytes();
         // Until its images are on disk the scheduler keeps it.
         assert!(st.sched.job(one).is_some());
         st.images_written(one, Ok(()));
@@ -428,7 +426,7 @@ mod tests {
         );
         assert_eq!(status.buckets_done, buckets);
         // Within the budget, the film stays whole.
-        assert!(!st.jobs[&one].film_released);
+        assert!(!st.jobs[&one].film_released());
         assert_eq!(st.jobs[&one].film.samples(), 32 * 16 * 4);
         // A block that still arrives for it is acknowledged and dropped.
         let block = FakeRenderer::default()
@@ -457,13 +455,13 @@ mod tests {
 
         // Room for one film: the second job's finish releases the first's.
         st.set_finished_films_bytes(film_bytes);
-        assert!(!st.jobs[&one].film_released);
+        assert!(!st.jobs[&one].film_released());
         let two = st.submit(sub, assets);
         st.on_worker_message(w, W::Request { count: 4 });
         render_all(&mut st, two, w, &mut rx);
         st.images_written(two, Ok(()));
-        assert!(st.jobs[&one].film_released && st.jobs[&one].film.pixels().is_empty());
-        assert!(!st.jobs[&two].film_released);
+        assert!(st.jobs[&one].film_released() && st.jobs[&one].film.pixels().is_empty());
+        assert!(!st.jobs[&two].film_released());
         assert_eq!(st.jobs[&two].film.samples(), 32 * 16 * 4);
         // What status and report say of the released one is unchanged but the time map.
         let status = st.status().jobs.into_iter().find(|s| s.id == one).unwrap();
@@ -476,7 +474,7 @@ mod tests {
         assert_eq!(st.report(two).unwrap().time_s.len(), 32 * 16);
         // No budget: every finished film goes.
         st.set_finished_films_bytes(0);
-        assert!(st.jobs[&two].film_released);
+        assert!(st.jobs[&two].film_released());
         assert!(st.sched.job(two).is_none() && st.leases.is_empty());
     }
 
@@ -512,7 +510,7 @@ mod tests {
         assert_eq!(after.estimated_error, before.estimated_error);
         assert!(after.estimated_error.is_some());
         assert!(
-            st.jobs[&job].film_released,
+            st.jobs[&job].film_released(),
             "a restarted master holds no finished film"
         );
     }

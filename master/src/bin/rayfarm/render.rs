@@ -7,7 +7,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use rayfarm_core::estimate::estimate;
 use rayfarm_core::image::{ExrMeta, write_exr, write_png};
 use rayfarm_core::render::{Overrides, default_threads, render_film_with_stats};
 use rayfarm_core::{SampleRange, Scene};
@@ -169,11 +168,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     bar.finish_and_clear();
 
     let out = args.output.unwrap_or_else(|| default_output(&args.scene));
-    // An adaptive render's is its plan's (what its tiles stopped on).
-    let estimated = plan
-        .as_ref()
-        .and_then(rayfarm_core::adaptive::Plan::estimate)
-        .unwrap_or_else(|| estimate(film.pixels()));
+    let estimated = rayfarm_core::adaptive::image_estimate(&film, plan.as_ref());
     let mut meta = ExrMeta {
         attributes: vec![
             ("rayfarm.scene".into(), args.scene.display().to_string()),
