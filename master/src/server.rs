@@ -18,7 +18,7 @@ use std::time::Duration;
 use rayfarm_protocol::frame::encode_frame;
 use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME, HANDSHAKE_TIMEOUT, HandshakeError};
 use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, HelloReply, Key, Role};
-use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+use tokio::io::{AsyncRead, AsyncReadExt as _, AsyncWrite, AsyncWriteExt as _};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
 
@@ -331,9 +331,9 @@ impl Drop for Slot {
     }
 }
 
-/// Tells a connection over a cap why (after reading what hello it sent within a
-/// second, so that closing does not reset the refusal away), then closes it.
-fn refuse_over_cap(shared: &Arc<Shared>, mut socket: TcpStream, peer: SocketAddr, why: String) {
+/// Tells a connection over a cap why (over TLS when it opened with TLS and TLS is on),
+/// then closes it.
+fn refuse_over_cap(shared: &Arc<Shared>, socket: TcpStream, peer: SocketAddr, why: String) {
     use std::sync::atomic::Ordering::Relaxed;
     tracing::warn!(%peer, "refused: {why}");
     if shared.refusing.fetch_add(1, Relaxed) >= MAX_REFUSING {
@@ -342,26 +342,82 @@ fn refuse_over_cap(shared: &Arc<Shared>, mut socket: TcpStream, peer: SocketAddr
     }
     let shared = shared.clone();
     tokio::spawn(async move {
-        let _ = tokio::time::timeout(Duration::from_secs(2), async {
-            let mut hello = [0u8; HANDSHAKE_MAX_FRAME];
-            let _ = tokio::time::timeout(Duration::from_secs(1), socket.read(&mut hello)).await;
-            let reply = HelloReply::Busy { reason: why };
-            if let Ok(frame) = encode_frame(&reply, HANDSHAKE_MAX_FRAME) {
-                let _ = socket.write_all(&frame).await;
+        let reply = HelloReply::Busy { reason: why };
+        let _ = tokio::time::timeout(REFUSAL_WITHIN, async {
+            match (&shared.tls, opens_with_tls(&socket).await) {
+                (None, Ok(false)) => answer(socket, &reply).await,
+                (Some(tls), Ok(true)) => {
+                    if let Ok(s) = tls.acceptor.accept(socket).await {
+                        answer(s, &reply).await;
+                    }
+                }
+                // The other side's TLS does not match ours: `serve`'s answers are for
+                // connections with a place.
+                _ => {}
             }
-            let _ = socket.shutdown().await;
         })
         .await;
         shared.refusing.fetch_sub(1, Relaxed);
     });
 }
 
-/// TLS (when on), the handshake, then the role's handler.
-async fn serve(shared: Arc<Shared>, socket: TcpStream, peer: SocketAddr) -> Result<(), String> {
+/// How long a refusal over a cap may take, TLS handshake included.
+const REFUSAL_WITHIN: Duration = Duration::from_secs(3);
+
+/// The first byte of a TLS connection: a handshake record's type. Never the first byte
+/// of a hello frame, whose length would then be over 350 MB.
+const TLS_HANDSHAKE_RECORD: u8 = 0x16;
+
+/// What a master without TLS answers a TLS hello with: a fatal `protocol_version` alert
+/// (a TLS 1.2 plaintext record), so that the peer's TLS reports a refusal it can name
+/// ([`rayfarm_protocol::tls::connect`]) rather than a closed socket it would retry.
+const NO_TLS_HERE: [u8; 7] = [0x15, 0x03, 0x03, 0x00, 0x02, 0x02, 70];
+
+/// Whether the peer opened with TLS, read without consuming it.
+async fn opens_with_tls(socket: &TcpStream) -> Result<bool, String> {
+    let mut first = [0u8; 1];
+    match tokio::time::timeout(HANDSHAKE_TIMEOUT, socket.peek(&mut first)).await {
+        Ok(Ok(0)) => Err("closed before saying anything".into()),
+        Ok(Ok(_)) => Ok(first[0] == TLS_HANDSHAKE_RECORD),
+        Ok(Err(e)) => Err(e.to_string()),
+        Err(_) => Err(format!("silent for {HANDSHAKE_TIMEOUT:?}")),
+    }
+}
+
+/// Reads what hello the peer sent within a second (so that closing does not reset the
+/// answer away), sends `reply` and closes.
+async fn answer<S: AsyncRead + AsyncWrite + Unpin>(mut stream: S, reply: &HelloReply) {
+    let mut hello = [0u8; HANDSHAKE_MAX_FRAME];
+    let _ = tokio::time::timeout(Duration::from_secs(1), stream.read(&mut hello)).await;
+    if let Ok(frame) = encode_frame(reply, HANDSHAKE_MAX_FRAME) {
+        let _ = stream.write_all(&frame).await;
+    }
+    let _ = stream.shutdown().await;
+}
+
+/// TLS (when on), the handshake, then the role's handler. A peer whose TLS does not
+/// match the master's is told so in terms it can read, and closed.
+async fn serve(shared: Arc<Shared>, mut socket: TcpStream, peer: SocketAddr) -> Result<(), String> {
     let max = shared.config.max_frame;
-    let stream: BoxStream = match &shared.tls {
-        None => Box::new(socket),
-        Some(tls) => {
+    let tls_hello = opens_with_tls(&socket).await?;
+    let stream: BoxStream = match (&shared.tls, tls_hello) {
+        (None, false) => Box::new(socket),
+        (None, true) => {
+            tracing::warn!(%peer, "refused: a TLS hello, and this master has TLS off");
+            let _ = socket.write_all(&NO_TLS_HERE).await;
+            let _ = socket.shutdown().await;
+            return Err("refused: TLS, which is off here".into());
+        }
+        (Some(_), false) => {
+            tracing::warn!(%peer, "refused: plain TCP, and this master speaks TLS only");
+            let reason = "this master speaks TLS only: give the peer the master's certificate \
+                          pin (--tls-pin, or tls_pin in its file; the master's data dir holds \
+                          tls.pin)"
+                .to_string();
+            answer(socket, &HelloReply::Refused { reason }).await;
+            return Err("refused: plain TCP, TLS only here".into());
+        }
+        (Some(tls), true) => {
             match tokio::time::timeout(HANDSHAKE_TIMEOUT, tls.acceptor.accept(socket)).await {
                 Ok(Ok(s)) => Box::new(s),
                 Ok(Err(e)) => {

@@ -15,7 +15,7 @@ use std::sync::Arc;
 use rustls::client::danger::{HandshakeSignatureValid, ServerCertVerified, ServerCertVerifier};
 use rustls::crypto::{CryptoProvider, WebPkiSupportedAlgorithms};
 use rustls::pki_types::{CertificateDer, ServerName, UnixTime};
-use rustls::{DigitallySignedStruct, SignatureScheme};
+use rustls::{AlertDescription, DigitallySignedStruct, SignatureScheme};
 use sha2::{Digest as _, Sha256};
 use tokio::io::{AsyncRead, AsyncWrite};
 
@@ -97,7 +97,9 @@ pub fn client_config(pin: Pin) -> Arc<rustls::ClientConfig> {
 }
 
 /// Wraps `stream` in TLS to the master whose certificate has fingerprint `pin`. A
-/// different certificate is an error saying both fingerprints.
+/// different certificate is an error saying both fingerprints; a master without TLS
+/// (which answers a TLS hello with a `protocol_version` alert) one saying so. Both are
+/// `InvalidData`: trying again meets the same.
 pub async fn connect<S>(stream: S, pin: Pin) -> std::io::Result<tokio_rustls::client::TlsStream<S>>
 where
     S: AsyncRead + AsyncWrite + Unpin,
@@ -106,6 +108,22 @@ where
     tokio_rustls::TlsConnector::from(client_config(pin))
         .connect(name, stream)
         .await
+        .map_err(|e| {
+            let alert = e.get_ref().and_then(|i| i.downcast_ref::<rustls::Error>());
+            if alert
+                == Some(&rustls::Error::AlertReceived(
+                    AlertDescription::ProtocolVersion,
+                ))
+            {
+                std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    "the master does not speak TLS (it refused the TLS hello): leave out the \
+                     pin, or start the master with --tls",
+                )
+            } else {
+                e
+            }
+        })
 }
 
 /// Accepts exactly the pinned certificate; checks the handshake's signatures with it.

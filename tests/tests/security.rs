@@ -404,8 +404,15 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
     let m = TestMaster::start_with(Duration::from_millis(200), |c| c.tls = true).await;
     let pin = m.master.tls_pin().expect("TLS is on");
     let client_key = key(&m.addr, Role::Client);
-    // Plain TCP to a TLS master gets nowhere.
-    assert!(Client::connect(&m.addr, &client_key).await.is_err());
+    // Plain TCP to a TLS master is told to pin its certificate, in plain text.
+    let err = Client::connect(&m.addr, &client_key)
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("this master speaks TLS only") && err.contains("--tls-pin"),
+        "{err}"
+    );
     // A certificate other than the pinned one is refused, both fingerprints named.
     let wrong = Pin::of(b"some other certificate");
     let err = Client::connect_with(&m.addr, &client_key, Some(wrong))
@@ -430,6 +437,17 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
         err.starts_with("TLS to ") && err.contains("not the pinned"),
         "{err}"
     );
+    // A worker without the pin stops, saying why, instead of retrying for ever.
+    let plain = TestWorker::start_with(
+        &m.addr,
+        "no-pin",
+        1,
+        Arc::new(FakeRenderer::default()),
+        &cache.path().join("p"),
+        |cfg| cfg.tls_pin = None,
+    );
+    let err = plain.exit().await.unwrap_err().to_string();
+    assert!(err.contains("this master speaks TLS only"), "{err}");
 
     // With the pin, a worker renders and a client submits, watches and fetches.
     let w = TestWorker::start_with(
@@ -457,5 +475,58 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
     let image = c.request(ClientToMaster::Fetch { job }).await.unwrap();
     assert!(matches!(image, MasterToClient::Image { .. }), "{image:?}");
     w.drain().await.unwrap();
+    m.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_tls_peer_of_a_plain_master_is_told_it_has_no_tls_and_the_master_serves_on() {
+    use rayfarm_protocol::tls::Pin;
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let client_key = key(&m.addr, Role::Client);
+    let pin = Pin::of(b"whatever the peer was given");
+    let err = Client::connect_with(&m.addr, &client_key, Some(pin))
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("the master does not speak TLS") && err.contains("leave out the pin"),
+        "{err}"
+    );
+    let cache = tempfile::tempdir().unwrap();
+    let w = TestWorker::start_with(
+        &m.addr,
+        "pinned",
+        1,
+        Arc::new(FakeRenderer::default()),
+        &cache.path().join("w"),
+        |cfg| cfg.tls_pin = Some(pin),
+    );
+    let err = w.exit().await.unwrap_err().to_string();
+    assert!(err.contains("the master does not speak TLS"), "{err}");
+    // Plain peers are served as before.
+    let _c = client(&m.addr).await;
+    m.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_tls_a_peer_over_the_cap_is_told_busy_over_tls() {
+    let m = TestMaster::start_with(Duration::from_millis(200), |c| {
+        c.tls = true;
+        c.max_connections_per_addr = 1;
+    })
+    .await;
+    let pin = m.master.tls_pin().expect("TLS is on");
+    let client_key = key(&m.addr, Role::Client);
+    let _held = Client::connect_with(&m.addr, &client_key, Some(pin))
+        .await
+        .expect("the first connects");
+    let err = Client::connect_with(&m.addr, &client_key, Some(pin))
+        .await
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("busy") && err.contains("at most 1 per address"),
+        "{err}"
+    );
     m.stop().await;
 }
