@@ -9,6 +9,9 @@ use rayfarm_core::Film;
 use rayfarm_core::estimate::{ErrorEstimate, estimate};
 use rayfarm_core::image;
 
+use crate::scheduler::JobCounters;
+use crate::state::{Job, JobTimes};
+
 /// Paths of a job's images.
 pub fn paths(data_dir: &Path, job: rayfarm_protocol::JobId) -> (PathBuf, PathBuf) {
     (
@@ -34,12 +37,53 @@ pub fn write(
     Ok(())
 }
 
-/// What a finished job's EXR header says of it: its buckets (`rayfarm.buckets`) and its
-/// estimated error (`rayfarm.estimated_*`), for a restarted master's status.
+/// Seconds from the job's first assignment to its end.
+const RENDER_SECONDS: &str = "rayfarm.render_seconds";
+/// Seconds from its submission to its end.
+const ELAPSED_SECONDS: &str = "rayfarm.elapsed_seconds";
+/// Buckets in the job.
+const BUCKETS: &str = "rayfarm.buckets";
+
+/// What a finished job's EXR header says of it (before its estimated error, which
+/// [`write`] adds): which job and scene, how it was cut and rendered, how long it took,
+/// and an adaptive job's plan.
+pub(crate) fn attributes(
+    id: rayfarm_protocol::JobId,
+    job: &Job,
+    counters: &JobCounters,
+) -> Vec<(String, String)> {
+    let times = job.times();
+    let mut attrs = vec![
+        ("rayfarm.job".into(), id.to_string()),
+        ("rayfarm.scene".into(), job.name.clone()),
+        ("rayfarm.split".into(), job.split.to_string()),
+        (BUCKETS.into(), job.buckets.to_string()),
+        ("rayfarm.reassigned".into(), counters.reassigned.to_string()),
+        (RENDER_SECONDS.into(), format!("{:.6}", times.running_s)),
+        (ELAPSED_SECONDS.into(), format!("{:.6}", times.elapsed_s)),
+    ];
+    if let Some(p) = job.adaptive.as_ref().map(|p| p.progress()) {
+        attrs.extend([
+            ("rayfarm.target_error".into(), p.target_error.to_string()),
+            ("rayfarm.max_spp".into(), p.max_spp.to_string()),
+            ("rayfarm.passes".into(), p.pass.to_string()),
+            (
+                "rayfarm.tiles_converged".into(),
+                format!("{}/{}", p.converged, p.tiles),
+            ),
+        ]);
+    }
+    attrs
+}
+
+/// What a finished job's EXR header says of it, for a restarted master's status: its
+/// buckets, its estimated error (`rayfarm.estimated_*`) and how long it took (absent
+/// from images written before the master recorded it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Summary {
     pub(crate) buckets: u32,
     pub(crate) estimated_error: Option<ErrorEstimate>,
+    pub(crate) times: Option<JobTimes>,
 }
 
 /// Reads [`Summary`] from `job`'s EXR in `data_dir` (its header only) for an image of
@@ -50,9 +94,18 @@ pub(crate) fn written_summary(
     pixels: u64,
 ) -> Option<Summary> {
     let attrs = image::read_exr_attributes(&paths(data_dir, job).0).ok()?;
-    let buckets = attrs.iter().find(|(n, _)| n == "rayfarm.buckets")?;
+    let read = |name: &str| attrs.iter().find(|(n, _)| n == name)?.1.parse::<f64>().ok();
+    let times = match (read(RENDER_SECONDS), read(ELAPSED_SECONDS)) {
+        (Some(running_s), Some(elapsed_s)) => Some(JobTimes {
+            running_s,
+            elapsed_s,
+        }),
+        _ => None,
+    };
+    let buckets = attrs.iter().find(|(n, _)| n == BUCKETS)?;
     Some(Summary {
         buckets: buckets.1.parse().ok()?,
         estimated_error: image::estimate_from_attributes(&attrs, pixels),
+        times,
     })
 }

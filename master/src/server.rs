@@ -118,24 +118,7 @@ impl Shared {
                 let st = self.lock();
                 let j = &st.jobs[&job];
                 let (c, _) = st.counters(job).unwrap_or_default();
-                let mut attrs = vec![
-                    ("rayfarm.job".into(), job.to_string()),
-                    ("rayfarm.scene".into(), j.name.clone()),
-                    ("rayfarm.split".into(), j.split.to_string()),
-                    ("rayfarm.buckets".into(), j.buckets.to_string()),
-                    ("rayfarm.reassigned".into(), c.reassigned.to_string()),
-                ];
-                if let Some(p) = j.adaptive.as_ref().map(|p| p.progress()) {
-                    attrs.extend([
-                        ("rayfarm.target_error".into(), p.target_error.to_string()),
-                        ("rayfarm.max_spp".into(), p.max_spp.to_string()),
-                        ("rayfarm.passes".into(), p.pass.to_string()),
-                        (
-                            "rayfarm.tiles_converged".into(),
-                            format!("{}/{}", p.converged, p.tiles),
-                        ),
-                    ]);
-                }
+                let attrs = output::attributes(job, j, &c);
                 (j.film.clone(), attrs, j.estimated_error)
             };
             let shared = self.clone();

@@ -96,6 +96,18 @@ pub struct Job {
     /// The scheduler's counters and per-bucket merge counts, kept when the scheduler
     /// forgets the job (once it is finished and its images are on disk).
     pub final_counters: Option<(JobCounters, Vec<u32>)>,
+    /// For a job that finished before this incarnation: how long it took, as its EXR
+    /// recorded it (its `Instant`s are this incarnation's).
+    pub times_recovered: Option<JobTimes>,
+}
+
+/// How long a job took, to its end (or until now while it runs).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct JobTimes {
+    /// From its first assignment.
+    pub running_s: f64,
+    /// From its submission.
+    pub elapsed_s: f64,
 }
 
 impl Job {
@@ -104,6 +116,20 @@ impl Job {
     /// The images on disk remain.
     pub fn film_released(&self) -> bool {
         self.film.pixels().is_empty()
+    }
+
+    /// How long it took (or has taken so far).
+    pub fn times(&self) -> JobTimes {
+        if let Some(t) = self.times_recovered {
+            return t;
+        }
+        let end = self.finished.unwrap_or_else(Instant::now);
+        JobTimes {
+            running_s: self
+                .started
+                .map_or(0.0, |s| end.duration_since(s).as_secs_f64()),
+            elapsed_s: end.duration_since(self.submitted).as_secs_f64(),
+        }
     }
 
     /// Bytes its film holds.
@@ -149,6 +175,7 @@ impl Job {
             photons: None,
             photon_map: None,
             final_counters: None,
+            times_recovered: None,
         }
     }
 }
@@ -1015,10 +1042,7 @@ impl State {
                     Some(s) if j.state != JobState::Done || j.writing => s.get(id),
                     _ => (c.merged + j.buckets_recovered, j.samples_done),
                 };
-                let end = j.finished.unwrap_or_else(Instant::now);
-                let running = j
-                    .started
-                    .map_or(0.0, |s| end.duration_since(s).as_secs_f64());
+                let times = j.times();
                 JobStatus {
                     id,
                     name: j.name.clone(),
@@ -1040,12 +1064,12 @@ impl State {
                     samples_total: j.samples_total,
                     reassigned: c.reassigned,
                     duplicates: c.duplicates,
-                    samples_per_sec: if running > 0.0 {
-                        samples_done as f64 / running
+                    samples_per_sec: if times.running_s > 0.0 {
+                        samples_done as f64 / times.running_s
                     } else {
                         0.0
                     },
-                    elapsed_s: end.duration_since(j.submitted).as_secs_f64(),
+                    elapsed_s: times.elapsed_s,
                     error: j.error.clone(),
                     asset_bytes_sent: j.asset_bytes_sent,
                     started_s: j

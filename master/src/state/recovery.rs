@@ -108,6 +108,7 @@ impl State {
                     },
                     buckets_recovered: written.map_or(0, |w| w.buckets),
                     estimated_error: written.and_then(|w| w.estimated_error),
+                    times_recovered: written.and_then(|w| w.times),
                     recovery: Recovery {
                         restarts,
                         ..Recovery::default()
@@ -197,7 +198,9 @@ impl State {
 mod tests {
     use super::*;
     use rayfarm_core::{Bucket, PixelBlock, Rect, SampleRange};
-    use rayfarm_protocol::{LeaseId, MasterToWorker, NodeReport, Split, WorkerToMaster as W};
+    use rayfarm_protocol::{
+        JobStatus, LeaseId, MasterToWorker, NodeReport, Split, WorkerToMaster as W,
+    };
     use rayfarm_worker::{FakeRenderer, Renderer};
     use tokio::sync::mpsc;
 
@@ -489,7 +492,7 @@ mod tests {
         // What the server does once the last bucket merged.
         st.flush();
         let j = &st.jobs[&job];
-        let attrs = vec![("rayfarm.buckets".to_string(), j.buckets.to_string())];
+        let attrs = crate::output::attributes(job, j, &st.counters(job).unwrap().0);
         let (exr, png) = crate::output::paths(dir.path(), job);
         crate::output::write(&exr, &png, &j.film, attrs, j.estimated_error).unwrap();
         st.images_written(job, Ok(()));
@@ -509,6 +512,17 @@ mod tests {
         assert_eq!(after.samples_done, before.samples_total);
         assert_eq!(after.estimated_error, before.estimated_error);
         assert!(after.estimated_error.is_some());
+        // Its time and speed, to the microsecond the header keeps.
+        let running = |s: &JobStatus| s.samples_done as f64 / s.samples_per_sec;
+        assert!(before.elapsed_s > 0.0 && before.samples_per_sec > 0.0);
+        assert!(
+            (after.elapsed_s - before.elapsed_s).abs() < 1e-6,
+            "{after:?}"
+        );
+        assert!(
+            (running(&after) - running(&before)).abs() < 1e-6,
+            "{after:?}"
+        );
         assert!(
             st.jobs[&job].film_released(),
             "a restarted master holds no finished film"
