@@ -9,10 +9,12 @@
 //! photon buckets and holds the photon maps the master merged. [`FakeRenderer`] is a fast,
 //! deterministic stand-in for tests of the daemon's plumbing (not of images).
 
-use std::sync::Arc;
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex, OnceLock};
 
-use rayfarm_core::photon::PassMaps;
+use rayfarm_core::photon::record::Photon;
 use rayfarm_core::photon::record::{decode_photons, encode_photons};
+use rayfarm_core::photon::{PassMaps, PhotonSetup};
 use rayfarm_core::{AssetStore, Bucket, PixelBlock, PixelSums, Rect, SceneDescription};
 
 /// A scene built for rendering. Shared by every render thread of a job.
@@ -77,24 +79,47 @@ struct CoreScene {
     scene: rayfarm_core::Scene,
     /// Photon maps the master sent, by pass; the newest [`MAPS_KEPT`] (a photon job
     /// gathers one pass at a time).
-    maps: std::sync::Mutex<std::collections::BTreeMap<u32, Arc<PassMaps>>>,
+    maps: Mutex<BTreeMap<u32, Arc<LazyMaps>>>,
 }
 
 /// Photon passes a worker keeps the maps of.
 const MAPS_KEPT: usize = 2;
+
+/// A pass's photons, checked when they arrive (on the daemon's async thread, which
+/// must not stall), and gridded by the first render thread that needs them: for a
+/// million photons that is the better part of a second. Threads that need it meanwhile
+/// wait for that one rather than grid it again.
+struct LazyMaps {
+    setup: PhotonSetup,
+    pass: u32,
+    /// Until gridded (then empty).
+    photons: Mutex<Vec<Photon>>,
+    built: OnceLock<Arc<PassMaps>>,
+}
+
+impl LazyMaps {
+    fn get(&self) -> Arc<PassMaps> {
+        self.built
+            .get_or_init(|| {
+                let photons = std::mem::take(&mut *lock(&self.photons));
+                Arc::new(PassMaps::build(&self.setup, self.pass, &photons))
+            })
+            .clone()
+    }
+}
+
+/// A lock whose holder panicked is still good: what it guards is replaced whole.
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|e| e.into_inner())
+}
 
 impl BuiltScene for CoreScene {
     fn render(&self, bucket: &Bucket) -> PixelBlock {
         if let Some(setup) = self.scene.photon_setup() {
             let passes = setup.passes_of(bucket.samples);
             if passes.len() == 1 {
-                let maps = self
-                    .maps
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .get(&passes.start)
-                    .cloned();
-                if let Some(maps) = maps
+                let lazy = lock(&self.maps).get(&passes.start).cloned();
+                if let Some(maps) = lazy.map(|l| l.get())
                     && let Ok((block, _)) =
                         rayfarm_core::render::render_bucket_photons(&self.scene, bucket, &maps)
                 {
@@ -130,8 +155,13 @@ impl BuiltScene for CoreScene {
             .photon_setup()
             .ok_or("the scene has no photon integrator")?;
         let (pass, photons) = decode_photons(bytes).map_err(|e| e.to_string())?;
-        let maps = Arc::new(PassMaps::build(&setup, pass, &photons));
-        let mut held = self.maps.lock().unwrap_or_else(|e| e.into_inner());
+        let maps = Arc::new(LazyMaps {
+            setup,
+            pass,
+            photons: Mutex::new(photons),
+            built: OnceLock::new(),
+        });
+        let mut held = lock(&self.maps);
         held.insert(pass, maps);
         while held.len() > MAPS_KEPT {
             held.pop_first();
@@ -269,6 +299,43 @@ mod tests {
             "the test scene renders black"
         );
         assert_eq!(without_timings(by_rows(&*scene, &BUCKET)), whole);
+    }
+
+    #[test]
+    fn a_photon_map_is_gridded_by_the_first_render_that_needs_it_and_changes_no_pixel() {
+        use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+        let mut parsed = sphere();
+        parsed.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+            radius: 0.2,
+            photons_per_pass: Some(4096),
+        });
+        let build = || CoreScene {
+            scene: rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap(),
+            maps: Mutex::default(),
+        };
+        let (with_map, alone) = (build(), build());
+        let pass = BUCKET.samples.start;
+        let bucket = Bucket {
+            samples: SampleRange {
+                start: pass,
+                end: pass + 1,
+            },
+            ..BUCKET
+        };
+        let photons = with_map.shoot_photons(pass, 0..4096).unwrap();
+        with_map.load_photons(&photons).unwrap();
+        let held = |scene: &CoreScene| {
+            let maps = lock(&scene.maps);
+            let lazy = maps.get(&pass).expect("the map is held");
+            (lazy.built.get().is_some(), lock(&lazy.photons).len())
+        };
+        let (built, kept) = held(&with_map);
+        assert!(!built && kept > 0, "gridded on arrival");
+        let block = without_timings(with_map.render(&bucket));
+        assert_eq!(held(&with_map), (true, 0), "not gridded by the render");
+        // A worker without the map shoots the pass itself: the same photons, the same block.
+        assert_eq!(block, without_timings(alone.render(&bucket)));
+        assert!(block.pixels.iter().any(|p| p.rgb[0] != 0), "black");
     }
 
     #[test]
