@@ -10,7 +10,8 @@ macro_rules! id {
 
         impl std::fmt::Display for $name {
             fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                write!(f, "{}", self.0)
+                // As the number: width and alignment apply (tables line up).
+                std::fmt::Display::fmt(&self.0, f)
             }
         }
 
@@ -102,5 +103,7 @@ mod tests {
     fn ids_display_as_bare_numbers() {
         assert_eq!(JobId(42).to_string(), "42");
         assert_eq!("42".parse::<JobId>().unwrap(), JobId(42));
+        // Width and alignment apply, as to the number: the status tables line up.
+        assert_eq!(format!("{:>4}|{:<3}|", JobId(7), WorkerId(2)), "   7|2  |");
     }
 }

@@ -535,6 +535,11 @@ mod tests {
             "{table}"
         );
         assert!(lines[2].trim_end().ends_with('-'), "{table}");
+        // The columns line up under their heads.
+        let at = |line: &str, word: &str| line.find(word).unwrap_or(usize::MAX);
+        assert_eq!(at(lines[1], "cornell-box"), at(lines[0], "NAME"), "{table}");
+        assert_eq!(at(lines[1], "done"), at(lines[0], "STATE"), "{table}");
+        assert!(lines[1].starts_with("   7  cornell-box"), "{table}");
 
         let line = finished_line(&job(Some(e)));
         assert!(
