@@ -50,6 +50,7 @@ const BUCKETS: &str = "rayfarm.buckets";
 pub(crate) fn attributes(
     id: rayfarm_protocol::JobId,
     job: &Job,
+    buckets: u32,
     counters: &JobCounters,
 ) -> Vec<(String, String)> {
     let times = job.times();
@@ -57,7 +58,7 @@ pub(crate) fn attributes(
         ("rayfarm.job".into(), id.to_string()),
         ("rayfarm.scene".into(), job.name.clone()),
         ("rayfarm.split".into(), job.split.to_string()),
-        (BUCKETS.into(), job.buckets.to_string()),
+        (BUCKETS.into(), buckets.to_string()),
         ("rayfarm.reassigned".into(), counters.reassigned.to_string()),
         (RENDER_SECONDS.into(), format!("{:.6}", times.running_s)),
         (ELAPSED_SECONDS.into(), format!("{:.6}", times.elapsed_s)),

@@ -118,7 +118,8 @@ impl Shared {
                 let st = self.lock();
                 let j = &st.jobs[&job];
                 let (c, _) = st.counters(job).unwrap_or_default();
-                let attrs = output::attributes(job, j, &c);
+                let buckets = st.bucket_count(job).unwrap_or(j.buckets);
+                let attrs = output::attributes(job, j, buckets, &c);
                 (j.film.clone(), attrs, j.estimated_error)
             };
             let shared = self.clone();

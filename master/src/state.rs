@@ -1009,6 +1009,20 @@ impl State {
             .or_else(|| self.jobs.get(&job)?.final_counters.clone())
     }
 
+    /// Buckets in `job` now: its cut, an adaptive job's passes so far and the splits of
+    /// its tail (a split bucket's rest is a bucket of its own, merged once like any);
+    /// `None` if unknown.
+    pub fn bucket_count(&self, job: JobId) -> Option<u32> {
+        let j = self.jobs.get(&job)?;
+        let merges = self
+            .sched
+            .job(job)
+            .map(|jb| jb.merges().len())
+            .or_else(|| j.final_counters.as_ref().map(|(_, m)| m.len()));
+        // Before the scheduler has it (queued, not yet cut), or after a restart.
+        Some(merges.map_or(j.buckets, |n| (n as u32).max(j.buckets)))
+    }
+
     /// What `rayfarm report` draws for `job`, or `None` if unknown.
     pub fn report(&self, job: JobId) -> Option<rayfarm_protocol::JobReport> {
         let j = self.jobs.get(&job)?;
@@ -1058,7 +1072,7 @@ impl State {
                     width: j.description.film.width,
                     height: j.description.film.height,
                     spp: j.description.sampler.samples_per_pixel,
-                    buckets: j.buckets,
+                    buckets: self.bucket_count(id).unwrap_or(j.buckets),
                     buckets_done,
                     samples_done,
                     samples_total: j.samples_total,

@@ -37,6 +37,9 @@ async fn run(policy: &str, buckets: u32) -> Run {
     let job = submit(&m.addr, quad_submission(128, 128, 16, buckets)).await;
     let j = m.wait_done(job).await;
     m.assert_exactly_once(job);
+    // The rest of a split bucket is a bucket: status counts it, done and in all.
+    assert_eq!(j.buckets_done, j.buckets, "{j:?}");
+    assert!(j.buckets >= buckets);
     let status = m.master.status();
     // Σ of each node's rate (samples per second while rendering, one thread each).
     let capacity: f64 = status.nodes.iter().map(|n| n.samples_per_sec).sum();
@@ -57,7 +60,7 @@ async fn best_of_three(policy: &str, buckets: u32, good: impl Fn(&Run) -> bool) 
     for _ in 0..3 {
         let r = run(policy, buckets).await;
         eprintln!(
-            "{policy} {buckets} buckets: wall {:.3} s, ideal {:.3} s, ratio {:.3}, splits/copies in {} buckets",
+            "{policy} {buckets} buckets: wall {:.3} s, ideal {:.3} s, ratio {:.3}, {} buckets with the splits",
             r.wall_s,
             r.ideal_s,
             r.wall_s / r.ideal_s,

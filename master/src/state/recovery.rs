@@ -492,7 +492,8 @@ mod tests {
         // What the server does once the last bucket merged.
         st.flush();
         let j = &st.jobs[&job];
-        let attrs = crate::output::attributes(job, j, &st.counters(job).unwrap().0);
+        let buckets = st.bucket_count(job).unwrap();
+        let attrs = crate::output::attributes(job, j, buckets, &st.counters(job).unwrap().0);
         let (exr, png) = crate::output::paths(dir.path(), job);
         crate::output::write(&exr, &png, &j.film, attrs, j.estimated_error).unwrap();
         st.images_written(job, Ok(()));
