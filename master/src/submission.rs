@@ -56,10 +56,7 @@ pub fn load_with_warnings(
         .iter()
         .filter_map(|id| parsed.assets.get(id).map(|b| (*id, b.to_vec())))
         .collect();
-    let name = scene.file_name().map_or_else(
-        || scene.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
+    let name = job_name(scene);
     Ok((
         Submission {
             name,
@@ -72,6 +69,24 @@ pub fn load_with_warnings(
         },
         warnings,
     ))
+}
+
+/// A job's name from its scene file: the file's stem under its directory's name
+/// (`cornell-box/scene-v4` for `scenes/cornell-box/scene-v4.pbrt`), since a directory per
+/// scene or shot, each holding a `scene.pbrt`, is the usual layout; the stem alone for
+/// a file with no named directory. `rayfarm submit --name` gives one instead.
+pub fn job_name(scene: &Path) -> String {
+    let Some(stem) = scene.file_stem() else {
+        return scene.display().to_string();
+    };
+    let stem = stem.to_string_lossy();
+    let dir = std::path::absolute(scene)
+        .ok()
+        .and_then(|p| Some(p.parent()?.file_name()?.to_string_lossy().into_owned()));
+    match dir {
+        Some(dir) => format!("{dir}/{stem}"),
+        None => stem.into_owned(),
+    }
 }
 
 /// [`load_with_warnings`] without the warnings.
@@ -95,4 +110,24 @@ pub fn make_adaptive(sub: &mut Submission, target_error: f64, max_spp: Option<u3
     sub.target_error = Some(target_error);
     sub.description.sampler.samples_per_pixel =
         max_spp.unwrap_or(rayfarm_core::adaptive::DEFAULT_MAX_SPP);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_job_is_named_by_its_directory_and_stem() {
+        let name = |p: &str| job_name(Path::new(p));
+        assert_eq!(
+            name("scenes/cornell-box/scene-v4.pbrt"),
+            "cornell-box/scene-v4"
+        );
+        assert_eq!(name("/shots/sh010/frame.0042.pbrt"), "sh010/frame.0042");
+        assert_eq!(name("/box.pbrt"), "box");
+        // Relative to where the client runs: that directory's name.
+        let here = std::env::current_dir().unwrap();
+        let dir = here.file_name().unwrap().to_string_lossy();
+        assert_eq!(name("box.pbrt"), format!("{dir}/box"));
+    }
 }

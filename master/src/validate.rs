@@ -60,8 +60,22 @@ fn bad(msg: impl Into<String>) -> Invalid {
     Invalid(msg.into())
 }
 
+/// Longest job name, in characters: it is shown in status, logs and the EXR header.
+pub const MAX_NAME: usize = 256;
+
 /// Checks `sub` against `limits`; on success returns its assets, hash-verified.
 pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid> {
+    let name = &sub.name;
+    if name.trim().is_empty() || name.chars().count() > MAX_NAME {
+        return Err(bad(format!(
+            "name {name:?}: must be 1..={MAX_NAME} characters, not all blank"
+        )));
+    }
+    if name.chars().any(char::is_control) {
+        return Err(bad(format!(
+            "name {name:?}: no control characters (it is printed in tables and logs)"
+        )));
+    }
     let d = &sub.description;
     let (w, h) = (d.film.width, d.film.height);
     if w == 0 || h == 0 || w > limits.max_side || h > limits.max_side {
@@ -464,6 +478,28 @@ pub(crate) mod tests {
         s.description.sampler.samples_per_pixel = 1 << 21;
         let msg = validate(&s, &Limits::default()).unwrap_err().0;
         assert!(msg.starts_with("max_spp 2097152: must be 1..="), "{msg}");
+    }
+
+    #[test]
+    fn a_blank_long_or_control_character_name_is_refused() {
+        for (name, says) in [
+            ("", "not all blank"),
+            ("  ", "not all blank"),
+            (&"x".repeat(MAX_NAME + 1)[..], "1..=256 characters"),
+            ("shot\n010", "no control characters"),
+            ("\u{1b}[2Jshot", "no control characters"),
+        ] {
+            let mut s = sample_submission();
+            s.name = name.to_string();
+            let msg = validate(&s, &Limits::default()).unwrap_err().0;
+            assert!(
+                msg.starts_with("name ") && msg.contains(says),
+                "{name:?}: {msg}"
+            );
+        }
+        let mut s = sample_submission();
+        s.name = "sh010/frame.0042 — é".repeat(12);
+        assert!(validate(&s, &Limits::default()).is_ok());
     }
 
     fn block() -> PixelBlock {

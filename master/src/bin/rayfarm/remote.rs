@@ -89,6 +89,10 @@ pub(crate) struct SubmitArgs {
     /// Higher runs first.
     #[arg(long, default_value_t = 0)]
     pub(crate) priority: i32,
+    /// The job's name in status and reports (default: the scene's directory and file
+    /// stem, e.g. `cornell-box/scene-v4`).
+    #[arg(long)]
+    pub(crate) name: Option<String>,
     /// Wait for the job, show progress, and write the image.
     #[arg(long)]
     pub(crate) wait: bool,
@@ -178,6 +182,9 @@ pub(crate) fn submit(args: SubmitArgs) -> anyhow::Result<()> {
     )?;
     if let Some(e) = args.adaptive.target_error {
         rayfarm_master::submission::make_adaptive(&mut sub, e, args.adaptive.max_spp);
+    }
+    if let Some(name) = args.name {
+        sub.name = name;
     }
     runtime()?.block_on(async {
         let mut client = args.master.connect().await?;
@@ -357,7 +364,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>4}  {:<20} {:<9} {:>6}  {:<7} {:>9}  {:>10} {:>9}  {:<18}",
+        "{:>4}  {:<24} {:<9} {:>6}  {:<7} {:>9}  {:>10} {:>9}  {:<18}",
         "JOB",
         "NAME",
         "STATE",
@@ -371,9 +378,9 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     for j in &r.jobs {
         let _ = writeln!(
             s,
-            "{:>4}  {:<20} {:<9} {:>5.1}%  {:<7} {:>4}/{:<4}  {:>10.3} {:>9.2}  {}",
+            "{:>4}  {:<24} {:<9} {:>5.1}%  {:<7} {:>4}/{:<4}  {:>10.3} {:>9.2}  {}",
             j.id,
-            truncate(&j.name, 20),
+            truncate(&j.name, 24),
             state_word(j.state),
             j.progress * 100.0,
             j.split.word(),
