@@ -21,15 +21,19 @@
 //! recovered film is bit-identical to the one the crashed master held, and the job's
 //! remaining work is its buckets minus the committed blocks ([`remaining`]), cut where
 //! leases in flight at the crash began and ended so that a block a worker held through
-//! the restart matches a bucket exactly. An adaptive job's plan is not journalled: it
-//! is reset ([`Record::JobReset`]) and re-planned from its first pass (the same image,
-//! more work).
+//! the restart matches a bucket exactly. An adaptive job's plan is journalled at each
+//! pass ([`Record::PassPlanned`]); its remaining work is its latest pass's buckets less
+//! the committed blocks, and its plan goes on from where it stood, so the job ends with
+//! the image an unbroken run gives. A photon job's stages are not journalled: it is
+//! reset ([`Record::JobReset`]) and re-planned from its first pass (the same image, more
+//! work).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
+use rayfarm_core::adaptive::Plan;
 use rayfarm_core::{AssetStore, Bucket, Film, Rect, SceneDescription};
 use rayfarm_protocol::{JobId, JobState, LeaseId, MasterToWorker, Submission};
 use tokio::sync::mpsc::UnboundedSender;
@@ -185,7 +189,10 @@ impl Shadow {
                 });
                 self.since_checkpoint += 1;
             }
-            Record::JobSubmitted(_) | Record::JobEnded { .. } | Record::JobReset { .. } => {}
+            Record::JobSubmitted(_)
+            | Record::JobEnded { .. }
+            | Record::JobReset { .. }
+            | Record::PassPlanned { .. } => {}
         }
         true
     }
@@ -348,13 +355,14 @@ impl WriterThread {
                     *s = Shadow::new(*width, *height);
                     self.synced.set(job, (0, 0));
                 }
-                self.job_records.push((seq, r));
+                keep_job_record(&mut self.job_records, seq, r);
             }
             Record::JobEnded { .. } => {
                 self.shadows.remove(&job);
                 checkpoint::remove_job(&self.data_dir, job);
-                self.job_records.push((seq, r));
+                keep_job_record(&mut self.job_records, seq, r);
             }
+            Record::PassPlanned { .. } => keep_job_record(&mut self.job_records, seq, r),
             Record::LeaseGranted { .. } | Record::BlockCommitted { .. } => {
                 if let Record::BlockCommitted { block, .. } = &r {
                     self.synced.add(job, block.bucket.sample_count());
@@ -395,6 +403,20 @@ impl WriterThread {
     }
 }
 
+/// Adds a job-level record to those compaction keeps. Of an adaptive job's planned
+/// passes only the latest is kept, and none once the job is reset or has ended: the
+/// latest is all recovery reads, and each holds the plan's pixel means.
+fn keep_job_record(records: &mut Vec<(u64, Record)>, seq: u64, r: Record) {
+    if matches!(
+        r,
+        Record::PassPlanned { .. } | Record::JobReset { .. } | Record::JobEnded { .. }
+    ) {
+        let job = r.job();
+        records.retain(|(_, k)| !(matches!(k, Record::PassPlanned { .. }) && k.job() == job));
+    }
+    records.push((seq, r));
+}
+
 /// One job as recovered from the data dir.
 #[derive(Debug)]
 pub(crate) struct RecoveredJob {
@@ -405,7 +427,11 @@ pub(crate) struct RecoveredJob {
     pub(crate) bundle: Option<Submission>,
     /// Its merged state.
     pub(crate) shadow: Shadow,
-    /// Buckets still to render, in the job's original order.
+    /// An adaptive job's plan, from its latest [`Record::PassPlanned`] (`None` for a
+    /// uniform job, or an adaptive one that must start over).
+    pub(crate) plan: Option<Box<Plan>>,
+    /// Buckets still to render, in the job's original order (of an adaptive job, its
+    /// latest pass's).
     pub(crate) remaining: Vec<Bucket>,
     /// Of `remaining`, those a lease of the crashed incarnation held.
     pub(crate) in_flight: Vec<Bucket>,
@@ -425,11 +451,18 @@ pub(crate) struct Recovered {
 /// Shape of what `DATA_DIR` holds (journal records, checkpoints), kept in
 /// `DATA_DIR/format`. Bumped whenever either changes: a record of another shape would
 /// otherwise read as a torn journal and be cut. 2: a pixel's sums count its rays.
-pub(crate) const DATA_FORMAT: u32 = 2;
+/// 3: [`Record::PassPlanned`] (an adaptive job's plan).
+pub(crate) const DATA_FORMAT: u32 = 3;
+
+/// Formats this master reads and brings up to [`DATA_FORMAT`] as it opens them: their
+/// records are a subset of the current ones.
+const UPGRADES_FROM: &[u32] = &[2];
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
-/// no journal yet. A data dir of another format (or of format 1, which had no such file)
-/// is refused by name, before anything in it is read or cut.
+/// no journal yet, and rewriting it in one of a format it upgrades from (a master that
+/// wrote that format refuses the directory from then on, by name). A data dir of another
+/// format (or of format 1, which had no such file) is refused by name, before anything
+/// in it is read or cut.
 fn check_format(data_dir: &Path) -> Result<(), String> {
     let path = data_dir.join("format");
     let refuse = |file: &Path, found: &str| {
@@ -439,9 +472,21 @@ fn check_format(data_dir: &Path) -> Result<(), String> {
             file.display()
         )
     };
+    let tmp = path.with_extension("tmp");
+    let write = || -> std::io::Result<()> {
+        std::fs::write(&tmp, format!("{DATA_FORMAT}\n"))?;
+        std::fs::File::open(&tmp)?.sync_all()?;
+        std::fs::rename(&tmp, &path)?;
+        crate::journal::sync_dir(data_dir)
+    };
+    let write = || write().map_err(|e| format!("{}: {e}", path.display()));
     match std::fs::read_to_string(&path) {
         Ok(s) => match s.trim().parse::<u32>() {
             Ok(DATA_FORMAT) => Ok(()),
+            Ok(n) if UPGRADES_FROM.contains(&n) => {
+                tracing::info!(path = %path.display(), from = n, to = DATA_FORMAT, "data dir upgraded");
+                write()
+            }
             Ok(n) => Err(refuse(&path, &format!("format {n}"))),
             Err(e) => Err(format!("{}: {e}", path.display())),
         },
@@ -450,14 +495,7 @@ fn check_format(data_dir: &Path) -> Result<(), String> {
             if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) {
                 return Err(refuse(&journal, "format 1 (no format file beside it)"));
             }
-            let tmp = path.with_extension("tmp");
-            let write = || -> std::io::Result<()> {
-                std::fs::write(&tmp, format!("{DATA_FORMAT}\n"))?;
-                std::fs::File::open(&tmp)?.sync_all()?;
-                std::fs::rename(&tmp, &path)?;
-                crate::journal::sync_dir(data_dir)
-            };
-            write().map_err(|e| format!("{}: {e}", path.display()))
+            write()
         }
         Err(e) => Err(format!("{}: {e}", path.display())),
     }
@@ -504,6 +542,8 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
         shadow: Shadow,
         /// Journal records up to this one are in the checkpoint.
         covered: u64,
+        /// An adaptive job's latest planned pass.
+        pass: Option<(Box<Plan>, Vec<Bucket>)>,
     }
     let mut jobs: BTreeMap<JobId, Building> = BTreeMap::new();
     let mut job_records = Vec::new();
@@ -537,24 +577,37 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                         ended: None,
                         shadow,
                         covered,
+                        pass: None,
                     },
                 );
             }
             Record::JobReset { width, height, .. } => {
-                if let Some(b) = jobs.get_mut(&job)
-                    && seq > b.covered
-                {
-                    b.shadow = Shadow::new(width, height);
+                if let Some(b) = jobs.get_mut(&job) {
+                    if seq > b.covered {
+                        b.shadow = Shadow::new(width, height);
+                    }
+                    b.pass = None;
                 }
-                job_records.push((seq, rec));
+                keep_job_record(&mut job_records, seq, rec);
             }
             Record::JobEnded {
                 state, ref error, ..
             } => {
                 if let Some(b) = jobs.get_mut(&job) {
                     b.ended = Some((state, error.clone()));
+                    b.pass = None;
                 }
-                job_records.push((seq, rec));
+                keep_job_record(&mut job_records, seq, rec);
+            }
+            Record::PassPlanned {
+                ref plan,
+                ref buckets,
+                ..
+            } => {
+                if let Some(b) = jobs.get_mut(&job) {
+                    b.pass = Some((plan.clone(), buckets.clone()));
+                }
+                keep_job_record(&mut job_records, seq, rec);
             }
             Record::LeaseGranted { .. } | Record::BlockCommitted { .. } => {
                 if let Some(b) = jobs.get_mut(&job)
@@ -583,7 +636,9 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
     }
     let mut out = Vec::new();
     for (job, b) in jobs {
+        let (plan, pass) = b.pass.unzip();
         let mut rj = RecoveredJob {
+            plan,
             remaining: Vec::new(),
             in_flight: Vec::new(),
             bundle: None,
@@ -607,7 +662,9 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                 .map(|(_, b)| *b)
                 .collect();
             let done: Vec<Bucket> = rj.shadow.committed.iter().map(|c| c.bucket).collect();
-            rj.remaining = remaining(&rj.meta.buckets, &done, &cuts);
+            // An adaptive job's earlier passes were merged whole before its latest.
+            let buckets = pass.as_deref().unwrap_or(&rj.meta.buckets);
+            rj.remaining = remaining(buckets, &done, &cuts);
             rj.in_flight = rj
                 .remaining
                 .iter()
@@ -728,22 +785,26 @@ mod tests {
         assert_eq!(remaining(&buckets, &[b(0, 0, 8, 10, 0)], &cuts), vec![]);
     }
     #[test]
-    fn a_data_dir_of_another_format_is_refused_by_name_and_left_alone() {
+    fn a_data_dir_of_another_format_is_refused_by_name_and_left_alone_and_format_2_is_upgraded() {
         let dir = std::env::temp_dir().join(format!("rayfarm-format-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         // A new dir gets the format file; reading it again is fine.
         check_format(&dir).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "2\n");
+        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "3\n");
         check_format(&dir).unwrap();
+        // Format 2 (no planned passes): read, and marked 3 from then on.
+        std::fs::write(dir.join("format"), "2\n").unwrap();
+        check_format(&dir).unwrap();
+        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "3\n");
         // Another format: refused, naming the dir and both formats.
-        std::fs::write(dir.join("format"), "3\n").unwrap();
+        std::fs::write(dir.join("format"), "4\n").unwrap();
         let e = check_format(&dir).unwrap_err();
         assert!(
-            e.contains(&dir.display().to_string()) && e.contains("format 3"),
+            e.contains(&dir.display().to_string()) && e.contains("format 4"),
             "{e}"
         );
-        assert!(e.contains("reads format 2"), "{e}");
+        assert!(e.contains("reads format 3"), "{e}");
         // Format 1: a journal and no format file; the journal is not touched.
         std::fs::remove_file(dir.join("format")).unwrap();
         std::fs::write(dir.join("journal"), b"old records").unwrap();

@@ -15,6 +15,7 @@ use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+use rayfarm_core::adaptive::Plan;
 use rayfarm_core::{Bucket, PixelBlock, SceneDescription};
 use rayfarm_protocol::{JobId, JobState, LeaseId, Split};
 use serde::{Deserialize, Serialize};
@@ -47,7 +48,8 @@ pub struct JobMeta {
     /// The buckets of a uniform job, in scheduler order; empty for an adaptive one.
     pub buckets: Vec<Bucket>,
     /// Whether the job is planned pass by pass (adaptive sampling or photon mapping):
-    /// then it starts over from its first pass on recovery.
+    /// its buckets are in its [`Record::PassPlanned`] records (adaptive), or it starts
+    /// over from its first pass on recovery (photon mapping).
     pub adaptive: bool,
     /// The master incarnation it was submitted under.
     pub epoch: u64,
@@ -84,8 +86,9 @@ pub enum Record {
         /// The sums, exactly as merged.
         block: PixelBlock,
     },
-    /// A job's film and committed blocks so far are void (an adaptive job restarted
-    /// after a crash: its plan was not journalled); what follows starts from black.
+    /// A job's film and committed blocks so far are void (a photon job restarted after
+    /// a crash: its stages are not journalled; or an adaptive one journalled before
+    /// format 3); what follows starts from black.
     JobReset {
         /// The job.
         job: JobId,
@@ -103,6 +106,19 @@ pub enum Record {
         /// Why it failed.
         error: Option<String>,
     },
+    /// An adaptive job's pass was planned: the plan as it stands after planning it, and
+    /// the pass's buckets. Every earlier pass was merged (and journalled) before it, so
+    /// the latest one, the film and the committed blocks are the whole job: recovery
+    /// resumes the pass where it stood. Journalled with the blocks that follow it.
+    PassPlanned {
+        /// The job.
+        job: JobId,
+        /// The plan (tiles, and their pixels' means at the last boundary: 16 bytes a
+        /// pixel of the tiles still open).
+        plan: Box<Plan>,
+        /// The pass's buckets, as the scheduler was given them.
+        buckets: Vec<Bucket>,
+    },
 }
 
 impl Record {
@@ -113,13 +129,18 @@ impl Record {
             Record::LeaseGranted { job, .. }
             | Record::BlockCommitted { job, .. }
             | Record::JobReset { job, .. }
-            | Record::JobEnded { job, .. } => *job,
+            | Record::JobEnded { job, .. }
+            | Record::PassPlanned { job, .. } => *job,
         }
     }
 
-    /// Whether a worker or client may be told of it only once it is on disk.
+    /// Whether a worker or client may be told of it only once it is on disk. A planned
+    /// pass is told nobody: the blocks that follow it sync it.
     pub fn must_sync(&self) -> bool {
-        !matches!(self, Record::LeaseGranted { .. })
+        !matches!(
+            self,
+            Record::LeaseGranted { .. } | Record::PassPlanned { .. }
+        )
     }
 }
 

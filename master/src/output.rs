@@ -43,6 +43,8 @@ const RENDER_SECONDS: &str = "rayfarm.render_seconds";
 const ELAPSED_SECONDS: &str = "rayfarm.elapsed_seconds";
 /// Buckets in the job.
 const BUCKETS: &str = "rayfarm.buckets";
+/// Camera samples merged (an adaptive job's are not its pixels × its spp cap).
+const SAMPLES: &str = "rayfarm.samples";
 
 /// What a finished job's EXR header says of it (before its estimated error, which
 /// [`write`] adds): which job and scene, how it was cut and rendered, how long it took,
@@ -59,6 +61,7 @@ pub(crate) fn attributes(
         ("rayfarm.scene".into(), job.name.clone()),
         ("rayfarm.split".into(), job.split.to_string()),
         (BUCKETS.into(), buckets.to_string()),
+        (SAMPLES.into(), job.samples_done.to_string()),
         ("rayfarm.reassigned".into(), counters.reassigned.to_string()),
         (RENDER_SECONDS.into(), format!("{:.6}", times.running_s)),
         (ELAPSED_SECONDS.into(), format!("{:.6}", times.elapsed_s)),
@@ -78,13 +81,15 @@ pub(crate) fn attributes(
 }
 
 /// What a finished job's EXR header says of it, for a restarted master's status: its
-/// buckets, its estimated error (`rayfarm.estimated_*`) and how long it took (absent
-/// from images written before the master recorded it).
+/// buckets, its estimated error (`rayfarm.estimated_*`), how long it took and how many
+/// samples it merged (the last two absent from images written before the master
+/// recorded them).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Summary {
     pub(crate) buckets: u32,
     pub(crate) estimated_error: Option<ErrorEstimate>,
     pub(crate) times: Option<JobTimes>,
+    pub(crate) samples: Option<u64>,
 }
 
 /// Reads [`Summary`] from `job`'s EXR in `data_dir` (its header only) for an image of
@@ -108,5 +113,9 @@ pub(crate) fn written_summary(
         buckets: buckets.1.parse().ok()?,
         estimated_error: image::estimate_from_attributes(&attrs, pixels),
         times,
+        samples: attrs
+            .iter()
+            .find(|(n, _)| n == SAMPLES)
+            .and_then(|(_, v)| v.parse().ok()),
     })
 }

@@ -374,6 +374,7 @@ impl State {
             assets: assets.clone(),
         };
         let buckets = self.queue(id, sub, assets, None);
+        let planned = self.pass_planned(id, &buckets);
         let j = &self.jobs[&id];
         let meta = JobMeta {
             job: id,
@@ -400,6 +401,9 @@ impl State {
                     bundle: Box::new(bundle),
                     done: Some(tx),
                 });
+                if let Some(r) = planned {
+                    self.journal(r);
+                }
                 if let Some((state, error)) = ended {
                     self.journal(Record::JobEnded {
                         job: id,
@@ -414,6 +418,17 @@ impl State {
         }
         self.dispatch();
         (id, rx)
+    }
+
+    /// The record of an adaptive job's pass just planned (its `buckets`), with the plan
+    /// as it now stands; `None` for a job without a plan.
+    fn pass_planned(&self, job: JobId, buckets: &[Bucket]) -> Option<Record> {
+        let plan = self.jobs.get(&job)?.adaptive.as_ref()?;
+        Some(Record::PassPlanned {
+            job,
+            plan: Box::new(plan.clone()),
+            buckets: buckets.to_vec(),
+        })
     }
 
     /// Makes job `id` of `sub` with its first buckets, for [`State::schedule`] to start
@@ -998,6 +1013,10 @@ impl State {
         tracing::info!(%job, pass = progress.pass, converged = progress.converged,
             capped = progress.capped, tiles = progress.tiles, spp_max = progress.spp_max,
             "adaptive pass");
+        // Before any of its blocks: recovery resumes from the latest pass journalled.
+        if let Some(r) = self.pass_planned(job, &buckets) {
+            self.journal(r);
+        }
         self.sched.extend_job(job, buckets, now).is_some()
     }
 

@@ -440,15 +440,36 @@ pub fn cornell(
 /// What `rayfarm render` computes for the same description: `render_film` on two
 /// threads over 16-pixel tiles (a split unlike any the farm uses).
 pub fn local_film(sub: &Submission) -> Film {
-    let mut assets = rayfarm_core::AssetStore::default();
-    for (id, bytes) in &sub.assets {
-        assets.insert_verified(*id, bytes.clone()).unwrap();
-    }
-    let scene = rayfarm_core::Scene::build(&sub.description, &assets).expect("scene builds");
+    let scene = local_scene(sub);
     let (w, h) = scene.resolution();
     let buckets: Vec<rayfarm_core::Bucket> =
         rayfarm_core::Bucket::tiled(w, h, 16, rayfarm_core::SampleRange::all(scene.spp()));
     rayfarm_core::render::render_film(&scene, &buckets, 2, &|_| {})
+}
+
+/// What `rayfarm render --target-error` computes for an adaptive submission (made by
+/// `make_adaptive`): its film and the error its plan estimates at the end.
+pub fn local_adaptive(sub: &Submission) -> (Film, rayfarm_core::estimate::ErrorEstimate) {
+    let scene = local_scene(sub);
+    let (w, h) = scene.resolution();
+    let target = sub.target_error.expect("an adaptive submission");
+    let mut plan = rayfarm_core::adaptive::Plan::new(w, h, target, scene.spp()).unwrap();
+    let film = rayfarm_core::render::render_adaptive(&scene, &mut plan, 2, &|_| {}, &mut |_| {})
+        .unwrap()
+        .0;
+    let estimate = plan
+        .estimate()
+        .expect("every tile has an estimate at the end");
+    (film, estimate)
+}
+
+/// The submission's scene, built here.
+fn local_scene(sub: &Submission) -> rayfarm_core::Scene {
+    let mut assets = rayfarm_core::AssetStore::default();
+    for (id, bytes) in &sub.assets {
+        assets.insert_verified(*id, bytes.clone()).unwrap();
+    }
+    rayfarm_core::Scene::build(&sub.description, &assets).expect("scene builds")
 }
 
 /// A renderer whose threads hold every bucket until [`Gate::open`]: lets a test freeze

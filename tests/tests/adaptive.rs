@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use rayfarm_master::submission::make_adaptive;
 use rayfarm_protocol::{ClientToMaster, MasterToClient, Split, Submission};
-use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, submit};
+use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, local_adaptive, submit};
 use rayfarm_worker::CoreRenderer;
 
 /// Target and cap: measured on this 48×48 box, the quietest tiles stop at 48 spp (the
@@ -21,26 +21,6 @@ fn adaptive_cornell() -> Submission {
     let mut sub = cornell(16, (48, 48), Split::Auto, 0);
     make_adaptive(&mut sub, TARGET, Some(MAX_SPP));
     sub
-}
-
-/// What `rayfarm render --target-error` computes for the same submission: its film and
-/// the error its plan estimates.
-fn local_adaptive(sub: &Submission) -> (rayfarm_core::Film, rayfarm_core::estimate::ErrorEstimate) {
-    let mut assets = rayfarm_core::AssetStore::default();
-    for (id, bytes) in &sub.assets {
-        assets.insert_verified(*id, bytes.clone()).unwrap();
-    }
-    let scene = rayfarm_core::Scene::build(&sub.description, &assets).expect("scene builds");
-    let (w, h) = scene.resolution();
-    let mut plan = rayfarm_core::adaptive::Plan::new(w, h, TARGET, MAX_SPP).unwrap();
-    let film = rayfarm_core::render::render_adaptive(&scene, &mut plan, 2, &|_| {}, &mut |_| {})
-        .unwrap()
-        .0;
-    (
-        film,
-        plan.estimate()
-            .expect("every tile has an estimate at the end"),
-    )
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

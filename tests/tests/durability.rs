@@ -132,6 +132,51 @@ async fn a_master_and_a_worker_killed_together_lose_nothing() {
     survivor.drain().await.unwrap();
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_image() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let mut m = MasterProcess::spawn(MASTER, &data, "127.0.0.1:0", HEARTBEAT_MS);
+    let mut sub = cornell(16, (48, 48), Split::Auto, 0);
+    rayfarm_master::submission::make_adaptive(&mut sub, 0.15, Some(64));
+    let (local, _) = rayfarm_tests::local_adaptive(&sub);
+    let job = submit(&m.addr, sub).await;
+    let workers: Vec<TestWorker> = (0..2)
+        .map(|i| {
+            TestWorker::start_with(
+                &m.addr,
+                &format!("w{i}"),
+                1,
+                Arc::new(CoreRenderer),
+                &dir.path().join(format!("cache{i}")),
+                |c| c.cpu_limit = 30,
+            )
+        })
+        .collect();
+    // Into the second pass (9 tiles, one bucket each a pass), then killed.
+    let seen = wait_status(&m.addr, job, "in its second pass", |j| {
+        j.adaptive.is_some_and(|a| a.pass >= 2) && j.buckets_done > 9
+    })
+    .await;
+    assert!(!seen.state.is_final(), "finished before the kill: {seen:?}");
+    let pass = seen.adaptive.unwrap().pass;
+    m.kill9();
+    let m2 = MasterProcess::spawn(MASTER, &data, &m.addr, HEARTBEAT_MS);
+    let resumed = wait_status(&m2.addr, job, "back", |j| j.recovery.is_some()).await;
+    let r = resumed.recovery.unwrap();
+    assert!(
+        resumed.adaptive.is_some_and(|a| a.pass >= pass) && r.blocks_recovered >= 9,
+        "restarted instead of resumed: {resumed:?}"
+    );
+    let done = wait_status(&m2.addr, job, "finished", |j| j.state.is_final()).await;
+    assert_eq!(done.state, JobState::Done, "{done:?}");
+    let exr = fetch_exr(&m2.addr, job, dir.path()).await;
+    assert_exr_is_film(&exr, &local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+}
+
 /// The fake renderer's image of `sub`, rendered in one piece.
 fn fake_film(sub: &Submission) -> Film {
     let d = &sub.description;

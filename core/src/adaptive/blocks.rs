@@ -20,7 +20,7 @@ use crate::film::{Film, Rect, from_fixed};
 use crate::metrics::EPS;
 
 /// Each pixel's mean and filter weight at one pass boundary of one tile.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct Snapshot {
     /// The tile's samples per pixel when it was taken (`n₀`).
     spp: u32,

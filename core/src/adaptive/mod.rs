@@ -103,7 +103,7 @@ pub enum TileState {
 }
 
 /// One tile of the grid.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Tile {
     /// Its pixels.
     pub rect: Rect,
@@ -246,8 +246,10 @@ fn quantile(mut values: Vec<f64>, q: f64) -> Option<f64> {
     Some(values[rank - 1])
 }
 
-/// The plan of one adaptive job: its tiles and what each has been given.
-#[derive(Clone, Debug, PartialEq)]
+/// The plan of one adaptive job: its tiles and what each has been given. Serialisable,
+/// so that a master can journal it at each pass boundary and resume the job after a
+/// restart where it stood (the plan and the film determine every later pass).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Plan {
     width: u32,
     height: u32,

@@ -96,12 +96,13 @@ impl State {
         block: PixelBlock,
         render_ns: u64,
     ) {
-        // Only a uniform job's buckets are the same after a restart (an adaptive or
-        // photon job starts over, its passes planned anew).
+        // A photon job starts over after a restart, its stages planned anew; a uniform
+        // job's buckets are the same, and an adaptive job's current pass too (its plan is
+        // journalled).
         let live = self
             .jobs
             .get(&job)
-            .is_some_and(|j| !j.state.is_final() && j.adaptive.is_none() && j.photons.is_none());
+            .is_some_and(|j| !j.state.is_final() && j.photons.is_none());
         let pending =
             live && epoch < self.incarnation
                 && !self.adopted.contains_key(&(job, block.bucket))

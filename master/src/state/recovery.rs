@@ -31,9 +31,7 @@ impl State {
         for rj in rec.jobs {
             let id = rj.meta.job;
             st.last_job = st.last_job.max(id.0);
-            if let Some(reset) = st.restore(rj, data_dir, &mut shadows) {
-                resets.push(reset);
-            }
+            resets.extend(st.restore(rj, data_dir, &mut shadows));
         }
         let synced = durable::Synced::default();
         let writer = durable::spawn_writer(
@@ -62,14 +60,15 @@ impl State {
         Ok(st)
     }
 
-    /// Puts one recovered job back; returns the record that resets it if it must start
-    /// over (an adaptive job). Its writer shadow goes into `shadows`.
+    /// Puts one recovered job back; returns the records that reset it and plan its first
+    /// pass again if it must start over (a photon job, or an adaptive one journalled
+    /// without its plan). Its writer shadow goes into `shadows`.
     fn restore(
         &mut self,
         rj: RecoveredJob,
         data_dir: &Path,
         shadows: &mut BTreeMap<JobId, durable::Shadow>,
-    ) -> Option<Record> {
+    ) -> Vec<Record> {
         let id = rj.meta.job;
         let m = &rj.meta;
         let restarts = (self.incarnation - m.epoch.min(self.incarnation)) as u32;
@@ -88,13 +87,15 @@ impl State {
                 });
             }
             let spp = m.spp as u64;
-            let samples_total = m.width as u64 * m.height as u64 * spp;
+            let nominal = m.width as u64 * m.height as u64 * spp;
             // A done job's summary is in its EXR's header: its buckets and its estimate.
             let written = (state == JobState::Done)
                 .then(|| {
                     crate::output::written_summary(data_dir, id, m.width as u64 * m.height as u64)
                 })
                 .flatten();
+            // An adaptive job's spp is its cap: what it took is in its header.
+            let samples_total = written.and_then(|w| w.samples).unwrap_or(nominal);
             self.jobs.insert(
                 id,
                 Job {
@@ -125,7 +126,7 @@ impl State {
                     )
                 },
             );
-            return None;
+            return Vec::new();
         }
         let sub = rj.bundle.expect("checked above");
         let mut assets = AssetStore::default();
@@ -136,21 +137,24 @@ impl State {
             }
         }
         let (w, h) = (m.width, m.height);
-        if m.adaptive {
-            // The plan is not journalled: start over (same image, more work).
+        if m.adaptive && rj.plan.is_none() {
+            // A photon job's stages are not journalled (nor, before format 3, an adaptive
+            // job's plan): start over (the same image, more work).
             let mut sub = sub;
             sub.assets = Vec::new();
-            self.queue(id, sub, assets, None);
+            let first = self.queue(id, sub, assets, None);
+            let planned = self.pass_planned(id, &first);
             self.schedule(id);
             shadows.insert(id, durable::Shadow::empty(w, h));
             let j = self.jobs.get_mut(&id).expect("queued");
             j.recovery.restarts = restarts;
-            tracing::warn!(job = %id, "adaptive job restarted from its first pass");
-            return Some(Record::JobReset {
+            tracing::warn!(job = %id, "job restarted from its first pass");
+            let reset = Record::JobReset {
                 job: id,
                 width: w,
                 height: h,
-            });
+            };
+            return std::iter::once(reset).chain(planned).collect();
         }
         let committed = rj.shadow.committed.len() as u32;
         let samples_recovered: u64 = rj
@@ -161,8 +165,14 @@ impl State {
             .sum();
         let samples_in_flight: u64 = rj.in_flight.iter().map(|b| b.sample_count()).sum();
         let priority = sub.priority;
+        // An adaptive job resumes its latest pass, the plan as it stood.
+        let plan = rj.plan.map(|p| *p);
+        let samples_total = plan
+            .as_ref()
+            .map_or(w as u64 * h as u64 * m.spp as u64, |p| p.samples_planned());
         let j = Job {
             samples_done: samples_recovered,
+            adaptive: plan,
             recovery: Recovery {
                 restarts,
                 blocks_recovered: committed,
@@ -181,16 +191,17 @@ impl State {
                 sub.description,
                 rj.shadow.film.clone(),
                 committed + rj.remaining.len() as u32,
-                w as u64 * h as u64 * m.spp as u64,
+                samples_total,
             )
         };
         tracing::info!(job = %id, committed, remaining = rj.remaining.len(),
-            in_flight = j.recovery.in_flight, "job resumed");
+            in_flight = j.recovery.in_flight, pass = j.adaptive.as_ref().map(|p| p.pass()),
+            "job resumed");
         self.jobs.insert(id, j);
         shadows.insert(id, rj.shadow);
         let now = self.now();
         self.sched.add_job(id, priority, rj.remaining, now);
-        None
+        Vec::new()
     }
 }
 
@@ -397,6 +408,104 @@ mod tests {
         last.expect("leases were granted")
     }
 
+    /// Renders what `w` is given, under `epoch`, until `job` is finished or `limit`
+    /// blocks are back; returns how many came back.
+    fn drive(
+        st: &mut State,
+        (job, w, epoch): (JobId, rayfarm_protocol::WorkerId, u64),
+        rx: &mut mpsc::UnboundedReceiver<MasterToWorker>,
+        limit: usize,
+    ) -> usize {
+        let mut n = 0;
+        while n < limit {
+            let mut got = assigned(rx);
+            if got.is_empty() {
+                st.on_worker_message(w, W::Request { count: 4 });
+                got = assigned(rx);
+            }
+            if got.is_empty() {
+                break;
+            }
+            for (lease, bucket) in got.into_iter().take(limit - n) {
+                let block = render(st, job, &bucket);
+                let done = W::BlockDone {
+                    lease,
+                    epoch,
+                    job,
+                    block,
+                    render_ns: 1,
+                };
+                assert_eq!(st.on_worker_message(w, done), super::super::Reply::Continue);
+                n += 1;
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn an_adaptive_job_resumes_its_pass_after_a_crash_and_ends_as_an_unbroken_run() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/cornell-box.pbrt");
+        let mut sub =
+            crate::submission::load(Path::new(path), None, Some((64, 32)), Split::Auto, 0, 0)
+                .unwrap();
+        crate::submission::make_adaptive(&mut sub, 0.05, Some(256));
+        let assets = crate::validate::validate(&sub, &Default::default()).unwrap();
+        // Unbroken.
+        let mut st = State::new(HB, "fcfs");
+        let a = st.submit(sub.clone(), assets.clone());
+        let (w, mut rx) = worker(&mut st, 4);
+        drive(&mut st, (a, w, 1), &mut rx, usize::MAX);
+        assert!(st.to_write.contains(&a), "unfinished");
+        let (film, plan) = (
+            st.jobs[&a].film.clone(),
+            st.jobs[&a].adaptive.clone().unwrap(),
+        );
+        assert!(plan.pass() >= 3, "{} passes", plan.pass());
+
+        // The first pass and one block of the second, then the master dies; a small
+        // journal compacts and checkpoints on the way.
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = Durability {
+            checkpoint_every: 3,
+            compact_bytes: 8 << 10,
+        };
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let b = st.submit(sub, assets);
+        let first = st.jobs[&b].buckets as usize;
+        let (w, mut rx) = worker(&mut st, 4);
+        assert_eq!(drive(&mut st, (b, w, 1), &mut rx, first + 1), first + 1);
+        assert_eq!(st.jobs[&b].adaptive.as_ref().unwrap().pass(), 2);
+        let second = st.jobs[&b].buckets as usize - first;
+        st.flush();
+        drop((st, rx));
+        let (_, replay) = crate::journal::Journal::open(dir.path().join("journal")).unwrap();
+        let planned = replay
+            .records
+            .iter()
+            .filter(|(_, r)| matches!(r, Record::PassPlanned { .. }))
+            .count();
+        assert!((1..=2).contains(&planned), "{planned} planned passes kept");
+
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let j = &st.jobs[&b];
+        assert_eq!(
+            j.adaptive.as_ref().map(|p| p.pass()),
+            Some(2),
+            "not resumed"
+        );
+        assert_eq!(j.recovery.blocks_recovered as usize, first + 1);
+        assert_eq!(
+            st.sched.job(b).unwrap().merges().len(),
+            second - 1,
+            "the second pass's rest is what remains"
+        );
+        let (w, mut rx) = worker(&mut st, 4);
+        drive(&mut st, (b, w, 2), &mut rx, usize::MAX);
+        assert!(st.to_write.contains(&b), "unfinished after the restart");
+        assert_eq!(st.jobs[&b].film, film, "not the unbroken run's image");
+        assert_eq!(st.jobs[&b].adaptive.as_ref(), Some(&plan));
+    }
+
     #[test]
     fn a_finished_job_lets_go_of_its_scheduling_records_and_beyond_the_budget_of_its_film() {
         let (sub, assets) = submission();
@@ -483,8 +592,16 @@ mod tests {
 
     #[test]
     fn a_done_job_reads_as_done_after_a_restart_with_its_buckets_and_estimate() {
-        let dir = tempfile::tempdir().unwrap();
         let (sub, assets) = submission();
+        done_job_after_a_restart(sub.clone(), assets.clone());
+        // An adaptive one's samples are not its pixels × its spp cap.
+        let mut sub = sub;
+        crate::submission::make_adaptive(&mut sub, 0.3, Some(256));
+        done_job_after_a_restart(sub, assets);
+    }
+
+    fn done_job_after_a_restart(sub: rayfarm_protocol::Submission, assets: AssetStore) {
+        let dir = tempfile::tempdir().unwrap();
         let mut st = State::open(HB, "fcfs", dir.path(), Durability::default()).unwrap();
         let job = st.submit(sub, assets);
         let (w, mut rx) = worker(&mut st, 4);
@@ -500,6 +617,12 @@ mod tests {
         st.flush();
         let before = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
         assert!(before.progress == 1.0 && before.buckets_done == before.buckets);
+        let nominal = before.width as u64 * before.height as u64 * before.spp as u64;
+        assert_eq!(
+            before.samples_total < nominal,
+            before.adaptive.is_some(),
+            "{before:?}"
+        );
         drop((st, rx));
 
         let st = State::open(HB, "fcfs", dir.path(), Durability::default()).unwrap();

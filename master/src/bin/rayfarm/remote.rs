@@ -364,7 +364,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>4}  {:<24} {:<9} {:>6}  {:<7} {:>9}  {:>10} {:>9}  {:<18}",
+        "{:>4}  {:<24} {:<9} {:>6}  {:<7} {:>13}  {:>10} {:>9}  {:<18}",
         "JOB",
         "NAME",
         "STATE",
@@ -378,7 +378,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     for j in &r.jobs {
         let _ = writeln!(
             s,
-            "{:>4}  {:<24} {:<9} {:>5.1}%  {:<7} {:>4}/{:<4}  {:>10.3} {:>9.2}  {}",
+            "{:>4}  {:<24} {:<9} {:>5.1}%  {:<7} {:>6}/{:<6}  {:>10.3} {:>9.2}  {}",
             j.id,
             truncate(&j.name, 24),
             state_word(j.state),
