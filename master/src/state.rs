@@ -1097,8 +1097,11 @@ impl State {
                     samples_total: j.samples_total,
                     reassigned: c.reassigned,
                     duplicates: c.duplicates,
+                    // Since its first assignment in this incarnation: what an earlier
+                    // one merged is not in that time.
                     samples_per_sec: if times.running_s > 0.0 {
-                        samples_done as f64 / times.running_s
+                        samples_done.saturating_sub(j.recovery.samples_recovered) as f64
+                            / times.running_s
                     } else {
                         0.0
                     },
