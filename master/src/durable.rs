@@ -24,9 +24,11 @@
 //! the restart matches a bucket exactly. An adaptive job's plan is journalled at each
 //! pass ([`Record::PassPlanned`]); its remaining work is its latest pass's buckets less
 //! the committed blocks, and its plan goes on from where it stood, so the job ends with
-//! the image an unbroken run gives. A photon job's stages are not journalled: it is
-//! reset ([`Record::JobReset`]) and re-planned from its first pass (the same image, more
-//! work).
+//! the image an unbroken run gives. A photon job's latest pass is journalled
+//! ([`Record::PhotonPass`]): recovery shoots that pass again (the same photons, so the
+//! same map) and gathers what of it was not committed. Jobs of either kind journalled
+//! before format 3 are reset ([`Record::JobReset`]) and planned from their first pass
+//! (the same image, more work).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -192,7 +194,8 @@ impl Shadow {
             Record::JobSubmitted(_)
             | Record::JobEnded { .. }
             | Record::JobReset { .. }
-            | Record::PassPlanned { .. } => {}
+            | Record::PassPlanned { .. }
+            | Record::PhotonPass { .. } => {}
         }
         true
     }
@@ -362,7 +365,9 @@ impl WriterThread {
                 checkpoint::remove_job(&self.data_dir, job);
                 keep_job_record(&mut self.job_records, seq, r);
             }
-            Record::PassPlanned { .. } => keep_job_record(&mut self.job_records, seq, r),
+            Record::PassPlanned { .. } | Record::PhotonPass { .. } => {
+                keep_job_record(&mut self.job_records, seq, r)
+            }
             Record::LeaseGranted { .. } | Record::BlockCommitted { .. } => {
                 if let Record::BlockCommitted { block, .. } = &r {
                     self.synced.add(job, block.bucket.sample_count());
@@ -403,16 +408,14 @@ impl WriterThread {
     }
 }
 
-/// Adds a job-level record to those compaction keeps. Of an adaptive job's planned
-/// passes only the latest is kept, and none once the job is reset or has ended: the
-/// latest is all recovery reads, and each holds the plan's pixel means.
+/// Adds a job-level record to those compaction keeps. Of a job's passes (adaptive or
+/// photon) only the latest is kept, and none once the job is reset or has ended: the
+/// latest is all recovery reads, and an adaptive one holds the plan's pixel means.
 fn keep_job_record(records: &mut Vec<(u64, Record)>, seq: u64, r: Record) {
-    if matches!(
-        r,
-        Record::PassPlanned { .. } | Record::JobReset { .. } | Record::JobEnded { .. }
-    ) {
+    let pass = |r: &Record| matches!(r, Record::PassPlanned { .. } | Record::PhotonPass { .. });
+    if pass(&r) || matches!(r, Record::JobReset { .. } | Record::JobEnded { .. }) {
         let job = r.job();
-        records.retain(|(_, k)| !(matches!(k, Record::PassPlanned { .. }) && k.job() == job));
+        records.retain(|(_, k)| !(pass(k) && k.job() == job));
     }
     records.push((seq, r));
 }
@@ -430,6 +433,11 @@ pub(crate) struct RecoveredJob {
     /// An adaptive job's plan, from its latest [`Record::PassPlanned`] (`None` for a
     /// uniform job, or an adaptive one that must start over).
     pub(crate) plan: Option<Box<Plan>>,
+    /// A photon job's latest pass ([`Record::PhotonPass`]).
+    pub(crate) photon_pass: Option<u32>,
+    /// Leases of the crashed incarnation: where the remaining work is cut (a photon
+    /// job's gather buckets are cut by them once its pass is shot again).
+    pub(crate) cuts: Vec<Bucket>,
     /// Buckets still to render, in the job's original order (of an adaptive job, its
     /// latest pass's).
     pub(crate) remaining: Vec<Bucket>,
@@ -544,6 +552,8 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
         covered: u64,
         /// An adaptive job's latest planned pass.
         pass: Option<(Box<Plan>, Vec<Bucket>)>,
+        /// A photon job's latest pass.
+        photon_pass: Option<u32>,
     }
     let mut jobs: BTreeMap<JobId, Building> = BTreeMap::new();
     let mut job_records = Vec::new();
@@ -578,6 +588,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                         shadow,
                         covered,
                         pass: None,
+                        photon_pass: None,
                     },
                 );
             }
@@ -586,7 +597,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                     if seq > b.covered {
                         b.shadow = Shadow::new(width, height);
                     }
-                    b.pass = None;
+                    (b.pass, b.photon_pass) = (None, None);
                 }
                 keep_job_record(&mut job_records, seq, rec);
             }
@@ -595,7 +606,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
             } => {
                 if let Some(b) = jobs.get_mut(&job) {
                     b.ended = Some((state, error.clone()));
-                    b.pass = None;
+                    (b.pass, b.photon_pass) = (None, None);
                 }
                 keep_job_record(&mut job_records, seq, rec);
             }
@@ -606,6 +617,12 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
             } => {
                 if let Some(b) = jobs.get_mut(&job) {
                     b.pass = Some((plan.clone(), buckets.clone()));
+                }
+                keep_job_record(&mut job_records, seq, rec);
+            }
+            Record::PhotonPass { pass, .. } => {
+                if let Some(b) = jobs.get_mut(&job) {
+                    b.photon_pass = Some(pass);
                 }
                 keep_job_record(&mut job_records, seq, rec);
             }
@@ -639,6 +656,8 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
         let (plan, pass) = b.pass.unzip();
         let mut rj = RecoveredJob {
             plan,
+            photon_pass: b.photon_pass,
+            cuts: Vec::new(),
             remaining: Vec::new(),
             in_flight: Vec::new(),
             bundle: None,
@@ -671,6 +690,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                 .filter(|r| cuts.iter().any(|c| inside(r, c)))
                 .copied()
                 .collect();
+            rj.cuts = cuts;
             rj.shadow.leased.clear();
         }
         out.push(rj);

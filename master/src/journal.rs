@@ -48,8 +48,8 @@ pub struct JobMeta {
     /// The buckets of a uniform job, in scheduler order; empty for an adaptive one.
     pub buckets: Vec<Bucket>,
     /// Whether the job is planned pass by pass (adaptive sampling or photon mapping):
-    /// its buckets are in its [`Record::PassPlanned`] records (adaptive), or it starts
-    /// over from its first pass on recovery (photon mapping).
+    /// its buckets are then those of its latest pass ([`Record::PassPlanned`],
+    /// [`Record::PhotonPass`]).
     pub adaptive: bool,
     /// The master incarnation it was submitted under.
     pub epoch: u64,
@@ -86,9 +86,9 @@ pub enum Record {
         /// The sums, exactly as merged.
         block: PixelBlock,
     },
-    /// A job's film and committed blocks so far are void (a photon job restarted after
-    /// a crash: its stages are not journalled; or an adaptive one journalled before
-    /// format 3); what follows starts from black.
+    /// A job's film and committed blocks so far are void (an adaptive or photon job
+    /// journalled before format 3, which kept no passes, restarted); what follows starts
+    /// from black.
     JobReset {
         /// The job.
         job: JobId,
@@ -119,6 +119,16 @@ pub enum Record {
         /// The pass's buckets, as the scheduler was given them.
         buckets: Vec<Bucket>,
     },
+    /// A photon job's pass began (its photon buckets were given out). Every earlier
+    /// pass was gathered (and journalled) whole before it; recovery shoots this pass
+    /// again (its photons are a function of the pass: the same map) and gathers what of
+    /// it is not committed.
+    PhotonPass {
+        /// The job.
+        job: JobId,
+        /// The pass.
+        pass: u32,
+    },
 }
 
 impl Record {
@@ -130,7 +140,8 @@ impl Record {
             | Record::BlockCommitted { job, .. }
             | Record::JobReset { job, .. }
             | Record::JobEnded { job, .. }
-            | Record::PassPlanned { job, .. } => *job,
+            | Record::PassPlanned { job, .. }
+            | Record::PhotonPass { job, .. } => *job,
         }
     }
 
@@ -139,7 +150,7 @@ impl Record {
     pub fn must_sync(&self) -> bool {
         !matches!(
             self,
-            Record::LeaseGranted { .. } | Record::PassPlanned { .. }
+            Record::LeaseGranted { .. } | Record::PassPlanned { .. } | Record::PhotonPass { .. }
         )
     }
 }

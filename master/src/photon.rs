@@ -93,6 +93,9 @@ pub struct PhotonJob {
     batches: BTreeMap<u32, Vec<Photon>>,
     /// Figures so far.
     pub figures: PhotonFigures,
+    /// For a pass resumed after a restart: its gather buckets not yet committed, which
+    /// its gather stage gives out instead of all of them.
+    gather_left: Option<Vec<Bucket>>,
 }
 
 impl PhotonJob {
@@ -111,6 +114,7 @@ impl PhotonJob {
             stage: Stage::Shooting,
             batches: BTreeMap::new(),
             figures: PhotonFigures::default(),
+            gather_left: None,
         })
     }
 
@@ -129,6 +133,37 @@ impl PhotonJob {
                 .as_bucket()
             })
             .collect()
+    }
+
+    /// Passes the job has.
+    pub fn passes(&self) -> u32 {
+        self.setup.passes(self.spp)
+    }
+
+    /// Goes on at the start of `pass` (after a restart): its photons are shot again
+    /// (the same photons, so the same map), and its gather stage gives out only
+    /// `left(all its gather buckets)`, what was not committed. `None` when the job has
+    /// no such pass.
+    pub fn resume(
+        mut self,
+        pass: u32,
+        left: impl FnOnce(&[Bucket]) -> Vec<Bucket>,
+    ) -> Option<Self> {
+        if pass >= self.passes() {
+            return None;
+        }
+        self.pass = pass;
+        self.stage = Stage::Shooting;
+        self.gather_left = Some(left(&self.gather_buckets()));
+        Some(self)
+    }
+
+    /// The gather stage's buckets: [`PhotonJob::gather_buckets`], or what a resumed
+    /// pass had left of them.
+    pub fn take_gather_buckets(&mut self) -> Vec<Bucket> {
+        self.gather_left
+            .take()
+            .unwrap_or_else(|| self.gather_buckets())
     }
 
     /// The pixel buckets that read the current pass's map.

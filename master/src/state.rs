@@ -420,15 +420,21 @@ impl State {
         (id, rx)
     }
 
-    /// The record of an adaptive job's pass just planned (its `buckets`), with the plan
-    /// as it now stands; `None` for a job without a plan.
+    /// The record of a pass just begun, for recovery to resume from: an adaptive job's
+    /// (its `buckets`, with the plan as it now stands) or a photon job's (when its
+    /// photons are being shot); `None` for a uniform job, or a photon job gathering.
     fn pass_planned(&self, job: JobId, buckets: &[Bucket]) -> Option<Record> {
-        let plan = self.jobs.get(&job)?.adaptive.as_ref()?;
-        Some(Record::PassPlanned {
-            job,
-            plan: Box::new(plan.clone()),
-            buckets: buckets.to_vec(),
-        })
+        let j = self.jobs.get(&job)?;
+        if let Some(plan) = &j.adaptive {
+            return Some(Record::PassPlanned {
+                job,
+                plan: Box::new(plan.clone()),
+                buckets: buckets.to_vec(),
+            });
+        }
+        let p = j.photons.as_ref()?;
+        (p.stage == crate::photon::Stage::Shooting)
+            .then_some(Record::PhotonPass { job, pass: p.pass })
     }
 
     /// Makes job `id` of `sub` with its first buckets, for [`State::schedule`] to start
@@ -755,7 +761,7 @@ impl State {
                     j.assets.remove(&old);
                 }
                 j.photon_map = Some(j.assets.insert(bytes));
-                stage.gather_buckets()
+                stage.take_gather_buckets()
             }
             Stage::Gathering => {
                 if !stage.finish_gathering() {
@@ -766,6 +772,10 @@ impl State {
         };
         tracing::debug!(%job, pass = stage.pass, stage = ?stage.stage, buckets = buckets.len(), "photon stage");
         j.buckets += buckets.len() as u32;
+        // A new pass, before any of its gather blocks: recovery resumes from it.
+        if let Some(r) = self.pass_planned(job, &buckets) {
+            self.journal(r);
+        }
         self.sched.extend_job(job, buckets, now).is_some()
     }
 

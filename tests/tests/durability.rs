@@ -177,6 +177,49 @@ async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_im
     }
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_photon_job_killed_mid_pass_shoots_that_pass_again_and_gives_the_local_image() {
+    use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let mut m = MasterProcess::spawn(MASTER, &data, "127.0.0.1:0", HEARTBEAT_MS);
+    // Eight passes; each three photon buckets, then four 32-pixel gather tiles.
+    let mut sub = cornell(8, (64, 48), Split::Pixels, 8);
+    sub.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+        radius: 30.0,
+        photons_per_pass: Some(20_000),
+    });
+    let local = local_film(&sub);
+    let job = submit(&m.addr, sub).await;
+    let workers: Vec<TestWorker> = (0..2)
+        .map(|i| {
+            TestWorker::start_with(
+                &m.addr,
+                &format!("w{i}"),
+                1,
+                Arc::new(CoreRenderer),
+                &dir.path().join(format!("cache{i}")),
+                |c| c.cpu_limit = 30,
+            )
+        })
+        .collect();
+    // Into the third pass, then killed.
+    let (before, m2) = kill_and_restart(&mut m, &data, job, 15, || {}).await;
+    let resumed = wait_status(&m2.addr, job, "back", |j| j.recovery.is_some()).await;
+    let r = resumed.recovery.unwrap();
+    assert!(
+        r.blocks_recovered >= 8,
+        "its gathered passes were not kept ({before} buckets before the kill): {r:?}"
+    );
+    let done = wait_status(&m2.addr, job, "finished", |j| j.state.is_final()).await;
+    assert_eq!(done.state, JobState::Done, "{done:?}");
+    let exr = fetch_exr(&m2.addr, job, dir.path()).await;
+    assert_exr_is_film(&exr, &local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+}
+
 /// The fake renderer's image of `sub`, rendered in one piece.
 fn fake_film(sub: &Submission) -> Film {
     let d = &sub.description;

@@ -96,9 +96,9 @@ impl State {
         block: PixelBlock,
         render_ns: u64,
     ) {
-        // A photon job starts over after a restart, its stages planned anew; a uniform
-        // job's buckets are the same, and an adaptive job's current pass too (its plan is
-        // journalled).
+        // A uniform job's buckets are the same after a restart, and an adaptive job's
+        // current pass too (its plan is journalled); a photon job's gather buckets are
+        // not pending until its pass is shot again.
         let live = self
             .jobs
             .get(&job)

@@ -61,8 +61,8 @@ impl State {
     }
 
     /// Puts one recovered job back; returns the records that reset it and plan its first
-    /// pass again if it must start over (a photon job, or an adaptive one journalled
-    /// without its plan). Its writer shadow goes into `shadows`.
+    /// pass again if it must start over (an adaptive or photon job journalled before
+    /// format 3, which kept no passes). Its writer shadow goes into `shadows`.
     fn restore(
         &mut self,
         rj: RecoveredJob,
@@ -137,9 +137,17 @@ impl State {
             }
         }
         let (w, h) = (m.width, m.height);
-        if m.adaptive && rj.plan.is_none() {
-            // A photon job's stages are not journalled (nor, before format 3, an adaptive
-            // job's plan): start over (the same image, more work).
+        // A photon job shoots its latest pass again and gathers what of it is left.
+        let photons = match (m.adaptive && rj.plan.is_none(), rj.photon_pass) {
+            (true, Some(pass)) => crate::photon::PhotonJob::new(&sub.description).and_then(|p| {
+                let done: Vec<_> = rj.shadow.committed.iter().map(|c| c.bucket).collect();
+                p.resume(pass, |all| durable::remaining(all, &done, &rj.cuts))
+            }),
+            _ => None,
+        };
+        if m.adaptive && rj.plan.is_none() && photons.is_none() {
+            // Journalled before format 3, which kept no passes: start over (the same
+            // image, more work).
             let mut sub = sub;
             sub.assets = Vec::new();
             let first = self.queue(id, sub, assets, None);
@@ -165,6 +173,10 @@ impl State {
             .sum();
         let samples_in_flight: u64 = rj.in_flight.iter().map(|b| b.sample_count()).sum();
         let priority = sub.priority;
+        let remaining = match &photons {
+            Some(p) => p.photon_buckets(),
+            None => rj.remaining,
+        };
         // An adaptive job resumes its latest pass, the plan as it stood.
         let plan = rj.plan.map(|p| *p);
         let samples_total = plan
@@ -173,6 +185,7 @@ impl State {
         let j = Job {
             samples_done: samples_recovered,
             adaptive: plan,
+            photons,
             recovery: Recovery {
                 restarts,
                 blocks_recovered: committed,
@@ -190,17 +203,17 @@ impl State {
                 m.split,
                 sub.description,
                 rj.shadow.film.clone(),
-                committed + rj.remaining.len() as u32,
+                committed + remaining.len() as u32,
                 samples_total,
             )
         };
-        tracing::info!(job = %id, committed, remaining = rj.remaining.len(),
-            in_flight = j.recovery.in_flight, pass = j.adaptive.as_ref().map(|p| p.pass()),
-            "job resumed");
+        let pass = (j.adaptive.as_ref().map(|p| p.pass())).or(j.photons.as_ref().map(|p| p.pass));
+        tracing::info!(job = %id, committed, remaining = remaining.len(),
+            in_flight = j.recovery.in_flight, pass, "job resumed");
         self.jobs.insert(id, j);
         shadows.insert(id, rj.shadow);
         let now = self.now();
-        self.sched.add_job(id, priority, rj.remaining, now);
+        self.sched.add_job(id, priority, remaining, now);
         Vec::new()
     }
 }
