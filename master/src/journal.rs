@@ -53,6 +53,9 @@ pub struct JobMeta {
     pub adaptive: bool,
     /// The master incarnation it was submitted under.
     pub epoch: u64,
+    /// When it was submitted, in milliseconds of Unix time: a restarted master counts
+    /// its elapsed time from this.
+    pub submitted_ms: u64,
     /// The scene without its assets: kept with the record so that an ended job (whose
     /// bundle is gone) is still listed after a restart.
     pub description: SceneDescription,

@@ -101,6 +101,20 @@ pub struct Job {
     pub times_recovered: Option<JobTimes>,
 }
 
+/// Milliseconds of Unix time at `t` (0 before 1970).
+pub(crate) fn unix_ms(t: std::time::SystemTime) -> u64 {
+    t.duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64)
+}
+
+/// The `Instant` of a Unix time in milliseconds in the past (now, if it is not).
+pub(crate) fn instant_of_unix_ms(ms: u64) -> Instant {
+    let ago = unix_ms(std::time::SystemTime::now()).saturating_sub(ms);
+    Instant::now()
+        .checked_sub(Duration::from_millis(ago))
+        .unwrap_or_else(Instant::now)
+}
+
 /// How long a job took, to its end (or until now while it runs).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct JobTimes {
@@ -391,6 +405,7 @@ impl State {
             },
             adaptive: j.adaptive.is_some() || j.photons.is_some(),
             epoch: self.incarnation,
+            submitted_ms: unix_ms(std::time::SystemTime::now()),
             description: (*j.description).clone(),
         };
         let ended = j.state.is_final().then(|| (j.state, j.error.clone()));

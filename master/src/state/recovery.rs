@@ -156,6 +156,7 @@ impl State {
             shadows.insert(id, durable::Shadow::empty(w, h));
             let j = self.jobs.get_mut(&id).expect("queued");
             j.recovery.restarts = restarts;
+            j.submitted = super::instant_of_unix_ms(m.submitted_ms);
             tracing::warn!(job = %id, "job restarted from its first pass");
             let reset = Record::JobReset {
                 job: id,
@@ -183,6 +184,7 @@ impl State {
             .as_ref()
             .map_or(w as u64 * h as u64 * m.spp as u64, |p| p.samples_planned());
         let j = Job {
+            submitted: super::instant_of_unix_ms(m.submitted_ms),
             samples_done: samples_recovered,
             adaptive: plan,
             photons,
@@ -313,6 +315,8 @@ mod tests {
             assert_eq!(r, super::super::Reply::Continue);
         }
         st.flush();
+        std::thread::sleep(Duration::from_millis(20));
+        let elapsed = st.status().jobs[0].elapsed_s;
         let film = st.jobs[&job].film.clone();
         let (_, replay) = crate::journal::Journal::open(dir.path().join("journal")).unwrap();
         let blocks = replay
@@ -335,6 +339,12 @@ mod tests {
         assert_eq!(j.recovery.in_flight, 6);
         let status = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
         assert_eq!(status.buckets_done, 10);
+        // Its time counts from its submission, not from the restart.
+        // (to the millisecond it is journalled in).
+        assert!(
+            status.elapsed_s > elapsed - 2e-3 && elapsed >= 0.02,
+            "{status:?}"
+        );
         // A worker that held lease 11 through the crash delivers it (merged); one that
         // never heard the ack of lease 1 sends it again (dropped: committed).
         let (w2, mut rx2) = worker(&mut st, 0);
