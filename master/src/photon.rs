@@ -140,6 +140,18 @@ impl PhotonJob {
         self.setup.passes(self.spp)
     }
 
+    /// Where it stands, for status.
+    pub fn progress(&self) -> rayfarm_protocol::PhotonProgress {
+        rayfarm_protocol::PhotonProgress {
+            pass: self.pass,
+            passes: self.passes(),
+            shooting: self.stage == Stage::Shooting,
+            photons_per_pass: self.setup.photons_per_pass,
+            emitted: self.figures.emitted,
+            stored: self.figures.stored,
+        }
+    }
+
     /// Goes on at the start of `pass` (after a restart): its photons are shot again
     /// (the same photons, so the same map), and its gather stage gives out only
     /// `left(all its gather buckets)`, what was not committed. `None` when the job has

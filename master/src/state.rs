@@ -1142,6 +1142,7 @@ impl State {
                     adaptive: j.adaptive.as_ref().map(Plan::progress),
                     estimated_error: j.estimated_error,
                     recovery: (j.recovery != Recovery::default()).then_some(j.recovery),
+                    photons: j.photons.as_ref().map(crate::photon::PhotonJob::progress),
                 }
             })
             .collect();

@@ -200,6 +200,27 @@ pub struct JobStatus {
     /// nothing of the sort happened.
     #[serde(default)]
     pub recovery: Option<Recovery>,
+    /// A photon-mapped job's passes; `None` for a path-traced one.
+    #[serde(default)]
+    pub photons: Option<PhotonProgress>,
+}
+
+/// A photon-mapped job's progress: each pass shoots its photons on the workers, then
+/// gathers them into the image.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PhotonProgress {
+    /// The pass in progress, from 0 (the last one once the job is done).
+    pub pass: u32,
+    /// Passes in the job.
+    pub passes: u32,
+    /// The pass's photons are being shot (else gathered).
+    pub shooting: bool,
+    /// Photon paths a pass shoots.
+    pub photons_per_pass: u32,
+    /// Photon paths shot so far (since the master's start).
+    pub emitted: u64,
+    /// Photons stored in the passes' maps so far (since the master's start).
+    pub stored: u64,
 }
 
 /// A job's account of master restarts: what was reloaded from the data dir, what had

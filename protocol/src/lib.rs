@@ -34,7 +34,7 @@ pub mod worker;
 pub use auth::{Key, KeyError};
 pub use client::{
     BlockRecord, ClientToMaster, JobReport, JobState, JobStatus, MasterToClient, NodeState,
-    NodeStatus, Recovery, StatusReport, Submission,
+    NodeStatus, PhotonProgress, Recovery, StatusReport, Submission,
 };
 pub use frame::{DEFAULT_MAX_FRAME, FrameCodec, FrameError, HEADER_LEN};
 pub use handshake::{

@@ -51,6 +51,15 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
         m.assert_exactly_once(job);
         // Per pass: three photon buckets and the 32-pixel tiles of the gather (2 × 1).
         assert_eq!(status.buckets, passes * (3 + 2), "{status:?}");
+        // Its status tells the passes: the last one gathered, each shot once.
+        let p = status.photons.expect("a photon job reports its passes");
+        assert_eq!(
+            (p.pass + 1, p.passes, p.shooting),
+            (passes, passes, false),
+            "{p:?}"
+        );
+        assert_eq!(p.emitted, passes as u64 * PHOTONS as u64, "{p:?}");
+        assert!(p.stored > 0);
         assert_same_image(&m.master.film(job).unwrap(), &local);
         // The maps went out as assets (at least one worker fetched each pass's).
         let after: u64 = workers

@@ -394,6 +394,9 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
         if let Some(a) = &j.adaptive {
             let _ = writeln!(s, "      {}", adaptive_words(a));
         }
+        if let Some(p) = &j.photons {
+            let _ = writeln!(s, "      {}", photon_words(p));
+        }
     }
     s.push('\n');
     s.push_str(&format_nodes(r));
@@ -405,6 +408,20 @@ pub(crate) fn adaptive_words(a: &rayfarm_core::adaptive::Progress) -> String {
     format!(
         "adaptive to {}: pass {}, {}–{} spp (cap {}), {}/{} tiles converged, {} capped",
         a.target_error, a.pass, a.spp_min, a.spp_max, a.max_spp, a.converged, a.tiles, a.capped
+    )
+}
+
+/// A photon job's passes in words: `photon pass 3 of 16, shooting (20000 paths a pass);
+/// 40000 paths shot, 81234 photons stored`.
+pub(crate) fn photon_words(p: &rayfarm_protocol::PhotonProgress) -> String {
+    format!(
+        "photon pass {} of {}, {} ({} paths a pass); {} paths shot, {} photons stored",
+        p.pass + 1,
+        p.passes,
+        if p.shooting { "shooting" } else { "gathering" },
+        p.photons_per_pass,
+        p.emitted,
+        p.stored
     )
 }
 
@@ -519,6 +536,7 @@ mod tests {
             estimated_error,
             adaptive: None,
             recovery: None,
+            photons: None,
         }
     }
 
@@ -542,6 +560,26 @@ mod tests {
             "{table}"
         );
         assert!(lines[2].trim_end().ends_with('-'), "{table}");
+        let photon = StatusReport {
+            jobs: vec![JobStatus {
+                photons: Some(rayfarm_protocol::PhotonProgress {
+                    pass: 2,
+                    passes: 16,
+                    shooting: true,
+                    photons_per_pass: 20_000,
+                    emitted: 40_000,
+                    stored: 81_234,
+                }),
+                ..job(None)
+            }],
+            nodes: vec![],
+        };
+        let photon_table = format_status(&photon);
+        assert!(
+            photon_table.lines().nth(2).unwrap().trim()
+                == "photon pass 3 of 16, shooting (20000 paths a pass); 40000 paths shot, 81234 photons stored",
+            "{photon_table}"
+        );
         // The columns line up under their heads.
         let at = |line: &str, word: &str| line.find(word).unwrap_or(usize::MAX);
         assert_eq!(at(lines[1], "cornell-box"), at(lines[0], "NAME"), "{table}");
