@@ -48,6 +48,40 @@ fn check_recovery(done: &JobStatus, before: u32, leases: u32) -> Recovery {
     r
 }
 
+/// Two workers, one thread each, slowed so that a job outlasts a kill.
+fn slow_workers(addr: &str, dir: &std::path::Path) -> Vec<TestWorker> {
+    (0..2)
+        .map(|i| {
+            TestWorker::start_with(
+                addr,
+                &format!("w{i}"),
+                1,
+                Arc::new(CoreRenderer),
+                &dir.join(format!("cache{i}")),
+                |c| c.cpu_limit = 30,
+            )
+        })
+        .collect()
+}
+
+/// Waits for `job` to be done on the master at `addr`, checks that its image is
+/// `local`, and drains the workers.
+async fn finish(
+    addr: &str,
+    job: rayfarm_protocol::JobId,
+    dir: &std::path::Path,
+    local: &Film,
+    workers: Vec<TestWorker>,
+) {
+    let done = wait_status(addr, job, "finished", |j| j.state.is_final()).await;
+    assert_eq!(done.state, JobState::Done, "{done:?}");
+    let exr = fetch_exr(addr, job, dir).await;
+    assert_exr_is_film(&exr, local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+}
+
 /// Kills the master once `before` buckets are merged; returns how many were merged at
 /// the last look, and the master restarted on the same dir and port.
 async fn kill_and_restart(
@@ -83,19 +117,7 @@ async fn a_master_killed_mid_job_resumes_it_and_the_image_is_bit_identical() {
     let sub = cornell(16, (64, 64), Split::Pixels, 64);
     let local = local_film(&sub);
     let job = submit(&m.addr, sub).await;
-    // Two workers, one thread each, slowed so that the job outlasts the kill.
-    let workers: Vec<TestWorker> = (0..2)
-        .map(|i| {
-            TestWorker::start_with(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                Arc::new(CoreRenderer),
-                &dir.path().join(format!("cache{i}")),
-                |c| c.cpu_limit = 30,
-            )
-        })
-        .collect();
+    let workers = slow_workers(&m.addr, dir.path());
     let (before, m2) = kill_and_restart(&mut m, &data, job, 16, || {}).await;
     let done = wait_status(&m2.addr, job, "finished", |j| j.state.is_final()).await;
     // Two workers × (1 thread + 1 prefetch) leases at most.
@@ -141,18 +163,7 @@ async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_im
     rayfarm_master::submission::make_adaptive(&mut sub, 0.15, Some(64));
     let (local, _) = rayfarm_tests::local_adaptive(&sub);
     let job = submit(&m.addr, sub).await;
-    let workers: Vec<TestWorker> = (0..2)
-        .map(|i| {
-            TestWorker::start_with(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                Arc::new(CoreRenderer),
-                &dir.path().join(format!("cache{i}")),
-                |c| c.cpu_limit = 30,
-            )
-        })
-        .collect();
+    let workers = slow_workers(&m.addr, dir.path());
     // Into the second pass (9 tiles, one bucket each a pass), then killed.
     let seen = wait_status(&m.addr, job, "in its second pass", |j| {
         j.adaptive.is_some_and(|a| a.pass >= 2) && j.buckets_done > 9
@@ -168,13 +179,7 @@ async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_im
         resumed.adaptive.is_some_and(|a| a.pass >= pass) && r.blocks_recovered >= 9,
         "restarted instead of resumed: {resumed:?}"
     );
-    let done = wait_status(&m2.addr, job, "finished", |j| j.state.is_final()).await;
-    assert_eq!(done.state, JobState::Done, "{done:?}");
-    let exr = fetch_exr(&m2.addr, job, dir.path()).await;
-    assert_exr_is_film(&exr, &local);
-    for w in workers {
-        w.drain().await.unwrap();
-    }
+    finish(&m2.addr, job, dir.path(), &local, workers).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -191,18 +196,7 @@ async fn a_photon_job_killed_mid_pass_shoots_that_pass_again_and_gives_the_local
     });
     let local = local_film(&sub);
     let job = submit(&m.addr, sub).await;
-    let workers: Vec<TestWorker> = (0..2)
-        .map(|i| {
-            TestWorker::start_with(
-                &m.addr,
-                &format!("w{i}"),
-                1,
-                Arc::new(CoreRenderer),
-                &dir.path().join(format!("cache{i}")),
-                |c| c.cpu_limit = 30,
-            )
-        })
-        .collect();
+    let workers = slow_workers(&m.addr, dir.path());
     // Into the third pass, then killed.
     let (before, m2) = kill_and_restart(&mut m, &data, job, 15, || {}).await;
     let resumed = wait_status(&m2.addr, job, "back", |j| j.recovery.is_some()).await;
@@ -211,13 +205,7 @@ async fn a_photon_job_killed_mid_pass_shoots_that_pass_again_and_gives_the_local
         r.blocks_recovered >= 8,
         "its gathered passes were not kept ({before} buckets before the kill): {r:?}"
     );
-    let done = wait_status(&m2.addr, job, "finished", |j| j.state.is_final()).await;
-    assert_eq!(done.state, JobState::Done, "{done:?}");
-    let exr = fetch_exr(&m2.addr, job, dir.path()).await;
-    assert_exr_is_film(&exr, &local);
-    for w in workers {
-        w.drain().await.unwrap();
-    }
+    finish(&m2.addr, job, dir.path(), &local, workers).await;
 }
 
 /// The fake renderer's image of `sub`, rendered in one piece.

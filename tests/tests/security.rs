@@ -398,6 +398,23 @@ async fn the_total_cap_refuses_below_the_per_address_cap() {
     m.stop().await;
 }
 
+/// Starts a worker with `pin` (or none) and returns why it stopped; it must stop.
+async fn why_a_worker_stops(
+    addr: &str,
+    cache: &std::path::Path,
+    pin: Option<rayfarm_protocol::tls::Pin>,
+) -> String {
+    let w = TestWorker::start_with(
+        addr,
+        "stops",
+        1,
+        Arc::new(FakeRenderer::default()),
+        cache,
+        |cfg| cfg.tls_pin = pin,
+    );
+    w.exit().await.unwrap_err().to_string()
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() {
     use rayfarm_protocol::tls::Pin;
@@ -424,29 +441,13 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
         "{err}"
     );
     let cache = tempfile::tempdir().unwrap();
-    let stranger = TestWorker::start_with(
-        &m.addr,
-        "wrong-pin",
-        1,
-        Arc::new(FakeRenderer::default()),
-        &cache.path().join("x"),
-        |cfg| cfg.tls_pin = Some(wrong),
-    );
-    let err = stranger.exit().await.unwrap_err().to_string();
+    let err = why_a_worker_stops(&m.addr, &cache.path().join("x"), Some(wrong)).await;
     assert!(
         err.starts_with("TLS to ") && err.contains("not the pinned"),
         "{err}"
     );
     // A worker without the pin stops, saying why, instead of retrying for ever.
-    let plain = TestWorker::start_with(
-        &m.addr,
-        "no-pin",
-        1,
-        Arc::new(FakeRenderer::default()),
-        &cache.path().join("p"),
-        |cfg| cfg.tls_pin = None,
-    );
-    let err = plain.exit().await.unwrap_err().to_string();
+    let err = why_a_worker_stops(&m.addr, &cache.path().join("p"), None).await;
     assert!(err.contains("this master speaks TLS only"), "{err}");
 
     // With the pin, a worker renders and a client submits, watches and fetches.
@@ -493,15 +494,7 @@ async fn a_tls_peer_of_a_plain_master_is_told_it_has_no_tls_and_the_master_serve
         "{err}"
     );
     let cache = tempfile::tempdir().unwrap();
-    let w = TestWorker::start_with(
-        &m.addr,
-        "pinned",
-        1,
-        Arc::new(FakeRenderer::default()),
-        &cache.path().join("w"),
-        |cfg| cfg.tls_pin = Some(pin),
-    );
-    let err = w.exit().await.unwrap_err().to_string();
+    let err = why_a_worker_stops(&m.addr, cache.path(), Some(pin)).await;
     assert!(err.contains("the master does not speak TLS"), "{err}");
     // Plain peers are served as before.
     let _c = client(&m.addr).await;

@@ -403,44 +403,21 @@ mod tests {
         w: rayfarm_protocol::WorkerId,
         rx: &mut mpsc::UnboundedReceiver<MasterToWorker>,
     ) -> LeaseId {
-        let mut last = None;
-        loop {
-            let mut got = assigned(rx);
-            if got.is_empty() {
-                // The worker asks again, as its prefetch empties.
-                st.on_worker_message(w, W::Request { count: 4 });
-                got = assigned(rx);
-            }
-            if got.is_empty() {
-                break;
-            }
-            for (lease, bucket) in got {
-                let block = render(st, job, &bucket);
-                let done = W::BlockDone {
-                    lease,
-                    epoch: 1,
-                    job,
-                    block,
-                    render_ns: 1,
-                };
-                assert_eq!(st.on_worker_message(w, done), super::super::Reply::Continue);
-                last = Some(lease);
-            }
-        }
+        let leases = drive(st, (job, w, 1), rx, usize::MAX);
         assert!(st.to_write.contains(&job), "{job} did not finish");
-        last.expect("leases were granted")
+        *leases.last().expect("leases were granted")
     }
 
-    /// Renders what `w` is given, under `epoch`, until `job` is finished or `limit`
-    /// blocks are back; returns how many came back.
+    /// Renders what `w` is given (asking for more as its prefetch empties), under
+    /// `epoch`, until nothing more comes or `limit` blocks are back; returns their leases.
     fn drive(
         st: &mut State,
         (job, w, epoch): (JobId, rayfarm_protocol::WorkerId, u64),
         rx: &mut mpsc::UnboundedReceiver<MasterToWorker>,
         limit: usize,
-    ) -> usize {
-        let mut n = 0;
-        while n < limit {
+    ) -> Vec<LeaseId> {
+        let mut done = Vec::new();
+        while done.len() < limit {
             let mut got = assigned(rx);
             if got.is_empty() {
                 st.on_worker_message(w, W::Request { count: 4 });
@@ -449,20 +426,20 @@ mod tests {
             if got.is_empty() {
                 break;
             }
-            for (lease, bucket) in got.into_iter().take(limit - n) {
+            for (lease, bucket) in got.into_iter().take(limit - done.len()) {
                 let block = render(st, job, &bucket);
-                let done = W::BlockDone {
+                let msg = W::BlockDone {
                     lease,
                     epoch,
                     job,
                     block,
                     render_ns: 1,
                 };
-                assert_eq!(st.on_worker_message(w, done), super::super::Reply::Continue);
-                n += 1;
+                assert_eq!(st.on_worker_message(w, msg), super::super::Reply::Continue);
+                done.push(lease);
             }
         }
-        n
+        done
     }
 
     #[test]
@@ -496,7 +473,10 @@ mod tests {
         let b = st.submit(sub, assets);
         let first = st.jobs[&b].buckets as usize;
         let (w, mut rx) = worker(&mut st, 4);
-        assert_eq!(drive(&mut st, (b, w, 1), &mut rx, first + 1), first + 1);
+        assert_eq!(
+            drive(&mut st, (b, w, 1), &mut rx, first + 1).len(),
+            first + 1
+        );
         assert_eq!(st.jobs[&b].adaptive.as_ref().unwrap().pass(), 2);
         let second = st.jobs[&b].buckets as usize - first;
         st.flush();
