@@ -26,9 +26,9 @@
 //! the committed blocks, and its plan goes on from where it stood, so the job ends with
 //! the image an unbroken run gives. A photon job's latest pass is journalled
 //! ([`Record::PhotonPass`]): recovery shoots that pass again (the same photons, so the
-//! same map) and gathers what of it was not committed. Jobs of either kind journalled
-//! before format 3 are reset ([`Record::JobReset`]) and planned from their first pass
-//! (the same image, more work).
+//! same map) and gathers what of it was not committed. A job with neither record (a
+//! journal cut before its first) is reset ([`Record::JobReset`]) and planned from its
+//! first pass (the same image, more work).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -459,18 +459,14 @@ pub(crate) struct Recovered {
 /// Shape of what `DATA_DIR` holds (journal records, checkpoints), kept in
 /// `DATA_DIR/format`. Bumped whenever either changes: a record of another shape would
 /// otherwise read as a torn journal and be cut. 2: a pixel's sums count its rays.
-/// 3: [`Record::PassPlanned`] (an adaptive job's plan).
+/// 3: jobs' passes ([`Record::PassPlanned`], [`Record::PhotonPass`]) and their
+/// submission time (`JobMeta::submitted_ms`, which a format-2 record lacks: postcard
+/// would not decode it, and the journal would be cut there).
 pub(crate) const DATA_FORMAT: u32 = 3;
 
-/// Formats this master reads and brings up to [`DATA_FORMAT`] as it opens them: their
-/// records are a subset of the current ones.
-const UPGRADES_FROM: &[u32] = &[2];
-
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
-/// no journal yet, and rewriting it in one of a format it upgrades from (a master that
-/// wrote that format refuses the directory from then on, by name). A data dir of another
-/// format (or of format 1, which had no such file) is refused by name, before anything
-/// in it is read or cut.
+/// no journal yet. A data dir of another format (or of format 1, which had no such file)
+/// is refused by name, before anything in it is read or cut.
 fn check_format(data_dir: &Path) -> Result<(), String> {
     let path = data_dir.join("format");
     let refuse = |file: &Path, found: &str| {
@@ -480,21 +476,9 @@ fn check_format(data_dir: &Path) -> Result<(), String> {
             file.display()
         )
     };
-    let tmp = path.with_extension("tmp");
-    let write = || -> std::io::Result<()> {
-        std::fs::write(&tmp, format!("{DATA_FORMAT}\n"))?;
-        std::fs::File::open(&tmp)?.sync_all()?;
-        std::fs::rename(&tmp, &path)?;
-        crate::journal::sync_dir(data_dir)
-    };
-    let write = || write().map_err(|e| format!("{}: {e}", path.display()));
     match std::fs::read_to_string(&path) {
         Ok(s) => match s.trim().parse::<u32>() {
             Ok(DATA_FORMAT) => Ok(()),
-            Ok(n) if UPGRADES_FROM.contains(&n) => {
-                tracing::info!(path = %path.display(), from = n, to = DATA_FORMAT, "data dir upgraded");
-                write()
-            }
             Ok(n) => Err(refuse(&path, &format!("format {n}"))),
             Err(e) => Err(format!("{}: {e}", path.display())),
         },
@@ -503,7 +487,14 @@ fn check_format(data_dir: &Path) -> Result<(), String> {
             if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) {
                 return Err(refuse(&journal, "format 1 (no format file beside it)"));
             }
-            write()
+            let tmp = path.with_extension("tmp");
+            let write = || -> std::io::Result<()> {
+                std::fs::write(&tmp, format!("{DATA_FORMAT}\n"))?;
+                std::fs::File::open(&tmp)?.sync_all()?;
+                std::fs::rename(&tmp, &path)?;
+                crate::journal::sync_dir(data_dir)
+            };
+            write().map_err(|e| format!("{}: {e}", path.display()))
         }
         Err(e) => Err(format!("{}: {e}", path.display())),
     }
@@ -805,7 +796,7 @@ mod tests {
         assert_eq!(remaining(&buckets, &[b(0, 0, 8, 10, 0)], &cuts), vec![]);
     }
     #[test]
-    fn a_data_dir_of_another_format_is_refused_by_name_and_left_alone_and_format_2_is_upgraded() {
+    fn a_data_dir_of_another_format_is_refused_by_name_and_left_alone() {
         let dir = std::env::temp_dir().join(format!("rayfarm-format-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
@@ -813,18 +804,19 @@ mod tests {
         check_format(&dir).unwrap();
         assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "3\n");
         check_format(&dir).unwrap();
-        // Format 2 (no planned passes): read, and marked 3 from then on.
-        std::fs::write(dir.join("format"), "2\n").unwrap();
-        check_format(&dir).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "3\n");
-        // Another format: refused, naming the dir and both formats.
-        std::fs::write(dir.join("format"), "4\n").unwrap();
-        let e = check_format(&dir).unwrap_err();
-        assert!(
-            e.contains(&dir.display().to_string()) && e.contains("format 4"),
-            "{e}"
-        );
-        assert!(e.contains("reads format 3"), "{e}");
+        // Another format (the last one's, or a later one's): refused, naming the dir and
+        // both formats, and left as it is.
+        for other in ["2\n", "4\n"] {
+            std::fs::write(dir.join("format"), other).unwrap();
+            let e = check_format(&dir).unwrap_err();
+            assert!(
+                e.contains(&dir.display().to_string())
+                    && e.contains(&format!("format {}", other.trim())),
+                "{e}"
+            );
+            assert!(e.contains("reads format 3"), "{e}");
+            assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), other);
+        }
         // Format 1: a journal and no format file; the journal is not touched.
         std::fs::remove_file(dir.join("format")).unwrap();
         std::fs::write(dir.join("journal"), b"old records").unwrap();

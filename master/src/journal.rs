@@ -90,8 +90,7 @@ pub enum Record {
         block: PixelBlock,
     },
     /// A job's film and committed blocks so far are void (an adaptive or photon job
-    /// journalled before format 3, which kept no passes, restarted); what follows starts
-    /// from black.
+    /// whose journal kept none of its passes restarted); what follows starts from black.
     JobReset {
         /// The job.
         job: JobId,

@@ -388,6 +388,10 @@ async fn serve(shared: Arc<Shared>, mut socket: TcpStream, peer: SocketAddr) -> 
         (None, false) => Box::new(socket),
         (None, true) => {
             tracing::warn!(%peer, "refused: a TLS hello, and this master has TLS off");
+            // Its hello read first, as `answer` does, so that closing does not reset the
+            // alert away.
+            let mut hello = [0u8; 16 << 10];
+            let _ = tokio::time::timeout(Duration::from_secs(1), socket.read(&mut hello)).await;
             let _ = socket.write_all(&NO_TLS_HERE).await;
             let _ = socket.shutdown().await;
             return Err("refused: TLS, which is off here".into());

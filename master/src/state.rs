@@ -388,7 +388,11 @@ impl State {
             assets: assets.clone(),
         };
         let buckets = self.queue(id, sub, assets, None);
-        let planned = self.pass_planned(id, &buckets);
+        let planned = self
+            .writer
+            .is_some()
+            .then(|| self.pass_planned(id, &buckets))
+            .flatten();
         let j = &self.jobs[&id];
         let meta = JobMeta {
             job: id,
@@ -450,6 +454,16 @@ impl State {
         let p = j.photons.as_ref()?;
         (p.stage == crate::photon::Stage::Shooting)
             .then_some(Record::PhotonPass { job, pass: p.pass })
+    }
+
+    /// Journals [`State::pass_planned`] (when there is a journal: else the plan is not
+    /// even copied).
+    fn journal_pass(&self, job: JobId, buckets: &[Bucket]) {
+        if self.writer.is_some()
+            && let Some(r) = self.pass_planned(job, buckets)
+        {
+            self.journal(r);
+        }
     }
 
     /// Makes job `id` of `sub` with its first buckets, for [`State::schedule`] to start
@@ -788,9 +802,7 @@ impl State {
         tracing::debug!(%job, pass = stage.pass, stage = ?stage.stage, buckets = buckets.len(), "photon stage");
         j.buckets += buckets.len() as u32;
         // A new pass, before any of its gather blocks: recovery resumes from it.
-        if let Some(r) = self.pass_planned(job, &buckets) {
-            self.journal(r);
-        }
+        self.journal_pass(job, &buckets);
         self.sched.extend_job(job, buckets, now).is_some()
     }
 
@@ -1039,9 +1051,7 @@ impl State {
             capped = progress.capped, tiles = progress.tiles, spp_max = progress.spp_max,
             "adaptive pass");
         // Before any of its blocks: recovery resumes from the latest pass journalled.
-        if let Some(r) = self.pass_planned(job, &buckets) {
-            self.journal(r);
-        }
+        self.journal_pass(job, &buckets);
         self.sched.extend_job(job, buckets, now).is_some()
     }
 

@@ -61,8 +61,8 @@ impl State {
     }
 
     /// Puts one recovered job back; returns the records that reset it and plan its first
-    /// pass again if it must start over (an adaptive or photon job journalled before
-    /// format 3, which kept no passes). Its writer shadow goes into `shadows`.
+    /// pass again if it must start over (an adaptive or photon job whose journal kept
+    /// none of its passes: cut before the first). Its writer shadow goes into `shadows`.
     fn restore(
         &mut self,
         rj: RecoveredJob,
@@ -146,8 +146,8 @@ impl State {
             _ => None,
         };
         if m.adaptive && rj.plan.is_none() && photons.is_none() {
-            // Journalled before format 3, which kept no passes: start over (the same
-            // image, more work).
+            // No pass of it journalled (the journal was cut before its first): start
+            // over (the same image, more work).
             let mut sub = sub;
             sub.assets = Vec::new();
             let first = self.queue(id, sub, assets, None);
@@ -339,8 +339,8 @@ mod tests {
         assert_eq!(j.recovery.in_flight, 6);
         let status = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
         assert_eq!(status.buckets_done, 10);
-        // Its time counts from its submission, not from the restart.
-        // (to the millisecond it is journalled in).
+        // Its time counts from its submission (journalled to the millisecond), not from
+        // the restart.
         assert!(
             status.elapsed_s > elapsed - 2e-3 && elapsed >= 0.02,
             "{status:?}"
