@@ -4,7 +4,8 @@
 //! restarted on its data dir and port. The image is bit-identical to a clean render,
 //! and the run prints how much work was done twice.
 //!
-//! The short run is part of the suite (well under a minute); the long one is
+//! The short runs (a uniform job, and an adaptive one killed in its second pass or later)
+//! are part of the suite (well under a minute each); the long one is
 //! `cargo test -p rayfarm-tests --test chaos -- --ignored --nocapture`. `CHAOS_SEED`
 //! replays a run.
 
@@ -45,6 +46,9 @@ struct Run {
     cpu_limit: u32,
     /// Longest the run may take.
     limit: Duration,
+    /// An adaptive job instead (target error, max spp; `spp` and `buckets` unused),
+    /// with the master killed in its second pass or later instead of at `restart_at`.
+    adaptive: Option<(f64, u32)>,
 }
 
 async fn chaos(run: Run) {
@@ -66,8 +70,14 @@ async fn chaos(run: Run) {
     let proxy = Proxy::start(&master.addr).await;
     // Workers find the master's keys by the address they are given: the proxy's.
     rayfarm_tests::register_master(&proxy.addr, &data);
-    let sub = cornell(run.spp, run.resolution, Split::Pixels, run.buckets);
-    let clean = local_film(&sub);
+    let mut sub = cornell(run.spp, run.resolution, Split::Pixels, run.buckets);
+    let clean = match run.adaptive {
+        Some((target, max_spp)) => {
+            rayfarm_master::submission::make_adaptive(&mut sub, target, Some(max_spp));
+            rayfarm_tests::local_adaptive(&sub).0
+        }
+        None => local_film(&sub),
+    };
     let job = submit(&master.addr, sub).await;
     let cache = |i: usize| dir.path().join(format!("cache{i}"));
     let spawn = |i: usize| {
@@ -95,7 +105,11 @@ async fn chaos(run: Run) {
             if j.state.is_final() {
                 break j.clone();
             }
-            if !restarted && j.progress >= run.restart_at {
+            let due = match run.adaptive {
+                Some(_) => j.adaptive.is_some_and(|a| a.pass >= 2),
+                None => j.progress >= run.restart_at,
+            };
+            if !restarted && due {
                 master.kill9();
                 println!(
                     "master killed at {:.0}% ({} buckets merged)",
@@ -137,6 +151,8 @@ async fn chaos(run: Run) {
     assert_eq!(done.samples_done, done.samples_total, "{done:?}");
     let r = done.recovery.expect("the restart is accounted for");
     assert_eq!(r.restarts, 1);
+    // An adaptive job resumed its pass: it did not start over from black.
+    assert!(run.adaptive.is_none() || r.blocks_recovered > 0, "{r:?}");
     let exr = fetch_exr(&master.addr, job, dir.path()).await;
     assert_exr_is_film(&exr, &clean);
     let pct = |n: u64| 100.0 * n as f64 / done.samples_total.max(1) as f64;
@@ -178,6 +194,22 @@ async fn a_short_chaos_run_renders_the_clean_image() {
         restart_at: 0.4,
         cpu_limit: 20,
         limit: Duration::from_secs(50),
+        adaptive: None,
+    })
+    .await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_short_adaptive_chaos_run_resumes_its_pass_and_renders_the_clean_image() {
+    chaos(Run {
+        resolution: (128, 128),
+        spp: 16,
+        buckets: 0,
+        workers: 3,
+        restart_at: 0.0,
+        cpu_limit: 20,
+        limit: Duration::from_secs(50),
+        adaptive: Some((0.1, 128)),
     })
     .await;
 }
@@ -193,6 +225,7 @@ async fn a_long_chaos_run_renders_the_clean_image() {
         restart_at: 0.5,
         cpu_limit: 20,
         limit: Duration::from_secs(900),
+        adaptive: None,
     })
     .await;
 }

@@ -101,8 +101,11 @@ impl LazyMaps {
     fn get(&self) -> Arc<PassMaps> {
         self.built
             .get_or_init(|| {
-                let photons = std::mem::take(&mut *lock(&self.photons));
-                Arc::new(PassMaps::build(&self.setup, self.pass, &photons))
+                let mut photons = lock(&self.photons);
+                let maps = Arc::new(PassMaps::build(&self.setup, self.pass, &photons));
+                // Let go only once gridded: a build that panicked leaves them for the next.
+                *photons = Vec::new();
+                maps
             })
             .clone()
     }
