@@ -364,7 +364,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:>4}  {:<24} {:<9} {:>6}  {:<7} {:>13}  {:>10} {:>9}  {:<18}",
+        "{:>4}  {:<24} {:<9} {:>6}  {:<7} {:>13}  {:>10} {:>9} {:>9}  {:<18}",
         "JOB",
         "NAME",
         "STATE",
@@ -373,12 +373,13 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
         "BUCKETS",
         "Msamples/s",
         "TIME s",
+        "LEFT s",
         "EST. ERROR (95%)"
     );
     for j in &r.jobs {
         let _ = writeln!(
             s,
-            "{:>4}  {:<24} {:<9} {:>5.1}%  {:<7} {:>6}/{:<6}  {:>10.3} {:>9.2}  {}",
+            "{:>4}  {:<24} {:<9} {:>5.1}%  {:<7} {:>6}/{:<6}  {:>10.3} {:>9.2} {:>9}  {}",
             j.id,
             truncate(&j.name, 24),
             state_word(j.state),
@@ -388,6 +389,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
             j.buckets,
             j.samples_per_sec / 1e6,
             j.elapsed_s,
+            time_left(j),
             j.estimated_error
                 .map_or_else(|| "-".to_string(), |e| short_estimate(&e))
         );
@@ -401,6 +403,18 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
     s.push('\n');
     s.push_str(&format_nodes(r));
     s
+}
+
+/// A running job's time left at its rate so far: its samples to go over its samples per
+/// second, `≥` before it for an adaptive job (its later passes are not planned yet); `-`
+/// when it is not running or has no rate yet.
+fn time_left(j: &JobStatus) -> String {
+    if j.state != JobState::Running || j.samples_per_sec <= 0.0 {
+        return "-".into();
+    }
+    let left = j.samples_total.saturating_sub(j.samples_done) as f64 / j.samples_per_sec;
+    let bound = if j.adaptive.is_some() { "≥" } else { "" };
+    format!("{bound}{left:.0}")
 }
 
 /// An adaptive job's plan in words: pass, spp range, tiles stopped.
@@ -560,6 +574,26 @@ mod tests {
             "{table}"
         );
         assert!(lines[2].trim_end().ends_with('-'), "{table}");
+        // Time left: at 1.5 Msamples/s, 1.5 M samples to go take a second.
+        let running = JobStatus {
+            state: JobState::Running,
+            samples_done: 500_000,
+            samples_total: 2_000_000,
+            ..job(None)
+        };
+        assert_eq!(time_left(&running), "1");
+        assert_eq!(time_left(&job(Some(e))), "-", "a done job has none");
+        let running_table = format_status(&StatusReport {
+            jobs: vec![running],
+            nodes: vec![],
+        });
+        let first = running_table.lines().nth(1).unwrap();
+        let at = first.find("12.35").unwrap() + "12.35".len();
+        assert_eq!(
+            first[at..].split_whitespace().next(),
+            Some("1"),
+            "{running_table}"
+        );
         let photon = StatusReport {
             jobs: vec![JobStatus {
                 photons: Some(rayfarm_protocol::PhotonProgress {
