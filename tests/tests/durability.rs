@@ -164,19 +164,21 @@ async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_im
     let (local, _) = rayfarm_tests::local_adaptive(&sub);
     let job = submit(&m.addr, sub).await;
     let workers = slow_workers(&m.addr, dir.path());
-    // Into the second pass (9 tiles, one bucket each a pass), then killed.
+    // Killed once a block of the second pass is on disk: the first pass is 48 × 48 pixels
+    // at 16 spp, and status counts what is on disk (its plan, though, is the one in
+    // memory, which may be a pass ahead of the journal).
+    let first_pass = 48 * 48 * 16;
     let seen = wait_status(&m.addr, job, "in its second pass", |j| {
-        j.adaptive.is_some_and(|a| a.pass >= 2) && j.buckets_done > 9
+        j.samples_done > first_pass
     })
     .await;
     assert!(!seen.state.is_final(), "finished before the kill: {seen:?}");
-    let pass = seen.adaptive.unwrap().pass;
     m.kill9();
     let m2 = MasterProcess::spawn(MASTER, &data, &m.addr, HEARTBEAT_MS);
     let resumed = wait_status(&m2.addr, job, "back", |j| j.recovery.is_some()).await;
     let r = resumed.recovery.unwrap();
     assert!(
-        resumed.adaptive.is_some_and(|a| a.pass >= pass) && r.blocks_recovered >= 9,
+        resumed.adaptive.is_some_and(|a| a.pass >= 2) && r.samples_recovered > first_pass,
         "restarted instead of resumed: {resumed:?}"
     );
     finish(&m2.addr, job, dir.path(), &local, workers).await;
