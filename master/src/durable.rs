@@ -162,6 +162,11 @@ impl Shadow {
         }
     }
 
+    /// The buckets of its committed blocks.
+    pub(crate) fn committed_buckets(&self) -> Vec<Bucket> {
+        self.committed.iter().map(|c| c.bucket).collect()
+    }
+
     /// Applies one record of this job; false when a block does not fit the film (a
     /// journal from another job's shape: corruption).
     fn apply(&mut self, rec: &Record) -> bool {
@@ -671,7 +676,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                 .filter(|((e, _), _)| *e + 1 == epoch)
                 .map(|(_, b)| *b)
                 .collect();
-            let done: Vec<Bucket> = rj.shadow.committed.iter().map(|c| c.bucket).collect();
+            let done = rj.shadow.committed_buckets();
             // An adaptive job's earlier passes were merged whole before its latest.
             let buckets = pass.as_deref().unwrap_or(&rj.meta.buckets);
             rj.remaining = remaining(buckets, &done, &cuts);

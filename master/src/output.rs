@@ -100,22 +100,20 @@ pub(crate) fn written_summary(
     pixels: u64,
 ) -> Option<Summary> {
     let attrs = image::read_exr_attributes(&paths(data_dir, job).0).ok()?;
-    let read = |name: &str| attrs.iter().find(|(n, _)| n == name)?.1.parse::<f64>().ok();
-    let times = match (read(RENDER_SECONDS), read(ELAPSED_SECONDS)) {
+    let times = match (
+        image::attribute(&attrs, RENDER_SECONDS),
+        image::attribute(&attrs, ELAPSED_SECONDS),
+    ) {
         (Some(running_s), Some(elapsed_s)) => Some(JobTimes {
             running_s,
             elapsed_s,
         }),
         _ => None,
     };
-    let buckets = attrs.iter().find(|(n, _)| n == BUCKETS)?;
     Some(Summary {
-        buckets: buckets.1.parse().ok()?,
+        buckets: image::attribute(&attrs, BUCKETS)?,
         estimated_error: image::estimate_from_attributes(&attrs, pixels),
         times,
-        samples: attrs
-            .iter()
-            .find(|(n, _)| n == SAMPLES)
-            .and_then(|(_, v)| v.parse().ok()),
+        samples: image::attribute(&attrs, SAMPLES),
     })
 }

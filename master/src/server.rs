@@ -368,32 +368,33 @@ async fn opens_with_tls(socket: &TcpStream) -> Result<bool, String> {
     }
 }
 
-/// Reads what hello the peer sent within a second (so that closing does not reset the
-/// answer away), sends `reply` and closes.
-async fn answer<S: AsyncRead + AsyncWrite + Unpin>(mut stream: S, reply: &HelloReply) {
-    let mut hello = [0u8; HANDSHAKE_MAX_FRAME];
-    let _ = tokio::time::timeout(Duration::from_secs(1), stream.read(&mut hello)).await;
+/// Sends `reply` as a frame and closes ([`last_word`]).
+async fn answer<S: AsyncRead + AsyncWrite + Unpin>(stream: S, reply: &HelloReply) {
     if let Ok(frame) = encode_frame(reply, HANDSHAKE_MAX_FRAME) {
-        let _ = stream.write_all(&frame).await;
+        last_word(stream, &frame).await;
     }
+}
+
+/// Reads what hello the peer sent within a second (so that closing does not reset the
+/// answer away), sends `bytes` and closes.
+async fn last_word<S: AsyncRead + AsyncWrite + Unpin>(mut stream: S, bytes: &[u8]) {
+    // A TLS hello (the largest a peer sends first) fits.
+    let mut hello = [0u8; 16 << 10];
+    let _ = tokio::time::timeout(Duration::from_secs(1), stream.read(&mut hello)).await;
+    let _ = stream.write_all(bytes).await;
     let _ = stream.shutdown().await;
 }
 
 /// TLS (when on), the handshake, then the role's handler. A peer whose TLS does not
 /// match the master's is told so in terms it can read, and closed.
-async fn serve(shared: Arc<Shared>, mut socket: TcpStream, peer: SocketAddr) -> Result<(), String> {
+async fn serve(shared: Arc<Shared>, socket: TcpStream, peer: SocketAddr) -> Result<(), String> {
     let max = shared.config.max_frame;
     let tls_hello = opens_with_tls(&socket).await?;
     let stream: BoxStream = match (&shared.tls, tls_hello) {
         (None, false) => Box::new(socket),
         (None, true) => {
             tracing::warn!(%peer, "refused: a TLS hello, and this master has TLS off");
-            // Its hello read first, as `answer` does, so that closing does not reset the
-            // alert away.
-            let mut hello = [0u8; 16 << 10];
-            let _ = tokio::time::timeout(Duration::from_secs(1), socket.read(&mut hello)).await;
-            let _ = socket.write_all(&NO_TLS_HERE).await;
-            let _ = socket.shutdown().await;
+            last_word(socket, &NO_TLS_HERE).await;
             return Err("refused: TLS, which is off here".into());
         }
         (Some(_), false) => {

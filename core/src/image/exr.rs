@@ -68,17 +68,20 @@ pub fn estimate_from_attributes(
     attributes: &[(String, String)],
     pixels: u64,
 ) -> Option<ErrorEstimate> {
-    let get = |name: &str| {
-        attributes
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, v)| v.as_str())
-    };
     Some(ErrorEstimate {
-        rel_mse: get(ESTIMATED_REL_MSE)?.parse().ok()?,
+        rel_mse: attribute(attributes, ESTIMATED_REL_MSE)?,
         pixels,
-        unknown: get(ESTIMATED_UNKNOWN_PIXELS)?.parse().ok()?,
+        unknown: attribute(attributes, ESTIMATED_UNKNOWN_PIXELS)?,
     })
+}
+
+/// The text attribute `name` of [`read_exr_attributes`]' list, parsed; `None` when it is
+/// missing or does not parse.
+pub fn attribute<T: std::str::FromStr>(attributes: &[(String, String)], name: &str) -> Option<T> {
+    attributes
+        .iter()
+        .find(|(n, _)| n == name)
+        .and_then(|(_, v)| v.parse().ok())
 }
 
 /// Writes `film` to `path` as described in the module documentation.

@@ -22,7 +22,7 @@ use thiserror::Error;
 use crate::film::Film;
 
 pub use self::exr::{
-    ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta,
+    ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta, attribute,
     estimate_from_attributes, read_exr_attributes, read_exr_channel, read_exr_rgb, write_exr,
 };
 pub use self::png::{write_png, write_png_rgb8};

@@ -140,7 +140,7 @@ impl State {
         // A photon job shoots its latest pass again and gathers what of it is left.
         let photons = match (m.adaptive && rj.plan.is_none(), rj.photon_pass) {
             (true, Some(pass)) => crate::photon::PhotonJob::new(&sub.description).and_then(|p| {
-                let done: Vec<_> = rj.shadow.committed.iter().map(|c| c.bucket).collect();
+                let done = rj.shadow.committed_buckets();
                 p.resume(pass, |all| durable::remaining(all, &done, &rj.cuts))
             }),
             _ => None,
