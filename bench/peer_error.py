@@ -37,7 +37,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import paths  # noqa: E402  (bench/paths.py: conversion, reference, runners)
 
-RENDERERS = ("llvm_ad_rgb", "scalar_rgb", "rayfarm-sobol", "rayfarm-independent", "rayfarm-adaptive")
+RENDERERS = ("llvm_ad_rgb", "scalar_rgb", "rayfarm-sobol", "rayfarm-independent", "rayfarm-adaptive",
+             "rayfarm-caustics")
 
 
 def loglog_at(xs, ys, x):
@@ -75,6 +76,12 @@ def render(args, scene, renderer, spp, sdir, spec, log):
         paths.write_pbrt(spec, args.max_spp, "sobol", args.rr_depth, pbrt)
         extra = ["--target-error", str(target), "--max-spp", str(args.max_spp)]
         render_s, _, cpu = paths.rayfarm(args, pbrt, None, out, log, extra=extra)
+    elif renderer == "rayfarm-caustics":
+        # Sobol', and the caustics from progressive photon maps (`Integrator "causticpath"`).
+        pbrt = os.path.join(sdir, f"{scene}_sobol_{spp}spp.pbrt")
+        paths.write_pbrt(spec, spp, "sobol", args.rr_depth, pbrt)
+        extra = ["--integrator", "causticpath"]
+        render_s, _, cpu = paths.rayfarm(args, pbrt, spp, out, log, extra=extra)
     elif renderer.startswith("rayfarm-"):
         sampler = renderer.split("-", 1)[1]
         pbrt = os.path.join(sdir, f"{scene}_{sampler}_{spp}spp.pbrt")
@@ -119,6 +126,10 @@ def main():
                     help="rayfarm-adaptive's --target-error per spp column (as many as --spp), in the "
                          "order of ascending spp")
     ap.add_argument("--max-spp", type=int, default=4096, help="rayfarm-adaptive's --max-spp")
+    ap.add_argument("--spp-of", action="append", default=[], metavar="RENDERER=LIST",
+                    help="this renderer renders these spp instead of --spp (repeatable), e.g. "
+                         "rayfarm-caustics=32,64,128 beside llvm_ad_rgb at 512,1024,2048: each curve "
+                         "then covers its own time to the target")
     ap.add_argument("--table-only", action="store_true", help="tables from results.jsonl; no rendering")
     args = ap.parse_args()
     if args.table_only:
@@ -127,6 +138,10 @@ def main():
     renderers = args.renderers.split(",")
     spps = sorted(int(s) for s in args.spp.split(","))
     args.spp_list = spps
+    spp_of = {}
+    for item in args.spp_of:
+        name, _, values = item.partition("=")
+        spp_of[name] = sorted(int(v) for v in values.split(","))
     args.targets = [float(t) for t in args.targets.split(",")]
     if "rayfarm-adaptive" in renderers and len(args.targets) != len(spps):
         sys.exit(f"--targets has {len(args.targets)} values, --spp {len(spps)}: one target per column")
@@ -147,7 +162,7 @@ def main():
         print(f"{scene}: reference {args.ref_spp} spp, noise floor {floor:.2e}", flush=True)
         curves = {}
         for r in renderers:
-            for spp in spps:
+            for spp in spp_of.get(r, spps):
                 render_s, cpu, out = render(args, scene, r, spp, sdir, spec, log)
                 img = paths.common.read_exr(out).astype(np.float64)
                 m, _, flags = paths.check(img, ref)
@@ -159,7 +174,8 @@ def main():
                 curves.setdefault(r, []).append(row)
                 print(f"  {r:20s} {spp:5d} spp  {render_s:8.2f} s  cpu {cpu:8.2f} s  relMSE {m['relmse']:.3e}"
                       + (f"  FLAGS {flags}" if flags else ""), flush=True)
-        sections.append(scene_section(scene, floor, spps, renderers, curves, args.target))
+        columns = sorted({spp for c in curves.values() for spp in (x["spp"] for x in c)})
+        sections.append(scene_section(scene, floor, columns, renderers, curves, args.target))
     load1 = os.getloadavg()
     head = (f"{started}, {os.cpu_count()} cores, {args.threads} threads per renderer, reference {args.ref_spp} spp "
             f"(Mitsuba llvm_ad_rgb, independent); load average {load0[0]:.1f} at start, {load1[0]:.1f} at end. "
@@ -200,13 +216,15 @@ def scene_section(scene, floor, spps, renderers, curves, target):
              "| renderer | " + " | ".join(f"{s} spp" for s in spps) + " |",
              "|---|" + "---|" * len(spps)]
     for r in renderers:
-        cells = [f"{c['render_s']:.2f}, {c['cpu_s']:.2f}, {c['relmse']:.2e}"
-                 + (f" ({c['mean_spp']:.0f} spp)" if r == "rayfarm-adaptive" and c.get("mean_spp") else "")
-                 for c in curves[r]]
+        by_spp = {c["spp"]: c for c in curves[r]}
+        cells = [(f"{c['render_s']:.2f}, {c['cpu_s']:.2f}, {c['relmse']:.2e}"
+                  + (f" ({c['mean_spp']:.0f} spp)" if r == "rayfarm-adaptive" and c.get("mean_spp") else ""))
+                 if (c := by_spp.get(s)) else "–"
+                 for s in spps]
         lines.append(f"| {r} | " + " | ".join(cells) + " |")
     budget_from = "llvm_ad_rgb" if "llvm_ad_rgb" in curves else renderers[0]
     budget, budget_cpu = curves[budget_from][-1]["render_s"], curves[budget_from][-1]["cpu_s"]
-    lines += ["", f"Equal time (what {budget_from} took for {spps[-1]} spp: {budget:.2f} s wall, {budget_cpu:.2f} s "
+    lines += ["", f"Equal time (what {budget_from} took for {curves[budget_from][-1]['spp']} spp: {budget:.2f} s wall, {budget_cpu:.2f} s "
                   f"cpu), and time to relMSE {target:g} (net of the floor):", "",
               "| renderer | relMSE at equal wall time | relMSE at equal cpu time | wall s to target "
               "| cpu s to target |", "|---|---:|---:|---:|---:|"]

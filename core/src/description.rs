@@ -236,6 +236,30 @@ pub enum IntegratorKind {
     /// `"photonmap"`, a rayfarm name (pbrt-v4 has none): Jensen's photon mapping, one
     /// photon pass, caustics from a caustic map, indirect light by final gather.
     PhotonMap(PhotonDesc),
+    /// `"causticpath"`, a rayfarm name: path tracing for all light but caustics, which come
+    /// from a progressive caustic photon map, one pass per sample index with a shrinking
+    /// radius ([`crate::photon`]). Consistent, not unbiased: it converges to what `"path"`
+    /// converges to, and far faster where a caustic is seen through diffuse surfaces.
+    CausticPath(CausticDesc),
+}
+
+/// `"causticpath"`'s parameters (pbrt-v4's SPPM names).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CausticDesc {
+    /// `"float radius"`: the search radius of the first pass, in world units; `None` (not
+    /// given) means [`CausticDesc::AUTO_RADIUS`] of the scene's bounding-box diagonal.
+    pub radius: Option<f32>,
+    /// `"integer photonsperiteration"`: photon paths shot per pass; `None` (−1, the
+    /// default) means a quarter as many as the film has pixels (aimed at the shapes a
+    /// caustic begins on, nearly every one lands in the map).
+    pub photons_per_pass: Option<u32>,
+}
+
+impl CausticDesc {
+    /// The first pass's radius, as a fraction of the scene's diagonal, when none is given.
+    pub const AUTO_RADIUS: f32 = 1.0 / 200.0;
+    /// Pixels per photon path of a pass, when `photonsperiteration` is not given.
+    pub const PIXELS_PER_PHOTON: u64 = 4;
 }
 
 /// Photon-mapping parameters, with pbrt-v4's `SPPMIntegrator` names.

@@ -3,6 +3,9 @@
 //! `PathIntegrator`, except that roulette starts at the scene's `rrdepth` (default 5) and
 //! caps survival at 0.95, as Mitsuba 3's does: same expectation, less variance per sample.
 //!
+//! [`li_caustics`] is the same walk for `Integrator "causticpath"`, with the caustics from
+//! a pass's caustic photon map instead of from the emission its paths happen to meet.
+//!
 //! Owns the estimator of radiance along one camera ray. Every random decision draws
 //! from the [`PixelSampler`] in a fixed order of dimensions, so a path is a pure function
 //! of (pixel, sample index, seed). It must not know about buckets or films.
@@ -13,6 +16,8 @@ use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
 use crate::geometry::{Ray, SurfaceHit, spawn_ray, spawn_ray_between};
 use crate::light::LightSample;
+use crate::photon::PhotonMap;
+use crate::photon::gather::reflected_at;
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 
@@ -47,8 +52,46 @@ struct Vertex {
     specular: bool,
 }
 
+/// What the path did since its last non-specular scattering, for `"causticpath"`.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Tail {
+    /// Specular bounces only, since the camera.
+    FromCamera,
+    /// The last scattering was a non-delta BSDF sample.
+    Diffuse,
+    /// A non-delta sample, then one or more delta ones: emission met now is a caustic.
+    Caustic,
+}
+
 /// Estimates the radiance arriving along `ray`.
-pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut PathStats) -> Rgb {
+pub fn li(scene: &Scene, ray: Ray, sampler: &mut PixelSampler, stats: &mut PathStats) -> Rgb {
+    path(scene, ray, sampler, stats, None)
+}
+
+/// `"causticpath"`'s estimate along `ray`: [`li`], except that at every non-specular
+/// vertex the caustic map `caustics` adds the light arriving through specular bounces
+/// from lights with area, and emission that the path meets the same way (a non-delta
+/// sample, then delta ones only) is left out, since those photons carry it. Lights at
+/// infinity shoot no photons, so what reaches a path from them still counts.
+pub fn li_caustics(
+    scene: &Scene,
+    ray: Ray,
+    sampler: &mut PixelSampler,
+    caustics: &PhotonMap,
+    stats: &mut PathStats,
+) -> Rgb {
+    path(scene, ray, sampler, stats, Some(caustics))
+}
+
+#[inline(always)]
+fn path(
+    scene: &Scene,
+    mut ray: Ray,
+    sampler: &mut PixelSampler,
+    stats: &mut PathStats,
+    caustics: Option<&PhotonMap>,
+) -> Rgb {
+    let mut tail = Tail::FromCamera;
     let mut l = Rgb::ZERO;
     let mut beta = Rgb::ONE;
     let mut eta_scale = 1.0f32;
@@ -71,7 +114,9 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
             break;
         };
         let wo = -ray.d;
-        if let Some(first) = scene.shape_light[hit.shape as usize] {
+        if let Some(first) = scene.shape_light[hit.shape as usize]
+            && !(caustics.is_some() && tail == Tail::Caustic)
+        {
             let index = first + hit.prim;
             let light = &scene.lights[index as usize];
             let le = light.emitted(hit.n, wo);
@@ -123,6 +168,12 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
                 * sample_direct(
                     scene, &hit, &bsdf, &frame, wo_local, u_light, u_light2, stats, true,
                 );
+            if let Some(map) = caustics {
+                // A photon of b bounces makes a path of depth + b scattering events,
+                // which maxdepth bounds as it bounds the paths that find emission.
+                let max_bounces = scene.max_depth - depth;
+                l += beta * reflected_at(map, &hit, &bsdf, &frame, wo_local, max_bounces);
+            }
         }
 
         let uc = sampler.get_1d();
@@ -143,6 +194,11 @@ pub fn li(scene: &Scene, mut ray: Ray, sampler: &mut PixelSampler, stats: &mut P
             break;
         }
         eta_scale *= bs.eta * bs.eta;
+        tail = match (bs.specular, tail) {
+            (false, _) => Tail::Diffuse,
+            (true, Tail::FromCamera) => Tail::FromCamera,
+            (true, _) => Tail::Caustic,
+        };
         prev = Some(Vertex {
             p: hit.p,
             bsdf_pdf: bs.pdf,

@@ -65,6 +65,18 @@ impl Material {
         }
     }
 
+    /// Whether a ray meeting it can go on by a delta lobe (smooth glass and metal) or
+    /// straight through (an interface): where a caustic can begin.
+    pub fn can_scatter_specularly(&self) -> bool {
+        match self {
+            Material::Diffuse { .. } => false,
+            Material::Conductor { distrib, .. } => distrib.is_none(),
+            Material::Dielectric { .. } | Material::ThinDielectric { .. } | Material::Interface => {
+                true
+            }
+        }
+    }
+
     /// The BSDF at texture coordinates `uv`, or `None` for an interface.
     pub fn bsdf(&self, uv: Vec2, textures: &[TextureDesc]) -> Option<Bsdf> {
         Some(match self {

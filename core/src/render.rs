@@ -16,7 +16,7 @@ use std::time::Instant;
 
 use glam::Vec2;
 
-use crate::description::{IntegratorKind, SceneDescription};
+use crate::description::{CausticDesc, IntegratorKind, PhotonDesc, SceneDescription};
 use crate::film::{Bucket, Film, PixelBlock, SampleRange};
 use crate::integrator::{PathStats, li};
 use crate::photon::{Method, PassMaps, gather};
@@ -68,15 +68,37 @@ impl Overrides {
             desc.sampler.seed = s;
         }
         if let Some(name) = &self.integrator {
-            // Photon parameters survive a switch between the two photon integrators.
-            let photons = match desc.integrator.kind {
-                IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => p,
-                IntegratorKind::Path => crate::photon::DEFAULT_PHOTON_DESC,
+            // Photon parameters survive a switch between the photon integrators.
+            let (photons, caustics) = match desc.integrator.kind {
+                IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => (
+                    p,
+                    CausticDesc {
+                        radius: Some(p.radius),
+                        photons_per_pass: p.photons_per_pass,
+                    },
+                ),
+                IntegratorKind::CausticPath(c) => (
+                    PhotonDesc {
+                        radius: c
+                            .radius
+                            .unwrap_or(crate::photon::DEFAULT_PHOTON_DESC.radius),
+                        photons_per_pass: c.photons_per_pass,
+                    },
+                    c,
+                ),
+                IntegratorKind::Path => (
+                    crate::photon::DEFAULT_PHOTON_DESC,
+                    CausticDesc {
+                        radius: None,
+                        photons_per_pass: None,
+                    },
+                ),
             };
             desc.integrator.kind = match name.as_str() {
                 "path" => IntegratorKind::Path,
                 "sppm" => IntegratorKind::Sppm(photons),
                 "photonmap" => IntegratorKind::PhotonMap(photons),
+                "causticpath" => IntegratorKind::CausticPath(caustics),
                 "volpath" | "bdpt" | "mlt" | "simplepath" | "lightpath" => {
                     warnings.push(format!(
                         "integrator \"{name}\" is not implemented; using \"path\""
@@ -85,12 +107,13 @@ impl Overrides {
                 }
                 other => {
                     return Err(format!(
-                        "unknown integrator \"{other}\" (expected path, sppm or photonmap)"
+                        "unknown integrator \"{other}\" (expected path, sppm, photonmap or causticpath)"
                     ));
                 }
             };
             desc.integrator.requested =
-                (!matches!(name.as_str(), "path" | "sppm" | "photonmap")).then(|| name.clone());
+                (!matches!(name.as_str(), "path" | "sppm" | "photonmap" | "causticpath"))
+                    .then(|| name.clone());
         }
         Ok(warnings)
     }
@@ -294,6 +317,12 @@ fn render_samples(
                     (Some(Method::FinalGather), Some(m)) => {
                         gather::li_final_gather(scene, ray, &mut sampler, m, stats)
                     }
+                    (
+                        Some(Method::CausticPath),
+                        Some(PassMaps {
+                            caustic: Some(c), ..
+                        }),
+                    ) => crate::integrator::li_caustics(scene, ray, &mut sampler, c, stats),
                     _ => li(scene, ray, &mut sampler, stats),
                 };
                 let l = clamp_sample(l, scene.max_component_value);

@@ -80,6 +80,8 @@ pub struct Scene {
     pub(crate) max_component_value: Option<f32>,
     /// Photon settings; `None` for path tracing (no photon is ever shot).
     photons: Option<crate::photon::PhotonSetup>,
+    /// `"causticpath"` only: where caustic photons are aimed ([`crate::photon::aim`]).
+    pub(crate) photon_targets: Vec<crate::photon::aim::Target>,
     width: u32,
     height: u32,
     spp: u32,
@@ -223,9 +225,15 @@ impl Scene {
         if lights.is_empty() {
             warnings.push("the scene has no lights: the image will be black".into());
         }
-        let photons =
-            crate::photon::PhotonSetup::new(&desc.integrator.kind, width as u64 * height as u64);
+        let photons = crate::photon::PhotonSetup::of_scene(desc, scene_radius * 2.0);
+        let photon_targets = match photons {
+            Some(p) if p.method == crate::photon::Method::CausticPath => {
+                crate::photon::aim::targets(accel.shapes(), &shape_material, &materials)
+            }
+            _ => Vec::new(),
+        };
         Ok(Scene {
+            photon_targets,
             accel,
             textures: desc.textures.clone(),
             materials,

@@ -145,11 +145,16 @@ fn a_photon_is_a_pure_function_of_index_pass_and_seed() {
 
 #[test]
 fn photon_films_do_not_depend_on_how_the_image_is_cut() {
+    let caustic = IntegratorKind::CausticPath(CausticDesc {
+        radius: Some(0.3),
+        photons_per_pass: Some(2000),
+    });
     for kind in [
         IntegratorKind::Sppm(photons(0.3, 2000)),
         IntegratorKind::PhotonMap(photons(0.3, 2000)),
+        caustic,
     ] {
-        let desc = furnace(kind, 4);
+        let desc = furnace_with_glass(kind, 4);
         let one = render(
             &desc,
             &[Bucket {
@@ -179,4 +184,124 @@ fn photon_films_do_not_depend_on_how_the_image_is_cut() {
         assert_eq!(one.rgb(), split.rgb(), "{kind:?}");
         assert_eq!(one.rgb(), alone.rgb(), "{kind:?}");
     }
+}
+
+/// The furnace with a glass ball (radius 0.4, η 1.5) filling the view: L = 1 still, and
+/// most light reaching the walls in view comes through the glass, so a caustic estimate
+/// counted twice (photons and the paths that hit the emitter through the ball) or not at
+/// all moves the image far from 1.
+fn furnace_with_glass(kind: IntegratorKind, spp: u32) -> SceneDescription {
+    let mut desc = furnace(kind, spp);
+    desc.materials.push(MaterialDesc::Dielectric {
+        eta: 1.5,
+        roughness: Roughness {
+            u: 0.0,
+            v: 0.0,
+            remap: false,
+            distribution: Default::default(),
+        },
+    });
+    desc.shapes.push(ShapeDesc {
+        kind: ShapeKind::Sphere { radius: 0.4 },
+        world_from_object: Mat4::from_translation(Vec3::new(0.0, 0.0, 0.5)),
+        material: 1,
+        area_light: None,
+        reverse_orientation: false,
+    });
+    desc
+}
+
+#[test]
+fn caustic_paths_render_the_furnace_through_glass_at_one() {
+    let caustic = IntegratorKind::CausticPath(CausticDesc {
+        radius: Some(0.1),
+        photons_per_pass: Some(20_000),
+    });
+    let desc = furnace_with_glass(caustic, 16);
+    let film = render(&desc, &Bucket::tiled(16, 16, 8, SampleRange::all(16)));
+    let m = mean(&film);
+    // The same scene with the caustic map emptied: what the photons carry.
+    let scene = Scene::build(&desc, &AssetStore::default()).unwrap();
+    let setup = scene.photon_setup().unwrap();
+    let (photons, stats) = shoot_pass(&scene, 0, 20_000, 2);
+    let maps = PassMaps::build(&setup, 0, &photons);
+    let caustic_map = maps.caustic.as_ref().expect("a caustic map");
+    eprintln!(
+        "furnace through glass: mean {m:?}; pass 0 stored {} of {} photons, all caustic",
+        stats.stored, stats.emitted
+    );
+    assert!(photons.iter().all(|p| p.is_caustic() && !p.is_direct()));
+    assert!(maps.global.is_empty());
+    assert_eq!(caustic_map.len(), photons.len());
+    assert!(
+        stats.stored > 1000,
+        "photons reach the walls through the ball"
+    );
+    let empty = PassMaps::build(&setup, 0, &[]);
+    let block = rayfarm_core::render::render_bucket_photons(
+        &scene,
+        &Bucket {
+            rect: Rect::full(16, 16),
+            samples: SampleRange { start: 0, end: 1 },
+        },
+        &empty,
+    )
+    .unwrap()
+    .0;
+    let mut without = Film::new(16, 16);
+    without.merge(&block).unwrap();
+    let w = mean(&without);
+    eprintln!("  without photons: {w:?}");
+    // Measured 1.0071 (1.0032 at 128 spp, as the radius shrinks); without the photons
+    // 0.8235: they carry 18% of the image.
+    for c in m {
+        assert!((c - 1.0).abs() < 0.02, "{m:?}");
+    }
+    for c in w {
+        assert!(c < 0.85, "the photons carry a large share: {w:?}");
+    }
+}
+
+#[test]
+fn caustic_paths_bound_the_whole_path_by_maxdepth_as_path_tracing_does() {
+    // Seen through the ball, a wall is the third scattering event; at maxdepth 4 a photon
+    // of two bounces (in and out of the ball) would make a path of five, which path
+    // tracing never counts, and neither may the caustic map.
+    let caustic = IntegratorKind::CausticPath(CausticDesc {
+        radius: Some(0.1),
+        photons_per_pass: Some(20_000),
+    });
+    let mut desc = furnace_with_glass(caustic, 32);
+    desc.integrator.max_depth = 4;
+    let buckets = Bucket::tiled(16, 16, 8, SampleRange::all(32));
+    let c = mean(&render(&desc, &buckets));
+    desc.integrator.kind = IntegratorKind::Path;
+    let p = mean(&render(&desc, &buckets));
+    eprintln!("furnace through glass, maxdepth 4: causticpath {c:?}, path {p:?}");
+    // Measured 0.6738 against 0.6729; counting every photon instead gave 0.8033.
+    for (c, p) in c.iter().zip(p) {
+        assert!(
+            (c / p - 1.0).abs() < 0.01,
+            "causticpath {c} against path {p}"
+        );
+        assert!(p < 0.9, "maxdepth cuts the furnace short: {p}");
+    }
+}
+
+#[test]
+fn causticpath_without_glass_or_mirrors_is_path_tracing_with_no_passes() {
+    let caustic = IntegratorKind::CausticPath(CausticDesc {
+        radius: None,
+        photons_per_pass: None,
+    });
+    let desc = furnace(caustic, 4);
+    let scene = Scene::build(&desc, &AssetStore::default()).unwrap();
+    assert_eq!(scene.photon_setup(), None, "nothing to aim photons at");
+    let buckets = Bucket::tiled(16, 16, 8, SampleRange::all(4));
+    let mut path = desc.clone();
+    path.integrator.kind = IntegratorKind::Path;
+    assert_eq!(render(&desc, &buckets).rgb(), render(&path, &buckets).rgb());
+    // With the ball, it has passes.
+    let glass = Scene::build(&furnace_with_glass(caustic, 4), &AssetStore::default()).unwrap();
+    assert_eq!(glass.photon_setup().map(|s| s.passes(4)), Some(4));
 }

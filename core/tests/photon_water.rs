@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use rayfarm_core::description::{FilterDesc, FilterKind, IntegratorKind, PhotonDesc};
+use rayfarm_core::description::{CausticDesc, FilterDesc, FilterKind, IntegratorKind, PhotonDesc};
 use rayfarm_core::image::{RgbImage, read_exr_rgb, write_png_rgb8};
 use rayfarm_core::metrics::compare;
 use rayfarm_core::parse::Parsed;
@@ -57,10 +57,15 @@ fn render(
     }
     .apply(&mut desc)
     .unwrap();
-    if let (Some(p), IntegratorKind::Sppm(d) | IntegratorKind::PhotonMap(d)) =
-        (photons, &mut desc.integrator.kind)
-    {
-        *d = p;
+    match (photons, &mut desc.integrator.kind) {
+        (Some(p), IntegratorKind::Sppm(d) | IntegratorKind::PhotonMap(d)) => *d = p,
+        (Some(p), IntegratorKind::CausticPath(c)) => {
+            *c = CausticDesc {
+                radius: Some(p.radius),
+                photons_per_pass: p.photons_per_pass,
+            }
+        }
+        _ => {}
     }
     let scene = Scene::build(&desc, &parsed.assets).expect("scene builds");
     let buckets = Bucket::tiled(W, H, 16, SampleRange::all(spp));
@@ -197,6 +202,34 @@ fn sppm_lights_the_water_as_the_reference_does_and_beats_path_tracing_at_equal_t
         cs.rel_mse * 5.0 < cp.rel_mse,
         "sppm {} vs path {}",
         cs.rel_mse,
+        cp.rel_mse
+    );
+    // Path tracing with the caustics from photons: the same passes and photons as sppm.
+    let (cpath, t_c) = render(&parsed, "causticpath", passes, Some(photons));
+    save("causticpath.png", &cpath);
+    let cc = compare(&cpath, &reference).unwrap();
+    eprintln!(
+        "  causticpath: {passes} spp with {} caustic photon paths a pass in {t_c:.2} s: relMSE {:.4e}",
+        W * H,
+        cc.rel_mse
+    );
+    for (name, rect) in [("back wall", BACK_WALL), ("floor", FLOOR)] {
+        let (mr, vr) = region(&reference, rect);
+        let (mc, vc) = region(&cpath, rect);
+        let k = correlation(&vr, &vc);
+        eprintln!("    {name}: mean luminance {mc:.4} (reference {mr:.4}), correlation {k:.3}");
+        // Measured: back wall 0.1501 (+3%), correlation 0.60; floor 0.1604 (+5%), 0.92.
+        assert!(
+            (mc / mr - 1.0).abs() < 0.15,
+            "{name}: causticpath {mc} vs {mr}"
+        );
+    }
+    // Measured 3.55e-2 in 2.7 s (sppm's 1.49e-2 in 1.7 s: here nearly all light is caustic,
+    // and the path-traced rest is noisier than sppm's one density estimate).
+    assert!(
+        cc.rel_mse * 5.0 < cp.rel_mse,
+        "causticpath {} vs path {}",
+        cc.rel_mse,
         cp.rel_mse
     );
 }

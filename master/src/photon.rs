@@ -102,7 +102,9 @@ impl PhotonJob {
     /// The stages of `desc`, or `None` when it is path traced (or has no samples).
     pub fn new(desc: &SceneDescription) -> Option<Self> {
         let (w, h) = (desc.film.width, desc.film.height);
-        let setup = PhotonSetup::new(&desc.integrator.kind, w as u64 * h as u64)?;
+        // The master plans passes and photon counts; the radius (which an automatic one
+        // would need the scene's bounds for) is the workers' business.
+        let setup = PhotonSetup::of_scene(desc, f32::NAN)?;
         let spp = desc.sampler.samples_per_pixel;
         (setup.passes(spp) > 0).then_some(Self {
             setup,
@@ -261,7 +263,7 @@ mod tests {
 
     fn batch(pass: u32, start: u32, n: u32) -> Vec<u8> {
         let photons: Vec<Photon> = (start..start + n)
-            .map(|i| Photon::new(Vec3A::splat(i as f32), Vec3::ONE, Vec3A::Z, false, false))
+            .map(|i| Photon::new(Vec3A::splat(i as f32), Vec3::ONE, Vec3A::Z, false, 1))
             .collect();
         encode_photons(pass, &photons)
     }

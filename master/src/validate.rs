@@ -13,7 +13,7 @@
 
 use std::collections::BTreeSet;
 
-use rayfarm_core::description::{MaterialDesc, RgbTexture, ShapeKind, TextureDesc};
+use rayfarm_core::description::{IntegratorKind, MaterialDesc, RgbTexture, ShapeKind, TextureDesc};
 use rayfarm_core::film::{FIXED_FRAC_BITS, MAX_SAMPLE};
 use rayfarm_core::{AssetStore, MeshData, PixelBlock, SceneDescription};
 use rayfarm_protocol::Submission;
@@ -48,7 +48,7 @@ impl Default for Limits {
 }
 
 /// Most photon paths a photon-mapped job may shoot per pass: the master holds a pass's
-/// merged photons (20 bytes each, a few per path) while its map is out.
+/// merged photons (21 bytes each, a few per path) while its map is out.
 pub const MAX_PHOTONS_PER_PASS: u32 = 1 << 24;
 
 /// A submission that may not be queued; the message names the field.
@@ -115,16 +115,22 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             sub.buckets
         )));
     }
-    if let rayfarm_core::description::IntegratorKind::Sppm(p)
-    | rayfarm_core::description::IntegratorKind::PhotonMap(p) = &d.integrator.kind
-    {
-        if !(p.radius.is_finite() && p.radius > 0.0) {
+    let photons = match d.integrator.kind {
+        IntegratorKind::Path => None,
+        IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => {
+            Some((Some(p.radius), p.photons_per_pass))
+        }
+        IntegratorKind::CausticPath(c) => Some((c.radius, c.photons_per_pass)),
+    };
+    if let Some((radius, photons_per_pass)) = photons {
+        if let Some(r) = radius
+            && !(r.is_finite() && r > 0.0)
+        {
             return Err(bad(format!(
-                "integrator radius {}: must be positive and finite",
-                p.radius
+                "integrator radius {r}: must be positive and finite"
             )));
         }
-        if let Some(n) = p.photons_per_pass
+        if let Some(n) = photons_per_pass
             && (n == 0 || n > MAX_PHOTONS_PER_PASS)
         {
             return Err(bad(format!(
@@ -600,6 +606,22 @@ pub(crate) mod tests {
         assert!(e.contains("radius"), "{e}");
         let e = with(0.5, Some(MAX_PHOTONS_PER_PASS + 1)).unwrap_err().0;
         assert!(e.contains("photonsperiteration"), "{e}");
+        // causticpath: the same checks, and no radius (automatic) is fine.
+        let caustic = |radius: Option<f32>, photons_per_pass| {
+            let mut s = sample_submission();
+            s.description.integrator.kind =
+                IntegratorKind::CausticPath(rayfarm_core::description::CausticDesc {
+                    radius,
+                    photons_per_pass,
+                });
+            validate(&s, &Limits::default())
+        };
+        assert!(caustic(None, None).is_ok());
+        assert!(caustic(Some(2.0), Some(1000)).is_ok());
+        let e = caustic(Some(-1.0), None).unwrap_err().0;
+        assert!(e.contains("radius -1"), "{e}");
+        let e = caustic(None, Some(0)).unwrap_err().0;
+        assert!(e.contains("photonsperiteration 0"), "{e}");
     }
 
     #[test]

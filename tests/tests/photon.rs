@@ -1,6 +1,6 @@
 //! The photon pass across the farm: workers shoot photon buckets, the master merges them
 //! into one map per pass and hands it out by content hash before the pass's gather
-//! buckets. Three workers give the local render's image bit for bit, for both photon
+//! buckets. Three workers give the local render's image bit for bit, for the three photon
 //! integrators, and a worker lost holding photon buckets mid-pass loses nothing: they
 //! are shot again elsewhere and the image does not change.
 
@@ -9,7 +9,8 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use futures::{SinkExt, StreamExt};
-use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+use rayfarm_core::description::{CausticDesc, IntegratorKind, PhotonDesc};
+use rayfarm_core::photon::record::PHOTON_BYTES;
 use rayfarm_protocol::{MasterToWorker, NodeReport, Split, Submission, WorkerToMaster};
 use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, local_film, submit};
 use rayfarm_worker::CoreRenderer;
@@ -17,17 +18,37 @@ use rayfarm_worker::CoreRenderer;
 /// Photon paths per pass: three photon buckets of the master's 8192.
 const PHOTONS: u32 = 20_000;
 
+/// The photon integrators.
+#[derive(Clone, Copy, Debug)]
+enum Photons {
+    Sppm,
+    Jensen,
+    /// `causticpath`, on the Cornell box with spheres (`scenes/cornell-caustics.pbrt`).
+    Caustics,
+}
+
 /// Our Cornell box, 40×30 at `spp`, with a photon integrator.
-fn photon_box(spp: u32, sppm: bool) -> Submission {
-    let mut sub = cornell(spp, (40, 30), Split::Pixels, 8);
+fn photon_box(spp: u32, which: Photons) -> Submission {
     let photons = PhotonDesc {
         radius: 30.0,
         photons_per_pass: Some(PHOTONS),
     };
-    sub.description.integrator.kind = if sppm {
-        IntegratorKind::Sppm(photons)
-    } else {
-        IntegratorKind::PhotonMap(photons)
+    let mut sub = match which {
+        Photons::Sppm | Photons::Jensen => cornell(spp, (40, 30), Split::Pixels, 8),
+        Photons::Caustics => {
+            let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../scenes/cornell-caustics.pbrt");
+            rayfarm_master::submission::load(&path, Some(spp), Some((40, 30)), Split::Pixels, 8, 0)
+                .expect("cornell-caustics.pbrt loads")
+        }
+    };
+    sub.description.integrator.kind = match which {
+        Photons::Sppm => IntegratorKind::Sppm(photons),
+        Photons::Jensen => IntegratorKind::PhotonMap(photons),
+        Photons::Caustics => IntegratorKind::CausticPath(CausticDesc {
+            radius: Some(photons.radius),
+            photons_per_pass: photons.photons_per_pass,
+        }),
     };
     sub
 }
@@ -38,8 +59,12 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
     let cache = tempfile::tempdir().unwrap();
     let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
     m.wait_job_nodes(3).await;
-    for (sppm, spp, passes) in [(true, 3, 3), (false, 2, 1)] {
-        let sub = photon_box(spp, sppm);
+    for (which, spp, passes) in [
+        (Photons::Sppm, 3, 3),
+        (Photons::Jensen, 2, 1),
+        (Photons::Caustics, 3, 3),
+    ] {
+        let sub = photon_box(spp, which);
         let local = local_film(&sub);
         assert!(local.mean_rgb().iter().all(|&c| c > 0.01), "black box");
         let received: u64 = workers
@@ -49,8 +74,10 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
         let job = submit(&m.addr, sub).await;
         let status = m.wait_done(job).await;
         m.assert_exactly_once(job);
-        // Per pass: three photon buckets and the 32-pixel tiles of the gather (2 × 1).
-        assert_eq!(status.buckets, passes * (3 + 2), "{status:?}");
+        // Per pass: three photon buckets and the 32-pixel tiles of the gather (2 × 1), and
+        // the rest of any gather bucket split at the tail (the no-tail policy's).
+        assert!(status.buckets >= passes * (3 + 2), "{status:?}");
+        assert_eq!(status.buckets_done, status.buckets, "{status:?}");
         // Its status tells the passes: the last one gathered, each shot once.
         let p = status.photons.expect("a photon job reports its passes");
         assert_eq!(
@@ -67,14 +94,14 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
             .map(|w| w.stats.asset_bytes_received.load(Ordering::Relaxed))
             .sum();
         eprintln!(
-            "{} {spp} spp: {} photon passes of {PHOTONS} paths; {} map bytes fetched by 3 workers",
-            if sppm { "sppm" } else { "photonmap" },
-            passes,
+            "{which:?} {spp} spp: {passes} photon passes of {PHOTONS} paths, {} photons stored; \
+             {} map bytes fetched by 3 workers",
+            p.stored,
             after - received
         );
         assert!(
-            after - received > passes as u64 * PHOTONS as u64,
-            "no photon map was fetched: {} bytes",
+            after - received >= p.stored * PHOTON_BYTES as u64,
+            "not every pass's map was fetched: {} bytes",
             after - received
         );
     }
@@ -119,7 +146,7 @@ async fn take_photons_and_vanish(addr: &str) -> usize {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn photon_buckets_of_a_lost_worker_are_shot_again_and_the_image_is_unchanged() {
     let m = TestMaster::start(Duration::from_millis(100)).await;
-    let sub = photon_box(2, true);
+    let sub = photon_box(2, Photons::Sppm);
     let local = local_film(&sub);
     let job = submit(&m.addr, sub).await;
     assert_eq!(take_photons_and_vanish(&m.addr).await, 2);

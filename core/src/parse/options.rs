@@ -12,8 +12,8 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::state;
 use crate::description::{
-    CameraDesc, FilmDesc, FilterDesc, FilterKind, IntegratorDesc, IntegratorKind, PhotonDesc,
-    SamplerDesc, SamplerKind,
+    CameraDesc, CausticDesc, FilmDesc, FilterDesc, FilterKind, IntegratorDesc, IntegratorKind,
+    PhotonDesc, SamplerDesc, SamplerKind,
 };
 
 impl Builder {
@@ -272,8 +272,8 @@ impl Builder {
     }
 
     /// An integrator from `ty`: "path" and "volpath" (pbrt's default) are path tracing,
-    /// "sppm" and "photonmap" (a rayfarm name) photon mapping; the others map to path
-    /// tracing with a warning and `requested` set.
+    /// "sppm", "photonmap" and "causticpath" (rayfarm names) photon mapping; the others
+    /// map to path tracing with a warning and `requested` set.
     pub(crate) fn integrator_from(
         &mut self,
         ty: &str,
@@ -281,7 +281,7 @@ impl Builder {
         loc: &FileLoc,
     ) -> Result<IntegratorDesc, ParseError> {
         let requested = match ty {
-            "path" | "volpath" | "sppm" | "photonmap" => None,
+            "path" | "volpath" | "sppm" | "photonmap" | "causticpath" => None,
             "bdpt" | "mlt" | "ambientocclusion" | "aov" | "lightpath" | "randomwalk"
             | "simplepath" | "simplevolpath" | "function" => {
                 self.warn(
@@ -307,6 +307,14 @@ impl Builder {
         let kind = match ty {
             "sppm" => IntegratorKind::Sppm(photon_desc(params)?),
             "photonmap" => IntegratorKind::PhotonMap(photon_desc(params)?),
+            "causticpath" => {
+                let given = params.find("radius").is_some();
+                let d = photon_desc(params)?;
+                IntegratorKind::CausticPath(CausticDesc {
+                    radius: given.then_some(d.radius),
+                    photons_per_pass: d.photons_per_pass,
+                })
+            }
             _ => IntegratorKind::Path,
         };
         Ok(IntegratorDesc {

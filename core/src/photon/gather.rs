@@ -163,14 +163,29 @@ pub fn li_final_gather(
     l
 }
 
-/// The map's estimate of radiance reflected towards `v.wo` at `v`'s hit. Photons arriving
-/// from behind the surface (its geometric normal) do not count.
+/// The map's estimate of radiance reflected towards `v.wo` at `v`'s hit. Photons of any
+/// number of bounces count: like pbrt-v4's SPPM, `maxdepth` bounds the camera path and
+/// each photon path apart.
 fn reflected(map: &super::PhotonMap, v: &Visible) -> Rgb {
-    let side = v.frame.to_world(v.wo).dot(v.hit.n).signum();
-    map.estimate(v.hit.p, |wi| {
-        if wi.dot(v.hit.n) * side <= 0.0 {
+    reflected_at(map, &v.hit, &v.bsdf, &v.frame, v.wo, u32::MAX)
+}
+
+/// The map's estimate of radiance reflected towards `wo` (local to `frame`) at `hit`,
+/// from photons of at most `max_bounces` bounces. Photons arriving from behind the
+/// surface (its geometric normal) do not count.
+pub(crate) fn reflected_at(
+    map: &super::PhotonMap,
+    hit: &SurfaceHit,
+    bsdf: &Bsdf,
+    frame: &Frame,
+    wo: Vec3A,
+    max_bounces: u32,
+) -> Rgb {
+    let side = frame.to_world(wo).dot(hit.n).signum();
+    map.estimate(hit.p, |ph| {
+        if ph.wi.dot(hit.n) * side <= 0.0 || ph.bounces > max_bounces {
             return Rgb::ZERO;
         }
-        v.bsdf.f(v.wo, v.frame.to_local(wi))
+        bsdf.f(wo, frame.to_local(ph.wi))
     })
 }

@@ -21,6 +21,8 @@ pub struct MapPhoton {
     pub power: Rgb,
     /// Unit direction back along the photon's path.
     pub wi: Vec3A,
+    /// Scattering events between the light and here.
+    pub bounces: u32,
 }
 
 /// Photons of one pass, gridded for fixed-radius queries.
@@ -38,6 +40,10 @@ pub struct PhotonMap {
     photons: Vec<MapPhoton>,
     /// Photons emitted in the pass (stored or not): the density estimate's divisor.
     emitted: u64,
+    /// Bounds of the photons grown by the radius: a query outside finds none, unhashed
+    /// (a caustic map covers a corner of the scene, and is queried everywhere).
+    lo: Vec3A,
+    hi: Vec3A,
 }
 
 impl PhotonMap {
@@ -54,6 +60,7 @@ impl PhotonMap {
                 p: p.position(),
                 power: p.power(),
                 wi: p.wi(),
+                bounces: p.bounces(),
             })
             .collect();
         let radius = if radius.is_finite() && radius > 0.0 {
@@ -77,7 +84,8 @@ impl PhotonMap {
             MapPhoton {
                 p: Vec3A::ZERO,
                 power: Rgb::ZERO,
-                wi: Vec3A::Z
+                wi: Vec3A::Z,
+                bounces: 0,
             };
             decoded.len()
         ];
@@ -86,6 +94,10 @@ impl PhotonMap {
             placed[fill[s] as usize] = ph;
             fill[s] += 1;
         }
+        let (lo, hi) = placed.iter().fold(
+            (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
+            |(lo, hi), ph| (lo.min(ph.p), hi.max(ph.p)),
+        );
         Self {
             radius,
             inv_cell,
@@ -93,6 +105,8 @@ impl PhotonMap {
             starts,
             photons: placed,
             emitted,
+            lo: lo - Vec3A::splat(radius),
+            hi: hi + Vec3A::splat(radius),
         }
     }
 
@@ -123,7 +137,7 @@ impl PhotonMap {
 
     /// Calls `f` for every photon strictly within the radius of `p`, in a fixed order.
     pub fn for_each_within(&self, p: Vec3A, mut f: impl FnMut(&MapPhoton)) {
-        if self.photons.is_empty() {
+        if p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
             return;
         }
         let r2 = self.radius * self.radius;
@@ -155,10 +169,11 @@ impl PhotonMap {
     }
 
     /// Σ weight(photon) · power over the photons within the radius, divided by the disk
-    /// area and the photons emitted: the reflected radiance when `weight` is the BSDF.
-    pub fn estimate(&self, p: Vec3A, mut weight: impl FnMut(Vec3A) -> Rgb) -> Rgb {
+    /// area and the photons emitted: the reflected radiance when `weight` is the BSDF
+    /// along the photon's `wi` (zero for photons that must not count).
+    pub fn estimate(&self, p: Vec3A, mut weight: impl FnMut(&MapPhoton) -> Rgb) -> Rgb {
         let mut sum = Rgb::ZERO;
-        self.for_each_within(p, |ph| sum += weight(ph.wi) * ph.power);
+        self.for_each_within(p, |ph| sum += weight(ph) * ph.power);
         if sum == Rgb::ZERO {
             return sum;
         }
@@ -197,7 +212,7 @@ mod tests {
                     Vec3::splat(1.0 + i as f32),
                     Vec3A::Z,
                     false,
-                    false,
+                    1,
                 )
             })
             .collect()
@@ -213,7 +228,8 @@ mod tests {
                 let p = Vec3A::new(
                     (h & 0xffff) as f32 / 32768.0 - 1.0,
                     ((h >> 16) & 0xffff) as f32 / 32768.0 - 1.0,
-                    -0.9,
+                    // Inside the cloud's bounds, and above them by more than some radii.
+                    if q % 2 == 0 { -0.9 } else { 0.5 },
                 );
                 let mut found: Vec<u32> = Vec::new();
                 map.for_each_within(p, |ph| found.push(ph.power.x as u32));
@@ -231,7 +247,7 @@ mod tests {
 
     #[test]
     fn the_estimate_is_power_over_disk_area_and_emitted_count() {
-        let ph = Photon::new(Vec3A::ZERO, Vec3::ONE, Vec3A::Z, false, false);
+        let ph = Photon::new(Vec3A::ZERO, Vec3::ONE, Vec3A::Z, false, 1);
         let map = PhotonMap::build(&[ph, ph], 0.5, 10);
         let e = map.estimate(Vec3A::new(0.1, 0.0, 0.0), |_| Rgb::splat(0.5));
         let expect = 2.0 * 0.5 / (std::f32::consts::PI * 0.25 * 10.0);

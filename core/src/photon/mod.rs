@@ -1,6 +1,6 @@
 //! Photon mapping: photons shot from the lights, stored in a map, read by camera rays.
 //!
-//! Owns the two photon integrators and what they share. `Integrator "sppm"` renders as
+//! Owns the three photon integrators and what they share. `Integrator "sppm"` renders as
 //! *probabilistic* progressive photon mapping (Knaus & Zwicker 2011): sample index `k`
 //! of every pixel is pass `k`, which shoots its own photons and reads them with a radius
 //! that shrinks from pass to pass, `r²ₖ₊₁ = r²ₖ · (k + α) / (k + 1)` (α = 2/3, pbrt-v4's
@@ -11,22 +11,29 @@
 //! `Integrator "photonmap"` (a rayfarm name) is Jensen's: one photon pass (pass 0) read
 //! by every sample, a caustic map for light that reached a diffuse surface through
 //! specular surfaces only, a global map read by one final-gather ray per sample.
+//! `Integrator "causticpath"` (a rayfarm name) path traces all light but caustics: its
+//! passes are the progressive ones, but each shoots only caustic photons (a photon walk
+//! ends at its first non-specular scattering) and the path tracer reads them at every
+//! non-specular vertex, leaving out the emission it meets after specular bounces from
+//! there (that light is what the photons carry): [`crate::integrator::li_caustics`].
 //!
 //! A photon is a pure function of (photon index, pass, seed) ([`shoot`]); photons of a
 //! pass are kept in photon-index order, so a pass's photons, hence its maps and the
 //! image, are the same however the index range was cut and whoever shot each piece.
-//! Photons are compact from the moment they are shot ([`record`], 20 bytes), so a map
+//! Photons are compact from the moment they are shot ([`record`], 21 bytes), so a map
 //! sent over the wire is the map a local render builds.
 //!
 //! Scenes without a photon integrator shoot nothing. This module must not know about
 //! sockets or workers: the farm moves [`record::encode_photons`] bytes as an asset.
 //!
 //! # Layout
-//! - [`record`]: the 20-byte photon and the map asset's bytes.
+//! - [`aim`]: emission directions towards the shapes a caustic can begin on.
+//! - [`record`]: the 21-byte photon and the map asset's bytes.
 //! - [`shoot`]: emission and the photon random walk; photon buckets.
 //! - [`map`]: the hash grid and density estimate.
 //! - [`gather`]: the camera side of both integrators.
 
+pub mod aim;
 pub mod gather;
 pub mod map;
 pub mod record;
@@ -38,7 +45,7 @@ pub use map::PhotonMap;
 pub use record::Photon;
 pub use shoot::{ShootStats, shoot, shoot_pass};
 
-use crate::description::{IntegratorKind, PhotonDesc};
+use crate::description::{CausticDesc, IntegratorKind, PhotonDesc, SceneDescription};
 use crate::film::SampleRange;
 use crate::scene::Scene;
 
@@ -58,6 +65,8 @@ pub enum Method {
     Progressive,
     /// `"photonmap"`: one pass, caustic + global maps, final gather.
     FinalGather,
+    /// `"causticpath"`: passes as `Progressive`, a caustic map only, read by the path tracer.
+    CausticPath,
 }
 
 /// A scene's photon settings, resolved when it is built.
@@ -72,12 +81,31 @@ pub struct PhotonSetup {
 }
 
 impl PhotonSetup {
-    /// The setup for `kind` on a film of `pixels` pixels, or `None` for path tracing.
-    pub fn new(kind: &IntegratorKind, pixels: u64) -> Option<Self> {
-        let (method, d) = match kind {
+    /// The setup for `kind` on a film of `pixels` pixels in a scene whose bounding box has
+    /// diagonal `diagonal` (for `"causticpath"`'s automatic radius), or `None` for path
+    /// tracing.
+    pub fn new(kind: &IntegratorKind, pixels: u64, diagonal: f32) -> Option<Self> {
+        let (method, d, pixels) = match *kind {
             IntegratorKind::Path => return None,
-            IntegratorKind::Sppm(d) => (Method::Progressive, d),
-            IntegratorKind::PhotonMap(d) => (Method::FinalGather, d),
+            IntegratorKind::Sppm(d) => (Method::Progressive, d, pixels),
+            IntegratorKind::PhotonMap(d) => (Method::FinalGather, d, pixels),
+            IntegratorKind::CausticPath(c) => {
+                let auto = diagonal * CausticDesc::AUTO_RADIUS;
+                let radius = c.radius.unwrap_or(if auto.is_finite() && auto > 0.0 {
+                    auto
+                } else {
+                    1.0
+                });
+                let d = PhotonDesc {
+                    radius,
+                    photons_per_pass: c.photons_per_pass,
+                };
+                (
+                    Method::CausticPath,
+                    d,
+                    pixels / CausticDesc::PIXELS_PER_PHOTON,
+                )
+            }
         };
         Some(Self {
             method,
@@ -88,31 +116,48 @@ impl PhotonSetup {
         })
     }
 
+    /// The setup of the scene `desc` (bounding-box diagonal `diagonal`, which only an
+    /// automatic radius reads), or `None` for path tracing. A `"causticpath"` scene in
+    /// which no shape can begin a caustic (no smooth glass or metal, no interface) is path
+    /// traced: its caustic map would be empty, and the image is the same without passes.
+    pub fn of_scene(desc: &SceneDescription, diagonal: f32) -> Option<Self> {
+        let pixels = desc.film.width as u64 * desc.film.height as u64;
+        let setup = Self::new(&desc.integrator.kind, pixels, diagonal)?;
+        let caustics_possible = || {
+            desc.shapes.iter().any(|s| {
+                desc.materials.get(s.material as usize).is_some_and(|m| {
+                    crate::material::Material::new(m, &mut Vec::new()).can_scatter_specularly()
+                })
+            })
+        };
+        (setup.method != Method::CausticPath || caustics_possible()).then_some(setup)
+    }
+
+    /// Whether a pass is one sample index with its own radius (not Jensen's single pass).
+    fn progressive(&self) -> bool {
+        self.method != Method::FinalGather
+    }
+
     /// The photon pass that sample `index` of every pixel reads.
     pub fn pass_of_sample(&self, index: u32) -> u32 {
-        match self.method {
-            Method::Progressive => index,
-            Method::FinalGather => 0,
-        }
+        if self.progressive() { index } else { 0 }
     }
 
     /// The sample indices (of a job of `spp`) that read pass `pass`.
     pub fn samples_of_pass(&self, pass: u32, spp: u32) -> SampleRange {
-        match self.method {
-            Method::Progressive => SampleRange {
+        if self.progressive() {
+            SampleRange {
                 start: pass.min(spp),
                 end: (pass + 1).min(spp),
-            },
-            Method::FinalGather => SampleRange::all(if pass == 0 { spp } else { 0 }),
+            }
+        } else {
+            SampleRange::all(if pass == 0 { spp } else { 0 })
         }
     }
 
     /// Number of photon passes of a job of `spp` samples per pixel.
     pub fn passes(&self, spp: u32) -> u32 {
-        match self.method {
-            Method::Progressive => spp,
-            Method::FinalGather => spp.min(1),
-        }
+        if self.progressive() { spp } else { spp.min(1) }
     }
 
     /// The passes that the samples `samples` read, in order.
@@ -120,25 +165,24 @@ impl PhotonSetup {
         if samples.is_empty() {
             return 0..0;
         }
-        match self.method {
-            Method::Progressive => samples.start..samples.end,
-            Method::FinalGather => 0..1,
+        if self.progressive() {
+            samples.start..samples.end
+        } else {
+            0..1
         }
     }
 
     /// The search radius of pass `pass`: `radius` at pass 0, then Knaus & Zwicker's
     /// schedule for progressive passes; fixed for the final gather.
     pub fn radius(&self, pass: u32) -> f32 {
-        match self.method {
-            Method::FinalGather => self.radius,
-            Method::Progressive => {
-                let mut r2 = (self.radius as f64).powi(2);
-                for k in 1..=pass as u64 {
-                    r2 *= (k as f64 + ALPHA) / (k as f64 + 1.0);
-                }
-                r2.sqrt() as f32
-            }
+        if !self.progressive() {
+            return self.radius;
         }
+        let mut r2 = (self.radius as f64).powi(2);
+        for k in 1..=pass as u64 {
+            r2 *= (k as f64 + ALPHA) / (k as f64 + 1.0);
+        }
+        r2.sqrt() as f32
     }
 }
 
@@ -147,9 +191,11 @@ impl PhotonSetup {
 pub struct PassMaps {
     /// The pass.
     pub pass: u32,
-    /// Progressive: every photon but direct ones. Final gather: every photon.
+    /// Progressive: every photon but direct ones. Final gather: every photon. Caustic
+    /// paths: empty.
     pub global: PhotonMap,
-    /// Final gather only: photons that met only specular surfaces since the light.
+    /// Final gather and caustic paths: photons that met only specular surfaces since the
+    /// light (and at least one).
     pub caustic: Option<PhotonMap>,
 }
 
@@ -166,6 +212,15 @@ impl PassMaps {
             Method::FinalGather => Self {
                 pass,
                 global: PhotonMap::build(photons, r, n),
+                caustic: Some(PhotonMap::build(
+                    photons.iter().filter(|p| p.is_caustic()),
+                    r,
+                    n,
+                )),
+            },
+            Method::CausticPath => Self {
+                pass,
+                global: PhotonMap::build(&[], r, n),
                 caustic: Some(PhotonMap::build(
                     photons.iter().filter(|p| p.is_caustic()),
                     r,
@@ -205,6 +260,7 @@ mod tests {
                 photons_per_pass: None,
             }),
             64,
+            1.0,
         )
         .unwrap()
     }
@@ -221,7 +277,43 @@ mod tests {
         // r² ∝ k^(α−1) asymptotically: the area at pass 1000 over pass 100 is ≈ 10^(−1/3).
         let ratio = (s.radius(1000) / s.radius(100)).powi(2);
         assert!((ratio - 10f32.powf(-1.0 / 3.0)).abs() < 0.01, "{ratio}");
-        assert!(PhotonSetup::new(&IntegratorKind::Path, 64).is_none());
+        assert!(PhotonSetup::new(&IntegratorKind::Path, 64, 1.0).is_none());
+    }
+
+    #[test]
+    fn causticpath_passes_are_progressive_and_its_automatic_radius_follows_the_scene() {
+        let kind = |radius| {
+            IntegratorKind::CausticPath(CausticDesc {
+                radius,
+                photons_per_pass: None,
+            })
+        };
+        let auto = PhotonSetup::new(&kind(None), 64, 800.0).unwrap();
+        assert_eq!(auto.method, Method::CausticPath);
+        assert_eq!(auto.radius, 800.0 * CausticDesc::AUTO_RADIUS);
+        assert_eq!(
+            auto.photons_per_pass,
+            64 / CausticDesc::PIXELS_PER_PHOTON as u32
+        );
+        let given = PhotonSetup::new(&kind(Some(3.0)), 64, 800.0).unwrap();
+        assert_eq!(given.radius, 3.0);
+        // The master plans passes without the scene's bounds: the radius is then a stand-in.
+        assert_eq!(
+            PhotonSetup::new(&kind(None), 64, f32::NAN).unwrap().radius,
+            1.0
+        );
+        let sppm = PhotonSetup {
+            method: Method::Progressive,
+            ..given
+        };
+        for pass in [0, 1, 7, 100] {
+            assert_eq!(given.radius(pass), sppm.radius(pass));
+            assert_eq!(
+                given.samples_of_pass(pass, 64),
+                sppm.samples_of_pass(pass, 64)
+            );
+        }
+        assert_eq!(given.passes(32), 32);
     }
 
     #[test]

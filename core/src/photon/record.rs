@@ -1,10 +1,11 @@
 //! One photon as it is stored and sent: the paper's {x, y, z, R, G, B, nx, ny, nz} in
-//! 20 bytes, and the batch and map encodings built from it.
+//! 20 bytes, a 21st for its bounces, and the batch and map encodings built from it.
 //!
 //! Owns the compact form and its error: position as three f32, power as shared-exponent
 //! RGB (Ward's RGBE, rounded: each channel within 2⁻⁸ of the largest), the incident
-//! direction octahedrally mapped to 15 + 15 bits (within 1.5e-4 rad), and two flags in the
-//! spare bits. A photon is made compact when it is shot, on whatever machine, so a local
+//! direction octahedrally mapped to 15 + 15 bits (within 1.5e-4 rad), a flag in a spare
+//! bit, and the number of scattering events between the light and the landing (which
+//! `"causticpath"` needs to bound a whole path by `maxdepth`). A photon is made compact when it is shot, on whatever machine, so a local
 //! render and the farm's see the same values. It must not trace rays or build maps.
 
 use glam::{Vec2, Vec3, Vec3A};
@@ -13,12 +14,10 @@ use thiserror::Error;
 use crate::description::Rgb;
 
 /// Bytes of one photon on the wire and in a map asset.
-pub const PHOTON_BYTES: usize = 20;
+pub const PHOTON_BYTES: usize = 21;
 
 /// Flag: the photon's path met only specular surfaces since the light (Jensen's caustic map).
 const CAUSTIC: u32 = 1 << 30;
-/// Flag: the photon is the first hit after the light (direct light; SPPM skips it).
-const DIRECT: u32 = 1 << 31;
 /// Bits per octahedral coordinate.
 const OCT_BITS: u32 = 15;
 const OCT_MAX: f32 = ((1 << OCT_BITS) - 1) as f32;
@@ -30,24 +29,25 @@ pub struct Photon {
     p: [u32; 3],
     /// Power, shared-exponent RGB (see [`encode_rgbe`]).
     power: u32,
-    /// Octahedral direction towards where the photon came from (bits 0–29) and flags.
+    /// Octahedral direction towards where the photon came from (bits 0–29) and the flag.
     dir: u32,
+    /// Scattering events between the light and here (saturating).
+    bounces: u8,
 }
 
 impl Photon {
-    /// Packs a photon: `wi` (unit) points back along the photon's path.
-    pub fn new(p: Vec3A, power: Rgb, wi: Vec3A, caustic: bool, direct: bool) -> Self {
+    /// Packs a photon: `wi` (unit) points back along the photon's path, which scattered
+    /// `bounces` times since the light (0: direct light).
+    pub fn new(p: Vec3A, power: Rgb, wi: Vec3A, caustic: bool, bounces: u32) -> Self {
         let mut dir = encode_oct(wi);
         if caustic {
             dir |= CAUSTIC;
-        }
-        if direct {
-            dir |= DIRECT;
         }
         Self {
             p: [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()],
             power: encode_rgbe(power),
             dir,
+            bounces: bounces.min(u8::MAX as u32) as u8,
         }
     }
 
@@ -67,7 +67,7 @@ impl Photon {
 
     /// Unit direction back towards where the photon came from (decoded).
     pub fn wi(&self) -> Vec3A {
-        decode_oct(self.dir & !(CAUSTIC | DIRECT))
+        decode_oct(self.dir & !CAUSTIC)
     }
 
     /// Only specular surfaces lie between it and its light.
@@ -77,23 +77,30 @@ impl Photon {
 
     /// First surface hit after the light.
     pub fn is_direct(&self) -> bool {
-        self.dir & DIRECT != 0
+        self.bounces == 0
     }
 
-    /// Appends the 20-byte little-endian form.
+    /// Scattering events between the light and here (255 means at least 255).
+    pub fn bounces(&self) -> u32 {
+        self.bounces as u32
+    }
+
+    /// Appends the 21-byte little-endian form.
     pub fn write(&self, out: &mut Vec<u8>) {
         for w in [self.p[0], self.p[1], self.p[2], self.power, self.dir] {
             out.extend_from_slice(&w.to_le_bytes());
         }
+        out.push(self.bounces);
     }
 
-    /// Reads the 20-byte form.
+    /// Reads the 21-byte form.
     pub fn read(b: &[u8; PHOTON_BYTES]) -> Self {
         let w = |i: usize| u32::from_le_bytes([b[4 * i], b[4 * i + 1], b[4 * i + 2], b[4 * i + 3]]);
         Self {
             p: [w(0), w(1), w(2)],
             power: w(3),
             dir: w(4),
+            bounces: b[20],
         }
     }
 }
@@ -120,7 +127,7 @@ pub enum PhotonDecodeError {
 }
 
 const MAGIC: &[u8; 4] = b"RFPM";
-const VERSION: u8 = 1;
+const VERSION: u8 = 2;
 const HEADER: usize = 4 + 1 + 4 + 8;
 
 /// A merged pass's photons as an asset: magic, version, pass, count, then the photons in
@@ -286,21 +293,26 @@ mod tests {
     }
 
     #[test]
-    fn photons_round_trip_through_twenty_bytes_with_their_flags() {
+    fn photons_round_trip_through_twenty_one_bytes_with_their_flag_and_bounces() {
         let a = Photon::new(
             Vec3A::new(0.5, -1.25, 3.0),
             Vec3::new(1.0, 2.0, 0.5),
             Vec3A::new(0.0, 0.6, -0.8),
             true,
-            false,
+            3,
         );
-        let b = Photon::new(Vec3A::ZERO, Vec3::ONE, Vec3A::Z, false, true);
+        let b = Photon::new(Vec3A::ZERO, Vec3::ONE, Vec3A::Z, false, 0);
         let bytes = encode_photons(7, &[a, b]);
         assert_eq!(bytes.len(), HEADER + 2 * PHOTON_BYTES);
         let (pass, back) = decode_photons(&bytes).unwrap();
         assert_eq!((pass, back.as_slice()), (7, [a, b].as_slice()));
         assert!(back[0].is_caustic() && !back[0].is_direct());
         assert!(!back[1].is_caustic() && back[1].is_direct());
+        assert_eq!((back[0].bounces(), back[1].bounces()), (3, 0));
+        assert_eq!(
+            Photon::new(Vec3A::ZERO, Vec3::ONE, Vec3A::Z, true, 1000).bounces(),
+            255
+        );
         assert_eq!(back[0].position(), Vec3A::new(0.5, -1.25, 3.0));
         assert!((back[0].wi() - Vec3A::new(0.0, 0.6, -0.8)).length() < 1e-4);
         assert!(matches!(

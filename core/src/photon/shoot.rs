@@ -1,4 +1,7 @@
 //! Shooting photons: from the lights, through the scene's BSDFs, onto non-specular surfaces.
+//! For a caustic map only (`"causticpath"`), a walk stores only caustic photons and ends
+//! with its first non-specular scattering, and leaves its light aimed at the shapes where
+//! a caustic can begin ([`super::aim`]).
 //!
 //! Owns photon emission (a point and direction on a light chosen by power) and the
 //! random walk that follows, in importance transport (the radiance scaling of refraction
@@ -12,6 +15,7 @@ use std::ops::Range;
 
 use glam::{Vec2, Vec3A};
 
+use super::aim;
 use super::record::Photon;
 use crate::bsdf::{Frame, cosine_hemisphere};
 use crate::description::{Rgb, SamplerKind};
@@ -122,6 +126,11 @@ fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mu
         PHOTON_ROW,
         index,
     );
+    // A caustic map needs a photon only while its path has been specular since the light,
+    // so one is aimed at where that can begin, and its walk ends when it stops.
+    let caustics_only = scene
+        .photon_setup()
+        .is_some_and(|s| s.method == super::Method::CausticPath);
     let u_light = sampler.get_1d();
     let u_side = sampler.get_1d();
     let u_pos = sampler.get_2d();
@@ -129,9 +138,13 @@ fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mu
     let Some((light, pmf)) = scene.chooser.sample(u_light) else {
         return;
     };
-    let Some(Emitted { mut ray, mut beta }) =
-        emit(&scene.lights[light as usize], u_side, u_pos, u_dir)
-    else {
+    let light = &scene.lights[light as usize];
+    let emitted = if caustics_only {
+        emit_aimed(light, &scene.photon_targets, u_side, u_pos, u_dir)
+    } else {
+        emit(light, u_side, u_pos, u_dir)
+    };
+    let Some(Emitted { mut ray, mut beta }) = emitted else {
         return;
     };
     beta /= pmf;
@@ -156,13 +169,13 @@ fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mu
             continue;
         };
         let wo = -ray.d;
-        if !bsdf.is_specular() {
+        if !bsdf.is_specular() && (!caustics_only || (only_specular && depth > 0)) {
             out.push(Photon::new(
                 hit.p,
                 beta,
                 wo,
                 only_specular && depth > 0,
-                depth == 0,
+                depth,
             ));
             stats.stored += 1;
         }
@@ -181,6 +194,9 @@ fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mu
             break;
         }
         only_specular &= bs.specular;
+        if caustics_only && !only_specular {
+            break;
+        }
         // Roulette keeps the power of survivors near the light's (pbrt-v4's SPPM rule).
         let q = (1.0 - next.max_element() / beta.max_element()).max(0.0);
         if u_rr < q {
@@ -191,24 +207,22 @@ fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mu
     }
 }
 
-/// A photon's first ray and power from `light`, before dividing by the light's pmf.
-/// Lights at infinity (distant, environment) shoot none: their light reaches the image
-/// by next-event estimation only.
-fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted> {
-    // A cosine-weighted direction about `n` (both sides if two-sided): (direction, weight).
-    let area_dir = |n: Vec3A, two_sided: bool| -> (Vec3A, f32) {
-        let f = Frame::new(n, n.any_orthonormal_vector());
-        let mut d = f.to_world(cosine_hemisphere(u_dir));
-        let mut w = PI;
-        if two_sided {
-            if u_side < 0.5 {
-                d = -d;
-            }
-            w *= 2.0;
-        }
-        (d, w)
-    };
-    let from_surface = |p: Vec3A, n: Vec3A, d: Vec3A, err: Vec3A| spawn_ray(p, err, n, d);
+/// Where a photon leaves a light, before its direction is chosen.
+struct Origin {
+    p: Vec3A,
+    /// Bound on the rounding error of `p`.
+    err: Vec3A,
+    /// The emitting surface's normal; `None` for point and spot lights.
+    n: Option<Vec3A>,
+    two_sided: bool,
+    /// Radiance × area for a surface, intensity for a point.
+    scale: Rgb,
+}
+
+/// A point on `light` drawn by `u_pos` (uniform in area); `None` for lights at infinity
+/// (distant, environment), which shoot no photons: their light reaches the image by
+/// next-event estimation only.
+fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
     match *light {
         Light::Triangle {
             p: v,
@@ -221,12 +235,12 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
                 return None;
             }
             let (b0, b1) = uniform_triangle(u_pos);
-            let q = v[0] * b0 + v[1] * b1 + v[2] * (1.0 - b0 - b1);
-            let err = (v[0].abs() + v[1].abs() + v[2].abs()) * crate::geometry::gamma(6);
-            let (d, w) = area_dir(n, two_sided);
-            Some(Emitted {
-                ray: from_surface(q, n, d, err),
-                beta: radiance * (w * area),
+            Some(Origin {
+                p: v[0] * b0 + v[1] * b1 + v[2] * (1.0 - b0 - b1),
+                err: (v[0].abs() + v[1].abs() + v[2].abs()) * crate::geometry::gamma(6),
+                n: Some(n),
+                two_sided,
+                scale: radiance * area,
             })
         }
         Light::Disk {
@@ -241,10 +255,12 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
         } => {
             let q =
                 crate::light::disk_point(&world_from_object, height, radius, inner_radius, u_pos);
-            let (d, w) = area_dir(n, two_sided);
-            Some(Emitted {
-                ray: from_surface(q, n, d, q.abs() * crate::geometry::gamma(6)),
-                beta: radiance * (w * area),
+            Some(Origin {
+                p: q,
+                err: q.abs() * crate::geometry::gamma(6),
+                n: Some(n),
+                two_sided,
+                scale: radiance * area,
             })
         }
         Light::Sphere {
@@ -256,42 +272,122 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
         } => {
             let s = uniform_sphere(u_pos);
             let q = center + s * radius;
-            let n = if inward { -s } else { s };
-            let (d, w) = area_dir(n, two_sided);
-            Some(Emitted {
-                ray: from_surface(q, n, d, q.abs() * crate::geometry::gamma(5)),
-                beta: radiance * (w * 4.0 * PI * radius * radius),
+            Some(Origin {
+                p: q,
+                err: q.abs() * crate::geometry::gamma(5),
+                n: Some(if inward { -s } else { s }),
+                two_sided,
+                scale: radiance * (4.0 * PI * radius * radius),
             })
         }
-        Light::Point { p, intensity } => Some(Emitted {
-            ray: Ray {
-                o: p,
-                d: uniform_sphere(u_dir),
-            },
-            beta: intensity * (4.0 * PI),
-        }),
-        Light::Spot {
+        Light::Point { p, intensity } | Light::Spot { p, intensity, .. } => Some(Origin {
             p,
-            axis,
-            intensity,
-            cos_total,
-            cos_start,
-        } => {
-            // Uniform in the cone, weighted by pbrt's smooth falloff.
+            err: Vec3A::ZERO,
+            n: None,
+            two_sided: false,
+            scale: intensity,
+        }),
+        Light::Distant { .. } | Light::Infinite { .. } => None,
+    }
+}
+
+/// pbrt's smooth spotlight falloff at the cosine `cos` from the axis.
+fn spot_falloff(cos: f32, cos_total: f32, cos_start: f32) -> f32 {
+    let t = ((cos - cos_total) / (cos_start - cos_total).max(1e-6)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// The photon's first ray from `o` along `d`.
+fn leave(o: &Origin, d: Vec3A) -> Ray {
+    match o.n {
+        Some(n) => spawn_ray(o.p, o.err, n, d),
+        None => Ray { o: o.p, d },
+    }
+}
+
+/// A photon's first ray and power from `light`, before dividing by the light's pmf: a
+/// cosine-weighted direction from a surface (either side, by `u_side`, if two-sided),
+/// uniform from a point, uniform in the cone of a spot.
+fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted> {
+    let o = origin(light, u_pos)?;
+    let (d, weight) = match (o.n, light) {
+        (Some(n), _) => {
+            let f = Frame::new(n, n.any_orthonormal_vector());
+            let mut d = f.to_world(cosine_hemisphere(u_dir));
+            let mut w = PI;
+            if o.two_sided {
+                if u_side < 0.5 {
+                    d = -d;
+                }
+                w *= 2.0;
+            }
+            (d, w)
+        }
+        (
+            None,
+            &Light::Spot {
+                axis,
+                cos_total,
+                cos_start,
+                ..
+            },
+        ) => {
+            // Uniform in the cone, weighted by the falloff.
             let cos = 1.0 - u_dir.x * (1.0 - cos_total);
             let sin = (1.0 - cos * cos).max(0.0).sqrt();
             let phi = 2.0 * PI * u_dir.y;
             let f = Frame::new(axis, axis.any_orthonormal_vector());
             let d = f.to_world(Vec3A::new(sin * phi.cos(), sin * phi.sin(), cos));
-            let t = ((cos - cos_total) / (cos_start - cos_total).max(1e-6)).clamp(0.0, 1.0);
-            let falloff = t * t * (3.0 - 2.0 * t);
-            Some(Emitted {
-                ray: Ray { o: p, d },
-                beta: intensity * (falloff * 2.0 * PI * (1.0 - cos_total)),
-            })
+            let w = spot_falloff(cos, cos_total, cos_start) * 2.0 * PI * (1.0 - cos_total);
+            (d, w)
         }
-        Light::Distant { .. } | Light::Infinite { .. } => None,
+        (None, _) => (uniform_sphere(u_dir), 4.0 * PI),
+    };
+    Some(Emitted {
+        ray: leave(&o, d),
+        beta: o.scale * weight,
+    })
+}
+
+/// [`emit`] for a caustic map: the direction aimed at `targets` ([`aim::sample`], the
+/// target picked by `u_pick`), the power divided by the aimed pdf. `None` when nothing
+/// is aimed at or the light sends nothing that way.
+fn emit_aimed(
+    light: &Light,
+    targets: &[aim::Target],
+    u_pick: f32,
+    u_pos: Vec2,
+    u_dir: Vec2,
+) -> Option<Emitted> {
+    let o = origin(light, u_pos)?;
+    let (d, pdf) = aim::sample(o.p, targets, u_pick, u_dir)?;
+    // Power per unit solid angle along d.
+    let per_sr = match (o.n, light) {
+        (Some(n), _) => {
+            let cos = d.dot(n);
+            if cos <= 0.0 && !o.two_sided {
+                return None;
+            }
+            cos.abs()
+        }
+        (
+            None,
+            &Light::Spot {
+                axis,
+                cos_total,
+                cos_start,
+                ..
+            },
+        ) => spot_falloff(d.dot(axis), cos_total, cos_start),
+        (None, _) => 1.0,
+    };
+    if per_sr <= 0.0 {
+        return None;
     }
+    Some(Emitted {
+        ray: leave(&o, d),
+        beta: o.scale * (per_sr / pdf),
+    })
 }
 
 #[cfg(test)]

@@ -57,6 +57,38 @@ fn rrdepth_extension_is_read_without_warning_and_must_be_positive() {
 }
 
 #[test]
+fn causticpath_reads_the_photon_parameters_and_an_absent_radius_is_automatic() {
+    use crate::description::{CausticDesc, IntegratorKind};
+    let p = parse("Integrator \"causticpath\" \"integer maxdepth\" 7\nWorldBegin");
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+    let d = &p.description.integrator;
+    assert_eq!(
+        (d.kind, d.max_depth, d.requested.as_deref()),
+        (
+            IntegratorKind::CausticPath(CausticDesc {
+                radius: None,
+                photons_per_pass: None
+            }),
+            7,
+            None
+        )
+    );
+    let p = parse(
+        "Integrator \"causticpath\" \"float radius\" 2.5 \"integer photonsperiteration\" 1000\n\
+         WorldBegin",
+    );
+    assert_eq!(
+        p.description.integrator.kind,
+        IntegratorKind::CausticPath(CausticDesc {
+            radius: Some(2.5),
+            photons_per_pass: Some(1000)
+        })
+    );
+    let e = parse_err("Integrator \"causticpath\" \"float radius\" -1\nWorldBegin");
+    assert!(e.message.contains("radius must be positive"), "{e}");
+}
+
+#[test]
 fn media_options_and_attributes_warn() {
     let p = parse(
         "Option \"bool disablepixeljitter\" true\nColorSpace \"aces2065-1\"\nWorldBegin\n\

@@ -60,8 +60,9 @@ pub(crate) struct RenderSettings {
     /// Sampler seed.
     #[arg(long)]
     pub(crate) seed: Option<u64>,
-    /// Integrator: path, sppm (progressive photon mapping) or photonmap (photon mapping
-    /// with final gather); other pbrt names map to path with a warning.
+    /// Integrator: path, sppm (progressive photon mapping), photonmap (photon mapping
+    /// with final gather) or causticpath (path tracing with caustics from progressive
+    /// photon maps); other pbrt names map to path with a warning.
     #[arg(long)]
     pub(crate) integrator: Option<String>,
 }
