@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
-"""Error against time: rayfarm (sobol and independent sampler, and adaptive to a target error) beside
-Mitsuba 3 (llvm_ad_rgb, scalar_rgb).
+"""Error against time: rayfarm (sobol and independent sampler, adaptive to a target error, and
+`--integrator causticpath`) beside Mitsuba 3 (llvm_ad_rgb, scalar_rgb).
 
   target/bench/venv/bin/python bench/peer_error.py [--scenes cornell,cornell_glass] [--spp 16,64,256]
       [--threads 2] [--target 1e-3] [--ref-dir target/bench/paths] [--targets 0.4,0.2,0.1 --max-spp 4096]
