@@ -62,12 +62,21 @@ pub fn targets(shapes: &[Shape], shape_material: &[u32], materials: &[Material])
 
 /// A sphere round every point of `shape`, or `None` if it has no finite point.
 fn bounding_sphere(shape: &Shape) -> Option<Target> {
-    // The largest stretch of a transform's linear part (bounds an ellipsoid's radius).
+    // A bound on the largest stretch of a transform's linear part, which bounds the
+    // radius of the ellipsoid it makes of a sphere: the longest column when the columns
+    // are orthogonal (rotation and scale), else the Frobenius norm.
     let stretch = |m: &glam::Mat4| {
-        [m.x_axis, m.y_axis, m.z_axis]
+        let c = [m.x_axis, m.y_axis, m.z_axis].map(|c| c.truncate());
+        let longest = c.iter().map(|c| c.length()).fold(0.0, f32::max);
+        let skew = [(0, 1), (0, 2), (1, 2)]
             .iter()
-            .map(|c| c.truncate().length())
-            .fold(0.0, f32::max)
+            .map(|&(i, j)| c[i].dot(c[j]).abs())
+            .fold(0.0, f32::max);
+        if skew <= 1e-6 * longest * longest {
+            longest
+        } else {
+            c.iter().map(|c| c.length_squared()).sum::<f32>().sqrt()
+        }
     };
     let t = match shape {
         Shape::Sphere(s) => Target {
@@ -234,6 +243,68 @@ mod tests {
         assert!(
             (aimed / brute - 1.0).abs() < 0.005,
             "aimed {aimed} against counted {brute}"
+        );
+    }
+
+    #[test]
+    fn targets_bound_every_glass_or_mirror_shape_and_no_diffuse_one() {
+        use crate::geometry::{Sphere, TriangleMesh};
+        use glam::{Mat4, Vec3};
+        let sphere = |m: Mat4| {
+            Shape::Sphere(Sphere {
+                world_from_object: m,
+                radius: 2.0,
+                flip_normals: false,
+            })
+        };
+        let sheared = Mat4::from_cols_array(&[
+            1.0, 0.0, 0.0, 0.0, 3.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+        ]);
+        let shapes = vec![
+            sphere(
+                Mat4::from_translation(Vec3::new(5.0, 0.0, 0.0))
+                    * Mat4::from_scale(Vec3::splat(3.0)),
+            ),
+            sphere(sheared),
+            Shape::Mesh(TriangleMesh {
+                positions: vec![Vec3A::ZERO, Vec3A::X * 4.0, Vec3A::Y * 4.0],
+                indices: vec![0, 1, 2],
+                ..Default::default()
+            }),
+            sphere(Mat4::IDENTITY),
+        ];
+        let glass = Material::Dielectric { eta: 1.5 };
+        let white = Material::Diffuse {
+            reflectance: crate::description::RgbTexture::Constant(Vec3::ONE),
+        };
+        let t = targets(&shapes, &[0, 0, 0, 1], &[glass.clone(), white]);
+        assert_eq!(t.len(), 3, "the diffuse sphere is no target");
+        // Exact for a scaled sphere (radius 6, padded by 1e-4).
+        assert!((t[0].center - Vec3A::new(5.0, 0.0, 0.0)).length() < 1e-6);
+        assert!(t[0].radius >= 6.0 && t[0].radius < 6.001, "{:?}", t[0]);
+        // Sheared: every point of the ellipsoid lies inside.
+        for k in 0..1000 {
+            let d = uniform_sphere(Vec2::new((k % 37) as f32 / 37.0, (k / 37) as f32 / 28.0));
+            let p = sheared.transform_point3((Vec3A::from(d) * 2.0).into());
+            assert!(
+                (Vec3A::from(p) - t[1].center).length() <= t[1].radius,
+                "{p}"
+            );
+        }
+        // A mesh: its vertices inside.
+        for p in [Vec3A::ZERO, Vec3A::X * 4.0, Vec3A::Y * 4.0] {
+            assert!((p - t[2].center).length() <= t[2].radius);
+        }
+        // Beyond MAX_TARGETS, one sphere round all.
+        let many: Vec<Shape> = (0..40)
+            .map(|i| sphere(Mat4::from_translation(Vec3::new(i as f32 * 10.0, 0.0, 0.0))))
+            .collect();
+        let one = targets(&many, &[0; 40], &[glass]);
+        assert_eq!(one.len(), 1);
+        assert!(
+            one[0].radius >= 197.0 && one[0].radius < 198.0,
+            "{:?}",
+            one[0]
         );
     }
 
