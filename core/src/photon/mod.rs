@@ -31,7 +31,8 @@
 //! - [`record`]: the 21-byte photon and the map asset's bytes.
 //! - [`shoot`]: emission and the photon random walk; photon buckets.
 //! - [`map`]: the hash grid and density estimate.
-//! - [`gather`]: the camera side of both integrators.
+//! - [`gather`]: the camera side of `sppm` and `photonmap` (`causticpath`'s is the path
+//!   tracer's, which borrows its density estimate).
 
 pub mod aim;
 pub mod gather;
