@@ -285,7 +285,7 @@ mod tests {
         // Sheared: every point of the ellipsoid lies inside.
         for k in 0..1000 {
             let d = uniform_sphere(Vec2::new((k % 37) as f32 / 37.0, (k / 37) as f32 / 28.0));
-            let p = sheared.transform_point3((Vec3A::from(d) * 2.0).into());
+            let p = sheared.transform_point3((d * 2.0).into());
             assert!(
                 (Vec3A::from(p) - t[1].center).length() <= t[1].radius,
                 "{p}"
