@@ -151,26 +151,36 @@ fn contains(c: &Cone, d: Vec3A) -> bool {
     c.cos_max <= -1.0 || d.dot(c.axis) >= c.cos_max
 }
 
-/// A direction from `p` towards `targets`: a target picked by `u_pick` with probability
-/// proportional to its cone's solid angle, a direction uniform in that cone by `u`.
-/// Returns the direction and its solid-angle pdf under the whole mixture (cones overlap),
-/// or `None` without targets.
+/// A direction from `p` towards `targets` (at most [`MAX_TARGETS`], as [`targets`]
+/// gives): a target picked by `u_pick` with probability proportional to its cone's solid
+/// angle, a direction uniform in that cone by `u`. Returns the direction and its
+/// solid-angle pdf under the whole mixture (cones overlap), or `None` without targets.
 pub fn sample(p: Vec3A, targets: &[Target], u_pick: f32, u: Vec2) -> Option<(Vec3A, f32)> {
-    let total: f32 = targets.iter().map(|t| cone(p, t).solid_angle).sum();
+    assert!(targets.len() <= MAX_TARGETS, "{} targets", targets.len());
+    // Each cone once: this runs for every photon shot.
+    let mut cones = [Cone {
+        axis: Vec3A::Z,
+        cos_max: 1.0,
+        solid_angle: 0.0,
+    }; MAX_TARGETS];
+    for (c, t) in cones.iter_mut().zip(targets) {
+        *c = cone(p, t);
+    }
+    let cones = &cones[..targets.len()];
+    let total: f32 = cones.iter().map(|c| c.solid_angle).sum();
     if !(total > 0.0 && total.is_finite()) {
         return None;
     }
     let mut at = u_pick * total;
-    let mut pick = targets.len() - 1;
-    for (i, t) in targets.iter().enumerate() {
-        let w = cone(p, t).solid_angle;
-        if at < w {
+    let mut pick = cones.len() - 1;
+    for (i, c) in cones.iter().enumerate() {
+        if at < c.solid_angle {
             pick = i;
             break;
         }
-        at -= w;
+        at -= c.solid_angle;
     }
-    let c = cone(p, &targets[pick]);
+    let c = cones[pick];
     let d = if c.cos_max <= -1.0 {
         uniform_sphere(u)
     } else {
@@ -180,10 +190,10 @@ pub fn sample(p: Vec3A, targets: &[Target], u_pick: f32, u: Vec2) -> Option<(Vec
         Frame::around(c.axis).to_world(Vec3A::new(sin * phi.cos(), sin * phi.sin(), cos))
     };
     // The picked cone holds d (rounding aside); every other cone that holds it adds to its pdf.
-    let count = 1 + targets
+    let count = 1 + cones
         .iter()
         .enumerate()
-        .filter(|&(i, t)| i != pick && contains(&cone(p, t), d))
+        .filter(|&(i, c)| i != pick && contains(c, d))
         .count();
     Some((d, count as f32 / total))
 }

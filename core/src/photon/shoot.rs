@@ -52,9 +52,14 @@ impl ShootStats {
 /// Shoots photons `range` of `pass`, appending their landings to `out` in index order.
 pub fn shoot(scene: &Scene, pass: u32, range: Range<u32>, out: &mut Vec<Photon>) -> ShootStats {
     let mut stats = ShootStats::default();
+    // A caustic map needs a photon only while its path has been specular since the light,
+    // so one is aimed at where that can begin, and its walk ends when it stops.
+    let caustics_only = scene
+        .photon_setup()
+        .is_some_and(|s| s.method == super::Method::CausticPath);
     for index in range {
         stats.emitted += 1;
-        trace(scene, pass, index, out, &mut stats);
+        trace(scene, pass, index, caustics_only, out, &mut stats);
     }
     stats
 }
@@ -117,7 +122,15 @@ struct Emitted {
     beta: Rgb,
 }
 
-fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mut ShootStats) {
+/// Photon `index` of `pass`; with `caustics_only`, aimed and stored only while caustic.
+fn trace(
+    scene: &Scene,
+    pass: u32,
+    index: u32,
+    caustics_only: bool,
+    out: &mut Vec<Photon>,
+    stats: &mut ShootStats,
+) {
     let mut sampler = PixelSampler::new(
         SamplerKind::Sobol,
         0,
@@ -126,11 +139,6 @@ fn trace(scene: &Scene, pass: u32, index: u32, out: &mut Vec<Photon>, stats: &mu
         PHOTON_ROW,
         index,
     );
-    // A caustic map needs a photon only while its path has been specular since the light,
-    // so one is aimed at where that can begin, and its walk ends when it stops.
-    let caustics_only = scene
-        .photon_setup()
-        .is_some_and(|s| s.method == super::Method::CausticPath);
     let u_light = sampler.get_1d();
     let u_side = sampler.get_1d();
     let u_pos = sampler.get_2d();
