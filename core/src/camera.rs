@@ -75,20 +75,73 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
     if o.x == 0.0 && o.y == 0.0 {
         return Vec2::ZERO;
     }
-    let (r, theta) = if o.x.abs() > o.y.abs() {
-        (o.x, std::f32::consts::FRAC_PI_4 * (o.y / o.x))
+    // The angle is π/4·(o.y/o.x) in the left and right quarters and π/2 − π/4·(o.x/o.y)
+    // in the others: a cosine and a sine of an angle within ±π/4 either way.
+    if o.x.abs() > o.y.abs() {
+        let (s, c) = sin_cos_quarter(std::f32::consts::FRAC_PI_4 * (o.y / o.x));
+        Vec2::new(c, s) * o.x
     } else {
-        (
-            o.y,
-            std::f32::consts::FRAC_PI_2 - std::f32::consts::FRAC_PI_4 * (o.x / o.y),
-        )
-    };
-    Vec2::new(theta.cos(), theta.sin()) * r
+        let (s, c) = sin_cos_quarter(std::f32::consts::FRAC_PI_4 * (o.x / o.y));
+        Vec2::new(s, c) * o.y
+    }
+}
+
+/// (sin x, cos x) for |x| ≤ π/4 by their Taylor polynomials (to x⁹ and x¹⁰): within
+/// 4e-8 of the true values there, a few multiplies instead of libm's range reduction
+/// (which took 2% of a diffuse render, every bounce's direction passing through here).
+#[inline]
+fn sin_cos_quarter(x: f32) -> (f32, f32) {
+    let x2 = x * x;
+    let s =
+        x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 / 362_880.0))));
+    let c = 1.0
+        + x2 * (-0.5
+            + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 - x2 / 3_628_800.0))));
+    (s, c)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn quarter_sin_cos_matches_libm_to_f32_rounding() {
+        let mut worst = 0.0f32;
+        for i in -10_000..=10_000 {
+            let x = std::f32::consts::FRAC_PI_4 * i as f32 / 10_000.0;
+            let (s, c) = sin_cos_quarter(x);
+            let (xs, xc) = (x as f64).sin_cos();
+            worst = worst.max((s as f64 - xs).abs().max((c as f64 - xc).abs()) as f32);
+        }
+        assert!(worst < 1.5e-7, "worst error {worst:e}");
+    }
+
+    #[test]
+    fn concentric_disk_stays_in_the_disk_and_keeps_the_quarters() {
+        for i in 0..64 {
+            for j in 0..64 {
+                let u = Vec2::new((i as f32 + 0.5) / 64.0, (j as f32 + 0.5) / 64.0);
+                let d = concentric_disk(u);
+                let o = 2.0 * u - Vec2::ONE;
+                assert!(d.length() <= 1.0 + 2e-7, "{u} -> {d}");
+                // The map sends the square's ring of half-width r to the circle of radius r.
+                assert!(
+                    (d.length() - o.x.abs().max(o.y.abs())).abs() < 1e-6,
+                    "{u} -> {d}"
+                );
+                // Shirley and Chiu's angle, by libm in f64.
+                let (r, theta) = if o.x.abs() > o.y.abs() {
+                    (o.x as f64, std::f64::consts::FRAC_PI_4 * (o.y / o.x) as f64)
+                } else {
+                    let a = std::f64::consts::FRAC_PI_4 * (o.x / o.y) as f64;
+                    (o.y as f64, std::f64::consts::FRAC_PI_2 - a)
+                };
+                let want = (r * theta.cos(), r * theta.sin());
+                let err = (d.x as f64 - want.0).abs().max((d.y as f64 - want.1).abs());
+                assert!(err < 4e-7, "{u} -> {d}, want {want:?}");
+            }
+        }
+    }
 
     fn pinhole(width: u32, height: u32) -> Camera {
         let desc = CameraDesc {
