@@ -397,7 +397,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
             let _ = writeln!(s, "      {}", adaptive_words(a));
         }
         if let Some(p) = &j.photons {
-            let _ = writeln!(s, "      {}", photon_words(p));
+            let _ = writeln!(s, "      {}", photon_words(p, j.state));
         }
     }
     s.push('\n');
@@ -426,16 +426,27 @@ pub(crate) fn adaptive_words(a: &rayfarm_core::adaptive::Progress) -> String {
 }
 
 /// A photon job's passes in words: `photon pass 3 of 16, shooting (20000 paths a pass);
-/// 40000 paths shot, 81234 photons stored`.
-pub(crate) fn photon_words(p: &rayfarm_protocol::PhotonProgress) -> String {
+/// 40000 paths shot, 81234 photons stored`; once the job is over, how many passes it
+/// finished (`16 photon passes done`, or `3 of 16 … when cancelled`).
+pub(crate) fn photon_words(p: &rayfarm_protocol::PhotonProgress, state: JobState) -> String {
+    let passes = match state {
+        JobState::Done => format!("{} photon passes done", p.passes),
+        JobState::Failed | JobState::Cancelled => format!(
+            "photon pass {} of {}, {}",
+            p.pass + 1,
+            p.passes,
+            state_word(state)
+        ),
+        JobState::Queued | JobState::Running => format!(
+            "photon pass {} of {}, {}",
+            p.pass + 1,
+            p.passes,
+            if p.shooting { "shooting" } else { "gathering" }
+        ),
+    };
     format!(
-        "photon pass {} of {}, {} ({} paths a pass); {} paths shot, {} photons stored",
-        p.pass + 1,
-        p.passes,
-        if p.shooting { "shooting" } else { "gathering" },
-        p.photons_per_pass,
-        p.emitted,
-        p.stored
+        "{passes} ({} paths a pass); {} paths shot, {} photons stored",
+        p.photons_per_pass, p.emitted, p.stored
     )
 }
 
@@ -604,6 +615,7 @@ mod tests {
                     emitted: 40_000,
                     stored: 81_234,
                 }),
+                state: JobState::Running,
                 ..job(None)
             }],
             nodes: vec![],
@@ -613,6 +625,16 @@ mod tests {
             photon_table.lines().nth(2).unwrap().trim()
                 == "photon pass 3 of 16, shooting (20000 paths a pass); 40000 paths shot, 81234 photons stored",
             "{photon_table}"
+        );
+        let p = photon.jobs[0].photons.unwrap();
+        assert_eq!(
+            photon_words(&p, JobState::Done),
+            "16 photon passes done (20000 paths a pass); 40000 paths shot, 81234 photons stored"
+        );
+        assert!(
+            photon_words(&p, JobState::Cancelled).starts_with("photon pass 3 of 16, cancelled ("),
+            "{}",
+            photon_words(&p, JobState::Cancelled)
         );
         // The columns line up under their heads.
         let at = |line: &str, word: &str| line.find(word).unwrap_or(usize::MAX);
