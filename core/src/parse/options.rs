@@ -284,9 +284,19 @@ impl Builder {
             "path" | "volpath" | "sppm" | "photonmap" | "causticpath" => None,
             "bdpt" | "mlt" | "ambientocclusion" | "aov" | "lightpath" | "randomwalk"
             | "simplepath" | "simplevolpath" | "function" => {
+                // bdpt and mlt are chosen for light that path tracing finds late (a lamp
+                // behind glass): say which of ours render that light better.
+                let hint = if matches!(ty, "bdpt" | "mlt") {
+                    "; for light reaching the scene through glass or mirrors, \
+                     `--integrator causticpath` or `sppm` converge much faster"
+                } else {
+                    ""
+                };
                 self.warn(
                     loc,
-                    format!("Integrator \"{ty}\" substituted by \"path\" (only maxdepth is kept)"),
+                    format!(
+                        "Integrator \"{ty}\" substituted by \"path\" (only maxdepth is kept){hint}"
+                    ),
                 );
                 Some(ty.to_string())
             }

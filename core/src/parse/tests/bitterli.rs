@@ -152,6 +152,12 @@ fn veach_bidir_loads_with_bdpt_substitution() {
         "{:?}",
         p.warnings
     );
+    // Its lamps sit behind glass: the warning names the integrators that render that.
+    assert!(
+        has_warning(&p, "`--integrator causticpath` or `sppm`"),
+        "{:?}",
+        p.warnings
+    );
     assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
     assert_eq!(d.sampler.kind, SamplerKind::Independent);
     assert_eq!(d.camera.fov_deg, 35.0);
