@@ -23,6 +23,8 @@ pub struct PixelSampler {
     pixel_hash: u64,
     /// Sample index within the pixel.
     index: u32,
+    /// `index` bit-reversed: where every Sobol' draw starts (see [`owen_scramble`]).
+    index_rev: u32,
     /// Next dimension to hand out.
     dim: u32,
 }
@@ -39,6 +41,7 @@ impl PixelSampler {
             kind,
             pixel_hash,
             index,
+            index_rev: index.reverse_bits(),
             dim: 0,
         }
     }
@@ -64,8 +67,9 @@ impl PixelSampler {
         match self.kind {
             SamplerKind::Independent => unit(mix64(h ^ self.index as u64) as u32),
             SamplerKind::Sobol => {
-                let i = shuffle(self.index, h as u32);
-                unit(owen_scramble(sobol_dim0(i), (h >> 32) as u32))
+                // owen_scramble(sobol_dim0(i)) with the reversals that cancel left out.
+                let i = self.shuffled(h as u32);
+                unit(scramble_reversed(i, (h >> 32) as u32).reverse_bits())
             }
         }
     }
@@ -79,14 +83,23 @@ impl PixelSampler {
                 Vec2::new(unit(r as u32), unit((r >> 32) as u32))
             }
             SamplerKind::Sobol => {
-                let i = shuffle(self.index, h as u32);
+                // owen_scramble(sobol_dim0(i)) and owen_scramble(sobol_dim1(i)), with
+                // the bit reversals that cancel left out (x86 has no instruction for
+                // one: each is a dozen), the same values to the bit.
+                let i = self.shuffled(h as u32);
                 let h2 = mix64(h);
                 Vec2::new(
-                    unit(owen_scramble(sobol_dim0(i), (h >> 32) as u32)),
-                    unit(owen_scramble(sobol_dim1(i), h2 as u32)),
+                    unit(scramble_reversed(i, (h >> 32) as u32).reverse_bits()),
+                    unit(scramble_reversed(pascal(i), h2 as u32).reverse_bits()),
                 )
             }
         }
+    }
+
+    /// `shuffle(index, seed)`, from the index reversed once per sample.
+    #[inline]
+    fn shuffled(&self, seed: u32) -> u32 {
+        scramble_reversed(self.index_rev, seed).reverse_bits()
     }
 }
 
@@ -104,7 +117,7 @@ pub fn mix64(mut z: u64) -> u64 {
 }
 
 /// First Sobol' dimension (van der Corput in base 2) as a 32-bit fraction.
-#[inline]
+#[cfg(test)]
 fn sobol_dim0(i: u32) -> u32 {
     i.reverse_bits()
 }
@@ -115,29 +128,41 @@ fn sobol_dim0(i: u32) -> u32 {
 /// with j ⊇ d (Lucas: C(j, d) is odd iff d's bits lie within j's). That superset XOR
 /// takes five shift-and-mask steps instead of a loop over the index's 32 bits (whose
 /// data-dependent branches cost a third of a Sobol' render).
-#[inline]
+#[cfg(test)]
 fn sobol_dim1(i: u32) -> u32 {
+    pascal(i).reverse_bits()
+}
+
+/// [`sobol_dim1`] before its final bit reversal.
+#[inline]
+fn pascal(i: u32) -> u32 {
     let mut y = i;
     y ^= (y >> 1) & 0x5555_5555;
     y ^= (y >> 2) & 0x3333_3333;
     y ^= (y >> 4) & 0x0F0F_0F0F;
     y ^= (y >> 8) & 0x00FF_00FF;
     y ^= (y >> 16) & 0x0000_FFFF;
-    y.reverse_bits()
+    y
 }
 
 /// Nested uniform (Owen) scrambling by a hash on the bit-reversed value
 /// (Laine–Karras; constants after Vegdahl's fast variant): each output bit is flipped
 /// by a function of the bits above it only, so stratification survives.
-#[inline]
+#[cfg(test)]
 fn owen_scramble(v: u32, seed: u32) -> u32 {
-    let mut v = v.reverse_bits();
+    scramble_reversed(v.reverse_bits(), seed).reverse_bits()
+}
+
+/// [`owen_scramble`] between its two bit reversals: on the bit-reversed value, each bit
+/// flipped by a hash of the bits below it.
+#[inline]
+fn scramble_reversed(mut v: u32, seed: u32) -> u32 {
     v ^= v.wrapping_mul(0x3d20_adea);
     v = v.wrapping_add(seed);
     v = v.wrapping_mul((seed >> 16) | 1);
     v ^= v.wrapping_mul(0x0552_6c56);
     v ^= v.wrapping_mul(0x53a2_2864);
-    v.reverse_bits()
+    v
 }
 
 /// Shuffles sample indices per dimension pair (decorrelating the pairs) by nested
@@ -146,7 +171,7 @@ fn owen_scramble(v: u32, seed: u32) -> u32 {
 /// map onto one aligned block of 2^k Sobol' indices, and such a block of a (0,2)-sequence
 /// is a (0,k,2)-net: every power-of-two prefix of a pixel's samples is stratified,
 /// whatever count the job declared.
-#[inline]
+#[cfg(test)]
 fn shuffle(i: u32, seed: u32) -> u32 {
     owen_scramble(i, seed)
 }
@@ -199,6 +224,31 @@ mod tests {
             sobol_dim1(u32::MAX),
             sobol_dim1_by_direction_numbers(u32::MAX)
         );
+    }
+
+    #[test]
+    fn sobol_draws_are_their_definition_bit_for_bit() {
+        // The definition: shuffle the index, take the dimension's Sobol' value, scramble.
+        let mut h = 0u64;
+        for k in 0..4096u64 {
+            h = mix64(h ^ k);
+            let (x, y, index) = ((h >> 40) as u32 & 1023, (h >> 20) as u32 & 1023, h as u32);
+            let index = if k % 2 == 0 { index & 4095 } else { index };
+            let mut p = PixelSampler::new(SamplerKind::Sobol, 4096, k, x, y, index);
+            let mut hashes = p.clone();
+            for d in 0..6 {
+                let dh = hashes.dim_hash();
+                let i = shuffle(index, dh as u32);
+                let first = unit(owen_scramble(sobol_dim0(i), (dh >> 32) as u32));
+                if d % 3 == 1 {
+                    assert_eq!(p.get_1d(), first, "pixel ({x}, {y}) sample {index} dim {d}");
+                } else {
+                    let second = unit(owen_scramble(sobol_dim1(i), mix64(dh) as u32));
+                    let want = Vec2::new(first, second);
+                    assert_eq!(p.get_2d(), want, "pixel ({x}, {y}) sample {index} dim {d}");
+                }
+            }
+        }
     }
 
     #[test]
