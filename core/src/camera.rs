@@ -87,16 +87,24 @@ pub fn concentric_disk(u: Vec2) -> Vec2 {
 }
 
 /// (sin x, cos x) for |x| ≤ π/4 by their Taylor polynomials (to x⁹ and x¹⁰): within
-/// 4e-8 of the true values there, a few multiplies instead of libm's range reduction
-/// (which took 2% of a diffuse render, every bounce's direction passing through here).
+/// 7e-8 of the true values there (f32 rounding; the truncation is 2e-9), a few
+/// multiplies instead of libm's range reduction (which took 2% of a diffuse render,
+/// every cosine-weighted bounce passing through here).
 #[inline]
 fn sin_cos_quarter(x: f32) -> (f32, f32) {
+    // Coefficients as constants: `x2 / 362_880.0` would be a division at run time
+    // (rounding forbids turning it into a multiplication), a dozen cycles each.
+    const S: [f32; 4] = [-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362_880.0];
+    const C: [f32; 5] = [
+        -1.0 / 2.0,
+        1.0 / 24.0,
+        -1.0 / 720.0,
+        1.0 / 40_320.0,
+        -1.0 / 3_628_800.0,
+    ];
     let x2 = x * x;
-    let s =
-        x * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 / 362_880.0))));
-    let c = 1.0
-        + x2 * (-0.5
-            + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 - x2 / 3_628_800.0))));
+    let s = x * (1.0 + x2 * (S[0] + x2 * (S[1] + x2 * (S[2] + x2 * S[3]))));
+    let c = 1.0 + x2 * (C[0] + x2 * (C[1] + x2 * (C[2] + x2 * (C[3] + x2 * C[4]))));
     (s, c)
 }
 
@@ -113,7 +121,7 @@ mod tests {
             let (xs, xc) = (x as f64).sin_cos();
             worst = worst.max((s as f64 - xs).abs().max((c as f64 - xc).abs()) as f32);
         }
-        assert!(worst < 1.5e-7, "worst error {worst:e}");
+        assert!(worst < 1e-7, "worst error {worst:e}");
     }
 
     #[test]
