@@ -23,7 +23,7 @@ pub struct PixelSampler {
     pixel_hash: u64,
     /// Sample index within the pixel.
     index: u32,
-    /// `index` bit-reversed: where every Sobol' draw starts (see [`owen_scramble`]).
+    /// `index` bit-reversed: where every Sobol' draw starts (see [`scramble_reversed`]).
     index_rev: u32,
     /// Next dimension to hand out.
     dim: u32,

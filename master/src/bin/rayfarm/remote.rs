@@ -426,8 +426,8 @@ pub(crate) fn adaptive_words(a: &rayfarm_core::adaptive::Progress) -> String {
 }
 
 /// A photon job's passes in words: `photon pass 3 of 16, shooting (20000 paths a pass);
-/// 40000 paths shot, 81234 photons stored`; once the job is over, how many passes it
-/// finished (`16 photon passes done`, or `3 of 16 … when cancelled`).
+/// 40000 paths shot, 81234 photons stored`; once the job is over, `16 photon passes
+/// done`, or the pass it ended in (`photon pass 3 of 16, cancelled`).
 pub(crate) fn photon_words(p: &rayfarm_protocol::PhotonProgress, state: JobState) -> String {
     let passes = match state {
         JobState::Done => format!("{} photon passes done", p.passes),
