@@ -433,6 +433,14 @@ pub fn uniform_triangle(u: Vec2) -> (f32, f32) {
     (b0, b1)
 }
 
+/// Uniform direction in the cone of half-angle cosine `cos_max` about +z.
+pub fn uniform_cone(u: Vec2, cos_max: f32) -> Vec3A {
+    let cos = 1.0 - u.x * (1.0 - cos_max);
+    let sin = (1.0 - cos * cos).max(0.0).sqrt();
+    let phi = 2.0 * PI * u.y;
+    Vec3A::new(sin * phi.cos(), sin * phi.sin(), cos)
+}
+
 /// Uniform direction on the unit sphere.
 pub fn uniform_sphere(u: Vec2) -> Vec3A {
     let z = 1.0 - 2.0 * u.x;

@@ -15,7 +15,7 @@ use glam::{Vec2, Vec3A};
 
 use crate::bsdf::Frame;
 use crate::geometry::Shape;
-use crate::light::uniform_sphere;
+use crate::light::{uniform_cone, uniform_sphere};
 use crate::material::Material;
 
 /// Most targets aimed at one by one; a scene with more aims at one sphere round them all.
@@ -184,10 +184,7 @@ pub fn sample(p: Vec3A, targets: &[Target], u_pick: f32, u: Vec2) -> Option<(Vec
     let d = if c.cos_max <= -1.0 {
         uniform_sphere(u)
     } else {
-        let cos = 1.0 - u.x * (1.0 - c.cos_max);
-        let sin = (1.0 - cos * cos).max(0.0).sqrt();
-        let phi = 2.0 * PI * u.y;
-        Frame::around(c.axis).to_world(Vec3A::new(sin * phi.cos(), sin * phi.sin(), cos))
+        Frame::around(c.axis).to_world(uniform_cone(u, c.cos_max))
     };
     // The picked cone holds d (rounding aside); every other cone that holds it adds to its pdf.
     let count = 1 + cones

@@ -125,11 +125,17 @@ impl PhotonSetup {
         let pixels = desc.film.width as u64 * desc.film.height as u64;
         let setup = Self::new(&desc.integrator.kind, pixels, diagonal)?;
         let caustics_possible = || {
-            desc.shapes.iter().any(|s| {
-                desc.materials.get(s.material as usize).is_some_and(|m| {
+            // Each material once (scenes have many shapes and few materials).
+            let specular: Vec<bool> = desc
+                .materials
+                .iter()
+                .map(|m| {
                     crate::material::Material::new(m, &mut Vec::new()).can_scatter_specularly()
                 })
-            })
+                .collect();
+            desc.shapes
+                .iter()
+                .any(|s| specular.get(s.material as usize) == Some(&true))
         };
         (setup.method != Method::CausticPath || caustics_possible()).then_some(setup)
     }

@@ -5,8 +5,9 @@
 //! RGB (Ward's RGBE, rounded: each channel within 2⁻⁸ of the largest), the incident
 //! direction octahedrally mapped to 15 + 15 bits (within 1.5e-4 rad), a flag in a spare
 //! bit, and the number of scattering events between the light and the landing (which
-//! `"causticpath"` needs to bound a whole path by `maxdepth`). A photon is made compact when it is shot, on whatever machine, so a local
-//! render and the farm's see the same values. It must not trace rays or build maps.
+//! `"causticpath"` needs to bound a whole path by `maxdepth`). A photon is made compact
+//! when it is shot, on whatever machine, so a local render and the farm's see the same
+//! values. It must not trace rays or build maps.
 
 use glam::{Vec2, Vec3, Vec3A};
 use thiserror::Error;

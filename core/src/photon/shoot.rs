@@ -20,7 +20,7 @@ use super::record::Photon;
 use crate::bsdf::{Frame, cosine_hemisphere};
 use crate::description::{Rgb, SamplerKind};
 use crate::geometry::{Ray, spawn_ray};
-use crate::light::{Light, uniform_sphere, uniform_triangle};
+use crate::light::{Light, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 
@@ -341,12 +341,10 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
             },
         ) => {
             // Uniform in the cone, weighted by the falloff.
-            let cos = 1.0 - u_dir.x * (1.0 - cos_total);
-            let sin = (1.0 - cos * cos).max(0.0).sqrt();
-            let phi = 2.0 * PI * u_dir.y;
+            let local = uniform_cone(u_dir, cos_total);
             let f = Frame::new(axis, axis.any_orthonormal_vector());
-            let d = f.to_world(Vec3A::new(sin * phi.cos(), sin * phi.sin(), cos));
-            let w = spot_falloff(cos, cos_total, cos_start) * 2.0 * PI * (1.0 - cos_total);
+            let d = f.to_world(local);
+            let w = spot_falloff(local.z, cos_total, cos_start) * 2.0 * PI * (1.0 - cos_total);
             (d, w)
         }
         (None, _) => (uniform_sphere(u_dir), 4.0 * PI),
