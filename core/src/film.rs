@@ -138,6 +138,15 @@ impl SampleRange {
         self.len() == 0
     }
 
+    /// The indices in both ranges (empty, starting at the later start, when none).
+    pub fn intersect(self, other: SampleRange) -> SampleRange {
+        let start = self.start.max(other.start);
+        SampleRange {
+            start,
+            end: self.end.min(other.end).max(start),
+        }
+    }
+
     /// Splits into `n` consecutive ranges, as even as integers allow (empty ones dropped).
     pub fn split(&self, n: u32) -> Vec<SampleRange> {
         let n = n.clamp(1, self.len().max(1));

@@ -206,7 +206,9 @@ pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, 
         Some(setup) => {
             for pass in setup.passes_of(bucket.samples) {
                 let (maps, _) = PassMaps::shoot(scene, pass, 1);
-                let samples = intersect(bucket.samples, setup.samples_of_pass(pass, scene.spp()));
+                let samples = bucket
+                    .samples
+                    .intersect(setup.samples_of_pass(pass, scene.spp()));
                 fireflies += render_samples(scene, &mut block, samples, Some(&maps), &mut stats);
             }
         }
@@ -271,14 +273,6 @@ pub fn render_bucket_photons(
 }
 
 /// The samples both ranges hold (empty, at `a.start`, when none).
-fn intersect(a: SampleRange, b: SampleRange) -> SampleRange {
-    let start = a.start.max(b.start);
-    SampleRange {
-        start,
-        end: a.end.min(b.end).max(start),
-    }
-}
-
 /// Adds samples `samples` of every pixel of `block` (whose rect it renders) to its sums;
 /// returns the fireflies counted. `maps` must be given for a photon-mapped scene.
 fn render_samples(
@@ -376,22 +370,9 @@ pub fn render_into_film(
             render_bucket_with_stats(scene, b)
         });
     };
-    let passes: std::collections::BTreeSet<u32> = buckets
-        .iter()
-        .flat_map(|b| setup.passes_of(b.samples))
-        .collect();
     let mut stats = RenderStats::default();
-    for pass in passes {
+    for (pass, part) in setup.buckets_by_pass(buckets, scene.spp()) {
         let (maps, _) = PassMaps::shoot(scene, pass, threads);
-        let own = setup.samples_of_pass(pass, scene.spp());
-        let part: Vec<Bucket> = buckets
-            .iter()
-            .map(|b| Bucket {
-                rect: b.rect,
-                samples: intersect(b.samples, own),
-            })
-            .filter(|b| !b.samples.is_empty())
-            .collect();
         stats.add(&render_parallel(&part, threads, film, progress, &|b| {
             render_bucket_photons(scene, b, &maps).expect("buckets cut to the pass")
         }));

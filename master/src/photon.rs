@@ -7,7 +7,10 @@
 //! kept by first photon index and concatenated in that order, so the map's bytes (and
 //! its content hash, under which workers fetch and cache it) do not depend on which
 //! worker shot what or in which order the batches came. Between a pass's stages the
-//! merged map becomes an asset of the job. It must not touch sockets or the scheduler.
+//! merged map becomes an asset of the job. An adaptive job's passes are its plan's: each
+//! adaptive pass is cut into the photon passes its samples read ([`PhotonJob::plan_adaptive_pass`]),
+//! shot once each and gathered by the tiles that need them, as a local adaptive render
+//! does. It must not touch sockets or the scheduler.
 
 use std::collections::BTreeMap;
 
@@ -22,6 +25,9 @@ const PHOTONS_PER_BUCKET: u32 = 8192;
 const MAX_PHOTON_BUCKETS: u32 = 1024;
 /// Side of a gather bucket's tile, in pixels.
 const GATHER_TILE: u32 = 32;
+/// Most pixels in a gather bucket of an adaptive job (whose tiles are smaller): a
+/// uniform job's gather tile.
+const GATHER_PIXELS: u64 = (GATHER_TILE * GATHER_TILE) as u64;
 
 /// Which half of a pass a job is in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -96,6 +102,15 @@ pub struct PhotonJob {
     /// For a pass resumed after a restart: its gather buckets not yet committed, which
     /// its gather stage gives out instead of all of them.
     gather_left: Option<Vec<Bucket>>,
+    /// Of an adaptive job, the photon passes its current adaptive pass reads, each with
+    /// its gather buckets, the current photon pass first. `None` for a uniform job, whose
+    /// passes are every sample index in turn, each gathered by the whole image.
+    adaptive: Option<BTreeMap<u32, Vec<Bucket>>>,
+    /// The pass whose merged map is the job's asset now: an adaptive pass that reads
+    /// it again (a final gather's one map) gathers without shooting it again.
+    shot: Option<u32>,
+    /// Of an adaptive job: one more than the highest photon pass planned so far.
+    reach: u32,
 }
 
 impl PhotonJob {
@@ -117,7 +132,77 @@ impl PhotonJob {
             batches: BTreeMap::new(),
             figures: PhotonFigures::default(),
             gather_left: None,
+            adaptive: None,
+            shot: None,
+            reach: 0,
         })
+    }
+
+    /// Makes the job adaptive (if it was not) and moves it to the adaptive pass whose
+    /// buckets are `pass` (the plan's, one per tile): for each photon pass their samples
+    /// read, in order, its photons, then the tiles' samples that read it, as gather
+    /// buckets (tiles joined along rows up to [`GATHER_PIXELS`]). Returns the buckets to
+    /// lease now: the first photon pass's photon buckets, or its gather buckets when its
+    /// map is the one the job holds.
+    pub fn plan_adaptive_pass(&mut self, pass: &[Bucket]) -> Vec<Bucket> {
+        let mut by_pass = self.setup.buckets_by_pass(pass, self.spp);
+        for gathers in by_pass.values_mut() {
+            *gathers = join_rows(std::mem::take(gathers));
+        }
+        self.start_adaptive_pass(by_pass)
+    }
+
+    /// An adaptive job's pass after a restart: `left` is what its gather buckets had not
+    /// committed (each within one photon pass); the photon passes they read are shot
+    /// again. Returns the buckets to lease now, as [`PhotonJob::plan_adaptive_pass`].
+    pub fn resume_adaptive_pass(&mut self, left: &[Bucket]) -> Vec<Bucket> {
+        let mut by_pass: BTreeMap<u32, Vec<Bucket>> = BTreeMap::new();
+        for b in left {
+            let pass = self.setup.pass_of_sample(b.samples.start);
+            by_pass.entry(pass).or_default().push(*b);
+        }
+        self.start_adaptive_pass(by_pass)
+    }
+
+    fn start_adaptive_pass(&mut self, by_pass: BTreeMap<u32, Vec<Bucket>>) -> Vec<Bucket> {
+        let first = by_pass.first_key_value().map(|(&p, _)| p);
+        if let Some((&last, _)) = by_pass.last_key_value() {
+            self.reach = self.reach.max(last + 1);
+        }
+        self.adaptive = Some(by_pass);
+        self.gather_left = None;
+        match first {
+            Some(p) if self.shot == Some(p) => {
+                self.pass = p;
+                self.stage = Stage::Gathering;
+                self.gather_buckets()
+            }
+            Some(p) => {
+                self.pass = p;
+                self.stage = Stage::Shooting;
+                self.photon_buckets()
+            }
+            // Nothing left of the pass (a restart after its last block): it is over.
+            None => {
+                self.stage = Stage::Gathering;
+                Vec::new()
+            }
+        }
+    }
+
+    /// Every gather bucket of an adaptive job's current adaptive pass, in the order its
+    /// photon passes come (empty for a uniform job): what the journal records of the
+    /// pass, and its blocks are committed as.
+    pub fn adaptive_gathers(&self) -> Vec<Bucket> {
+        self.adaptive
+            .iter()
+            .flat_map(|by_pass| by_pass.values().flatten().copied())
+            .collect()
+    }
+
+    /// Whether the job's passes are an adaptive plan's.
+    pub fn is_adaptive(&self) -> bool {
+        self.adaptive.is_some()
     }
 
     /// The photon buckets of the current pass, as the scheduler leases them.
@@ -137,9 +222,12 @@ impl PhotonJob {
             .collect()
     }
 
-    /// Passes the job has.
+    /// Passes the job has: of an adaptive job, those its plan has reached so far.
     pub fn passes(&self) -> u32 {
-        self.setup.passes(self.spp)
+        match self.adaptive {
+            Some(_) => self.reach,
+            None => self.setup.passes(self.spp),
+        }
     }
 
     /// Where it stands, for status.
@@ -182,6 +270,9 @@ impl PhotonJob {
 
     /// The pixel buckets that read the current pass's map.
     pub fn gather_buckets(&self) -> Vec<Bucket> {
+        if let Some(by_pass) = &self.adaptive {
+            return by_pass.get(&self.pass).cloned().unwrap_or_default();
+        }
         let samples = self.setup.samples_of_pass(self.pass, self.spp);
         Bucket::tiled(self.width, self.height, GATHER_TILE, samples)
     }
@@ -226,12 +317,23 @@ impl PhotonJob {
         let bytes = encode_photons(self.pass, &photons);
         self.figures.max_map_bytes = self.figures.max_map_bytes.max(bytes.len() as u64);
         self.stage = Stage::Gathering;
+        self.shot = Some(self.pass);
         bytes
     }
 
     /// Every gather bucket of the pass merged: moves to the next pass's photons, or
-    /// returns false when that was the last pass.
+    /// returns false when that was the last pass (of an adaptive job, the last its
+    /// adaptive pass reads: the plan says what comes next).
     pub fn finish_gathering(&mut self) -> bool {
+        if let Some(by_pass) = &mut self.adaptive {
+            by_pass.remove(&self.pass);
+            let Some((&next, _)) = by_pass.first_key_value() else {
+                return false;
+            };
+            self.pass = next;
+            self.stage = Stage::Shooting;
+            return true;
+        }
         if self.pass + 1 >= self.setup.passes(self.spp) {
             return false;
         }
@@ -239,6 +341,25 @@ impl PhotonJob {
         self.stage = Stage::Shooting;
         true
     }
+}
+
+/// Joins each bucket to the one before it when it goes on along that one's rows with the
+/// same samples, up to [`GATHER_PIXELS`] a bucket.
+fn join_rows(buckets: Vec<Bucket>) -> Vec<Bucket> {
+    let mut out: Vec<Bucket> = Vec::with_capacity(buckets.len());
+    for b in buckets {
+        if let Some(last) = out.last_mut()
+            && last.samples == b.samples
+            && last.rect.x1 == b.rect.x0
+            && (last.rect.y0, last.rect.y1) == (b.rect.y0, b.rect.y1)
+            && last.rect.area() + b.rect.area() <= GATHER_PIXELS
+        {
+            last.rect.x1 = b.rect.x1;
+            continue;
+        }
+        out.push(b);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -313,6 +434,69 @@ mod tests {
             );
             assert_eq!(j.finish_gathering(), pass < 2);
         }
+    }
+
+    #[test]
+    fn an_adaptive_pass_shoots_each_photon_pass_once_and_gathers_only_the_tiles_that_read_it() {
+        use rayfarm_core::{Rect, SampleRange};
+        let tile = |x0, y0, start, end| Bucket {
+            rect: Rect {
+                x0,
+                y0,
+                x1: x0 + 16,
+                y1: y0 + 16,
+            },
+            samples: SampleRange { start, end },
+        };
+        let strip = |x0, x1, y0, pass| Bucket {
+            rect: Rect {
+                x0,
+                y0,
+                x1,
+                y1: y0 + 16,
+            },
+            samples: SampleRange {
+                start: pass,
+                end: pass + 1,
+            },
+        };
+        let mut j = job();
+        let first = [
+            tile(0, 0, 0, 2),
+            tile(16, 0, 0, 2),
+            tile(32, 0, 0, 1),
+            tile(0, 16, 1, 2),
+        ];
+        let now = j.plan_adaptive_pass(&first);
+        assert_eq!(now, j.photon_buckets());
+        assert!(now.iter().all(|b| b.samples.start == 0), "{now:?}");
+        assert_eq!((j.pass, j.stage, j.passes()), (0, Stage::Shooting, 2));
+        // The journal's copy of the pass: its gathers, photon pass by photon pass.
+        let gathers = vec![strip(0, 48, 0, 0), strip(0, 32, 0, 1), strip(0, 16, 16, 1)];
+        assert_eq!(j.adaptive_gathers(), gathers);
+        j.finish_shooting();
+        assert_eq!(j.take_gather_buckets(), gathers[..1]);
+        assert!(j.finish_gathering());
+        assert_eq!((j.pass, j.stage), (1, Stage::Shooting));
+        j.finish_shooting();
+        assert_eq!(j.take_gather_buckets(), gathers[1..]);
+        assert!(
+            !j.finish_gathering(),
+            "the adaptive pass has no third photon pass"
+        );
+        // The next adaptive pass begins with the pass whose map is out: gathered at once.
+        let now = j.plan_adaptive_pass(&[tile(32, 0, 1, 3)]);
+        assert_eq!(now, [strip(32, 48, 0, 1)]);
+        assert_eq!((j.pass, j.stage, j.passes()), (1, Stage::Gathering, 3));
+        assert!(j.finish_gathering());
+        assert_eq!((j.pass, j.stage), (2, Stage::Shooting));
+        // After a restart, what was left: the passes its gathers read, shot again.
+        let mut k = job();
+        let left = k.resume_adaptive_pass(&gathers[2..]);
+        assert_eq!((k.pass, k.stage), (1, Stage::Shooting));
+        assert!(left.iter().all(|b| b.samples.start == 1));
+        assert!(k.resume_adaptive_pass(&[]).is_empty());
+        assert!(!k.finish_gathering(), "nothing left: the plan goes on");
     }
 
     #[test]

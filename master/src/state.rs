@@ -213,8 +213,10 @@ pub struct Node {
     pub samples_done: u64,
     /// Σ render time of its merged buckets, one thread each.
     pub render_ns: u128,
-    /// Photon maps announced to it ([`MasterToWorker::PhotonMap`]).
-    pub photon_maps: BTreeSet<rayfarm_core::AssetId>,
+    /// Per job, the photon map last announced to it ([`MasterToWorker::PhotonMap`]): a
+    /// worker keeps the latest few, so a map announced before another (an adaptive job
+    /// shoots a pass again for the tiles of its next adaptive pass) is announced again.
+    pub photon_maps: BTreeMap<JobId, rayfarm_core::AssetId>,
 }
 
 impl Node {
@@ -445,10 +447,15 @@ impl State {
     fn pass_planned(&self, job: JobId, buckets: &[Bucket]) -> Option<Record> {
         let j = self.jobs.get(&job)?;
         if let Some(plan) = &j.adaptive {
+            // A photon-mapped one's pass is its gather buckets: what its blocks cover.
+            let buckets = match &j.photons {
+                Some(p) => p.adaptive_gathers(),
+                None => buckets.to_vec(),
+            };
             return Some(Record::PassPlanned {
                 job,
                 plan: Box::new(plan.clone()),
-                buckets: buckets.to_vec(),
+                buckets,
             });
         }
         let p = j.photons.as_ref()?;
@@ -511,12 +518,10 @@ impl State {
             n => n,
         };
         // A photon-mapped job starts with its first pass's photon buckets.
-        let photons = match first_pass {
-            Some(_) => None,
-            None => crate::photon::PhotonJob::new(&d),
-        };
-        let buckets = match (first_pass, &photons) {
-            (Some(pass), _) => split::adaptive_pass(pass),
+        let mut photons = crate::photon::PhotonJob::new(&d);
+        let buckets = match (first_pass, photons.as_mut()) {
+            (Some(pass), Some(p)) => p.plan_adaptive_pass(&pass),
+            (Some(pass), None) => split::adaptive_pass(pass),
             (None, Some(p)) => p.photon_buckets(),
             (None, None) => split::buckets(w, h, spp, mode, n),
         };
@@ -595,7 +600,7 @@ impl State {
                 buckets_done: 0,
                 samples_done: 0,
                 render_ns: 0,
-                photon_maps: BTreeSet::new(),
+                photon_maps: BTreeMap::new(),
             },
         );
         id
@@ -801,8 +806,11 @@ impl State {
         };
         tracing::debug!(%job, pass = stage.pass, stage = ?stage.stage, buckets = buckets.len(), "photon stage");
         j.buckets += buckets.len() as u32;
-        // A new pass, before any of its gather blocks: recovery resumes from it.
-        self.journal_pass(job, &buckets);
+        // A new pass, before any of its gather blocks: recovery resumes from it (an
+        // adaptive job's from its adaptive pass, journalled whole when it was planned).
+        if !stage.is_adaptive() {
+            self.journal_pass(job, &buckets);
+        }
         self.sched.extend_job(job, buckets, now).is_some()
     }
 
@@ -886,6 +894,7 @@ impl State {
 
     fn drop_job_on_workers(&mut self, job: JobId) {
         for n in self.nodes.values_mut() {
+            n.photon_maps.remove(&job);
             if n.known_jobs.remove(&job) {
                 n.send(MasterToWorker::DropJob { job });
             }
@@ -959,7 +968,7 @@ impl State {
                             });
                             continue;
                         }
-                        (Some(p), Some(id)) if n.photon_maps.insert(id) => {
+                        (Some(p), Some(id)) if n.photon_maps.insert(a.job, id) != Some(id) => {
                             n.send(MasterToWorker::PhotonMap {
                                 job: a.job,
                                 pass: p.pass,
@@ -1043,7 +1052,10 @@ impl State {
                 return false;
             }
         };
-        let buckets = split::adaptive_pass(pass);
+        let buckets = match j.photons.as_mut() {
+            Some(p) => p.plan_adaptive_pass(&pass),
+            None => split::adaptive_pass(pass),
+        };
         j.buckets += buckets.len() as u32;
         j.samples_total = plan.samples_planned();
         let progress = plan.progress();

@@ -210,6 +210,46 @@ async fn a_photon_job_killed_mid_pass_shoots_that_pass_again_and_gives_the_local
     finish(&m2.addr, job, dir.path(), &local, workers).await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_adaptive_photon_job_killed_mid_pass_shoots_what_its_pass_has_left_and_gives_the_local_image()
+ {
+    use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let mut m = MasterProcess::spawn(MASTER, &data, "127.0.0.1:0", HEARTBEAT_MS);
+    let mut sub = cornell(1, (48, 48), Split::Auto, 0);
+    sub.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+        radius: 30.0,
+        photons_per_pass: Some(4096),
+    });
+    rayfarm_master::submission::make_adaptive(&mut sub, 0.15, Some(64));
+    let (local, _) = rayfarm_tests::local_adaptive(&sub);
+    let job = submit(&m.addr, sub).await;
+    let workers = slow_workers(&m.addr, dir.path());
+    // Its first adaptive pass is 16 photon passes, each gathered by the whole image:
+    // killed once a gather of the second is on disk.
+    let first_pass = 48 * 48 * 16;
+    let seen = wait_status(&m.addr, job, "in its second pass", |j| {
+        j.samples_done > first_pass
+    })
+    .await;
+    assert!(!seen.state.is_final(), "finished before the kill: {seen:?}");
+    m.kill9();
+    let m2 = MasterProcess::spawn(MASTER, &data, &m.addr, HEARTBEAT_MS);
+    let resumed = wait_status(&m2.addr, job, "back", |j| j.recovery.is_some()).await;
+    let r = resumed.recovery.unwrap();
+    assert!(
+        resumed.adaptive.is_some_and(|a| a.pass >= 2) && r.samples_recovered > first_pass,
+        "restarted instead of resumed: {resumed:?}"
+    );
+    let p = resumed.photons.expect("a photon job reports its passes");
+    assert!(
+        p.pass >= 16,
+        "its gathered photon passes were shot again: {p:?}"
+    );
+    finish(&m2.addr, job, dir.path(), &local, workers).await;
+}
+
 /// The fake renderer's image of `sub`, rendered in one piece.
 fn fake_film(sub: &Submission) -> Film {
     let d = &sub.description;

@@ -2,7 +2,9 @@
 //! into one map per pass and hands it out by content hash before the pass's gather
 //! buckets. Three workers give the local render's image bit for bit, for the three photon
 //! integrators, and a worker lost holding photon buckets mid-pass loses nothing: they
-//! are shot again elsewhere and the image does not change.
+//! are shot again elsewhere and the image does not change. An adaptive photon job shoots
+//! each photon pass its adaptive pass reads once, for all its tiles, and gives the local
+//! adaptive render's image.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -12,11 +14,19 @@ use futures::{SinkExt, StreamExt};
 use rayfarm_core::description::{CausticDesc, IntegratorKind, PhotonDesc};
 use rayfarm_core::photon::record::PHOTON_BYTES;
 use rayfarm_protocol::{MasterToWorker, NodeReport, Split, Submission, WorkerToMaster};
-use rayfarm_tests::{TestMaster, TestWorker, assert_same_image, cornell, local_film, submit};
+use rayfarm_tests::{
+    TestMaster, TestWorker, assert_same_image, cornell, local_adaptive, local_film, submit,
+};
 use rayfarm_worker::CoreRenderer;
 
-/// Photon paths per pass: three photon buckets of the master's 8192.
-const PHOTONS: u32 = 20_000;
+/// Photon paths per pass: three photon buckets of the master's 8192 (Jensen's pass 0 would
+/// be sppm's, the same map by content: its workers would find it in their cache).
+fn photons(which: Photons) -> u32 {
+    match which {
+        Photons::Jensen => 21_000,
+        Photons::Sppm | Photons::Caustics => 20_000,
+    }
+}
 
 /// The photon integrators.
 #[derive(Clone, Copy, Debug)]
@@ -31,7 +41,7 @@ enum Photons {
 fn photon_box(spp: u32, which: Photons) -> Submission {
     let photons = PhotonDesc {
         radius: 30.0,
-        photons_per_pass: Some(PHOTONS),
+        photons_per_pass: Some(photons(which)),
     };
     let mut sub = match which {
         Photons::Sppm | Photons::Jensen => cornell(spp, (40, 30), Split::Pixels, 8),
@@ -85,7 +95,7 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
             (passes, passes, false),
             "{p:?}"
         );
-        assert_eq!(p.emitted, passes as u64 * PHOTONS as u64, "{p:?}");
+        assert_eq!(p.emitted, passes as u64 * photons(which) as u64, "{p:?}");
         assert!(p.stored > 0);
         assert_same_image(&m.master.film(job).unwrap(), &local);
         // The maps went out as assets (at least one worker fetched each pass's).
@@ -94,8 +104,9 @@ async fn three_workers_shoot_and_gather_the_local_image_bit_for_bit() {
             .map(|w| w.stats.asset_bytes_received.load(Ordering::Relaxed))
             .sum();
         eprintln!(
-            "{which:?} {spp} spp: {passes} photon passes of {PHOTONS} paths, {} photons stored; \
+            "{which:?} {spp} spp: {passes} photon passes of {} paths, {} photons stored; \
              {} map bytes fetched by 3 workers",
+            photons(which),
             p.stored,
             after - received
         );
@@ -157,6 +168,94 @@ async fn photon_buckets_of_a_lost_worker_are_shot_again_and_the_image_is_unchang
     let (c, _) = m.master.counters(job).unwrap();
     assert!(c.reassigned >= 2, "{c:?}");
     assert_same_image(&m.master.film(job).unwrap(), &local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}
+
+/// Photon passes a farm shoots for an adaptive job, planned here as the master plans
+/// them: each adaptive pass (rendered locally, so the next is planned from the same
+/// film) shoots, in order, every photon pass its tiles' samples read, except a first
+/// that is the map it holds from the pass before (Jensen's single map is shot once).
+fn photon_passes_shot(sub: &Submission) -> u64 {
+    let mut assets = rayfarm_core::AssetStore::default();
+    for (id, bytes) in &sub.assets {
+        assets.insert_verified(*id, bytes.clone()).unwrap();
+    }
+    let scene = rayfarm_core::Scene::build(&sub.description, &assets).unwrap();
+    let setup = scene.photon_setup().expect("a photon-mapped scene");
+    let (w, h) = scene.resolution();
+    let mut plan =
+        rayfarm_core::adaptive::Plan::new(w, h, sub.target_error.unwrap(), scene.spp()).unwrap();
+    let mut film = rayfarm_core::Film::new(w, h);
+    let (mut shots, mut held) = (0, None);
+    loop {
+        let pass = plan.next_pass(&film).unwrap();
+        if pass.is_empty() {
+            return shots;
+        }
+        for photon_pass in setup.buckets_by_pass(&pass, scene.spp()).into_keys() {
+            if held != Some(photon_pass) {
+                shots += 1;
+                held = Some(photon_pass);
+            }
+        }
+        rayfarm_core::render::render_into_film(&scene, &pass, 2, &mut film, &|_| {});
+    }
+}
+
+/// An adaptive photon job's target and cap: measured on this 40×30 box, sppm's tiles end
+/// at 192 and 256 spp in four adaptive passes, and the fourth goes back to photon passes
+/// the third shot (for tiles that stopped lower then), 320 shots of 256 passes.
+const TARGET: f64 = 0.05;
+const MAX_SPP: u32 = 256;
+/// Photon paths per pass of that job (one photon bucket).
+const ADAPTIVE_PHOTONS: u32 = 4096;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_adaptive_photon_job_shoots_each_pass_once_for_all_its_tiles() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
+    m.wait_job_nodes(2).await;
+    for which in [Photons::Sppm, Photons::Jensen] {
+        let mut sub = photon_box(1, which);
+        if let IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) =
+            &mut sub.description.integrator.kind
+        {
+            p.photons_per_pass = Some(ADAPTIVE_PHOTONS);
+        }
+        rayfarm_master::submission::make_adaptive(&mut sub, TARGET, Some(MAX_SPP));
+        let shots = photon_passes_shot(&sub);
+        let (local, _) = local_adaptive(&sub);
+        let job = submit(&m.addr, sub).await;
+        let status = m.wait_done(job).await;
+        m.assert_exactly_once(job);
+        let plan = status.adaptive.expect("an adaptive job reports its plan");
+        assert!(plan.pass >= 2 && plan.spp_min < plan.spp_max, "{plan:?}");
+        let p = status.photons.expect("a photon job reports its passes");
+        // Before, each of a pass's buckets shot its photon passes itself: none merged.
+        assert_eq!(
+            p.emitted,
+            shots * ADAPTIVE_PHOTONS as u64,
+            "{which:?} {p:?}"
+        );
+        let distinct = match which {
+            Photons::Jensen => 1,
+            _ => plan.spp_max,
+        };
+        assert_eq!(p.passes, distinct, "{p:?}");
+        if let Photons::Sppm = which {
+            assert!(shots > distinct as u64, "no pass was shot again: {shots}");
+        }
+        assert_same_image(&m.master.film(job).unwrap(), &local);
+        eprintln!(
+            "{which:?} adaptive to {TARGET}: {} passes, {}–{} spp; {shots} photon passes shot \
+             ({distinct} distinct), {} buckets",
+            plan.pass, plan.spp_min, plan.spp_max, status.buckets
+        );
+    }
     for w in workers {
         w.drain().await.unwrap();
     }

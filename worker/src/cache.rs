@@ -5,6 +5,7 @@
 //! renamed into place, so a crash never leaves a half-written asset under a real name.
 
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayfarm_core::AssetId;
 
@@ -45,9 +46,13 @@ impl AssetCache {
 
     /// Stores `bytes` under `id` (the caller has checked the hash).
     pub fn put(&self, id: &AssetId, bytes: &[u8]) -> std::io::Result<()> {
+        // Unique to this write: workers of one process (or one host's several
+        // processes) sharing a directory may store the same asset at once.
+        static WRITES: AtomicU64 = AtomicU64::new(0);
+        let n = WRITES.fetch_add(1, Ordering::Relaxed);
         let tmp = self
             .dir
-            .join(format!(".{}.{}.tmp", id.to_hex(), std::process::id()));
+            .join(format!(".{}.{}.{n}.tmp", id.to_hex(), std::process::id()));
         std::fs::write(&tmp, bytes)?;
         std::fs::rename(&tmp, self.path(id))
     }

@@ -9,7 +9,7 @@
 //! photon buckets and holds the photon maps the master merged. [`FakeRenderer`] is a fast,
 //! deterministic stand-in for tests of the daemon's plumbing (not of images).
 
-use std::collections::BTreeMap;
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex, OnceLock};
 
 use rayfarm_core::photon::record::Photon;
@@ -77,9 +77,10 @@ pub struct CoreRenderer;
 
 struct CoreScene {
     scene: rayfarm_core::Scene,
-    /// Photon maps the master sent, by pass; the newest [`MAPS_KEPT`] (a photon job
-    /// gathers one pass at a time).
-    maps: Mutex<BTreeMap<u32, Arc<LazyMaps>>>,
+    /// Photon maps the master sent, by pass, oldest first: the last [`MAPS_KEPT`] to
+    /// come (a photon job gathers one pass at a time; an adaptive one may go back to a
+    /// lower pass for its next tiles).
+    maps: Mutex<VecDeque<(u32, Arc<LazyMaps>)>>,
 }
 
 /// Photon passes a worker keeps the maps of.
@@ -116,12 +117,22 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+impl CoreScene {
+    /// The map of `pass`, if the master's is held.
+    fn held_map(&self, pass: u32) -> Option<Arc<LazyMaps>> {
+        let held = lock(&self.maps);
+        held.iter()
+            .find(|(p, _)| *p == pass)
+            .map(|(_, m)| m.clone())
+    }
+}
+
 impl BuiltScene for CoreScene {
     fn render(&self, bucket: &Bucket) -> PixelBlock {
         if let Some(setup) = self.scene.photon_setup() {
             let passes = setup.passes_of(bucket.samples);
             if passes.len() == 1 {
-                let lazy = lock(&self.maps).get(&passes.start).cloned();
+                let lazy = self.held_map(passes.start);
                 if let Some(maps) = lazy.map(|l| l.get())
                     && let Ok((block, _)) =
                         rayfarm_core::render::render_bucket_photons(&self.scene, bucket, &maps)
@@ -158,16 +169,21 @@ impl BuiltScene for CoreScene {
             .photon_setup()
             .ok_or("the scene has no photon integrator")?;
         let (pass, photons) = decode_photons(bytes).map_err(|e| e.to_string())?;
-        let maps = Arc::new(LazyMaps {
-            setup,
-            pass,
-            photons: Mutex::new(photons),
-            built: OnceLock::new(),
-        });
         let mut held = lock(&self.maps);
-        held.insert(pass, maps);
+        // A pass's photons are a function of the pass: one held (and perhaps gridded)
+        // is kept, as the newest.
+        let maps = match held.iter().position(|(p, _)| *p == pass) {
+            Some(i) => held.remove(i).expect("found").1,
+            None => Arc::new(LazyMaps {
+                setup,
+                pass,
+                photons: Mutex::new(photons),
+                built: OnceLock::new(),
+            }),
+        };
+        held.push_back((pass, maps));
         while held.len() > MAPS_KEPT {
-            held.pop_first();
+            held.pop_front();
         }
         Ok(())
     }
@@ -328,8 +344,7 @@ mod tests {
         let photons = with_map.shoot_photons(pass, 0..4096).unwrap();
         with_map.load_photons(&photons).unwrap();
         let held = |scene: &CoreScene| {
-            let maps = lock(&scene.maps);
-            let lazy = maps.get(&pass).expect("the map is held");
+            let lazy = scene.held_map(pass).expect("the map is held");
             (lazy.built.get().is_some(), lock(&lazy.photons).len())
         };
         let (built, kept) = held(&with_map);
@@ -339,6 +354,17 @@ mod tests {
         // A worker without the map shoots the pass itself: the same photons, the same block.
         assert_eq!(block, without_timings(alone.render(&bucket)));
         assert!(block.pixels.iter().any(|p| p.rgb[0] != 0), "black");
+
+        // The last maps to come are kept, whatever their passes: an adaptive job goes
+        // back to lower passes for its next tiles. A pass sent again keeps its grid.
+        let later = with_map.shoot_photons(pass + 1, 0..4096).unwrap();
+        let earlier = with_map.shoot_photons(pass - 1, 0..4096).unwrap();
+        with_map.load_photons(&later).unwrap();
+        with_map.load_photons(&photons).unwrap();
+        assert_eq!(held(&with_map), (true, 0), "sent again, gridded again");
+        with_map.load_photons(&earlier).unwrap();
+        let passes: Vec<u32> = lock(&with_map.maps).iter().map(|(p, _)| *p).collect();
+        assert_eq!(passes, [pass, pass - 1]);
     }
 
     #[test]

@@ -40,6 +40,7 @@ pub mod map;
 pub mod record;
 pub mod shoot;
 
+use std::collections::BTreeMap;
 use std::ops::Range;
 
 pub use map::PhotonMap;
@@ -47,7 +48,7 @@ pub use record::Photon;
 pub use shoot::{ShootStats, shoot, shoot_pass};
 
 use crate::description::{CausticDesc, IntegratorKind, PhotonDesc, SceneDescription};
-use crate::film::SampleRange;
+use crate::film::{Bucket, SampleRange};
 use crate::scene::Scene;
 
 /// pbrt-v4's SPPM defaults (`radius` 1, one photon per pixel per pass).
@@ -179,6 +180,25 @@ impl PhotonSetup {
         }
     }
 
+    /// `buckets` (of a job of `spp`) cut by the photon pass their samples read: for each
+    /// pass, in order, each bucket's pixels × those of its samples that read it. What a
+    /// pass of an adaptive job renders, photon pass by photon pass.
+    pub fn buckets_by_pass(&self, buckets: &[Bucket], spp: u32) -> BTreeMap<u32, Vec<Bucket>> {
+        let mut by_pass: BTreeMap<u32, Vec<Bucket>> = BTreeMap::new();
+        for b in buckets {
+            for pass in self.passes_of(b.samples) {
+                let samples = b.samples.intersect(self.samples_of_pass(pass, spp));
+                if !samples.is_empty() {
+                    by_pass.entry(pass).or_default().push(Bucket {
+                        rect: b.rect,
+                        samples,
+                    });
+                }
+            }
+        }
+        by_pass
+    }
+
     /// The search radius of pass `pass`: `radius` at pass 0, then Knaus & Zwicker's
     /// schedule for progressive passes; fixed for the final gather.
     pub fn radius(&self, pass: u32) -> f32 {
@@ -270,6 +290,38 @@ mod tests {
             1.0,
         )
         .unwrap()
+    }
+
+    #[test]
+    fn buckets_cut_by_pass_cover_their_samples_once_each_in_pass_order() {
+        let rect = |x0| crate::film::Rect {
+            x0,
+            y0: 0,
+            x1: x0 + 16,
+            y1: 16,
+        };
+        let b = |x0, start, end| Bucket {
+            rect: rect(x0),
+            samples: SampleRange { start, end },
+        };
+        let pass = [b(0, 16, 18), b(16, 17, 19), b(32, 3, 3)];
+        let by_pass = sppm(1.0).buckets_by_pass(&pass, 64);
+        let one = |x0, s| b(x0, s, s + 1);
+        assert_eq!(
+            by_pass.into_iter().collect::<Vec<_>>(),
+            vec![
+                (16, vec![one(0, 16)]),
+                (17, vec![one(0, 17), one(16, 17)]),
+                (18, vec![one(16, 18)]),
+            ]
+        );
+        // Jensen's final gather reads one map: its samples stay whole.
+        let jensen = PhotonSetup::new(&IntegratorKind::PhotonMap(DEFAULT_PHOTON_DESC), 64, 1.0);
+        let by_pass = jensen.unwrap().buckets_by_pass(&pass, 64);
+        assert_eq!(
+            by_pass.into_iter().collect::<Vec<_>>(),
+            vec![(0, pass[..2].to_vec())]
+        );
     }
 
     #[test]

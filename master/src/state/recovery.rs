@@ -137,11 +137,21 @@ impl State {
             }
         }
         let (w, h) = (m.width, m.height);
-        // A photon job shoots its latest pass again and gathers what of it is left.
-        let photons = match (m.adaptive && rj.plan.is_none(), rj.photon_pass) {
-            (true, Some(pass)) => crate::photon::PhotonJob::new(&sub.description).and_then(|p| {
-                let done = rj.shadow.committed_buckets();
-                p.resume(pass, |all| durable::remaining(all, &done, &rj.cuts))
+        // A photon job shoots its latest pass again and gathers what of it is left; an
+        // adaptive one, the photon passes that its latest adaptive pass has left to gather.
+        let mut remaining = rj.remaining;
+        let photons = match (m.adaptive, rj.plan.is_some(), rj.photon_pass) {
+            (true, false, Some(pass)) => {
+                crate::photon::PhotonJob::new(&sub.description).and_then(|p| {
+                    let done = rj.shadow.committed_buckets();
+                    let p = p.resume(pass, |all| durable::remaining(all, &done, &rj.cuts))?;
+                    remaining = p.photon_buckets();
+                    Some(p)
+                })
+            }
+            (true, true, _) => crate::photon::PhotonJob::new(&sub.description).map(|mut p| {
+                remaining = p.resume_adaptive_pass(&remaining);
+                p
             }),
             _ => None,
         };
@@ -174,10 +184,6 @@ impl State {
             .sum();
         let samples_in_flight: u64 = rj.in_flight.iter().map(|b| b.sample_count()).sum();
         let priority = sub.priority;
-        let remaining = match &photons {
-            Some(p) => p.photon_buckets(),
-            None => rj.remaining,
-        };
         // An adaptive job resumes its latest pass, the plan as it stood.
         let plan = rj.plan.map(|p| *p);
         let samples_total = plan
