@@ -35,6 +35,27 @@ pub fn auto_split(spp: u32) -> Split {
     }
 }
 
+/// Whether a uniform job with a progressive photon integrator (`passes` photon passes,
+/// one per sample index) renders *pass-parallel*: split by samples over the whole image,
+/// so that each photon pass is read by one bucket, whose worker shoots it itself. No map
+/// goes over the wire and no pass waits for another; the photon work is the staged
+/// job's (each pass shot once). The alternative stages each pass on the master (its
+/// photon buckets, then its map to every worker, then its gather tiles), which keeps
+/// every thread on one pass at a time: what a job of fewer passes than threads needs.
+/// `samples` asks for it; `auto` picks it when there are at least
+/// [`PASSES_PER_THREAD`] passes per render thread connected; `pixels` and `tiles` stage.
+pub fn pass_parallel(split: Split, passes: u32, threads: u32) -> bool {
+    match split {
+        Split::Samples => passes > 1,
+        Split::Auto => passes > 1 && passes >= PASSES_PER_THREAD * threads.max(1),
+        Split::Pixels | Split::Tiles => false,
+    }
+}
+
+/// Photon passes per render thread from which `auto` renders a photon job
+/// pass-parallel ([`pass_parallel`]): two, so that the last passes' tail is short.
+pub const PASSES_PER_THREAD: u32 = 2;
+
 /// The bucket count `--buckets auto` picks: [`AUTO_PER_THREAD`] per render thread of the
 /// cluster (tiles mode: that many tiles, each in two passes), between 16 and 4,096, and
 /// no tile smaller than 16×16 pixels (or the whole image, for a small one).
@@ -145,6 +166,23 @@ pub fn adaptive_pass(pass: Vec<Bucket>) -> Vec<Bucket> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn photon_jobs_go_pass_parallel_when_asked_or_when_passes_outnumber_threads() {
+        assert!(pass_parallel(Split::Samples, 4, 64));
+        assert!(
+            !pass_parallel(Split::Samples, 1, 1),
+            "one pass: nothing to spread"
+        );
+        assert!(pass_parallel(Split::Auto, 64, 32));
+        assert!(!pass_parallel(Split::Auto, 63, 32));
+        assert!(
+            pass_parallel(Split::Auto, 16, 0),
+            "nobody connected yet: as one thread"
+        );
+        assert!(!pass_parallel(Split::Pixels, 1024, 1));
+        assert!(!pass_parallel(Split::Tiles, 1024, 1));
+    }
 
     /// Every (pixel, sample) covered exactly once.
     fn assert_exact_cover(bs: &[Bucket], w: u32, h: u32, spp: u32) {

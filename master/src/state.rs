@@ -498,27 +498,37 @@ impl State {
         let first_pass = plan
             .as_mut()
             .map(|p| p.next_pass(&Film::new(w, h)).unwrap_or_default());
+        let threads: u32 = self
+            .nodes
+            .values()
+            .filter(|n| n.outbox.is_some())
+            .map(|n| n.report.threads.max(1))
+            .sum();
+        // A photon-mapped job starts with its first pass's photon buckets, unless it
+        // renders pass-parallel: then its buckets shoot their own passes, and the master
+        // knows it as it knows a path-traced job.
+        let mut photons = crate::photon::PhotonJob::new(&d);
+        let pass_parallel = first_pass.is_none()
+            && photons.as_ref().is_some_and(|p| {
+                p.passes() == spp && split::pass_parallel(sub.split, p.passes(), threads)
+            });
+        if pass_parallel {
+            photons = None;
+        }
         // `auto` is resolved here, from the samples per pixel and the threads connected now.
         let mode = match sub.split {
             _ if first_pass.is_some() => Split::Tiles,
+            _ if pass_parallel => Split::Samples,
             Split::Auto => split::auto_split(spp),
             s => s,
         };
         let n = match sub.buckets {
             _ if first_pass.is_some() => 0,
-            0 => {
-                let threads: u32 = self
-                    .nodes
-                    .values()
-                    .filter(|n| n.outbox.is_some())
-                    .map(|n| n.report.threads.max(1))
-                    .sum();
-                split::auto_buckets(w, h, spp, mode, threads.max(1))
-            }
+            // One pass a bucket: the most buckets that shoot no pass twice.
+            0 if pass_parallel => spp,
+            0 => split::auto_buckets(w, h, spp, mode, threads.max(1)),
             n => n,
         };
-        // A photon-mapped job starts with its first pass's photon buckets.
-        let mut photons = crate::photon::PhotonJob::new(&d);
         let buckets = match (first_pass, photons.as_mut()) {
             (Some(pass), Some(p)) => p.plan_adaptive_pass(&pass),
             (Some(pass), None) => split::adaptive_pass(pass),

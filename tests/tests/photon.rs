@@ -4,7 +4,8 @@
 //! integrators, and a worker lost holding photon buckets mid-pass loses nothing: they
 //! are shot again elsewhere and the image does not change. An adaptive photon job shoots
 //! each photon pass its adaptive pass reads once, for all its tiles, and gives the local
-//! adaptive render's image.
+//! adaptive render's image. A job of more passes than threads renders pass-parallel:
+//! each bucket shoots its own pass, no map goes out, and the image is the same.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -255,6 +256,49 @@ async fn an_adaptive_photon_job_shoots_each_pass_once_for_all_its_tiles() {
              ({distinct} distinct), {} buckets",
             plan.pass, plan.spp_min, plan.spp_max, status.buckets
         );
+    }
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_of_more_passes_than_threads_shoots_each_pass_on_the_worker_that_gathers_it() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
+    m.wait_job_nodes(2).await;
+    for which in [Photons::Sppm, Photons::Caustics] {
+        // Eight passes, two threads: `auto` renders it pass-parallel.
+        let mut sub = photon_box(8, which);
+        sub.split = Split::Auto;
+        sub.buckets = 0;
+        let local = local_film(&sub);
+        let assets_bytes: u64 = sub.assets.iter().map(|(_, b)| b.len() as u64).sum();
+        let fetched = || -> u64 {
+            workers
+                .iter()
+                .map(|w| w.stats.asset_bytes_received.load(Ordering::Relaxed))
+                .sum()
+        };
+        let before = fetched();
+        let job = submit(&m.addr, sub).await;
+        let status = m.wait_done(job).await;
+        m.assert_exactly_once(job);
+        assert_eq!(status.split, Split::Samples, "{which:?}");
+        assert!(status.photons.is_none(), "staged: {:?}", status.photons);
+        // One bucket a pass (more only where the tail was split).
+        assert!(status.buckets >= 8, "{status:?}");
+        // The scene's own assets, at most once per worker, and nothing else.
+        let scene_bytes: u64 = 2 * assets_bytes;
+        assert!(
+            fetched() - before <= scene_bytes,
+            "{which:?}: a photon map went over the wire ({} bytes fetched, the scene has {})",
+            fetched() - before,
+            scene_bytes / 2
+        );
+        assert_same_image(&m.master.film(job).unwrap(), &local);
     }
     for w in workers {
         w.drain().await.unwrap();

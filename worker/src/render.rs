@@ -77,36 +77,55 @@ pub struct CoreRenderer;
 
 struct CoreScene {
     scene: rayfarm_core::Scene,
-    /// Photon maps the master sent, by pass, oldest first: the last [`MAPS_KEPT`] to
-    /// come (a photon job gathers one pass at a time; an adaptive one may go back to a
-    /// lower pass for its next tiles).
+    /// Photon maps by pass, oldest first: the master's (a staged job's) and those this
+    /// worker shot for its own buckets (a pass-parallel job's, or a pass whose map it
+    /// lacks); the last `kept` to be needed.
     maps: Mutex<VecDeque<(u32, Arc<LazyMaps>)>>,
+    /// [`maps_kept`], asked once (the machine's parallelism is a system call, and a
+    /// cgroup file read, away).
+    kept: usize,
 }
 
-/// Photon passes a worker keeps the maps of.
-const MAPS_KEPT: usize = 2;
+/// Photon passes a worker keeps the maps of: one for each render thread the machine
+/// has (a pass-parallel job gives each thread its own pass, and a thread renders a
+/// bucket row by row, asking for the map at each) and two more, at least
+/// [`MIN_MAPS_KEPT`].
+fn maps_kept() -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    (cores + 2).max(MIN_MAPS_KEPT)
+}
 
-/// A pass's photons, checked when they arrive (on the daemon's async thread, which
-/// must not stall), and gridded by the first render thread that needs them: for a
-/// million photons that is the better part of a second. Threads that need it meanwhile
-/// wait for that one rather than grid it again.
+/// The fewest maps kept: a staged job gathers one pass at a time, an adaptive one may
+/// go back to a lower pass for its next tiles.
+const MIN_MAPS_KEPT: usize = 2;
+
+/// A pass's maps, gridded by the first render thread that needs them (for a million
+/// photons that is the better part of a second): from the master's photons, checked
+/// when they arrived (on the daemon's async thread, which must not stall), or, when
+/// none came, from photons that thread shoots. Threads that need it meanwhile wait for
+/// that one rather than do it again.
 struct LazyMaps {
     setup: PhotonSetup,
     pass: u32,
-    /// Until gridded (then empty).
-    photons: Mutex<Vec<Photon>>,
+    /// The master's photons until gridded (then `None`); `None` from the start when
+    /// the pass is shot here.
+    photons: Mutex<Option<Vec<Photon>>>,
     built: OnceLock<Arc<PassMaps>>,
 }
 
 impl LazyMaps {
-    fn get(&self) -> Arc<PassMaps> {
+    fn get(&self, scene: &rayfarm_core::Scene) -> Arc<PassMaps> {
         self.built
             .get_or_init(|| {
                 let mut photons = lock(&self.photons);
-                let maps = Arc::new(PassMaps::build(&self.setup, self.pass, &photons));
+                let maps = match photons.as_ref() {
+                    Some(given) => PassMaps::build(&self.setup, self.pass, given),
+                    // The same photons as the master's map would hold: the same pixels.
+                    None => PassMaps::shoot(scene, self.pass, 1).0,
+                };
                 // Let go only once gridded: a build that panicked leaves them for the next.
-                *photons = Vec::new();
-                maps
+                *photons = None;
+                Arc::new(maps)
             })
             .clone()
     }
@@ -118,12 +137,27 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 impl CoreScene {
-    /// The map of `pass`, if the master's is held.
-    fn held_map(&self, pass: u32) -> Option<Arc<LazyMaps>> {
-        let held = lock(&self.maps);
-        held.iter()
-            .find(|(p, _)| *p == pass)
-            .map(|(_, m)| m.clone())
+    /// The maps of `pass`: held (moved to the newest), or made the newest entry, to be
+    /// shot by the first thread that asks. `photons`: the master's, for an entry made.
+    fn entry(&self, pass: u32, photons: Option<Vec<Photon>>) -> Option<Arc<LazyMaps>> {
+        let setup = self.scene.photon_setup()?;
+        let mut held = lock(&self.maps);
+        // A pass's photons are a function of the pass: one held (and perhaps gridded)
+        // is kept.
+        let maps = match held.iter().position(|(p, _)| *p == pass) {
+            Some(i) => held.remove(i).expect("found").1,
+            None => Arc::new(LazyMaps {
+                setup,
+                pass,
+                photons: Mutex::new(photons),
+                built: OnceLock::new(),
+            }),
+        };
+        held.push_back((pass, maps.clone()));
+        while held.len() > self.kept {
+            held.pop_front();
+        }
+        Some(maps)
     }
 }
 
@@ -131,17 +165,18 @@ impl BuiltScene for CoreScene {
     fn render(&self, bucket: &Bucket) -> PixelBlock {
         if let Some(setup) = self.scene.photon_setup() {
             let passes = setup.passes_of(bucket.samples);
-            if passes.len() == 1 {
-                let lazy = self.held_map(passes.start);
-                if let Some(maps) = lazy.map(|l| l.get())
-                    && let Ok((block, _)) =
-                        rayfarm_core::render::render_bucket_photons(&self.scene, bucket, &maps)
-                {
-                    return block;
-                }
+            if passes.len() == 1
+                && let Some(lazy) = self.entry(passes.start, None)
+                && let Ok((block, _)) = rayfarm_core::render::render_bucket_photons(
+                    &self.scene,
+                    bucket,
+                    &lazy.get(&self.scene),
+                )
+            {
+                return block;
             }
-            // Without the master's map the bucket shoots its passes itself: the same
-            // photons, so the same block, only slower.
+            // A bucket of several passes shoots each for itself: the same photons, so
+            // the same block.
         }
         rayfarm_core::render::render_bucket(&self.scene, bucket)
     }
@@ -164,27 +199,11 @@ impl BuiltScene for CoreScene {
     }
 
     fn load_photons(&self, bytes: &[u8]) -> Result<(), String> {
-        let setup = self
-            .scene
-            .photon_setup()
-            .ok_or("the scene has no photon integrator")?;
-        let (pass, photons) = decode_photons(bytes).map_err(|e| e.to_string())?;
-        let mut held = lock(&self.maps);
-        // A pass's photons are a function of the pass: one held (and perhaps gridded)
-        // is kept, as the newest.
-        let maps = match held.iter().position(|(p, _)| *p == pass) {
-            Some(i) => held.remove(i).expect("found").1,
-            None => Arc::new(LazyMaps {
-                setup,
-                pass,
-                photons: Mutex::new(photons),
-                built: OnceLock::new(),
-            }),
-        };
-        held.push_back((pass, maps));
-        while held.len() > MAPS_KEPT {
-            held.pop_front();
+        if self.scene.photon_setup().is_none() {
+            return Err("the scene has no photon integrator".into());
         }
+        let (pass, photons) = decode_photons(bytes).map_err(|e| e.to_string())?;
+        self.entry(pass, Some(photons));
         Ok(())
     }
 }
@@ -200,6 +219,7 @@ impl Renderer for CoreRenderer {
                 Arc::new(CoreScene {
                     scene,
                     maps: Default::default(),
+                    kept: maps_kept(),
                 }) as Arc<dyn BuiltScene>
             })
             .map_err(|e| e.to_string())
@@ -331,6 +351,7 @@ mod tests {
         let build = || CoreScene {
             scene: rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap(),
             maps: Mutex::default(),
+            kept: maps_kept(),
         };
         let (with_map, alone) = (build(), build());
         let pass = BUCKET.samples.start;
@@ -344,27 +365,46 @@ mod tests {
         let photons = with_map.shoot_photons(pass, 0..4096).unwrap();
         with_map.load_photons(&photons).unwrap();
         let held = |scene: &CoreScene| {
-            let lazy = scene.held_map(pass).expect("the map is held");
-            (lazy.built.get().is_some(), lock(&lazy.photons).len())
+            let maps = lock(&scene.maps);
+            let (_, lazy) = maps
+                .iter()
+                .find(|(p, _)| *p == pass)
+                .expect("the map is held");
+            let kept = lock(&lazy.photons).as_ref().map_or(0, Vec::len);
+            (lazy.built.get().is_some(), kept)
         };
         let (built, kept) = held(&with_map);
         assert!(!built && kept > 0, "gridded on arrival");
         let block = without_timings(with_map.render(&bucket));
         assert_eq!(held(&with_map), (true, 0), "not gridded by the render");
-        // A worker without the map shoots the pass itself: the same photons, the same block.
+        // A worker without the map shoots the pass itself, once for all its rows and
+        // buckets: the same photons, the same block.
+        assert_eq!(block, without_timings(alone.render(&bucket)));
+        assert_eq!(held(&alone), (true, 0), "the pass it shot is not kept");
         assert_eq!(block, without_timings(alone.render(&bucket)));
         assert!(block.pixels.iter().any(|p| p.rgb[0] != 0), "black");
 
-        // The last maps to come are kept, whatever their passes: an adaptive job goes
-        // back to lower passes for its next tiles. A pass sent again keeps its grid.
+        // The last maps to be needed are kept, whatever their passes (an adaptive job
+        // goes back to lower passes for its next tiles); a pass sent again keeps its
+        // grid; beyond `maps_kept` the oldest goes.
         let later = with_map.shoot_photons(pass + 1, 0..4096).unwrap();
         let earlier = with_map.shoot_photons(pass - 1, 0..4096).unwrap();
         with_map.load_photons(&later).unwrap();
         with_map.load_photons(&photons).unwrap();
         assert_eq!(held(&with_map), (true, 0), "sent again, gridded again");
         with_map.load_photons(&earlier).unwrap();
-        let passes: Vec<u32> = lock(&with_map.maps).iter().map(|(p, _)| *p).collect();
-        assert_eq!(passes, [pass, pass - 1]);
+        let passes =
+            |scene: &CoreScene| -> Vec<u32> { lock(&scene.maps).iter().map(|(p, _)| *p).collect() };
+        assert_eq!(passes(&with_map), [pass + 1, pass, pass - 1]);
+        for extra in 0..with_map.kept as u32 - 2 {
+            with_map.entry(100 + extra, None);
+        }
+        assert_eq!(
+            passes(&with_map)[..2],
+            [pass, pass - 1],
+            "the oldest, pass + 1, went"
+        );
+        assert_eq!(passes(&with_map).len(), with_map.kept);
     }
 
     #[test]

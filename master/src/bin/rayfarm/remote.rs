@@ -80,7 +80,9 @@ pub(crate) struct SubmitArgs {
     #[arg(long, value_parser = parse_resolution)]
     pub(crate) resolution: Option<(u32, u32)>,
     /// How to cut the image into buckets: pixels, samples, tiles, or auto (the master
-    /// chooses split and bucket count).
+    /// chooses split and bucket count). An sppm or causticpath job split by samples
+    /// renders each photon pass whole on one worker, which shoots it (auto: when there
+    /// are two passes or more per render thread).
     #[arg(long, default_value = "auto")]
     pub(crate) split: Split,
     /// How many buckets (0: the master chooses from the image and the connected threads).
