@@ -21,6 +21,9 @@ use rayfarm_protocol::PhotonBucket;
 
 /// Photon paths per photon bucket: a few milliseconds of one thread's work.
 const PHOTONS_PER_BUCKET: u32 = 8192;
+/// The fewest photon paths a bucket is cut to so that every render thread connected
+/// shoots a share of the pass (a staged job's threads wait for its slowest bucket).
+const MIN_PHOTONS_PER_BUCKET: u32 = 1024;
 /// Most photon buckets per pass.
 const MAX_PHOTON_BUCKETS: u32 = 1024;
 /// Side of a gather bucket's tile, in pixels.
@@ -144,27 +147,31 @@ impl PhotonJob {
     /// buckets (tiles joined along rows up to [`GATHER_PIXELS`]). Returns the buckets to
     /// lease now: the first photon pass's photon buckets, or its gather buckets when its
     /// map is the one the job holds.
-    pub fn plan_adaptive_pass(&mut self, pass: &[Bucket]) -> Vec<Bucket> {
+    pub fn plan_adaptive_pass(&mut self, pass: &[Bucket], threads: u32) -> Vec<Bucket> {
         let mut by_pass = self.setup.buckets_by_pass(pass, self.spp);
         for gathers in by_pass.values_mut() {
             *gathers = join_rows(std::mem::take(gathers));
         }
-        self.start_adaptive_pass(by_pass)
+        self.start_adaptive_pass(by_pass, threads)
     }
 
     /// An adaptive job's pass after a restart: `left` is what its gather buckets had not
     /// committed (each within one photon pass); the photon passes they read are shot
     /// again. Returns the buckets to lease now, as [`PhotonJob::plan_adaptive_pass`].
-    pub fn resume_adaptive_pass(&mut self, left: &[Bucket]) -> Vec<Bucket> {
+    pub fn resume_adaptive_pass(&mut self, left: &[Bucket], threads: u32) -> Vec<Bucket> {
         let mut by_pass: BTreeMap<u32, Vec<Bucket>> = BTreeMap::new();
         for b in left {
             let pass = self.setup.pass_of_sample(b.samples.start);
             by_pass.entry(pass).or_default().push(*b);
         }
-        self.start_adaptive_pass(by_pass)
+        self.start_adaptive_pass(by_pass, threads)
     }
 
-    fn start_adaptive_pass(&mut self, by_pass: BTreeMap<u32, Vec<Bucket>>) -> Vec<Bucket> {
+    fn start_adaptive_pass(
+        &mut self,
+        by_pass: BTreeMap<u32, Vec<Bucket>>,
+        threads: u32,
+    ) -> Vec<Bucket> {
         let first = by_pass.first_key_value().map(|(&p, _)| p);
         if let Some((&last, _)) = by_pass.last_key_value() {
             self.reach = self.reach.max(last + 1);
@@ -180,7 +187,7 @@ impl PhotonJob {
             Some(p) => {
                 self.pass = p;
                 self.stage = Stage::Shooting;
-                self.photon_buckets()
+                self.photon_buckets(threads)
             }
             // Nothing left of the pass (a restart after its last block): it is over.
             None => {
@@ -205,10 +212,15 @@ impl PhotonJob {
         self.adaptive.is_some()
     }
 
-    /// The photon buckets of the current pass, as the scheduler leases them.
-    pub fn photon_buckets(&self) -> Vec<Bucket> {
+    /// The photon buckets of the current pass, as the scheduler leases them: of
+    /// [`PHOTONS_PER_BUCKET`] paths, or fewer so that each of the `threads` connected
+    /// has one (down to [`MIN_PHOTONS_PER_BUCKET`]). The map does not depend on the cut.
+    pub fn photon_buckets(&self, threads: u32) -> Vec<Bucket> {
         let n = self.setup.photons_per_pass;
-        let count = n.div_ceil(PHOTONS_PER_BUCKET).clamp(1, MAX_PHOTON_BUCKETS);
+        let count = n
+            .div_ceil(PHOTONS_PER_BUCKET)
+            .max(threads.min(n.div_ceil(MIN_PHOTONS_PER_BUCKET)))
+            .clamp(1, MAX_PHOTON_BUCKETS);
         split_range(0..n, count)
             .into_iter()
             .map(|r| {
@@ -392,7 +404,7 @@ mod tests {
     #[test]
     fn a_merged_map_does_not_depend_on_the_order_batches_arrive_in() {
         let buckets: Vec<PhotonBucket> = job()
-            .photon_buckets()
+            .photon_buckets(1)
             .iter()
             .map(PhotonBucket::from_bucket)
             .collect();
@@ -419,11 +431,47 @@ mod tests {
     }
 
     #[test]
+    fn a_pass_is_cut_so_that_every_thread_shoots_a_share_and_the_map_is_the_same() {
+        let j = job();
+        let cut = |threads| -> Vec<u32> {
+            j.photon_buckets(threads)
+                .iter()
+                .map(|b| PhotonBucket::from_bucket(b).end - PhotonBucket::from_bucket(b).start)
+                .collect()
+        };
+        assert_eq!(cut(1).len(), 3, "20,000 paths: three of at most 8,192");
+        assert_eq!(cut(16).len(), 16);
+        assert_eq!(cut(64).len(), 20, "none under 1,024 paths");
+        assert!(
+            [1, 16, 64]
+                .iter()
+                .all(|&t| cut(t).iter().sum::<u32>() == 20_000)
+        );
+        let merged = |threads| {
+            let mut j = job();
+            // A photon is a function of its index: every 100th path stores one.
+            for b in j
+                .photon_buckets(threads)
+                .iter()
+                .map(PhotonBucket::from_bucket)
+            {
+                let photons: Vec<Photon> = (b.start..b.end)
+                    .filter(|i| i % 100 == 0)
+                    .map(|i| Photon::new(Vec3A::splat(i as f32), Vec3::ONE, Vec3A::Z, false, 1))
+                    .collect();
+                j.add_batch(b, &encode_photons(0, &photons), 5).unwrap();
+            }
+            j.finish_shooting()
+        };
+        assert_eq!(merged(1), merged(16));
+    }
+
+    #[test]
     fn passes_alternate_photons_and_gathers_to_the_last_sample() {
         let mut j = job();
         for pass in 0..3 {
             assert_eq!((j.pass, j.stage), (pass, Stage::Shooting));
-            assert!(j.photon_buckets().iter().all(|b| b.samples.start == pass));
+            assert!(j.photon_buckets(1).iter().all(|b| b.samples.start == pass));
             j.finish_shooting();
             assert_eq!(j.stage, Stage::Gathering);
             let g = j.gather_buckets();
@@ -467,8 +515,8 @@ mod tests {
             tile(32, 0, 0, 1),
             tile(0, 16, 1, 2),
         ];
-        let now = j.plan_adaptive_pass(&first);
-        assert_eq!(now, j.photon_buckets());
+        let now = j.plan_adaptive_pass(&first, 1);
+        assert_eq!(now, j.photon_buckets(1));
         assert!(now.iter().all(|b| b.samples.start == 0), "{now:?}");
         assert_eq!((j.pass, j.stage, j.passes()), (0, Stage::Shooting, 2));
         // The journal's copy of the pass: its gathers, photon pass by photon pass.
@@ -485,17 +533,17 @@ mod tests {
             "the adaptive pass has no third photon pass"
         );
         // The next adaptive pass begins with the pass whose map is out: gathered at once.
-        let now = j.plan_adaptive_pass(&[tile(32, 0, 1, 3)]);
+        let now = j.plan_adaptive_pass(&[tile(32, 0, 1, 3)], 1);
         assert_eq!(now, [strip(32, 48, 0, 1)]);
         assert_eq!((j.pass, j.stage, j.passes()), (1, Stage::Gathering, 3));
         assert!(j.finish_gathering());
         assert_eq!((j.pass, j.stage), (2, Stage::Shooting));
         // After a restart, what was left: the passes its gathers read, shot again.
         let mut k = job();
-        let left = k.resume_adaptive_pass(&gathers[2..]);
+        let left = k.resume_adaptive_pass(&gathers[2..], 1);
         assert_eq!((k.pass, k.stage), (1, Stage::Shooting));
         assert!(left.iter().all(|b| b.samples.start == 1));
-        assert!(k.resume_adaptive_pass(&[]).is_empty());
+        assert!(k.resume_adaptive_pass(&[], 1).is_empty());
         assert!(!k.finish_gathering(), "nothing left: the plan goes on");
     }
 

@@ -498,12 +498,7 @@ impl State {
         let first_pass = plan
             .as_mut()
             .map(|p| p.next_pass(&Film::new(w, h)).unwrap_or_default());
-        let threads: u32 = self
-            .nodes
-            .values()
-            .filter(|n| n.outbox.is_some())
-            .map(|n| n.report.threads.max(1))
-            .sum();
+        let threads = self.threads_connected();
         // A photon-mapped job starts with its first pass's photon buckets, unless it
         // renders pass-parallel: then its buckets shoot their own passes, and the master
         // knows it as it knows a path-traced job.
@@ -530,9 +525,9 @@ impl State {
             n => n,
         };
         let buckets = match (first_pass, photons.as_mut()) {
-            (Some(pass), Some(p)) => p.plan_adaptive_pass(&pass),
+            (Some(pass), Some(p)) => p.plan_adaptive_pass(&pass, threads),
             (Some(pass), None) => split::adaptive_pass(pass),
-            (None, Some(p)) => p.photon_buckets(),
+            (None, Some(p)) => p.photon_buckets(threads),
             (None, None) => split::buckets(w, h, spp, mode, n),
         };
         let samples_total = plan
@@ -566,6 +561,15 @@ impl State {
         }
         self.unscheduled.insert(id, buckets.clone());
         buckets
+    }
+
+    /// Render threads of the workers connected now.
+    fn threads_connected(&self) -> u32 {
+        self.nodes
+            .values()
+            .filter(|n| n.outbox.is_some())
+            .map(|n| n.report.threads.max(1))
+            .sum()
     }
 
     /// Hands a queued job's buckets to the scheduler: the client connection calls it
@@ -790,6 +794,7 @@ impl State {
     fn next_photon_stage(&mut self, job: JobId) -> bool {
         use crate::photon::Stage;
         let now = self.now();
+        let threads = self.threads_connected();
         let Some(j) = self.jobs.get_mut(&job) else {
             return false;
         };
@@ -811,7 +816,7 @@ impl State {
                 if !stage.finish_gathering() {
                     return false;
                 }
-                stage.photon_buckets()
+                stage.photon_buckets(threads)
             }
         };
         tracing::debug!(%job, pass = stage.pass, stage = ?stage.stage, buckets = buckets.len(), "photon stage");
@@ -1047,6 +1052,7 @@ impl State {
     /// tile has stopped: the job is complete.
     fn next_pass(&mut self, job: JobId) -> bool {
         let now = self.now();
+        let threads = self.threads_connected();
         let Some(j) = self.jobs.get_mut(&job) else {
             return false;
         };
@@ -1063,7 +1069,7 @@ impl State {
             }
         };
         let buckets = match j.photons.as_mut() {
-            Some(p) => p.plan_adaptive_pass(&pass),
+            Some(p) => p.plan_adaptive_pass(&pass, threads),
             None => split::adaptive_pass(pass),
         };
         j.buckets += buckets.len() as u32;

@@ -137,6 +137,8 @@ impl State {
             }
         }
         let (w, h) = (m.width, m.height);
+        // Nobody is connected yet: a resumed pass's photons are cut for one thread.
+        let threads = self.threads_connected();
         // A photon job shoots its latest pass again and gathers what of it is left; an
         // adaptive one, the photon passes that its latest adaptive pass has left to gather.
         let mut remaining = rj.remaining;
@@ -145,12 +147,12 @@ impl State {
                 crate::photon::PhotonJob::new(&sub.description).and_then(|p| {
                     let done = rj.shadow.committed_buckets();
                     let p = p.resume(pass, |all| durable::remaining(all, &done, &rj.cuts))?;
-                    remaining = p.photon_buckets();
+                    remaining = p.photon_buckets(threads);
                     Some(p)
                 })
             }
             (true, true, _) => crate::photon::PhotonJob::new(&sub.description).map(|mut p| {
-                remaining = p.resume_adaptive_pass(&remaining);
+                remaining = p.resume_adaptive_pass(&remaining, threads);
                 p
             }),
             _ => None,
