@@ -32,7 +32,7 @@ while [ $# -gt 0 ]; do
         --worker) worker=$2; shift 2 ;;
         --suite) suite=$2; shift 2 ;;
         --mirror) mirror=$2; shift 2 ;;
-        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
         *) echo "build.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
 done
