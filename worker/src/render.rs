@@ -89,15 +89,16 @@ struct CoreScene {
 /// Photon passes a worker keeps the maps of: one for each render thread the machine
 /// has (a pass-parallel job gives each thread its own pass, and a thread renders a
 /// bucket row by row, asking for the map at each) and two more, at least
-/// [`MIN_MAPS_KEPT`].
+/// [`MASTER_MAPS_KEPT`].
 fn maps_kept() -> usize {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    (cores + 2).max(MIN_MAPS_KEPT)
+    (cores + 2).max(MASTER_MAPS_KEPT)
 }
 
-/// The fewest maps kept: a staged job gathers one pass at a time, an adaptive one may
-/// go back to a lower pass for its next tiles.
-const MIN_MAPS_KEPT: usize = 2;
+/// Of those, the most that came from the master: a staged job gathers one pass at a
+/// time (an adaptive one may go back to a lower pass for its next tiles), and a map of
+/// a million photons or more should not be kept a dozen times over.
+const MASTER_MAPS_KEPT: usize = 2;
 
 /// A pass's maps, gridded by the first render thread that needs them (for a million
 /// photons that is the better part of a second): from the master's photons, checked
@@ -107,6 +108,8 @@ const MIN_MAPS_KEPT: usize = 2;
 struct LazyMaps {
     setup: PhotonSetup,
     pass: u32,
+    /// The master sent it.
+    given: bool,
     /// The master's photons until gridded (then `None`); `None` from the start when
     /// the pass is shot here.
     photons: Mutex<Option<Vec<Photon>>>,
@@ -149,11 +152,16 @@ impl CoreScene {
             None => Arc::new(LazyMaps {
                 setup,
                 pass,
+                given: photons.is_some(),
                 photons: Mutex::new(photons),
                 built: OnceLock::new(),
             }),
         };
         held.push_back((pass, maps.clone()));
+        while held.iter().filter(|(_, m)| m.given).count() > MASTER_MAPS_KEPT {
+            let oldest = held.iter().position(|(_, m)| m.given).expect("counted");
+            held.remove(oldest);
+        }
         while held.len() > self.kept {
             held.pop_front();
         }
@@ -395,14 +403,19 @@ mod tests {
         with_map.load_photons(&earlier).unwrap();
         let passes =
             |scene: &CoreScene| -> Vec<u32> { lock(&scene.maps).iter().map(|(p, _)| *p).collect() };
-        assert_eq!(passes(&with_map), [pass + 1, pass, pass - 1]);
-        for extra in 0..with_map.kept as u32 - 2 {
+        assert_eq!(
+            passes(&with_map),
+            [pass, pass - 1],
+            "two of the master's kept"
+        );
+        // Passes shot here (a pass-parallel job's) are kept up to `kept` in all.
+        for extra in 0..with_map.kept as u32 - 1 {
             with_map.entry(100 + extra, None);
         }
         assert_eq!(
             passes(&with_map)[..2],
-            [pass, pass - 1],
-            "the oldest, pass + 1, went"
+            [pass - 1, 100],
+            "the oldest, {pass}, went"
         );
         assert_eq!(passes(&with_map).len(), with_map.kept);
     }

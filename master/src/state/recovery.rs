@@ -162,6 +162,11 @@ impl State {
             // over (the same image, more work).
             let mut sub = sub;
             sub.assets = Vec::new();
+            // Its record says its passes are journalled: a uniform photon job stays
+            // staged (pass-parallel, its blocks would be thrown away at every restart).
+            if sub.target_error.is_none() {
+                sub.split = rayfarm_protocol::Split::Pixels;
+            }
             let first = self.queue(id, sub, assets, None);
             let planned = self.pass_planned(id, &first);
             self.schedule(id);
@@ -448,6 +453,43 @@ mod tests {
             }
         }
         done
+    }
+
+    #[test]
+    fn a_staged_photon_job_whose_journal_lost_its_pass_starts_over_staged() {
+        use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+        let dir = tempfile::tempdir().unwrap();
+        let mut st = State::open(HB, "fcfs", dir.path(), Durability::default()).unwrap();
+        // Three passes on two threads: `auto` stages them.
+        let (_w1, _rx1) = worker(&mut st, 1);
+        let (_w2, _rx2) = worker(&mut st, 1);
+        let (mut sub, assets) = submission();
+        sub.split = Split::Auto;
+        sub.description.sampler.samples_per_pixel = 3;
+        sub.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+            radius: 30.0,
+            photons_per_pass: Some(4096),
+        });
+        let job = st.submit(sub, assets);
+        assert!(st.jobs[&job].photons.is_some(), "not staged");
+        st.flush();
+        drop(st);
+        // The journal is cut before its first pass's record.
+        let path = dir.path().join("journal");
+        let (mut journal, replay) = crate::journal::Journal::open(&path).unwrap();
+        let keep: Vec<(u64, Record)> = replay
+            .records
+            .into_iter()
+            .filter(|(_, r)| !matches!(r, Record::PhotonPass { .. }))
+            .collect();
+        journal.rewrite(&keep).unwrap();
+        drop(journal);
+        // Nobody is connected: `auto` would now render it pass-parallel, whose blocks a
+        // later restart would throw away (its record says its passes are journalled).
+        let st = State::open(HB, "fcfs", dir.path(), Durability::default()).unwrap();
+        let j = &st.jobs[&job];
+        assert!(j.photons.is_some(), "restarted pass-parallel");
+        assert_eq!(j.photons.as_ref().unwrap().pass, 0);
     }
 
     #[test]
