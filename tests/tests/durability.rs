@@ -154,19 +154,18 @@ async fn a_master_and_a_worker_killed_together_lose_nothing() {
     survivor.drain().await.unwrap();
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_image() {
+/// Submits the adaptive 48×48 job `sub`, kills the master once a block of the job's
+/// second pass is on disk, restarts it, checks that the job resumed that pass (and
+/// `check`s its status then), and that it ends with the local adaptive render's image.
+async fn kill_in_the_second_pass(sub: Submission, check: impl FnOnce(&JobStatus)) {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
     let mut m = MasterProcess::spawn(MASTER, &data, "127.0.0.1:0", HEARTBEAT_MS);
-    let mut sub = cornell(16, (48, 48), Split::Auto, 0);
-    rayfarm_master::submission::make_adaptive(&mut sub, 0.15, Some(64));
     let (local, _) = rayfarm_tests::local_adaptive(&sub);
     let job = submit(&m.addr, sub).await;
     let workers = slow_workers(&m.addr, dir.path());
-    // Killed once a block of the second pass is on disk: the first pass is 48 × 48 pixels
-    // at 16 spp, and status counts what is on disk (its plan, though, is the one in
-    // memory, which may be a pass ahead of the journal).
+    // The first pass is 48 × 48 pixels at 16 spp, and status counts what is on disk (its
+    // plan, though, is the one in memory, which may be a pass ahead of the journal).
     let first_pass = 48 * 48 * 16;
     let seen = wait_status(&m.addr, job, "in its second pass", |j| {
         j.samples_done > first_pass
@@ -181,7 +180,15 @@ async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_im
         resumed.adaptive.is_some_and(|a| a.pass >= 2) && r.samples_recovered > first_pass,
         "restarted instead of resumed: {resumed:?}"
     );
+    check(&resumed);
     finish(&m2.addr, job, dir.path(), &local, workers).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_adaptive_job_killed_mid_pass_resumes_its_pass_and_gives_the_local_image() {
+    let mut sub = cornell(16, (48, 48), Split::Auto, 0);
+    rayfarm_master::submission::make_adaptive(&mut sub, 0.15, Some(64));
+    kill_in_the_second_pass(sub, |_| {}).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -214,40 +221,22 @@ async fn a_photon_job_killed_mid_pass_shoots_that_pass_again_and_gives_the_local
 async fn an_adaptive_photon_job_killed_mid_pass_shoots_what_its_pass_has_left_and_gives_the_local_image()
  {
     use rayfarm_core::description::{IntegratorKind, PhotonDesc};
-    let dir = tempfile::tempdir().unwrap();
-    let data = dir.path().join("data");
-    let mut m = MasterProcess::spawn(MASTER, &data, "127.0.0.1:0", HEARTBEAT_MS);
     let mut sub = cornell(1, (48, 48), Split::Auto, 0);
     sub.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
         radius: 30.0,
         photons_per_pass: Some(4096),
     });
     rayfarm_master::submission::make_adaptive(&mut sub, 0.15, Some(64));
-    let (local, _) = rayfarm_tests::local_adaptive(&sub);
-    let job = submit(&m.addr, sub).await;
-    let workers = slow_workers(&m.addr, dir.path());
-    // Its first adaptive pass is 16 photon passes, each gathered by the whole image:
-    // killed once a gather of the second is on disk.
-    let first_pass = 48 * 48 * 16;
-    let seen = wait_status(&m.addr, job, "in its second pass", |j| {
-        j.samples_done > first_pass
+    // Its first adaptive pass is 16 photon passes, each gathered by the whole image: the
+    // restarted master shoots only those its second pass has left.
+    kill_in_the_second_pass(sub, |resumed| {
+        let p = resumed.photons.expect("a photon job reports its passes");
+        assert!(
+            p.pass >= 16,
+            "its gathered photon passes were shot again: {p:?}"
+        );
     })
     .await;
-    assert!(!seen.state.is_final(), "finished before the kill: {seen:?}");
-    m.kill9();
-    let m2 = MasterProcess::spawn(MASTER, &data, &m.addr, HEARTBEAT_MS);
-    let resumed = wait_status(&m2.addr, job, "back", |j| j.recovery.is_some()).await;
-    let r = resumed.recovery.unwrap();
-    assert!(
-        resumed.adaptive.is_some_and(|a| a.pass >= 2) && r.samples_recovered > first_pass,
-        "restarted instead of resumed: {resumed:?}"
-    );
-    let p = resumed.photons.expect("a photon job reports its passes");
-    assert!(
-        p.pass >= 16,
-        "its gathered photon passes were shot again: {p:?}"
-    );
-    finish(&m2.addr, job, dir.path(), &local, workers).await;
 }
 
 /// The fake renderer's image of `sub`, rendered in one piece.
