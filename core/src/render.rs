@@ -272,7 +272,6 @@ pub fn render_bucket_photons(
     ))
 }
 
-/// The samples both ranges hold (empty, at `a.start`, when none).
 /// Adds samples `samples` of every pixel of `block` (whose rect it renders) to its sums;
 /// returns the fireflies counted. `maps` must be given for a photon-mapped scene.
 fn render_samples(
