@@ -252,6 +252,11 @@ impl Master {
         (!j.film_released()).then(|| j.film.clone())
     }
 
+    /// A job's report: its status, and every merged block's bucket, worker and time.
+    pub fn report(&self, job: rayfarm_protocol::JobId) -> Option<rayfarm_protocol::JobReport> {
+        self.shared.lock().report(job)
+    }
+
     /// A job's counters and how often each bucket was merged.
     pub fn counters(
         &self,

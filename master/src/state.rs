@@ -519,8 +519,9 @@ impl State {
         };
         let n = match sub.buckets {
             _ if first_pass.is_some() => 0,
-            // One pass a bucket: the most buckets that shoot no pass twice.
-            0 if pass_parallel => spp,
+            // One pass a bucket at least: a bucket of several would shoot each for every
+            // row (a worker renders row by row); `spp` is the most that shoot none twice.
+            n if pass_parallel => n.max(spp),
             0 => split::auto_buckets(w, h, spp, mode, threads.max(1)),
             n => n,
         };

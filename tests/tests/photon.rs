@@ -269,11 +269,15 @@ async fn a_job_of_more_passes_than_threads_shoots_each_pass_on_the_worker_that_g
     let cache = tempfile::tempdir().unwrap();
     let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
     m.wait_job_nodes(2).await;
-    for which in [Photons::Sppm, Photons::Caustics] {
-        // Eight passes, two threads: `auto` renders it pass-parallel.
+    // Eight passes, two threads: `auto` renders it pass-parallel; `samples` with fewer
+    // buckets than passes gets one a pass all the same.
+    for (which, split, buckets) in [
+        (Photons::Sppm, Split::Auto, 0),
+        (Photons::Caustics, Split::Samples, 2),
+    ] {
         let mut sub = photon_box(8, which);
-        sub.split = Split::Auto;
-        sub.buckets = 0;
+        sub.split = split;
+        sub.buckets = buckets;
         let local = local_film(&sub);
         let assets_bytes: u64 = sub.assets.iter().map(|(_, b)| b.len() as u64).sum();
         let fetched = || -> u64 {
@@ -288,8 +292,14 @@ async fn a_job_of_more_passes_than_threads_shoots_each_pass_on_the_worker_that_g
         m.assert_exactly_once(job);
         assert_eq!(status.split, Split::Samples, "{which:?}");
         assert!(status.photons.is_none(), "staged: {:?}", status.photons);
-        // One bucket a pass (more only where the tail was split).
+        // One pass a bucket (more buckets only where the tail was split).
         assert!(status.buckets >= 8, "{status:?}");
+        let blocks = m.master.report(job).expect("a report").blocks;
+        let passes: Vec<u32> = blocks.iter().map(|b| b.bucket.samples.len()).collect();
+        assert!(
+            passes.iter().all(|&n| n == 1),
+            "{which:?}: samples per block {passes:?}"
+        );
         // The scene's own assets, at most once per worker, and nothing else.
         let scene_bytes: u64 = 2 * assets_bytes;
         assert!(
