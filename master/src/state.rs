@@ -505,7 +505,7 @@ impl State {
         let mut photons = crate::photon::PhotonJob::new(&d);
         let pass_parallel = first_pass.is_none()
             && photons.as_ref().is_some_and(|p| {
-                p.passes() == spp && split::pass_parallel(sub.split, p.passes(), threads)
+                p.setup.progressive() && split::pass_parallel(sub.split, p.passes(), threads)
             });
         if pass_parallel {
             photons = None;
@@ -519,8 +519,8 @@ impl State {
         };
         let n = match sub.buckets {
             _ if first_pass.is_some() => 0,
-            // One pass a bucket at least: a bucket of several would shoot each for every
-            // row (a worker renders row by row); `spp` is the most that shoot none twice.
+            // One pass a bucket at least, so that passes spread over threads; `spp` is
+            // the most that shoot no pass twice.
             n if pass_parallel => n.max(spp),
             0 => split::auto_buckets(w, h, spp, mode, threads.max(1)),
             n => n,

@@ -464,7 +464,7 @@ pub fn local_adaptive(sub: &Submission) -> (Film, rayfarm_core::estimate::ErrorE
 }
 
 /// The submission's scene, built here.
-fn local_scene(sub: &Submission) -> rayfarm_core::Scene {
+pub fn local_scene(sub: &Submission) -> rayfarm_core::Scene {
     let mut assets = rayfarm_core::AssetStore::default();
     for (id, bytes) in &sub.assets {
         assets.insert_verified(*id, bytes.clone()).unwrap();

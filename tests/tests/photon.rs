@@ -180,11 +180,7 @@ async fn photon_buckets_of_a_lost_worker_are_shot_again_and_the_image_is_unchang
 /// film) shoots, in order, every photon pass its tiles' samples read, except a first
 /// that is the map it holds from the pass before (Jensen's single map is shot once).
 fn photon_passes_shot(sub: &Submission) -> u64 {
-    let mut assets = rayfarm_core::AssetStore::default();
-    for (id, bytes) in &sub.assets {
-        assets.insert_verified(*id, bytes.clone()).unwrap();
-    }
-    let scene = rayfarm_core::Scene::build(&sub.description, &assets).unwrap();
+    let scene = rayfarm_tests::local_scene(sub);
     let setup = scene.photon_setup().expect("a photon-mapped scene");
     let (w, h) = scene.resolution();
     let mut plan =

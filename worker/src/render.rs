@@ -171,22 +171,39 @@ impl CoreScene {
 
 impl BuiltScene for CoreScene {
     fn render(&self, bucket: &Bucket) -> PixelBlock {
-        if let Some(setup) = self.scene.photon_setup() {
-            let passes = setup.passes_of(bucket.samples);
-            if passes.len() == 1
-                && let Some(lazy) = self.entry(passes.start, None)
-                && let Ok((block, _)) = rayfarm_core::render::render_bucket_photons(
-                    &self.scene,
-                    bucket,
-                    &lazy.get(&self.scene),
-                )
-            {
-                return block;
+        let Some(setup) = self.scene.photon_setup() else {
+            return rayfarm_core::render::render_bucket(&self.scene, bucket);
+        };
+        // Pass by pass, each pass's maps from the cache (shot once however many rows and
+        // buckets read it, while the bucket reads no more passes than are kept): the sums
+        // of the parts are the whole bucket's, bit for bit.
+        let mut block: Option<PixelBlock> = None;
+        for (pass, parts) in setup.buckets_by_pass(&[*bucket], self.scene.spp()) {
+            let maps = self
+                .entry(pass, None)
+                .expect("a photon scene")
+                .get(&self.scene);
+            for part in parts {
+                let (done, _) =
+                    rayfarm_core::render::render_bucket_photons(&self.scene, &part, &maps)
+                        .expect("cut to the pass");
+                match block.as_mut() {
+                    // The one part of a one-pass bucket is its block, uncopied.
+                    None => {
+                        block = Some(PixelBlock {
+                            bucket: *bucket,
+                            ..done
+                        })
+                    }
+                    Some(b) => b
+                        .pixels
+                        .iter_mut()
+                        .zip(&done.pixels)
+                        .for_each(|(s, a)| s.merge(a)),
+                }
             }
-            // A bucket of several passes shoots each for itself: the same photons, so
-            // the same block.
         }
-        rayfarm_core::render::render_bucket(&self.scene, bucket)
+        block.unwrap_or_else(|| PixelBlock::new(*bucket))
     }
 
     fn shoot_photons(&self, pass: u32, range: std::ops::Range<u32>) -> Result<Vec<u8>, String> {
@@ -418,6 +435,33 @@ mod tests {
             "the oldest, {pass}, went"
         );
         assert_eq!(passes(&with_map).len(), with_map.kept);
+    }
+
+    #[test]
+    fn a_bucket_of_several_photon_passes_is_the_core_render_and_shoots_each_once() {
+        use rayfarm_core::description::{IntegratorKind, PhotonDesc};
+        let mut parsed = sphere();
+        parsed.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+            radius: 0.2,
+            photons_per_pass: Some(2048),
+        });
+        let scene = CoreScene {
+            scene: rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap(),
+            maps: Mutex::default(),
+            kept: maps_kept(),
+        };
+        // Three passes (no more than any worker keeps), rendered row by row as the pool does.
+        let bucket = Bucket {
+            samples: SampleRange { start: 2, end: 5 },
+            ..BUCKET
+        };
+        let whole = rayfarm_core::render::render_bucket(&scene.scene, &bucket);
+        assert_eq!(
+            without_timings(by_rows(&scene, &bucket)),
+            without_timings(whole)
+        );
+        let passes: Vec<u32> = lock(&scene.maps).iter().map(|(p, _)| *p).collect();
+        assert_eq!(passes, [2, 3, 4], "each pass shot once, for every row");
     }
 
     #[test]

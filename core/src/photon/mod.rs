@@ -142,7 +142,7 @@ impl PhotonSetup {
     }
 
     /// Whether a pass is one sample index with its own radius (not Jensen's single pass).
-    fn progressive(&self) -> bool {
+    pub fn progressive(&self) -> bool {
         self.method != Method::FinalGather
     }
 
