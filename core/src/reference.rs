@@ -42,3 +42,32 @@ pub fn tungsten_veach_mis(desc: &mut SceneDescription) {
         }
     }
 }
+
+/// What Tungsten rendered for veach-bidir, where the pbrt-v4 conversion departs from it.
+/// Located, as for veach-mis, by comparing bands of the image (by the reference's
+/// brightness: the ceiling lit directly by the floor lamp, down to the corners lit only
+/// indirectly) at 256×256, 1024 spp, `path`:
+///
+/// - Tungsten's scene.json gives the lamps' `rough_conductor` (VN) `"distribution":
+///   "beckmann"`, roughness 0.25 as α; the conversion keeps α (`remaproughness false`)
+///   but pbrt-v4 has only Trowbridge–Reitz. Beckmann alone brightens the image by 1.2%,
+///   the directly lit ceiling as much as the rest.
+/// - The reference holds two bounces fewer than the file's `maxdepth 7`: Tungsten's
+///   `max_bounces` N allows N − 1 scattering events (its path tracer samples lights only
+///   while `bounce < maxBounces − 1`; its BDPT keeps s + t ≤ N + 1 vertices), and the
+///   conversion writes N + 1 (cornell-box's 65 is Tungsten's default 64 plus one;
+///   veach-mis's 3 renders what its direct-only reference shows at 1). Mean bias per
+///   channel (R/G/B) against the reference:
+///   as written (TR, 7) +1.43/+0.95/+0.56%, growing from −0.7% on the ceiling to +4% and
+///   +10% where the light is only indirect; TR at 6 +0.45/+0.21/+0.02% (ceiling −0.9%,
+///   dim parts +2%); Beckmann at 6 +1.6/+1.3/+1.1%; Beckmann at 5 −0.05/−0.02/+0.02%,
+///   every brightness band within 0.6% but the darkest (+1.1%, caustics and fireflies).
+///   Seed to seed (128×128, 512 spp) the global bias moves by ±0.2%.
+pub fn tungsten_veach_bidir(desc: &mut SceneDescription) {
+    desc.integrator.max_depth = 5;
+    for m in &mut desc.materials {
+        if let MaterialDesc::Conductor { roughness, .. } = m {
+            roughness.distribution = MicrofacetKind::Beckmann;
+        }
+    }
+}

@@ -122,6 +122,23 @@ fn veach_mis_converges_to_tungsten() {
 }
 
 #[test]
+fn veach_bidir_matches_tungsten_in_the_mean() {
+    // The caustics through the egg, path traced, are fireflies that make relMSE rise and
+    // fall with the sample count (1.59, 0.40, 1.64 at 16, 64, 256 spp), so only the bias
+    // is checked. Measured at 256 spp: −0.06%, +0.01%, +0.07%; the scene as written
+    // (Trowbridge–Reitz, maxdepth 7) gives +1.38%, +1.00%, +0.70% and fails.
+    if let Some(rows) = convergence(
+        "veach-bidir",
+        128,
+        128,
+        &[256],
+        rayfarm_core::reference::tungsten_veach_bidir,
+    ) {
+        check("veach-bidir", &rows, 0.008);
+    }
+}
+
+#[test]
 fn all_four_bitterli_scenes_build() {
     for name in ["cornell-box", "veach-mis", "water-caustic", "veach-bidir"] {
         let Some(dir) = scene_dir(name) else { return };
