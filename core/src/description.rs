@@ -1,8 +1,9 @@
 //! The scene description: what a scene *is*, as plain serialisable data.
 //!
 //! This is what the parser produces and what travels to workers. It owns no
-//! acceleration structure and no decoded geometry: meshes are [`AssetId`]s, the
-//! blake3 hash of their canonical bytes ([`MeshData::encode`]), fetched from an
+//! acceleration structure, no decoded geometry and no texels: meshes and texture
+//! images are [`AssetId`]s, the blake3 hash of their canonical bytes
+//! ([`MeshData::encode`], [`crate::texture::ImageFile::encode`]), fetched from an
 //! [`AssetStore`]. Building it into a renderable [`crate::Scene`] is a separate step
 //! ([`crate::Scene::build`]). It must not grow caches or anything a worker can derive.
 
@@ -145,6 +146,35 @@ pub struct SceneDescription {
     pub lights: Vec<LightDesc>,
     /// Every asset the description references.
     pub assets: Vec<AssetId>,
+}
+
+/// What an asset is, by what references it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AssetKind {
+    /// A shape's [`MeshData`].
+    Mesh,
+    /// A texture's [`crate::texture::ImageFile`].
+    Image,
+}
+
+impl SceneDescription {
+    /// The assets its shapes and textures reference, each once: meshes in the order
+    /// shapes first use them, then images in the order of the textures.
+    pub fn referenced_assets(&self) -> Vec<(AssetId, AssetKind)> {
+        let mut seen = std::collections::HashSet::new();
+        let meshes = self.shapes.iter().filter_map(|s| match s.kind {
+            ShapeKind::Mesh { asset } => Some((asset, AssetKind::Mesh)),
+            _ => None,
+        });
+        let images = self.textures.iter().filter_map(|t| match t {
+            TextureDesc::Image(i) => Some((i.asset, AssetKind::Image)),
+            _ => None,
+        });
+        meshes
+            .chain(images)
+            .filter(|(id, _)| seen.insert(*id))
+            .collect()
+    }
 }
 
 /// `Camera "perspective"`.
@@ -313,7 +343,7 @@ pub enum RgbTexture {
     Texture(u32),
 }
 
-/// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"`.
+/// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum TextureDesc {
     /// A constant value.
@@ -333,6 +363,69 @@ pub enum TextureDesc {
         /// v offset.
         vdelta: f32,
     },
+    /// `imagemap`: an image file, as an [`crate::texture::ImageFile`] asset.
+    Image(ImageTextureDesc),
+}
+
+/// pbrt-v4's `imagemap` texture, with its `uv` mapping.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImageTextureDesc {
+    /// The image file ([`crate::texture::ImageFile`]'s canonical bytes).
+    pub asset: AssetId,
+    /// How its 8- and 16-bit texels encode linear values (floats are linear).
+    pub encoding: ColorEncoding,
+    /// What lies outside `[0, 1)²`.
+    pub wrap: WrapMode,
+    /// How texels are interpolated.
+    pub filter: TexelFilter,
+    /// Factor on the looked-up value.
+    pub scale: f32,
+    /// `1 − value` (after `scale`, clamped at 0).
+    pub invert: bool,
+    /// A float texture: the image's first channel, on every channel (pbrt-v4's
+    /// `FloatImageTexture`).
+    pub float: bool,
+    /// u scale.
+    pub uscale: f32,
+    /// v scale.
+    pub vscale: f32,
+    /// u offset.
+    pub udelta: f32,
+    /// v offset.
+    pub vdelta: f32,
+}
+
+/// How an image's integer texels encode linear values (pbrt-v4's `ColorEncoding`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ColorEncoding {
+    /// Value = texel / max.
+    Linear,
+    /// The sRGB curve.
+    Srgb,
+    /// Value = (texel / max)^γ.
+    Gamma(f32),
+}
+
+/// pbrt-v4's `WrapMode` for lookups outside the image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum WrapMode {
+    /// Tile the image.
+    Repeat,
+    /// Zero outside.
+    Black,
+    /// The nearest edge texel.
+    Clamp,
+}
+
+/// How an image map interpolates between texels. pbrt-v4's MIP-mapped filters
+/// (`trilinear`, `ewa`) read as bilinear: rayfarm has no ray differentials to pick a
+/// level by, and the pixel's samples filter the texture instead.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TexelFilter {
+    /// The nearest texel.
+    Point,
+    /// The four nearest texels, bilinearly weighted.
+    Bilinear,
 }
 
 /// Microfacet roughness as written in the scene, before `remaproughness`.

@@ -7,7 +7,7 @@
 //! - [`geometry`]: rays, shapes, watertight triangles, the BVH, robust ray spawning.
 //! - [`film`]: [`Bucket`] (pixel rect × sample range), [`PixelBlock`], exact [`Film::merge`].
 //! - [`render`]: [`render_bucket`], the pure function from (scene, bucket) to a block.
-//! - [`sampler`], [`filter`], [`camera`], [`bsdf`], [`material`], [`light`], [`integrator`]: the
+//! - [`sampler`], [`filter`], [`camera`], [`bsdf`], [`material`], [`texture`], [`light`], [`integrator`]: the
 //!   pieces of a path sample, each a pure function of its inputs.
 //! - [`photon`]: photon mapping (`sppm` as progressive photon mapping, `photonmap` as
 //!   Jensen's final gather): photons, their maps, the camera-side estimators.
@@ -42,6 +42,7 @@ pub mod reference;
 pub mod render;
 pub mod sampler;
 pub mod scene;
+pub mod texture;
 
 pub use description::{AssetId, AssetStore, MeshData, SceneDescription};
 pub use film::{Bucket, Film, FilmError, PixelBlock, PixelSums, Rect, SampleRange};

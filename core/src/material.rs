@@ -1,15 +1,14 @@
 //! Materials: described parameters + textures → a [`Bsdf`] at a surface point.
 //!
-//! Owns texture evaluation and the mapping from pbrt-v4 material parameters
-//! (roughness remapping, conductor `reflectance`) to BSDF lobes. It must not sample
-//! anything or know about lights.
+//! Owns the mapping from pbrt-v4 material parameters (roughness remapping, conductor
+//! `reflectance`) to BSDF lobes, with textures looked up by [`crate::texture`]. It must
+//! not sample anything or know about lights.
 
 use glam::Vec2;
 
 use crate::bsdf::{Beckmann, Bsdf, Microfacet, TrowbridgeReitz};
-use crate::description::{
-    ConductorSpec, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness, TextureDesc,
-};
+use crate::description::{ConductorSpec, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness};
+use crate::texture::{Texture, eval};
 
 /// A material ready for shading.
 #[derive(Clone, Debug)]
@@ -78,7 +77,7 @@ impl Material {
     }
 
     /// The BSDF at texture coordinates `uv`, or `None` for an interface.
-    pub fn bsdf(&self, uv: Vec2, textures: &[TextureDesc]) -> Option<Bsdf> {
+    pub fn bsdf(&self, uv: Vec2, textures: &[Texture]) -> Option<Bsdf> {
         Some(match self {
             Material::Diffuse { reflectance } => Bsdf::Diffuse {
                 r: eval(reflectance, uv, textures).clamp(Rgb::ZERO, Rgb::ONE),
@@ -137,54 +136,9 @@ fn alphas(r: &Roughness) -> Option<Microfacet> {
     })
 }
 
-/// Evaluates a colour texture at `uv`.
-pub fn eval(t: &RgbTexture, uv: Vec2, textures: &[TextureDesc]) -> Rgb {
-    match t {
-        RgbTexture::Constant(c) => *c,
-        RgbTexture::Texture(i) => match textures.get(*i as usize) {
-            Some(TextureDesc::Constant(c)) => *c,
-            Some(TextureDesc::Checkerboard {
-                tex1,
-                tex2,
-                uscale,
-                vscale,
-                udelta,
-                vdelta,
-            }) => {
-                let u = uv.x * uscale + udelta;
-                let v = uv.y * vscale + vdelta;
-                let even = (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0;
-                // Nested textures are resolved one level deep; the parser rejects cycles.
-                let pick = if even { tex1 } else { tex2 };
-                match pick {
-                    RgbTexture::Constant(c) => *c,
-                    RgbTexture::Texture(_) => eval(pick, uv, textures),
-                }
-            }
-            None => Rgb::ZERO,
-        },
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn checkerboard_alternates_in_u_and_v() {
-        let textures = vec![TextureDesc::Checkerboard {
-            tex1: RgbTexture::Constant(Rgb::ONE),
-            tex2: RgbTexture::Constant(Rgb::ZERO),
-            uscale: 4.0,
-            vscale: 4.0,
-            udelta: 0.0,
-            vdelta: 0.0,
-        }];
-        let t = RgbTexture::Texture(0);
-        assert_eq!(eval(&t, Vec2::new(0.1, 0.1), &textures), Rgb::ONE);
-        assert_eq!(eval(&t, Vec2::new(0.3, 0.1), &textures), Rgb::ZERO);
-        assert_eq!(eval(&t, Vec2::new(0.3, 0.3), &textures), Rgb::ONE);
-    }
 
     #[test]
     fn scaled_conductor_scales_the_fresnel_term_at_every_angle() {

@@ -12,6 +12,10 @@
 //! to the f32 spacing at 1e5 (1/128), and hit points' error bounds, hence ray-spawn
 //! offsets, stay proportional to the distance from the camera.
 
+use std::collections::HashMap;
+use std::collections::hash_map::Entry;
+use std::sync::Arc;
+
 use glam::{DMat4, DVec3, Mat4, Vec3, Vec3A};
 use thiserror::Error;
 
@@ -24,6 +28,7 @@ use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
 use crate::light::{Light, LightChooser};
 use crate::material::Material;
+use crate::texture::{ImageData, ImageFile, ImageMap, Texture};
 
 /// Why a description could not be built.
 #[derive(Debug, Error)]
@@ -31,6 +36,19 @@ pub enum BuildError {
     /// A referenced asset is not in the store.
     #[error("asset {0:?} is referenced by shape {1} but was not provided")]
     MissingAsset(AssetId, usize),
+    /// A texture's image is not in the store.
+    #[error("asset {0:?} is referenced by texture {1} but was not provided")]
+    MissingImage(AssetId, usize),
+    /// An asset's bytes do not decode as an image.
+    #[error("asset {id:?} (texture {texture}) is not a valid image: {reason}")]
+    BadImage {
+        /// The asset.
+        id: AssetId,
+        /// Index of the texture using it.
+        texture: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// An asset's bytes do not decode as a mesh.
     #[error("asset {id:?} (shape {shape}) is not a valid mesh: {reason}")]
     BadMesh {
@@ -59,7 +77,7 @@ pub enum BuildError {
 /// A scene ready to render. Immutable and shared by all render threads.
 pub struct Scene {
     pub(crate) accel: Accel,
-    pub(crate) textures: Vec<TextureDesc>,
+    pub(crate) textures: Vec<Texture>,
     pub(crate) materials: Vec<Material>,
     /// Material of each shape (indices into `materials`).
     pub(crate) shape_material: Vec<u32>,
@@ -235,7 +253,7 @@ impl Scene {
         Ok(Scene {
             photon_targets,
             accel,
-            textures: desc.textures.clone(),
+            textures: build_textures(&desc.textures, assets)?,
             materials,
             shape_material,
             shape_light,
@@ -305,6 +323,51 @@ fn render_from_world(camera: &CameraDesc) -> DMat4 {
         DMat4::from_translation(-eye)
     } else {
         DMat4::IDENTITY
+    }
+}
+
+/// Builds the textures, decoding each image asset once per encoding it is read in.
+fn build_textures(descs: &[TextureDesc], assets: &AssetStore) -> Result<Vec<Texture>, BuildError> {
+    let mut maps: HashMap<(AssetId, [u32; 2]), Arc<ImageMap>> = HashMap::new();
+    let mut data: HashMap<AssetId, ImageData> = HashMap::new();
+    let bad = |id, texture, reason| BuildError::BadImage {
+        id,
+        texture,
+        reason,
+    };
+    descs
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let TextureDesc::Image(image) = d else {
+                return Ok(Texture::Plain(d.clone()));
+            };
+            let id = image.asset;
+            let texels = match data.entry(id) {
+                Entry::Occupied(e) => e.into_mut(),
+                Entry::Vacant(v) => {
+                    let bytes = assets.get(&id).ok_or(BuildError::MissingImage(id, i))?;
+                    let file = ImageFile::from_asset(bytes).map_err(|r| bad(id, i, r))?;
+                    v.insert(file.decode().map_err(|r| bad(id, i, r))?.data)
+                }
+            };
+            let key = (id, encoding_key(image.encoding));
+            let map = maps
+                .entry(key)
+                .or_insert_with(|| Arc::new(ImageMap::build(texels, image.encoding)))
+                .clone();
+            Ok(Texture::Image { map, desc: *image })
+        })
+        .collect()
+}
+
+/// A hashable stand-in for an encoding (its variant and γ's bits).
+fn encoding_key(e: crate::description::ColorEncoding) -> [u32; 2] {
+    use crate::description::ColorEncoding::*;
+    match e {
+        Linear => [0, 0],
+        Srgb => [1, 0],
+        Gamma(g) => [2, g.to_bits()],
     }
 }
 

@@ -3,18 +3,21 @@
 //! The client parsed the scene (it has the files; parse errors with file:line:column
 //! are its to report). The master must still not trust what arrives: this module
 //! checks every asset's hash, that every referenced asset and index exists, that each
-//! mesh decodes and its indices are in range, and that sizes are within the master's
-//! limits. It builds nothing heavy (no BVH) and must not touch the network or disk.
+//! mesh and image decodes (a mesh's indices in range, an image's texels as many as its
+//! size says, and finite), and that sizes are within the master's limits. It builds nothing heavy (no BVH) and must not touch the network or disk.
 //!
 //! A worker is not trusted either: [`check_block`] refuses a block whose sums no honest
 //! render of its bucket could hold (more samples than its range, sums beyond what
 //! finite samples reach, which would overflow the film). That the block is the one its
 //! lease asked for is the scheduler's check.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
-use rayfarm_core::description::{IntegratorKind, MaterialDesc, RgbTexture, ShapeKind, TextureDesc};
+use rayfarm_core::description::{
+    AssetKind, ColorEncoding, IntegratorKind, MaterialDesc, RgbTexture, ShapeKind, TextureDesc,
+};
 use rayfarm_core::film::{FIXED_FRAC_BITS, MAX_SAMPLE};
+use rayfarm_core::texture::ImageFile;
 use rayfarm_core::{AssetStore, MeshData, PixelBlock, SceneDescription};
 use rayfarm_protocol::Submission;
 
@@ -175,6 +178,7 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             })?;
     }
     let listed: BTreeSet<_> = d.assets.iter().collect();
+    let kinds: BTreeMap<_, _> = d.referenced_assets().into_iter().collect();
     for id in &d.assets {
         let bytes = store.get(id).ok_or_else(|| {
             bad(format!(
@@ -182,9 +186,24 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
                 id.to_hex()
             ))
         })?;
-        let mesh = MeshData::decode(bytes)
-            .map_err(|e| bad(format!("asset {}: not a mesh: {e}", id.to_hex())))?;
-        check_mesh(&mesh).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
+        match kinds.get(id) {
+            Some(AssetKind::Mesh) => {
+                let mesh = MeshData::decode(bytes)
+                    .map_err(|e| bad(format!("asset {}: not a mesh: {e}", id.to_hex())))?;
+                check_mesh(&mesh).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
+            }
+            Some(AssetKind::Image) => {
+                ImageFile::from_asset(bytes)
+                    .and_then(|f| f.decode())
+                    .map_err(|e| bad(format!("asset {}: not an image: {e}", id.to_hex())))?;
+            }
+            None => {
+                return Err(bad(format!(
+                    "asset {}: listed but no shape or texture uses it",
+                    id.to_hex()
+                )));
+            }
+        }
     }
     check_indices(d, &listed)?;
     Ok(store)
@@ -299,6 +318,22 @@ fn check_indices(
             return Err(bad(format!(
                 "textures[{i}]: refers to a texture beyond the {ntex} given"
             )));
+        }
+        if let TextureDesc::Image(m) = t {
+            if !listed.contains(&m.asset) {
+                return Err(bad(format!(
+                    "textures[{i}]: image asset {} is not in the description's asset list",
+                    m.asset.to_hex()
+                )));
+            }
+            let numbers = [m.scale, m.uscale, m.vscale, m.udelta, m.vdelta];
+            let gamma_ok =
+                !matches!(m.encoding, ColorEncoding::Gamma(g) if !(g.is_finite() && g > 0.0));
+            if !numbers.iter().all(|v| v.is_finite()) || !gamma_ok {
+                return Err(bad(format!(
+                    "textures[{i}]: scale, mapping and gamma must be finite (gamma positive)"
+                )));
+            }
         }
     }
     for (i, m) in d.materials.iter().enumerate() {
@@ -423,6 +458,68 @@ pub(crate) mod tests {
         let s = sample_submission();
         let store = validate(&s, &Limits::default()).unwrap();
         assert!(store.contains(&s.description.assets[0]));
+    }
+
+    /// `sample_submission` with its quad textured by an image file of `bytes`.
+    fn with_image(format: rayfarm_core::texture::ImageFormat, bytes: Vec<u8>) -> Submission {
+        use rayfarm_core::description::{ColorEncoding, ImageTextureDesc, TexelFilter, WrapMode};
+        let mut s = sample_submission();
+        let file = ImageFile { format, bytes }.encode();
+        let id = rayfarm_core::AssetId::of(&file);
+        s.description
+            .textures
+            .push(TextureDesc::Image(ImageTextureDesc {
+                asset: id,
+                encoding: ColorEncoding::Srgb,
+                wrap: WrapMode::Repeat,
+                filter: TexelFilter::Bilinear,
+                scale: 1.0,
+                invert: false,
+                float: false,
+                uscale: 1.0,
+                vscale: 1.0,
+                udelta: 0.0,
+                vdelta: 0.0,
+            }));
+        s.description.materials[0] = MaterialDesc::Diffuse {
+            reflectance: RgbTexture::Texture(0),
+        };
+        s.description.assets.push(id);
+        s.assets.push((id, file));
+        s
+    }
+
+    #[test]
+    fn an_image_asset_is_decoded_at_submit_and_a_bad_one_refused() {
+        use rayfarm_core::texture::ImageFormat;
+        let pfm = |n: usize| {
+            let mut b = b"Pf\n2 1\n-1\n".to_vec();
+            b.extend(std::iter::repeat_n(0.5f32.to_le_bytes(), n).flatten());
+            b
+        };
+        let ok = with_image(ImageFormat::Pfm, pfm(2));
+        assert!(validate(&ok, &Limits::default()).is_ok());
+        // One texel short: the file does not decode, and the asset is named.
+        let short = with_image(ImageFormat::Pfm, pfm(1));
+        let e = validate(&short, &Limits::default()).unwrap_err().0;
+        let id = short.description.assets[1].to_hex();
+        assert!(e.starts_with(&format!("asset {id}: not an image")), "{e}");
+        let png = with_image(ImageFormat::Png, b"\x89PNG\r\n\x1a\n".to_vec());
+        let e = validate(&png, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("not a valid PNG"), "{e}");
+        // Not in the asset list: refused like a mesh would be.
+        let mut unlisted = with_image(ImageFormat::Pfm, pfm(2));
+        unlisted.description.assets.pop();
+        let e = validate(&unlisted, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("textures[0]: image asset"), "{e}");
+        // Listed and sent, but nothing uses it.
+        let mut unused = with_image(ImageFormat::Pfm, pfm(2));
+        unused.description.textures.clear();
+        unused.description.materials[0] = MaterialDesc::Diffuse {
+            reflectance: RgbTexture::Constant(Vec3::ONE),
+        };
+        let e = validate(&unused, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("listed but no shape or texture uses it"), "{e}");
     }
 
     #[test]

@@ -131,3 +131,40 @@ async fn sigterm_drains_the_worker_process_and_it_exits_zero() {
     );
     m.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_textured_scene_renders_on_the_farm_as_it_does_locally() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenes/textured/cornell-textured.pbrt");
+    let sub = rayfarm_master::submission::load(&path, Some(4), Some((40, 30)), Split::Pixels, 8, 0)
+        .expect("cornell-textured.pbrt loads");
+    // Its two images travel as assets beside the meshes, each once.
+    let images: Vec<_> = sub
+        .description
+        .referenced_assets()
+        .into_iter()
+        .filter(|(_, kind)| *kind == rayfarm_core::description::AssetKind::Image)
+        .collect();
+    assert_eq!(images.len(), 2, "{images:?}");
+    let all_bytes: u64 = sub.assets.iter().map(|(_, b)| b.len() as u64).sum();
+    let local = local_film(&sub);
+    let job = submit(&m.addr, sub).await;
+    let status = m.wait_done(job).await;
+    m.assert_exactly_once(job);
+    assert_same_image(&m.master.film(job).unwrap(), &local);
+    // Every asset reached each worker at most once (they share a cache directory, so
+    // the second may find it there), as the file was saved (the PNG, not its texels).
+    let sent = status.asset_bytes_sent;
+    assert!(
+        sent >= all_bytes && sent <= 2 * all_bytes,
+        "{sent} of {all_bytes}"
+    );
+    assert!(all_bytes < 12_000, "{all_bytes} bytes of assets");
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}

@@ -11,7 +11,8 @@ use std::collections::HashMap;
 use std::fmt;
 use std::time::Duration;
 
-use rayfarm_core::description::ShapeKind;
+use rayfarm_core::description::{AssetKind, ShapeKind};
+use rayfarm_core::texture::ImageFile;
 use rayfarm_core::{AssetId, AssetStore, MeshData, SceneDescription};
 
 /// Minutes in a week; minute 0 is Monday 00:00, local time.
@@ -284,11 +285,14 @@ pub struct SceneSize {
     pub vertices: u64,
     /// Shapes, materials and lights (small, but each costs something).
     pub items: u64,
+    /// Texels of its image maps once built (bytes), each image counted once.
+    pub image_bytes: u64,
 }
 
 /// What `description` is made of: each mesh asset in `assets` decoded once for its
-/// counts (one at a time, freed at once), counted once per shape that places it. An
-/// asset that is missing or does not decode counts nothing here: the build reports it.
+/// counts (one at a time, freed at once), counted once per shape that places it, and
+/// each image for the bytes its texels take once built. An asset that is missing or
+/// does not decode counts nothing here: the build reports it.
 pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneSize {
     let d = description;
     let mut counts: HashMap<AssetId, (u64, u64)> = HashMap::new();
@@ -311,6 +315,15 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
             size.vertices += v;
         }
     }
+    for (id, kind) in d.referenced_assets() {
+        if kind == AssetKind::Image {
+            size.image_bytes += assets
+                .get(&id)
+                .and_then(|b| ImageFile::from_asset(b).ok())
+                .and_then(|f| f.decode().ok())
+                .map_or(0, |d| d.data.built_bytes());
+        }
+    }
     size
 }
 
@@ -329,6 +342,7 @@ pub fn scene_memory_estimate(size: SceneSize) -> u64 {
         .saturating_add(size.triangles.saturating_mul(PER_TRIANGLE))
         .saturating_add(size.vertices.saturating_mul(PER_VERTEX))
         .saturating_add(size.items.saturating_mul(PER_ITEM))
+        .saturating_add(size.image_bytes)
         .saturating_add(FIXED)
 }
 
@@ -512,6 +526,34 @@ mod tests {
     }
 
     #[test]
+    fn an_image_counts_its_built_texels_once() {
+        let dir = tempfile::tempdir().unwrap();
+        // A 3 × 2 grey float map: 6 texels of 4 bytes once built.
+        let mut pfm = b"Pf\n3 2\n-1\n".to_vec();
+        pfm.extend(std::iter::repeat_n(0.5f32.to_le_bytes(), 6).flatten());
+        std::fs::write(dir.path().join("m.pfm"), pfm).unwrap();
+        let scene = dir.path().join("t.pbrt");
+        std::fs::write(
+            &scene,
+            "Camera \"perspective\" WorldBegin\n\
+             Texture \"a\" \"spectrum\" \"imagemap\" \"string filename\" \"m.pfm\"\n\
+             Texture \"b\" \"float\" \"imagemap\" \"string filename\" \"m.pfm\"\n\
+             Material \"diffuse\" \"texture reflectance\" \"a\" Shape \"sphere\"",
+        )
+        .unwrap();
+        let parsed = rayfarm_core::parse::parse_pbrt_file(&scene).unwrap();
+        let size = scene_size(&parsed.description, &parsed.assets);
+        assert_eq!(size.image_bytes, 24);
+        assert!(
+            scene_memory_estimate(size)
+                > scene_memory_estimate(SceneSize {
+                    image_bytes: 0,
+                    ..size
+                })
+        );
+    }
+
+    #[test]
     fn memory_is_refused_when_the_scene_exceeds_free_memory_or_the_cap() {
         let mib = 1u64 << 20;
         // A million triangles on half a million vertices, 16 MiB encoded.
@@ -520,6 +562,7 @@ mod tests {
             triangles: 1_000_000,
             vertices: 500_000,
             items: 3,
+            image_bytes: 0,
         });
         assert!(
             need > 430 * mib && need < 445 * mib,

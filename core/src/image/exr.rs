@@ -20,7 +20,7 @@ use exr::meta::header::standard_names;
 use exr::prelude::traits::*;
 use exr::prelude::{
     AnyChannel, AnyChannels, AttributeValue, Encoding, FlatSamples, Image, Layer, LayerAttributes,
-    SmallVec, Text, read_first_rgba_layer_from_file,
+    SmallVec, Text,
 };
 
 use super::{ImageError, RgbImage};
@@ -196,18 +196,35 @@ pub fn read_exr_attributes(path: &Path) -> Result<Vec<(String, String)>, ImageEr
 /// Reads the first layer that has `R`, `G` and `B` channels (half, float or uint; an
 /// `A` channel is ignored) as linear f32, at its data window's size.
 pub fn read_exr_rgb(path: &Path) -> Result<RgbImage, ImageError> {
-    // The pixel storage remembers its width: `set_pixel` only gets a position.
-    let image = read_first_rgba_layer_from_file(
-        path,
-        |size, _| (size.width(), vec![[0.0f32; 3]; size.area()]),
-        |(width, data): &mut (usize, Vec<[f32; 3]>), pos, (r, g, b, _a): (f32, f32, f32, f32)| {
-            data[pos.y() * *width + pos.x()] = [r, g, b];
-        },
-    )
-    .map_err(|source| ImageError::Exr {
+    let file = std::fs::File::open(path).map_err(|e| ImageError::Exr {
+        path: path.to_owned(),
+        source: e.into(),
+    })?;
+    read_exr_rgb_from(std::io::BufReader::new(file)).map_err(|source| ImageError::Exr {
         path: path.to_owned(),
         source,
-    })?;
+    })
+}
+
+/// [`read_exr_rgb`] from bytes already read (a texture's file).
+pub fn read_exr_rgb_from(
+    reader: impl std::io::Read + std::io::Seek + Send,
+) -> Result<RgbImage, exr::error::Error> {
+    // The pixel storage remembers its width: `set_pixel` only gets a position.
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |size, _| (size.width(), vec![[0.0f32; 3]; size.area()]),
+            |(width, data): &mut (usize, Vec<[f32; 3]>),
+             pos,
+             (r, g, b, _a): (f32, f32, f32, f32)| {
+                data[pos.y() * *width + pos.x()] = [r, g, b];
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(reader)?;
     let layer = image.layer_data;
     let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
     Ok(RgbImage {

@@ -23,7 +23,8 @@ use crate::film::Film;
 
 pub use self::exr::{
     ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta, attribute,
-    estimate_from_attributes, read_exr_attributes, read_exr_channel, read_exr_rgb, write_exr,
+    estimate_from_attributes, read_exr_attributes, read_exr_channel, read_exr_rgb,
+    read_exr_rgb_from, write_exr,
 };
 pub use self::png::{write_png, write_png_rgb8};
 

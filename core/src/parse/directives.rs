@@ -6,7 +6,7 @@
 //! `materials.rs`, shapes and lights in `shapes.rs`. It must not read mesh files itself
 //! (`ply.rs`, `obj.rs` do).
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -71,6 +71,8 @@ pub(crate) struct Builder {
     pub(crate) assets: AssetStore,
     /// Mesh files already read (each is read once however often it is used).
     pub(crate) mesh_files: HashMap<PathBuf, AssetId>,
+    /// Image files already read, with the kind of file each was.
+    pub(crate) image_files: HashMap<PathBuf, (AssetId, crate::texture::ImageFormat)>,
     /// After `WorldBegin`.
     pub(crate) in_world: bool,
     /// Set by `Camera`.
@@ -111,6 +113,7 @@ impl Builder {
             warnings: Vec::new(),
             assets: AssetStore::default(),
             mesh_files: HashMap::new(),
+            image_files: HashMap::new(),
             in_world: false,
             camera: None,
             film: None,
@@ -541,31 +544,7 @@ impl Builder {
         integrator.max_component_value = integrator
             .max_component_value
             .or(self.film_max_component_value);
-        // Only what a shape references travels with the scene.
-        let mut seen = HashSet::new();
-        let mut asset_ids = Vec::new();
-        for s in &self.shapes {
-            if let ShapeKind::Mesh { asset } = s.kind
-                && seen.insert(asset)
-            {
-                asset_ids.push(asset);
-            }
-        }
-        let assets = if seen.len() == self.assets.ids().count() {
-            self.assets
-        } else {
-            let mut kept = AssetStore::default();
-            for id in &asset_ids {
-                let bytes = self
-                    .assets
-                    .get(id)
-                    .expect("inserted when the mesh was read");
-                kept.insert_verified(*id, bytes.to_vec())
-                    .expect("same bytes, same hash");
-            }
-            kept
-        };
-        let description = SceneDescription {
+        let mut description = SceneDescription {
             camera,
             film,
             sampler,
@@ -575,8 +554,29 @@ impl Builder {
             materials: self.materials,
             shapes: self.shapes,
             lights: self.lights,
-            assets: asset_ids,
+            assets: Vec::new(),
         };
+        // Only what a shape or texture references travels with the scene.
+        let asset_ids: Vec<AssetId> = description
+            .referenced_assets()
+            .into_iter()
+            .map(|(id, _)| id)
+            .collect();
+        let assets = if asset_ids.len() == self.assets.ids().count() {
+            self.assets
+        } else {
+            let mut kept = AssetStore::default();
+            for id in &asset_ids {
+                let bytes = self
+                    .assets
+                    .get(id)
+                    .expect("inserted when the file was read");
+                kept.insert_verified(*id, bytes.to_vec())
+                    .expect("same bytes, same hash");
+            }
+            kept
+        };
+        description.assets = asset_ids;
         Ok(Parsed {
             description,
             assets,

@@ -1,10 +1,10 @@
-//! Materials, textures and spectrum-valued parameters.
+//! Materials and spectrum-valued parameters.
 //!
 //! Owns pbrt-v4's material defaults (diffuse reflectance 0.5, dielectric eta 1.5,
 //! conductor = copper, roughness 0 with `remaproughness` true), the mapping of materials
-//! rayfarm lacks to the nearest one it has (with a warning), the `constant` and
-//! `checkerboard` texture classes, and reading `rgb`/`spectrum`/`blackbody`/`texture`
-//! parameters. It must not know about shapes or lights beyond sharing the spectrum
+//! rayfarm lacks to the nearest one it has (with a warning), and reading
+//! `rgb`/`spectrum`/`blackbody`/`texture` parameters (the `Texture` directive is
+//! [`super::textures`]'). It must not know about shapes or lights beyond sharing the spectrum
 //! reader with them.
 
 use glam::Vec3;
@@ -15,7 +15,7 @@ use super::lexer::FileLoc;
 use super::params::{Param, ParamList, Values};
 use super::spectrum::{self, Named, SpectrumUse};
 use super::state::FloatTexture;
-use crate::description::{ConductorSpec, MaterialDesc, Rgb, RgbTexture, Roughness, TextureDesc};
+use crate::description::{ConductorSpec, MaterialDesc, Rgb, RgbTexture, Roughness};
 
 /// pbrt-v4's default material: diffuse with reflectance 0.5.
 pub(crate) fn default_material() -> MaterialDesc {
@@ -358,127 +358,6 @@ impl Builder {
             ),
         );
         Ok(spectrum::sampled(&pairs, usage))
-    }
-
-    /// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"`.
-    pub(crate) fn texture(
-        &mut self,
-        name: &str,
-        ty: &str,
-        class: &str,
-        params: &ParamList,
-        loc: &FileLoc,
-    ) -> Result<(), ParseError> {
-        let is_float = match ty {
-            "float" => true,
-            "spectrum" | "color" | "rgb" => false,
-            other => {
-                return Err(loc.error(format!(
-                    "texture type must be \"float\" or \"spectrum\", found \"{other}\""
-                )));
-            }
-        };
-        let value = |b: &mut Self, pname: &str, default: f32| -> Result<RgbTexture, ParseError> {
-            if is_float {
-                b.float_texture(params, pname, default)
-            } else {
-                b.spectrum_texture(params, pname, Vec3::splat(default))
-            }
-        };
-        let desc = match class {
-            "constant" => match value(self, "value", 1.0)? {
-                RgbTexture::Constant(c) => TextureDesc::Constant(c),
-                RgbTexture::Texture(i) => {
-                    // A constant texture of another texture is that texture.
-                    return self.name_texture(name, is_float, i, None, loc);
-                }
-            },
-            "checkerboard" => {
-                let dim = params.int("dimension", 2)?;
-                if dim != 2 {
-                    let p = params.find("dimension").expect("given");
-                    return Err(p.error("only 2D checkerboards are supported"));
-                }
-                if let Some(m) = params.string("mapping")?
-                    && m != "uv"
-                {
-                    let p = params.find("mapping").expect("given");
-                    return Err(p.error(format!(
-                        "texture mapping \"{m}\" is not supported (only \"uv\")"
-                    )));
-                }
-                TextureDesc::Checkerboard {
-                    tex1: value(self, "tex1", 1.0)?,
-                    tex2: value(self, "tex2", 0.0)?,
-                    uscale: params.float("uscale", 1.0)?,
-                    vscale: params.float("vscale", 1.0)?,
-                    udelta: params.float("udelta", 0.0)?,
-                    vdelta: params.float("vdelta", 0.0)?,
-                }
-            }
-            other => {
-                return Err(loc.error(format!(
-                    "texture class \"{other}\" is not supported (only \"constant\" and \"checkerboard\")"
-                )));
-            }
-        };
-        let constant = match desc {
-            TextureDesc::Constant(c) => Some(c.x),
-            _ => None,
-        };
-        self.textures.push(desc);
-        let index = (self.textures.len() - 1) as u32;
-        self.name_texture(name, is_float, index, constant, loc)
-    }
-
-    fn name_texture(
-        &mut self,
-        name: &str,
-        is_float: bool,
-        index: u32,
-        constant: Option<f32>,
-        loc: &FileLoc,
-    ) -> Result<(), ParseError> {
-        let redefined = if is_float {
-            let t = constant.map_or(FloatTexture::Index(index), FloatTexture::Constant);
-            self.state
-                .float_textures
-                .insert(name.to_string(), t)
-                .is_some()
-        } else {
-            self.state
-                .spectrum_textures
-                .insert(name.to_string(), index)
-                .is_some()
-        };
-        if redefined {
-            self.warn(
-                loc,
-                format!("texture \"{name}\" redefined; later uses get the new one"),
-            );
-        }
-        Ok(())
-    }
-
-    /// A float texture slot of a texture (checker values): a float or a float texture.
-    fn float_texture(
-        &mut self,
-        params: &ParamList,
-        name: &str,
-        default: f32,
-    ) -> Result<RgbTexture, ParseError> {
-        let Some(p) = params.find(name) else {
-            return Ok(RgbTexture::Constant(Vec3::splat(default)));
-        };
-        match p.ty.as_str() {
-            "float" => Ok(RgbTexture::Constant(Vec3::splat(p.one_num()? as f32))),
-            "texture" => match self.state.float_textures.get(p.one_str()?) {
-                Some(FloatTexture::Constant(v)) => Ok(RgbTexture::Constant(Vec3::splat(*v))),
-                Some(FloatTexture::Index(i)) => Ok(RgbTexture::Texture(*i)),
-                None => Err(p.error(format!("float texture \"{}\" is not defined", p.one_str()?))),
-            },
-            _ => Err(p.error("expected type float or texture")),
-        }
     }
 }
 

@@ -32,6 +32,7 @@ mod ply;
 mod shapes;
 mod spectrum;
 mod state;
+mod textures;
 
 use std::path::{Path, PathBuf};
 
@@ -154,6 +155,24 @@ pub mod fuzzing {
     /// An OBJ file's bytes → its merged mesh (MTL files are not read).
     pub fn obj(bytes: &[u8]) -> Result<MeshData, String> {
         super::obj::obj_mesh(&mut std::io::BufReader::new(bytes))
+    }
+
+    /// An image file's bytes, after one byte that picks its format (PNG, JPEG, EXR,
+    /// PFM by its value mod 4) → its texels, as the master decodes a texture it is sent.
+    pub fn image(data: &[u8]) -> Result<crate::texture::ImageData, String> {
+        use crate::texture::{ImageFile, ImageFormat};
+        let (&pick, bytes) = data.split_first().ok_or("empty")?;
+        let format = [
+            ImageFormat::Png,
+            ImageFormat::Jpeg,
+            ImageFormat::Exr,
+            ImageFormat::Pfm,
+        ][pick as usize % 4];
+        let file = ImageFile {
+            format,
+            bytes: bytes.to_vec(),
+        };
+        file.decode().map(|d| d.data)
     }
 
     /// pbrt-v4 source → a scene, as a bundle in a directory that does not exist, so

@@ -2,7 +2,7 @@
 //! `rayfarm render model.obj`.
 //!
 //! Owns triangulating OBJ models into [`MeshData`], mapping MTL materials to rayfarm's
-//! (Kd → diffuse; a sharp Ks highlight → conductor; transparency or a refractive illum
+//! (Kd, or its `map_Kd` image, → diffuse; a sharp Ks highlight → conductor; transparency or a refractive illum
 //! model → dielectric; Ke → an area light on those faces), and framing a model with a
 //! camera. It must not know the pbrt syntax.
 
@@ -192,8 +192,16 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         tobj::load_obj(path, &load_options())
     }
     .map_err(|e| loc.error(format!("cannot load OBJ: {e}")))?;
-    let mut b = Builder::new(base);
+    let mut b = Builder::new(base.clone());
     b.in_world = true;
+    if confine {
+        // Texture files, like MTL files, must lie inside the bundle.
+        b.confine = Some(if base.as_os_str().is_empty() {
+            PathBuf::from(".")
+        } else {
+            base
+        });
+    }
     let materials = materials.unwrap_or_else(|e| {
         b.warn(
             &loc,
@@ -201,7 +209,17 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         );
         Vec::new()
     });
-    let mapped: Vec<(MaterialDesc, Option<Rgb>)> = materials.iter().map(mtl_material).collect();
+    let mut mapped: Vec<(MaterialDesc, Option<Rgb>)> = Vec::with_capacity(materials.len());
+    for m in &materials {
+        let (mut desc, ke) = mtl_material(m);
+        // `map_Kd` replaces Kd (as Mitsuba's importer does; exporters write Kd 0.8 beside it).
+        if let (MaterialDesc::Diffuse { reflectance }, Some(name)) =
+            (&mut desc, m.diffuse_texture.as_deref())
+        {
+            *reflectance = RgbTexture::Texture(b.default_image_texture(name, &loc)?);
+        }
+        mapped.push((desc, ke));
+    }
     let mut material_index: Vec<Option<u32>> = vec![None; mapped.len()];
     let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
     let mut emitters = 0;

@@ -40,6 +40,13 @@ fn kept_obj_inputs_load_or_fail_cleanly() {
 }
 
 #[test]
+fn kept_image_inputs_decode_or_fail_cleanly() {
+    replay("image", |b| {
+        let _ = fuzzing::image(b);
+    });
+}
+
+#[test]
 fn the_seeds_load_so_the_entry_points_reach_the_parsers() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/fuzz");
     let read = |p: &str| std::fs::read(dir.join(p)).unwrap();
@@ -59,4 +66,8 @@ fn the_seeds_load_so_the_entry_points_reach_the_parsers() {
         "scene/seed-cornell-box.pbrt",
     )));
     assert!(scene.unwrap().description.shapes.len() > 3);
+    let image = |p: &str| fuzzing::image(&read(p)).unwrap();
+    assert_eq!(image("image/seed-uv-grid.png.bin").width, 128);
+    assert_eq!(image("image/seed-grey.jpg.bin").channels, 1);
+    assert_eq!(image("image/seed-rgb.pfm.bin").channels, 3);
 }

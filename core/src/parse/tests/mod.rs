@@ -7,6 +7,7 @@ mod fuzzed;
 mod meshes;
 mod options;
 mod syntax;
+mod textures;
 
 use std::path::{Path, PathBuf};
 

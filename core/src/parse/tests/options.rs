@@ -207,13 +207,8 @@ fn checkerboard_textures_take_values_or_textures() {
             reflectance: RgbTexture::Texture(1)
         }
     );
-    let err = parse_err(
-        "WorldBegin Texture \"t\" \"spectrum\" \"imagemap\" \"string filename\" \"a.png\"",
-    );
-    assert!(
-        err.message.contains("\"imagemap\" is not supported"),
-        "{err}"
-    );
+    let err = parse_err("WorldBegin Texture \"t\" \"spectrum\" \"fbm\"");
+    assert!(err.message.contains("\"fbm\" is not supported"), "{err}");
 }
 
 #[test]

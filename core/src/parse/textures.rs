@@ -1,0 +1,309 @@
+//! The `Texture` directive: pbrt-v4's `constant`, `checkerboard` and `imagemap`
+//! classes, as float or spectrum textures.
+//!
+//! Owns their parameters and defaults, and which image files a scene reads (each once,
+//! however many textures name it; [`crate::texture::ImageFile`] decodes them). It must not evaluate
+//! a texture (that is [`crate::texture`]).
+
+use glam::Vec3;
+
+use super::ParseError;
+use super::directives::Builder;
+use super::lexer::FileLoc;
+use super::params::ParamList;
+use super::state::FloatTexture;
+use crate::description::AssetId;
+use crate::description::{
+    ColorEncoding, ImageTextureDesc, RgbTexture, TexelFilter, TextureDesc, WrapMode,
+};
+use crate::texture::{ImageFile, ImageFormat};
+
+impl Builder {
+    /// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"`.
+    pub(crate) fn texture(
+        &mut self,
+        name: &str,
+        ty: &str,
+        class: &str,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<(), ParseError> {
+        let is_float = match ty {
+            "float" => true,
+            "spectrum" | "color" | "rgb" => false,
+            other => {
+                return Err(loc.error(format!(
+                    "texture type must be \"float\" or \"spectrum\", found \"{other}\""
+                )));
+            }
+        };
+        let value = |b: &mut Self, pname: &str, default: f32| -> Result<RgbTexture, ParseError> {
+            if is_float {
+                b.float_texture(params, pname, default)
+            } else {
+                b.spectrum_texture(params, pname, Vec3::splat(default))
+            }
+        };
+        let desc = match class {
+            "constant" => match value(self, "value", 1.0)? {
+                RgbTexture::Constant(c) => TextureDesc::Constant(c),
+                RgbTexture::Texture(i) => {
+                    // A constant texture of another texture is that texture.
+                    return self.name_texture(name, is_float, i, None, loc);
+                }
+            },
+            "checkerboard" => {
+                let dim = params.int("dimension", 2)?;
+                if dim != 2 {
+                    let p = params.find("dimension").expect("given");
+                    return Err(p.error("only 2D checkerboards are supported"));
+                }
+                if let Some(m) = params.string("mapping")?
+                    && m != "uv"
+                {
+                    let p = params.find("mapping").expect("given");
+                    return Err(p.error(format!(
+                        "texture mapping \"{m}\" is not supported (only \"uv\")"
+                    )));
+                }
+                TextureDesc::Checkerboard {
+                    tex1: value(self, "tex1", 1.0)?,
+                    tex2: value(self, "tex2", 0.0)?,
+                    uscale: params.float("uscale", 1.0)?,
+                    vscale: params.float("vscale", 1.0)?,
+                    udelta: params.float("udelta", 0.0)?,
+                    vdelta: params.float("vdelta", 0.0)?,
+                }
+            }
+            "imagemap" => TextureDesc::Image(self.image_texture(params, loc, is_float)?),
+            other => {
+                return Err(loc.error(format!(
+                    "texture class \"{other}\" is not supported (only \"constant\", \"checkerboard\" and \"imagemap\")"
+                )));
+            }
+        };
+        let constant = match desc {
+            TextureDesc::Constant(c) => Some(c.x),
+            _ => None,
+        };
+        self.textures.push(desc);
+        let index = (self.textures.len() - 1) as u32;
+        self.name_texture(name, is_float, index, constant, loc)
+    }
+
+    fn name_texture(
+        &mut self,
+        name: &str,
+        is_float: bool,
+        index: u32,
+        constant: Option<f32>,
+        loc: &FileLoc,
+    ) -> Result<(), ParseError> {
+        let redefined = if is_float {
+            let t = constant.map_or(FloatTexture::Index(index), FloatTexture::Constant);
+            self.state
+                .float_textures
+                .insert(name.to_string(), t)
+                .is_some()
+        } else {
+            self.state
+                .spectrum_textures
+                .insert(name.to_string(), index)
+                .is_some()
+        };
+        if redefined {
+            self.warn(
+                loc,
+                format!("texture \"{name}\" redefined; later uses get the new one"),
+            );
+        }
+        Ok(())
+    }
+
+    /// A float texture slot of a texture (checker values): a float or a float texture.
+    fn float_texture(
+        &mut self,
+        params: &ParamList,
+        name: &str,
+        default: f32,
+    ) -> Result<RgbTexture, ParseError> {
+        let Some(p) = params.find(name) else {
+            return Ok(RgbTexture::Constant(Vec3::splat(default)));
+        };
+        match p.ty.as_str() {
+            "float" => Ok(RgbTexture::Constant(Vec3::splat(p.one_num()? as f32))),
+            "texture" => match self.state.float_textures.get(p.one_str()?) {
+                Some(FloatTexture::Constant(v)) => Ok(RgbTexture::Constant(Vec3::splat(*v))),
+                Some(FloatTexture::Index(i)) => Ok(RgbTexture::Texture(*i)),
+                None => Err(p.error(format!("float texture \"{}\" is not defined", p.one_str()?))),
+            },
+            _ => Err(p.error("expected type float or texture")),
+        }
+    }
+    /// The asset of the image file `name` (resolved as any file the scene names), read
+    /// and checked the first time a texture names it.
+    pub(crate) fn image_asset(
+        &mut self,
+        name: &str,
+        loc: &FileLoc,
+    ) -> Result<(AssetId, ImageFormat), ParseError> {
+        let path = self
+            .resolve(name)
+            .map_err(|m| loc.error(format!("imagemap {m}")))?;
+        if let Some(known) = self.image_files.get(&path) {
+            return Ok(*known);
+        }
+        let error = |e: String| loc.error(format!("imagemap \"{name}\": {e}"));
+        let format = ImageFormat::of_name(name).map_err(error)?;
+        let bytes = std::fs::read(&path).map_err(|e| error(format!("cannot read: {e}")))?;
+        let file = ImageFile { format, bytes };
+        // Decoded here only to refuse a bad file now, naming it; what travels is the
+        // file as it was saved.
+        let decoded = file.decode().map_err(error)?;
+        if decoded.non_finite > 0 {
+            self.warn(
+                loc,
+                format!(
+                    "imagemap \"{name}\": {} NaN or infinite values read as 0",
+                    decoded.non_finite
+                ),
+            );
+        }
+        let id = self.assets.insert(file.encode());
+        self.image_files.insert(path, (id, format));
+        Ok((id, format))
+    }
+
+    /// A spectrum `imagemap` of the file `name` with every parameter at its default
+    /// (an OBJ material's `map_Kd`); returns its texture index.
+    pub(crate) fn default_image_texture(
+        &mut self,
+        name: &str,
+        loc: &FileLoc,
+    ) -> Result<u32, ParseError> {
+        let (asset, format) = self.image_asset(name, loc)?;
+        self.textures.push(TextureDesc::Image(ImageTextureDesc {
+            asset,
+            encoding: if format.is_float() {
+                ColorEncoding::Linear
+            } else {
+                ColorEncoding::Srgb
+            },
+            wrap: WrapMode::Repeat,
+            filter: TexelFilter::Bilinear,
+            scale: 1.0,
+            invert: false,
+            float: false,
+            uscale: 1.0,
+            vscale: 1.0,
+            udelta: 0.0,
+            vdelta: 0.0,
+        }));
+        Ok((self.textures.len() - 1) as u32)
+    }
+
+    /// `imagemap`: reads its file (once per path) and its parameters, pbrt-v4's
+    /// defaults: `filter` bilinear, `wrap` repeat, `scale` 1, `encoding` sRGB for PNG
+    /// (JPEG is always sRGB, EXR and PFM linear), the `uv` mapping.
+    fn image_texture(
+        &mut self,
+        params: &ParamList,
+        loc: &FileLoc,
+        is_float: bool,
+    ) -> Result<ImageTextureDesc, ParseError> {
+        let name = params
+            .string("filename")?
+            .ok_or_else(|| loc.error("imagemap needs \"string filename\""))?
+            .to_string();
+        let (asset, format) = self.image_asset(&name, loc)?;
+        let filter = match params.string("filter")?.unwrap_or("bilinear") {
+            "point" => TexelFilter::Point,
+            "bilinear" => TexelFilter::Bilinear,
+            f @ ("trilinear" | "ewa") => {
+                self.warn(
+                    loc,
+                    format!("imagemap filter \"{f}\" read as \"bilinear\" at full resolution: the pixel's samples filter the texture"),
+                );
+                TexelFilter::Bilinear
+            }
+            other => {
+                let p = params.find("filter").expect("given");
+                return Err(p.error(format!(
+                    "unknown filter \"{other}\" (point, bilinear, trilinear or ewa)"
+                )));
+            }
+        };
+        let _ = params.float("maxanisotropy", 8.0)?;
+        let wrap = match params.string("wrap")?.unwrap_or("repeat") {
+            "repeat" => WrapMode::Repeat,
+            "black" => WrapMode::Black,
+            "clamp" => WrapMode::Clamp,
+            other => {
+                let p = params.find("wrap").expect("given");
+                return Err(p.error(format!(
+                    "wrap \"{other}\" is not supported (repeat, black or clamp)"
+                )));
+            }
+        };
+        let given = params.string("encoding")?.map(str::to_string);
+        let encoding = match (format, given.as_deref()) {
+            (ImageFormat::Png, None) => ColorEncoding::Srgb,
+            (ImageFormat::Png, Some(e)) => parse_encoding(e).ok_or_else(|| {
+                params.find("encoding").expect("given").error(format!(
+                    "unknown encoding \"{e}\" (sRGB, linear or \"gamma G\")"
+                ))
+            })?,
+            (ImageFormat::Jpeg, e) => {
+                if e.is_some_and(|e| parse_encoding(e) != Some(ColorEncoding::Srgb)) {
+                    self.warn(loc, format!("imagemap \"{name}\": a JPEG is read as sRGB, whatever \"encoding\" says"));
+                }
+                ColorEncoding::Srgb
+            }
+            (ImageFormat::Exr | ImageFormat::Pfm, _) => ColorEncoding::Linear,
+        };
+        if let Some(m) = params.string("mapping")?
+            && m != "uv"
+        {
+            let p = params.find("mapping").expect("given");
+            return Err(p.error(format!(
+                "texture mapping \"{m}\" is not supported (only \"uv\")"
+            )));
+        }
+        let finite = |n: &str, d: f32| -> Result<f32, ParseError> {
+            let v = params.float(n, d)?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(params
+                    .find(n)
+                    .expect("given")
+                    .error(format!("{n} must be finite, found {v}")))
+            }
+        };
+        Ok(ImageTextureDesc {
+            asset,
+            encoding,
+            wrap,
+            filter,
+            scale: finite("scale", 1.0)?,
+            invert: params.bool("invert", false)?,
+            float: is_float,
+            uscale: finite("uscale", 1.0)?,
+            vscale: finite("vscale", 1.0)?,
+            udelta: finite("udelta", 0.0)?,
+            vdelta: finite("vdelta", 0.0)?,
+        })
+    }
+}
+
+/// pbrt-v4's encoding names: `sRGB`, `linear`, `gamma G`.
+fn parse_encoding(s: &str) -> Option<ColorEncoding> {
+    match s {
+        "sRGB" | "srgb" => Some(ColorEncoding::Srgb),
+        "linear" => Some(ColorEncoding::Linear),
+        _ => {
+            let g: f32 = s.strip_prefix("gamma ")?.trim().parse().ok()?;
+            (g.is_finite() && g > 0.0).then_some(ColorEncoding::Gamma(g))
+        }
+    }
+}

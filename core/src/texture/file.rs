@@ -1,0 +1,452 @@
+//! Texture image files as assets ([`ImageFile`]: the file's own bytes, which is what
+//! travels, compressed as its author saved it) and their decoding into
+//! [`ImageData`] (PNG, JPEG, OpenEXR, PFM).
+//!
+//! Decoding keeps the texels as the file stores them (8- or 16-bit encoded values, or
+//! floats) with one or three channels: an alpha channel is dropped (rayfarm has no
+//! alpha textures) and grey-with-alpha reads as grey. Float texels that are NaN or
+//! infinite read as 0 (and are counted, for the parser's warning). Which encoding
+//! integer texels are in is the texture's business, except that JPEG is sRGB whatever
+//! it says, as in pbrt-v4. The client decodes a file once to refuse a bad one at
+//! submit; the master decodes it to validate, each worker to build. It must not know
+//! about scene files.
+
+use std::io::{BufReader, Cursor};
+
+use serde::{Deserialize, Serialize};
+
+use super::{ImageData, MAX_IMAGE_EDGE, Texels};
+
+/// The kind of file an image came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ImageFormat {
+    /// PNG: integer texels in the texture's `encoding` (default sRGB).
+    Png,
+    /// JPEG: 8-bit sRGB.
+    Jpeg,
+    /// OpenEXR: linear floats.
+    Exr,
+    /// Portable float map: linear floats.
+    Pfm,
+}
+
+impl ImageFormat {
+    /// The format a file name's extension says, or why there is none.
+    pub fn of_name(name: &str) -> Result<Self, String> {
+        let ext = std::path::Path::new(name)
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .unwrap_or_default();
+        Ok(match ext.as_str() {
+            "png" => ImageFormat::Png,
+            "jpg" | "jpeg" => ImageFormat::Jpeg,
+            "exr" => ImageFormat::Exr,
+            "pfm" => ImageFormat::Pfm,
+            other => {
+                return Err(format!(
+                    "the \".{other}\" image format is not supported (PNG, JPEG, EXR and PFM are)"
+                ));
+            }
+        })
+    }
+
+    /// Whether its texels are linear floats (no encoding applies).
+    pub fn is_float(self) -> bool {
+        matches!(self, ImageFormat::Exr | ImageFormat::Pfm)
+    }
+}
+
+/// An image file as an asset: its format and its bytes, unchanged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImageFile {
+    /// How to decode `bytes`.
+    pub format: ImageFormat,
+    /// The file's contents.
+    pub bytes: Vec<u8>,
+}
+
+/// An image file decoded.
+#[derive(Debug)]
+pub struct Decoded {
+    /// The texels.
+    pub data: ImageData,
+    /// Float texels that were NaN or infinite, read as 0.
+    pub non_finite: usize,
+}
+
+impl ImageFile {
+    /// Canonical bytes (postcard), the ones [`crate::AssetId`] hashes.
+    pub fn encode(&self) -> Vec<u8> {
+        postcard::to_stdvec(self).expect("ImageFile always serialises")
+    }
+
+    /// Inverse of [`ImageFile::encode`] (the file itself is not decoded).
+    pub fn from_asset(bytes: &[u8]) -> Result<Self, String> {
+        postcard::from_bytes(bytes).map_err(|e| e.to_string())
+    }
+
+    /// Decodes the file's texels.
+    pub fn decode(&self) -> Result<Decoded, String> {
+        let mut data = match self.format {
+            ImageFormat::Png => read_png(&self.bytes)?,
+            ImageFormat::Jpeg => read_jpeg(&self.bytes)?,
+            ImageFormat::Exr => read_exr(&self.bytes)?,
+            ImageFormat::Pfm => read_pfm(&self.bytes)?,
+        };
+        let mut non_finite = 0;
+        if let Texels::F32(v) = &mut data.texels {
+            for x in v.iter_mut().filter(|x| !x.is_finite()) {
+                *x = 0.0;
+                non_finite += 1;
+            }
+        }
+        data.check()?;
+        Ok(Decoded { data, non_finite })
+    }
+}
+
+/// Most values (texels × channels as stored in the file, alpha included) an image may
+/// decode to: 2^30, a 16K × 16K RGBA map. Checked from the header, before anything is
+/// allocated, so that a file of a few bytes cannot claim gigabytes.
+pub const MAX_IMAGE_VALUES: u64 = 1 << 30;
+
+/// Refuses a header's size: an empty edge, one beyond [`MAX_IMAGE_EDGE`], or more than
+/// [`MAX_IMAGE_VALUES`] values over `channels` channels.
+fn check_edges(width: u32, height: u32, channels: usize) -> Result<(), String> {
+    if width == 0 || height == 0 || width > MAX_IMAGE_EDGE || height > MAX_IMAGE_EDGE {
+        return Err(format!(
+            "{width}×{height}: each edge must be 1 to {MAX_IMAGE_EDGE} pixels"
+        ));
+    }
+    let values = width as u64 * height as u64 * channels as u64;
+    if values > MAX_IMAGE_VALUES {
+        return Err(format!(
+            "{width}×{height}×{channels}: more than {MAX_IMAGE_VALUES} values"
+        ));
+    }
+    Ok(())
+}
+
+/// Keeps channels `keep` of every `stride` values.
+fn select<T: Copy>(v: &[T], stride: usize, keep: usize) -> Vec<T> {
+    if stride == keep {
+        return v.to_vec();
+    }
+    v.chunks_exact(stride)
+        .flat_map(|px| px[..keep].iter().copied())
+        .collect()
+}
+
+fn read_png(bytes: &[u8]) -> Result<ImageData, String> {
+    let mut decoder = png::Decoder::new_with_limits(
+        BufReader::new(Cursor::new(bytes)),
+        png::Limits { bytes: 1 << 32 },
+    );
+    // Palettes and low-bit grey become 8-bit; 16-bit stays 16-bit.
+    decoder.set_transformations(png::Transformations::EXPAND);
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| format!("not a valid PNG: {e}"))?;
+    let (width, height) = (reader.info().width, reader.info().height);
+    let (color, _) = reader.output_color_type();
+    check_edges(width, height, color.samples())?;
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| "PNG too large to decode".to_string())?;
+    let mut buf = vec![0; size];
+    let frame = reader
+        .next_frame(&mut buf)
+        .map_err(|e| format!("not a valid PNG: {e}"))?;
+    buf.truncate(frame.buffer_size());
+    let stride = frame.color_type.samples();
+    let channels = if stride >= 3 { 3 } else { 1 };
+    let texels = match frame.bit_depth {
+        png::BitDepth::Sixteen => {
+            let wide: Vec<u16> = buf
+                .chunks_exact(2)
+                .map(|b| u16::from_be_bytes([b[0], b[1]]))
+                .collect();
+            Texels::U16(select(&wide, stride, channels))
+        }
+        _ => Texels::U8(select(&buf, stride, channels)),
+    };
+    Ok(ImageData {
+        width,
+        height,
+        channels: channels as u8,
+        texels,
+    })
+}
+
+fn read_jpeg(bytes: &[u8]) -> Result<ImageData, String> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    use zune_jpeg::zune_core::colorspace::ColorSpace;
+    use zune_jpeg::zune_core::options::DecoderOptions;
+
+    let invalid = |e: zune_jpeg::errors::DecodeErrors| format!("not a valid JPEG: {e}");
+    let options = DecoderOptions::default()
+        .set_max_width(MAX_IMAGE_EDGE as usize)
+        .set_max_height(MAX_IMAGE_EDGE as usize);
+    let mut probe = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    probe.decode_headers().map_err(invalid)?;
+    let info = probe.info().ok_or_else(|| "not a valid JPEG".to_string())?;
+    let (width, height) = (info.width as u32, info.height as u32);
+    check_edges(width, height, 3)?;
+    let (space, channels) = if info.components == 1 {
+        (ColorSpace::Luma, 1)
+    } else {
+        (ColorSpace::RGB, 3)
+    };
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(
+        ZCursor::new(bytes),
+        options.jpeg_set_out_colorspace(space),
+    );
+    let texels = decoder.decode().map_err(invalid)?;
+    Ok(ImageData {
+        width,
+        height,
+        channels,
+        texels: Texels::U8(texels),
+    })
+}
+
+fn read_exr(bytes: &[u8]) -> Result<ImageData, String> {
+    let invalid = |e: exr::error::Error| format!("not a valid OpenEXR file: {e}");
+    // The headers first: the reader allocates every layer's pixels from what they say.
+    let meta =
+        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(invalid)?;
+    for h in &meta.headers {
+        let size = h.layer_size;
+        let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
+        check_edges(
+            to_u32(size.width()),
+            to_u32(size.height()),
+            h.channels.list.len().max(3),
+        )?;
+    }
+    let image = crate::image::read_exr_rgb_from(Cursor::new(bytes)).map_err(invalid)?;
+    Ok(ImageData {
+        width: image.width,
+        height: image.height,
+        channels: 3,
+        texels: Texels::F32(image.data.iter().flatten().copied().collect()),
+    })
+}
+
+/// Portable float map: `PF` (RGB) or `Pf` (grey), width and height, a scale whose sign
+/// gives the byte order, then rows of f32 from the bottom one up.
+fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
+    let bad = |what: &str| format!("not a valid PFM: {what}");
+    // Three header tokens after the magic, each followed by one whitespace byte.
+    let mut pos = 0;
+    let mut token = || -> Result<String, String> {
+        while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        let start = pos;
+        while pos < bytes.len() && !bytes[pos].is_ascii_whitespace() {
+            pos += 1;
+        }
+        if start == pos {
+            return Err(bad("header ends early"));
+        }
+        let t = String::from_utf8_lossy(&bytes[start..pos]).into_owned();
+        pos += 1;
+        Ok(t)
+    };
+    let channels = match token()?.as_str() {
+        "PF" => 3usize,
+        "Pf" => 1,
+        _ => return Err(bad("no PF or Pf magic")),
+    };
+    let width: u32 = token()?.parse().map_err(|_| bad("width"))?;
+    let height: u32 = token()?.parse().map_err(|_| bad("height"))?;
+    let scale: f32 = token()?.parse().map_err(|_| bad("scale"))?;
+    check_edges(width, height, channels)?;
+    let row = width as usize * channels;
+    let n = row * height as usize;
+    let body = bytes
+        .get(pos..)
+        .filter(|b| b.len() >= n * 4)
+        .ok_or_else(|| {
+            bad(&format!(
+                "{} bytes of texels, {} needed",
+                bytes.len() - pos.min(bytes.len()),
+                n * 4
+            ))
+        })?;
+    let little = scale < 0.0;
+    let values: Vec<f32> = body[..n * 4]
+        .chunks_exact(4)
+        .map(|b| {
+            let b = [b[0], b[1], b[2], b[3]];
+            if little {
+                f32::from_le_bytes(b)
+            } else {
+                f32::from_be_bytes(b)
+            }
+        })
+        .collect();
+    let texels = values.chunks_exact(row).rev().flatten().copied().collect();
+    Ok(ImageData {
+        width,
+        height,
+        channels: channels as u8,
+        texels: Texels::F32(texels),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// Reads and decodes the file at `path` as the parser does.
+    fn read_image(path: &Path) -> Result<Decoded, String> {
+        let format = ImageFormat::of_name(&path.display().to_string())?;
+        let bytes = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+        ImageFile { format, bytes }.decode()
+    }
+
+    fn write_png(
+        path: &Path,
+        w: u32,
+        h: u32,
+        color: png::ColorType,
+        depth: png::BitDepth,
+        data: &[u8],
+    ) {
+        let file = std::fs::File::create(path).unwrap();
+        let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
+        enc.set_color(color);
+        enc.set_depth(depth);
+        enc.write_header().unwrap().write_image_data(data).unwrap();
+    }
+
+    #[test]
+    fn png_texels_are_kept_as_stored_without_alpha() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.png");
+        write_png(
+            &p,
+            2,
+            1,
+            png::ColorType::Rgba,
+            png::BitDepth::Eight,
+            &[1, 2, 3, 4, 5, 6, 7, 8],
+        );
+        let f = read_image(&p).unwrap();
+        assert_eq!((f.data.width, f.data.height, f.data.channels), (2, 1, 3));
+        assert_eq!(f.data.texels, Texels::U8(vec![1, 2, 3, 5, 6, 7]));
+
+        write_png(
+            &p,
+            1,
+            2,
+            png::ColorType::GrayscaleAlpha,
+            png::BitDepth::Sixteen,
+            &[1, 0, 9, 9, 0, 2, 9, 9],
+        );
+        let f = read_image(&p).unwrap();
+        assert_eq!(f.data.channels, 1);
+        assert_eq!(f.data.texels, Texels::U16(vec![256, 2]));
+    }
+
+    #[test]
+    fn pfm_rows_are_turned_top_first_in_either_byte_order() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.pfm");
+        for little in [true, false] {
+            let mut bytes =
+                format!("Pf\n1 2\n{}\n", if little { "-1.0" } else { "1.0" }).into_bytes();
+            // Bottom row 0.25, top row NaN (read as 0).
+            for v in [0.25f32, f32::NAN] {
+                bytes.extend(if little {
+                    v.to_le_bytes()
+                } else {
+                    v.to_be_bytes()
+                });
+            }
+            std::fs::write(&p, &bytes).unwrap();
+            let f = read_image(&p).unwrap();
+            assert_eq!(f.data.texels, Texels::F32(vec![0.0, 0.25]));
+            assert_eq!(f.non_finite, 1);
+            std::fs::write(&p, &bytes[..bytes.len() - 1]).unwrap();
+            assert!(read_image(&p).unwrap_err().contains("bytes of texels"));
+        }
+    }
+
+    /// A PNG chunk: length, type, data, CRC-32.
+    fn chunk(kind: &[u8; 4], data: &[u8]) -> Vec<u8> {
+        let mut crc = !0u32;
+        for &b in kind.iter().chain(data) {
+            crc ^= b as u32;
+            for _ in 0..8 {
+                crc = if crc & 1 != 0 {
+                    (crc >> 1) ^ 0xEDB8_8320
+                } else {
+                    crc >> 1
+                };
+            }
+        }
+        let mut out = (data.len() as u32).to_be_bytes().to_vec();
+        out.extend(kind);
+        out.extend(data);
+        out.extend((!crc).to_be_bytes());
+        out
+    }
+
+    #[test]
+    fn a_header_claiming_gigabytes_is_refused_before_anything_is_allocated() {
+        // 40,000² RGB in a few dozen bytes: 4.8 G values.
+        let mut ihdr = 40_000u32.to_be_bytes().to_vec();
+        ihdr.extend(40_000u32.to_be_bytes());
+        ihdr.extend([8, 2, 0, 0, 0]);
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        png.extend(chunk(b"IHDR", &ihdr));
+        png.extend(chunk(
+            b"IDAT",
+            &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01],
+        ));
+        png.extend(chunk(b"IEND", &[]));
+        let file = ImageFile {
+            format: ImageFormat::Png,
+            bytes: png,
+        };
+        let err = file.decode().unwrap_err();
+        assert!(err.contains("40000×40000×3: more than"), "{err}");
+        let pfm = ImageFile {
+            format: ImageFormat::Pfm,
+            bytes: b"PF\n60000 60000\n-1\n".to_vec(),
+        };
+        assert!(pfm.decode().unwrap_err().contains("more than"));
+    }
+
+    #[test]
+    fn broken_and_unknown_files_are_refused_with_a_reason() {
+        let dir = tempfile::tempdir().unwrap();
+        let png_path = dir.path().join("a.png");
+        std::fs::write(&png_path, b"\x89PNG\r\n\x1a\nnot really").unwrap();
+        assert!(
+            read_image(&png_path)
+                .unwrap_err()
+                .contains("not a valid PNG")
+        );
+        let jpg = dir.path().join("a.jpg");
+        std::fs::write(&jpg, b"\xff\xd8\xff\xe0 garbage").unwrap();
+        assert!(read_image(&jpg).unwrap_err().contains("not a valid JPEG"));
+        let tga = dir.path().join("a.tga");
+        std::fs::write(&tga, b"").unwrap();
+        assert!(
+            read_image(&tga)
+                .unwrap_err()
+                .contains("\".tga\" image format is not supported")
+        );
+        assert!(
+            read_image(&dir.path().join("missing.png"))
+                .unwrap_err()
+                .contains("cannot read")
+        );
+    }
+}

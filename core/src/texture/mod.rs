@@ -1,0 +1,173 @@
+//! Textures: a description's [`TextureDesc`]s built into lookups ([`Texture`]), and
+//! their evaluation at a surface point's `(u, v)`.
+//!
+//! Owns pbrt-v4's texture semantics: the `uv` mapping (`uscale`, `vscale`, `udelta`,
+//! `vdelta`), the checkerboard, image maps with their flip of `t` (texture space has
+//! `(0, 0)` at the lower left, images at the upper left), `scale` and `invert`. It
+//! must not know what a value is used for (a material clamps a reflectance).
+
+mod file;
+mod image;
+
+use std::sync::Arc;
+
+use glam::Vec2;
+
+use crate::description::{ImageTextureDesc, Rgb, RgbTexture, TextureDesc};
+
+pub use file::{Decoded, ImageFile, ImageFormat, MAX_IMAGE_VALUES};
+pub use image::{ImageData, ImageMap, MAX_IMAGE_EDGE, Texels, decode_value};
+
+/// A texture ready for lookups.
+#[derive(Clone, Debug)]
+pub enum Texture {
+    /// A description texture that needs no building (constant, checkerboard).
+    Plain(TextureDesc),
+    /// An image map with its parameters.
+    Image {
+        /// The decoded texels, shared by every texture that reads the same file the
+        /// same way.
+        map: Arc<ImageMap>,
+        /// The `imagemap` parameters.
+        desc: ImageTextureDesc,
+    },
+}
+
+impl Texture {
+    /// The value at texture coordinates `uv`.
+    fn value(&self, uv: Vec2, textures: &[Texture]) -> Rgb {
+        match self {
+            Texture::Plain(TextureDesc::Constant(c)) => *c,
+            Texture::Plain(TextureDesc::Checkerboard {
+                tex1,
+                tex2,
+                uscale,
+                vscale,
+                udelta,
+                vdelta,
+            }) => {
+                let u = uv.x * uscale + udelta;
+                let v = uv.y * vscale + vdelta;
+                let even = (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0;
+                // Nested textures are resolved one level deep; the parser rejects cycles.
+                let pick = if even { tex1 } else { tex2 };
+                match pick {
+                    RgbTexture::Constant(c) => *c,
+                    RgbTexture::Texture(_) => eval(pick, uv, textures),
+                }
+            }
+            // Built as `Texture::Image`; a plain one has no texels to read.
+            Texture::Plain(TextureDesc::Image(_)) => Rgb::ZERO,
+            Texture::Image { map, desc } => {
+                let s = uv.x * desc.uscale + desc.udelta;
+                let t = 1.0 - (uv.y * desc.vscale + desc.vdelta);
+                let mut v = map.lookup(s, t, desc.filter, desc.wrap);
+                if desc.float {
+                    v = Rgb::splat(v.x);
+                }
+                v *= desc.scale;
+                if desc.invert {
+                    v = (Rgb::ONE - v).max(Rgb::ZERO);
+                }
+                v
+            }
+        }
+    }
+}
+
+/// Evaluates a colour texture at `uv`.
+pub fn eval(t: &RgbTexture, uv: Vec2, textures: &[Texture]) -> Rgb {
+    match t {
+        RgbTexture::Constant(c) => *c,
+        RgbTexture::Texture(i) => textures
+            .get(*i as usize)
+            .map_or(Rgb::ZERO, |t| t.value(uv, textures)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::description::{AssetId, ColorEncoding, TexelFilter, WrapMode};
+
+    #[test]
+    fn checkerboard_alternates_in_u_and_v() {
+        let textures = vec![Texture::Plain(TextureDesc::Checkerboard {
+            tex1: RgbTexture::Constant(Rgb::ONE),
+            tex2: RgbTexture::Constant(Rgb::ZERO),
+            uscale: 4.0,
+            vscale: 4.0,
+            udelta: 0.0,
+            vdelta: 0.0,
+        })];
+        let t = RgbTexture::Texture(0);
+        assert_eq!(eval(&t, Vec2::new(0.1, 0.1), &textures), Rgb::ONE);
+        assert_eq!(eval(&t, Vec2::new(0.3, 0.1), &textures), Rgb::ZERO);
+        assert_eq!(eval(&t, Vec2::new(0.3, 0.3), &textures), Rgb::ONE);
+    }
+
+    fn image_texture(desc: impl FnOnce(&mut ImageTextureDesc)) -> Vec<Texture> {
+        // 1 wide, 2 high, RGB: a red top row and a blue bottom row.
+        let data = ImageData {
+            width: 1,
+            height: 2,
+            channels: 3,
+            texels: Texels::F32(vec![0.8, 0.0, 0.0, 0.0, 0.0, 0.4]),
+        };
+        let mut d = ImageTextureDesc {
+            asset: AssetId([0; 32]),
+            encoding: ColorEncoding::Srgb,
+            wrap: WrapMode::Repeat,
+            filter: TexelFilter::Point,
+            scale: 1.0,
+            invert: false,
+            float: false,
+            uscale: 1.0,
+            vscale: 1.0,
+            udelta: 0.0,
+            vdelta: 0.0,
+        };
+        desc(&mut d);
+        vec![Texture::Image {
+            map: Arc::new(ImageMap::build(&data, d.encoding)),
+            desc: d,
+        }]
+    }
+
+    #[test]
+    fn an_image_s_top_row_is_at_high_v() {
+        let t = image_texture(|_| ());
+        let at = |v| eval(&RgbTexture::Texture(0), Vec2::new(0.5, v), &t);
+        assert_eq!(at(0.9), Rgb::new(0.8, 0.0, 0.0));
+        assert_eq!(at(0.1), Rgb::new(0.0, 0.0, 0.4));
+        // vdelta moves it by half a period; vscale 2 repeats it twice.
+        let shifted = image_texture(|d| d.vdelta = 0.5);
+        assert_eq!(
+            eval(&RgbTexture::Texture(0), Vec2::new(0.5, 0.9), &shifted),
+            Rgb::new(0.0, 0.0, 0.4)
+        );
+        let twice = image_texture(|d| d.vscale = 2.0);
+        assert_eq!(
+            eval(&RgbTexture::Texture(0), Vec2::new(0.5, 0.2), &twice),
+            Rgb::new(0.0, 0.0, 0.4)
+        );
+    }
+
+    #[test]
+    fn scale_invert_and_float_apply_as_in_pbrt() {
+        let uv = Vec2::new(0.5, 0.9);
+        let get =
+            |f: fn(&mut ImageTextureDesc)| eval(&RgbTexture::Texture(0), uv, &image_texture(f));
+        assert_eq!(get(|d| d.scale = 0.5), Rgb::new(0.4, 0.0, 0.0));
+        // Inverted after scaling, and never negative: 1 − 2·0.8 < 0.
+        assert_eq!(
+            get(|d| {
+                d.scale = 2.0;
+                d.invert = true
+            }),
+            Rgb::new(0.0, 1.0, 1.0)
+        );
+        // A float texture reads the first channel.
+        assert_eq!(get(|d| d.float = true), Rgb::splat(0.8));
+    }
+}
