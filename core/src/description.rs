@@ -395,6 +395,27 @@ pub struct ImageTextureDesc {
     pub vdelta: f32,
 }
 
+impl ImageTextureDesc {
+    /// A spectrum texture of the image `asset`, read in `encoding`, with every other
+    /// parameter at pbrt-v4's default: repeat, bilinear, scale 1, no inversion, the
+    /// identity `uv` mapping.
+    pub fn new(asset: AssetId, encoding: ColorEncoding) -> Self {
+        Self {
+            asset,
+            encoding,
+            wrap: WrapMode::Repeat,
+            filter: TexelFilter::Bilinear,
+            scale: 1.0,
+            invert: false,
+            float: false,
+            uscale: 1.0,
+            vscale: 1.0,
+            udelta: 0.0,
+            vdelta: 0.0,
+        }
+    }
+}
+
 /// How an image's integer texels encode linear values (pbrt-v4's `ColorEncoding`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum ColorEncoding {

@@ -462,25 +462,16 @@ pub(crate) mod tests {
 
     /// `sample_submission` with its quad textured by an image file of `bytes`.
     fn with_image(format: rayfarm_core::texture::ImageFormat, bytes: Vec<u8>) -> Submission {
-        use rayfarm_core::description::{ColorEncoding, ImageTextureDesc, TexelFilter, WrapMode};
+        use rayfarm_core::description::{ColorEncoding, ImageTextureDesc};
         let mut s = sample_submission();
         let file = ImageFile { format, bytes }.encode();
         let id = rayfarm_core::AssetId::of(&file);
         s.description
             .textures
-            .push(TextureDesc::Image(ImageTextureDesc {
-                asset: id,
-                encoding: ColorEncoding::Srgb,
-                wrap: WrapMode::Repeat,
-                filter: TexelFilter::Bilinear,
-                scale: 1.0,
-                invert: false,
-                float: false,
-                uscale: 1.0,
-                vscale: 1.0,
-                udelta: 0.0,
-                vdelta: 0.0,
-            }));
+            .push(TextureDesc::Image(ImageTextureDesc::new(
+                id,
+                ColorEncoding::Srgb,
+            )));
         s.description.materials[0] = MaterialDesc::Diffuse {
             reflectance: RgbTexture::Texture(0),
         };

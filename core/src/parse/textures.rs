@@ -140,6 +140,7 @@ impl Builder {
             _ => Err(p.error("expected type float or texture")),
         }
     }
+
     /// The asset of the image file `name` (resolved as any file the scene names), read
     /// and checked the first time a texture names it.
     pub(crate) fn image_asset(
@@ -182,23 +183,8 @@ impl Builder {
         loc: &FileLoc,
     ) -> Result<u32, ParseError> {
         let (asset, format) = self.image_asset(name, loc)?;
-        self.textures.push(TextureDesc::Image(ImageTextureDesc {
-            asset,
-            encoding: if format.is_float() {
-                ColorEncoding::Linear
-            } else {
-                ColorEncoding::Srgb
-            },
-            wrap: WrapMode::Repeat,
-            filter: TexelFilter::Bilinear,
-            scale: 1.0,
-            invert: false,
-            float: false,
-            uscale: 1.0,
-            vscale: 1.0,
-            udelta: 0.0,
-            vdelta: 0.0,
-        }));
+        let desc = ImageTextureDesc::new(asset, default_encoding(format));
+        self.textures.push(TextureDesc::Image(desc));
         Ok((self.textures.len() - 1) as u32)
     }
 
@@ -247,7 +233,7 @@ impl Builder {
         };
         let given = params.string("encoding")?.map(str::to_string);
         let encoding = match (format, given.as_deref()) {
-            (ImageFormat::Png, None) => ColorEncoding::Srgb,
+            (ImageFormat::Png, None) => default_encoding(format),
             (ImageFormat::Png, Some(e)) => parse_encoding(e).ok_or_else(|| {
                 params.find("encoding").expect("given").error(format!(
                     "unknown encoding \"{e}\" (sRGB, linear or \"gamma G\")"
@@ -259,7 +245,7 @@ impl Builder {
                 }
                 ColorEncoding::Srgb
             }
-            (ImageFormat::Exr | ImageFormat::Pfm, _) => ColorEncoding::Linear,
+            (ImageFormat::Exr | ImageFormat::Pfm, _) => default_encoding(format),
         };
         if let Some(m) = params.string("mapping")?
             && m != "uv"
@@ -281,8 +267,6 @@ impl Builder {
             }
         };
         Ok(ImageTextureDesc {
-            asset,
-            encoding,
             wrap,
             filter,
             scale: finite("scale", 1.0)?,
@@ -292,7 +276,18 @@ impl Builder {
             vscale: finite("vscale", 1.0)?,
             udelta: finite("udelta", 0.0)?,
             vdelta: finite("vdelta", 0.0)?,
+            ..ImageTextureDesc::new(asset, encoding)
         })
+    }
+}
+
+/// What a file's integer texels are read as when the scene does not say: sRGB (PNG,
+/// JPEG); float files are linear.
+fn default_encoding(format: ImageFormat) -> ColorEncoding {
+    if format.is_float() {
+        ColorEncoding::Linear
+    } else {
+        ColorEncoding::Srgb
     }
 }
 

@@ -88,7 +88,7 @@ pub fn eval(t: &RgbTexture, uv: Vec2, textures: &[Texture]) -> Rgb {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::description::{AssetId, ColorEncoding, TexelFilter, WrapMode};
+    use crate::description::{AssetId, ColorEncoding, TexelFilter};
 
     #[test]
     fn checkerboard_alternates_in_u_and_v() {
@@ -115,17 +115,8 @@ mod tests {
             texels: Texels::F32(vec![0.8, 0.0, 0.0, 0.0, 0.0, 0.4]),
         };
         let mut d = ImageTextureDesc {
-            asset: AssetId([0; 32]),
-            encoding: ColorEncoding::Srgb,
-            wrap: WrapMode::Repeat,
             filter: TexelFilter::Point,
-            scale: 1.0,
-            invert: false,
-            float: false,
-            uscale: 1.0,
-            vscale: 1.0,
-            udelta: 0.0,
-            vdelta: 0.0,
+            ..ImageTextureDesc::new(AssetId([0; 32]), ColorEncoding::Srgb)
         };
         desc(&mut d);
         vec![Texture::Image {
