@@ -343,7 +343,7 @@ pub enum RgbTexture {
     Texture(u32),
 }
 
-/// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"`.
+/// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"|"scale"|"mix"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum TextureDesc {
     /// A constant value.
@@ -365,6 +365,22 @@ pub enum TextureDesc {
     },
     /// `imagemap`: an image file, as an [`crate::texture::ImageFile`] asset.
     Image(ImageTextureDesc),
+    /// `scale`: `tex` × `scale` (a float texture).
+    Scale {
+        /// The value scaled.
+        tex: RgbTexture,
+        /// The factor (a float texture: equal channels).
+        scale: RgbTexture,
+    },
+    /// `mix`: `(1 − amount)·tex1 + amount·tex2`, `amount` a float texture.
+    Mix {
+        /// Where `amount` is 0.
+        tex1: RgbTexture,
+        /// Where `amount` is 1.
+        tex2: RgbTexture,
+        /// The blend (a float texture: equal channels).
+        amount: RgbTexture,
+    },
 }
 
 /// pbrt-v4's `imagemap` texture, with its `uv` mapping.

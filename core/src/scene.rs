@@ -36,6 +36,10 @@ pub enum BuildError {
     /// A referenced asset is not in the store.
     #[error("asset {0:?} is referenced by shape {1} but was not provided")]
     MissingAsset(AssetId, usize),
+    /// A texture reads a texture after it, or nests too deep
+    /// ([`crate::texture::check_references`]).
+    #[error("textures: {0}")]
+    BadTexture(String),
     /// A texture's image is not in the store.
     #[error("asset {0:?} is referenced by texture {1} but was not provided")]
     MissingImage(AssetId, usize),
@@ -328,6 +332,7 @@ fn render_from_world(camera: &CameraDesc) -> DMat4 {
 
 /// Builds the textures, decoding each image asset once per encoding it is read in.
 fn build_textures(descs: &[TextureDesc], assets: &AssetStore) -> Result<Vec<Texture>, BuildError> {
+    crate::texture::check_references(descs).map_err(BuildError::BadTexture)?;
     let mut maps: HashMap<(AssetId, [u32; 2]), Arc<ImageMap>> = HashMap::new();
     let mut data: HashMap<AssetId, ImageData> = HashMap::new();
     let bad = |id, texture, reason| BuildError::BadImage {

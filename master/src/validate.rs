@@ -311,14 +311,9 @@ fn check_indices(
 ) -> Result<(), Invalid> {
     let ntex = d.textures.len() as u32;
     let tex_ok = |t: &RgbTexture| !matches!(t, RgbTexture::Texture(i) if *i >= ntex);
+    rayfarm_core::texture::check_references(&d.textures)
+        .map_err(|e| bad(format!("textures: {e}")))?;
     for (i, t) in d.textures.iter().enumerate() {
-        if let TextureDesc::Checkerboard { tex1, tex2, .. } = t
-            && !(tex_ok(tex1) && tex_ok(tex2))
-        {
-            return Err(bad(format!(
-                "textures[{i}]: refers to a texture beyond the {ntex} given"
-            )));
-        }
         if let TextureDesc::Image(m) = t {
             if !listed.contains(&m.asset) {
                 return Err(bad(format!(
@@ -511,6 +506,17 @@ pub(crate) mod tests {
         };
         let e = validate(&unused, &Limits::default()).unwrap_err().0;
         assert!(e.contains("listed but no shape or texture uses it"), "{e}");
+    }
+
+    #[test]
+    fn a_texture_cycle_is_refused_at_submit() {
+        let mut s = sample_submission();
+        s.description.textures.push(TextureDesc::Scale {
+            tex: RgbTexture::Texture(0),
+            scale: RgbTexture::Constant(Vec3::ONE),
+        });
+        let e = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("textures: texture 0 reads texture 0"), "{e}");
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! The `Texture` directive: pbrt-v4's `constant`, `checkerboard` and `imagemap`
-//! classes, as float or spectrum textures.
+//! The `Texture` directive: pbrt-v4's `constant`, `checkerboard`, `imagemap`, `scale`
+//! and `mix` classes, as float or spectrum textures.
 //!
 //! Owns their parameters and defaults, and which image files a scene reads (each once,
 //! however many textures name it; [`crate::texture::ImageFile`] decodes them). It must not evaluate
@@ -19,7 +19,7 @@ use crate::description::{
 use crate::texture::{ImageFile, ImageFormat};
 
 impl Builder {
-    /// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"`.
+    /// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"|"scale"|"mix"`.
     pub(crate) fn texture(
         &mut self,
         name: &str,
@@ -76,9 +76,18 @@ impl Builder {
                 }
             }
             "imagemap" => TextureDesc::Image(self.image_texture(params, loc, is_float)?),
+            "scale" => TextureDesc::Scale {
+                tex: value(self, "tex", 1.0)?,
+                scale: self.float_texture(params, "scale", 1.0)?,
+            },
+            "mix" => TextureDesc::Mix {
+                tex1: value(self, "tex1", 0.0)?,
+                tex2: value(self, "tex2", 1.0)?,
+                amount: self.float_texture(params, "amount", 0.5)?,
+            },
             other => {
                 return Err(loc.error(format!(
-                    "texture class \"{other}\" is not supported (only \"constant\", \"checkerboard\" and \"imagemap\")"
+                    "texture class \"{other}\" is not supported (only \"constant\", \"checkerboard\", \"imagemap\", \"scale\" and \"mix\")"
                 )));
             }
         };
@@ -120,7 +129,8 @@ impl Builder {
         Ok(())
     }
 
-    /// A float texture slot of a texture (checker values): a float or a float texture.
+    /// A float texture slot of a texture (checker values, a scale, a mix's amount): a
+    /// float or a float texture.
     fn float_texture(
         &mut self,
         params: &ParamList,

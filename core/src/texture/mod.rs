@@ -3,7 +3,9 @@
 //!
 //! Owns pbrt-v4's texture semantics: the `uv` mapping (`uscale`, `vscale`, `udelta`,
 //! `vdelta`), the checkerboard, image maps with their flip of `t` (texture space has
-//! `(0, 0)` at the lower left, images at the upper left), `scale` and `invert`. It
+//! `(0, 0)` at the lower left, images at the upper left), `scale` and `invert`, and the
+//! `scale` and `mix` textures of other textures. A texture names only textures defined
+//! before it (the parser resolves names as it reads), so evaluation always ends. It
 //! must not know what a value is used for (a material clamps a reflectance).
 
 mod file;
@@ -49,12 +51,31 @@ impl Texture {
                 let u = uv.x * uscale + udelta;
                 let v = uv.y * vscale + vdelta;
                 let even = (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0;
-                // Nested textures are resolved one level deep; the parser rejects cycles.
-                let pick = if even { tex1 } else { tex2 };
-                match pick {
-                    RgbTexture::Constant(c) => *c,
-                    RgbTexture::Texture(_) => eval(pick, uv, textures),
+                eval(if even { tex1 } else { tex2 }, uv, textures)
+            }
+            Texture::Plain(TextureDesc::Scale { tex, scale }) => {
+                let k = eval(scale, uv, textures).x;
+                if k == 0.0 {
+                    // pbrt-v4: a zero scale is black even where `tex` is not finite.
+                    Rgb::ZERO
+                } else {
+                    eval(tex, uv, textures) * k
                 }
+            }
+            Texture::Plain(TextureDesc::Mix { tex1, tex2, amount }) => {
+                let t = eval(amount, uv, textures).x;
+                // Each side only where it counts, as pbrt-v4 evaluates them.
+                let a = if t != 1.0 {
+                    eval(tex1, uv, textures) * (1.0 - t)
+                } else {
+                    Rgb::ZERO
+                };
+                let b = if t != 0.0 {
+                    eval(tex2, uv, textures) * t
+                } else {
+                    Rgb::ZERO
+                };
+                a + b
             }
             // Built as `Texture::Image`; a plain one has no texels to read.
             Texture::Plain(TextureDesc::Image(_)) => Rgb::ZERO,
@@ -73,6 +94,48 @@ impl Texture {
             }
         }
     }
+}
+
+/// Deepest nesting of textures in textures ([`check_references`]): far beyond any
+/// scene's, and shallow enough that evaluating it cannot exhaust a render thread's stack.
+pub const MAX_TEXTURE_DEPTH: u32 = 64;
+
+/// The textures a texture reads.
+fn references(t: &TextureDesc) -> Vec<&RgbTexture> {
+    match t {
+        TextureDesc::Checkerboard { tex1, tex2, .. } => vec![tex1, tex2],
+        TextureDesc::Scale { tex, scale } => vec![tex, scale],
+        TextureDesc::Mix { tex1, tex2, amount } => vec![tex1, tex2, amount],
+        TextureDesc::Constant(_) | TextureDesc::Image(_) => vec![],
+    }
+}
+
+/// Whether every texture reads only textures before it (as the parser makes them, so
+/// there is no cycle) and none nests deeper than [`MAX_TEXTURE_DEPTH`]: what makes
+/// [`eval`] end. A description from elsewhere (a client, a test) is checked by it.
+pub fn check_references(textures: &[TextureDesc]) -> Result<(), String> {
+    let mut depth = vec![0u32; textures.len()];
+    for (i, t) in textures.iter().enumerate() {
+        let mut d = 1;
+        for r in references(t) {
+            if let RgbTexture::Texture(j) = *r {
+                let j = j as usize;
+                if j >= i {
+                    return Err(format!(
+                        "texture {i} reads texture {j}: a texture may read only those before it"
+                    ));
+                }
+                d = d.max(depth[j] + 1);
+            }
+        }
+        if d > MAX_TEXTURE_DEPTH {
+            return Err(format!(
+                "texture {i} nests {d} textures deep, more than {MAX_TEXTURE_DEPTH}"
+            ));
+        }
+        depth[i] = d;
+    }
+    Ok(())
 }
 
 /// Evaluates a colour texture at `uv`.
@@ -104,6 +167,50 @@ mod tests {
         assert_eq!(eval(&t, Vec2::new(0.1, 0.1), &textures), Rgb::ONE);
         assert_eq!(eval(&t, Vec2::new(0.3, 0.1), &textures), Rgb::ZERO);
         assert_eq!(eval(&t, Vec2::new(0.3, 0.3), &textures), Rgb::ONE);
+    }
+
+    #[test]
+    fn scale_and_mix_combine_the_textures_before_them() {
+        let c = |v: f32| RgbTexture::Constant(Rgb::splat(v));
+        let descs = vec![
+            TextureDesc::Constant(Rgb::new(0.2, 0.4, 0.8)),
+            TextureDesc::Scale {
+                tex: RgbTexture::Texture(0),
+                scale: c(0.5),
+            },
+            TextureDesc::Mix {
+                tex1: RgbTexture::Texture(0),
+                tex2: c(1.0),
+                amount: c(0.25),
+            },
+            TextureDesc::Scale {
+                tex: c(f32::NAN),
+                scale: c(0.0),
+            },
+        ];
+        assert!(check_references(&descs).is_ok());
+        let built: Vec<Texture> = descs.into_iter().map(Texture::Plain).collect();
+        let at = |i| eval(&RgbTexture::Texture(i), Vec2::ZERO, &built);
+        assert_eq!(at(1), Rgb::new(0.1, 0.2, 0.4));
+        assert_eq!(at(2), Rgb::new(0.4, 0.55, 0.85));
+        assert_eq!(at(3), Rgb::ZERO);
+    }
+
+    #[test]
+    fn a_texture_reading_itself_or_a_later_one_or_nesting_too_deep_is_refused() {
+        let scale = |of: u32| TextureDesc::Scale {
+            tex: RgbTexture::Texture(of),
+            scale: RgbTexture::Constant(Rgb::ONE),
+        };
+        let own = check_references(&[scale(0)]).unwrap_err();
+        assert!(own.contains("texture 0 reads texture 0"), "{own}");
+        assert!(check_references(&[scale(1), TextureDesc::Constant(Rgb::ONE)]).is_err());
+        let mut chain = vec![TextureDesc::Constant(Rgb::ONE)];
+        chain.extend((0..MAX_TEXTURE_DEPTH - 1).map(scale));
+        assert!(check_references(&chain).is_ok());
+        chain.push(scale(MAX_TEXTURE_DEPTH - 1));
+        let deep = check_references(&chain).unwrap_err();
+        assert!(deep.contains("more than 64"), "{deep}");
     }
 
     fn image_texture(desc: impl FnOnce(&mut ImageTextureDesc)) -> Vec<Texture> {

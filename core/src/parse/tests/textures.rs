@@ -256,3 +256,43 @@ fn an_obj_material_s_map_kd_becomes_an_image_texture() {
     let err = load_bundle(&inner.join("m.obj")).expect_err("refused");
     assert!(err.to_string().contains("imagemap"), "{err}");
 }
+
+#[test]
+fn scale_and_mix_textures_read_pbrt_s_parameters() {
+    let p = parse(
+        "WorldBegin\n\
+         Texture \"base\" \"spectrum\" \"constant\" \"rgb value\" [ 0.2 0.4 0.6 ]\n\
+         Texture \"mask\" \"float\" \"checkerboard\" \"float tex1\" 0 \"float tex2\" 1\n\
+         Texture \"tinted\" \"spectrum\" \"scale\" \"texture tex\" \"base\" \"float scale\" 0.5\n\
+         Texture \"blend\" \"spectrum\" \"mix\" \"texture tex1\" \"tinted\" \"rgb tex2\" [ 1 0 0 ]\n\
+           \"texture amount\" \"mask\"\n\
+         Texture \"plain\" \"spectrum\" \"mix\"\n\
+         Material \"diffuse\" \"texture reflectance\" \"blend\"\nShape \"sphere\"",
+    );
+    let t = &p.description.textures;
+    assert_eq!(
+        t[2],
+        TextureDesc::Scale {
+            tex: RgbTexture::Texture(0),
+            scale: RgbTexture::Constant(Vec3::splat(0.5)),
+        }
+    );
+    assert_eq!(
+        t[3],
+        TextureDesc::Mix {
+            tex1: RgbTexture::Texture(2),
+            tex2: RgbTexture::Constant(Vec3::X),
+            amount: RgbTexture::Texture(1),
+        }
+    );
+    // pbrt-v4's defaults: tex1 0, tex2 1, amount 0.5.
+    assert_eq!(
+        t[4],
+        TextureDesc::Mix {
+            tex1: RgbTexture::Constant(Vec3::ZERO),
+            tex2: RgbTexture::Constant(Vec3::ONE),
+            amount: RgbTexture::Constant(Vec3::splat(0.5)),
+        }
+    );
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+}
