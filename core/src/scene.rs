@@ -1,6 +1,6 @@
 //! Building: a [`SceneDescription`] + its assets → a renderable [`Scene`].
 //!
-//! Owns the step that pbrt-v4 calls creating the scene: decoding mesh assets,
+//! Owns the step that pbrt-v4 calls creating the scene: decoding mesh and image assets,
 //! transforming them to world space, building the BVH, resolving materials and lights
 //! and the camera. Workers run it once per job. It must not parse files (that is
 //! [`crate::parse`]) nor render (that is [`crate::render`]).

@@ -2,8 +2,8 @@
 //!
 //! The parser knows nothing of BVHs or renderable scenes: it tokenises, tracks pbrt's
 //! graphics state (transforms, materials, attributes, named objects), reads external
-//! meshes (PLY, OBJ) into content-addressed [`MeshData`] assets, and applies pbrt-v4's
-//! defaults. Every error names file:line:column; every feature it does not implement is
+//! meshes (PLY, OBJ) into content-addressed [`MeshData`] assets and texture images into
+//! [`crate::texture::ImageFile`] ones, and applies pbrt-v4's defaults. Every error names file:line:column; every feature it does not implement is
 //! reported as a warning or an error, never dropped silently.
 //!
 //! # Layout
@@ -12,11 +12,12 @@
 //! - `state`: graphics state, CTM stack, named coordinate systems/materials/textures.
 //! - `directives`: the builder and its dispatch on directive names, `Include`, instancing.
 //! - `options`: camera, film, sampler, filter, integrator (defaults and substitutions).
-//! - `materials`: materials, textures, spectrum parameters; `spectrum`: spectra → RGB.
+//! - `materials`: materials, spectrum parameters; `spectrum`: spectra → RGB.
+//! - `textures`: the `Texture` directive, image files read once each.
 //! - `shapes`: shapes and lights; `ply`, `obj`: mesh files.
 //!
-//! Relative file names (`Include`, `plymesh`, `objmesh`) resolve against the directory
-//! of the top-level file, as in pbrt-v4. A scene loaded to be submitted
+//! Relative file names (`Include`, `plymesh`, `objmesh`, `imagemap`) resolve against
+//! the directory of the top-level file, as in pbrt-v4. A scene loaded to be submitted
 //! ([`load_bundle`]) may name only files inside that directory: absolute names, `..`
 //! that climb out and links that lead out are errors naming file and line, so that a
 //! scene from elsewhere cannot make a client send `/etc/passwd` as a mesh.
@@ -81,8 +82,8 @@ pub fn load(path: &Path) -> Result<Parsed, ParseError> {
 }
 
 /// Like [`load`], for a scene that is submitted as a bundle: every file it names
-/// (`Include`, `Import`, `plymesh`, `objmesh`, spectrum files, an OBJ's MTL) must lie
-/// inside the top-level file's directory.
+/// (`Include`, `Import`, `plymesh`, `objmesh`, spectrum files, `imagemap` files, an OBJ's
+/// MTL and its `map_Kd` images) must lie inside the top-level file's directory.
 pub fn load_bundle(path: &Path) -> Result<Parsed, ParseError> {
     match path
         .extension()

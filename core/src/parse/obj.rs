@@ -2,9 +2,9 @@
 //! `rayfarm render model.obj`.
 //!
 //! Owns triangulating OBJ models into [`MeshData`], mapping MTL materials to rayfarm's
-//! (Kd, or its `map_Kd` image, → diffuse; a sharp Ks highlight → conductor; transparency or a refractive illum
-//! model → dielectric; Ke → an area light on those faces), and framing a model with a
-//! camera. It must not know the pbrt syntax.
+//! (Kd, or its `map_Kd` image, → diffuse; a sharp Ks highlight → conductor;
+//! transparency or a refractive illum model → dielectric; Ke → an area light on those
+//! faces), and framing a model with a camera. It must not know the pbrt syntax.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -157,7 +157,8 @@ fn framing_camera(lo: Vec3, hi: Vec3) -> Result<CameraDesc, &'static str> {
 }
 
 /// Loads an OBJ model (with its MTL) as a complete scene with a framing camera.
-/// With `confine`, its MTL files must lie inside its directory (a submitted bundle).
+/// With `confine`, its MTL and texture files must lie inside its directory (a submitted
+/// bundle).
 pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, ParseError> {
     let loc = FileLoc {
         file: Arc::from(path),
@@ -165,12 +166,13 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         column: 1,
     };
     let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    // In a bundle every file the model names (MTL files, textures) lies inside this.
+    let root = if base.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        base.clone()
+    };
     let (models, materials) = if confine {
-        let root = if base.as_os_str().is_empty() {
-            PathBuf::from(".")
-        } else {
-            base.clone()
-        };
         let file =
             std::fs::File::open(path).map_err(|e| loc.error(format!("cannot load OBJ: {e}")))?;
         let escaped = std::cell::RefCell::new(None);
@@ -192,15 +194,10 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         tobj::load_obj(path, &load_options())
     }
     .map_err(|e| loc.error(format!("cannot load OBJ: {e}")))?;
-    let mut b = Builder::new(base.clone());
+    let mut b = Builder::new(base);
     b.in_world = true;
     if confine {
-        // Texture files, like MTL files, must lie inside the bundle.
-        b.confine = Some(if base.as_os_str().is_empty() {
-            PathBuf::from(".")
-        } else {
-            base
-        });
+        b.confine = Some(root);
     }
     let materials = materials.unwrap_or_else(|e| {
         b.warn(
