@@ -30,21 +30,22 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn) -> Result<(), Str
 
 async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
     match req {
-        ClientToMaster::Submit(sub) => match validate(&sub, &shared.config.limits) {
-            Ok(assets) => {
-                let (job, on_disk) = shared.lock().submit_durably(*sub, assets);
-                // The id is the client's to wait on: answer once the job survives a crash.
-                if on_disk.await.is_err() {
-                    tracing::warn!(%job, "job queued, but not written to the data dir");
-                }
-                shared.lock().schedule(job);
-                tracing::info!(%job, "job queued");
-                MasterToClient::Submitted { job }
+        ClientToMaster::Submit(sub) => {
+            // Hashing every asset and decoding every mesh and image takes seconds for a
+            // large scene: off the runtime's threads, so that no connection waits on it.
+            let limits = shared.config.limits.clone();
+            let checked = tokio::task::spawn_blocking(move || {
+                let result = validate(&sub, &limits);
+                (sub, result)
+            })
+            .await;
+            match checked {
+                Ok((sub, result)) => submit_checked(shared, sub, result).await,
+                Err(e) => MasterToClient::Error {
+                    message: format!("validation failed: {e}"),
+                },
             }
-            Err(e) => MasterToClient::Error {
-                message: e.to_string(),
-            },
-        },
+        }
         ClientToMaster::Status => MasterToClient::Status(shared.lock().status()),
         ClientToMaster::Cancel { job } => match shared.lock().cancel(job) {
             Some(state) => MasterToClient::Cancelled { job, state },
@@ -95,5 +96,28 @@ fn word(s: JobState) -> &'static str {
         JobState::Done => "being written",
         JobState::Failed => "failed",
         JobState::Cancelled => "cancelled",
+    }
+}
+
+/// Queues a submission that passed validation (durably first), or says why it did not.
+async fn submit_checked(
+    shared: &Arc<Shared>,
+    sub: Box<rayfarm_protocol::Submission>,
+    checked: Result<rayfarm_core::AssetStore, crate::validate::Invalid>,
+) -> MasterToClient {
+    match checked {
+        Ok(assets) => {
+            let (job, on_disk) = shared.lock().submit_durably(*sub, assets);
+            // The id is the client's to wait on: answer once the job survives a crash.
+            if on_disk.await.is_err() {
+                tracing::warn!(%job, "job queued, but not written to the data dir");
+            }
+            shared.lock().schedule(job);
+            tracing::info!(%job, "job queued");
+            MasterToClient::Submitted { job }
+        }
+        Err(e) => MasterToClient::Error {
+            message: e.to_string(),
+        },
     }
 }
