@@ -291,7 +291,8 @@ pub struct SceneSize {
 
 /// What `description` is made of: each mesh asset in `assets` decoded once for its
 /// counts (one at a time, freed at once), counted once per shape that places it, and
-/// each image for the bytes its texels take once built. An asset that is missing or
+/// each image for the bytes its texels take once built (from its header: the build
+/// decodes it, once). An asset that is missing or
 /// does not decode counts nothing here: the build reports it.
 pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneSize {
     let d = description;
@@ -320,8 +321,8 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
             size.image_bytes += assets
                 .get(&id)
                 .and_then(|b| ImageFile::from_asset(b).ok())
-                .and_then(|f| f.decode().ok())
-                .map_or(0, |d| d.data.built_bytes());
+                .and_then(|f| f.header().ok())
+                .map_or(0, |h| h.built_bytes());
         }
     }
     size

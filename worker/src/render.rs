@@ -140,6 +140,14 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 }
 
 impl CoreScene {
+    fn new(scene: rayfarm_core::Scene) -> Self {
+        Self {
+            scene,
+            maps: Mutex::default(),
+            kept: maps_kept(),
+        }
+    }
+
     /// The maps of `pass`: held (moved to the newest), or made the newest entry, to be
     /// shot by the first thread that asks. `photons`: the master's, for an entry made.
     fn entry(&self, pass: u32, photons: Option<Vec<Photon>>) -> Option<Arc<LazyMaps>> {
@@ -240,13 +248,7 @@ impl Renderer for CoreRenderer {
         assets: &AssetStore,
     ) -> Result<Arc<dyn BuiltScene>, String> {
         rayfarm_core::Scene::build(description, assets)
-            .map(|scene| {
-                Arc::new(CoreScene {
-                    scene,
-                    maps: Default::default(),
-                    kept: maps_kept(),
-                }) as Arc<dyn BuiltScene>
-            })
+            .map(|scene| Arc::new(CoreScene::new(scene)) as Arc<dyn BuiltScene>)
             .map_err(|e| e.to_string())
     }
 }
@@ -365,18 +367,22 @@ mod tests {
         assert_eq!(without_timings(by_rows(&*scene, &BUCKET)), whole);
     }
 
-    #[test]
-    fn a_photon_map_is_gridded_by_the_first_render_that_needs_it_and_changes_no_pixel() {
+    /// [`sphere`] rendered by sppm with `photons` paths a pass.
+    fn sppm_sphere(photons: u32) -> rayfarm_core::parse::Parsed {
         use rayfarm_core::description::{IntegratorKind, PhotonDesc};
         let mut parsed = sphere();
         parsed.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
             radius: 0.2,
-            photons_per_pass: Some(4096),
+            photons_per_pass: Some(photons),
         });
-        let build = || CoreScene {
-            scene: rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap(),
-            maps: Mutex::default(),
-            kept: maps_kept(),
+        parsed
+    }
+
+    #[test]
+    fn a_photon_map_is_gridded_by_the_first_render_that_needs_it_and_changes_no_pixel() {
+        let parsed = sppm_sphere(4096);
+        let build = || {
+            CoreScene::new(rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap())
         };
         let (with_map, alone) = (build(), build());
         let pass = BUCKET.samples.start;
@@ -405,7 +411,7 @@ mod tests {
         // A worker without the map shoots the pass itself, once for all its rows and
         // buckets: the same photons, the same block.
         assert_eq!(block, without_timings(alone.render(&bucket)));
-        assert_eq!(held(&alone), (true, 0), "the pass it shot is not kept");
+        assert_eq!(held(&alone), (true, 0), "the pass it shot is kept, gridded");
         assert_eq!(block, without_timings(alone.render(&bucket)));
         assert!(block.pixels.iter().any(|p| p.rgb[0] != 0), "black");
 
@@ -439,17 +445,10 @@ mod tests {
 
     #[test]
     fn a_bucket_of_several_photon_passes_is_the_core_render_and_shoots_each_once() {
-        use rayfarm_core::description::{IntegratorKind, PhotonDesc};
-        let mut parsed = sphere();
-        parsed.description.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
-            radius: 0.2,
-            photons_per_pass: Some(2048),
-        });
-        let scene = CoreScene {
-            scene: rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap(),
-            maps: Mutex::default(),
-            kept: maps_kept(),
-        };
+        let parsed = sppm_sphere(2048);
+        let scene = CoreScene::new(
+            rayfarm_core::Scene::build(&parsed.description, &parsed.assets).unwrap(),
+        );
         // Three passes (no more than any worker keeps), rendered row by row as the pool does.
         let bucket = Bucket {
             samples: SampleRange { start: 2, end: 5 },

@@ -14,7 +14,6 @@ use super::directives::Builder;
 use super::lexer::FileLoc;
 use super::params::{Param, ParamList, Values};
 use super::spectrum::{self, Named, SpectrumUse};
-use super::state::FloatTexture;
 use crate::description::{ConductorSpec, MaterialDesc, Rgb, RgbTexture, Roughness};
 
 /// pbrt-v4's default material: diffuse with reflectance 0.5.
@@ -206,19 +205,12 @@ impl Builder {
         name: &str,
         default: f32,
     ) -> Result<f32, ParseError> {
-        let Some(p) = params.find(name) else {
-            return Ok(default);
-        };
-        match p.ty.as_str() {
-            "float" => Ok(p.one_num()? as f32),
-            "texture" => match self.state.float_textures.get(p.one_str()?) {
-                Some(FloatTexture::Constant(v)) => Ok(*v),
-                Some(FloatTexture::Index(_)) => Err(
-                    p.error("a varying float texture is not supported here (only constant ones)")
-                ),
-                None => Err(p.error(format!("float texture \"{}\" is not defined", p.one_str()?))),
-            },
-            _ => Err(p.error("expected type float or texture")),
+        match self.float_texture(params, name, default)? {
+            RgbTexture::Constant(v) => Ok(v.x),
+            RgbTexture::Texture(_) => Err(params
+                .find(name)
+                .expect("a texture was named")
+                .error("a varying float texture is not supported here (only constant ones)")),
         }
     }
 

@@ -131,7 +131,7 @@ impl Builder {
 
     /// A float texture slot of a texture (checker values, a scale, a mix's amount): a
     /// float or a float texture.
-    fn float_texture(
+    pub(crate) fn float_texture(
         &mut self,
         params: &ParamList,
         name: &str,

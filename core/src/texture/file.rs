@@ -75,7 +75,48 @@ pub struct Decoded {
     pub non_finite: usize,
 }
 
+/// What an image file's header says, read without decoding its texels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Header {
+    /// Width in texels.
+    pub width: u32,
+    /// Height in texels.
+    pub height: u32,
+    /// Channels kept: 1 (grey) or 3 (RGB).
+    pub channels: u8,
+    /// Texels wider than 8 bits (16-bit PNG, floats): 4 bytes each once built.
+    pub wide: bool,
+}
+
+impl Header {
+    fn new(width: u32, height: u32, stored_channels: usize, wide: bool) -> Self {
+        Self {
+            width,
+            height,
+            channels: if stored_channels >= 3 { 3 } else { 1 },
+            wide,
+        }
+    }
+
+    /// Bytes its texels take once built ([`super::ImageMap::build`]).
+    pub fn built_bytes(&self) -> u64 {
+        let per = if self.wide { 4 } else { 1 };
+        self.width as u64 * self.height as u64 * self.channels as u64 * per
+    }
+}
+
 impl ImageFile {
+    /// The file's header (size and channels, checked), without decoding its texels: what
+    /// a worker's memory estimate needs before it builds the scene.
+    pub fn header(&self) -> Result<Header, String> {
+        match self.format {
+            ImageFormat::Png => png_reader(&self.bytes).map(|(_, h)| h),
+            ImageFormat::Jpeg => jpeg_header(&self.bytes),
+            ImageFormat::Exr => exr_header(&self.bytes),
+            ImageFormat::Pfm => pfm_header(&self.bytes).map(|(h, _, _)| h),
+        }
+    }
+
     /// Canonical bytes (postcard), the ones [`crate::AssetId`] hashes.
     pub fn encode(&self) -> Vec<u8> {
         postcard::to_stdvec(self).expect("ImageFile always serialises")
@@ -138,19 +179,33 @@ fn select<T: Copy>(v: &[T], stride: usize, keep: usize) -> Vec<T> {
         .collect()
 }
 
-fn read_png(bytes: &[u8]) -> Result<ImageData, String> {
+type PngReader<'a> = png::Reader<BufReader<Cursor<&'a [u8]>>>;
+
+/// A PNG's reader past its header, which is checked.
+fn png_reader(bytes: &[u8]) -> Result<(PngReader<'_>, Header), String> {
     let mut decoder = png::Decoder::new_with_limits(
         BufReader::new(Cursor::new(bytes)),
         png::Limits { bytes: 1 << 32 },
     );
     // Palettes and low-bit grey become 8-bit; 16-bit stays 16-bit.
     decoder.set_transformations(png::Transformations::EXPAND);
-    let mut reader = decoder
+    let reader = decoder
         .read_info()
         .map_err(|e| format!("not a valid PNG: {e}"))?;
     let (width, height) = (reader.info().width, reader.info().height);
-    let (color, _) = reader.output_color_type();
+    let (color, depth) = reader.output_color_type();
     check_edges(width, height, color.samples())?;
+    let header = Header::new(
+        width,
+        height,
+        color.samples(),
+        depth == png::BitDepth::Sixteen,
+    );
+    Ok((reader, header))
+}
+
+fn read_png(bytes: &[u8]) -> Result<ImageData, String> {
+    let (mut reader, header) = png_reader(bytes)?;
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| "PNG too large to decode".to_string())?;
@@ -160,7 +215,7 @@ fn read_png(bytes: &[u8]) -> Result<ImageData, String> {
         .map_err(|e| format!("not a valid PNG: {e}"))?;
     buf.truncate(frame.buffer_size());
     let stride = frame.color_type.samples();
-    let channels = if stride >= 3 { 3 } else { 1 };
+    let channels = header.channels as usize;
     let texels = match frame.bit_depth {
         png::BitDepth::Sixteen => {
             let wide: Vec<u16> = buf
@@ -172,60 +227,81 @@ fn read_png(bytes: &[u8]) -> Result<ImageData, String> {
         _ => Texels::U8(select(&buf, stride, channels)),
     };
     Ok(ImageData {
-        width,
-        height,
-        channels: channels as u8,
+        width: header.width,
+        height: header.height,
+        channels: header.channels,
         texels,
     })
+}
+
+fn jpeg_options() -> zune_jpeg::zune_core::options::DecoderOptions {
+    zune_jpeg::zune_core::options::DecoderOptions::default()
+        .set_max_width(MAX_IMAGE_EDGE as usize)
+        .set_max_height(MAX_IMAGE_EDGE as usize)
+}
+
+fn jpeg_invalid(e: zune_jpeg::errors::DecodeErrors) -> String {
+    format!("not a valid JPEG: {e}")
+}
+
+/// A JPEG's header, checked (counted as three channels: CMYK and YCbCr decode to RGB).
+fn jpeg_header(bytes: &[u8]) -> Result<Header, String> {
+    use zune_jpeg::zune_core::bytestream::ZCursor;
+    let mut probe = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), jpeg_options());
+    probe.decode_headers().map_err(jpeg_invalid)?;
+    let info = probe.info().ok_or_else(|| "not a valid JPEG".to_string())?;
+    let (width, height) = (info.width as u32, info.height as u32);
+    check_edges(width, height, 3)?;
+    Ok(Header::new(width, height, info.components as usize, false))
 }
 
 fn read_jpeg(bytes: &[u8]) -> Result<ImageData, String> {
     use zune_jpeg::zune_core::bytestream::ZCursor;
     use zune_jpeg::zune_core::colorspace::ColorSpace;
-    use zune_jpeg::zune_core::options::DecoderOptions;
-
-    let invalid = |e: zune_jpeg::errors::DecodeErrors| format!("not a valid JPEG: {e}");
-    let options = DecoderOptions::default()
-        .set_max_width(MAX_IMAGE_EDGE as usize)
-        .set_max_height(MAX_IMAGE_EDGE as usize);
-    let mut probe = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
-    probe.decode_headers().map_err(invalid)?;
-    let info = probe.info().ok_or_else(|| "not a valid JPEG".to_string())?;
-    let (width, height) = (info.width as u32, info.height as u32);
-    check_edges(width, height, 3)?;
-    let (space, channels) = if info.components == 1 {
-        (ColorSpace::Luma, 1)
+    let header = jpeg_header(bytes)?;
+    let space = if header.channels == 1 {
+        ColorSpace::Luma
     } else {
-        (ColorSpace::RGB, 3)
+        ColorSpace::RGB
     };
     let mut decoder = zune_jpeg::JpegDecoder::new_with_options(
         ZCursor::new(bytes),
-        options.jpeg_set_out_colorspace(space),
+        jpeg_options().jpeg_set_out_colorspace(space),
     );
-    let texels = decoder.decode().map_err(invalid)?;
+    let texels = decoder.decode().map_err(jpeg_invalid)?;
     Ok(ImageData {
-        width,
-        height,
-        channels,
+        width: header.width,
+        height: header.height,
+        channels: header.channels,
         texels: Texels::U8(texels),
     })
 }
 
-fn read_exr(bytes: &[u8]) -> Result<ImageData, String> {
-    let invalid = |e: exr::error::Error| format!("not a valid OpenEXR file: {e}");
-    // The headers first: the reader allocates every layer's pixels from what they say.
+fn exr_invalid(e: exr::error::Error) -> String {
+    format!("not a valid OpenEXR file: {e}")
+}
+
+/// The largest layer an OpenEXR file's headers declare, every one checked: the reader
+/// allocates every layer's pixels from what they say.
+fn exr_header(bytes: &[u8]) -> Result<Header, String> {
     let meta =
-        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(invalid)?;
+        exr::meta::MetaData::read_from_buffered(Cursor::new(bytes), false).map_err(exr_invalid)?;
+    let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
+    let mut largest: Option<Header> = None;
     for h in &meta.headers {
-        let size = h.layer_size;
-        let to_u32 = |v: usize| u32::try_from(v).unwrap_or(u32::MAX);
-        check_edges(
-            to_u32(size.width()),
-            to_u32(size.height()),
-            h.channels.list.len().max(3),
-        )?;
+        let (width, height) = (to_u32(h.layer_size.width()), to_u32(h.layer_size.height()));
+        check_edges(width, height, h.channels.list.len().max(3))?;
+        let header = Header::new(width, height, 3, true);
+        if largest.is_none_or(|l| l.built_bytes() < header.built_bytes()) {
+            largest = Some(header);
+        }
     }
-    let image = crate::image::read_exr_rgb_from(Cursor::new(bytes)).map_err(invalid)?;
+    largest.ok_or_else(|| "not a valid OpenEXR file: no layer".to_string())
+}
+
+fn read_exr(bytes: &[u8]) -> Result<ImageData, String> {
+    exr_header(bytes)?;
+    let image = crate::image::read_exr_rgb_from(Cursor::new(bytes)).map_err(exr_invalid)?;
     Ok(ImageData {
         width: image.width,
         height: image.height,
@@ -234,11 +310,12 @@ fn read_exr(bytes: &[u8]) -> Result<ImageData, String> {
     })
 }
 
-/// Portable float map: `PF` (RGB) or `Pf` (grey), width and height, a scale whose sign
-/// gives the byte order, then rows of f32 from the bottom one up.
-fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
+/// A portable float map's header, checked: `PF` (RGB) or `Pf` (grey), width and
+/// height, and a scale whose sign gives the byte order (negative: little-endian). Also
+/// where its texels begin (after the one whitespace byte that ends the scale) and
+/// whether they are little-endian.
+fn pfm_header(bytes: &[u8]) -> Result<(Header, usize, bool), String> {
     let bad = |what: &str| format!("not a valid PFM: {what}");
-    // Three header tokens after the magic, each followed by one whitespace byte.
     let mut pos = 0;
     let mut token = || -> Result<String, String> {
         while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
@@ -264,19 +341,24 @@ fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
     let height: u32 = token()?.parse().map_err(|_| bad("height"))?;
     let scale: f32 = token()?.parse().map_err(|_| bad("scale"))?;
     check_edges(width, height, channels)?;
-    let row = width as usize * channels;
-    let n = row * height as usize;
+    Ok((Header::new(width, height, channels, true), pos, scale < 0.0))
+}
+
+/// Portable float map: [`pfm_header`], then rows of f32 from the bottom one up.
+fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
+    let (header, pos, little) = pfm_header(bytes)?;
+    let row = header.width as usize * header.channels as usize;
+    let n = row * header.height as usize;
     let body = bytes
         .get(pos..)
         .filter(|b| b.len() >= n * 4)
         .ok_or_else(|| {
-            bad(&format!(
-                "{} bytes of texels, {} needed",
+            format!(
+                "not a valid PFM: {} bytes of texels, {} needed",
                 bytes.len() - pos.min(bytes.len()),
                 n * 4
-            ))
+            )
         })?;
-    let little = scale < 0.0;
     let values: Vec<f32> = body[..n * 4]
         .chunks_exact(4)
         .map(|b| {
@@ -290,9 +372,9 @@ fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
         .collect();
     let texels = values.chunks_exact(row).rev().flatten().copied().collect();
     Ok(ImageData {
-        width,
-        height,
-        channels: channels as u8,
+        width: header.width,
+        height: header.height,
+        channels: header.channels,
         texels: Texels::F32(texels),
     })
 }
@@ -421,6 +503,49 @@ mod tests {
             bytes: b"PF\n60000 60000\n-1\n".to_vec(),
         };
         assert!(pfm.decode().unwrap_err().contains("more than"));
+    }
+
+    #[test]
+    fn a_header_says_what_decoding_gives() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.png");
+        write_png(
+            &p,
+            3,
+            2,
+            png::ColorType::GrayscaleAlpha,
+            png::BitDepth::Sixteen,
+            &[7; 24],
+        );
+        let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/parse");
+        let pfm = dir.path().join("a.pfm");
+        let mut bytes = b"PF\n2 1\n-1\n".to_vec();
+        bytes.extend([0u8; 24]);
+        std::fs::write(&pfm, bytes).unwrap();
+        for path in [
+            p,
+            data.join("orange_16x8.jpg"),
+            data.join("grey_8x8.jpg"),
+            pfm,
+        ] {
+            let format = ImageFormat::of_name(&path.display().to_string()).unwrap();
+            let file = ImageFile {
+                format,
+                bytes: std::fs::read(&path).unwrap(),
+            };
+            let (h, d) = (file.header().unwrap(), file.decode().unwrap().data);
+            assert_eq!(
+                (h.width, h.height, h.channels),
+                (d.width, d.height, d.channels)
+            );
+            let per = if matches!(d.texels, Texels::U8(_)) {
+                1
+            } else {
+                4
+            };
+            let values = d.width as u64 * d.height as u64 * d.channels as u64;
+            assert_eq!(h.built_bytes(), values * per, "{}", path.display());
+        }
     }
 
     #[test]

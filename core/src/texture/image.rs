@@ -88,15 +88,6 @@ impl ImageData {
         }
         Ok(())
     }
-
-    /// Bytes its texels take once built ([`ImageMap::build`]).
-    pub fn built_bytes(&self) -> u64 {
-        let per = match self.texels {
-            Texels::U8(_) => 1,
-            Texels::U16(_) | Texels::F32(_) => 4,
-        };
-        self.texels.len() as u64 * per
-    }
 }
 
 /// Linear value of an encoded one in `[0, 1]`.

@@ -17,7 +17,7 @@ use glam::Vec2;
 
 use crate::description::{ImageTextureDesc, Rgb, RgbTexture, TextureDesc};
 
-pub use file::{Decoded, ImageFile, ImageFormat, MAX_IMAGE_VALUES};
+pub use file::{Decoded, Header, ImageFile, ImageFormat, MAX_IMAGE_VALUES};
 pub use image::{ImageData, ImageMap, MAX_IMAGE_EDGE, Texels, decode_value};
 
 /// A texture ready for lookups.
