@@ -58,18 +58,41 @@ pub fn pixel_rel_var(p: &PixelSums) -> Option<f64> {
 
 /// The estimate over a set of pixels (a tile, a block, a whole film).
 pub fn estimate<'a>(pixels: impl IntoIterator<Item = &'a PixelSums>) -> ErrorEstimate {
-    let (mut sum, mut n, mut unknown) = (0.0, 0u64, 0u64);
-    for p in pixels {
-        n += 1;
+    let mut sum = EstimateSum::default();
+    pixels.into_iter().for_each(|p| sum.add(p));
+    sum.estimate()
+}
+
+/// [`estimate`] taken a pixel at a time (a film read in bands): the same figure, bit for
+/// bit, for the same pixels in the same order.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct EstimateSum {
+    sum: f64,
+    n: u64,
+    unknown: u64,
+}
+
+impl EstimateSum {
+    /// Adds one pixel.
+    pub fn add(&mut self, p: &PixelSums) {
+        self.n += 1;
         match pixel_rel_var(p) {
-            Some(r) => sum += r,
-            None => unknown += 1,
+            Some(r) => self.sum += r,
+            None => self.unknown += 1,
         }
     }
-    ErrorEstimate {
-        rel_mse: if n == 0 { 0.0 } else { sum / n as f64 },
-        pixels: n,
-        unknown,
+
+    /// The estimate over the pixels added so far.
+    pub fn estimate(&self) -> ErrorEstimate {
+        ErrorEstimate {
+            rel_mse: if self.n == 0 {
+                0.0
+            } else {
+                self.sum / self.n as f64
+            },
+            pixels: self.n,
+            unknown: self.unknown,
+        }
     }
 }
 

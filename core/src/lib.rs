@@ -45,5 +45,7 @@ pub mod scene;
 pub mod texture;
 
 pub use description::{AssetId, AssetStore, MeshData, SceneDescription};
-pub use film::{Bucket, Film, FilmError, PixelBlock, PixelSums, Rect, SampleRange};
+pub use film::{
+    Bucket, Film, FilmError, FilmRead, PixelBlock, PixelSums, Rect, SampleRange, TileFilm, TileGrid,
+};
 pub use scene::{BuildError, Scene};

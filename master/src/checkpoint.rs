@@ -1,6 +1,7 @@
 //! Per-job files in the data dir: `jobs/ID/bundle` (the submission as received: scene
-//! and assets) and `jobs/ID/film.ckpt` (the job's film and committed buckets as of a
-//! journal position, so the journal can be compacted).
+//! and assets) and `jobs/ID/checkpoint` (the job's committed and leased buckets as of a
+//! journal position, so the journal can be compacted; its film's sums are in
+//! `jobs/ID/tiles`, [`crate::tiles`]).
 //!
 //! Both are written to a temporary name, synced, renamed into place and the directory
 //! synced: a crash leaves the old file or the new one, never half of one. Both carry a
@@ -11,16 +12,16 @@ use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use rayfarm_core::{Bucket, Film};
+use rayfarm_core::Bucket;
 use rayfarm_protocol::{JobId, LeaseId, Submission};
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::journal::sync_dir;
 
-/// First bytes of a checkpoint file; the digit is its format (2: a pixel's sums count
-/// its rays, as [`crate::durable`]'s data format 2).
-const CKPT_MAGIC: &[u8; 8] = b"RFCKPT2\n";
+/// First bytes of a checkpoint file; the digit is its format (3: the film is in the
+/// tile file, as [`crate::durable`]'s data format 4).
+const CKPT_MAGIC: &[u8; 8] = b"RFCKPT3\n";
 /// First bytes of a bundle file.
 const BUNDLE_MAGIC: &[u8; 8] = b"RFBNDL1\n";
 
@@ -35,15 +36,14 @@ pub struct LeaseRef {
     pub bucket: Bucket,
 }
 
-/// A job's merged state as of a journal position.
+/// Which of a job's buckets are committed and leased as of a journal position (its
+/// film, as of then, is in its tile file).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Checkpoint {
     /// The job.
     pub job: JobId,
     /// Covers every journal record of the job with a sequence number up to this one.
     pub seq: u64,
-    /// The film: every committed block merged.
-    pub film: Film,
     /// The committed blocks.
     pub committed: Vec<LeaseRef>,
     /// Leases granted and not committed as of `seq` (in flight, if the master died then).
@@ -78,7 +78,7 @@ pub fn job_dir(data_dir: &Path, job: JobId) -> PathBuf {
 
 /// Where a job's checkpoint lives.
 pub fn checkpoint_path(data_dir: &Path, job: JobId) -> PathBuf {
-    job_dir(data_dir, job).join("film.ckpt")
+    job_dir(data_dir, job).join("checkpoint")
 }
 
 /// Where a job's bundle lives.
@@ -161,7 +161,22 @@ pub fn load_bundle(data_dir: &Path, job: JobId) -> Result<Option<Submission>, Fi
     read_checked(&bundle_path(data_dir, job), BUNDLE_MAGIC)
 }
 
-/// Removes a job's directory (bundle and checkpoint) once the job has ended.
+/// Removes a job's film from its directory (its checkpoint and tiles), keeping its
+/// bundle: the job starts over.
+pub fn remove_film(data_dir: &Path, job: JobId) {
+    for path in [
+        checkpoint_path(data_dir, job),
+        crate::tiles::tiles_path(data_dir, job),
+    ] {
+        if let Err(e) = std::fs::remove_file(&path)
+            && e.kind() != std::io::ErrorKind::NotFound
+        {
+            tracing::warn!(path = %path.display(), "cannot remove a reset job's film: {e}");
+        }
+    }
+}
+
+/// Removes a job's directory (bundle, checkpoint, tiles) once the job has ended.
 pub fn remove_job(data_dir: &Path, job: JobId) {
     let dir = job_dir(data_dir, job);
     if let Err(e) = std::fs::remove_dir_all(&dir)
@@ -174,23 +189,16 @@ pub fn remove_job(data_dir: &Path, job: JobId) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rayfarm_core::{PixelBlock, Rect, SampleRange};
+    use rayfarm_core::{Rect, SampleRange};
 
     fn checkpoint() -> Checkpoint {
         let bucket = Bucket {
             rect: Rect::full(4, 2),
             samples: SampleRange::all(3),
         };
-        let mut block = PixelBlock::new(bucket);
-        for p in &mut block.pixels {
-            p.add_sample([0.1, 0.2, 0.3], 1.0);
-        }
-        let mut film = Film::new(4, 2);
-        film.merge(&block).unwrap();
         Checkpoint {
             job: JobId(3),
             seq: 42,
-            film,
             committed: vec![LeaseRef {
                 epoch: 2,
                 lease: LeaseId(9),
@@ -226,7 +234,7 @@ mod tests {
         let err = Checkpoint::load(dir.path(), JobId(3))
             .unwrap_err()
             .to_string();
-        assert!(err.contains("film.ckpt") && err.contains("CRC"), "{err}");
+        assert!(err.contains("checkpoint") && err.contains("CRC"), "{err}");
         std::fs::write(&path, b"hello").unwrap();
         let err = Checkpoint::load(dir.path(), JobId(3))
             .unwrap_err()

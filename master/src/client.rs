@@ -6,7 +6,9 @@
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_protocol::handshake::{self, HandshakeError};
-use rayfarm_protocol::{ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Key, MasterToClient, Role};
+use rayfarm_protocol::{
+    ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, ImageKind, JobId, Key, MasterToClient, Role,
+};
 use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
 
@@ -23,7 +25,8 @@ pub enum ClientError {
         /// Why.
         source: std::io::Error,
     },
-    /// A version mismatch or a bad key, either side's verdict.
+    /// A version mismatch or a bad key, either side's verdict; or the master's refusal
+    /// of a request (an unknown job, one not done).
     #[error("{0}")]
     Refused(String),
     /// The connection broke or a frame was bad.
@@ -85,6 +88,49 @@ impl Client {
         Ok(Self {
             conn: hs.map_codec(|_| FrameCodec::new(DEFAULT_MAX_FRAME)),
         })
+    }
+
+    /// Fetches a finished job's image `file` part by part into `out`; returns its size.
+    /// Errors name the master's refusal or the part that does not fit.
+    pub async fn fetch(
+        &mut self,
+        job: JobId,
+        file: ImageKind,
+        out: &mut impl std::io::Write,
+    ) -> Result<u64, ClientError> {
+        let mut offset = 0;
+        loop {
+            match self
+                .request(ClientToMaster::Fetch { job, file, offset })
+                .await?
+            {
+                MasterToClient::ImagePart {
+                    total,
+                    offset: at,
+                    bytes,
+                    ..
+                } if at == offset && offset + bytes.len() as u64 <= total => {
+                    if bytes.is_empty() && offset < total {
+                        return Err(ClientError::Wire(format!(
+                            "job {job}: an empty part at {offset} of {total} bytes"
+                        )));
+                    }
+                    out.write_all(&bytes).map_err(|e| {
+                        ClientError::Wire(format!("writing job {job}'s image: {e}"))
+                    })?;
+                    offset += bytes.len() as u64;
+                    if offset == total {
+                        return Ok(total);
+                    }
+                }
+                MasterToClient::Error { message } => return Err(ClientError::Refused(message)),
+                other => {
+                    return Err(ClientError::Wire(format!(
+                        "job {job}: unexpected answer to a fetch at {offset}: {other:?}"
+                    )));
+                }
+            }
+        }
     }
 
     /// Sends one request and returns its reply.

@@ -3,7 +3,9 @@
 use std::sync::Arc;
 
 use futures::{SinkExt, StreamExt};
-use rayfarm_protocol::{ClientToMaster, FrameCodec, JobState, MasterToClient};
+use rayfarm_protocol::{
+    ClientToMaster, FETCH_PART_BYTES, FrameCodec, ImageKind, JobState, MasterToClient,
+};
 use tokio_util::codec::Framed;
 
 use crate::output;
@@ -53,13 +55,21 @@ async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
                 message: format!("no job {job}"),
             },
         },
-        ClientToMaster::Report { job } => match shared.lock().report(job) {
-            Some(r) => MasterToClient::Report(Box::new(r)),
-            None => MasterToClient::Error {
-                message: format!("no job {job}"),
-            },
-        },
-        ClientToMaster::Fetch { job } => {
+        ClientToMaster::Report { job } => {
+            let master = crate::Master {
+                shared: shared.clone(),
+            };
+            match tokio::task::spawn_blocking(move || master.report(job)).await {
+                Ok(Some(r)) => MasterToClient::Report(Box::new(r)),
+                Ok(None) => MasterToClient::Error {
+                    message: format!("no job {job}"),
+                },
+                Err(e) => MasterToClient::Error {
+                    message: format!("job {job}: its report failed: {e}"),
+                },
+            }
+        }
+        ClientToMaster::Fetch { job, file, offset } => {
             let state = shared
                 .lock()
                 .jobs
@@ -71,10 +81,20 @@ async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
                 },
                 Some((JobState::Done, false, _)) => {
                     let (exr, png) = output::paths(&shared.config.data_dir, job);
-                    match (tokio::fs::read(&exr).await, tokio::fs::read(&png).await) {
-                        (Ok(exr), Ok(png)) => MasterToClient::Image { job, exr, png },
-                        (Err(e), _) | (_, Err(e)) => MasterToClient::Error {
-                            message: format!("job {job}: reading its image: {e}"),
+                    let path = match file {
+                        ImageKind::Exr => exr,
+                        ImageKind::Png => png,
+                    };
+                    match read_part(&path, offset).await {
+                        Ok((total, bytes)) => MasterToClient::ImagePart {
+                            job,
+                            file,
+                            total,
+                            offset,
+                            bytes,
+                        },
+                        Err(e) => MasterToClient::Error {
+                            message: format!("job {job}: reading {}: {e}", path.display()),
                         },
                     }
                 }
@@ -87,6 +107,18 @@ async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
             }
         }
     }
+}
+
+/// The file's size and up to [`FETCH_PART_BYTES`] of it from `offset` (none past its end).
+async fn read_part(path: &std::path::Path, offset: u64) -> std::io::Result<(u64, Vec<u8>)> {
+    use tokio::io::{AsyncReadExt, AsyncSeekExt};
+    let mut f = tokio::fs::File::open(path).await?;
+    let total = f.metadata().await?.len();
+    let n = total.saturating_sub(offset).min(FETCH_PART_BYTES);
+    let mut bytes = vec![0; n as usize];
+    f.seek(std::io::SeekFrom::Start(offset.min(total))).await?;
+    f.read_exact(&mut bytes).await?;
+    Ok((total, bytes))
 }
 
 fn word(s: JobState) -> &'static str {
@@ -107,14 +139,36 @@ async fn submit_checked(
 ) -> MasterToClient {
     match checked {
         Ok(assets) => {
-            let (job, on_disk) = shared.lock().submit_durably(*sub, assets);
-            // The id is the client's to wait on: answer once the job survives a crash.
-            if on_disk.await.is_err() {
-                tracing::warn!(%job, "job queued, but not written to the data dir");
+            let queued = shared.lock().submit_durably(*sub, assets);
+            let (job, on_disk) = match queued {
+                Ok(q) => q,
+                Err(message) => {
+                    tracing::warn!("submission refused: {message}");
+                    return MasterToClient::Error { message };
+                }
+            };
+            // The id is the client's to wait on: answer once the job survives a crash,
+            // and never with an id the data dir does not hold.
+            let written = on_disk
+                .await
+                .unwrap_or_else(|_| Err("the data dir's writer stopped".into()));
+            match written {
+                Ok(()) => {
+                    shared.lock().schedule(job);
+                    tracing::info!(%job, "job queued");
+                    MasterToClient::Submitted { job }
+                }
+                Err(e) => {
+                    shared.lock().withdraw(job);
+                    tracing::error!("a job could not be written to the data dir: {e}");
+                    MasterToClient::Error {
+                        message: format!(
+                            "the master could not write the job to its data dir ({e}); it \
+                             accepts no job until it is restarted with space to write"
+                        ),
+                    }
+                }
             }
-            shared.lock().schedule(job);
-            tracing::info!(%job, "job queued");
-            MasterToClient::Submitted { job }
         }
         Err(e) => MasterToClient::Error {
             message: e.to_string(),

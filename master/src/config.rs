@@ -80,6 +80,13 @@ pub struct Settings {
     #[arg(long, value_name = "MIB")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub finished_films_mib: Option<u64>,
+    /// Memory live jobs may hold, MiB: their assets, and the worst case of the films of
+    /// those started (144 bytes a pixel); a larger job is refused at submit, and jobs
+    /// wait to start until they fit [env: RAYFARM_JOB_MEMORY_MIB] [default: half the
+    /// machine's memory].
+    #[arg(long, value_name = "MIB")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub job_memory_mib: Option<u64>,
     /// Log filter, as RUST_LOG [env: RAYFARM_LOG] [default: RUST_LOG, else info].
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -100,6 +107,7 @@ pub const KEYS: &[Key] = &[
     key("max_connections", Kind::Int, false),
     key("max_connections_per_addr", Kind::Int, false),
     key("finished_films_mib", Kind::Int, false),
+    key("job_memory_mib", Kind::Int, false),
     key("log", Kind::Str, true),
 ];
 
@@ -171,6 +179,9 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
     if let Some(mib) = s.finished_films_mib {
         // 0 keeps none.
         config.finished_films_bytes = mib.saturating_mul(1 << 20);
+    }
+    if let Some(mib) = s.job_memory_mib {
+        config.job_memory_bytes = positive("job_memory_mib", mib)?.saturating_mul(1 << 20);
     }
     if let Some(l) = &s.log {
         tracing_subscriber::EnvFilter::try_new(l).map_err(|e| layers.refuse("log", e))?;

@@ -10,11 +10,16 @@
 //! takes whatever has queued up, writes the bundles, appends the records in one write,
 //! syncs once (group commit), and only then sends the acknowledgements and wake-ups
 //! queued behind them. So a worker hears `BlockAck`, and a client `Submitted`, only for
-//! what is on disk. The writer keeps a shadow of each live job's film (the blocks it
-//! has journalled, merged) from which it writes checkpoints every
-//! [`Durability::checkpoint_every`] blocks, and when the journal outgrows
-//! [`Durability::compact_bytes`] it checkpoints every live job and rewrites the journal
-//! down to its job records.
+//! what is on disk. Film tiles come from the state ([`Entry::Tiles`]): final ones as it
+//! lets go of them, and every [`Durability::checkpoint_every`] blocks of a job the tiles
+//! merged into since, after which the writer saves the job's committed and leased
+//! buckets (`jobs/ID/checkpoint`, from the records it has written: its *shadow*). Each
+//! tile is written as of the journal position before it, so a tile's copy says which
+//! blocks it holds. When the journal outgrows [`Durability::compact_bytes`] the writer
+//! asks the state, which checkpoints every live job and sends [`Entry::Compact`]: the
+//! journal is rewritten down to its job records. The first write error stops the
+//! writer for good ([`Writer::failed`]): nothing after it is written or acknowledged,
+//! so what is on disk stays a consistent prefix of what happened.
 //!
 //! **Recovering** ([`recover`]). Each job's film is its checkpoint (if any) plus the
 //! committed blocks journalled after it. Film merges are exact integer sums, so the
@@ -32,17 +37,20 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
 use std::time::Duration;
 
 use rayfarm_core::adaptive::Plan;
-use rayfarm_core::{AssetStore, Bucket, Film, Rect, SceneDescription};
+use rayfarm_core::film::Tile;
+use rayfarm_core::{AssetStore, Bucket, PixelBlock, PixelSums, Rect, SceneDescription, TileGrid};
 use rayfarm_protocol::{JobId, JobState, LeaseId, MasterToWorker, Submission};
 use tokio::sync::mpsc::UnboundedSender;
 use tokio::sync::oneshot;
 
 use crate::checkpoint::{self, Checkpoint, LeaseRef};
 use crate::journal::{JobMeta, Journal, Record};
+use crate::tiles::TileFile;
 
 /// When the writer checkpoints and compacts.
 #[derive(Clone, Copy, Debug)]
@@ -89,14 +97,26 @@ impl Synced {
 
 /// What the state asks of the writer, in event order.
 pub(crate) enum Entry {
-    /// A job was queued: write its bundle, then its record; then wake `done`.
+    /// A job was queued: write its bundle, then its record; then wake `done` with
+    /// whether both are on disk.
     Submitted {
         meta: Box<JobMeta>,
         bundle: Box<Bundle>,
-        done: Option<oneshot::Sender<()>>,
+        done: Option<oneshot::Sender<Result<(), String>>>,
     },
     /// Journal this.
     Record(Record),
+    /// Write these tiles of a job's film (on `grid`) as of the records sent before, into
+    /// its tile file; with `checkpoint`, then its committed and leased buckets too (the
+    /// state sends every tile merged into since the last checkpoint).
+    Tiles {
+        job: JobId,
+        grid: Arc<TileGrid>,
+        tiles: Vec<(usize, Tile)>,
+        checkpoint: bool,
+    },
+    /// Every live job was just checkpointed: rewrite the journal down to its job records.
+    Compact,
     /// Once everything before is on disk, tell the worker its block is settled.
     Ack {
         to: UnboundedSender<MasterToWorker>,
@@ -105,6 +125,18 @@ pub(crate) enum Entry {
     },
     /// Once everything before is on disk, wake the sender (tests, shutdown).
     Flush(mpsc::Sender<()>),
+}
+
+impl Entry {
+    /// Bytes of sums it carries (tiles, blocks), for the writer's backlog.
+    fn sums_bytes(&self) -> u64 {
+        let px = match self {
+            Entry::Tiles { tiles, .. } => tiles.iter().map(|(_, t)| t.len()).sum(),
+            Entry::Record(Record::BlockCommitted { block, .. }) => block.pixels.len(),
+            _ => 0,
+        };
+        (px * std::mem::size_of::<PixelSums>()) as u64
+    }
 }
 
 /// A submission as the state keeps it, for the writer to store.
@@ -136,40 +168,23 @@ impl Bundle {
     }
 }
 
-/// A live job's merged state, as journalled (the writer's shadow, and recovery's result).
-#[derive(Clone, Debug)]
+/// A live job's buckets as journalled: committed and leased (the writer's record for its
+/// checkpoints, and recovery's result). Its film is the state's, and the tile file's.
+#[derive(Clone, Debug, Default)]
 pub(crate) struct Shadow {
-    pub(crate) film: Film,
     pub(crate) committed: Vec<LeaseRef>,
     /// Granted, not committed.
     pub(crate) leased: BTreeMap<(u64, LeaseId), Bucket>,
-    /// Blocks journalled since the last checkpoint.
-    since_checkpoint: u32,
 }
 
 impl Shadow {
-    /// A job with nothing merged.
-    pub(crate) fn empty(width: u32, height: u32) -> Self {
-        Self::new(width, height)
-    }
-
-    fn new(width: u32, height: u32) -> Self {
-        Self {
-            film: Film::new(width, height),
-            committed: Vec::new(),
-            leased: BTreeMap::new(),
-            since_checkpoint: 0,
-        }
-    }
-
     /// The buckets of its committed blocks.
     pub(crate) fn committed_buckets(&self) -> Vec<Bucket> {
         self.committed.iter().map(|c| c.bucket).collect()
     }
 
-    /// Applies one record of this job; false when a block does not fit the film (a
-    /// journal from another job's shape: corruption).
-    fn apply(&mut self, rec: &Record) -> bool {
+    /// Applies one record of this job.
+    fn apply(&mut self, rec: &Record) {
         match rec {
             Record::LeaseGranted {
                 epoch,
@@ -185,16 +200,12 @@ impl Shadow {
                 block,
                 ..
             } => {
-                if self.film.merge(block).is_err() {
-                    return false;
-                }
                 self.leased.remove(&(*epoch, *lease));
                 self.committed.push(LeaseRef {
                     epoch: *epoch,
                     lease: *lease,
                     bucket: block.bucket,
                 });
-                self.since_checkpoint += 1;
             }
             Record::JobSubmitted(_)
             | Record::JobEnded { .. }
@@ -202,14 +213,12 @@ impl Shadow {
             | Record::PassPlanned { .. }
             | Record::PhotonPass { .. } => {}
         }
-        true
     }
 
     fn checkpoint(&self, job: JobId, seq: u64) -> Checkpoint {
         Checkpoint {
             job,
             seq,
-            film: self.film.clone(),
             committed: self.committed.clone(),
             leased: self
                 .leased
@@ -224,17 +233,34 @@ impl Shadow {
     }
 }
 
+/// How the writer stands, shared with the state: read without waiting on it.
+#[derive(Debug, Default)]
+pub(crate) struct WriterHealth {
+    /// The first error that stopped it writing: from then on nothing more reaches the
+    /// disk, and the master refuses what it could not keep.
+    failed: Mutex<Option<String>>,
+    /// The journal outgrew its limit: the state should checkpoint every live job and
+    /// send [`Entry::Compact`].
+    wants_compaction: AtomicBool,
+    /// Bytes of sums (tiles, blocks) sent and not yet written.
+    backlog: AtomicU64,
+}
+
 /// The handle the state sends entries through.
 #[derive(Clone)]
 pub(crate) struct Writer {
     tx: mpsc::Sender<Entry>,
+    health: Arc<WriterHealth>,
 }
 
 impl Writer {
-    /// Queues an entry. A writer that died (it logs why) drops it: the master goes on in
-    /// memory, and workers keep their unacknowledged blocks.
+    /// Queues an entry. After a failure (see [`Writer::failed`]) it is dropped, unwritten.
     pub(crate) fn send(&self, e: Entry) {
-        let _ = self.tx.send(e);
+        let bytes = e.sums_bytes();
+        self.health.backlog.fetch_add(bytes, Ordering::Relaxed);
+        if self.tx.send(e).is_err() {
+            self.health.backlog.fetch_sub(bytes, Ordering::Relaxed);
+        }
     }
 
     /// Blocks until everything queued so far is on disk (or the writer is gone).
@@ -242,6 +268,22 @@ impl Writer {
         let (tx, rx) = mpsc::channel();
         self.send(Entry::Flush(tx));
         let _ = rx.recv_timeout(Duration::from_secs(60));
+    }
+
+    /// Why the writer stopped writing, if it did.
+    pub(crate) fn failed(&self) -> Option<String> {
+        self.health.failed.lock().expect("writer health").clone()
+    }
+
+    /// Whether the journal should be compacted (once), clearing the request.
+    pub(crate) fn take_compaction_request(&self) -> bool {
+        self.health.wants_compaction.swap(false, Ordering::Relaxed)
+    }
+
+    /// Bytes of sums (tiles, blocks) queued and not yet written: what a slow disk makes
+    /// the master hold.
+    pub(crate) fn backlog_bytes(&self) -> u64 {
+        self.health.backlog.load(Ordering::Relaxed)
     }
 }
 
@@ -259,39 +301,57 @@ pub(crate) fn spawn_writer(
         let samples = s.committed.iter().map(|c| c.bucket.sample_count()).sum();
         synced.set(job, (s.committed.len() as u32, samples));
     }
+    let health = Arc::new(WriterHealth::default());
     let mut w = WriterThread {
         data_dir,
         journal,
         shadows,
+        tiles: BTreeMap::new(),
         job_records,
         cfg,
         synced,
         compacted_len: 0,
+        health: health.clone(),
     };
     std::thread::Builder::new()
         .name("rayfarm-journal".into())
         .spawn(move || w.run(rx))
         .expect("spawning the journal thread");
-    Writer { tx }
+    Writer { tx, health }
 }
 
 struct WriterThread {
     data_dir: PathBuf,
     journal: Journal,
     shadows: BTreeMap<JobId, Shadow>,
+    /// Open tile files of live jobs.
+    tiles: BTreeMap<JobId, TileFile>,
     /// The job-level records (submitted, reset, ended), kept through compaction.
     job_records: Vec<(u64, Record)>,
     cfg: Durability,
     synced: Synced,
     /// The journal's length after the last compaction.
     compacted_len: u64,
+    health: Arc<WriterHealth>,
 }
 
 /// What is done once a batch is on disk.
 enum After {
     Ack(UnboundedSender<MasterToWorker>, u64, LeaseId),
-    Wake(oneshot::Sender<()>),
+    Wake(oneshot::Sender<Result<(), String>>),
     Flush(mpsc::Sender<()>),
+}
+
+/// What the writer does with a batch's entries, in order, once the records before them
+/// are on disk.
+enum Step {
+    Tiles {
+        job: JobId,
+        grid: Arc<TileGrid>,
+        tiles: Vec<(usize, Tile)>,
+        checkpoint: bool,
+    },
+    Compact,
 }
 
 impl WriterThread {
@@ -299,31 +359,145 @@ impl WriterThread {
         while let Ok(first) = rx.recv() {
             let mut batch = vec![first];
             batch.extend(rx.try_iter().take(4095));
-            if let Err(e) = self.write_batch(batch) {
-                tracing::error!("{e}; the master goes on without writing its state");
+            let bytes: u64 = batch.iter().map(Entry::sums_bytes).sum();
+            if self.failed().is_some() {
+                self.refuse(batch);
+            } else if let Err(e) = self.write_batch(batch) {
+                tracing::error!(
+                    dir = %self.data_dir.display(),
+                    "{e}; the master writes nothing more to its data dir and accepts no \
+                     job until it is restarted"
+                );
+                *self.health.failed.lock().expect("writer health") = Some(e);
+            }
+            self.health.backlog.fetch_sub(bytes, Ordering::Relaxed);
+        }
+    }
+
+    fn failed(&self) -> Option<String> {
+        self.health.failed.lock().expect("writer health").clone()
+    }
+
+    /// After a failure: nothing is written, nothing acknowledged (workers keep their
+    /// blocks for the next master), submitters hear why, flushes return.
+    fn refuse(&self, batch: Vec<Entry>) {
+        let why = self.failed().unwrap_or_default();
+        for e in batch {
+            match e {
+                Entry::Submitted {
+                    done: Some(done), ..
+                } => {
+                    let _ = done.send(Err(why.clone()));
+                }
+                Entry::Flush(tx) => {
+                    let _ = tx.send(());
+                }
+                _ => {}
             }
         }
     }
 
     fn write_batch(&mut self, batch: Vec<Entry>) -> Result<(), String> {
+        // The records, and after each of them the steps that must follow them on disk:
+        // a step is taken once every record before it is synced.
         let mut records = Vec::new();
+        let mut steps: Vec<(usize, Step)> = Vec::new();
         let mut after = Vec::new();
         for e in batch {
             match e {
                 Entry::Submitted { meta, bundle, done } => {
-                    checkpoint::save_bundle(&self.data_dir, meta.job, &bundle.submission())
-                        .map_err(|e| e.to_string())?;
-                    self.shadows
-                        .insert(meta.job, Shadow::new(meta.width, meta.height));
+                    if let Err(e) =
+                        checkpoint::save_bundle(&self.data_dir, meta.job, &bundle.submission())
+                    {
+                        if let Some(done) = done {
+                            let _ = done.send(Err(e.to_string()));
+                        }
+                        return Err(e.to_string());
+                    }
+                    self.shadows.insert(meta.job, Shadow::default());
                     records.push(Record::JobSubmitted(meta));
                     if let Some(done) = done {
                         after.push(After::Wake(done));
                     }
                 }
                 Entry::Record(r) => records.push(r),
+                Entry::Tiles {
+                    job,
+                    grid,
+                    tiles,
+                    checkpoint,
+                } => steps.push((
+                    records.len(),
+                    Step::Tiles {
+                        job,
+                        grid,
+                        tiles,
+                        checkpoint,
+                    },
+                )),
+                Entry::Compact => steps.push((records.len(), Step::Compact)),
                 Entry::Ack { to, epoch, lease } => after.push(After::Ack(to, epoch, lease)),
                 Entry::Flush(tx) => after.push(After::Flush(tx)),
             }
+        }
+        let result = self.write_records_and_steps(records, steps);
+        if let Err(e) = &result {
+            for a in after {
+                match a {
+                    After::Wake(tx) => {
+                        let _ = tx.send(Err(e.clone()));
+                    }
+                    After::Flush(tx) => {
+                        let _ = tx.send(());
+                    }
+                    After::Ack(..) => {}
+                }
+            }
+            return result;
+        }
+        for a in after {
+            match a {
+                After::Ack(to, epoch, lease) => {
+                    let _ = to.send(MasterToWorker::BlockAck { epoch, lease });
+                }
+                After::Wake(tx) => {
+                    let _ = tx.send(Ok(()));
+                }
+                After::Flush(tx) => {
+                    let _ = tx.send(());
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Appends and syncs the records, taking each step once the records before it are
+    /// on disk; then notes whether the journal wants compacting.
+    fn write_records_and_steps(
+        &mut self,
+        records: Vec<Record>,
+        steps: Vec<(usize, Step)>,
+    ) -> Result<(), String> {
+        let mut records = records.into_iter();
+        let mut written = 0;
+        for (upto, step) in steps {
+            let chunk: Vec<Record> = records.by_ref().take(upto - written).collect();
+            written = upto;
+            self.write_records(chunk)?;
+            self.take_step(step)?;
+        }
+        self.write_records(records.collect())?;
+        if self.journal.len() > self.cfg.compact_bytes
+            && self.journal.len() > 2 * self.compacted_len
+        {
+            self.health.wants_compaction.store(true, Ordering::Relaxed);
+        }
+        Ok(())
+    }
+
+    fn write_records(&mut self, records: Vec<Record>) -> Result<(), String> {
+        if records.is_empty() {
+            return Ok(());
         }
         let first = self.journal.append(&records).map_err(|e| e.to_string())?;
         if records.iter().any(Record::must_sync) {
@@ -332,24 +506,59 @@ impl WriterThread {
         for (i, r) in records.into_iter().enumerate() {
             self.applied(first + i as u64, r);
         }
-        let mut flushed = Vec::new();
-        for a in after {
-            match a {
-                After::Ack(to, epoch, lease) => {
-                    let _ = to.send(MasterToWorker::BlockAck { epoch, lease });
+        Ok(())
+    }
+
+    fn take_step(&mut self, step: Step) -> Result<(), String> {
+        // The records before it are on disk (synced: a tile must never say it holds
+        // blocks the journal could lose).
+        self.journal.sync().map_err(|e| e.to_string())?;
+        let seq = self.journal.next_seq().saturating_sub(1);
+        match step {
+            Step::Tiles {
+                job,
+                grid,
+                tiles,
+                checkpoint,
+            } => {
+                // An ended job's tiles are not kept.
+                let Some(shadow) = self.shadows.get(&job) else {
+                    return Ok(());
+                };
+                if !tiles.is_empty() {
+                    let path = crate::tiles::tiles_path(&self.data_dir, job);
+                    let file = match self.tiles.entry(job) {
+                        std::collections::btree_map::Entry::Occupied(f) => f.into_mut(),
+                        std::collections::btree_map::Entry::Vacant(v) => {
+                            let f = match TileFile::open(&path).map_err(|e| e.to_string())? {
+                                Some(f) if f.grid() == &*grid => f,
+                                _ => TileFile::create(&path, &grid).map_err(|e| e.to_string())?,
+                            };
+                            v.insert(f)
+                        }
+                    };
+                    for (i, t) in &tiles {
+                        file.write(*i, seq, t).map_err(|e| e.to_string())?;
+                    }
+                    file.sync().map_err(|e| e.to_string())?;
                 }
-                After::Wake(tx) => {
-                    let _ = tx.send(());
+                if checkpoint {
+                    shadow
+                        .checkpoint(job, seq)
+                        .save(&self.data_dir)
+                        .map_err(|e| e.to_string())?;
                 }
-                After::Flush(tx) => flushed.push(tx),
+            }
+            Step::Compact => {
+                let before = self.journal.len();
+                self.journal
+                    .rewrite(&self.job_records)
+                    .map_err(|e| e.to_string())?;
+                self.compacted_len = self.journal.len();
+                tracing::info!(before, after = self.compacted_len, "journal compacted");
             }
         }
-        let result = self.maintain();
-        // A flush waits for the checkpoints and compaction too.
-        for tx in flushed {
-            let _ = tx.send(());
-        }
-        result
+        Ok(())
     }
 
     /// Updates the shadows for a record now on disk.
@@ -357,16 +566,20 @@ impl WriterThread {
         let job = r.job();
         match &r {
             Record::JobSubmitted(_) | Record::JobReset { .. } => {
-                if let (Record::JobReset { width, height, .. }, Some(s)) =
-                    (&r, self.shadows.get_mut(&job))
+                if matches!(r, Record::JobReset { .. })
+                    && let Some(s) = self.shadows.get_mut(&job)
                 {
-                    *s = Shadow::new(*width, *height);
+                    // Its film starts over: so do its files.
+                    *s = Shadow::default();
+                    self.tiles.remove(&job);
+                    checkpoint::remove_film(&self.data_dir, job);
                     self.synced.set(job, (0, 0));
                 }
                 keep_job_record(&mut self.job_records, seq, r);
             }
             Record::JobEnded { .. } => {
                 self.shadows.remove(&job);
+                self.tiles.remove(&job);
                 checkpoint::remove_job(&self.data_dir, job);
                 keep_job_record(&mut self.job_records, seq, r);
             }
@@ -377,39 +590,11 @@ impl WriterThread {
                 if let Record::BlockCommitted { block, .. } = &r {
                     self.synced.add(job, block.bucket.sample_count());
                 }
-                if let Some(s) = self.shadows.get_mut(&job)
-                    && !s.apply(&r)
-                {
-                    tracing::error!(%job, "a journalled block does not fit its film");
+                if let Some(s) = self.shadows.get_mut(&job) {
+                    s.apply(&r);
                 }
             }
         }
-    }
-
-    /// Periodic checkpoints, and compaction.
-    fn maintain(&mut self) -> Result<(), String> {
-        let seq = self.journal.next_seq() - 1;
-        // Past the limit, and (so that job records alone never make it rewrite at every
-        // batch) twice what the last compaction left.
-        let compact = self.journal.len() > self.cfg.compact_bytes
-            && self.journal.len() > 2 * self.compacted_len;
-        for (&job, s) in &mut self.shadows {
-            if compact || s.since_checkpoint >= self.cfg.checkpoint_every.max(1) {
-                s.checkpoint(job, seq)
-                    .save(&self.data_dir)
-                    .map_err(|e| e.to_string())?;
-                s.since_checkpoint = 0;
-            }
-        }
-        if compact {
-            let before = self.journal.len();
-            self.journal
-                .rewrite(&self.job_records)
-                .map_err(|e| e.to_string())?;
-            self.compacted_len = self.journal.len();
-            tracing::info!(before, after = self.compacted_len, "journal compacted");
-        }
-        Ok(())
     }
 }
 
@@ -433,8 +618,10 @@ pub(crate) struct RecoveredJob {
     pub(crate) ended: Option<(JobState, Option<String>)>,
     /// The submission (`None` for an ended job, whose bundle is gone).
     pub(crate) bundle: Option<Submission>,
-    /// Its merged state.
+    /// Its committed and leased buckets.
     pub(crate) shadow: Shadow,
+    /// What is on disk of its film.
+    pub(crate) film: RecoveredFilm,
     /// An adaptive job's plan, from its latest [`Record::PassPlanned`] (`None` for a
     /// uniform job, or an adaptive one that must start over).
     pub(crate) plan: Option<Box<Plan>>,
@@ -452,6 +639,15 @@ pub(crate) struct RecoveredJob {
     pub(crate) error: Option<String>,
 }
 
+/// What recovery found of a live job's film: its tile file, if it wrote one, and the
+/// blocks committed after its checkpoint, in journal order, each with its record's seq
+/// (a tile's copy holds those up to its own seq; the rest are merged on top of it).
+#[derive(Debug, Default)]
+pub(crate) struct RecoveredFilm {
+    pub(crate) tiles: Option<TileFile>,
+    pub(crate) blocks: Vec<(u64, PixelBlock)>,
+}
+
 /// Everything [`recover`] read.
 pub(crate) struct Recovered {
     /// This incarnation's epoch.
@@ -466,8 +662,9 @@ pub(crate) struct Recovered {
 /// otherwise read as a torn journal and be cut. 2: a pixel's sums count its rays.
 /// 3: jobs' passes ([`Record::PassPlanned`], [`Record::PhotonPass`]) and their
 /// submission time (`JobMeta::submitted_ms`, which a format-2 record lacks: postcard
-/// would not decode it, and the journal would be cut there).
-pub(crate) const DATA_FORMAT: u32 = 3;
+/// would not decode it, and the journal would be cut there). 4: films in tile files
+/// (`jobs/ID/tiles`), checkpoints without them (`jobs/ID/checkpoint`).
+pub(crate) const DATA_FORMAT: u32 = 4;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
 /// no journal yet. A data dir of another format (or of format 1, which had no such file)
@@ -529,6 +726,44 @@ fn next_epoch(data_dir: &Path) -> Result<u64, String> {
     Ok(epoch)
 }
 
+/// A job's checkpoint and tile file: its committed and leased buckets, its film's
+/// tiles, and the journal position the checkpoint covers. A damaged checkpoint discards
+/// the tiles too (they may hold blocks only it lists), and damaged tiles the checkpoint
+/// (it lists blocks only they hold): the job's blocks not in the journal are then
+/// rendered again.
+fn recover_checkpoint(data_dir: &Path, job: JobId) -> (Shadow, RecoveredFilm, u64) {
+    let nothing = |e: &dyn std::fmt::Display| {
+        tracing::error!(%job, "{e}; its blocks not in the journal are rendered again");
+        (Shadow::default(), RecoveredFilm::default(), 0)
+    };
+    let c = match Checkpoint::load(data_dir, job) {
+        Ok(c) => c,
+        Err(e) => return nothing(&e),
+    };
+    let tiles = match TileFile::open(&crate::tiles::tiles_path(data_dir, job)) {
+        Ok(t) => t,
+        Err(e) => return nothing(&e),
+    };
+    let mut shadow = Shadow::default();
+    let covered = match c {
+        Some(c) => {
+            shadow.committed = c.committed;
+            shadow.leased = c
+                .leased
+                .into_iter()
+                .map(|l| ((l.epoch, l.lease), l.bucket))
+                .collect();
+            c.seq
+        }
+        None => 0,
+    };
+    let film = RecoveredFilm {
+        tiles,
+        blocks: Vec::new(),
+    };
+    (shadow, film, covered)
+}
+
 /// Reads the data dir: bumps the epoch, opens the journal (cutting a torn tail),
 /// rebuilds every job's film and remaining buckets.
 pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
@@ -544,6 +779,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
         meta: JobMeta,
         ended: Option<(JobState, Option<String>)>,
         shadow: Shadow,
+        film: RecoveredFilm,
         /// Journal records up to this one are in the checkpoint.
         covered: u64,
         /// An adaptive job's latest planned pass.
@@ -557,24 +793,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
         let job = rec.job();
         match rec {
             Record::JobSubmitted(meta) => {
-                let mut shadow = Shadow::new(meta.width, meta.height);
-                let mut covered = 0;
-                match Checkpoint::load(data_dir, job) {
-                    Ok(Some(c)) => {
-                        shadow.film = c.film;
-                        shadow.committed = c.committed;
-                        shadow.leased = c
-                            .leased
-                            .into_iter()
-                            .map(|l| ((l.epoch, l.lease), l.bucket))
-                            .collect();
-                        covered = c.seq;
-                    }
-                    Ok(None) => {}
-                    Err(e) => {
-                        tracing::error!(%job, "{e}; its blocks not in the journal are rendered again")
-                    }
-                }
+                let (shadow, film, covered) = recover_checkpoint(data_dir, job);
                 job_records.push((seq, Record::JobSubmitted(meta.clone())));
                 jobs.insert(
                     job,
@@ -582,16 +801,18 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                         meta: *meta,
                         ended: None,
                         shadow,
+                        film,
                         covered,
                         pass: None,
                         photon_pass: None,
                     },
                 );
             }
-            Record::JobReset { width, height, .. } => {
+            Record::JobReset { .. } => {
                 if let Some(b) = jobs.get_mut(&job) {
                     if seq > b.covered {
-                        b.shadow = Shadow::new(width, height);
+                        b.shadow = Shadow::default();
+                        b.film = RecoveredFilm::default();
                     }
                     (b.pass, b.photon_pass) = (None, None);
                 }
@@ -626,9 +847,11 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
                 if let Some(b) = jobs.get_mut(&job)
                     && b.ended.is_none()
                     && seq > b.covered
-                    && !b.shadow.apply(&rec)
                 {
-                    tracing::error!(%job, seq, "a journalled block does not fit its film; ignored");
+                    b.shadow.apply(&rec);
+                    if let Record::BlockCommitted { block, .. } = rec {
+                        b.film.blocks.push((seq, block));
+                    }
                 }
             }
         }
@@ -652,6 +875,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
         let (plan, pass) = b.pass.unzip();
         let mut rj = RecoveredJob {
             plan,
+            film: b.film,
             photon_pass: b.photon_pass,
             cuts: Vec::new(),
             remaining: Vec::new(),
@@ -807,11 +1031,11 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // A new dir gets the format file; reading it again is fine.
         check_format(&dir).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "3\n");
+        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "4\n");
         check_format(&dir).unwrap();
         // Another format (the last one's, or a later one's): refused, naming the dir and
         // both formats, and left as it is.
-        for other in ["2\n", "4\n"] {
+        for other in ["3\n", "5\n"] {
             std::fs::write(dir.join("format"), other).unwrap();
             let e = check_format(&dir).unwrap_err();
             assert!(
@@ -819,7 +1043,7 @@ mod tests {
                     && e.contains(&format!("format {}", other.trim())),
                 "{e}"
             );
-            assert!(e.contains("reads format 3"), "{e}");
+            assert!(e.contains("reads format 4"), "{e}");
             assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), other);
         }
         // Format 1: a journal and no format file; the journal is not touched.

@@ -39,6 +39,7 @@ pub mod sim;
 pub mod split;
 pub mod state;
 pub mod submission;
+pub mod tiles;
 pub mod tls;
 pub mod validate;
 mod worker_conn;

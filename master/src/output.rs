@@ -1,16 +1,21 @@
 //! Writing a finished job's image into the data dir: `JOB.exr` (with the job's
-//! attributes and its estimated error) and `JOB.png`.
+//! attributes and its estimated error) and `JOB.png`, and reading a job's film out of
+//! its tiles (in memory, or in its tile file) a row of tiles at a time.
 //!
 //! Runs on a blocking thread; must not hold the master's state lock.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
-use rayfarm_core::Film;
-use rayfarm_core::estimate::{ErrorEstimate, estimate};
-use rayfarm_core::image;
+use rayfarm_core::estimate::{ErrorEstimate, EstimateSum};
+use rayfarm_core::film::Tile;
+use rayfarm_core::image::{self, FilmRows};
+use rayfarm_core::{Film, PixelSums};
+use rayfarm_protocol::JobId;
 
 use crate::scheduler::JobCounters;
-use crate::state::{Job, JobTimes};
+use crate::state::{FilmSnapshot, Job, JobTimes};
+use crate::tiles::TileFile;
 
 /// Paths of a job's images.
 pub fn paths(data_dir: &Path, job: rayfarm_protocol::JobId) -> (PathBuf, PathBuf) {
@@ -20,21 +25,203 @@ pub fn paths(data_dir: &Path, job: rayfarm_protocol::JobId) -> (PathBuf, PathBuf
     )
 }
 
-/// Writes both images, with `attributes` in the EXR header followed by the job's
-/// estimated error ([`image::ExrMeta::push_estimate`]): `estimated`, the figure its status
-/// reports, or else [`estimate`] over the film's pixels.
+/// What writing a job's images made, beside the files.
+#[derive(Debug)]
+pub struct Written {
+    /// The estimate the EXR carries.
+    pub estimate: ErrorEstimate,
+    /// The whole film, when asked for (to keep a finished job's film in memory).
+    pub film: Option<Film>,
+}
+
+/// Writes both images of the film `rows` reads, with `attributes` in the EXR header
+/// followed by the job's estimated error ([`image::ExrMeta::push_estimate`]):
+/// `estimated`, the figure its status reports, or else the pixel variance's
+/// ([`rayfarm_core::estimate::estimate`]) over the film's
+/// pixels (read while the PNG is written: each pixel is read twice in all, whatever the
+/// film's size). With `keep`, also returns the whole film.
 pub fn write(
     exr: &Path,
     png: &Path,
-    film: &Film,
+    rows: &mut dyn FilmRows,
     attributes: Vec<(String, String)>,
     estimated: Option<ErrorEstimate>,
-) -> Result<(), String> {
+    keep: bool,
+) -> Result<Written, String> {
+    let (w, h) = (rows.width(), rows.height());
+    let mut sum = EstimateSum::default();
+    let mut film = keep.then(|| Vec::with_capacity(w as usize * h as usize));
+    {
+        let mut tee = Tee {
+            inner: &mut *rows,
+            each: &mut |band: &[PixelSums]| {
+                band.iter().for_each(|p| sum.add(p));
+                if let Some(f) = film.as_mut() {
+                    f.extend_from_slice(band);
+                }
+            },
+        };
+        image::write_png_rows(png, &mut tee).map_err(|e| e.to_string())?;
+    }
+    let estimate = estimated.unwrap_or_else(|| sum.estimate());
     let mut meta = image::ExrMeta { attributes };
-    meta.push_estimate(&estimated.unwrap_or_else(|| estimate(film.pixels())));
-    image::write_exr(exr, film, &meta).map_err(|e| format!("{}: {e}", exr.display()))?;
-    image::write_png(png, film).map_err(|e| format!("{}: {e}", png.display()))?;
-    Ok(())
+    meta.push_estimate(&estimate);
+    image::write_exr_rows(exr, rows, &meta).map_err(|e| e.to_string())?;
+    let film = film.map(|pixels| {
+        let mut f = Film::new(w, h);
+        f.merge(&rayfarm_core::PixelBlock {
+            bucket: rayfarm_core::Bucket {
+                rect: rayfarm_core::Rect::full(w, h),
+                samples: rayfarm_core::SampleRange::all(1),
+            },
+            pixels,
+        })
+        .expect("the film's own size");
+        f
+    });
+    Ok(Written { estimate, film })
+}
+
+/// A row source that shows each band it reads to `each`.
+struct Tee<'a> {
+    inner: &'a mut dyn FilmRows,
+    each: &'a mut dyn FnMut(&[PixelSums]),
+}
+
+impl FilmRows for Tee<'_> {
+    fn width(&self) -> u32 {
+        self.inner.width()
+    }
+
+    fn height(&self) -> u32 {
+        self.inner.height()
+    }
+
+    fn read_rows(&mut self, y0: u32, y1: u32, out: &mut Vec<PixelSums>) -> std::io::Result<()> {
+        self.inner.read_rows(y0, y1, out)?;
+        (self.each)(out);
+        Ok(())
+    }
+}
+
+/// A job's film read out of a [`FilmSnapshot`]: the tiles in memory as they are, the
+/// final ones out of the job's tile file, a row of tiles at a time.
+pub(crate) struct SnapshotRows {
+    snap: FilmSnapshot,
+    path: PathBuf,
+    file: Option<TileFile>,
+    /// The row of tiles read last, and its tiles.
+    band: Option<(usize, Vec<Tile>)>,
+}
+
+impl SnapshotRows {
+    /// Reads `snap`, finding its final tiles in `data_dir`.
+    pub(crate) fn new(snap: FilmSnapshot, data_dir: &Path, job: JobId) -> Self {
+        Self {
+            snap,
+            path: crate::tiles::tiles_path(data_dir, job),
+            file: None,
+            band: None,
+        }
+    }
+
+    fn tile(&mut self, i: usize) -> std::io::Result<Tile> {
+        if let Some(t) = &self.snap.tiles[i] {
+            return Ok(t.clone());
+        }
+        let area = self.snap.grid.rect(i).area() as usize;
+        if !self.snap.on_disk[i] {
+            return Ok(Arc::new(vec![PixelSums::ZERO; area]));
+        }
+        if self.file.is_none() {
+            self.file = TileFile::open(&self.path).map_err(std::io::Error::other)?;
+        }
+        let stored = match self.file.as_mut() {
+            Some(f) => f.read(i).map_err(std::io::Error::other)?,
+            None => None,
+        };
+        match stored {
+            Some(t) if t.sums.len() == area => Ok(Arc::new(t.sums)),
+            _ => Err(std::io::Error::other(format!(
+                "{}: tile {i} is missing",
+                self.path.display()
+            ))),
+        }
+    }
+}
+
+impl FilmRows for SnapshotRows {
+    fn width(&self) -> u32 {
+        self.snap.grid.width()
+    }
+
+    fn height(&self) -> u32 {
+        self.snap.grid.height()
+    }
+
+    fn read_rows(&mut self, y0: u32, y1: u32, out: &mut Vec<PixelSums>) -> std::io::Result<()> {
+        out.clear();
+        let grid = self.snap.grid.clone();
+        for y in y0..y1 {
+            let band = grid.ys().partition_point(|&e| e <= y) - 1;
+            if self.band.as_ref().is_none_or(|(b, _)| *b != band) {
+                self.band = None;
+                let (first, _, _) = grid.band(band);
+                let tiles = (first..first + grid.columns())
+                    .map(|i| self.tile(i))
+                    .collect::<std::io::Result<Vec<_>>>()?;
+                self.band = Some((band, tiles));
+            }
+            let (_, tiles) = self.band.as_ref().expect("just read");
+            for (k, t) in tiles.iter().enumerate() {
+                let r = grid.rect(grid.band(band).0 + k);
+                let w = r.width() as usize;
+                let row = (y - r.y0) as usize * w;
+                out.extend_from_slice(&t[row..row + w]);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The whole film of `snap` (tests, `Master::film`); blocking.
+pub(crate) fn read_film(snap: FilmSnapshot, data_dir: &Path, job: JobId) -> std::io::Result<Film> {
+    let mut rows = SnapshotRows::new(snap, data_dir, job);
+    let (w, h) = (rows.width(), rows.height());
+    let mut pixels = Vec::with_capacity(w as usize * h as usize);
+    let mut band = Vec::new();
+    for y0 in (0..h).step_by(image::MAX_BAND_ROWS as usize) {
+        rows.read_rows(y0, (y0 + image::MAX_BAND_ROWS).min(h), &mut band)?;
+        pixels.extend_from_slice(&band);
+    }
+    let mut f = Film::new(w, h);
+    f.merge(&rayfarm_core::PixelBlock {
+        bucket: rayfarm_core::Bucket {
+            rect: rayfarm_core::Rect::full(w, h),
+            samples: rayfarm_core::SampleRange::all(1),
+        },
+        pixels,
+    })
+    .map_err(std::io::Error::other)?;
+    Ok(f)
+}
+
+/// Seconds spent on each pixel of `snap`'s film, row-major (`rayfarm report`'s time
+/// map); blocking.
+pub(crate) fn time_map(
+    snap: FilmSnapshot,
+    data_dir: &Path,
+    job: JobId,
+) -> std::io::Result<Vec<f32>> {
+    let mut rows = SnapshotRows::new(snap, data_dir, job);
+    let (w, h) = (rows.width(), rows.height());
+    let mut out = Vec::with_capacity(w as usize * h as usize);
+    let mut band = Vec::new();
+    for y0 in (0..h).step_by(image::MAX_BAND_ROWS as usize) {
+        rows.read_rows(y0, (y0 + image::MAX_BAND_ROWS).min(h), &mut band)?;
+        out.extend(band.iter().map(|p| (p.time_ns as f64 * 1e-9) as f32));
+    }
+    Ok(out)
 }
 
 /// Seconds from the job's first assignment to its end.

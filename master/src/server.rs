@@ -61,6 +61,22 @@ pub struct Config {
     /// Bytes of finished jobs' films kept in memory, newest first
     /// ([`crate::state::FINISHED_FILMS_BYTES`]).
     pub finished_films_bytes: u64,
+    /// Bytes live jobs may hold in memory: their assets, and from their start the worst
+    /// case of their film (144 bytes a pixel); a job that cannot fit alone is refused at
+    /// submit, one that cannot fit beside those running waits ([`default_job_memory`]).
+    pub job_memory_bytes: u64,
+}
+
+/// The default of [`Config::job_memory_bytes`]: half the machine's memory (8 GiB where
+/// it cannot be read).
+pub fn default_job_memory() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            let line = t.lines().find(|l| l.starts_with("MemTotal:"))?;
+            line.split_whitespace().nth(1)?.parse::<u64>().ok()
+        })
+        .map_or(8 << 30, |kib| kib * 1024 / 2)
 }
 
 impl Config {
@@ -78,6 +94,7 @@ impl Config {
             durability: Default::default(),
             tls: false,
             finished_films_bytes: crate::state::FINISHED_FILMS_BYTES,
+            job_memory_bytes: default_job_memory(),
         }
     }
 }
@@ -114,26 +131,29 @@ impl Shared {
     pub(crate) fn write_finished(self: &Arc<Self>) {
         let jobs: Vec<_> = std::mem::take(&mut self.lock().to_write);
         for job in jobs {
-            let (film, attrs, estimated) = {
+            let (snap, attrs, estimated, keep) = {
                 let st = self.lock();
                 let j = &st.jobs[&job];
                 let (c, _) = st.counters(job).unwrap_or_default();
                 let buckets = st.bucket_count(job).unwrap_or(j.buckets);
                 let attrs = output::attributes(job, j, buckets, &c);
-                (j.film.clone(), attrs, j.estimated_error)
+                let keep = j.film.full_bytes() <= self.config.finished_films_bytes;
+                (j.film.snapshot(), attrs, j.estimated_error, keep)
             };
             let shared = self.clone();
             let (exr, png) = output::paths(&self.config.data_dir, job);
             let writer = self.lock().writer();
+            let data_dir = self.config.data_dir.clone();
             tokio::task::spawn_blocking(move || {
-                // Every block of the image on disk first: a job is done only once its
-                // progress would survive a crash.
+                // Every block of the image on disk first (and every final tile in its
+                // file): a job is done only once its progress would survive a crash.
                 if let Some(w) = writer {
                     w.flush();
                 }
-                let result = output::write(&exr, &png, &film, attrs, estimated);
+                let mut rows = output::SnapshotRows::new(snap, &data_dir, job);
+                let result = output::write(&exr, &png, &mut rows, attrs, estimated, keep);
                 match &result {
-                    Ok(()) => tracing::info!(%job, path = %exr.display(), "job done"),
+                    Ok(_) => tracing::info!(%job, path = %exr.display(), "job done"),
                     Err(e) => tracing::error!(%job, "{e}"),
                 }
                 shared.lock().images_written(job, result);
@@ -162,6 +182,7 @@ impl Master {
         )
         .map_err(std::io::Error::other)?;
         state.set_finished_films_bytes(config.finished_films_bytes);
+        state.set_memory_budget(config.job_memory_bytes);
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),
@@ -231,7 +252,10 @@ impl Master {
         let writer = self.shared.lock().writer();
         if let Some(w) = writer {
             let _ = tokio::task::spawn_blocking(move || w.flush()).await;
-            tracing::info!("stopped; the data dir holds everything journalled");
+            match self.shared.lock().unwritten() {
+                None => tracing::info!("stopped; the data dir holds everything journalled"),
+                Some(what) => tracing::error!("stopped; the data dir lacks {what}"),
+            }
         } else {
             tracing::info!("stopped");
         }
@@ -246,15 +270,21 @@ impl Master {
     /// A copy of a job's film (finished or not); `None` for an unknown job, or a finished
     /// one whose film was released ([`crate::state::FINISHED_FILMS_BYTES`]; a restarted
     /// master holds none of its finished jobs' films): its images are on disk.
+    /// Blocks the calling thread while it reads the tiles the data dir holds.
     pub fn film(&self, job: rayfarm_protocol::JobId) -> Option<rayfarm_core::Film> {
-        let st = self.shared.lock();
-        let j = st.jobs.get(&job)?;
-        (!j.film_released()).then(|| j.film.clone())
+        let snap = self.shared.lock().film_snapshot(job)?;
+        output::read_film(snap, &self.shared.config.data_dir, job).ok()
     }
 
     /// A job's report: its status, and every merged block's bucket, worker and time.
+    /// Blocks the calling thread while it reads the time map out of the film.
     pub fn report(&self, job: rayfarm_protocol::JobId) -> Option<rayfarm_protocol::JobReport> {
-        self.shared.lock().report(job)
+        let (mut report, snap) = self.shared.lock().report(job)?;
+        if let Some(snap) = snap {
+            report.time_s =
+                output::time_map(snap, &self.shared.config.data_dir, job).unwrap_or_default();
+        }
+        Some(report)
     }
 
     /// A job's counters and how often each bucket was merged.

@@ -19,6 +19,7 @@
 //! lease, or cut differently.
 
 mod blocks;
+mod film;
 mod recovery;
 
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -26,7 +27,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use rayfarm_core::adaptive::Plan;
-use rayfarm_core::{AssetStore, Bucket, Film, SceneDescription};
+use rayfarm_core::{AssetStore, Bucket, Film, SceneDescription, TileGrid};
 use rayfarm_protocol::{
     JobId, JobState, JobStatus, LeaseId, Load, MasterToWorker, NodeReport, NodeState, NodeStatus,
     Recovery, Split, StatusReport, Submission, WorkerId,
@@ -34,6 +35,7 @@ use rayfarm_protocol::{
 use tokio::sync::mpsc::UnboundedSender;
 use tokio::sync::oneshot;
 
+pub(crate) use self::film::{FilmSnapshot, JobFilm, film_bytes};
 use crate::durable::{Bundle, Entry, Writer};
 use crate::journal::{JobMeta, Record};
 use crate::scheduler::{JobCounters, Output, Scheduler, Verdict, policy_by_name};
@@ -52,8 +54,9 @@ pub struct Job {
     pub description: Arc<SceneDescription>,
     /// The job's assets, served to workers by hash. Emptied when the job ends.
     pub assets: AssetStore,
-    /// The accumulating image: each bucket's block is merged exactly once.
-    pub film: Film,
+    /// The accumulating image: each bucket's block is merged exactly once. Its tiles are
+    /// allocated as blocks reach them, and a final one is handed to the data dir.
+    pub(crate) film: JobFilm,
     /// Where it stands.
     pub state: JobState,
     /// Why it failed.
@@ -101,6 +104,25 @@ pub struct Job {
     pub times_recovered: Option<JobTimes>,
 }
 
+/// A job's film, nothing merged: a uniform job's tiles cut along its first `buckets`
+/// (each bucket's block then completes its tiles) and final at its `spp`; a staged photon
+/// job's regular, final at its `spp` (its passes' gathers add up to it); an adaptive
+/// job's regular and never final before it ends.
+pub(crate) fn new_film(
+    width: u32,
+    height: u32,
+    spp: u32,
+    adaptive: bool,
+    staged_photons: bool,
+    buckets: &[Bucket],
+) -> JobFilm {
+    match (adaptive, staged_photons) {
+        (false, false) => JobFilm::new(TileGrid::of_buckets(width, height, buckets), Some(spp)),
+        (false, true) => JobFilm::new(TileGrid::regular(width, height), Some(spp)),
+        (true, _) => JobFilm::new(TileGrid::regular(width, height), None),
+    }
+}
+
 /// Milliseconds of Unix time at `t` (0 before 1970).
 pub(crate) fn unix_ms(t: std::time::SystemTime) -> u64 {
     t.duration_since(std::time::UNIX_EPOCH)
@@ -129,7 +151,7 @@ impl Job {
     /// it is then empty, which a job's film is not otherwise (submissions have pixels).
     /// The images on disk remain.
     pub fn film_released(&self) -> bool {
-        self.film.pixels().is_empty()
+        self.film.released()
     }
 
     /// How long it took (or has taken so far).
@@ -146,9 +168,9 @@ impl Job {
         }
     }
 
-    /// Bytes its film holds.
+    /// Bytes its film holds in memory.
     pub fn film_bytes(&self) -> u64 {
-        self.film.pixels().len() as u64 * std::mem::size_of::<rayfarm_core::PixelSums>() as u64
+        self.film.resident_bytes()
     }
 
     /// A job just made (or remade at a restart): queued, no assets, nothing merged,
@@ -159,7 +181,7 @@ impl Job {
         priority: i32,
         split: Split,
         description: SceneDescription,
-        film: Film,
+        film: JobFilm,
         buckets: u32,
         samples_total: u64,
     ) -> Self {
@@ -276,11 +298,24 @@ pub struct State {
     /// How many bytes of finished jobs' films stay in memory ([`FINISHED_FILMS_BYTES`]
     /// unless set otherwise).
     finished_films_bytes: u64,
+    /// How many bytes live jobs may hold: their assets from submission, and from their
+    /// start their film's worst case (every tile in memory at once). A job starts only
+    /// when that fits beside the jobs started before it ([`State::set_memory_budget`]).
+    memory_budget: u64,
+    /// Jobs on disk waiting to start (for memory, or their turn), with the bytes their
+    /// film may take.
+    waiting: Vec<JobId>,
+    /// Films' worst cases of the jobs started and not yet settled.
+    reserved: HashMap<JobId, u64>,
+    /// When the writer checkpoints a job's film.
+    durability: crate::durable::Durability,
+    /// Jobs queued and not yet on disk: nobody has been told of them.
+    unconfirmed: BTreeSet<JobId>,
 }
 
 /// Finished jobs keep their films (for [`crate::server::Master::film`] and `rayfarm
 /// report`'s time map) while these hold no more than this many bytes together, newest
-/// first; older ones are released. A film costs 136 bytes a pixel (a 1080p frame 282 MB),
+/// first; older ones are released. A film costs 144 bytes a pixel (a 1080p frame 299 MB),
 /// so a master that renders frame after frame would otherwise grow without bound. The
 /// default of `finished_films_mib` ([`crate::config`]).
 pub const FINISHED_FILMS_BYTES: u64 = 1 << 30;
@@ -319,6 +354,11 @@ impl State {
             leases: HashMap::new(),
             adopted: HashMap::new(),
             finished_films_bytes: FINISHED_FILMS_BYTES,
+            memory_budget: u64::MAX,
+            waiting: Vec::new(),
+            reserved: HashMap::new(),
+            durability: Default::default(),
+            unconfirmed: BTreeSet::new(),
         }
     }
 
@@ -364,19 +404,42 @@ impl State {
     }
 
     /// Queues a validated submission.
+    ///
+    /// # Panics
+    /// When the submission is refused ([`State::submit_durably`]): for tests that know it
+    /// is not.
     pub fn submit(&mut self, sub: Submission, assets: AssetStore) -> JobId {
-        let id = self.submit_durably(sub, assets).0;
+        let id = self.submit_durably(sub, assets).expect("accepted").0;
         self.schedule(id);
         id
     }
 
-    /// Queues a validated submission; the receiver fires once the job is on disk (at
-    /// once when nothing is kept on disk), and then [`State::schedule`] starts it.
+    /// Why the master accepts no job now: its data dir could not be written (the first
+    /// error, kept until a restart). `None` when it accepts them.
+    pub fn refusing(&self) -> Option<String> {
+        let why = self.writer.as_ref()?.failed()?;
+        Some(format!("cannot write its data dir: {why}"))
+    }
+
+    /// Queues a validated submission, or says why not (the master is [refusing]
+    /// (State::refusing), or the job does not fit its memory budget). The receiver fires
+    /// once the job is on disk (at once when nothing is kept on disk), or with why it
+    /// could not be written; then [`State::schedule`] starts it, or [`State::withdraw`]
+    /// forgets it. Until then it is in no status: its id is known to nobody.
     pub fn submit_durably(
         &mut self,
         sub: Submission,
         assets: AssetStore,
-    ) -> (JobId, oneshot::Receiver<()>) {
+    ) -> Result<(JobId, oneshot::Receiver<Result<(), String>>), String> {
+        if let Some(why) = self.refusing() {
+            return Err(format!("the master accepts no job: it {why}"));
+        }
+        let d = &sub.description;
+        if let Some(why) =
+            self.memory_refusal(d.film.width, d.film.height, assets.total_bytes() as u64)
+        {
+            return Err(why);
+        }
         self.last_job += 1;
         let id = JobId(self.last_job);
         let (tx, rx) = oneshot::channel();
@@ -389,7 +452,7 @@ impl State {
             description: Arc::new(sub.description.clone()),
             assets: assets.clone(),
         };
-        let buckets = self.queue(id, sub, assets, None);
+        let buckets = self.queue(id, sub, assets);
         let planned = self
             .writer
             .is_some()
@@ -434,11 +497,55 @@ impl State {
                 }
             }
             None => {
-                let _ = tx.send(());
+                let _ = tx.send(Ok(()));
             }
         }
+        self.unconfirmed.insert(id);
         self.dispatch();
-        (id, rx)
+        Ok((id, rx))
+    }
+
+    /// What happened that the data dir does not hold, once its writer failed (`None`
+    /// while it has not): per job, the merged blocks it lacks. The workers that rendered
+    /// them keep them until a master acknowledges them.
+    pub fn unwritten(&self) -> Option<String> {
+        let why = self.writer.as_ref()?.failed()?;
+        let synced = self.synced.as_ref()?;
+        let lacking: Vec<String> = self
+            .jobs
+            .iter()
+            .filter(|(_, j)| !j.state.is_final() || j.writing)
+            .filter_map(|(&id, j)| {
+                let merged = j.blocks.len() as u64 + j.buckets_recovered as u64;
+                let on_disk = synced.get(id).0 as u64;
+                (merged > on_disk).then(|| {
+                    format!(
+                        "job {id}: {} of its {merged} merged blocks",
+                        merged - on_disk
+                    )
+                })
+            })
+            .collect();
+        Some(if lacking.is_empty() {
+            format!("nothing merged since its writer stopped ({why})")
+        } else {
+            format!(
+                "{} (its writer stopped: {why}); the workers that rendered them keep them \
+                 for the next master",
+                lacking.join(", ")
+            )
+        })
+    }
+
+    /// Forgets a job that could not be written to the data dir (its submitter hears
+    /// why, and no one else heard of it).
+    pub fn withdraw(&mut self, job: JobId) {
+        if self.unconfirmed.remove(&job) {
+            self.sched.cancel_job(job);
+            self.sched.forget_job(job);
+            self.unscheduled.remove(&job);
+            self.jobs.remove(&job);
+        }
     }
 
     /// The record of a pass just begun, for recovery to resume from: an adaptive job's
@@ -474,15 +581,8 @@ impl State {
     }
 
     /// Makes job `id` of `sub` with its first buckets, for [`State::schedule`] to start
-    /// (unless the submission is refused); returns those buckets. `film`, when given, is
-    /// what the job had merged before a restart.
-    fn queue(
-        &mut self,
-        id: JobId,
-        sub: Submission,
-        assets: AssetStore,
-        film: Option<Film>,
-    ) -> Vec<Bucket> {
+    /// (unless the submission is refused); returns those buckets.
+    fn queue(&mut self, id: JobId, sub: Submission, assets: AssetStore) -> Vec<Bucket> {
         let d = sub.description;
         let (w, h, spp) = (d.film.width, d.film.height, d.sampler.samples_per_pixel);
         // An adaptive job's passes are cut by its plan's tiles (the image's size alone,
@@ -534,6 +634,7 @@ impl State {
         let samples_total = plan
             .as_ref()
             .map_or(w as u64 * h as u64 * spp as u64, |p| p.samples_planned());
+        let film = new_film(w, h, spp, plan.is_some(), photons.is_some(), &buckets);
         self.jobs.insert(
             id,
             Job {
@@ -551,7 +652,7 @@ impl State {
                     sub.priority,
                     mode,
                     d,
-                    film.unwrap_or_else(|| Film::new(w, h)),
+                    film,
                     buckets.len() as u32,
                     samples_total,
                 )
@@ -565,7 +666,7 @@ impl State {
     }
 
     /// Render threads of the workers connected now.
-    fn threads_connected(&self) -> u32 {
+    pub(crate) fn threads_connected(&self) -> u32 {
         self.nodes
             .values()
             .filter(|n| n.outbox.is_some())
@@ -573,18 +674,98 @@ impl State {
             .sum()
     }
 
-    /// Hands a queued job's buckets to the scheduler: the client connection calls it
-    /// once the job is on disk, so nothing renders for a job a crash would forget.
+    /// Lets a queued job start: the client connection calls it once the job is on disk,
+    /// so nothing renders for a job a crash would forget. It starts (its buckets go to
+    /// the scheduler) once its film fits in the memory budget beside the jobs started
+    /// before it; jobs wait in priority order, and none overtakes one that does not fit.
     pub fn schedule(&mut self, job: JobId) {
-        let Some(buckets) = self.unscheduled.remove(&job) else {
-            return;
-        };
-        let Some(j) = self.jobs.get(&job).filter(|j| !j.state.is_final()) else {
-            return;
-        };
-        let now = self.now();
-        self.sched.add_job(job, j.priority, buckets, now);
-        self.dispatch();
+        self.unconfirmed.remove(&job);
+        if self.unscheduled.contains_key(&job) && !self.waiting.contains(&job) {
+            self.waiting.push(job);
+        }
+        self.start_waiting();
+    }
+
+    /// Starts the waiting jobs that fit, highest priority (then oldest) first.
+    fn start_waiting(&mut self) {
+        let jobs = &self.jobs;
+        self.waiting
+            .retain(|id| jobs.get(id).is_some_and(|j| !j.state.is_final()));
+        self.waiting
+            .sort_by_key(|id| (std::cmp::Reverse(self.jobs[id].priority), *id));
+        let mut started = false;
+        while let Some(&job) = self.waiting.first() {
+            let film = self.jobs[&job].film.full_bytes();
+            if self.held_bytes().saturating_add(film) > self.memory_budget
+                && !self.reserved.is_empty()
+            {
+                tracing::debug!(%job, film, held = self.held_bytes(), budget = self.memory_budget,
+                    "job waits for memory");
+                break;
+            }
+            self.waiting.remove(0);
+            let Some(buckets) = self.unscheduled.remove(&job) else {
+                continue;
+            };
+            self.reserved.insert(job, film);
+            let now = self.now();
+            self.sched
+                .add_job(job, self.jobs[&job].priority, buckets, now);
+            started = true;
+        }
+        if started {
+            self.dispatch();
+        }
+    }
+
+    /// Bytes live jobs hold or may hold: their assets, and the started ones' films' worst
+    /// cases.
+    pub fn held_bytes(&self) -> u64 {
+        let assets: u64 = self
+            .jobs
+            .values()
+            .map(|j| j.assets.total_bytes() as u64)
+            .sum();
+        assets.saturating_add(self.reserved.values().sum())
+    }
+
+    /// Why a submission may not be queued for want of memory: it needs more than the
+    /// whole budget, or its assets more than what is left of it now. `None` if it may.
+    pub fn memory_refusal(&self, width: u32, height: u32, asset_bytes: u64) -> Option<String> {
+        let mib = |b: u64| b as f64 / (1 << 20) as f64;
+        let film = film_bytes(width, height);
+        let needs = film.saturating_add(asset_bytes);
+        if needs > self.memory_budget {
+            return Some(format!(
+                "the job needs {:.0} MiB of the master's memory ({width}x{height} film at \
+                 {} bytes a pixel, {:.0} MiB of assets), more than its budget of {:.0} MiB \
+                 (job_memory_mib)",
+                mib(needs),
+                std::mem::size_of::<rayfarm_core::PixelSums>(),
+                mib(asset_bytes),
+                mib(self.memory_budget)
+            ));
+        }
+        let assets: u64 = self
+            .jobs
+            .values()
+            .map(|j| j.assets.total_bytes() as u64)
+            .sum();
+        (assets.saturating_add(asset_bytes) > self.memory_budget).then(|| {
+            format!(
+                "the job's assets ({:.0} MiB) do not fit in the master's memory budget beside \
+                 those of the jobs queued now ({:.0} of {:.0} MiB): submit it once some finish",
+                mib(asset_bytes),
+                mib(assets),
+                mib(self.memory_budget)
+            )
+        })
+    }
+
+    /// Sets the memory budget of live jobs (see [`State::schedule`]).
+    pub fn set_memory_budget(&mut self, bytes: u64) {
+        self.memory_budget = bytes;
+        self.start_waiting();
     }
 
     /// A worker registered; returns its id.
@@ -632,11 +813,36 @@ impl State {
         self.dispatch();
     }
 
-    /// Expires leases; called a few times per heartbeat interval.
+    /// Expires leases, and compacts the journal when the writer asks; called a few times
+    /// per heartbeat interval.
     pub fn tick(&mut self) {
         let now = self.now();
         self.sched.tick(now);
         self.dispatch();
+        if self
+            .writer
+            .as_ref()
+            .is_some_and(Writer::take_compaction_request)
+        {
+            self.compact();
+        }
+    }
+
+    /// Checkpoints every job the data dir still holds, then has the journal rewritten down
+    /// to its job records.
+    fn compact(&mut self) {
+        let live: Vec<JobId> = self
+            .jobs
+            .iter()
+            .filter(|(_, j)| !j.state.is_final() || j.writing)
+            .map(|(&id, _)| id)
+            .collect();
+        for job in live {
+            self.checkpoint(job);
+        }
+        if let Some(w) = &self.writer {
+            w.send(Entry::Compact);
+        }
     }
 
     /// Handles one message from worker `id`.
@@ -852,6 +1058,10 @@ impl State {
         j.error = error.clone();
         j.finished = Some(Instant::now());
         j.assets = AssetStore::default();
+        if j.film.snapshot().on_disk.contains(&true) && !j.writing {
+            // Its final tiles go with its files.
+            j.film.release();
+        }
         self.journal(Record::JobEnded { job, state, error });
         self.sched.cancel_job(job);
         self.drop_job_on_workers(job);
@@ -881,7 +1091,9 @@ impl State {
         self.adopted.retain(|k, _| k.0 != job);
         self.declined.remove(&job);
         self.unscheduled.remove(&job);
+        self.reserved.remove(&job);
         self.release_films();
+        self.start_waiting();
     }
 
     /// Releases finished jobs' films, oldest first, until the rest fit the budget.
@@ -897,7 +1109,7 @@ impl State {
         for (_, id, bytes) in held {
             kept = kept.saturating_add(bytes);
             if kept > self.finished_films_bytes {
-                self.jobs.get_mut(&id).expect("listed above").film = Film::new(0, 0);
+                self.jobs.get_mut(&id).expect("listed above").film.release();
             }
         }
     }
@@ -918,15 +1130,25 @@ impl State {
     }
 
     /// Marks a job whose images were written (or failed to be).
-    pub fn images_written(&mut self, job: JobId, result: Result<(), String>) {
+    pub fn images_written(&mut self, job: JobId, result: Result<crate::output::Written, String>) {
         if let Some(j) = self.jobs.get_mut(&job) {
             let written = j.writing;
             j.writing = false;
             match result {
-                Ok(()) => j.state = JobState::Done,
+                Ok(w) => {
+                    j.state = JobState::Done;
+                    j.estimated_error.get_or_insert(w.estimate);
+                    // Its tiles in the data dir go with its files: what is kept of the
+                    // film is the copy the writing made, within the finished budget.
+                    match w.film {
+                        Some(f) => j.film = JobFilm::kept(&f),
+                        None => j.film.release(),
+                    }
+                }
                 Err(e) => {
                     j.state = JobState::Failed;
                     j.error = Some(format!("writing the image: {e}"));
+                    j.film.release();
                 }
             }
             let (state, error) = (j.state, j.error.clone());
@@ -1034,10 +1256,10 @@ impl State {
                                 max_map_bytes = f.max_map_bytes, "photon figures");
                         }
                         j.finished = Some(Instant::now());
-                        j.estimated_error = Some(rayfarm_core::adaptive::image_estimate(
-                            &j.film,
-                            j.adaptive.as_ref(),
-                        ));
+                        // `image_estimate`'s rule: the plan's, else the pixel variance's,
+                        // which the images' writing reads out of the film (it need not
+                        // be in memory).
+                        j.estimated_error = j.adaptive.as_ref().and_then(Plan::estimate);
                         j.writing = true;
                         j.assets = AssetStore::default();
                         self.to_write.push(job);
@@ -1060,7 +1282,7 @@ impl State {
         let Some(plan) = j.adaptive.as_mut() else {
             return false;
         };
-        let pass = match plan.next_pass(&j.film) {
+        let pass = match plan.next_pass(j.film.held()) {
             Ok(pass) if !pass.is_empty() => pass,
             Ok(_) => return false,
             Err(e) => {
@@ -1107,22 +1329,30 @@ impl State {
     }
 
     /// What `rayfarm report` draws for `job`, or `None` if unknown.
-    pub fn report(&self, job: JobId) -> Option<rayfarm_protocol::JobReport> {
+    /// Its time map (`time_s`) is left empty: it is read out of the film the snapshot
+    /// gives (`None` once the film is released) outside the lock
+    /// ([`crate::output::time_map`]).
+    pub(crate) fn report(
+        &self,
+        job: JobId,
+    ) -> Option<(rayfarm_protocol::JobReport, Option<FilmSnapshot>)> {
         let j = self.jobs.get(&job)?;
         let status = self.status();
         let line = status.jobs.into_iter().find(|s| s.id == job)?;
-        Some(rayfarm_protocol::JobReport {
+        let report = rayfarm_protocol::JobReport {
             job: line,
             nodes: status.nodes,
             blocks: j.blocks.clone(),
-            // Empty once the film is released.
-            time_s: j
-                .film
-                .pixels()
-                .iter()
-                .map(|p| (p.time_ns as f64 * 1e-9) as f32)
-                .collect(),
-        })
+            time_s: Vec::new(),
+        };
+        Some((report, (!j.film.released()).then(|| j.film.snapshot())))
+    }
+
+    /// What to read job `job`'s film out from, outside the lock; `None` for an unknown
+    /// job or a released film.
+    pub(crate) fn film_snapshot(&self, job: JobId) -> Option<FilmSnapshot> {
+        let j = self.jobs.get(&job)?;
+        (!j.film.released()).then(|| j.film.snapshot())
     }
 
     /// The status report.
@@ -1130,6 +1360,7 @@ impl State {
         let jobs = self
             .jobs
             .iter()
+            .filter(|(id, _)| !self.unconfirmed.contains(id))
             .map(|(&id, j)| {
                 let c = self.counters(id).map(|c| c.0).unwrap_or_default();
                 // Progress is what is on disk: a merge shows once it would survive a crash.
@@ -1214,6 +1445,10 @@ impl State {
                 }
             })
             .collect();
-        StatusReport { jobs, nodes }
+        StatusReport {
+            jobs,
+            nodes,
+            refusing: self.refusing(),
+        }
     }
 }

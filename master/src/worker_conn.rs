@@ -31,6 +31,9 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
         tokio::select! {
             msg = conn.next() => match msg {
                 Some(Ok(m)) => {
+                    if matches!(m, WorkerToMaster::BlockDone { .. }) {
+                        writer_caught_up(&shared).await;
+                    }
                     let reply = match &m {
                         WorkerToMaster::BlockDone { lease, block, .. } => match check_block(block) {
                             Ok(()) => None,
@@ -67,4 +70,19 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
     shared.lock().worker_lost(id);
     tracing::info!(worker = %id, "worker left");
     result
+}
+
+/// Sums the data dir's writer may have queued before a worker's next block is taken:
+/// past it, the connection reads no more until the disk catches up (the worker holds
+/// its blocks meanwhile), so a slow disk costs the master a bounded amount of memory.
+const WRITER_BACKLOG_BYTES: u64 = 512 << 20;
+
+/// Waits while the writer's backlog is over [`WRITER_BACKLOG_BYTES`].
+async fn writer_caught_up(shared: &Shared) {
+    let Some(writer) = shared.lock().writer() else {
+        return;
+    };
+    while writer.backlog_bytes() > WRITER_BACKLOG_BYTES && writer.failed().is_none() {
+        tokio::time::sleep(std::time::Duration::from_millis(5)).await;
+    }
 }

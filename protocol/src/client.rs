@@ -44,10 +44,16 @@ pub enum ClientToMaster {
         /// The job.
         job: JobId,
     },
-    /// `rayfarm fetch` (and `submit --wait` at the end): answered by `Image` or `Error`.
+    /// `rayfarm fetch` (and `submit --wait` at the end): one part of a finished job's
+    /// image file, from `offset`. Answered by `ImagePart` or `Error`; the client asks
+    /// again from where the part ended until it has the file's `total`.
     Fetch {
         /// The job.
         job: JobId,
+        /// Which of its files.
+        file: ImageKind,
+        /// Where to start, in bytes.
+        offset: u64,
     },
     /// `rayfarm report`: who rendered what, and where the time went. Answered by
     /// `Report` or `Error`.
@@ -56,6 +62,19 @@ pub enum ClientToMaster {
         job: JobId,
     },
 }
+
+/// A finished job's image files.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ImageKind {
+    /// `JOB.exr`: the film's values, variance, samples and times.
+    Exr,
+    /// `JOB.png`: the sRGB preview.
+    Png,
+}
+
+/// Most bytes of an image file one `ImagePart` carries: an 8K EXR (about a gigabyte)
+/// comes in parts, so that neither side ever holds it whole.
+pub const FETCH_PART_BYTES: u64 = 8 << 20;
 
 /// One merged bucket: which node rendered it, in how long.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -98,14 +117,19 @@ pub enum MasterToClient {
         /// Its state after the request.
         state: JobState,
     },
-    /// A finished job's image files, as written to the master's data dir.
-    Image {
+    /// Part of a finished job's image file, as written to the master's data dir: at most
+    /// [`FETCH_PART_BYTES`] from the asked offset (none past the end).
+    ImagePart {
         /// The job.
         job: JobId,
-        /// `JOB.exr`'s bytes.
-        exr: Vec<u8>,
-        /// `JOB.png`'s bytes.
-        png: Vec<u8>,
+        /// Which file.
+        file: ImageKind,
+        /// The file's size.
+        total: u64,
+        /// Where these bytes start.
+        offset: u64,
+        /// The bytes.
+        bytes: Vec<u8>,
     },
     /// Answer to `Report`.
     Report(Box<JobReport>),
@@ -306,4 +330,6 @@ pub struct StatusReport {
     pub jobs: Vec<JobStatus>,
     /// Every node that registered since the master started, by id.
     pub nodes: Vec<NodeStatus>,
+    /// Why the master accepts no job (it cannot write its data dir); `None` when it does.
+    pub refusing: Option<String>,
 }

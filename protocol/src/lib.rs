@@ -33,8 +33,8 @@ pub mod worker;
 
 pub use auth::{Key, KeyError};
 pub use client::{
-    BlockRecord, ClientToMaster, JobReport, JobState, JobStatus, MasterToClient, NodeState,
-    NodeStatus, PhotonProgress, Recovery, StatusReport, Submission,
+    BlockRecord, ClientToMaster, FETCH_PART_BYTES, ImageKind, JobReport, JobState, JobStatus,
+    MasterToClient, NodeState, NodeStatus, PhotonProgress, Recovery, StatusReport, Submission,
 };
 pub use frame::{DEFAULT_MAX_FRAME, FrameCodec, FrameError, HEADER_LEN};
 pub use handshake::{

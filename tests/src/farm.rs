@@ -176,18 +176,12 @@ pub async fn wait_status(
 /// Fetches a done job's EXR into `dir`; returns its path.
 pub async fn fetch_exr(addr: &str, job: JobId, dir: &Path) -> PathBuf {
     let mut c = crate::client(addr).await;
-    match c
-        .request(ClientToMaster::Fetch { job })
+    let path = dir.join(format!("fetched-{job}.exr"));
+    let mut file = std::fs::File::create(&path).unwrap();
+    c.fetch(job, rayfarm_protocol::ImageKind::Exr, &mut file)
         .await
-        .expect("fetch")
-    {
-        MasterToClient::Image { exr, .. } => {
-            let path = dir.join(format!("fetched-{job}.exr"));
-            std::fs::write(&path, exr).unwrap();
-            path
-        }
-        other => panic!("fetch refused: {other:?}"),
-    }
+        .unwrap_or_else(|e| panic!("fetch refused: {e}"));
+    path
 }
 
 /// The channels of a job's EXR that depend only on the film's sums (render times aside).
@@ -206,7 +200,7 @@ const IMAGE_CHANNELS: [&str; 7] = [
 pub fn assert_exr_is_film(exr: &Path, film: &Film) {
     let dir = tempfile::tempdir().unwrap();
     let (want, png) = (dir.path().join("want.exr"), dir.path().join("want.png"));
-    rayfarm_master::output::write(&want, &png, film, vec![], None).unwrap();
+    rayfarm_master::output::write(&want, &png, &mut &*film, vec![], None, false).unwrap();
     for ch in IMAGE_CHANNELS {
         let (w1, h1, a) = rayfarm_core::image::read_exr_channel(exr, ch).unwrap();
         let (w2, h2, b) = rayfarm_core::image::read_exr_channel(&want, ch).unwrap();

@@ -473,8 +473,12 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
     };
     m.wait_done(job).await;
     m.assert_exactly_once(job);
-    let image = c.request(ClientToMaster::Fetch { job }).await.unwrap();
-    assert!(matches!(image, MasterToClient::Image { .. }), "{image:?}");
+    let mut exr = Vec::new();
+    let size = c
+        .fetch(job, rayfarm_protocol::ImageKind::Exr, &mut exr)
+        .await
+        .unwrap();
+    assert!(size > 0 && exr.len() as u64 == size && exr.starts_with(&[0x76, 0x2f, 0x31, 0x01]));
     w.drain().await.unwrap();
     m.stop().await;
 }

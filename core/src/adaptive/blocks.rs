@@ -16,7 +16,7 @@
 //!
 //! Pure arithmetic on films; it decides nothing.
 
-use crate::film::{Film, Rect, from_fixed};
+use crate::film::{FilmRead, Rect, from_fixed};
 use crate::metrics::EPS;
 
 /// Each pixel's mean and filter weight at one pass boundary of one tile.
@@ -31,7 +31,7 @@ pub(super) struct Snapshot {
 
 impl Snapshot {
     /// The tile `rect` of `film`, which holds `spp` samples per pixel there.
-    pub(super) fn take(film: &Film, rect: Rect, spp: u32) -> Self {
+    pub(super) fn take<F: FilmRead + ?Sized>(film: &F, rect: Rect, spp: u32) -> Self {
         let pixels = pixels(film, rect)
             .map(|p| {
                 let v = p.value();
@@ -49,7 +49,12 @@ impl Snapshot {
     /// Estimated relative MSE of the tile's pixels at `spp` samples (`film` now), from
     /// the two blocks `[0, n₀)` and `[n₀, spp)`; `None` when `spp` is not past the
     /// snapshot's or a pixel's second block has no weight (its samples were NaN).
-    pub(super) fn rel_mse(&self, film: &Film, rect: Rect, spp: u32) -> Option<f64> {
+    pub(super) fn rel_mse<F: FilmRead + ?Sized>(
+        &self,
+        film: &F,
+        rect: Rect,
+        spp: u32,
+    ) -> Option<f64> {
         if spp <= self.spp || self.pixels.len() as u64 != rect.area() {
             return None;
         }
@@ -73,14 +78,17 @@ impl Snapshot {
 }
 
 /// The pixels of `rect`, row-major.
-fn pixels(film: &Film, rect: Rect) -> impl Iterator<Item = &crate::film::PixelSums> {
+fn pixels<F: FilmRead + ?Sized>(
+    film: &F,
+    rect: Rect,
+) -> impl Iterator<Item = &crate::film::PixelSums> {
     (rect.y0..rect.y1).flat_map(move |y| (rect.x0..rect.x1).map(move |x| film.pixel(x, y)))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::film::{Bucket, SampleRange};
+    use crate::film::{Bucket, Film, SampleRange};
 
     /// The planner tests' synthetic renderer, noise `noise` everywhere in `rect`.
     fn add(film: &mut Film, rect: Rect, samples: SampleRange, noise: f32) {

@@ -36,7 +36,7 @@ mod blocks;
 use blocks::Snapshot;
 
 use crate::estimate::{ErrorEstimate, Z_95, estimate};
-use crate::film::{Bucket, Film, Rect, SampleRange};
+use crate::film::{Bucket, Film, FilmRead, Rect, SampleRange};
 
 /// Samples per pixel of the first pass: enough for a per-pixel variance estimate that
 /// is not dominated by its own noise (the estimate's relative spread is about
@@ -220,7 +220,7 @@ pub fn tile_target(target: f64, u: Option<f64>, u_q: Option<f64>) -> f64 {
 
 /// Rays per sample over the pixels of `r` (1 when the film counts none: every sample
 /// costs the same).
-fn rays_per_sample(film: &Film, r: Rect) -> f64 {
+fn rays_per_sample<F: FilmRead + ?Sized>(film: &F, r: Rect) -> f64 {
     let (mut rays, mut samples) = (0u64, 0u64);
     for y in r.y0..r.y1 {
         for x in r.x0..r.x1 {
@@ -317,7 +317,10 @@ impl Plan {
     /// ([`tile_target`], from every tile's latest variance) (converged) or when it has
     /// `max_spp` (capped). A tile with a pixel of fewer than two samples (its samples
     /// were NaN) has no estimate and grows by [`MAX_GROWTH`].
-    pub fn next_pass(&mut self, film: &Film) -> Result<Vec<Bucket>, AdaptiveError> {
+    pub fn next_pass<F: FilmRead + ?Sized>(
+        &mut self,
+        film: &F,
+    ) -> Result<Vec<Bucket>, AdaptiveError> {
         if (film.width(), film.height()) != (self.width, self.height) {
             return Err(AdaptiveError::FilmSize {
                 got: (film.width(), film.height()),

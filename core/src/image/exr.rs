@@ -16,16 +16,17 @@
 use std::collections::HashSet;
 use std::path::Path;
 
-use exr::meta::header::standard_names;
+use exr::block::writer::ChunksWriter as _;
+use exr::block::{BlockIndex, UncompressedBlock};
+use exr::meta::BlockDescription;
+use exr::meta::attribute::{ChannelDescription, IntegerBounds, SampleType};
+use exr::meta::header::{Header, ImageAttributes, standard_names};
 use exr::prelude::traits::*;
-use exr::prelude::{
-    AnyChannel, AnyChannels, AttributeValue, Encoding, FlatSamples, Image, Layer, LayerAttributes,
-    SmallVec, Text,
-};
+use exr::prelude::{AttributeValue, Encoding, LayerAttributes, SmallVec, Text};
 
-use super::{ImageError, RgbImage};
+use super::{FilmRows, ImageError, RgbImage};
 use crate::estimate::ErrorEstimate;
-use crate::film::Film;
+use crate::film::{Film, PixelSums};
 
 /// Text attributes written into the EXR header beside the pixels.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -86,55 +87,128 @@ pub fn attribute<T: std::str::FromStr>(attributes: &[(String, String)], name: &s
 
 /// Writes `film` to `path` as described in the module documentation.
 pub fn write_exr(path: &Path, film: &Film, meta: &ExrMeta) -> Result<(), ImageError> {
+    write_exr_rows(path, &mut &*film, meta)
+}
+
+/// The channels, in the order the file stores them (sorted by name, as OpenEXR wants).
+const CHANNELS: [&str; 9] = [
+    "A",
+    "B",
+    "G",
+    "R",
+    "spp",
+    "time",
+    "variance.B",
+    "variance.G",
+    "variance.R",
+];
+
+/// Writes the film `rows` reads to `path`, as [`write_exr`]: one scanline block (16
+/// rows, ZIP) read, laid out and compressed at a time, so that only a few blocks are
+/// ever in memory, whatever the image's size.
+pub fn write_exr_rows(
+    path: &Path,
+    rows: &mut dyn FilmRows,
+    meta: &ExrMeta,
+) -> Result<(), ImageError> {
+    let exr_err = |source| ImageError::Exr {
+        path: path.to_owned(),
+        source,
+    };
+    let size = (rows.width() as usize, rows.height() as usize);
     let attributes = LayerAttributes {
         other: text_attributes(path, meta)?,
         ..LayerAttributes::default()
     };
-
-    let n = film.pixels().len();
-    // Order of `planes`: R G B A variance.R variance.G variance.B spp time.
-    let mut planes: [Vec<f32>; 9] = std::array::from_fn(|_| Vec::with_capacity(n));
-    for p in film.pixels() {
-        let (value, variance) = (p.value(), p.variance());
-        for c in 0..3 {
-            planes[c].push(value[c] as f32);
-            planes[4 + c].push(variance[c] as f32);
-        }
-        planes[3].push(if p.samples > 0 { 1.0 } else { 0.0 });
-        planes[7].push(p.samples as f32);
-        planes[8].push((p.time_ns as f64 * 1e-9) as f32);
-    }
-    let names = [
-        "R",
-        "G",
-        "B",
-        "A",
-        "variance.R",
-        "variance.G",
-        "variance.B",
-        "spp",
-        "time",
-    ];
-    let channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = names
-        .into_iter()
-        .zip(planes)
-        .map(|(name, plane)| AnyChannel::new(name, FlatSamples::F32(plane)))
+    let channels = CHANNELS
+        .iter()
+        .map(|&n| ChannelDescription::named(n, SampleType::F32))
         .collect();
-
-    let size = (film.width() as usize, film.height() as usize);
-    let layer = Layer::new(
-        size,
-        attributes,
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(channels),
+    let encoding = Encoding::SMALL_LOSSLESS;
+    let header = Header::new(Text::default(), size, channels)
+        .with_encoding(
+            encoding.compression,
+            BlockDescription::ScanLines,
+            encoding.line_order,
+        )
+        .with_attributes(attributes)
+        .with_shared_attributes(ImageAttributes::new(IntegerBounds::new((0, 0), size)));
+    let file = std::fs::File::create(path).map_err(|source| ImageError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    // A row source's I/O error, kept to report it as itself rather than as the EXR
+    // library's.
+    let mut source_error = None;
+    let result = exr::block::write(
+        std::io::BufWriter::new(file),
+        SmallVec::from_vec(vec![header]),
+        true,
+        |meta, chunks| {
+            let blocks: Vec<(usize, BlockIndex)> =
+                exr::block::enumerate_ordered_header_block_indices(&meta.headers).collect();
+            let mut band = Vec::new();
+            let mut put = |index: BlockIndex| -> exr::error::Result<UncompressedBlock> {
+                let (y0, lines) = (index.pixel_position.y(), index.pixel_size.y());
+                rows.read_rows(y0 as u32, (y0 + lines) as u32, &mut band)
+                    .map_err(|e| {
+                        let what =
+                            exr::error::Error::Io(std::io::Error::new(e.kind(), e.to_string()));
+                        source_error = Some(e);
+                        what
+                    })?;
+                Ok(UncompressedBlock {
+                    index,
+                    data: block_bytes(&band, size.0),
+                })
+            };
+            match chunks.parallel_blocks_compressor(&meta) {
+                Some(mut c) => {
+                    for (i, index) in blocks {
+                        c.add_block_to_compression_queue(i, put(index)?)?;
+                    }
+                }
+                None => {
+                    let mut c = chunks.sequential_blocks_compressor(&meta);
+                    for (i, index) in blocks {
+                        c.compress_block(i, put(index)?)?;
+                    }
+                }
+            }
+            Ok(())
+        },
     );
-    Image::from_layer(layer)
-        .write()
-        .to_file(path)
-        .map_err(|source| ImageError::Exr {
+    match (result, source_error) {
+        (Ok(()), _) => Ok(()),
+        (Err(_), Some(source)) => Err(ImageError::Io {
             path: path.to_owned(),
             source,
-        })
+        }),
+        (Err(e), None) => Err(exr_err(e)),
+    }
+}
+
+/// A scanline block's bytes as OpenEXR lays them out uncompressed: for each row, each
+/// channel's `width` values in turn (native-endian f32; the library orders the bytes).
+fn block_bytes(pixels: &[PixelSums], width: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(pixels.len() * CHANNELS.len() * 4);
+    let mut put = |v: f32| out.extend_from_slice(&v.to_ne_bytes());
+    for row in pixels.chunks(width) {
+        let resolved: Vec<([f64; 3], [f64; 3])> =
+            row.iter().map(|p| (p.value(), p.variance())).collect();
+        row.iter()
+            .for_each(|p| put(if p.samples > 0 { 1.0 } else { 0.0 }));
+        for c in [2, 1, 0] {
+            resolved.iter().for_each(|(v, _)| put(v[c] as f32));
+        }
+        row.iter().for_each(|p| put(p.samples as f32));
+        row.iter()
+            .for_each(|p| put((p.time_ns as f64 * 1e-9) as f32));
+        for c in [2, 1, 0] {
+            resolved.iter().for_each(|(_, var)| put(var[c] as f32));
+        }
+    }
+    out
 }
 
 /// Checks `meta` and turns it into EXR text attributes.
@@ -271,6 +345,140 @@ pub fn read_exr_channel(path: &Path, channel: &str) -> Result<(u32, u32, Vec<f32
 mod tests {
     use super::*;
     use crate::film::{Bucket, PixelBlock, Rect, SampleRange};
+    use exr::prelude::{AnyChannel, AnyChannels, FlatSamples, Image, Layer, read};
+
+    /// The image as the EXR library's whole-image writer makes it (how rayfarm wrote
+    /// it before it wrote a block at a time): the reference for the streaming writer.
+    fn write_whole(path: &Path, film: &Film, meta: &ExrMeta) {
+        let n = film.pixels().len();
+        // Order of `planes`: R G B A variance.R variance.G variance.B spp time.
+        let mut planes: [Vec<f32>; 9] = std::array::from_fn(|_| Vec::with_capacity(n));
+        for p in film.pixels() {
+            let (value, variance) = (p.value(), p.variance());
+            for c in 0..3 {
+                planes[c].push(value[c] as f32);
+                planes[4 + c].push(variance[c] as f32);
+            }
+            planes[3].push(if p.samples > 0 { 1.0 } else { 0.0 });
+            planes[7].push(p.samples as f32);
+            planes[8].push((p.time_ns as f64 * 1e-9) as f32);
+        }
+        let names = [
+            "R",
+            "G",
+            "B",
+            "A",
+            "variance.R",
+            "variance.G",
+            "variance.B",
+            "spp",
+            "time",
+        ];
+        let channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = names
+            .into_iter()
+            .zip(planes)
+            .map(|(name, plane)| AnyChannel::new(name, FlatSamples::F32(plane)))
+            .collect();
+        let attributes = LayerAttributes {
+            other: text_attributes(path, meta).unwrap(),
+            ..LayerAttributes::default()
+        };
+        let size = (film.width() as usize, film.height() as usize);
+        let layer = Layer::new(
+            size,
+            attributes,
+            Encoding::SMALL_LOSSLESS,
+            AnyChannels::sort(channels),
+        );
+        Image::from_layer(layer).write().to_file(path).unwrap();
+    }
+
+    #[test]
+    fn the_streaming_writer_writes_the_whole_image_writers_bytes() {
+        // 37 × 41: three 16-row blocks, the last a short one; values of every kind.
+        let (w, h) = (37, 41);
+        let mut block = PixelBlock::new(Bucket {
+            rect: Rect::full(w, h),
+            samples: SampleRange::all(4),
+        });
+        for y in 0..h {
+            for x in 0..w {
+                let p = block.pixel_mut(x, y);
+                for s in 0..(x + 2 * y) % 5 {
+                    let v = ((x * 7 + y * 3 + s * 11) % 23) as f32 / 3.0;
+                    p.add_sample([v, 0.1 * v, 1.0 / (v + 1.0)], 0.75);
+                }
+                p.time_ns = 1_000 * x as u64 + 7 * y as u64;
+            }
+        }
+        let mut film = Film::new(w, h);
+        film.merge(&block).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.exr"), dir.path().join("b.exr"));
+        write_whole(&a, &film, &meta());
+        write_exr(&b, &film, &meta()).unwrap();
+        // The header's attributes come out of a hash map, in its order: compare what
+        // the files say, channel by channel and bit for bit, and their sizes.
+        let read_all = |p: &Path| {
+            read()
+                .no_deep_data()
+                .largest_resolution_level()
+                .all_channels()
+                .first_valid_layer()
+                .all_attributes()
+                .from_file(p)
+                .unwrap()
+        };
+        let (ia, ib) = (read_all(&a), read_all(&b));
+        assert_eq!(ia.attributes, ib.attributes);
+        assert_eq!(ia.layer_data.attributes, ib.layer_data.attributes);
+        assert_eq!(ia.layer_data.encoding, ib.layer_data.encoding);
+        let channels = |i: &exr::prelude::Image<exr::prelude::Layer<AnyChannels<FlatSamples>>>| {
+            i.layer_data
+                .channel_data
+                .list
+                .iter()
+                .map(|c| {
+                    let bits: Vec<u32> = c.sample_data.values_as_f32().map(f32::to_bits).collect();
+                    (c.name.to_string(), c.quantize_linearly, bits)
+                })
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(channels(&ia), channels(&ib));
+        assert_eq!(channels(&ib).len(), 9);
+        let size = |p: &Path| std::fs::metadata(p).unwrap().len();
+        assert_eq!(size(&a), size(&b));
+    }
+
+    /// A source whose second band fails: the error is the source's, naming the file.
+    struct Failing;
+
+    impl FilmRows for Failing {
+        fn width(&self) -> u32 {
+            4
+        }
+        fn height(&self) -> u32 {
+            40
+        }
+        fn read_rows(&mut self, y0: u32, y1: u32, out: &mut Vec<PixelSums>) -> std::io::Result<()> {
+            if y0 > 0 {
+                return Err(std::io::Error::other("tile 7 is gone"));
+            }
+            out.clear();
+            out.resize(4 * (y1 - y0) as usize, PixelSums::ZERO);
+            Ok(())
+        }
+    }
+
+    #[test]
+    fn a_row_source_that_fails_fails_the_write_with_its_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("x.exr");
+        let e = write_exr_rows(&path, &mut Failing, &meta())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("x.exr") && e.contains("tile 7 is gone"), "{e}");
+    }
 
     /// A 4×3 film: pixel (3, 2) gets no samples, the rest 1 + (x + y) % 3 samples
     /// of awkward values, and a known time.

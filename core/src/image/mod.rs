@@ -8,6 +8,9 @@
 //!
 //! - [`write_exr`] / [`ExrMeta`]: RGBA + `variance.{R,G,B}`, `spp`, `time` channels, text attributes.
 //! - [`write_png`]: clamped sRGB 8-bit preview.
+//! - [`FilmRows`]: a film read a band of rows at a time, which both writers take
+//!   ([`write_exr_rows`], [`write_png_rows`]): an image larger than memory is written
+//!   without ever being whole in it.
 //! - [`read_exr_rgb`]: the first RGB(A) layer of any EXR as linear f32.
 //! - [`read_exr_channel`]: one named channel (`time`, `spp`) as f32.
 //! - [`read_exr_attributes`]: the text attributes (e.g. `rayfarm.estimated_rel_mse`).
@@ -19,14 +22,46 @@ use std::path::PathBuf;
 
 use thiserror::Error;
 
-use crate::film::Film;
+use crate::film::{Film, PixelSums};
 
 pub use self::exr::{
     ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta, attribute,
     estimate_from_attributes, read_exr_attributes, read_exr_channel, read_exr_rgb,
-    read_exr_rgb_from, write_exr,
+    read_exr_rgb_from, write_exr, write_exr_rows,
 };
-pub use self::png::{write_png, write_png_rgb8};
+pub use self::png::{write_png, write_png_rgb8, write_png_rows};
+
+/// A film read in bands of rows, top to bottom: what the image writers take, so that a
+/// film held in tiles on disk is written without being assembled in memory.
+pub trait FilmRows {
+    /// Width in pixels.
+    fn width(&self) -> u32;
+    /// Height in pixels.
+    fn height(&self) -> u32;
+    /// Rows `[y0, y1)`, row-major, into `out` (replacing what it held). Writers ask for
+    /// consecutive bands, top to bottom, each at most [`MAX_BAND_ROWS`] rows.
+    fn read_rows(&mut self, y0: u32, y1: u32, out: &mut Vec<PixelSums>) -> std::io::Result<()>;
+}
+
+/// The most rows a writer asks [`FilmRows::read_rows`] for at once.
+pub const MAX_BAND_ROWS: u32 = 16;
+
+impl FilmRows for &Film {
+    fn width(&self) -> u32 {
+        Film::width(self)
+    }
+
+    fn height(&self) -> u32 {
+        Film::height(self)
+    }
+
+    fn read_rows(&mut self, y0: u32, y1: u32, out: &mut Vec<PixelSums>) -> std::io::Result<()> {
+        let w = Film::width(self) as usize;
+        out.clear();
+        out.extend_from_slice(&self.pixels()[y0 as usize * w..y1 as usize * w]);
+        Ok(())
+    }
+}
 
 /// Why an image could not be written, read or resampled.
 #[derive(Debug, Error)]

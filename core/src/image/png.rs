@@ -1,10 +1,10 @@
 //! The PNG preview: a [`Film`]'s resolved values as clamped 8-bit sRGB.
 
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Write as _};
 use std::path::Path;
 
-use super::{ImageError, RgbImage};
+use super::{FilmRows, ImageError, MAX_BAND_ROWS};
 use crate::film::Film;
 
 /// Writes an 8-bit RGB PNG of `film` for eyeballing, not for measuring.
@@ -14,12 +14,55 @@ use crate::film::Film;
 /// 0.0031308, else `1.055·v^(1/2.4) − 0.055`) and quantised as `⌊255·s + 0.5⌋`.
 /// The file carries an sRGB chunk. Linear 0.5 becomes 188.
 pub fn write_png(path: &Path, film: &Film) -> Result<(), ImageError> {
-    let bytes: Vec<u8> = RgbImage::from_film(film)
-        .data
-        .iter()
-        .flat_map(|p| p.map(srgb_byte))
-        .collect();
-    write_png_rgb8(path, film.width(), film.height(), &bytes)
+    write_png_rows(path, &mut &*film)
+}
+
+/// Writes the film `rows` reads as [`write_png`] does, a band of rows at a time.
+pub fn write_png_rows(path: &Path, rows: &mut dyn FilmRows) -> Result<(), ImageError> {
+    let (width, height) = (rows.width(), rows.height());
+    let png_err = |source| ImageError::Png {
+        path: path.to_owned(),
+        source,
+    };
+    let io_err = |source| ImageError::Io {
+        path: path.to_owned(),
+        source,
+    };
+    let mut writer = encoder(path, width, height)?
+        .write_header()
+        .map_err(png_err)?;
+    let mut stream = writer.stream_writer().map_err(png_err)?;
+    let mut band = Vec::new();
+    let mut bytes = Vec::new();
+    for y0 in (0..height).step_by(MAX_BAND_ROWS as usize) {
+        let y1 = (y0 + MAX_BAND_ROWS).min(height);
+        rows.read_rows(y0, y1, &mut band).map_err(io_err)?;
+        bytes.clear();
+        bytes.extend(
+            band.iter()
+                .flat_map(|p| p.value().map(|v| srgb_byte(v as f32))),
+        );
+        stream.write_all(&bytes).map_err(io_err)?;
+    }
+    stream.finish().map_err(png_err)?;
+    writer.finish().map_err(png_err)
+}
+
+/// An 8-bit sRGB RGB encoder writing `path`.
+fn encoder(
+    path: &Path,
+    width: u32,
+    height: u32,
+) -> Result<png::Encoder<'static, BufWriter<File>>, ImageError> {
+    let file = File::create(path).map_err(|source| ImageError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    let mut encoder = png::Encoder::new(BufWriter::new(file), width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+    Ok(encoder)
 }
 
 /// Writes 8-bit sRGB bytes (`3 × width × height`, row-major) as a PNG: for charts and
@@ -30,19 +73,13 @@ pub fn write_png_rgb8(
     height: u32,
     bytes: &[u8],
 ) -> Result<(), ImageError> {
-    let file = File::create(path).map_err(|source| ImageError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
     let png_err = |source| ImageError::Png {
         path: path.to_owned(),
         source,
     };
-    let mut encoder = png::Encoder::new(BufWriter::new(file), width, height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-    let mut writer = encoder.write_header().map_err(png_err)?;
+    let mut writer = encoder(path, width, height)?
+        .write_header()
+        .map_err(png_err)?;
     writer.write_image_data(bytes).map_err(png_err)?;
     writer.finish().map_err(png_err)
 }

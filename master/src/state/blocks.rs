@@ -8,6 +8,7 @@ use rayfarm_core::PixelBlock;
 use rayfarm_protocol::{JobId, LeaseId, WorkerId};
 
 use super::{Reply, State};
+use crate::durable::Entry;
 use crate::journal::Record;
 use crate::scheduler::{BucketState, Verdict};
 
@@ -163,7 +164,8 @@ impl State {
             .get_mut(&job)
             .expect("scheduler knows only our jobs");
         // The lease's bucket lies inside the film by construction.
-        j.film
+        let finals = j
+            .film
             .merge(&block)
             .map_err(|e| format!("block for lease {lease}: {e}"))?;
         let samples = block.bucket.sample_count();
@@ -191,6 +193,58 @@ impl State {
             lease,
             block,
         });
+        self.keep_tiles(job, &finals);
         Ok(())
     }
+
+    /// After a merge into `job`'s film (journalled first, so that what is sent here is
+    /// as of that record): hands the writer the tiles the merge made final, and lets go
+    /// of them; and every `checkpoint_every` blocks, or once the tiles merged into since
+    /// the last checkpoint hold [`CHECKPOINT_BYTES`], a checkpoint of those. Without a
+    /// data dir, everything stays in memory.
+    pub(super) fn keep_tiles(&mut self, job: JobId, finals: &[usize]) {
+        let Some(writer) = &self.writer else {
+            return;
+        };
+        let Some(j) = self.jobs.get_mut(&job) else {
+            return;
+        };
+        let grid = j.film.grid().clone();
+        let tiles: Vec<_> = finals
+            .iter()
+            .filter_map(|&i| Some((i, j.film.take_final(i)?)))
+            .collect();
+        if !tiles.is_empty() {
+            writer.send(Entry::Tiles {
+                job,
+                grid: grid.clone(),
+                tiles,
+                checkpoint: false,
+            });
+        }
+        if j.film.merges_since_copy() >= self.durability.checkpoint_every.max(1)
+            || j.film.dirty_bytes() >= CHECKPOINT_BYTES
+        {
+            self.checkpoint(job);
+        }
+    }
+
+    /// Sends a checkpoint of `job`: copies of its tiles merged into since the last one,
+    /// then (the writer) its committed and leased buckets.
+    pub(super) fn checkpoint(&mut self, job: JobId) {
+        let (Some(writer), Some(j)) = (&self.writer, self.jobs.get_mut(&job)) else {
+            return;
+        };
+        writer.send(Entry::Tiles {
+            job,
+            grid: j.film.grid().clone(),
+            tiles: j.film.take_dirty(),
+            checkpoint: true,
+        });
+    }
 }
+
+/// Bytes of tiles merged into since a job's last checkpoint that call for the next one:
+/// what a restart would otherwise read back out of the journal, and a bound on what a
+/// checkpoint copies.
+const CHECKPOINT_BYTES: u64 = 256 << 20;

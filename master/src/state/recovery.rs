@@ -6,10 +6,10 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use rayfarm_core::{AssetStore, Film};
+use rayfarm_core::{AssetStore, Bucket};
 use rayfarm_protocol::{JobId, JobState, Recovery};
 
-use super::{Job, State};
+use super::{Job, JobFilm, State};
 use crate::durable::{self, Durability, RecoveredJob};
 use crate::journal::Record;
 
@@ -26,6 +26,7 @@ impl State {
         let rec = durable::recover(data_dir)?;
         let mut st = Self::new(heartbeat, policy);
         st.incarnation = rec.epoch;
+        st.durability = durability;
         let mut shadows = BTreeMap::new();
         let mut resets = Vec::new();
         for rj in rec.jobs {
@@ -47,6 +48,13 @@ impl State {
             writer.send(durable::Entry::Record(r));
         }
         st.writer = Some(writer);
+        // Tiles the journal completed (their final copy was not written before the
+        // crash) go to the writer as they would have.
+        let ids: Vec<JobId> = st.jobs.keys().copied().collect();
+        for id in ids {
+            let finals = st.jobs[&id].film.held_finals();
+            st.keep_tiles(id, &finals);
+        }
         let live = st.jobs.values().filter(|j| !j.state.is_final()).count();
         if !st.jobs.is_empty() {
             tracing::info!(
@@ -120,7 +128,7 @@ impl State {
                         m.split,
                         m.description.clone(),
                         // Its blocks are not reloaded: the images on disk are what remains.
-                        Film::new(0, 0),
+                        JobFilm::released_film(),
                         written.map_or(m.buckets.len() as u32, |w| w.buckets),
                         samples_total,
                     )
@@ -167,10 +175,10 @@ impl State {
             if sub.target_error.is_none() {
                 sub.split = rayfarm_protocol::Split::Pixels;
             }
-            let first = self.queue(id, sub, assets, None);
+            let first = self.queue(id, sub, assets);
             let planned = self.pass_planned(id, &first);
             self.schedule(id);
-            shadows.insert(id, durable::Shadow::empty(w, h));
+            shadows.insert(id, durable::Shadow::default());
             let j = self.jobs.get_mut(&id).expect("queued");
             j.recovery.restarts = restarts;
             j.submitted = super::instant_of_unix_ms(m.submitted_ms);
@@ -182,6 +190,37 @@ impl State {
             };
             return std::iter::once(reset).chain(planned).collect();
         }
+        let film = match restore_film(m, &sub, &rj.shadow, rj.film, &remaining) {
+            Ok(f) => f,
+            Err(e) => {
+                // Its merged samples are lost: resubmitting is the only honest way on.
+                let error = format!("after a restart: {e}");
+                tracing::error!(job = %id, "{error}");
+                self.journal(Record::JobEnded {
+                    job: id,
+                    state: JobState::Failed,
+                    error: Some(error.clone()),
+                });
+                self.jobs.insert(
+                    id,
+                    Job {
+                        state: JobState::Failed,
+                        error: Some(error),
+                        finished: Some(Instant::now()),
+                        ..Job::new(
+                            sub.name,
+                            sub.priority,
+                            m.split,
+                            sub.description,
+                            JobFilm::released_film(),
+                            0,
+                            0,
+                        )
+                    },
+                );
+                return Vec::new();
+            }
+        };
         let committed = rj.shadow.committed.len() as u32;
         let samples_recovered: u64 = rj
             .shadow
@@ -217,7 +256,7 @@ impl State {
                 priority,
                 m.split,
                 sub.description,
-                rj.shadow.film.clone(),
+                film,
                 committed + remaining.len() as u32,
                 samples_total,
             )
@@ -225,12 +264,98 @@ impl State {
         let pass = (j.adaptive.as_ref().map(|p| p.pass())).or(j.photons.as_ref().map(|p| p.pass));
         tracing::info!(job = %id, committed, remaining = remaining.len(),
             in_flight = j.recovery.in_flight, pass, "job resumed");
+        self.reserved.insert(id, j.film.full_bytes());
         self.jobs.insert(id, j);
         shadows.insert(id, rj.shadow);
         let now = self.now();
         self.sched.add_job(id, priority, remaining, now);
         Vec::new()
     }
+}
+
+/// Samples of `b` that land in `tile` of `grid`.
+fn samples_in(grid: &rayfarm_core::TileGrid, tile: usize, b: &Bucket) -> u64 {
+    let (t, r) = (grid.rect(tile), b.rect);
+    let w = r.x1.min(t.x1).saturating_sub(r.x0.max(t.x0)) as u64;
+    let h = r.y1.min(t.y1).saturating_sub(r.y0.max(t.y0)) as u64;
+    w * h * b.samples.len() as u64
+}
+
+/// A resumed job's film: its tile file's copies, the blocks journalled after them merged
+/// on top, every tile's samples counted from the committed buckets. A tile that is
+/// final and whose copy holds all its blocks stays in the file (read once, to check
+/// it); the others are held. Fails when a tile's committed samples are in no readable
+/// copy (the journal no longer has them).
+fn restore_film(
+    meta: &crate::journal::JobMeta,
+    sub: &rayfarm_protocol::Submission,
+    shadow: &durable::Shadow,
+    recovered: durable::RecoveredFilm,
+    remaining: &[Bucket],
+) -> Result<JobFilm, String> {
+    let adaptive = sub.target_error.is_some();
+    let staged_photons = meta.adaptive && !adaptive;
+    let first: &[Bucket] = if meta.buckets.is_empty() {
+        remaining
+    } else {
+        &meta.buckets
+    };
+    let mut film = super::new_film(
+        meta.width,
+        meta.height,
+        meta.spp,
+        adaptive,
+        staged_photons,
+        first,
+    );
+    let mut file = recovered.tiles;
+    if let Some(f) = &file
+        && f.grid() != &**film.grid()
+    {
+        let spp = (!adaptive).then_some(meta.spp);
+        film = JobFilm::new(f.grid().clone(), spp);
+    }
+    let grid = film.grid().clone();
+    let blocks = recovered.blocks;
+    let mut stored_seq = vec![0u64; grid.len()];
+    let mut gone = vec![false; grid.len()];
+    for i in 0..grid.len() {
+        let total: u64 = shadow
+            .committed
+            .iter()
+            .map(|c| samples_in(&grid, i, &c.bucket))
+            .sum();
+        let journalled: u64 = blocks
+            .iter()
+            .map(|(_, b)| samples_in(&grid, i, &b.bucket))
+            .sum();
+        let stored = match file.as_mut() {
+            Some(f) => f.read(i).map_err(|e| e.to_string())?,
+            None => None,
+        };
+        if stored.is_none() && total > journalled {
+            return Err(format!(
+                "its film's tile {:?} holds committed samples that neither its tile file nor \
+                 the journal has",
+                grid.rect(i)
+            ));
+        }
+        let seq = stored.as_ref().map(|t| t.seq);
+        let later = blocks
+            .iter()
+            .any(|(s, b)| Some(*s) > seq && samples_in(&grid, i, &b.bucket) > 0);
+        gone[i] = stored.is_some() && !later && film.final_at(i, total);
+        let tile = match stored {
+            Some(t) if !gone[i] => Some(std::sync::Arc::new(t.sums)),
+            _ => None,
+        };
+        film.restore(i, tile, total, gone[i]);
+        stored_seq[i] = seq.unwrap_or(0);
+    }
+    for (seq, block) in &blocks {
+        film.merge_recovered(block, |i| stored_seq[i] < *seq && !gone[i])?;
+    }
+    Ok(film)
 }
 
 #[cfg(test)]
@@ -298,6 +423,24 @@ mod tests {
         out
     }
 
+    /// Job `job`'s film, dense (its final tiles read out of `dir`, once on disk).
+    fn film_of(st: &State, dir: Option<&Path>, job: JobId) -> rayfarm_core::Film {
+        st.flush();
+        let snap = st.film_snapshot(job).expect("a film");
+        let dir = dir.unwrap_or(Path::new("/no/data/dir"));
+        crate::output::read_film(snap, dir, job).unwrap()
+    }
+
+    /// What the server's writing of `job`'s images gives back: its film when it fits the
+    /// finished films' budget.
+    fn written(st: &State, dir: Option<&Path>, job: JobId) -> crate::output::Written {
+        let keep = st.jobs[&job].film.full_bytes() <= st.finished_films_bytes;
+        crate::output::Written {
+            estimate: Default::default(),
+            film: keep.then(|| film_of(st, dir, job)),
+        }
+    }
+
     #[test]
     fn a_crash_after_checkpoints_and_compaction_recovers_the_film_bit_for_bit() {
         let dir = tempfile::tempdir().unwrap();
@@ -327,10 +470,13 @@ mod tests {
             );
             assert_eq!(r, super::super::Reply::Continue);
         }
+        // The writer asks for compaction; the state's next tick checkpoints and sends it.
+        st.flush();
+        st.tick();
         st.flush();
         std::thread::sleep(Duration::from_millis(20));
         let elapsed = st.status().jobs[0].elapsed_s;
-        let film = st.jobs[&job].film.clone();
+        let film = film_of(&st, Some(dir.path()), job);
         let (_, replay) = crate::journal::Journal::open(dir.path().join("journal")).unwrap();
         let blocks = replay
             .records
@@ -346,8 +492,12 @@ mod tests {
 
         let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
         assert_eq!(st.incarnation(), 2);
+        assert_eq!(
+            film_of(&st, Some(dir.path()), job),
+            film,
+            "the recovered film differs"
+        );
         let j = &st.jobs[&job];
-        assert_eq!(j.film, film, "the recovered film differs");
         assert_eq!(j.recovery.blocks_recovered, 10);
         assert_eq!(j.recovery.in_flight, 6);
         let status = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
@@ -365,7 +515,7 @@ mod tests {
             rect: Rect::full(32, 16),
             samples: SampleRange::all(4),
         };
-        let mut want = Film::new(32, 16);
+        let mut want = rayfarm_core::Film::new(32, 16);
         want.merge(&render(&st, job, &full)).unwrap();
         for &(lease, bucket) in [leases[10], leases[0]].iter() {
             let block = render(&st, job, &bucket);
@@ -401,7 +551,7 @@ mod tests {
                 },
             );
         }
-        assert_eq!(st.jobs[&job].film, want);
+        assert_eq!(film_of(&st, Some(dir.path()), job), want);
         assert_eq!(st.to_write, vec![job], "the job completed");
         let r = st.jobs[&job].recovery;
         let in_flight: u64 = leases[11..].iter().map(|l| l.1.sample_count()).sum();
@@ -506,10 +656,7 @@ mod tests {
         let (w, mut rx) = worker(&mut st, 4);
         drive(&mut st, (a, w, 1), &mut rx, usize::MAX);
         assert!(st.to_write.contains(&a), "unfinished");
-        let (film, plan) = (
-            st.jobs[&a].film.clone(),
-            st.jobs[&a].adaptive.clone().unwrap(),
-        );
+        let (film, plan) = (film_of(&st, None, a), st.jobs[&a].adaptive.clone().unwrap());
         assert!(plan.pass() >= 3, "{} passes", plan.pass());
 
         // The first pass and one block of the second, then the master dies; a small
@@ -555,7 +702,11 @@ mod tests {
         let (w, mut rx) = worker(&mut st, 4);
         drive(&mut st, (b, w, 2), &mut rx, usize::MAX);
         assert!(st.to_write.contains(&b), "unfinished after the restart");
-        assert_eq!(st.jobs[&b].film, film, "not the unbroken run's image");
+        assert_eq!(
+            film_of(&st, Some(dir.path()), b),
+            film,
+            "not the unbroken run's image"
+        );
         assert_eq!(st.jobs[&b].adaptive.as_ref(), Some(&plan));
     }
 
@@ -570,7 +721,7 @@ mod tests {
         let film_bytes = st.jobs[&one].film_bytes();
         // Until its images are on disk the scheduler keeps it.
         assert!(st.sched.job(one).is_some());
-        st.images_written(one, Ok(()));
+        st.images_written(one, Ok(written(&st, None, one)));
         assert!(
             st.sched.job(one).is_none(),
             "the scheduler still holds the job"
@@ -592,7 +743,7 @@ mod tests {
         assert_eq!(status.buckets_done, buckets);
         // Within the budget, the film stays whole.
         assert!(!st.jobs[&one].film_released());
-        assert_eq!(st.jobs[&one].film.samples(), 32 * 16 * 4);
+        assert_eq!(film_of(&st, None, one).samples(), 32 * 16 * 4);
         // A block that still arrives for it is acknowledged and dropped.
         let block = FakeRenderer::default()
             .build(&st.jobs[&one].description, &assets)
@@ -613,7 +764,7 @@ mod tests {
             super::super::Reply::Continue
         );
         assert_eq!(
-            st.jobs[&one].film.samples(),
+            film_of(&st, None, one).samples(),
             32 * 16 * 4,
             "a late block merged"
         );
@@ -624,19 +775,21 @@ mod tests {
         let two = st.submit(sub, assets);
         st.on_worker_message(w, W::Request { count: 4 });
         render_all(&mut st, two, w, &mut rx);
-        st.images_written(two, Ok(()));
-        assert!(st.jobs[&one].film_released() && st.jobs[&one].film.pixels().is_empty());
+        st.images_written(two, Ok(written(&st, None, two)));
+        assert!(st.jobs[&one].film_released() && st.film_snapshot(one).is_none());
         assert!(!st.jobs[&two].film_released());
-        assert_eq!(st.jobs[&two].film.samples(), 32 * 16 * 4);
+        assert_eq!(film_of(&st, None, two).samples(), 32 * 16 * 4);
         // What status and report say of the released one is unchanged but the time map.
         let status = st.status().jobs.into_iter().find(|s| s.id == one).unwrap();
         assert_eq!(
             (status.width, status.height, status.buckets_done),
             (32, 16, buckets)
         );
-        let report = st.report(one).unwrap();
-        assert!(report.time_s.is_empty() && report.blocks.len() == buckets as usize);
-        assert_eq!(st.report(two).unwrap().time_s.len(), 32 * 16);
+        let (report, snap) = st.report(one).unwrap();
+        assert!(snap.is_none() && report.blocks.len() == buckets as usize);
+        let snap = st.report(two).unwrap().1.unwrap();
+        let times = crate::output::time_map(snap, Path::new("/no/data/dir"), two).unwrap();
+        assert_eq!(times.len(), 32 * 16);
         // No budget: every finished film goes.
         st.set_finished_films_bytes(0);
         assert!(st.jobs[&two].film_released());
@@ -665,8 +818,10 @@ mod tests {
         let buckets = st.bucket_count(job).unwrap();
         let attrs = crate::output::attributes(job, j, buckets, &st.counters(job).unwrap().0);
         let (exr, png) = crate::output::paths(dir.path(), job);
-        crate::output::write(&exr, &png, &j.film, attrs, j.estimated_error).unwrap();
-        st.images_written(job, Ok(()));
+        let snap = j.film.snapshot();
+        let mut rows = crate::output::SnapshotRows::new(snap, dir.path(), job);
+        let w = crate::output::write(&exr, &png, &mut rows, attrs, j.estimated_error, false);
+        st.images_written(job, Ok(w.unwrap()));
         st.flush();
         let before = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
         assert!(before.progress == 1.0 && before.buckets_done == before.buckets);

@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_master::client::Client;
 use rayfarm_protocol::{
-    ClientToMaster, JobId, JobState, JobStatus, Key, MasterToClient, NodeState, Split,
+    ClientToMaster, ImageKind, JobId, JobState, JobStatus, Key, MasterToClient, NodeState, Split,
     StatusReport, Submission,
 };
 
@@ -321,20 +321,29 @@ pub(crate) async fn status(client: &mut Client) -> anyhow::Result<StatusReport> 
     }
 }
 
-/// Fetches a finished job's image to `out` (EXR) and `out` with `.png`.
+/// Fetches a finished job's image to `out` (EXR) and `out` with `.png`, part by part:
+/// each file is written as it arrives, to a temporary name renamed into place once whole.
 pub(crate) async fn fetch_to(client: &mut Client, job: JobId, out: &Path) -> anyhow::Result<()> {
-    match client.request(ClientToMaster::Fetch { job }).await? {
-        MasterToClient::Image { exr, png, .. } => {
-            std::fs::write(out, exr).with_context(|| format!("writing {}", out.display()))?;
-            let png_path = out.with_extension("png");
-            std::fs::write(&png_path, png)
-                .with_context(|| format!("writing {}", png_path.display()))?;
-            eprintln!("wrote {} and {}", out.display(), png_path.display());
+    let png_path = out.with_extension("png");
+    for (kind, path) in [(ImageKind::Exr, out), (ImageKind::Png, png_path.as_path())] {
+        let tmp = path.with_extension("part");
+        let mut file = std::io::BufWriter::new(
+            std::fs::File::create(&tmp).with_context(|| format!("writing {}", tmp.display()))?,
+        );
+        let fetched = client.fetch(job, kind, &mut file).await;
+        let written = fetched.map_err(anyhow::Error::from).and_then(|_| {
+            std::io::Write::flush(&mut file)?;
+            drop(file);
+            std::fs::rename(&tmp, path)?;
             Ok(())
+        });
+        if let Err(e) = written {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e.context(format!("fetching job {job}'s {}", path.display())));
         }
-        MasterToClient::Error { message } => bail!("{message}"),
-        other => bail!("unexpected reply {other:?}"),
     }
+    eprintln!("wrote {} and {}", out.display(), png_path.display());
+    Ok(())
 }
 
 pub(crate) fn state_word(s: JobState) -> &'static str {
@@ -364,6 +373,9 @@ pub(crate) fn run_status(args: StatusArgs) -> anyhow::Result<()> {
 pub(crate) fn format_status(r: &StatusReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
+    if let Some(why) = &r.refusing {
+        let _ = writeln!(s, "THE MASTER ACCEPTS NO JOB: it {why}\n");
+    }
     let _ = writeln!(
         s,
         "{:>4}  {:<24} {:<9} {:>6}  {:<7} {:>13}  {:>10} {:>9} {:>9}  {:<18}",
@@ -575,6 +587,7 @@ mod tests {
             unknown: 0,
         };
         let report = StatusReport {
+            refusing: None,
             jobs: vec![job(Some(e)), job(None)],
             nodes: vec![],
         };
@@ -597,6 +610,7 @@ mod tests {
         assert_eq!(time_left(&running), "1");
         assert_eq!(time_left(&job(Some(e))), "-", "a done job has none");
         let running_table = format_status(&StatusReport {
+            refusing: None,
             jobs: vec![running],
             nodes: vec![],
         });
@@ -608,6 +622,7 @@ mod tests {
             "{running_table}"
         );
         let photon = StatusReport {
+            refusing: None,
             jobs: vec![JobStatus {
                 photons: Some(rayfarm_protocol::PhotonProgress {
                     pass: 2,

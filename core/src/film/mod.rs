@@ -5,10 +5,14 @@
 //! [`Film::merge`] adds into the film. Sums are fixed-point integers, so merging is
 //! exact, associative and commutative: any split of an image into buckets, merged in
 //! any order, yields the same film bit for bit. This module owns that arithmetic; it
-//! must not know how samples are produced.
+//! must not know how samples are produced. [`TileFilm`] holds the same sums by tiles.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
+
+mod tiled;
+
+pub use tiled::{MAX_TILE_SIDE, Tile, TileFilm, TileGrid};
 
 /// Fractional bits of the fixed-point sums: a sample's contribution is rounded to
 /// 2^-40 (≈ 9e-13). An i128 then holds 10^8 samples of radiance up to 10^9 each.
@@ -209,6 +213,52 @@ pub struct PixelSums {
 }
 
 impl PixelSums {
+    /// No samples: what a pixel holds before anything is merged into it.
+    pub const ZERO: Self = Self {
+        rgb: [0; 3],
+        rgb_sq: [0; 3],
+        weight: 0,
+        samples: 0,
+        bad_samples: 0,
+        time_ns: 0,
+        rays: 0,
+    };
+
+    /// Bytes of [`PixelSums::write_le`]'s encoding.
+    pub const ENCODED_BYTES: usize = 7 * 16 + 2 * 4 + 2 * 8;
+
+    /// Appends the sums as little-endian integers, field by field in declaration order
+    /// ([`PixelSums::ENCODED_BYTES`] bytes): a fixed layout for files.
+    pub fn write_le(&self, out: &mut Vec<u8>) {
+        for v in self.rgb.iter().chain(&self.rgb_sq).chain([&self.weight]) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        out.extend_from_slice(&self.samples.to_le_bytes());
+        out.extend_from_slice(&self.bad_samples.to_le_bytes());
+        out.extend_from_slice(&self.time_ns.to_le_bytes());
+        out.extend_from_slice(&self.rays.to_le_bytes());
+    }
+
+    /// Reads what [`PixelSums::write_le`] wrote; `None` unless `b` holds exactly
+    /// [`PixelSums::ENCODED_BYTES`].
+    pub fn read_le(b: &[u8]) -> Option<Self> {
+        if b.len() != Self::ENCODED_BYTES {
+            return None;
+        }
+        let i128_at = |k: usize| i128::from_le_bytes(b[16 * k..16 * k + 16].try_into().unwrap());
+        let u32_at = |o: usize| u32::from_le_bytes(b[o..o + 4].try_into().unwrap());
+        let u64_at = |o: usize| u64::from_le_bytes(b[o..o + 8].try_into().unwrap());
+        Some(Self {
+            rgb: [i128_at(0), i128_at(1), i128_at(2)],
+            rgb_sq: [i128_at(3), i128_at(4), i128_at(5)],
+            weight: i128_at(6),
+            samples: u32_at(112),
+            bad_samples: u32_at(116),
+            time_ns: u64_at(120),
+            rays: u64_at(128),
+        })
+    }
+
     /// Adds one filtered sample of radiance `l` with filter weight `w`.
     /// Non-finite samples are counted and dropped.
     #[inline]
@@ -333,6 +383,51 @@ pub enum FilmError {
     },
 }
 
+/// Checks that `block` lies inside a `width × height` film and holds one entry per
+/// pixel of its rectangle.
+fn check_block_shape(block: &PixelBlock, width: u32, height: u32) -> Result<(), FilmError> {
+    let r = block.bucket.rect;
+    if !r.within(&Rect::full(width, height)) {
+        return Err(FilmError::OutOfBounds {
+            rect: r,
+            width,
+            height,
+        });
+    }
+    if block.pixels.len() as u64 != r.area() {
+        return Err(FilmError::WrongSize {
+            rect: r,
+            got: block.pixels.len(),
+            expected: r.area() as usize,
+        });
+    }
+    Ok(())
+}
+
+/// Read access to a film's sums, however it is held ([`Film`], [`TileFilm`]).
+pub trait FilmRead {
+    /// Width in pixels.
+    fn width(&self) -> u32;
+    /// Height in pixels.
+    fn height(&self) -> u32;
+    /// The sums of pixel (x, y): zero where nothing was merged.
+    fn pixel(&self, x: u32, y: u32) -> &PixelSums;
+}
+
+impl FilmRead for Film {
+    fn width(&self) -> u32 {
+        self.width
+    }
+
+    fn height(&self) -> u32 {
+        self.height
+    }
+
+    fn pixel(&self, x: u32, y: u32) -> &PixelSums {
+        Film::pixel(self, x, y)
+    }
+}
+
 /// The image being accumulated.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Film {
@@ -375,20 +470,7 @@ impl Film {
     /// order yields identical films. Checks the block's shape first.
     pub fn merge(&mut self, block: &PixelBlock) -> Result<(), FilmError> {
         let r = block.bucket.rect;
-        if !r.within(&Rect::full(self.width, self.height)) {
-            return Err(FilmError::OutOfBounds {
-                rect: r,
-                width: self.width,
-                height: self.height,
-            });
-        }
-        if block.pixels.len() as u64 != r.area() {
-            return Err(FilmError::WrongSize {
-                rect: r,
-                got: block.pixels.len(),
-                expected: r.area() as usize,
-            });
-        }
+        check_block_shape(block, self.width, self.height)?;
         let w = r.width() as usize;
         for (row, y) in (r.y0..r.y1).enumerate() {
             let dst = y as usize * self.width as usize + r.x0 as usize;
@@ -535,6 +617,27 @@ mod tests {
         short.pixels.pop();
         assert!(matches!(f.merge(&short), Err(FilmError::WrongSize { .. })));
         assert_eq!(f, Film::new(4, 4));
+    }
+
+    #[test]
+    fn sums_round_trip_through_their_byte_layout() {
+        let mut p = block_with(
+            Bucket {
+                rect: Rect::full(1, 1),
+                samples: SampleRange::all(5),
+            },
+            3,
+        )
+        .pixels[0];
+        p.rgb[1] = -p.rgb[1];
+        p.time_ns = u64::MAX - 1;
+        p.rays = 7;
+        let mut bytes = Vec::new();
+        p.write_le(&mut bytes);
+        assert_eq!(bytes.len(), PixelSums::ENCODED_BYTES);
+        assert_eq!(PixelSums::read_le(&bytes), Some(p));
+        assert_eq!(PixelSums::read_le(&bytes[1..]), None);
+        assert_eq!(PixelSums::ZERO, PixelSums::default());
     }
 
     #[test]
