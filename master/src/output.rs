@@ -10,7 +10,7 @@ use std::sync::Arc;
 use rayfarm_core::estimate::{ErrorEstimate, EstimateSum};
 use rayfarm_core::film::Tile;
 use rayfarm_core::image::{self, FilmRows};
-use rayfarm_core::{Film, PixelSums};
+use rayfarm_core::{Bucket, Film, PixelBlock, PixelSums, Rect, SampleRange, TileFilm, TileGrid};
 use rayfarm_protocol::JobId;
 
 use crate::scheduler::JobCounters;
@@ -31,7 +31,7 @@ pub struct Written {
     /// The estimate the EXR carries.
     pub estimate: ErrorEstimate,
     /// The whole film, when asked for (to keep a finished job's film in memory).
-    pub film: Option<Film>,
+    pub film: Option<TileFilm>,
 }
 
 /// Writes both images of the film `rows` reads, with `attributes` in the EXR header
@@ -50,14 +50,21 @@ pub fn write(
 ) -> Result<Written, String> {
     let (w, h) = (rows.width(), rows.height());
     let mut sum = EstimateSum::default();
-    let mut film = keep.then(|| Vec::with_capacity(w as usize * h as usize));
+    let mut film = keep.then(|| TileFilm::new(Arc::new(TileGrid::regular(w, h))));
     {
         let mut tee = Tee {
             inner: &mut *rows,
-            each: &mut |band: &[PixelSums]| {
+            each: &mut |y0: u32, y1: u32, band: &[PixelSums]| {
                 band.iter().for_each(|p| sum.add(p));
                 if let Some(f) = film.as_mut() {
-                    f.extend_from_slice(band);
+                    let block = PixelBlock {
+                        bucket: Bucket {
+                            rect: Rect { x0: 0, y0, x1: w, y1 },
+                            samples: SampleRange::all(1),
+                        },
+                        pixels: band.to_vec(),
+                    };
+                    f.merge(&block).expect("a band of the film's own size");
                 }
             },
         };
@@ -67,25 +74,13 @@ pub fn write(
     let mut meta = image::ExrMeta { attributes };
     meta.push_estimate(&estimate);
     image::write_exr_rows(exr, rows, &meta).map_err(|e| e.to_string())?;
-    let film = film.map(|pixels| {
-        let mut f = Film::new(w, h);
-        f.merge(&rayfarm_core::PixelBlock {
-            bucket: rayfarm_core::Bucket {
-                rect: rayfarm_core::Rect::full(w, h),
-                samples: rayfarm_core::SampleRange::all(1),
-            },
-            pixels,
-        })
-        .expect("the film's own size");
-        f
-    });
     Ok(Written { estimate, film })
 }
 
-/// A row source that shows each band it reads to `each`.
+/// A row source that shows each band it reads (its rows and sums) to `each`.
 struct Tee<'a> {
     inner: &'a mut dyn FilmRows,
-    each: &'a mut dyn FnMut(&[PixelSums]),
+    each: &'a mut dyn FnMut(u32, u32, &[PixelSums]),
 }
 
 impl FilmRows for Tee<'_> {
@@ -99,7 +94,7 @@ impl FilmRows for Tee<'_> {
 
     fn read_rows(&mut self, y0: u32, y1: u32, out: &mut Vec<PixelSums>) -> std::io::Result<()> {
         self.inner.read_rows(y0, y1, out)?;
-        (self.each)(out);
+        (self.each)(y0, y1, out);
         Ok(())
     }
 }

@@ -1141,7 +1141,7 @@ impl State {
                     // Its tiles in the data dir go with its files: what is kept of the
                     // film is the copy the writing made, within the finished budget.
                     match w.film {
-                        Some(f) => j.film = JobFilm::kept(&f),
+                        Some(f) => j.film = JobFilm::kept(f),
                         None => j.film.release(),
                     }
                 }

@@ -13,7 +13,7 @@ use std::collections::BTreeSet;
 use std::sync::Arc;
 
 use rayfarm_core::film::Tile;
-use rayfarm_core::{Film, FilmRead, PixelBlock, PixelSums, TileFilm, TileGrid};
+use rayfarm_core::{FilmRead, PixelBlock, PixelSums, TileFilm, TileGrid};
 
 /// A job's film and what of it is where.
 #[derive(Clone, Debug)]
@@ -61,18 +61,17 @@ impl JobFilm {
     }
 
     /// A finished film kept whole in memory (all its tiles held, none final).
-    pub(crate) fn kept(film: &Film) -> Self {
-        let mut f = Self::new(TileGrid::regular(film.width(), film.height()), None);
-        f.tiles
-            .merge(&PixelBlock {
-                bucket: rayfarm_core::Bucket {
-                    rect: rayfarm_core::Rect::full(film.width(), film.height()),
-                    samples: rayfarm_core::SampleRange::all(1),
-                },
-                pixels: film.pixels().to_vec(),
-            })
-            .expect("a film fits its own grid");
-        f
+    pub(crate) fn kept(tiles: TileFilm) -> Self {
+        let n = tiles.grid().len();
+        Self {
+            tiles,
+            merged: vec![0; n],
+            final_spp: None,
+            gone: vec![false; n],
+            dirty: BTreeSet::new(),
+            merges_since_copy: 0,
+            released: false,
+        }
     }
 
     /// Lets go of everything (the images on disk remain).

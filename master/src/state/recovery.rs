@@ -435,9 +435,25 @@ mod tests {
     /// finished films' budget.
     fn written(st: &State, dir: Option<&Path>, job: JobId) -> crate::output::Written {
         let keep = st.jobs[&job].film.full_bytes() <= st.finished_films_bytes;
+        let tiled = |f: rayfarm_core::Film| {
+            let (w, h) = (f.width(), f.height());
+            let mut t = rayfarm_core::TileFilm::new(std::sync::Arc::new(
+                rayfarm_core::TileGrid::regular(w, h),
+            ));
+            let all = Bucket {
+                rect: Rect::full(w, h),
+                samples: SampleRange::all(1),
+            };
+            t.merge(&PixelBlock {
+                bucket: all,
+                pixels: f.pixels().to_vec(),
+            })
+            .unwrap();
+            t
+        };
         crate::output::Written {
             estimate: Default::default(),
-            film: keep.then(|| film_of(st, dir, job)),
+            film: keep.then(|| tiled(film_of(st, dir, job))),
         }
     }
 

@@ -24,6 +24,9 @@ pub(crate) enum Command {
     /// A scene's error against a reference at several sample counts (locally or on the
     /// farm), beside its self-estimated error: a table, error.csv and a log–log error.svg.
     Error(crate::errbench::Args),
+    /// One large frame (8K by default) on a loopback farm of worker processes: the
+    /// master's peak memory, and the fetched EXR against a local render, bit for bit.
+    Frame(crate::bench_frame::Args),
 }
 
 pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
@@ -48,5 +51,6 @@ pub(crate) fn run(cmd: Command) -> anyhow::Result<()> {
         }
         Command::Adaptive(args) => crate::bench_adaptive::run(args),
         Command::Error(args) => crate::errbench::run(args),
+        Command::Frame(args) => crate::bench_frame::run(args),
     }
 }

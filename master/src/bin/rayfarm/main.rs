@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_adaptive;
+mod bench_frame;
 mod demo;
 mod errbench;
 mod remote;
