@@ -244,6 +244,10 @@ pub(crate) struct WriterHealth {
     wants_compaction: AtomicBool,
     /// Bytes of sums (tiles, blocks) sent and not yet written.
     backlog: AtomicU64,
+    /// Final tiles sent after (or in the batch of) the failure, unwritten: the state
+    /// takes them back ([`Writer::take_unwritten_tiles`]), so that a film lets go of nothing the
+    /// disk does not have.
+    unwritten: Mutex<Vec<(JobId, usize, Tile)>>,
 }
 
 /// The handle the state sends entries through.
@@ -278,6 +282,11 @@ impl Writer {
     /// Whether the journal should be compacted (once), clearing the request.
     pub(crate) fn take_compaction_request(&self) -> bool {
         self.health.wants_compaction.swap(false, Ordering::Relaxed)
+    }
+
+    /// Tiles the writer could not write since it failed, for their films to hold again.
+    pub(crate) fn take_unwritten_tiles(&self) -> Vec<(JobId, usize, Tile)> {
+        std::mem::take(&mut *self.health.unwritten.lock().expect("writer health"))
     }
 
     /// Bytes of sums (tiles, blocks) queued and not yet written: what a slow disk makes
@@ -378,12 +387,24 @@ impl WriterThread {
         self.health.failed.lock().expect("writer health").clone()
     }
 
+    /// Keeps tiles that will not be written for the state to take back.
+    fn give_back(&self, job: JobId, tiles: Vec<(usize, Tile)>) {
+        let mut u = self.health.unwritten.lock().expect("writer health");
+        u.extend(tiles.into_iter().map(|(i, t)| (job, i, t)));
+    }
+
     /// After a failure: nothing is written, nothing acknowledged (workers keep their
     /// blocks for the next master), submitters hear why, flushes return.
     fn refuse(&self, batch: Vec<Entry>) {
         let why = self.failed().unwrap_or_default();
         for e in batch {
             match e {
+                Entry::Tiles {
+                    job,
+                    tiles,
+                    checkpoint: false,
+                    ..
+                } => self.give_back(job, tiles),
                 Entry::Submitted {
                     done: Some(done), ..
                 } => {
@@ -480,11 +501,27 @@ impl WriterThread {
     ) -> Result<(), String> {
         let mut records = records.into_iter();
         let mut written = 0;
-        for (upto, step) in steps {
+        let mut steps = steps.into_iter();
+        while let Some((upto, step)) = steps.next() {
             let chunk: Vec<Record> = records.by_ref().take(upto - written).collect();
             written = upto;
-            self.write_records(chunk)?;
-            self.take_step(step)?;
+            let result = self.write_records(chunk);
+            let result = result.and_then(|()| self.take_step(&step));
+            if let Err(e) = result {
+                // This step's tiles and the later ones' are not on disk.
+                for (_, s) in std::iter::once((upto, step)).chain(steps) {
+                    if let Step::Tiles {
+                        job,
+                        tiles,
+                        checkpoint: false,
+                        ..
+                    } = s
+                    {
+                        self.give_back(job, tiles);
+                    }
+                }
+                return Err(e);
+            }
         }
         self.write_records(records.collect())?;
         if self.journal.len() > self.cfg.compact_bytes
@@ -509,7 +546,7 @@ impl WriterThread {
         Ok(())
     }
 
-    fn take_step(&mut self, step: Step) -> Result<(), String> {
+    fn take_step(&mut self, step: &Step) -> Result<(), String> {
         // The records before it are on disk (synced: a tile must never say it holds
         // blocks the journal could lose).
         self.journal.sync().map_err(|e| e.to_string())?;
@@ -521,6 +558,7 @@ impl WriterThread {
                 tiles,
                 checkpoint,
             } => {
+                let (job, checkpoint) = (*job, *checkpoint);
                 // An ended job's tiles are not kept.
                 let Some(shadow) = self.shadows.get(&job) else {
                     return Ok(());
@@ -531,13 +569,13 @@ impl WriterThread {
                         std::collections::btree_map::Entry::Occupied(f) => f.into_mut(),
                         std::collections::btree_map::Entry::Vacant(v) => {
                             let f = match TileFile::open(&path).map_err(|e| e.to_string())? {
-                                Some(f) if f.grid() == &*grid => f,
-                                _ => TileFile::create(&path, &grid).map_err(|e| e.to_string())?,
+                                Some(f) if f.grid() == &**grid => f,
+                                _ => TileFile::create(&path, grid).map_err(|e| e.to_string())?,
                             };
                             v.insert(f)
                         }
                     };
-                    for (i, t) in &tiles {
+                    for (i, t) in tiles {
                         file.write(*i, seq, t).map_err(|e| e.to_string())?;
                     }
                     file.sync().map_err(|e| e.to_string())?;

@@ -59,7 +59,12 @@ pub fn write(
                 if let Some(f) = film.as_mut() {
                     let block = PixelBlock {
                         bucket: Bucket {
-                            rect: Rect { x0: 0, y0, x1: w, y1 },
+                            rect: Rect {
+                                x0: 0,
+                                y0,
+                                x1: w,
+                                y1,
+                            },
                             samples: SampleRange::all(1),
                         },
                         pixels: band.to_vec(),

@@ -131,15 +131,6 @@ impl Shared {
     pub(crate) fn write_finished(self: &Arc<Self>) {
         let jobs: Vec<_> = std::mem::take(&mut self.lock().to_write);
         for job in jobs {
-            let (snap, attrs, estimated, keep) = {
-                let st = self.lock();
-                let j = &st.jobs[&job];
-                let (c, _) = st.counters(job).unwrap_or_default();
-                let buckets = st.bucket_count(job).unwrap_or(j.buckets);
-                let attrs = output::attributes(job, j, buckets, &c);
-                let keep = j.film.full_bytes() <= self.config.finished_films_bytes;
-                (j.film.snapshot(), attrs, j.estimated_error, keep)
-            };
             let shared = self.clone();
             let (exr, png) = output::paths(&self.config.data_dir, job);
             let writer = self.lock().writer();
@@ -150,6 +141,17 @@ impl Shared {
                 if let Some(w) = writer {
                     w.flush();
                 }
+                let (snap, attrs, estimated, keep) = {
+                    let mut st = shared.lock();
+                    // What the writer could not write is held again.
+                    st.reclaim_tiles();
+                    let j = &st.jobs[&job];
+                    let (c, _) = st.counters(job).unwrap_or_default();
+                    let buckets = st.bucket_count(job).unwrap_or(j.buckets);
+                    let attrs = output::attributes(job, j, buckets, &c);
+                    let keep = j.film.full_bytes() <= shared.config.finished_films_bytes;
+                    (j.film.snapshot(), attrs, j.estimated_error, keep)
+                };
                 let mut rows = output::SnapshotRows::new(snap, &data_dir, job);
                 let result = output::write(&exr, &png, &mut rows, attrs, estimated, keep);
                 match &result {
@@ -272,7 +274,11 @@ impl Master {
     /// master holds none of its finished jobs' films): its images are on disk.
     /// Blocks the calling thread while it reads the tiles the data dir holds.
     pub fn film(&self, job: rayfarm_protocol::JobId) -> Option<rayfarm_core::Film> {
-        let snap = self.shared.lock().film_snapshot(job)?;
+        let snap = {
+            let mut st = self.shared.lock();
+            st.reclaim_tiles();
+            st.film_snapshot(job)?
+        };
         output::read_film(snap, &self.shared.config.data_dir, job).ok()
     }
 

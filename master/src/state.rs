@@ -514,10 +514,11 @@ impl State {
         let lacking: Vec<String> = self
             .jobs
             .iter()
-            .filter(|(_, j)| !j.state.is_final() || j.writing)
             .filter_map(|(&id, j)| {
-                let merged = j.blocks.len() as u64 + j.buckets_recovered as u64;
-                let on_disk = synced.get(id).0 as u64;
+                // This incarnation's merges against those of them on disk.
+                let merged = j.blocks.len() as u64;
+                let on_disk =
+                    (synced.get(id).0 as u64).saturating_sub(j.recovery.blocks_recovered as u64);
                 (merged > on_disk).then(|| {
                     format!(
                         "job {id}: {} of its {merged} merged blocks",

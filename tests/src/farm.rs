@@ -19,6 +19,8 @@ pub struct MasterProcess {
     child: Child,
     /// `127.0.0.1:PORT`, read from the process's "listening on" line.
     pub addr: String,
+    /// Its log lines so far.
+    log: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
 }
 
 impl MasterProcess {
@@ -26,9 +28,22 @@ impl MasterProcess {
     /// for a fresh port, or a port a killed master held), with `heartbeat_ms`.
     /// Retries a port still in use for a few seconds.
     pub fn spawn(bin: &str, data_dir: &Path, listen: &str, heartbeat_ms: u64) -> Self {
+        Self::spawn_with(bin, data_dir, listen, heartbeat_ms, |_| {})
+    }
+
+    /// [`MasterProcess::spawn`], with `tweak` applied to the command (more flags, limits).
+    pub fn spawn_with(
+        bin: &str,
+        data_dir: &Path,
+        listen: &str,
+        heartbeat_ms: u64,
+        tweak: impl Fn(&mut Command),
+    ) -> Self {
         let deadline = Instant::now() + Duration::from_secs(10);
         loop {
-            let mut child = Command::new(bin)
+            let mut command = Command::new(bin);
+            tweak(&mut command);
+            let mut child = command
                 .args([
                     "--listen",
                     listen,
@@ -48,13 +63,16 @@ impl MasterProcess {
                 .expect("spawning the master binary");
             let stderr = child.stderr.take().expect("piped");
             let (tx, rx) = mpsc::channel();
-            // Reads the address, then keeps draining (and echoing) the log.
+            let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+            let kept = log.clone();
+            // Reads the address, then keeps draining (echoing and keeping) the log.
             std::thread::spawn(move || {
                 for line in BufReader::new(stderr).lines().map_while(Result::ok) {
                     if let Some(a) = line.strip_prefix("rayfarm-master listening on ") {
                         let _ = tx.send(a.trim().to_string());
                     } else {
                         eprintln!("[master] {line}");
+                        kept.lock().unwrap().push(line);
                     }
                 }
             });
@@ -62,7 +80,7 @@ impl MasterProcess {
                 Ok(addr) => {
                     // Its keys are in its data dir, made on its first start.
                     crate::register_master(&addr, data_dir);
-                    return Self { child, addr };
+                    return Self { child, addr, log };
                 }
                 Err(_) => {
                     let status = child.try_wait().ok().flatten();
@@ -79,6 +97,25 @@ impl MasterProcess {
         }
     }
 
+    /// Its log lines so far (those its `RUST_LOG` lets through: warnings and errors by
+    /// default).
+    pub fn log(&self) -> Vec<String> {
+        self.log.lock().unwrap().clone()
+    }
+
+    /// The process's id.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGTERM, then waits for it to exit (a clean stop).
+    pub fn terminate(&mut self) -> std::process::ExitStatus {
+        let _ = Command::new("kill")
+            .arg(self.child.id().to_string())
+            .status();
+        self.child.wait().expect("the master exits")
+    }
+
     /// SIGKILL: no flush, no goodbye.
     pub fn kill9(&mut self) {
         let _ = self.child.kill();
@@ -90,6 +127,21 @@ impl Drop for MasterProcess {
     fn drop(&mut self) {
         self.kill9();
     }
+}
+
+/// A process's resident memory and its peak so far, in bytes (`VmRSS`, `VmHWM`).
+pub fn memory_of(pid: u32) -> (u64, u64) {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).expect("/proc status");
+    let kib = |key: &str| -> u64 {
+        let line = text.lines().find(|l| l.starts_with(key)).expect(key);
+        line.split_whitespace()
+            .nth(1)
+            .unwrap()
+            .parse::<u64>()
+            .unwrap()
+            * 1024
+    };
+    (kib("VmRSS:"), kib("VmHWM:"))
 }
 
 /// A `rayfarm-worker` process.

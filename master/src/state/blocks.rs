@@ -203,7 +203,8 @@ impl State {
     /// the last checkpoint hold [`CHECKPOINT_BYTES`], a checkpoint of those. Without a
     /// data dir, everything stays in memory.
     pub(super) fn keep_tiles(&mut self, job: JobId, finals: &[usize]) {
-        let Some(writer) = &self.writer else {
+        // Without a data dir, or once it cannot be written, the films hold everything.
+        let Some(writer) = self.writer.as_ref().filter(|w| w.failed().is_none()) else {
             return;
         };
         let Some(j) = self.jobs.get_mut(&job) else {
@@ -226,6 +227,18 @@ impl State {
             || j.film.dirty_bytes() >= CHECKPOINT_BYTES
         {
             self.checkpoint(job);
+        }
+    }
+
+    /// Takes back the final tiles a failed writer could not write.
+    pub(crate) fn reclaim_tiles(&mut self) {
+        let Some(w) = &self.writer else {
+            return;
+        };
+        for (job, i, tile) in w.take_unwritten_tiles() {
+            if let Some(j) = self.jobs.get_mut(&job) {
+                j.film.put_back(i, tile);
+            }
         }
     }
 

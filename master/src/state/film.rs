@@ -162,6 +162,13 @@ impl JobFilm {
         self.tiles.take(i)
     }
 
+    /// Holds final tile `i` again (the writer could not keep it).
+    pub(crate) fn put_back(&mut self, i: usize, tile: Tile) {
+        if self.gone[i] && self.tiles.put(i, tile).is_ok() {
+            self.gone[i] = false;
+        }
+    }
+
     /// Copies (shared) of the tiles merged into since the last call, for a checkpoint.
     pub(crate) fn take_dirty(&mut self) -> Vec<(usize, Tile)> {
         self.merges_since_copy = 0;

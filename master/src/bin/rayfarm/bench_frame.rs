@@ -7,8 +7,8 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
@@ -149,7 +149,11 @@ fn first_difference(a: &Path, b: &Path) -> anyhow::Result<Option<String>> {
         if (w1, h1) != (w2, h2) {
             return Ok(Some(format!("{ch}: {w1}x{h1} against {w2}x{h2}")));
         }
-        if let Some(i) = x.iter().zip(&y).position(|(p, q)| p.to_bits() != q.to_bits()) {
+        if let Some(i) = x
+            .iter()
+            .zip(&y)
+            .position(|(p, q)| p.to_bits() != q.to_bits())
+        {
             let w = w1 as usize;
             return Ok(Some(format!(
                 "{ch} at ({}, {}): {} against {}",
@@ -178,7 +182,9 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&args.dir);
     std::fs::create_dir_all(&args.dir)?;
     let data = args.dir.join("data");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port();
     let addr = format!("127.0.0.1:{port}");
     let quiet = || (Stdio::null(), Stdio::null());
     let (o, e) = quiet();
@@ -216,7 +222,14 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     let status = Command::new(&exe)
         .arg("submit")
         .arg(&args.scene)
-        .args(["--resolution", &res, "--spp", &args.spp.to_string(), "--master", &addr])
+        .args([
+            "--resolution",
+            &res,
+            "--spp",
+            &args.spp.to_string(),
+            "--master",
+            &addr,
+        ])
         .args(["--wait", "-o"])
         .arg(&farm_exr)
         .env("RAYFARM_KEY_FILE", data.join("client.key"))
@@ -235,7 +248,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         .arg("render")
         .arg(&args.scene)
         .args(["--resolution", &res, "--spp", &args.spp.to_string()])
-        .args(["--threads", &(args.workers * args.threads).to_string(), "-o"])
+        .args([
+            "--threads",
+            &(args.workers * args.threads).to_string(),
+            "-o",
+        ])
         .arg(&local_exr)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -271,7 +288,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
     println!(
         "  target                 {:>8} MiB: {}",
         args.target_mib,
-        if peak <= args.target_mib << 20 { "met" } else { "NOT met" }
+        if peak <= args.target_mib << 20 {
+            "met"
+        } else {
+            "NOT met"
+        }
     );
     println!("  local render           {local_s:>8.1} s");
     match same {
