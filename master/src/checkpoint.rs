@@ -7,7 +7,6 @@
 //! CRC-32 of their payload; a file that fails it is refused with an error naming it.
 //! This module owns the formats only; when they are written is `crate::durable`'s call.
 
-use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -93,13 +92,13 @@ fn write_atomic<T: Serialize>(path: &Path, magic: &[u8; 8], value: &T) -> Result
         source,
     };
     let dir = path.parent().expect("per-job files live in a directory");
-    std::fs::create_dir_all(dir).map_err(io)?;
+    rayfarm_protocol::private::create_dir_all(dir).map_err(io)?;
     let payload = postcard::to_stdvec(value).map_err(|e| FileError::Corrupt {
         path: path.to_owned(),
         why: format!("encoding: {e}"),
     })?;
     let tmp = path.with_extension("tmp");
-    let mut f = File::create(&tmp).map_err(io)?;
+    let mut f = rayfarm_protocol::private::create(&tmp).map_err(io)?;
     f.write_all(magic).map_err(io)?;
     f.write_all(&crc32fast::hash(&payload).to_le_bytes())
         .map_err(io)?;

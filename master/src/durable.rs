@@ -494,7 +494,7 @@ fn check_format(data_dir: &Path) -> Result<(), String> {
             }
             let tmp = path.with_extension("tmp");
             let write = || -> std::io::Result<()> {
-                std::fs::write(&tmp, format!("{DATA_FORMAT}\n"))?;
+                rayfarm_protocol::private::write(&tmp, format!("{DATA_FORMAT}\n"))?;
                 std::fs::File::open(&tmp)?.sync_all()?;
                 std::fs::rename(&tmp, &path)?;
                 crate::journal::sync_dir(data_dir)
@@ -519,7 +519,7 @@ fn next_epoch(data_dir: &Path) -> Result<u64, String> {
     let epoch = last + 1;
     let tmp = path.with_extension("tmp");
     let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
+        let mut f = rayfarm_protocol::private::create(&tmp)?;
         std::io::Write::write_all(&mut f, format!("{epoch}\n").as_bytes())?;
         f.sync_all()?;
         std::fs::rename(&tmp, &path)?;
@@ -532,7 +532,8 @@ fn next_epoch(data_dir: &Path) -> Result<u64, String> {
 /// Reads the data dir: bumps the epoch, opens the journal (cutting a torn tail),
 /// rebuilds every job's film and remaining buckets.
 pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
-    std::fs::create_dir_all(data_dir).map_err(|e| format!("{}: {e}", data_dir.display()))?;
+    rayfarm_protocol::private::create_dir_all(data_dir)
+        .map_err(|e| format!("{}: {e}", data_dir.display()))?;
     check_format(data_dir)?;
     let epoch = next_epoch(data_dir)?;
     let (journal, replay) = Journal::open(data_dir.join("journal")).map_err(|e| e.to_string())?;

@@ -267,7 +267,7 @@ impl Journal {
             path: path.clone(),
             source,
         };
-        let mut file = OpenOptions::new()
+        let mut file = rayfarm_protocol::private::options()
             .read(true)
             .write(true)
             .create(true)
@@ -371,7 +371,7 @@ impl Journal {
                 source,
             })?;
         }
-        let mut f = File::create(&tmp).map_err(io)?;
+        let mut f = rayfarm_protocol::private::create(&tmp).map_err(io)?;
         f.write_all(&buf).map_err(io)?;
         f.sync_all().map_err(io)?;
         std::fs::rename(&tmp, &self.path).map_err(io)?;

@@ -32,6 +32,10 @@ pub fn write(
 ) -> Result<(), String> {
     let mut meta = image::ExrMeta { attributes };
     meta.push_estimate(&estimated.unwrap_or_else(|| estimate(film.pixels())));
+    // Made 0600 first: the writers open them with `File::create`, which keeps the mode.
+    for path in [exr, png] {
+        rayfarm_protocol::private::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     image::write_exr(exr, film, &meta).map_err(|e| format!("{}: {e}", exr.display()))?;
     image::write_png(png, film).map_err(|e| format!("{}: {e}", png.display()))?;
     Ok(())

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use rayfarm_protocol::frame::encode_frame;
 use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME, HANDSHAKE_TIMEOUT, HandshakeError};
-use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, HelloReply, Key, Role};
+use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, HelloReply, Key, Role, private};
 use tokio::io::{AsyncRead, AsyncReadExt as _, AsyncWrite, AsyncWriteExt as _};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
@@ -143,10 +143,17 @@ impl Shared {
 }
 
 impl Master {
-    /// A master for `config`; creates the data dir, and the role keys in it on first start,
-    /// or resumes the jobs a previous master left in it.
+    /// A master for `config`; creates the data dir (0700), and the role keys in it on
+    /// first start, or resumes the jobs a previous master left in it.
     pub fn new(config: Config) -> std::io::Result<Self> {
-        std::fs::create_dir_all(&config.data_dir)?;
+        private::create_dir_all(&config.data_dir)?;
+        if let Some(mode) = private::restrict(&config.data_dir)? {
+            tracing::warn!(
+                data_dir = %config.data_dir.display(),
+                "the data dir had mode {mode:04o}, which let others on this machine in: made \
+                 it 0700"
+            );
+        }
         let keys = Keys::load_or_create(&config.data_dir).map_err(std::io::Error::other)?;
         let tls = match config.tls {
             true => {

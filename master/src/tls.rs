@@ -1,8 +1,8 @@
 //! The master's TLS certificate, for links that leave the office LAN.
 //!
 //! With TLS on, the master makes a self-signed certificate on first start, in its data
-//! dir: `tls-cert.der`, its private key `tls-key.der` (mode 0600), and `tls.pin`, the
-//! certificate's SHA-256 fingerprint, which is what workers and clients are given
+//! dir: `tls-cert.der`, its private key `tls-key.der`, and `tls.pin`, the certificate's
+//! SHA-256 fingerprint (all mode 0600), which is what workers and clients are given
 //! (`--tls-pin`) and trust instead of any certificate authority. Later starts read them.
 //! This module owns those files and the acceptor; the peer's side is
 //! [`rayfarm_protocol::tls`].
@@ -11,6 +11,7 @@ use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use rayfarm_protocol::private;
 use rayfarm_protocol::tls::{Pin, SERVER_NAME, provider};
 use rustls::pki_types::{CertificateDer, PrivateKeyDer, PrivatePkcs8KeyDer};
 
@@ -74,14 +75,14 @@ impl MasterTls {
             let made = rcgen::generate_simple_self_signed(vec![SERVER_NAME.to_string()])
                 .map_err(|e| bad(e.to_string()))?;
             write_private(&key_path, &made.signing_key.serialize_der()).map_err(io(&key_path))?;
-            std::fs::write(&cert_path, made.cert.der()).map_err(io(&cert_path))?;
+            write_private(&cert_path, made.cert.der()).map_err(io(&cert_path))?;
             tracing::info!(path = %cert_path.display(), "made a TLS certificate");
         }
         let cert = std::fs::read(&cert_path).map_err(io(&cert_path))?;
         let key = std::fs::read(&key_path).map_err(io(&key_path))?;
         let pin = Pin::of(&cert);
         let pin_path = data_dir.join(PIN_FILE);
-        std::fs::write(&pin_path, format!("{pin}\n")).map_err(io(&pin_path))?;
+        private::write(&pin_path, format!("{pin}\n")).map_err(io(&pin_path))?;
         let config = rustls::ServerConfig::builder_with_provider(provider())
             .with_safe_default_protocol_versions()
             .map_err(|e| bad(e.to_string()))?
@@ -98,13 +99,9 @@ impl MasterTls {
     }
 }
 
-/// Writes a new file only its owner may read.
+/// Writes a new file only its owner may read, synced.
 fn write_private(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let mut options = std::fs::OpenOptions::new();
-    options.write(true).create(true).truncate(true);
-    #[cfg(unix)]
-    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
-    let mut f = options.open(path)?;
+    let mut f = private::create(path)?;
     f.write_all(bytes)?;
     f.sync_all()
 }
@@ -122,13 +119,13 @@ mod tests {
         let written = std::fs::read_to_string(dir.path().join(PIN_FILE)).unwrap();
         assert_eq!(Pin::parse(&written), Ok(a.pin));
         #[cfg(unix)]
-        {
+        for file in [KEY_FILE, CERT_FILE, PIN_FILE] {
             use std::os::unix::fs::PermissionsExt as _;
-            let mode = std::fs::metadata(dir.path().join(KEY_FILE))
+            let mode = std::fs::metadata(dir.path().join(file))
                 .unwrap()
                 .permissions()
                 .mode();
-            assert_eq!(mode & 0o777, 0o600);
+            assert_eq!(mode & 0o777, 0o600, "{file}");
         }
     }
 }

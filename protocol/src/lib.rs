@@ -13,6 +13,7 @@
 //! - [`handshake`]: [`Hello`], [`HelloReply`], [`Proof`], the version constants and their
 //!   check, and the two sides' drivers ([`handshake::offer`], [`handshake::admit`]).
 //! - [`auth`]: [`Key`]s, nonces and HMAC proofs: a key never crosses the wire.
+//! - [`private`]: files and directories only their owner may read (the data dir, caches).
 //! - [`tls`]: the optional TLS link: the certificate [`tls::Pin`], the peer's verifier and
 //!   connector.
 //! - [`ids`]: [`JobId`], [`WorkerId`], [`LeaseId`], [`Split`].
@@ -28,6 +29,7 @@ pub mod frame;
 pub mod fuzzing;
 pub mod handshake;
 pub mod ids;
+pub mod private;
 pub mod tls;
 pub mod worker;
 

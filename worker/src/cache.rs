@@ -3,11 +3,13 @@
 //! Content-addressed, so a file is either the right bytes or garbage: every read is
 //! re-hashed and a bad file is deleted. Writes go to a temporary name and are
 //! renamed into place, so a crash never leaves a half-written asset under a real name.
+//! The directory is 0700 and its files 0600: a scene's assets are its owner's.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use rayfarm_core::AssetId;
+use rayfarm_protocol::private;
 
 /// A directory of assets.
 #[derive(Clone, Debug)]
@@ -16,10 +18,18 @@ pub struct AssetCache {
 }
 
 impl AssetCache {
-    /// Opens (creating) `dir`.
+    /// Opens (creating) `dir`, taking group's and others' access away from one made
+    /// before (with a warning).
     pub fn open(dir: impl Into<PathBuf>) -> std::io::Result<Self> {
         let dir = dir.into();
-        std::fs::create_dir_all(&dir)?;
+        private::create_dir_all(&dir)?;
+        if let Some(mode) = private::restrict(&dir)? {
+            tracing::warn!(
+                cache = %dir.display(),
+                "the cache dir had mode {mode:04o}, which let others on this machine in: made \
+                 it 0700"
+            );
+        }
         Ok(Self { dir })
     }
 
@@ -53,7 +63,7 @@ impl AssetCache {
         let tmp = self
             .dir
             .join(format!(".{}.{}.{n}.tmp", id.to_hex(), std::process::id()));
-        std::fs::write(&tmp, bytes)?;
+        private::write(&tmp, bytes)?;
         std::fs::rename(&tmp, self.path(id))
     }
 }
@@ -70,6 +80,22 @@ mod tests {
         assert!(cache.get(&id).is_none());
         cache.put(&id, b"mesh").unwrap();
         assert_eq!(cache.get(&id).as_deref(), Some(&b"mesh"[..]));
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn the_cache_is_the_owners_alone_even_when_it_was_not() {
+        use std::os::unix::fs::PermissionsExt as _;
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        let dir = tempfile::tempdir().unwrap();
+        let old = dir.path().join("old");
+        std::fs::create_dir(&old).unwrap();
+        std::fs::set_permissions(&old, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let cache = AssetCache::open(&old).unwrap();
+        assert_eq!(mode(&old), 0o700);
+        let id = AssetId::of(b"mesh");
+        cache.put(&id, b"mesh").unwrap();
+        assert_eq!(mode(&old.join(id.to_hex())), 0o600);
     }
 
     #[test]

@@ -85,7 +85,7 @@ pub(crate) struct Holdings {
 impl Holdings {
     /// Nothing held yet but the blocks a previous process spilled to `spill_dir`.
     pub(crate) fn open(spill_dir: PathBuf, spill_over: usize) -> std::io::Result<Self> {
-        std::fs::create_dir_all(&spill_dir)?;
+        rayfarm_protocol::private::create_dir_all(&spill_dir)?;
         let mut unacked = BTreeMap::new();
         for entry in std::fs::read_dir(&spill_dir)? {
             let path = entry?.path();
@@ -176,7 +176,7 @@ impl Holdings {
             let tmp = path.with_extension("tmp");
             let written = postcard::to_stdvec(&msg)
                 .map_err(std::io::Error::other)
-                .and_then(|bytes| std::fs::write(&tmp, bytes))
+                .and_then(|bytes| rayfarm_protocol::private::write(&tmp, bytes))
                 .and_then(|()| std::fs::rename(&tmp, &path));
             match written {
                 Ok(()) => *u = Unacked::Disk { job, path },
