@@ -73,8 +73,11 @@ pub async fn main() -> ExitCode {
             master.key_file(rayfarm_protocol::Role::Worker).display(),
             master.key_file(rayfarm_protocol::Role::Client).display()
         );
-        if let Some(pin) = master.tls_pin() {
-            eprintln!("TLS on; peers pin --tls-pin {pin}");
+        match master.tls_pin() {
+            Some(pin) => eprintln!("TLS on, certificate pin {pin} (the key files hold it)"),
+            None => eprintln!(
+                "TLS off (--insecure-plaintext): anyone on the network can read the traffic"
+            ),
         }
         notify.tell(&[
             Notice::Ready,

@@ -1,12 +1,16 @@
 //! A client connection to a master: what the CLI and the tests use.
 //!
-//! Connects, says hello, proves it holds the client key and checks that the master
-//! holds it too (and the master's versions), then sends one request at a time and waits
-//! for its one reply.
+//! Connects (over TLS to the pinned certificate, unless told to speak plain TCP), says
+//! hello, proves it holds the client key and checks that the master holds it too (and
+//! the master's versions), then sends one request at a time and waits for its one reply.
+
+use std::path::Path;
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_protocol::handshake::{self, HandshakeError};
-use rayfarm_protocol::{ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Key, MasterToClient, Role};
+use rayfarm_protocol::{
+    ClientToMaster, DEFAULT_MAX_FRAME, FrameCodec, Key, KeyError, KeyFile, MasterToClient, Role,
+};
 use tokio::net::TcpStream;
 use tokio_util::codec::Framed;
 
@@ -29,6 +33,12 @@ pub enum ClientError {
     /// The connection broke or a frame was bad.
     #[error("talking to the master: {0}")]
     Wire(String),
+    /// The key file is missing, damaged or readable by others.
+    #[error(transparent)]
+    KeyFile(#[from] KeyError),
+    /// Neither a pin for TLS nor leave to speak plain TCP ([`rayfarm_protocol::tls::NO_PIN`]).
+    #[error("{0}")]
+    NoLink(&'static str),
 }
 
 /// An open client connection.
@@ -43,13 +53,24 @@ impl std::fmt::Debug for Client {
 }
 
 impl Client {
-    /// Connects and completes the handshake, proving `key` (the master's `client.key`).
-    pub async fn connect(addr: &str, key: &Key) -> Result<Self, ClientError> {
-        Self::connect_with(addr, key, None).await
+    /// Connects as a user given the master's `client.key` at `key_file` does: over TLS to
+    /// the certificate the file pins (or `tls_pin`, which wins), or over plain TCP with
+    /// `insecure_plaintext`; a key file group or others may read is refused.
+    pub async fn connect_key_file(
+        addr: &str,
+        key_file: &Path,
+        tls_pin: Option<Pin>,
+        insecure_plaintext: bool,
+    ) -> Result<Self, ClientError> {
+        let file = KeyFile::load(key_file)?;
+        let link = rayfarm_protocol::tls::link(tls_pin.or(file.pin), insecure_plaintext)
+            .map_err(ClientError::NoLink)?;
+        Self::connect_with(addr, &file.key, link).await
     }
 
-    /// Like [`Client::connect`], over TLS to the master whose certificate is `tls`
-    /// (its `tls.pin`) when given.
+    /// Connects and completes the handshake, proving `key` (the master's `client.key`):
+    /// over TLS to the master whose certificate is `tls` (its `tls.pin`), or over plain
+    /// TCP when `None`.
     pub async fn connect_with(
         addr: &str,
         key: &Key,

@@ -40,10 +40,16 @@ pub struct Settings {
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(crate::scheduler::POLICIES))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub policy: Option<String>,
-    /// Serve TLS only (for links that leave the office LAN): a self-signed certificate
-    /// is made in the data dir, and peers pin its fingerprint (tls.pin there) with
-    /// --tls-pin [env: RAYFARM_TLS] [default: false].
+    /// Serve plain TCP, not TLS: anyone on the network can read the scenes and images,
+    /// and the peers must be given --insecure-plaintext too [env:
+    /// RAYFARM_INSECURE_PLAINTEXT] [default: false: TLS, with a self-signed certificate
+    /// made in the data dir whose pin the key files there carry].
     #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub insecure_plaintext: Option<bool>,
+    /// TLS is on by default; kept so that settings from before still read (`tls =
+    /// false` is refused: say insecure_plaintext) [env: RAYFARM_TLS].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true", hide = true)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tls: Option<bool>,
     /// Largest image side a submission may ask for, in pixels [env: RAYFARM_MAX_SIDE]
@@ -92,6 +98,7 @@ pub const KEYS: &[Key] = &[
     key("data_dir", Kind::Str, false),
     key("heartbeat_ms", Kind::Int, false),
     key("policy", Kind::Str, false),
+    key("insecure_plaintext", Kind::Bool, false),
     key("tls", Kind::Bool, false),
     key("max_side", Kind::Int, false),
     key("max_pixels", Kind::Int, false),
@@ -137,7 +144,20 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
         }
         config.policy = p;
     }
-    config.tls = s.tls.unwrap_or(false);
+    config.insecure_plaintext = s.insecure_plaintext.unwrap_or(false);
+    match s.tls {
+        Some(false) => {
+            return Err(layers.refuse(
+                "tls",
+                "TLS is on unless insecure_plaintext = true (the peers need \
+                 --insecure-plaintext too)",
+            ));
+        }
+        Some(true) if config.insecure_plaintext => {
+            return Err(layers.refuse("tls", "given with insecure_plaintext: choose one"));
+        }
+        _ => {}
+    }
     let positive = |k: &str, v: u64| match v {
         0 => Err(layers.refuse(k, "at least 1")),
         v => Ok(v),
@@ -230,6 +250,26 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("RAYFARM_MAX_SCENE_MIB"), "{err}");
+    }
+
+    #[test]
+    fn tls_is_on_unless_insecure_plaintext_and_an_old_tls_key_still_reads() {
+        let tls = |file: &str, env: &[(&str, &str)]| {
+            resolve(&layers(Settings::default(), file, env).unwrap())
+                .map(|r| r.config.insecure_plaintext)
+                .map_err(|e| e.to_string())
+        };
+        assert_eq!(tls("", &[]), Ok(false), "TLS by default");
+        assert_eq!(tls("tls = true\n", &[]), Ok(false));
+        assert_eq!(tls("insecure_plaintext = true\n", &[]), Ok(true));
+        assert_eq!(tls("", &[("RAYFARM_INSECURE_PLAINTEXT", "true")]), Ok(true));
+        let e = tls("tls = false\n", &[]).unwrap_err();
+        assert!(
+            e.contains("master.toml:1: key `tls`") && e.contains("insecure_plaintext = true"),
+            "{e}"
+        );
+        let e = tls("tls = true\ninsecure_plaintext = true\n", &[]).unwrap_err();
+        assert!(e.contains("choose one"), "{e}");
     }
 
     #[test]

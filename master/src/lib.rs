@@ -19,7 +19,8 @@
 //! - [`journal`], [`checkpoint`], [`durable`]: the job state kept in the data dir
 //!   (append-only journal, per-job bundles and film checkpoints) and its recovery.
 //! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
-//! - [`tls`]: the master's self-signed certificate and its pin, for `--tls`.
+//! - [`tls`]: the master's self-signed certificate and its pin (TLS is on unless
+//!   `--insecure-plaintext`).
 
 #![warn(missing_docs, unreachable_pub)]
 

@@ -3,10 +3,10 @@
 //!
 //! `run(listener, config, shutdown)` is what the binary calls with `ctrl_c()` and what
 //! the tests call with their own future on `127.0.0.1:0`. Connections are capped per
-//! address and in total: one over a cap is told so and closed. Every peer proves it
-//! holds its role's key ([`crate::keys`]) before anything else is read; a connection
-//! that breaks the protocol is closed alone, with a log line, and never takes the
-//! master down.
+//! address and in total: one over a cap is told so and closed. Every peer speaks TLS
+//! (unless the master was started `insecure_plaintext`) and proves it holds its role's
+//! key ([`crate::keys`]) before anything else is read; a connection that breaks the
+//! protocol is closed alone, with a log line, and never takes the master down.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -55,17 +55,18 @@ pub struct Config {
     pub policy: String,
     /// When the job state in the data dir is checkpointed and compacted.
     pub durability: crate::durable::Durability,
-    /// Serve TLS only, with the certificate in the data dir ([`crate::tls`]); peers must
-    /// be given its pin.
-    pub tls: bool,
+    /// Serve plain TCP instead of TLS (and make no certificate); peers must be told so
+    /// too. Off: TLS only, with the certificate in the data dir ([`crate::tls`]), whose
+    /// pin the key files carry to the peers.
+    pub insecure_plaintext: bool,
     /// Bytes of finished jobs' films kept in memory, newest first
     /// ([`crate::state::FINISHED_FILMS_BYTES`]).
     pub finished_films_bytes: u64,
 }
 
 impl Config {
-    /// Defaults for a data dir: 2 s heartbeats, 256 MiB frames, 256 connections (64 from
-    /// one address), the default policy.
+    /// Defaults for a data dir: TLS, 2 s heartbeats, 256 MiB frames, 256 connections (64
+    /// from one address), the default policy.
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         Self {
             data_dir: data_dir.into(),
@@ -76,7 +77,7 @@ impl Config {
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
             durability: Default::default(),
-            tls: false,
+            insecure_plaintext: false,
             finished_films_bytes: crate::state::FINISHED_FILMS_BYTES,
         }
     }
@@ -93,7 +94,7 @@ pub(crate) struct Shared {
     pub(crate) config: Config,
     /// The roles' keys, from the data dir.
     pub(crate) keys: Keys,
-    /// With `config.tls`: the acceptor and the certificate's pin.
+    /// Unless `config.insecure_plaintext`: the acceptor and the certificate's pin.
     tls: Option<MasterTls>,
     /// Open connections per address; the sum is the total.
     conns: Mutex<HashMap<IpAddr, usize>>,
@@ -143,8 +144,9 @@ impl Shared {
 }
 
 impl Master {
-    /// A master for `config`; creates the data dir (0700), and the role keys in it on
-    /// first start, or resumes the jobs a previous master left in it.
+    /// A master for `config`; creates the data dir (0700), and the TLS certificate and
+    /// the role keys in it on first start, or resumes the jobs a previous master left in
+    /// it.
     pub fn new(config: Config) -> std::io::Result<Self> {
         private::create_dir_all(&config.data_dir)?;
         if let Some(mode) = private::restrict(&config.data_dir)? {
@@ -154,13 +156,12 @@ impl Master {
                  it 0700"
             );
         }
-        let keys = Keys::load_or_create(&config.data_dir).map_err(std::io::Error::other)?;
-        let tls = match config.tls {
-            true => {
-                Some(MasterTls::load_or_create(&config.data_dir).map_err(std::io::Error::other)?)
-            }
-            false => None,
-        };
+        let tls = (!config.insecure_plaintext)
+            .then(|| MasterTls::load_or_create(&config.data_dir))
+            .transpose()
+            .map_err(std::io::Error::other)?;
+        let keys = Keys::load_or_create(&config.data_dir, tls.as_ref().map(|t| t.pin))
+            .map_err(std::io::Error::other)?;
         let mut state = State::open(
             config.heartbeat,
             &config.policy,
@@ -189,7 +190,7 @@ impl Master {
     }
 
     /// With TLS on, the fingerprint of the master's certificate, which peers pin (also in
-    /// the data dir's `tls.pin`).
+    /// the key files and the data dir's `tls.pin`).
     pub fn tls_pin(&self) -> Option<rayfarm_protocol::tls::Pin> {
         self.shared.tls.as_ref().map(|t| t.pin)
     }
@@ -411,9 +412,9 @@ async fn serve(shared: Arc<Shared>, socket: TcpStream, peer: SocketAddr) -> Resu
         }
         (Some(_), false) => {
             tracing::warn!(%peer, "refused: plain TCP, and this master speaks TLS only");
-            let reason = "this master speaks TLS only: give the peer the master's certificate \
-                          pin (--tls-pin, or tls_pin in its file; the master's data dir holds \
-                          tls.pin)"
+            let reason = "this master speaks TLS only: give the peer the master's key file \
+                          again (it holds the certificate's pin) or --tls-pin (tls.pin in the \
+                          master's data dir); --insecure-plaintext on both ends turns TLS off"
                 .to_string();
             answer(socket, &HelloReply::Refused { reason }).await;
             return Err("refused: plain TCP, TLS only here".into());

@@ -1,9 +1,10 @@
-//! The master's TLS certificate, for links that leave the office LAN.
+//! The master's TLS certificate: TLS is on unless it is started `--insecure-plaintext`.
 //!
 //! With TLS on, the master makes a self-signed certificate on first start, in its data
 //! dir: `tls-cert.der`, its private key `tls-key.der`, and `tls.pin`, the certificate's
-//! SHA-256 fingerprint (all mode 0600), which is what workers and clients are given
-//! (`--tls-pin`) and trust instead of any certificate authority. Later starts read them.
+//! SHA-256 fingerprint (all mode 0600), which is what workers and clients trust instead
+//! of any certificate authority: the master writes it into the key files it hands out
+//! ([`crate::keys`]), and `--tls-pin` gives it on its own. Later starts read them.
 //! This module owns those files and the acceptor; the peer's side is
 //! [`rayfarm_protocol::tls`].
 

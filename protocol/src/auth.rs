@@ -7,10 +7,10 @@
 //! the peer's versions, role and name), with a label per side so that the master's proof
 //! can never be replayed as a peer's. Proofs are compared in constant time.
 //!
-//! This module owns keys, nonces and proofs. It reads key files but opens no sockets;
-//! the exchange of frames is [`crate::handshake`]'s.
+//! This module owns keys, nonces and proofs; it opens no sockets. The exchange of frames
+//! is [`crate::handshake`]'s, the key file's format [`crate::key_file`]'s.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use hmac::{Hmac, Mac as _};
 use sha2::Sha256;
@@ -65,13 +65,27 @@ pub enum KeyError {
         /// Why.
         source: std::io::Error,
     },
-    /// The file does not hold 64 hex digits.
+    /// The file does not hold a key ([`crate::KeyFile::parse`]).
     #[error("key file {}: {reason}", path.display())]
     Malformed {
         /// The key file.
         path: PathBuf,
         /// What is wrong with its contents.
         reason: String,
+    },
+    /// The file is ours and group or others may read it: a key others can read is a key
+    /// others may have.
+    #[error(
+        "key file {}: mode {mode:04o} lets group or others read it (ssh refuses such a \
+         key too): run `chmod 600 {}`",
+        path.display(),
+        path.display()
+    )]
+    Shared {
+        /// The key file.
+        path: PathBuf,
+        /// Its permission bits.
+        mode: u32,
     },
     /// The operating system's random source failed.
     #[error("no randomness for a new key: {0}")]
@@ -120,18 +134,6 @@ impl Key {
             }
         }
         Ok(Self(k))
-    }
-
-    /// Reads a key file.
-    pub fn load(path: &Path) -> Result<Self, KeyError> {
-        let text = std::fs::read_to_string(path).map_err(|source| KeyError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_hex(&text).map_err(|reason| KeyError::Malformed {
-            path: path.to_path_buf(),
-            reason,
-        })
     }
 
     /// This key's proof, by `side`, over `transcript`.
@@ -196,17 +198,13 @@ mod tests {
     }
 
     #[test]
-    fn hex_round_trips_and_bad_files_name_the_problem() {
+    fn hex_round_trips_and_bad_hex_is_named() {
         let k = Key::generate().unwrap();
         assert_eq!(Key::from_hex(&format!("  {}\n", k.to_hex())).unwrap(), k);
         assert_ne!(Key::generate().unwrap(), k, "two keys are not equal");
         assert!(Key::from_hex("abcd").unwrap_err().contains("64 hex digits"));
         let bad = format!("{}zz", &k.to_hex()[..62]);
         assert!(Key::from_hex(&bad).unwrap_err().contains("character 63"));
-        let dir = std::env::temp_dir().join(format!("rayfarm-auth-{}", std::process::id()));
-        let missing = dir.join("nope.key");
-        let e = Key::load(&missing).unwrap_err().to_string();
-        assert!(e.starts_with("key file ") && e.contains("nope.key"), "{e}");
     }
 
     #[test]

@@ -13,9 +13,11 @@
 //! - [`handshake`]: [`Hello`], [`HelloReply`], [`Proof`], the version constants and their
 //!   check, and the two sides' drivers ([`handshake::offer`], [`handshake::admit`]).
 //! - [`auth`]: [`Key`]s, nonces and HMAC proofs: a key never crosses the wire.
+//! - [`key_file`]: [`KeyFile`], a role's key and the master's certificate pin as the
+//!   master hands them out; a key file others may read is refused.
+//! - [`tls`]: the TLS link, on by default: the certificate [`tls::Pin`], the peer's choice
+//!   of link, its verifier and connector.
 //! - [`private`]: files and directories only their owner may read (the data dir, caches).
-//! - [`tls`]: the optional TLS link: the certificate [`tls::Pin`], the peer's verifier and
-//!   connector.
 //! - [`ids`]: [`JobId`], [`WorkerId`], [`LeaseId`], [`Split`].
 //! - [`worker`]: [`WorkerToMaster`] and [`MasterToWorker`], node reports.
 //! - [`client`]: [`ClientToMaster`] and [`MasterToClient`], the status report.
@@ -29,6 +31,7 @@ pub mod frame;
 pub mod fuzzing;
 pub mod handshake;
 pub mod ids;
+pub mod key_file;
 pub mod private;
 pub mod tls;
 pub mod worker;
@@ -44,4 +47,5 @@ pub use handshake::{
     VersionMismatch,
 };
 pub use ids::{JobId, LeaseId, Split, WorkerId};
+pub use key_file::KeyFile;
 pub use worker::{LeaseProgress, Load, MasterToWorker, NodeReport, PhotonBucket, WorkerToMaster};

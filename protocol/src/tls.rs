@@ -1,14 +1,16 @@
-//! Optional TLS for links that leave the office LAN, with the master's certificate
-//! pinned.
+//! TLS between the master and its peers, on unless both ends are told
+//! `--insecure-plaintext`, with the master's certificate pinned.
 //!
-//! The master has one self-signed certificate (made in its data dir on first start with
-//! TLS on); a peer trusts exactly the certificate whose SHA-256 fingerprint it was given
-//! ([`Pin`]), and no certificate authority. The handshake that follows TLS is the same
-//! as over plain TCP: TLS hides and protects the traffic, the keys say who may talk.
+//! The master has one self-signed certificate (made in its data dir on first start); a
+//! peer trusts exactly the certificate whose SHA-256 fingerprint it was given ([`Pin`]),
+//! and no certificate authority. The master writes the pin into the key files it hands
+//! out ([`crate::KeyFile`]), so a peer given its key file has it. The handshake that
+//! follows TLS is the same as over plain TCP: TLS hides and protects the traffic, the
+//! keys say who may talk.
 //!
-//! This module owns the pin, the peer's verifier and its connector; the master's side
-//! (making and loading the certificate) is `rayfarm_master::tls`. The cryptography is
-//! rustls's, with the *ring* provider.
+//! This module owns the pin, the peer's choice of link ([`link`]), its verifier and its
+//! connector; the master's side (making and loading the certificate) is
+//! `rayfarm_master::tls`. The cryptography is rustls's, with the *ring* provider.
 
 use std::sync::Arc;
 
@@ -73,6 +75,22 @@ impl Pin {
     }
 }
 
+/// Why a peer has no link: TLS needs a pin, and plain TCP must be asked for.
+pub const NO_PIN: &str = "no TLS pin for the master: give this peer the master's key file \
+     again (it holds the pin of the master's certificate), or --tls-pin (the master's \
+     tls.pin); --insecure-plaintext on both ends turns TLS off";
+
+/// The link a peer opens: `Some(pin)`, TLS to the certificate with that fingerprint (its
+/// key file's, or one given on its own), or `None`, plain TCP, only when the peer was
+/// told `insecure_plaintext`. Without either there is no link: [`NO_PIN`].
+pub fn link(pin: Option<Pin>, insecure_plaintext: bool) -> Result<Option<Pin>, &'static str> {
+    match (insecure_plaintext, pin) {
+        (true, _) => Ok(None),
+        (false, Some(pin)) => Ok(Some(pin)),
+        (false, None) => Err(NO_PIN),
+    }
+}
+
 /// A connection's byte stream: plain TCP, or TLS over it.
 pub trait Stream: AsyncRead + AsyncWrite + Unpin + Send {}
 impl<T: AsyncRead + AsyncWrite + Unpin + Send> Stream for T {}
@@ -97,9 +115,9 @@ pub fn client_config(pin: Pin) -> Arc<rustls::ClientConfig> {
 }
 
 /// Wraps `stream` in TLS to the master whose certificate has fingerprint `pin`. A
-/// different certificate is an error saying both fingerprints; a master without TLS
-/// (which answers a TLS hello with a `protocol_version` alert) one saying so. Both are
-/// `InvalidData`: trying again meets the same.
+/// different certificate is an error saying both fingerprints; a master started with
+/// `--insecure-plaintext` (which answers a TLS hello with a `protocol_version` alert) one
+/// saying so. Both are `InvalidData`: trying again meets the same.
 pub async fn connect<S>(stream: S, pin: Pin) -> std::io::Result<tokio_rustls::client::TlsStream<S>>
 where
     S: AsyncRead + AsyncWrite + Unpin,
@@ -117,8 +135,9 @@ where
             {
                 std::io::Error::new(
                     std::io::ErrorKind::InvalidData,
-                    "the master does not speak TLS (it refused the TLS hello): leave out the \
-                     pin, or start the master with --tls",
+                    "the master does not speak TLS (it refused the TLS hello; it was started \
+                     with --insecure-plaintext): give this peer --insecure-plaintext too, or \
+                     start the master without it",
                 )
             } else {
                 e

@@ -9,7 +9,6 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use rayfarm_core::Film;
-use rayfarm_master::client::Client;
 use rayfarm_protocol::{ClientToMaster, JobId, JobStatus, MasterToClient, StatusReport};
 
 use crate::JOB_TIMEOUT;
@@ -133,8 +132,7 @@ impl Drop for WorkerProcess {
 /// The farm's status, or `None` while the master is unreachable.
 pub async fn status(addr: &str) -> Option<StatusReport> {
     let ask = async {
-        let key = crate::key(addr, rayfarm_protocol::Role::Client);
-        let mut c = Client::connect(addr, &key).await.ok()?;
+        let mut c = crate::try_client(addr).await.ok()?;
         match c.request(ClientToMaster::Status).await.ok()? {
             MasterToClient::Status(s) => Some(s),
             _ => None,

@@ -1,10 +1,12 @@
 //! Helpers shared by the integration tests: a master and workers on loopback, port 0,
 //! each bounded in time.
 //!
-//! Keys are on, as everywhere: each master makes its own in its temporary data dir, and
-//! the helpers that take a master's address ([`TestWorker::start`], [`submit`],
-//! [`client`]) find its keys by that address, so a test never handles them unless it
-//! means to.
+//! Keys and TLS are on, as everywhere: each master makes its keys and certificate in its
+//! temporary data dir, and the helpers that take a master's address ([`TestWorker::start`],
+//! [`submit`], [`client`], [`connect`]) find its key files by that address and do what
+//! they say, as a user's peers do: TLS to the pin they hold, or plain TCP to a master
+//! started `insecure_plaintext` (whose key files hold none). A test never handles keys
+//! or pins unless it means to.
 
 #![warn(missing_docs, unreachable_pub)]
 
@@ -17,9 +19,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use rayfarm_core::{Film, PixelSums};
-use rayfarm_master::client::Client;
+use rayfarm_master::client::{Client, ClientError};
 use rayfarm_master::{Config, Master};
-use rayfarm_protocol::{ClientToMaster, JobId, JobStatus, Key, MasterToClient, Role, Submission};
+use rayfarm_protocol::tls::{BoxStream, Pin};
+use rayfarm_protocol::{
+    ClientToMaster, JobId, JobStatus, Key, KeyFile, MasterToClient, Role, Submission,
+};
 use rayfarm_worker::{Renderer, Stats, Worker, WorkerError};
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
@@ -53,16 +58,49 @@ pub fn key_file(addr: &str, role: Role) -> PathBuf {
     rayfarm_master::keys::key_path(dir, role)
 }
 
-/// The key `role` must present to the master at `addr`.
-pub fn key(addr: &str, role: Role) -> Key {
-    Key::load(&key_file(addr, role)).expect("the master wrote its keys")
+/// What `role`'s key file for the master at `addr` holds: the key, and the pin of the
+/// master's certificate unless it was started `insecure_plaintext`.
+pub fn key_file_of(addr: &str, role: Role) -> KeyFile {
+    KeyFile::load(&key_file(addr, role)).expect("the master wrote its keys")
 }
 
-/// A client connection to the master at `addr`, with its client key.
-pub async fn client(addr: &str) -> Client {
-    Client::connect(addr, &key(addr, Role::Client))
+/// The key `role` must present to the master at `addr`.
+pub fn key(addr: &str, role: Role) -> Key {
+    key_file_of(addr, role).key
+}
+
+/// The pin of the master's certificate, from its key files; `None` for a master started
+/// `insecure_plaintext`.
+pub fn pin(addr: &str) -> Option<Pin> {
+    key_file_of(addr, Role::Client).pin
+}
+
+/// A byte stream to the master at `addr` as its key files say: TLS to their pin, else
+/// plain TCP (for tests that write frames or bytes by hand).
+pub async fn connect(addr: &str) -> BoxStream {
+    let socket = tokio::net::TcpStream::connect(addr)
         .await
-        .expect("client connects")
+        .expect("connects");
+    let _ = socket.set_nodelay(true);
+    match pin(addr) {
+        Some(pin) => Box::new(
+            rayfarm_protocol::tls::connect(socket, pin)
+                .await
+                .expect("TLS to the pinned certificate"),
+        ),
+        None => Box::new(socket),
+    }
+}
+
+/// A client connection to the master at `addr`, with its client key file.
+pub async fn try_client(addr: &str) -> Result<Client, ClientError> {
+    let file = key_file_of(addr, Role::Client);
+    Client::connect_with(addr, &file.key, file.pin).await
+}
+
+/// A client connection to the master at `addr`, with its client key file.
+pub async fn client(addr: &str) -> Client {
+    try_client(addr).await.expect("client connects")
 }
 
 /// A connection that speaks the worker protocol by hand (for tests that play a worker
@@ -71,15 +109,13 @@ pub async fn raw_worker(
     addr: &str,
     name: &str,
 ) -> tokio_util::codec::Framed<
-    tokio::net::TcpStream,
+    BoxStream,
     rayfarm_protocol::FrameCodec<
         rayfarm_protocol::MasterToWorker,
         rayfarm_protocol::WorkerToMaster,
     >,
 > {
-    let s = tokio::net::TcpStream::connect(addr)
-        .await
-        .expect("connects");
+    let s = connect(addr).await;
     let hs = rayfarm_protocol::handshake::offer(s, Role::Worker, name, &key(addr, Role::Worker))
         .await
         .expect("the worker key is accepted");
@@ -128,12 +164,13 @@ impl TestMaster {
         let mut config = Config::new(dir.path());
         config.heartbeat = heartbeat;
         tweak(&mut config);
+        let data_dir = config.data_dir.clone();
         let master = Master::new(config).expect("master");
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .expect("bind");
         let addr = listener.local_addr().unwrap().to_string();
-        register_master(&addr, dir.path());
+        register_master(&addr, &data_dir);
         let (tx, rx) = oneshot::channel::<()>();
         let m = master.clone();
         let handle = tokio::spawn(async move {
@@ -267,7 +304,7 @@ impl TestWorker {
     }
 
     /// Like [`TestWorker::start`], with a last say on the worker's configuration (its
-    /// key is the master's worker key unless `tweak` changes it).
+    /// key and pin are the master's worker key file's unless `tweak` changes them).
     pub fn start_with(
         addr: &str,
         name: &str,
@@ -280,7 +317,10 @@ impl TestWorker {
         cfg.threads = threads;
         cfg.name = name.to_string();
         cfg.backoff_min = Duration::from_millis(20);
-        cfg.key = Some(key(addr, Role::Worker));
+        let file = key_file_of(addr, Role::Worker);
+        cfg.key = Some(file.key);
+        cfg.insecure_plaintext = file.pin.is_none();
+        cfg.tls_pin = file.pin;
         tweak(&mut cfg);
         let w = Worker::new(cfg, renderer);
         let stats = w.stats();

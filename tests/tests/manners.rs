@@ -126,6 +126,7 @@ async fn a_worker_whose_user_gets_busy_hands_back_every_lease_at_once_and_resume
     cfg.name = "desk".into();
     cfg.backoff_min = Duration::from_millis(20);
     cfg.key = Some(rayfarm_tests::key(&m.addr, rayfarm_protocol::Role::Worker));
+    cfg.tls_pin = rayfarm_tests::pin(&m.addr);
     cfg.manners_interval = Duration::from_millis(10);
     cfg.live.manners = MannersConfig {
         busy_threshold: Some(0.5),

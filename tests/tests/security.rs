@@ -1,7 +1,8 @@
-//! Secure by default, on loopback: without the role's key nothing is served, a worker
-//! key cannot act as a client, a worker's block for another lease is dropped, and
-//! oversized, truncated or random frames close one connection only, before and after the
-//! handshake, while the honest workers and clients carry on.
+//! Secure by default, on loopback: TLS to the certificate the key files pin, without the
+//! role's key nothing is served, a worker key cannot act as a client, a worker's block
+//! for another lease is dropped, and oversized, truncated or random frames close one
+//! connection only, before TLS, before and after the handshake, while the honest workers
+//! and clients carry on.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -11,11 +12,14 @@ use futures::{SinkExt, StreamExt};
 use rayfarm_core::PixelBlock;
 use rayfarm_master::client::{Client, ClientError};
 use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME};
+use rayfarm_protocol::tls::BoxStream;
 use rayfarm_protocol::{
     ClientToMaster, FrameCodec, Hello, HelloReply, Key, LeaseId, MasterToClient, MasterToWorker,
     NodeReport, Role, WorkerToMaster,
 };
-use rayfarm_tests::{TestMaster, TestWorker, client, key, quad_submission, submit};
+use rayfarm_tests::{
+    TestMaster, TestWorker, client, key, pin, quad_submission, submit, try_client,
+};
 use rayfarm_worker::{FakeRenderer, WorkerError};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -28,13 +32,15 @@ const CLOSE_WITHIN: Duration = Duration::from_secs(10);
 async fn a_client_without_the_key_is_refused_and_the_master_serves_on() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let wrong = Key::generate().unwrap();
-    let err = Client::connect(&m.addr, &wrong).await.unwrap_err();
+    let err = Client::connect_with(&m.addr, &wrong, pin(&m.addr))
+        .await
+        .unwrap_err();
     let ClientError::Refused(msg) = err else {
         panic!("wrong error {err:?}");
     };
     assert_eq!(msg, "the master refused: bad key for role client");
     // A peer that says hello and then no proof at all is closed too.
-    let s = TcpStream::connect(&m.addr).await.unwrap();
+    let s = rayfarm_tests::connect(&m.addr).await;
     let mut f = Framed::new(s, FrameCodec::<HelloReply, Hello>::new(HANDSHAKE_MAX_FRAME));
     f.send(Hello::new(Role::Client, "no-key")).await.unwrap();
     let challenge = f.next().await.unwrap().unwrap();
@@ -56,7 +62,9 @@ async fn a_client_without_the_key_is_refused_and_the_master_serves_on() {
 async fn a_worker_key_cannot_submit_and_a_client_key_cannot_render() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let worker_key = key(&m.addr, Role::Worker);
-    let err = Client::connect(&m.addr, &worker_key).await.unwrap_err();
+    let err = Client::connect_with(&m.addr, &worker_key, pin(&m.addr))
+        .await
+        .unwrap_err();
     assert!(
         matches!(&err, ClientError::Refused(msg) if msg.ends_with("bad key for role client")),
         "{err:?}"
@@ -102,7 +110,7 @@ async fn a_worker_without_a_key_stops_saying_where_to_find_one() {
     m.stop().await;
 }
 
-type RawWorker = Framed<TcpStream, FrameCodec<MasterToWorker, WorkerToMaster>>;
+type RawWorker = Framed<BoxStream, FrameCodec<MasterToWorker, WorkerToMaster>>;
 
 /// A worker speaking the protocol by hand, authenticated with the real worker key.
 async fn raw_worker(addr: &str) -> RawWorker {
@@ -255,9 +263,11 @@ async fn a_block_no_render_could_make_is_refused_before_the_film() {
     m.stop().await;
 }
 
-/// Where junk goes: before any handshake, or after a good one as `role`.
+/// Where junk goes: on plain TCP before TLS, before any handshake, or after a good one
+/// as `role`.
 #[derive(Clone, Copy, Debug)]
 enum Stage {
+    BeforeTls,
     BeforeHello,
     After(Role),
 }
@@ -265,10 +275,11 @@ enum Stage {
 /// Opens a connection, reaches `stage`, sends `junk` (then ends our side when
 /// `half_close`), and asserts the master closes this connection.
 async fn junk_closes_the_connection(addr: &str, stage: Stage, junk: &[u8], half_close: bool) {
-    let s = TcpStream::connect(addr).await.unwrap();
-    let mut s = match stage {
-        Stage::BeforeHello => s,
+    let mut s: BoxStream = match stage {
+        Stage::BeforeTls => Box::new(TcpStream::connect(addr).await.unwrap()),
+        Stage::BeforeHello => rayfarm_tests::connect(addr).await,
         Stage::After(role) => {
+            let s = rayfarm_tests::connect(addr).await;
             let hs = handshake::offer(s, role, "junk", &key(addr, role))
                 .await
                 .expect("the junk sender holds the key");
@@ -321,6 +332,7 @@ async fn oversized_truncated_and_random_frames_each_close_one_connection_only() 
     let mut truncated = 1000u32.to_be_bytes().to_vec();
     truncated.extend_from_slice(&[0; 10]);
     for stage in [
+        Stage::BeforeTls,
         Stage::BeforeHello,
         Stage::After(Role::Worker),
         Stage::After(Role::Client),
@@ -361,9 +373,7 @@ async fn connections_over_the_per_address_cap_are_told_busy_and_the_place_comes_
     for _ in 0..3 {
         held.push(client(&m.addr).await);
     }
-    let err = Client::connect(&m.addr, &key(&m.addr, Role::Client))
-        .await
-        .unwrap_err();
+    let err = try_client(&m.addr).await.unwrap_err();
     let msg = err.to_string();
     assert!(
         msg.contains("busy") && msg.contains("too many connections from 127.0.0.1: at most 3"),
@@ -373,7 +383,7 @@ async fn connections_over_the_per_address_cap_are_told_busy_and_the_place_comes_
     // The master sees the closes and gives the places back.
     let start = std::time::Instant::now();
     loop {
-        match Client::connect(&m.addr, &key(&m.addr, Role::Client)).await {
+        match try_client(&m.addr).await {
             Ok(_) => break,
             Err(e) => assert!(start.elapsed() < CLOSE_WITHIN, "still refused: {e}"),
         }
@@ -390,19 +400,17 @@ async fn the_total_cap_refuses_below_the_per_address_cap() {
     .await;
     let _a = client(&m.addr).await;
     let _b = client(&m.addr).await;
-    let err = Client::connect(&m.addr, &key(&m.addr, Role::Client))
-        .await
-        .unwrap_err()
-        .to_string();
+    let err = try_client(&m.addr).await.unwrap_err().to_string();
     assert!(err.contains("at most 2 at once"), "{err}");
     m.stop().await;
 }
 
-/// Starts a worker with `pin` (or none) and returns why it stopped; it must stop.
+/// Starts a worker with the master's key file, then `tweak`, and returns why it
+/// stopped; it must stop.
 async fn why_a_worker_stops(
     addr: &str,
     cache: &std::path::Path,
-    pin: Option<rayfarm_protocol::tls::Pin>,
+    tweak: impl FnOnce(&mut rayfarm_worker::Config),
 ) -> String {
     let w = TestWorker::start_with(
         addr,
@@ -410,24 +418,31 @@ async fn why_a_worker_stops(
         1,
         Arc::new(FakeRenderer::default()),
         cache,
-        |cfg| cfg.tls_pin = pin,
+        tweak,
     );
     w.exit().await.unwrap_err().to_string()
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() {
+async fn by_default_peers_pinned_by_the_key_files_render_over_tls_and_others_are_refused() {
     use rayfarm_protocol::tls::Pin;
-    let m = TestMaster::start_with(Duration::from_millis(200), |c| c.tls = true).await;
-    let pin = m.master.tls_pin().expect("TLS is on");
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let pin = m.master.tls_pin().expect("TLS is on by default");
+    assert_eq!(
+        rayfarm_tests::pin(&m.addr),
+        Some(pin),
+        "the key files pin it"
+    );
     let client_key = key(&m.addr, Role::Client);
-    // Plain TCP to a TLS master is told to pin its certificate, in plain text.
-    let err = Client::connect(&m.addr, &client_key)
+    // Plain TCP to a TLS master is told how to reach it, in plain text.
+    let err = Client::connect_with(&m.addr, &client_key, None)
         .await
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("this master speaks TLS only") && err.contains("--tls-pin"),
+        err.contains("this master speaks TLS only")
+            && err.contains("key file")
+            && err.contains("--insecure-plaintext on both ends"),
         "{err}"
     );
     // A certificate other than the pinned one is refused, both fingerprints named.
@@ -441,27 +456,44 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
         "{err}"
     );
     let cache = tempfile::tempdir().unwrap();
-    let err = why_a_worker_stops(&m.addr, &cache.path().join("x"), Some(wrong)).await;
+    let err = why_a_worker_stops(&m.addr, &cache.path().join("x"), |c| {
+        c.tls_pin = Some(wrong)
+    })
+    .await;
     assert!(
         err.starts_with("TLS to ") && err.contains("not the pinned"),
         "{err}"
     );
-    // A worker without the pin stops, saying why, instead of retrying for ever.
-    let err = why_a_worker_stops(&m.addr, &cache.path().join("p"), None).await;
+    // A worker without a pin stops at once, saying where pins come from, instead of
+    // speaking plain TCP or retrying for ever.
+    let err = why_a_worker_stops(&m.addr, &cache.path().join("p"), |c| c.tls_pin = None).await;
+    assert!(
+        err.contains("no TLS pin") && err.contains("key file"),
+        "{err}"
+    );
+    // One told to speak plain TCP is refused by the master, and stops.
+    let err = why_a_worker_stops(&m.addr, &cache.path().join("q"), |c| {
+        c.insecure_plaintext = true
+    })
+    .await;
     assert!(err.contains("this master speaks TLS only"), "{err}");
 
-    // With the pin, a worker renders and a client submits, watches and fetches.
-    let w = TestWorker::start_with(
+    // With the key file's pin, a worker renders and a client submits, watches and fetches.
+    let w = TestWorker::start(
         &m.addr,
         "pinned",
         1,
         Arc::new(FakeRenderer::default()),
         &cache.path().join("w"),
-        |cfg| cfg.tls_pin = Some(pin),
     );
-    let mut c = Client::connect_with(&m.addr, &client_key, Some(pin))
-        .await
-        .expect("a pinned client connects");
+    let mut c = Client::connect_key_file(
+        &m.addr,
+        &rayfarm_tests::key_file(&m.addr, Role::Client),
+        None,
+        false,
+    )
+    .await
+    .expect("a client with the key file connects");
     let reply = c
         .request(ClientToMaster::Submit(Box::new(quad_submission(
             16, 16, 4, 4,
@@ -480,9 +512,12 @@ async fn over_tls_pinned_peers_render_and_a_wrong_pin_or_plain_tcp_is_refused() 
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_tls_peer_of_a_plain_master_is_told_it_has_no_tls_and_the_master_serves_on() {
+async fn a_tls_peer_of_a_plaintext_master_is_told_so_and_the_master_serves_on() {
     use rayfarm_protocol::tls::Pin;
-    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let m =
+        TestMaster::start_with(Duration::from_millis(200), |c| c.insecure_plaintext = true).await;
+    assert_eq!(m.master.tls_pin(), None);
+    assert_eq!(rayfarm_tests::pin(&m.addr), None, "no pin in its key files");
     let client_key = key(&m.addr, Role::Client);
     let pin = Pin::of(b"whatever the peer was given");
     let err = Client::connect_with(&m.addr, &client_key, Some(pin))
@@ -490,13 +525,18 @@ async fn a_tls_peer_of_a_plain_master_is_told_it_has_no_tls_and_the_master_serve
         .unwrap_err()
         .to_string();
     assert!(
-        err.contains("the master does not speak TLS") && err.contains("leave out the pin"),
+        err.contains("the master does not speak TLS")
+            && err.contains("give this peer --insecure-plaintext too"),
         "{err}"
     );
     let cache = tempfile::tempdir().unwrap();
-    let err = why_a_worker_stops(&m.addr, cache.path(), Some(pin)).await;
+    let err = why_a_worker_stops(&m.addr, cache.path(), |c| {
+        c.tls_pin = Some(pin);
+        c.insecure_plaintext = false;
+    })
+    .await;
     assert!(err.contains("the master does not speak TLS"), "{err}");
-    // Plain peers are served as before.
+    // Peers told to speak plain TCP are served as before.
     let _c = client(&m.addr).await;
     m.stop().await;
 }
@@ -504,19 +544,11 @@ async fn a_tls_peer_of_a_plain_master_is_told_it_has_no_tls_and_the_master_serve
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn over_tls_a_peer_over_the_cap_is_told_busy_over_tls() {
     let m = TestMaster::start_with(Duration::from_millis(200), |c| {
-        c.tls = true;
         c.max_connections_per_addr = 1;
     })
     .await;
-    let pin = m.master.tls_pin().expect("TLS is on");
-    let client_key = key(&m.addr, Role::Client);
-    let _held = Client::connect_with(&m.addr, &client_key, Some(pin))
-        .await
-        .expect("the first connects");
-    let err = Client::connect_with(&m.addr, &client_key, Some(pin))
-        .await
-        .unwrap_err()
-        .to_string();
+    let _held = client(&m.addr).await;
+    let err = try_client(&m.addr).await.unwrap_err().to_string();
     assert!(
         err.contains("busy") && err.contains("at most 1 per address"),
         "{err}"

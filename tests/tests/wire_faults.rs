@@ -1,5 +1,6 @@
 //! Bad peers: a version mismatch is refused with both versions named, on both ends;
-//! a malformed or oversized frame closes only its own connection.
+//! a malformed or oversized frame closes only its own connection. The frames go over
+//! TLS, as every peer's do, so what is tested is the framing behind it.
 
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
@@ -13,13 +14,13 @@ use rayfarm_protocol::{
 use rayfarm_tests::TestMaster;
 use rayfarm_worker::{FakeRenderer, WorkerError};
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
-use tokio::net::{TcpListener, TcpStream};
+use tokio::net::TcpListener;
 use tokio_util::codec::Framed;
 
 #[tokio::test]
 async fn master_refuses_a_worker_of_another_version_naming_both() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
-    let socket = TcpStream::connect(&m.addr).await.unwrap();
+    let socket = rayfarm_tests::connect(&m.addr).await;
     let mut f = Framed::new(
         socket,
         FrameCodec::<HelloReply, Hello>::new(DEFAULT_MAX_FRAME),
@@ -40,8 +41,9 @@ async fn master_refuses_a_worker_of_another_version_naming_both() {
     ] {
         assert!(reason.contains(&needle), "{reason:?} lacks {needle:?}");
     }
+    // Closed: over TLS a close without close_notify reads as an error, not an end.
     assert!(
-        f.next().await.is_none(),
+        matches!(f.next().await, None | Some(Err(_))),
         "the master keeps the connection open"
     );
     m.stop().await;
@@ -68,6 +70,8 @@ async fn worker_refuses_a_master_of_another_version_and_stops() {
     let cache = tempfile::tempdir().unwrap();
     let mut cfg = rayfarm_worker::Config::new(addr, cache.path());
     cfg.key = Some(rayfarm_protocol::Key::generate().unwrap());
+    // The fake master speaks plain TCP: what it tests is past the link.
+    cfg.insecure_plaintext = true;
     let w = rayfarm_worker::Worker::new(cfg, Arc::new(FakeRenderer::default()));
     let err = tokio::time::timeout(Duration::from_secs(10), w.run(std::future::pending()))
         .await
@@ -85,7 +89,7 @@ async fn worker_refuses_a_master_of_another_version_and_stops() {
 /// Opens a raw connection, says a valid hello, then sends `junk`; the master must
 /// close this connection (we read EOF) while the job and its workers go on.
 async fn junk_after_hello(addr: &str, junk: &[u8]) {
-    let mut s = TcpStream::connect(addr).await.unwrap();
+    let mut s = rayfarm_tests::connect(addr).await;
     let hello = encode_frame(&Hello::new(Role::Worker, "junk"), DEFAULT_MAX_FRAME).unwrap();
     s.write_all(&hello).await.unwrap();
     s.write_all(junk).await.unwrap();
@@ -118,7 +122,7 @@ async fn malformed_and_oversized_frames_close_only_their_connection() {
     // A header announcing 4 GiB.
     junk_after_hello(&m.addr, &u32::MAX.to_be_bytes()).await;
     // Garbage instead of a hello.
-    let mut s = TcpStream::connect(&m.addr).await.unwrap();
+    let mut s = rayfarm_tests::connect(&m.addr).await;
     s.write_all(&[0, 0, 0, 3, 0xde, 0xad, 0xbe]).await.unwrap();
     let mut buf = [0u8; 64];
     let n = tokio::time::timeout(Duration::from_secs(10), s.read(&mut buf))

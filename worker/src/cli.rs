@@ -76,17 +76,23 @@ pub struct Settings {
     #[arg(long, value_name = "MIB")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_memory_mib: Option<u64>,
-    /// The master's worker key (`worker.key` in its data dir) [env: RAYFARM_KEY_FILE]
-    /// [default: rayfarm-data/worker.key when it exists].
+    /// The master's worker key (`worker.key` in its data dir, which also holds the pin of
+    /// the master's TLS certificate); refused when group or others may read it
+    /// [env: RAYFARM_KEY_FILE] [default: rayfarm-data/worker.key when it exists].
     #[arg(long, value_name = "PATH")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub key_file: Option<PathBuf>,
-    /// Speak TLS to a master started with --tls, trusting only the certificate with this
-    /// SHA-256 fingerprint: the hex digits, or a file holding them (its tls.pin)
-    /// [env: RAYFARM_TLS_PIN] [default: plain TCP].
+    /// Trust only the master certificate with this SHA-256 fingerprint (the hex digits, or
+    /// a file holding them, such as its tls.pin) [env: RAYFARM_TLS_PIN] [default: the key
+    /// file's pin].
     #[arg(long, value_name = "PIN|PATH")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tls_pin: Option<String>,
+    /// Speak plain TCP, not TLS, to a master started with --insecure-plaintext: anyone on
+    /// the network can read the traffic [env: RAYFARM_INSECURE_PLAINTEXT] [default: false].
+    #[arg(long, num_args = 0..=1, default_missing_value = "true")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub insecure_plaintext: Option<bool>,
     /// Log filter, as RUST_LOG (e.g. "info", "rayfarm_worker=debug")
     /// [env: RAYFARM_LOG] [default: RUST_LOG, else info].
     #[arg(long)]
@@ -109,6 +115,7 @@ pub const KEYS: &[Key] = &[
     key("max_memory_mib", Kind::Int, true),
     key("key_file", Kind::Str, false),
     key("tls_pin", Kind::Str, false),
+    key("insecure_plaintext", Kind::Bool, false),
     key("log", Kind::Str, true),
 ];
 
@@ -192,10 +199,16 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
         .key_file
         .or_else(|| Some(PathBuf::from("rayfarm-data/worker.key")).filter(|p| p.exists()));
     if let Some(path) = key_file {
-        let key = rayfarm_protocol::Key::load(&path).map_err(|e| layers.refuse("key_file", e))?;
-        config.key = Some(key);
+        let file =
+            rayfarm_protocol::KeyFile::load(&path).map_err(|e| layers.refuse("key_file", e))?;
+        config.key = Some(file.key);
+        config.tls_pin = file.pin;
     }
+    config.insecure_plaintext = s.insecure_plaintext.unwrap_or(false);
     if let Some(pin) = &s.tls_pin {
+        if config.insecure_plaintext {
+            return Err(layers.refuse("tls_pin", "given with insecure_plaintext: choose one"));
+        }
         let pin =
             rayfarm_protocol::tls::Pin::from_arg(pin).map_err(|e| layers.refuse("tls_pin", e))?;
         config.tls_pin = Some(pin);
@@ -413,6 +426,7 @@ mod tests {
             max_memory_mib: Some(1),
             key_file: Some("k".into()),
             tls_pin: Some("p".into()),
+            insecure_plaintext: Some(true),
             log: Some("info".into()),
         })
         .unwrap();
@@ -442,6 +456,50 @@ mod tests {
             PathBuf::from("rayfarm-cache"),
             "default"
         );
+    }
+
+    #[test]
+    fn the_key_file_gives_key_and_pin_and_a_shared_one_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("worker.key");
+        let pin = rayfarm_protocol::tls::Pin::of(b"a certificate");
+        let file = rayfarm_protocol::KeyFile {
+            key: rayfarm_protocol::Key::generate().unwrap(),
+            pin: Some(pin),
+        };
+        rayfarm_protocol::private::write(&path, file.to_text()).unwrap();
+        let flag = format!("--key-file={}", path.display());
+        let r = resolve(&layers(&[&flag], "", &[]).unwrap()).unwrap();
+        assert_eq!(
+            (r.config.key, r.config.tls_pin),
+            (Some(file.key), Some(pin))
+        );
+        assert!(!r.config.insecure_plaintext, "TLS by default");
+        let other = rayfarm_protocol::tls::Pin::of(b"another");
+        let r = resolve(&layers(&[&flag, &format!("--tls-pin={other}")], "", &[]).unwrap());
+        assert_eq!(r.unwrap().config.tls_pin, Some(other), "--tls-pin wins");
+        let r = resolve(&layers(&[&flag], "", &[("RAYFARM_INSECURE_PLAINTEXT", "true")]).unwrap());
+        assert!(r.unwrap().config.insecure_plaintext);
+        let both = layers(
+            &["--insecure-plaintext", &format!("--tls-pin={other}")],
+            "",
+            &[],
+        );
+        let e = resolve(&both.unwrap()).unwrap_err().to_string();
+        assert!(e.contains("choose one"), "{e}");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt as _;
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+            let e = resolve(&layers(&[&flag], "", &[]).unwrap())
+                .unwrap_err()
+                .to_string();
+            let fix = format!("chmod 600 {}", path.display());
+            assert!(
+                e.starts_with("--key-file") && e.contains("mode 0644") && e.contains(&fix),
+                "{e}"
+            );
+        }
     }
 
     #[test]

@@ -62,9 +62,12 @@ pub struct Config {
     /// The master's worker key (its `worker.key`); without one the daemon stops at the
     /// first handshake, saying so.
     pub key: Option<rayfarm_protocol::Key>,
-    /// TLS to the master whose certificate has this fingerprint (its `tls.pin`); `None`:
-    /// plain TCP.
+    /// TLS to the master whose certificate has this fingerprint (its key file's pin, or
+    /// its `tls.pin`). Without one the daemon stops at the first connection, saying so,
+    /// unless `insecure_plaintext`.
     pub tls_pin: Option<rayfarm_protocol::tls::Pin>,
+    /// Speak plain TCP, whatever the pin, to a master started with `--insecure-plaintext`.
+    pub insecure_plaintext: bool,
     /// What a running worker takes without a restart (see [`Worker::live`]).
     pub live: LiveSettings,
     /// How often the worker looks at the machine's load and the clock.
@@ -99,6 +102,7 @@ impl Config {
             spill_over: 1 << 20,
             key: None,
             tls_pin: None,
+            insecure_plaintext: false,
             live: LiveSettings::default(),
             manners_interval: Duration::from_secs(1),
             notify: Notifier::default(),
@@ -134,8 +138,8 @@ pub struct Stats {
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
     /// The master refused us, or we refused it: a version mismatch naming both versions,
-    /// a bad or missing key (`the master refused: bad key for role worker`), or a master
-    /// that does not hold the key.
+    /// a bad or missing key (`the master refused: bad key for role worker`), a master
+    /// that does not hold the key, or no way to speak TLS to it (no pin, a wrong one).
     #[error("{0}")]
     Refused(String),
     /// The cache directory could not be created.

@@ -130,14 +130,17 @@ impl<'a> Session<'a> {
         drain: &mut watch::Receiver<bool>,
     ) -> Result<End, WorkerError> {
         let _ = socket.set_nodelay(true);
-        let stream: BoxStream = match self.worker.config.tls_pin {
+        let cfg = &self.worker.config;
+        let link = rayfarm_protocol::tls::link(cfg.tls_pin, cfg.insecure_plaintext)
+            .map_err(|e| WorkerError::Refused(e.into()))?;
+        let stream: BoxStream = match link {
             None => Box::new(socket),
             Some(pin) => match rayfarm_protocol::tls::connect(socket, pin).await {
                 Ok(s) => Box::new(s),
                 // A certificate that is not the pinned one, or a master without TLS:
                 // another try meets the same.
                 Err(e) if e.kind() == std::io::ErrorKind::InvalidData => {
-                    let master = &self.worker.config.master;
+                    let master = &cfg.master;
                     return Err(WorkerError::Refused(format!("TLS to {master}: {e}")));
                 }
                 Err(e) => return Ok(End::Lost(format!("TLS: {e}"))),

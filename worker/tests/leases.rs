@@ -85,6 +85,8 @@ impl Script {
         cfg.progress_interval = Duration::from_millis(20);
         cfg.backoff_min = Duration::from_millis(20);
         cfg.key = Some(key());
+        // The scripted master speaks plain TCP: what it checks is past the link.
+        cfg.insecure_plaintext = true;
         let renderer = Arc::new(FakeRenderer {
             ns_per_sample: NS_PER_SAMPLE,
         });
@@ -572,6 +574,8 @@ async fn a_block_finished_offline_is_spilled_and_delivered_by_the_next_worker_on
         // Spill every block held offline, however small.
         cfg.spill_over = 0;
         cfg.key = Some(key());
+        // The scripted master speaks plain TCP: what it checks is past the link.
+        cfg.insecure_plaintext = true;
         let renderer = Arc::new(FakeRenderer {
             ns_per_sample: NS_PER_SAMPLE,
         });

@@ -1,6 +1,7 @@
 //! `rayfarm demo [--workers N]`: a master and N workers on loopback render our Cornell
-//! box to demo.exr / demo.png and print the per-node table. The master makes its keys in
-//! demo-data/ as it would anywhere; the workers and the client are handed them.
+//! box to demo.exr / demo.png and print the per-node table. The master makes its keys and
+//! TLS certificate in demo-data/ as it would anywhere; the workers and the client are
+//! handed the keys and the certificate's pin.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -80,6 +81,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             cfg.threads = 1;
             cfg.name = format!("demo-{}", i + 1);
             cfg.key = Some(master.key(Role::Worker));
+            cfg.tls_pin = master.tls_pin();
             let (tx, rx) = tokio::sync::oneshot::channel::<()>();
             drains.push(tx);
             let w = Worker::new(cfg, Arc::new(CoreRenderer));
@@ -87,7 +89,8 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
                 let _ = rx.await;
             })));
         }
-        let mut client = Client::connect(&addr, &master.key(Role::Client)).await?;
+        let mut client =
+            Client::connect_with(&addr, &master.key(Role::Client), master.tls_pin()).await?;
         let job = match client
             .request(ClientToMaster::Submit(Box::new(sub)))
             .await?

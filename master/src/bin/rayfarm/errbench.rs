@@ -81,14 +81,11 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             let threads = args.threads.unwrap_or_else(default_threads);
             measure_local(&args, &spps, threads, &reference, &mut print_row)?
         }
-        Some(addr) => crate::remote::runtime()?.block_on(measure_farm(
-            &args,
-            addr,
-            &crate::remote::client_key(args.key_file.as_deref())?.0,
-            &spps,
-            &reference,
-            &mut print_row,
-        ))?,
+        Some(addr) => crate::remote::runtime()?.block_on(async {
+            let client =
+                crate::remote::connect(addr, args.key_file.as_deref(), None, false).await?;
+            measure_farm(&args, client, &spps, &reference, &mut print_row).await
+        })?,
     };
     let where_ = match &args.master {
         Some(m) => format!("farm at {m}"),
@@ -153,17 +150,15 @@ pub(crate) fn measure_local(
     Ok(rows)
 }
 
-/// Submits `args.scene` to the master at `addr` once per sample count, as `rayfarm submit
+/// Submits `args.scene` through `client` once per sample count, as `rayfarm submit
 /// --wait -o DIR/spp<N>.exr` would, and measures the fetched image.
 pub(crate) async fn measure_farm(
     args: &Args,
-    addr: &str,
-    key: &rayfarm_protocol::Key,
+    mut client: Client,
     spps: &[u32],
     reference: &RgbImage,
     each: &mut dyn FnMut(&Row),
 ) -> anyhow::Result<Vec<Row>> {
-    let mut client = Client::connect(addr, key).await?;
     let mut rows = Vec::new();
     for &spp in spps {
         let sub = crate::remote::load_submission(
@@ -463,6 +458,7 @@ mod tests {
             let mut wcfg = rayfarm_worker::Config::new(&addr, data.path().join("cache"));
             wcfg.threads = 2;
             wcfg.key = Some(master.key(rayfarm_protocol::Role::Worker));
+            wcfg.tls_pin = master.tls_pin();
             let worker = rayfarm_worker::Worker::new(
                 wcfg,
                 std::sync::Arc::new(rayfarm_worker::CoreRenderer),
@@ -474,16 +470,13 @@ mod tests {
 
             let a = args(dir.path(), reference_path, Some(addr.clone()));
             let reference = read_exr_rgb(&a.reference).unwrap();
+            let key_file = master.key_file(rayfarm_protocol::Role::Client);
+            let client = crate::remote::connect(&addr, Some(&key_file), None, false)
+                .await
+                .unwrap();
             let rows = tokio::time::timeout(
                 std::time::Duration::from_secs(120),
-                measure_farm(
-                    &a,
-                    &addr,
-                    &master.key(rayfarm_protocol::Role::Client),
-                    &[4, 64],
-                    &reference,
-                    &mut |_| {},
-                ),
+                measure_farm(&a, client, &[4, 64], &reference, &mut |_| {}),
             )
             .await
             .expect("the farm finished in time")

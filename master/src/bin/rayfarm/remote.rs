@@ -8,60 +8,73 @@ use anyhow::{Context, bail};
 use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_master::client::Client;
 use rayfarm_protocol::{
-    ClientToMaster, JobId, JobState, JobStatus, Key, MasterToClient, NodeState, Split,
-    StatusReport, Submission,
+    ClientToMaster, JobId, JobState, JobStatus, MasterToClient, NodeState, Split, StatusReport,
+    Submission,
 };
 
-/// The master's address: `--master`, else `RAYFARM_MASTER`, else 127.0.0.1:7878; and
-/// the client key that proves we may use it.
+/// The master's address: `--master`, else `RAYFARM_MASTER`, else 127.0.0.1:7878; the
+/// client key that proves we may use it; and how to reach it (TLS to the pin its key file
+/// holds, unless told otherwise).
 #[derive(clap::Args, Clone)]
 pub(crate) struct MasterArg {
     /// The master's address.
     #[arg(long, env = "RAYFARM_MASTER", default_value = "127.0.0.1:7878")]
     pub(crate) master: String,
-    /// The master's client key (`client.key` in its data dir; default: that file under
-    /// ./rayfarm-data when it exists).
+    /// The master's client key (`client.key` in its data dir, which also holds the pin of
+    /// the master's TLS certificate; default: that file under ./rayfarm-data when it
+    /// exists). Refused when group or others may read it.
     #[arg(long, env = "RAYFARM_KEY_FILE", value_name = "PATH")]
     pub(crate) key_file: Option<PathBuf>,
-    /// Speak TLS to a master started with --tls, trusting only the certificate with this
-    /// SHA-256 fingerprint: the hex digits, or a file holding them (its tls.pin).
+    /// Trust only the master certificate with this SHA-256 fingerprint (the hex digits, or
+    /// a file holding them, such as its tls.pin) instead of the key file's pin.
     #[arg(long, env = "RAYFARM_TLS_PIN", value_name = "PIN|PATH",
           value_parser = rayfarm_protocol::tls::Pin::from_arg)]
     pub(crate) tls_pin: Option<rayfarm_protocol::tls::Pin>,
+    /// Speak plain TCP, not TLS, to a master started with --insecure-plaintext: anyone
+    /// on the network can read the traffic.
+    #[arg(long, env = "RAYFARM_INSECURE_PLAINTEXT", conflicts_with = "tls_pin")]
+    pub(crate) insecure_plaintext: bool,
 }
 
 impl MasterArg {
-    /// Connects to the master with the client key (over TLS with a pin).
+    /// Connects to the master with the client key (over TLS unless told otherwise).
     pub(crate) async fn connect(&self) -> anyhow::Result<Client> {
-        connect(&self.master, self.key_file.as_deref(), self.tls_pin).await
+        connect(
+            &self.master,
+            self.key_file.as_deref(),
+            self.tls_pin,
+            self.insecure_plaintext,
+        )
+        .await
     }
 }
 
 /// Where a master run from this directory keeps its client key.
 const DEFAULT_CLIENT_KEY: &str = "rayfarm-data/client.key";
 
-/// The client key: `path`, else the default file when it exists.
-pub(crate) fn client_key(path: Option<&Path>) -> anyhow::Result<(Key, PathBuf)> {
-    let path = match path {
-        Some(p) => p.to_path_buf(),
-        None if Path::new(DEFAULT_CLIENT_KEY).exists() => PathBuf::from(DEFAULT_CLIENT_KEY),
+/// The client key file: `path`, else the default file when it exists.
+pub(crate) fn client_key_file(path: Option<&Path>) -> anyhow::Result<PathBuf> {
+    match path {
+        Some(p) => Ok(p.to_path_buf()),
+        None if Path::new(DEFAULT_CLIENT_KEY).exists() => Ok(PathBuf::from(DEFAULT_CLIENT_KEY)),
         None => bail!(
             "no client key: pass --key-file or set RAYFARM_KEY_FILE \
              (the master writes client.key in its data dir)"
         ),
-    };
-    Ok((Key::load(&path)?, path))
+    }
 }
 
-/// Connects to the master at `addr` with the client key in `key_file` (or the default),
-/// over TLS when `tls_pin` is given.
+/// Connects to the master at `addr` with the client key file `key_file` (or the
+/// default): over TLS to `tls_pin` or the file's pin, or plain TCP with
+/// `insecure_plaintext`.
 pub(crate) async fn connect(
     addr: &str,
     key_file: Option<&Path>,
     tls_pin: Option<rayfarm_protocol::tls::Pin>,
+    insecure_plaintext: bool,
 ) -> anyhow::Result<Client> {
-    let (key, path) = client_key(key_file)?;
-    Client::connect_with(addr, &key, tls_pin)
+    let path = client_key_file(key_file)?;
+    Client::connect_key_file(addr, &path, tls_pin, insecure_plaintext)
         .await
         .with_context(|| format!("the master at {addr}, with the key in {}", path.display()))
 }
