@@ -6,8 +6,8 @@
 #                               [--master BIN] [--timeout SECS]
 #
 # By default the guest reaches the host through QEMU's user-mode network (the host's
-# loopback is 10.0.2.2 there) and the master's address and key are on the kernel
-# command line. QEMU loads vmlinuz and initrd.img itself; with --ipxe the guest boots
+# loopback is 10.0.2.2 there) and the master's address, key and TLS pin are on the
+# kernel command line. QEMU loads vmlinuz and initrd.img itself; with --ipxe the guest boots
 # from the network instead: QEMU's built-in iPXE ROM gets boot.ipxe by TFTP from the
 # image folder, the way a real machine would from the office's TFTP server; with
 # --pxelinux it chains Debian's PXELINUX (package pxelinux) and reads pxelinux.cfg/default.
@@ -15,7 +15,7 @@
 # --dhcp: as on a site whose DHCP server hands out the master and the key (needs root
 # and Debian's dnsmasq-base): a network namespace holds a bridge 192.168.77.1/24 and a
 # tap for QEMU, the master listens on the bridge, and dnsmasq serves DHCP there with
-# options 224 (master) and 225 (key), and TFTP for --ipxe and --pxelinux. Nothing names
+# options 224 (master), 225 (key) and 226 (TLS pin), and TFTP for --ipxe and --pxelinux. Nothing names
 # the master on the kernel command line, the PXELINUX entry or boot.ipxe: it must come
 # by DHCP. dnsmasq sends the options unasked (dhcp-option-force), so iPXE sees them too;
 # with --no-force only to clients that ask (dhcp-option), as a server configured without
@@ -120,23 +120,31 @@ done
 [ -n "$port" ] || die "the master did not start: $(cat "$mlog")"
 echo "== master on ${listen%:0}:$port ($host:$port in the guest)"
 
-# The worker key, if this master writes one (the security issue's worker.key).
+# The worker key, if this master writes one (the security issue's worker.key), and the
+# pin of its TLS certificate, which the key file holds on its second line.
 key=""
-[ -f "$data/worker.key" ] && key=$(tr -d '\n' < "$data/worker.key")
+pin=""
+if [ -f "$data/worker.key" ]; then
+    key=$(head -n 1 "$data/worker.key")
+    pin=$(sed -n 's/^tls-pin //p' "$data/worker.key")
+fi
 
-# Where the boot hook must say it found the master and the key.
+# Where the boot hook must say it found the master, the key and the pin.
 if [ "$dhcp" = 0 ] || { [ "$mode" = ipxe ] && [ "$force" = 1 ]; }; then
     # boot.ipxe puts what it read from DHCP on the kernel command line.
     want_from="master $host:$port (kernel command line), key (kernel command line)"
+    [ -z "$pin" ] || want_from="$want_from, TLS pin (kernel command line)"
 else
     want_from="master $host:$port (DHCP option 224), key (DHCP option 225)"
+    [ -z "$pin" ] || want_from="$want_from, TLS pin (DHCP option 226)"
 fi
 [ -n "$key" ] || want_from="master $host:$port"
 
+boot_args="rayfarm.master=$host:$port${key:+ rayfarm.key=$key}${pin:+ rayfarm.tls-pin=$pin}"
 if [ "$dhcp" = 1 ]; then
     append="console=ttyS0,115200"
 else
-    append="console=ttyS0,115200 rayfarm.master=$host:$port${key:+ rayfarm.key=$key}"
+    append="console=ttyS0,115200 $boot_args"
 fi
 accel=(-machine q35 -cpu max -m 1536 -smp 2 -nographic -no-reboot)
 if [ "$mode" = direct ]; then
@@ -155,6 +163,7 @@ else
         else
             sed -e "s|^set rayfarm-master.*|set rayfarm-master $host:$port|" \
                 -e "s|^set rayfarm-key.*|set rayfarm-key $key|" \
+                -e "s|^set rayfarm-pin.*|set rayfarm-pin $pin|" \
                 -e 's/console=tty0 //g' "$here/boot.ipxe" > "$tftp/boot.ipxe"
         fi
         bootfile=boot.ipxe
@@ -167,7 +176,7 @@ else
             # As shipped: it names no master; DHCP must.
             sed -e 's/console=tty0 //g' "$here/pxelinux.cfg/default" > "$tftp/pxelinux.cfg/default"
         else
-            sed -e "s|^\( *APPEND .*\)|\1 rayfarm.master=$host:$port${key:+ rayfarm.key=$key}|" \
+            sed -e "s|^\( *APPEND .*\)|\1 $boot_args|" \
                 -e 's/console=tty0 //g' "$here/pxelinux.cfg/default" > "$tftp/pxelinux.cfg/default"
         fi
         bootfile=pxelinux.0
@@ -195,6 +204,7 @@ if [ "$dhcp" = 1 ]; then
         echo "log-facility=$dlog"
         echo "$opt=224,\"$host:$port\""
         [ -z "$key" ] || echo "$opt=225,\"$key\""
+        [ -z "$pin" ] || echo "$opt=226,\"$pin\""
         if [ "$mode" != direct ]; then
             echo "enable-tftp"
             echo "tftp-root=$tftp"
@@ -206,7 +216,7 @@ if [ "$dhcp" = 1 ]; then
     pids+=($!)
     sleep 1
     kill -0 "${pids[-1]}" 2>/dev/null || die "dnsmasq did not start: $(cat "$dlog")"
-    echo "== dnsmasq on br0: $opt 224 ($host:$port) and 225 (the key)${tftp:+, TFTP $bootfile}"
+    echo "== dnsmasq on br0: $opt 224 ($host:$port), 225 (the key) and 226 (the pin)${tftp:+, TFTP $bootfile}"
     net=(-netdev "tap,id=n0,ifname=tap0,script=no,downscript=no" -device "$nic,netdev=n0")
 elif [ "$mode" = direct ]; then
     net=(-netdev "user,id=n0" -device "$nic,netdev=n0")

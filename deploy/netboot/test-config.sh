@@ -1,7 +1,8 @@
 #!/bin/sh
-# Tests rayfarm-netboot-config, the boot hook that finds the master and the worker key:
-# from the kernel command line, from a systemd-networkd DHCP lease (options 224 and 225,
-# kept as OPTION_<code>=<hex>, with or without a trailing NUL), the command line winning
+# Tests rayfarm-netboot-config, the boot hook that finds the master, the worker key and
+# the master's TLS pin: from the kernel command line, from a systemd-networkd DHCP lease
+# (options 224, 225 and 226, kept as OPTION_<code>=<hex>, with or without a trailing
+# NUL), the key and pin written as one key file, the command line winning
 # over the lease, where it says it found each, a clear failure with neither, and the
 # node's name (rayfarm.name=, the lease's host name, or node-<MAC>). Run by deploy/lint.sh; needs only a POSIX shell.
 set -eu
@@ -86,6 +87,24 @@ run_case "named by its MAC" "quiet" "$lease"
 expect_name "no name given: node-MAC of the leased interface" node-525400123456 "MAC of eth0"
 run_case "no lease" "rayfarm.master=10.0.0.1:7878 rayfarm.key=$key" ""
 expect_name "no lease yet: the first interface's MAC" node-525400123456 "MAC of eth0"
+
+pin=89abcdef0123456789abcdef0123456789abcdef0123456789abcdef01234567
+key_file="$key
+tls-pin $pin"
+run_case "pin on the command line" "rayfarm.master=10.0.0.1:7878 rayfarm.key=$key rayfarm.tls-pin=$pin" ""
+expect "the pin joins the key in the key file" 10.0.0.1:7878 "$key_file" \
+    "master 10.0.0.1:7878 (kernel command line), key (kernel command line), TLS pin (kernel command line)"
+run_case "pin by DHCP" "quiet" "$lease
+OPTION_226=$(hex "$pin")"
+expect "DHCP option 226 gives the pin" 10.0.0.9:7878 "$key_file" \
+    "master 10.0.0.9:7878 (DHCP option 224), key (DHCP option 225), TLS pin (DHCP option 226)"
+run_case "no pin" "rayfarm.master=10.0.0.1:7878 rayfarm.key=$key" ""
+if grep -q "no TLS pin (rayfarm.tls-pin= or DHCP option 226)" "$tmp/out"; then
+    echo "ok: no pin is said, with where one comes from"
+else
+    echo "FAIL: no pin: not said: $(cat "$tmp/out")"
+    fails=$((fails + 1))
+fi
 
 printf 'quiet ro\n' > "$tmp/cmdline"
 if RAYFARM_NETBOOT_RUN=$tmp/run2 RAYFARM_NETBOOT_CMDLINE=$tmp/cmdline \
