@@ -48,6 +48,10 @@ pub fn write(
     estimated: Option<ErrorEstimate>,
     keep: bool,
 ) -> Result<Written, String> {
+    // Made 0600 first: the writers open them with `File::create`, which keeps the mode.
+    for path in [exr, png] {
+        rayfarm_protocol::private::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    }
     let (w, h) = (rows.width(), rows.height());
     let mut sum = EstimateSum::default();
     let mut film = keep.then(|| TileFilm::new(Arc::new(TileGrid::regular(w, h))));

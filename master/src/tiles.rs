@@ -98,11 +98,11 @@ impl TileFile {
             source,
         };
         if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(io)?;
+            rayfarm_protocol::private::create_dir_all(dir).map_err(io)?;
         }
         let slot_bytes = SLOT_HEADER + grid.max_tile_area() * PixelSums::ENCODED_BYTES as u64;
         let body = header_bytes(grid, slot_bytes);
-        let mut file = OpenOptions::new()
+        let mut file = rayfarm_protocol::private::options()
             .read(true)
             .write(true)
             .create(true)
