@@ -260,6 +260,9 @@ pub enum NodeState {
     Awake,
     /// Said goodbye, or the connection ended.
     Offline,
+    /// Connected, and silent for three heartbeats or more (its leases have expired):
+    /// awake again at its next message. Since protocol version 12.
+    Lost,
 }
 
 /// One node in the status report.

@@ -6,8 +6,11 @@
 //! [`HelloReply::Welcome`] or [`HelloReply::Refused`] (`bad key for role worker`). A key
 //! never crosses the wire (see [`crate::auth`]), and the peer detects a master that does
 //! not hold the key. What the master accepts from an unauthenticated peer is small: the
-//! frames of the handshake are at most [`HANDSHAKE_MAX_FRAME`] bytes and it lasts at most
-//! [`HANDSHAKE_TIMEOUT`].
+//! frames of the handshake are at most [`HANDSHAKE_MAX_FRAME`] bytes and the whole
+//! exchange has one deadline ([`HANDSHAKE_TIMEOUT`], or the master's own through
+//! [`admit_by`]), however slowly its bytes trickle in. A master may also answer a good
+//! proof [`HelloReply::Busy`] instead of welcoming it (its caps count only peers that
+//! proved their key).
 //!
 //! Both sides also compare versions: a master refuses a peer whose protocol or renderer
 //! differs, naming both versions, and a peer refuses a master's reply the same way
@@ -181,7 +184,8 @@ pub fn check_versions(
         local_renderer: RENDERER_VERSION.to_string(),
         remote_side,
         remote_protocol,
-        remote_renderer: remote_renderer.to_string(),
+        // The peer wrote it: it goes to logs and terminals.
+        remote_renderer: crate::text::escape_cut(remote_renderer, crate::text::MAX_NAME),
     })
 }
 
@@ -310,14 +314,15 @@ where
             Ok(f)
         }
         HelloReply::Refused { reason } => Err(refused(reason)),
-        HelloReply::Challenge { .. } | HelloReply::Busy { .. } => Err(wire("a second challenge")),
+        HelloReply::Busy { reason } => Err(HandshakeError::Busy(reason)),
+        HelloReply::Challenge { .. } => Err(wire("a second challenge")),
     }
 }
 
 /// The master's side: reads the hello, refuses other versions, challenges the peer
 /// with the key `key_for` gives its role, and welcomes it or refuses `bad key for role
 /// worker`. Each refusal is sent to the peer and returned. Returns the peer's hello and
-/// the stream with its read buffer.
+/// the stream with its read buffer. At most [`HANDSHAKE_TIMEOUT`] in all.
 pub async fn admit<S, K>(
     stream: S,
     key_for: K,
@@ -326,18 +331,41 @@ where
     S: AsyncRead + AsyncWrite + Unpin,
     K: FnOnce(Role) -> Key,
 {
-    tokio::time::timeout(HANDSHAKE_TIMEOUT, admit_inner(stream, key_for))
-        .await
-        .map_err(|_| wire(format!("no handshake within {HANDSHAKE_TIMEOUT:?}")))?
+    let deadline = tokio::time::Instant::now() + HANDSHAKE_TIMEOUT;
+    let (f, hello, ()) = admit_by(stream, key_for, deadline, |_| Ok(())).await?;
+    Ok((f, hello))
 }
 
-async fn admit_inner<S, K>(
+/// [`admit`] with the master's own `deadline` for the whole exchange, and a say before
+/// the welcome: once the peer has proved its key, `place` gives what the peer holds
+/// while connected (its place under the master's caps), or why there is none, which is
+/// answered [`HelloReply::Busy`] and returned as [`HandshakeError::Busy`].
+pub async fn admit_by<S, K, P, T>(
     stream: S,
     key_for: K,
-) -> Result<(Hs<S, Proof, HelloReply>, Hello), HandshakeError>
+    deadline: tokio::time::Instant,
+    place: P,
+) -> Result<(Hs<S, Proof, HelloReply>, Hello, T), HandshakeError>
 where
     S: AsyncRead + AsyncWrite + Unpin,
     K: FnOnce(Role) -> Key,
+    P: FnOnce(&Hello) -> Result<T, String>,
+{
+    let within = deadline.saturating_duration_since(tokio::time::Instant::now());
+    tokio::time::timeout_at(deadline, admit_inner(stream, key_for, place))
+        .await
+        .map_err(|_| wire(format!("no handshake within {within:?}")))?
+}
+
+async fn admit_inner<S, K, P, T>(
+    stream: S,
+    key_for: K,
+    place: P,
+) -> Result<(Hs<S, Proof, HelloReply>, Hello, T), HandshakeError>
+where
+    S: AsyncRead + AsyncWrite + Unpin,
+    K: FnOnce(Role) -> Key,
+    P: FnOnce(&Hello) -> Result<T, String>,
 {
     let mut f = Framed::new(
         stream,
@@ -366,8 +394,19 @@ where
         let reason = format!("bad key for role {}", hello.role.word());
         return Err(refuse(&mut f, reason).await);
     }
+    let held = match place(&hello) {
+        Ok(held) => held,
+        Err(reason) => {
+            let _ = f
+                .send(HelloReply::Busy {
+                    reason: reason.clone(),
+                })
+                .await;
+            return Err(HandshakeError::Busy(reason));
+        }
+    };
     f.send(HelloReply::welcome()).await.map_err(wire)?;
-    Ok((f, hello))
+    Ok((f, hello, held))
 }
 
 /// Tells the peer why (best effort) and returns the refusal.
@@ -478,6 +517,63 @@ mod tests {
             "{err}"
         );
         drop(peer.await.unwrap());
+    }
+
+    #[tokio::test]
+    async fn a_good_proof_without_a_place_is_told_busy() {
+        let (k, _) = keys();
+        let (a, b) = tokio::io::duplex(1 << 16);
+        let pk = k.clone();
+        let peer = tokio::spawn(async move { offer(a, Role::Client, "c", &pk).await.map(|_| ()) });
+        let deadline = tokio::time::Instant::now() + HANDSHAKE_TIMEOUT;
+        let master = admit_by(
+            b,
+            |_| k,
+            deadline,
+            |h: &Hello| -> Result<(), String> { Err(format!("no room for {}", h.name)) },
+        )
+        .await
+        .map(|_| ());
+        assert_eq!(master, Err(HandshakeError::Busy("no room for c".into())));
+        assert_eq!(
+            peer.await.unwrap(),
+            Err(HandshakeError::Busy("no room for c".into()))
+        );
+    }
+
+    #[tokio::test]
+    async fn a_trickled_hello_is_cut_at_the_deadline_of_the_whole_exchange() {
+        let (k, _) = keys();
+        let (a, b) = tokio::io::duplex(1 << 16);
+        let hello = crate::frame::encode_frame(&Hello::new(Role::Worker, "slow"), 4096).unwrap();
+        let trickle = tokio::spawn(async move {
+            use tokio::io::AsyncWriteExt;
+            let mut a = a;
+            for byte in hello {
+                if a.write_all(&[byte]).await.is_err() {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        });
+        let deadline = tokio::time::Instant::now() + Duration::from_millis(200);
+        let err = admit_by(b, |_| k, deadline, |_| Ok(()))
+            .await
+            .map(|_| ())
+            .expect_err("cut");
+        assert!(
+            matches!(&err, HandshakeError::Wire(m) if m.contains("no handshake within")),
+            "{err}"
+        );
+        trickle.abort();
+    }
+
+    #[test]
+    fn a_peers_renderer_string_is_escaped_in_the_mismatch() {
+        let err = check_versions("master", "worker", PROTOCOL_VERSION, "x\u{1b}[2J\nforged")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(r#""x\u{1b}[2J\nforged""#), "{err}");
     }
 
     #[test]

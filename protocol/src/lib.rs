@@ -18,6 +18,7 @@
 //! - [`ids`]: [`JobId`], [`WorkerId`], [`LeaseId`], [`Split`].
 //! - [`worker`]: [`WorkerToMaster`] and [`MasterToWorker`], node reports.
 //! - [`client`]: [`ClientToMaster`] and [`MasterToClient`], the status report.
+//! - [`text`]: strings a peer wrote, escaped for logs and terminals.
 
 #![warn(missing_docs, unreachable_pub)]
 
@@ -28,6 +29,7 @@ pub mod frame;
 pub mod fuzzing;
 pub mod handshake;
 pub mod ids;
+pub mod text;
 pub mod tls;
 pub mod worker;
 

@@ -31,6 +31,22 @@ pub struct NodeReport {
     pub os: String,
 }
 
+impl NodeReport {
+    /// The report with its strings escaped and cut ([`crate::text::escape_cut`] to
+    /// [`crate::text::MAX_NAME`]): what the master keeps, logs and shows of what a
+    /// worker says of itself.
+    pub fn escaped(self) -> Self {
+        use crate::text::{MAX_NAME, escape_cut};
+        Self {
+            name: escape_cut(&self.name, MAX_NAME),
+            host: escape_cut(&self.host, MAX_NAME),
+            cpu_model: escape_cut(&self.cpu_model, MAX_NAME),
+            os: escape_cut(&self.os, MAX_NAME),
+            ..self
+        }
+    }
+}
+
 /// A worker's load, sent with every heartbeat.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Load {

@@ -7,6 +7,7 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_master::client::Client;
+use rayfarm_protocol::text::{escape, escape_cut};
 use rayfarm_protocol::{
     ClientToMaster, JobId, JobState, JobStatus, Key, MasterToClient, NodeState, Split,
     StatusReport, Submission,
@@ -304,7 +305,7 @@ pub(crate) async fn wait_with_progress(
                     state_word(s),
                     j.error
                         .as_deref()
-                        .map(|e| format!(": {e}"))
+                        .map(|e| format!(": {}", escape(e)))
                         .unwrap_or_default()
                 ),
             }
@@ -316,7 +317,7 @@ pub(crate) async fn wait_with_progress(
 pub(crate) async fn status(client: &mut Client) -> anyhow::Result<StatusReport> {
     match client.request(ClientToMaster::Status).await? {
         MasterToClient::Status(r) => Ok(r),
-        MasterToClient::Error { message } => bail!("{message}"),
+        MasterToClient::Error { message } => bail!("{}", escape(&message)),
         other => bail!("unexpected reply {other:?}"),
     }
 }
@@ -360,7 +361,8 @@ pub(crate) fn run_status(args: StatusArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The human-readable status: a jobs table and a nodes table.
+/// The human-readable status: a jobs table and a nodes table. What the master sends is
+/// printed escaped ([`escape_cut`]), whatever it is: its strings come from peers.
 pub(crate) fn format_status(r: &StatusReport) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
@@ -383,7 +385,7 @@ pub(crate) fn format_status(r: &StatusReport) -> String {
             s,
             "{:>4}  {:<24} {:<9} {:>5.1}%  {:<7} {:>6}/{:<6}  {:>10.3} {:>9.2} {:>9}  {}",
             j.id,
-            truncate(&j.name, 24),
+            escape_cut(&j.name, 24),
             state_word(j.state),
             j.progress * 100.0,
             j.split.word(),
@@ -473,8 +475,8 @@ pub(crate) fn format_nodes(r: &StatusReport) -> String {
             s,
             "{:>4}  {:<16} {:<28} {:>5} {:>5.0}% {:>6.1}/{:<6.1} {:>8} {:>10.3}  {}",
             n.id,
-            truncate(&n.name, 16),
-            truncate(&n.cpu_model, 28),
+            escape_cut(&n.name, 16),
+            escape_cut(&n.cpu_model, 28),
             format!("{}/{}", n.threads, n.cores),
             n.cpu_percent,
             n.free_memory as f64 / 1e9,
@@ -484,18 +486,11 @@ pub(crate) fn format_nodes(r: &StatusReport) -> String {
             match n.state {
                 NodeState::Awake => "awake",
                 NodeState::Offline => "offline",
+                NodeState::Lost => "lost",
             }
         );
     }
     s
-}
-
-fn truncate(s: &str, n: usize) -> String {
-    if s.chars().count() <= n {
-        s.to_string()
-    } else {
-        s.chars().take(n - 1).chain(std::iter::once('…')).collect()
-    }
 }
 
 pub(crate) fn cancel(args: CancelArgs) -> anyhow::Result<()> {
@@ -565,6 +560,45 @@ mod tests {
             recovery: None,
             photons: None,
         }
+    }
+
+    #[test]
+    fn status_prints_what_peers_said_escaped_and_a_silent_node_as_lost() {
+        let node = rayfarm_protocol::NodeStatus {
+            id: rayfarm_protocol::WorkerId(3),
+            name: "w\u{1b}[2J\nINFO forged".into(),
+            host: "h".into(),
+            cpu_model: "\u{1b}]0;title\u{7}cpu".into(),
+            cores: 8,
+            threads: 8,
+            frequency_mhz: 0,
+            os: "os".into(),
+            cpu_percent: 0.0,
+            total_memory: 0,
+            free_memory: 0,
+            state: NodeState::Lost,
+            buckets_done: 0,
+            samples_done: 0,
+            samples_per_sec: 0.0,
+            leases: 0,
+        };
+        let report = StatusReport {
+            jobs: vec![JobStatus {
+                name: "job\u{9b}31m".into(),
+                ..job(None)
+            }],
+            nodes: vec![node],
+        };
+        let table = format_status(&report);
+        assert!(
+            rayfarm_protocol::text::is_safe(&table.replace('\n', "")),
+            "{table:?}"
+        );
+        assert_eq!(table.lines().count(), 2 + 1 + 2, "{table}");
+        let nodes: Vec<&str> = table.lines().skip(3).collect();
+        assert!(nodes[1].contains("w\\u{1b}[2J\\nINF…"), "{table}");
+        assert!(nodes[1].trim_end().ends_with("lost"), "{table}");
+        assert!(table.contains("job\\u{9b}31m"), "{table}");
     }
 
     #[test]
