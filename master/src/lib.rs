@@ -11,7 +11,8 @@
 //! - [`photon`]: a photon-mapped job's stages (photon buckets, merged map, gather).
 //! - [`state`]: jobs, nodes and the scheduler under one lock; what each event does.
 //! - [`server`]: [`Master::run`]: accept, caps, authenticated handshake, per-role connection handlers
-//!   (`worker_conn`, `client_conn`), the lease ticker.
+//!   (`worker_conn`, `client_conn`), the lease ticker; `pending`: the budget of sockets
+//!   still in handshake.
 //! - [`cli`]: the `rayfarm-master` command line (the binary is a one-line `main`);
 //!   [`config`]: its settings (file, environment, flags).
 //! - [`client`]: [`client::Client`], the connection the CLI and tests use.
@@ -32,6 +33,7 @@ pub mod durable;
 pub mod journal;
 pub mod keys;
 pub mod output;
+mod pending;
 pub mod photon;
 pub mod scheduler;
 pub mod server;

@@ -2,11 +2,14 @@
 //! its role's handler, and stop when the shutdown future resolves.
 //!
 //! `run(listener, config, shutdown)` is what the binary calls with `ctrl_c()` and what
-//! the tests call with their own future on `127.0.0.1:0`. Connections are capped per
-//! address and in total: one over a cap is told so and closed. Every peer proves it
-//! holds its role's key ([`crate::keys`]) before anything else is read; a connection
-//! that breaks the protocol is closed alone, with a log line, and never takes the
-//! master down.
+//! the tests call with their own future on `127.0.0.1:0`. Every peer proves it holds
+//! its role's key ([`crate::keys`]) before anything else is read, within one deadline
+//! for the whole handshake; until then its socket counts against a small budget of its
+//! own ([`crate::pending`]), whose oldest socket gives way to a new one, so that idle
+//! sockets lock no one out. A peer that proved its key counts against the caps per
+//! address and in total: one over a cap is told so and closed. A connection that
+//! breaks the protocol is closed alone, with a log line, and never takes the master
+//! down.
 
 use std::collections::HashMap;
 use std::future::Future;
@@ -17,12 +20,15 @@ use std::time::Duration;
 
 use rayfarm_protocol::frame::encode_frame;
 use rayfarm_protocol::handshake::{self, HANDSHAKE_MAX_FRAME, HANDSHAKE_TIMEOUT, HandshakeError};
-use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, HelloReply, Key, Role};
+use rayfarm_protocol::{DEFAULT_MAX_FRAME, FrameCodec, Hello, HelloReply, Key, Role};
 use tokio::io::{AsyncRead, AsyncReadExt as _, AsyncWrite, AsyncWriteExt as _};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::watch;
+use tokio::time::Instant;
+use tokio_util::codec::Framed;
 
 use crate::keys::Keys;
+use crate::pending::{Evicted, Pending};
 use crate::state::State;
 use crate::tls::MasterTls;
 use crate::validate::Limits;
@@ -30,10 +36,6 @@ use crate::{client_conn, output, worker_conn};
 
 /// What the connection handlers read and write through: plain TCP, or TLS over it.
 pub(crate) use rayfarm_protocol::tls::BoxStream;
-
-/// Refusals of connections over a cap that may be in progress at once; beyond that a
-/// connection is dropped without a word, so a flood costs no more than that.
-const MAX_REFUSING: usize = 64;
 
 /// How the master runs.
 #[derive(Clone, Debug)]
@@ -48,6 +50,20 @@ pub struct Config {
     pub max_connections: usize,
     /// Most simultaneous connections from one IP address.
     pub max_connections_per_addr: usize,
+    /// Most sockets in handshake at once (not counted in `max_connections`); a new one
+    /// over it takes the place of the oldest.
+    pub max_unauthenticated: usize,
+    /// Most sockets in handshake at once from one IP address; a new one over it takes
+    /// the place of that address's oldest.
+    pub max_unauthenticated_per_addr: usize,
+    /// Longest a socket may take from its accept to the welcome (TLS and the key's
+    /// proof included), however slowly its bytes come.
+    pub handshake_timeout: Duration,
+    /// Longest a worker may take from the welcome to its `Register`.
+    pub register_timeout: Duration,
+    /// A client connection with no request for this long is closed (`submit --wait`
+    /// asks for the status several times a second).
+    pub client_idle_timeout: Duration,
     /// Bounds on submissions.
     pub limits: Limits,
     /// Scheduling policy ([`crate::scheduler::POLICIES`]); unknown names fall back to the
@@ -65,7 +81,8 @@ pub struct Config {
 
 impl Config {
     /// Defaults for a data dir: 2 s heartbeats, 256 MiB frames, 256 connections (64 from
-    /// one address), the default policy.
+    /// one address) and 64 more in handshake (8 from one address), 10 s to the welcome
+    /// and 10 s more to `Register`, clients idle 5 minutes at most, the default policy.
     pub fn new(data_dir: impl Into<PathBuf>) -> Self {
         Self {
             data_dir: data_dir.into(),
@@ -73,6 +90,11 @@ impl Config {
             max_frame: DEFAULT_MAX_FRAME,
             max_connections: 256,
             max_connections_per_addr: 64,
+            max_unauthenticated: 64,
+            max_unauthenticated_per_addr: 8,
+            handshake_timeout: HANDSHAKE_TIMEOUT,
+            register_timeout: Duration::from_secs(10),
+            client_idle_timeout: Duration::from_secs(300),
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
             durability: Default::default(),
@@ -95,10 +117,11 @@ pub(crate) struct Shared {
     pub(crate) keys: Keys,
     /// With `config.tls`: the acceptor and the certificate's pin.
     tls: Option<MasterTls>,
-    /// Open connections per address; the sum is the total.
+    /// Open connections per address, of peers that proved their key; the sum is the
+    /// total.
     conns: Mutex<HashMap<IpAddr, usize>>,
-    /// Refusals in progress (bounded by `MAX_REFUSING`).
-    refusing: std::sync::atomic::AtomicUsize,
+    /// Sockets in handshake.
+    pending: Mutex<Pending>,
     /// Flips to true when the master stops; connection tasks watch it.
     pub(crate) stop: watch::Sender<bool>,
 }
@@ -162,6 +185,10 @@ impl Master {
         )
         .map_err(std::io::Error::other)?;
         state.set_finished_films_bytes(config.finished_films_bytes);
+        let pending = Pending::new(
+            config.max_unauthenticated_per_addr,
+            config.max_unauthenticated,
+        );
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),
@@ -169,7 +196,7 @@ impl Master {
                 keys,
                 tls,
                 conns: Mutex::default(),
-                refusing: Default::default(),
+                pending: Mutex::new(pending),
                 stop: watch::channel(false).0,
             }),
         })
@@ -210,19 +237,12 @@ impl Master {
                 _ = &mut shutdown => break Ok(()),
             };
             let _ = socket.set_nodelay(true);
-            let slot = match Slot::take(&self.shared, peer.ip()) {
-                Ok(slot) => slot,
-                Err(why) => {
-                    refuse_over_cap(&self.shared, socket, peer, why);
-                    continue;
-                }
-            };
+            let (unproved, evicted) = Unproved::enter(&self.shared, peer);
             let shared = self.shared.clone();
             tokio::spawn(async move {
-                if let Err(e) = serve(shared, socket, peer).await {
+                if let Err(e) = serve(shared, socket, peer, unproved, evicted).await {
                     tracing::info!(%peer, "connection closed: {e}");
                 }
-                drop(slot);
             });
         };
         let _ = self.shared.stop.send(true);
@@ -320,38 +340,38 @@ impl Drop for Slot {
     }
 }
 
-/// Tells a connection over a cap why (over TLS when it opened with TLS and TLS is on),
-/// then closes it.
-fn refuse_over_cap(shared: &Arc<Shared>, socket: TcpStream, peer: SocketAddr, why: String) {
-    use std::sync::atomic::Ordering::Relaxed;
-    tracing::warn!(%peer, "refused: {why}");
-    if shared.refusing.fetch_add(1, Relaxed) >= MAX_REFUSING {
-        shared.refusing.fetch_sub(1, Relaxed);
-        return;
-    }
-    let shared = shared.clone();
-    tokio::spawn(async move {
-        let reply = HelloReply::Busy { reason: why };
-        let _ = tokio::time::timeout(REFUSAL_WITHIN, async {
-            match (&shared.tls, opens_with_tls(&socket).await) {
-                (None, Ok(false)) => answer(socket, &reply).await,
-                (Some(tls), Ok(true)) => {
-                    if let Ok(s) = tls.acceptor.accept(socket).await {
-                        answer(s, &reply).await;
-                    }
-                }
-                // The other side's TLS does not match ours: `serve`'s answers are for
-                // connections with a place.
-                _ => {}
-            }
-        })
-        .await;
-        shared.refusing.fetch_sub(1, Relaxed);
-    });
+/// A socket's place in the handshake budget ([`Pending`]), held from its accept to its
+/// welcome; dropping it gives the place back.
+struct Unproved {
+    shared: Arc<Shared>,
+    ticket: u64,
+    /// When the handshake must be over: `handshake_timeout` after the accept.
+    deadline: Instant,
 }
 
-/// How long a refusal over a cap may take, TLS handshake included.
-const REFUSAL_WITHIN: Duration = Duration::from_secs(3);
+impl Unproved {
+    /// Gives the socket from `peer` a place, evicting the oldest where the budget is full.
+    fn enter(shared: &Arc<Shared>, peer: SocketAddr) -> (Self, Evicted) {
+        let mut pending = shared.pending.lock().expect("pending sockets lock");
+        let (ticket, evicted, gone) = pending.enter(peer.ip());
+        if let Some(ip) = gone {
+            tracing::debug!(%peer, "the oldest socket in handshake from {ip} gave its place");
+        }
+        let place = Self {
+            shared: shared.clone(),
+            ticket,
+            deadline: Instant::now() + shared.config.handshake_timeout,
+        };
+        (place, evicted)
+    }
+}
+
+impl Drop for Unproved {
+    fn drop(&mut self) {
+        let mut pending = self.shared.pending.lock().expect("pending sockets lock");
+        pending.leave(self.ticket);
+    }
+}
 
 /// The first byte of a TLS connection: a handshake record's type. Never the first byte
 /// of a hello frame, whose length would then be over 350 MB.
@@ -362,14 +382,14 @@ const TLS_HANDSHAKE_RECORD: u8 = 0x16;
 /// ([`rayfarm_protocol::tls::connect`]) rather than a closed socket it would retry.
 const NO_TLS_HERE: [u8; 7] = [0x15, 0x03, 0x03, 0x00, 0x02, 0x02, 70];
 
-/// Whether the peer opened with TLS, read without consuming it.
-async fn opens_with_tls(socket: &TcpStream) -> Result<bool, String> {
+/// Whether the peer opened with TLS, read without consuming it (by `deadline`).
+async fn opens_with_tls(socket: &TcpStream, deadline: Instant) -> Result<bool, String> {
     let mut first = [0u8; 1];
-    match tokio::time::timeout(HANDSHAKE_TIMEOUT, socket.peek(&mut first)).await {
+    match tokio::time::timeout_at(deadline, socket.peek(&mut first)).await {
         Ok(Ok(0)) => Err("closed before saying anything".into()),
         Ok(Ok(_)) => Ok(first[0] == TLS_HANDSHAKE_RECORD),
         Ok(Err(e)) => Err(e.to_string()),
-        Err(_) => Err(format!("silent for {HANDSHAKE_TIMEOUT:?}")),
+        Err(_) => Err("silent until the handshake's deadline".into()),
     }
 }
 
@@ -390,11 +410,50 @@ async fn last_word<S: AsyncRead + AsyncWrite + Unpin>(mut stream: S, bytes: &[u8
     let _ = stream.shutdown().await;
 }
 
-/// TLS (when on), the handshake, then the role's handler. A peer whose TLS does not
-/// match the master's is told so in terms it can read, and closed.
-async fn serve(shared: Arc<Shared>, socket: TcpStream, peer: SocketAddr) -> Result<(), String> {
+/// The handshake, then the role's handler. Until the peer is welcomed its socket holds
+/// `unproved`, and it is closed at the handshake's deadline or when a newer socket takes
+/// its place; once welcomed it holds a place under the caps until it closes.
+async fn serve(
+    shared: Arc<Shared>,
+    socket: TcpStream,
+    peer: SocketAddr,
+    unproved: Unproved,
+    evicted: Evicted,
+) -> Result<(), String> {
     let max = shared.config.max_frame;
-    let tls_hello = opens_with_tls(&socket).await?;
+    let (framed, hello, _slot) = tokio::select! {
+        r = authenticate(&shared, socket, peer, unproved.deadline) => r?,
+        _ = evicted => return Err("still in handshake when its place went to a newer socket".into()),
+    };
+    drop(unproved);
+    match hello.role {
+        Role::Worker => {
+            worker_conn::serve(shared, framed.map_codec(|_| FrameCodec::new(max)), hello).await
+        }
+        Role::Client => {
+            client_conn::serve(shared, framed.map_codec(|_| FrameCodec::new(max))).await
+        }
+    }
+}
+
+/// What a welcomed peer's connection is: its stream past the handshake, its hello, and
+/// its place under the caps.
+type Welcomed = (
+    Framed<BoxStream, FrameCodec<handshake::Proof, HelloReply>>,
+    Hello,
+    Slot,
+);
+
+/// TLS (when on) and the handshake, by `deadline`; the peer gets a place under the caps
+/// once it has proved its key, or is told the master is busy. A peer whose TLS does not
+/// match the master's is told so in terms it can read, and closed.
+async fn authenticate(
+    shared: &Arc<Shared>,
+    socket: TcpStream,
+    peer: SocketAddr,
+    deadline: Instant,
+) -> Result<Welcomed, String> {
+    let tls_hello = opens_with_tls(&socket, deadline).await?;
     let stream: BoxStream = match (&shared.tls, tls_hello) {
         (None, false) => Box::new(socket),
         (None, true) => {
@@ -412,31 +471,25 @@ async fn serve(shared: Arc<Shared>, socket: TcpStream, peer: SocketAddr) -> Resu
             return Err("refused: plain TCP, TLS only here".into());
         }
         (Some(tls), true) => {
-            match tokio::time::timeout(HANDSHAKE_TIMEOUT, tls.acceptor.accept(socket)).await {
+            match tokio::time::timeout_at(deadline, tls.acceptor.accept(socket)).await {
                 Ok(Ok(s)) => Box::new(s),
                 Ok(Err(e)) => {
                     tracing::warn!(%peer, "refused: TLS handshake: {e}");
                     return Err(format!("TLS handshake: {e}"));
                 }
-                Err(_) => return Err(format!("no TLS handshake within {HANDSHAKE_TIMEOUT:?}")),
+                Err(_) => return Err("no TLS handshake by the handshake's deadline".into()),
             }
         }
     };
     let keys = &shared.keys;
-    let (framed, hello) = match handshake::admit(stream, |role| keys.for_role(role).clone()).await {
-        Ok(x) => x,
-        Err(HandshakeError::Refused(reason)) => {
+    let key_for = |role| keys.for_role(role).clone();
+    let place = |_: &Hello| Slot::take(shared, peer.ip());
+    match handshake::admit_by(stream, key_for, deadline, place).await {
+        Ok(welcomed) => Ok(welcomed),
+        Err(HandshakeError::Refused(reason) | HandshakeError::Busy(reason)) => {
             tracing::warn!(%peer, "refused: {reason}");
-            return Err(format!("refused: {reason}"));
+            Err(format!("refused: {reason}"))
         }
-        Err(e) => return Err(e.to_string()),
-    };
-    match hello.role {
-        Role::Worker => {
-            worker_conn::serve(shared, framed.map_codec(|_| FrameCodec::new(max)), hello).await
-        }
-        Role::Client => {
-            client_conn::serve(shared, framed.map_codec(|_| FrameCodec::new(max))).await
-        }
+        Err(e) => Err(e.to_string()),
     }
 }
