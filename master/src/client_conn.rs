@@ -1,4 +1,6 @@
-//! One client connection: each request gets exactly one reply.
+//! One client connection: each request gets exactly one reply. A client that asks
+//! nothing for `client_idle_timeout` is closed (the time a request takes to answer is
+//! not idle).
 
 use std::sync::Arc;
 
@@ -14,12 +16,14 @@ type Conn = Framed<BoxStream, FrameCodec<ClientToMaster, MasterToClient>>;
 
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn) -> Result<(), String> {
     let mut stop = shared.stop.subscribe();
+    let idle = shared.config.client_idle_timeout;
     loop {
         let req = tokio::select! {
-            r = conn.next() => match r {
-                Some(Ok(r)) => r,
-                Some(Err(e)) => return Err(e.to_string()),
-                None => return Ok(()),
+            r = tokio::time::timeout(idle, conn.next()) => match r {
+                Ok(Some(Ok(r))) => r,
+                Ok(Some(Err(e))) => return Err(e.to_string()),
+                Ok(None) => return Ok(()),
+                Err(_) => return Err(format!("no request for {idle:?}")),
             },
             _ = stop.changed() => return Ok(()),
         };

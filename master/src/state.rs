@@ -27,6 +27,7 @@ use std::time::{Duration, Instant};
 
 use rayfarm_core::adaptive::Plan;
 use rayfarm_core::{AssetStore, Bucket, Film, SceneDescription};
+use rayfarm_protocol::text::{MAX_MESSAGE, escape_cut};
 use rayfarm_protocol::{
     JobId, JobState, JobStatus, LeaseId, Load, MasterToWorker, NodeReport, NodeState, NodeStatus,
     Recovery, Split, StatusReport, Submission, WorkerId,
@@ -217,6 +218,9 @@ pub struct Node {
     /// worker keeps the latest few, so a map announced before another (an adaptive job
     /// shoots a pass again for the tiles of its next adaptive pass) is announced again.
     pub photon_maps: BTreeMap<JobId, rayfarm_core::AssetId>,
+    /// When it last sent anything (the scheduler's `now`): silent for three heartbeats,
+    /// it shows as [`NodeState::Lost`].
+    last_heard: Duration,
 }
 
 impl Node {
@@ -587,12 +591,14 @@ impl State {
         self.dispatch();
     }
 
-    /// A worker registered; returns its id.
+    /// A worker registered; returns its id. What it says of itself is kept escaped
+    /// ([`NodeReport::escaped`]): it goes to logs and terminals.
     pub fn register(
         &mut self,
         report: NodeReport,
         outbox: UnboundedSender<MasterToWorker>,
     ) -> WorkerId {
+        let report = report.escaped();
         self.last_worker += 1;
         let id = WorkerId(self.last_worker);
         self.sched.on_worker_joined(id, report.threads);
@@ -616,6 +622,7 @@ impl State {
                 samples_done: 0,
                 render_ns: 0,
                 photon_maps: BTreeMap::new(),
+                last_heard: self.epoch.elapsed(),
             },
         );
         id
@@ -632,10 +639,18 @@ impl State {
         self.dispatch();
     }
 
-    /// Expires leases; called a few times per heartbeat interval.
+    /// Expires leases, and shows workers silent for three heartbeats as lost; called a
+    /// few times per heartbeat interval.
     pub fn tick(&mut self) {
         let now = self.now();
         self.sched.tick(now);
+        for (id, n) in &mut self.nodes {
+            let silent = now.saturating_sub(n.last_heard);
+            if n.state == NodeState::Awake && silent > self.heartbeat * 3 {
+                tracing::warn!(worker = %id, "silent for {silent:.1?}: lost");
+                n.state = NodeState::Lost;
+            }
+        }
         self.dispatch();
     }
 
@@ -649,6 +664,13 @@ impl State {
         let now = self.now();
         // Any message proves the worker alive.
         self.sched.on_heartbeat(id, now);
+        if let Some(n) = self.nodes.get_mut(&id) {
+            n.last_heard = now;
+            if n.state == NodeState::Lost {
+                tracing::info!(worker = %id, "heard from again");
+                n.state = NodeState::Awake;
+            }
+        }
         let reply = match msg {
             W::Register(_) => Reply::Close("registered twice".into()),
             W::Heartbeat(load) => {
@@ -676,12 +698,13 @@ impl State {
                 Reply::Continue
             }
             W::JobFailed { job, error } => {
+                let error = escape_cut(&error, MAX_MESSAGE);
                 tracing::warn!(%job, worker = %id, "job failed on a worker: {error}");
                 self.end_job(job, JobState::Failed, Some(error));
                 Reply::Continue
             }
             W::JobDeclined { job, reason } => {
-                self.decline(id, job, reason);
+                self.decline(id, job, escape_cut(&reason, MAX_MESSAGE));
                 Reply::Continue
             }
             W::Goodbye => Reply::Goodbye,

@@ -1,11 +1,12 @@
-//! One worker connection: registration, then messages both ways until either side
-//! ends it. The state changes live in [`crate::state`]; this file moves frames, and
-//! refuses a block no honest render could make ([`crate::validate::check_block`])
-//! before it reaches the state.
+//! One worker connection: registration (within `register_timeout` of the welcome),
+//! then messages both ways until either side ends it. The state changes live in
+//! [`crate::state`]; this file moves frames, and refuses a block no honest render could
+//! make ([`crate::validate::check_block`]) before it reaches the state.
 
 use std::sync::Arc;
 
 use futures::{SinkExt, StreamExt};
+use rayfarm_protocol::text::{MAX_NAME, escape_cut};
 use rayfarm_protocol::{FrameCodec, Hello, MasterToWorker, WorkerToMaster};
 use tokio::sync::mpsc;
 use tokio_util::codec::Framed;
@@ -17,15 +18,17 @@ use crate::validate::check_block;
 type Conn = Framed<BoxStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
 
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> Result<(), String> {
-    let report = match conn.next().await {
-        Some(Ok(WorkerToMaster::Register(r))) => r,
-        Some(Ok(other)) => return Err(format!("expected Register, got {other:?}")),
-        Some(Err(e)) => return Err(e.to_string()),
-        None => return Err("closed before registering".into()),
+    let patience = shared.config.register_timeout;
+    let report = match tokio::time::timeout(patience, conn.next()).await {
+        Ok(Some(Ok(WorkerToMaster::Register(r)))) => r,
+        Ok(Some(Ok(other))) => return Err(format!("expected Register, got {other:?}")),
+        Ok(Some(Err(e))) => return Err(e.to_string()),
+        Ok(None) => return Err("closed before registering".into()),
+        Err(_) => return Err(format!("no Register within {patience:?} of the welcome")),
     };
     let (tx, mut rx) = mpsc::unbounded_channel();
     let id = shared.lock().register(report, tx);
-    tracing::info!(worker = %id, name = %hello.name, "worker joined");
+    tracing::info!(worker = %id, name = %escape_cut(&hello.name, MAX_NAME), "worker joined");
     let mut stop = shared.stop.subscribe();
     let result = loop {
         tokio::select! {
