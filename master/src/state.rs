@@ -18,6 +18,7 @@
 //! the ones a new render would give) and dropped otherwise: committed, taken by a live
 //! lease, or cut differently.
 
+mod assets;
 mod blocks;
 mod recovery;
 
@@ -218,6 +219,8 @@ pub struct Node {
     /// worker keeps the latest few, so a map announced before another (an adaptive job
     /// shoots a pass again for the tiles of its next adaptive pass) is announced again.
     pub photon_maps: BTreeMap<JobId, rayfarm_core::AssetId>,
+    /// Assets it asked for, waiting for its socket ([`State::next_asset`]).
+    assets: assets::AssetQueue,
     /// When it last sent anything (the scheduler's `now`): silent for three heartbeats,
     /// it shows as [`NodeState::Lost`].
     last_heard: Duration,
@@ -622,6 +625,7 @@ impl State {
                 samples_done: 0,
                 render_ns: 0,
                 photon_maps: BTreeMap::new(),
+                assets: Default::default(),
                 last_heard: self.epoch.elapsed(),
             },
         );
@@ -756,22 +760,30 @@ impl State {
         }
     }
 
+    /// Queues the assets worker `id` asked for, each once, for [`State::next_asset`].
+    /// Only a job sent to this worker may be asked for, and only its own assets: any
+    /// other request closes the connection. A job that ended since is no error (its
+    /// `DropJob` is on the way) and gets nothing.
     fn serve_assets(&mut self, id: WorkerId, job: JobId, ids: Vec<rayfarm_core::AssetId>) -> Reply {
-        let (Some(j), Some(n)) = (self.jobs.get_mut(&job), self.nodes.get(&id)) else {
+        let Some(n) = self.nodes.get_mut(&id) else {
             return Reply::Continue;
         };
-        if j.state.is_final() {
+        let Some(j) = self.jobs.get(&job) else {
+            return Reply::Close(format!("asset request for job {job}, which does not exist"));
+        };
+        if j.state.is_final() || j.writing {
             // Its assets are gone; the worker has a DropJob on its way.
             return Reply::Continue;
+        }
+        if !n.known_jobs.contains(&job) {
+            return Reply::Close(format!(
+                "asset request for job {job}, which was not sent to this worker"
+            ));
         }
         for a in ids {
             match j.assets.get(&a) {
                 Some(bytes) => {
-                    j.asset_bytes_sent += bytes.len() as u64;
-                    n.send(MasterToWorker::Asset {
-                        id: a,
-                        bytes: bytes.to_vec(),
-                    });
+                    n.assets.push(job, a, bytes.clone());
                 }
                 None => {
                     return Reply::Close(format!("asset {} is not part of job {job}", a.to_hex()));
@@ -779,6 +791,25 @@ impl State {
             }
         }
         Reply::Continue
+    }
+
+    /// Assets worker `id` asked for that wait for its socket.
+    pub fn assets_waiting(&self, id: WorkerId) -> usize {
+        self.nodes.get(&id).map_or(0, |n| n.assets.len())
+    }
+
+    /// The next asset worker `id` asked for, as the message to send (counted in its
+    /// job's `asset_bytes_sent`); `None` when none waits. Its connection asks for one
+    /// more only once the socket took the one before.
+    pub fn next_asset(&mut self, id: WorkerId) -> Option<MasterToWorker> {
+        let (job, asset, bytes) = self.nodes.get_mut(&id)?.assets.pop()?;
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.asset_bytes_sent += bytes.len() as u64;
+        }
+        Some(MasterToWorker::Asset {
+            id: asset,
+            bytes: bytes.to_vec(),
+        })
     }
 
     /// A photon bucket's batch: merged (kept for the pass's map) if the scheduler says so.

@@ -1,9 +1,12 @@
 //! One worker connection: registration (within `register_timeout` of the welcome),
 //! then messages both ways until either side ends it. The state changes live in
 //! [`crate::state`]; this file moves frames, and refuses a block no honest render could
-//! make ([`crate::validate::check_block`]) before it reaches the state.
+//! make ([`crate::validate::check_block`]) before it reaches the state. Assets asked for
+//! wait in the state's queue for this worker and are sent one at a time, as the socket
+//! takes them ([`crate::state::State::next_asset`]), never queued whole.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use futures::{SinkExt, StreamExt};
 use rayfarm_protocol::text::{MAX_NAME, escape_cut};
@@ -16,6 +19,9 @@ use crate::state::Reply;
 use crate::validate::check_block;
 
 type Conn = Framed<BoxStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
+
+/// How long the reason for closing may take to reach a worker that does not read.
+const LAST_WORD_WITHIN: Duration = Duration::from_secs(2);
 
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> Result<(), String> {
     let patience = shared.config.register_timeout;
@@ -30,10 +36,13 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
     let id = shared.lock().register(report, tx);
     tracing::info!(worker = %id, name = %escape_cut(&hello.name, MAX_NAME), "worker joined");
     let mut stop = shared.stop.subscribe();
+    // Whether assets it asked for may be waiting in its queue.
+    let mut assets = false;
     let result = loop {
         tokio::select! {
             msg = conn.next() => match msg {
                 Some(Ok(m)) => {
+                    assets |= matches!(m, WorkerToMaster::AssetRequest { .. });
                     let reply = match &m {
                         WorkerToMaster::BlockDone { lease, block, .. } => match check_block(block) {
                             Ok(()) => None,
@@ -48,7 +57,8 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
                         Reply::Goodbye => break Ok(()),
                         Reply::Close(why) => {
                             tracing::warn!(worker = %id, "closing: {why}");
-                            let _ = conn.send(MasterToWorker::Error { message: why.clone() }).await;
+                            let error = MasterToWorker::Error { message: why.clone() };
+                            let _ = tokio::time::timeout(LAST_WORD_WITHIN, conn.send(error)).await;
                             break Err(why);
                         }
                     }
@@ -64,6 +74,18 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
                 }
                 None => break Ok(()),
             },
+            // One asset at a time, and only once the socket took the one before.
+            () = std::future::ready(()), if assets => {
+                let next = shared.lock().next_asset(id);
+                match next {
+                    Some(m) => {
+                        if let Err(e) = conn.send(m).await {
+                            break Err(e.to_string());
+                        }
+                    }
+                    None => assets = false,
+                }
+            }
             _ = stop.changed() => break Ok(()),
         }
     };
