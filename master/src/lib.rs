@@ -21,6 +21,7 @@
 //!   (append-only journal, per-job bundles and film checkpoints) and its recovery.
 //! - [`keys`]: the role keys (`worker.key`, `client.key`) in the data dir.
 //! - [`tls`]: the master's self-signed certificate and its pin, for `--tls`.
+//! - `fuzzing`: entry points of the fuzz targets that reach into the master.
 
 #![warn(missing_docs, unreachable_pub)]
 
@@ -30,6 +31,8 @@ pub mod client;
 mod client_conn;
 pub mod config;
 pub mod durable;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod journal;
 pub mod keys;
 pub mod output;

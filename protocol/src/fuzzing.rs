@@ -33,6 +33,14 @@ fn decode_all<T: DeserializeOwned + Serialize>(data: &[u8]) {
     }
 }
 
+/// The messages of type `T` at the start of `data`, read as a stream of frames up to
+/// the first that does not decode (for fuzz targets beyond this crate's).
+pub fn messages<T: DeserializeOwned + Serialize>(data: &[u8]) -> Vec<T> {
+    let mut codec = FrameCodec::<T, T>::new(FUZZ_MAX_FRAME);
+    let mut buf = BytesMut::from(data);
+    std::iter::from_fn(|| codec.decode(&mut buf).ok().flatten()).collect()
+}
+
 /// `data` as a stream of frames, decoded as each message type of the protocol.
 pub fn frames(data: &[u8]) {
     decode_all::<WorkerToMaster>(data);
