@@ -18,6 +18,7 @@
 //! the ones a new render would give) and dropped otherwise: committed, taken by a live
 //! lease, or cut differently.
 
+mod assets;
 mod blocks;
 mod film;
 mod recovery;
@@ -28,6 +29,7 @@ use std::time::{Duration, Instant};
 
 use rayfarm_core::adaptive::Plan;
 use rayfarm_core::{AssetStore, Bucket, Film, SceneDescription, TileGrid};
+use rayfarm_protocol::text::{MAX_MESSAGE, escape_cut};
 use rayfarm_protocol::{
     JobId, JobState, JobStatus, LeaseId, Load, MasterToWorker, NodeReport, NodeState, NodeStatus,
     Recovery, Split, StatusReport, Submission, WorkerId,
@@ -239,6 +241,11 @@ pub struct Node {
     /// worker keeps the latest few, so a map announced before another (an adaptive job
     /// shoots a pass again for the tiles of its next adaptive pass) is announced again.
     pub photon_maps: BTreeMap<JobId, rayfarm_core::AssetId>,
+    /// Assets it asked for, waiting for its socket ([`State::next_asset`]).
+    assets: assets::AssetQueue,
+    /// When it last sent anything (the scheduler's `now`): silent for three heartbeats,
+    /// it shows as [`NodeState::Lost`].
+    last_heard: Duration,
 }
 
 impl Node {
@@ -769,12 +776,14 @@ impl State {
         self.start_waiting();
     }
 
-    /// A worker registered; returns its id.
+    /// A worker registered; returns its id. What it says of itself is kept escaped
+    /// ([`NodeReport::escaped`]): it goes to logs and terminals.
     pub fn register(
         &mut self,
         report: NodeReport,
         outbox: UnboundedSender<MasterToWorker>,
     ) -> WorkerId {
+        let report = report.escaped();
         self.last_worker += 1;
         let id = WorkerId(self.last_worker);
         self.sched.on_worker_joined(id, report.threads);
@@ -798,6 +807,8 @@ impl State {
                 samples_done: 0,
                 render_ns: 0,
                 photon_maps: BTreeMap::new(),
+                assets: Default::default(),
+                last_heard: self.epoch.elapsed(),
             },
         );
         id
@@ -814,11 +825,18 @@ impl State {
         self.dispatch();
     }
 
-    /// Expires leases, and compacts the journal when the writer asks; called a few times
-    /// per heartbeat interval.
+    /// Expires leases, shows workers silent for three heartbeats as lost, and compacts
+    /// the journal when the writer asks; called a few times per heartbeat interval.
     pub fn tick(&mut self) {
         let now = self.now();
         self.sched.tick(now);
+        for (id, n) in &mut self.nodes {
+            let silent = now.saturating_sub(n.last_heard);
+            if n.state == NodeState::Awake && silent > self.heartbeat * 3 {
+                tracing::warn!(worker = %id, "silent for {silent:.1?}: lost");
+                n.state = NodeState::Lost;
+            }
+        }
         self.dispatch();
         if self
             .writer
@@ -827,6 +845,7 @@ impl State {
         {
             self.compact();
         }
+        self.reclaim_tiles();
     }
 
     /// Checkpoints every job the data dir still holds, then has the journal rewritten down
@@ -856,6 +875,13 @@ impl State {
         let now = self.now();
         // Any message proves the worker alive.
         self.sched.on_heartbeat(id, now);
+        if let Some(n) = self.nodes.get_mut(&id) {
+            n.last_heard = now;
+            if n.state == NodeState::Lost {
+                tracing::info!(worker = %id, "heard from again");
+                n.state = NodeState::Awake;
+            }
+        }
         let reply = match msg {
             W::Register(_) => Reply::Close("registered twice".into()),
             W::Heartbeat(load) => {
@@ -883,12 +909,13 @@ impl State {
                 Reply::Continue
             }
             W::JobFailed { job, error } => {
+                let error = escape_cut(&error, MAX_MESSAGE);
                 tracing::warn!(%job, worker = %id, "job failed on a worker: {error}");
                 self.end_job(job, JobState::Failed, Some(error));
                 Reply::Continue
             }
             W::JobDeclined { job, reason } => {
-                self.decline(id, job, reason);
+                self.decline(id, job, escape_cut(&reason, MAX_MESSAGE));
                 Reply::Continue
             }
             W::Goodbye => Reply::Goodbye,
@@ -940,22 +967,30 @@ impl State {
         }
     }
 
+    /// Queues the assets worker `id` asked for, each once, for [`State::next_asset`].
+    /// Only a job sent to this worker may be asked for, and only its own assets: any
+    /// other request closes the connection. A job that ended since is no error (its
+    /// `DropJob` is on the way) and gets nothing.
     fn serve_assets(&mut self, id: WorkerId, job: JobId, ids: Vec<rayfarm_core::AssetId>) -> Reply {
-        let (Some(j), Some(n)) = (self.jobs.get_mut(&job), self.nodes.get(&id)) else {
+        let Some(n) = self.nodes.get_mut(&id) else {
             return Reply::Continue;
         };
-        if j.state.is_final() {
+        let Some(j) = self.jobs.get(&job) else {
+            return Reply::Close(format!("asset request for job {job}, which does not exist"));
+        };
+        if j.state.is_final() || j.writing {
             // Its assets are gone; the worker has a DropJob on its way.
             return Reply::Continue;
+        }
+        if !n.known_jobs.contains(&job) {
+            return Reply::Close(format!(
+                "asset request for job {job}, which was not sent to this worker"
+            ));
         }
         for a in ids {
             match j.assets.get(&a) {
                 Some(bytes) => {
-                    j.asset_bytes_sent += bytes.len() as u64;
-                    n.send(MasterToWorker::Asset {
-                        id: a,
-                        bytes: bytes.to_vec(),
-                    });
+                    n.assets.push(job, a, bytes.clone());
                 }
                 None => {
                     return Reply::Close(format!("asset {} is not part of job {job}", a.to_hex()));
@@ -963,6 +998,25 @@ impl State {
             }
         }
         Reply::Continue
+    }
+
+    /// Assets worker `id` asked for that wait for its socket.
+    pub fn assets_waiting(&self, id: WorkerId) -> usize {
+        self.nodes.get(&id).map_or(0, |n| n.assets.len())
+    }
+
+    /// The next asset worker `id` asked for, as the message to send (counted in its
+    /// job's `asset_bytes_sent`); `None` when none waits. Its connection asks for one
+    /// more only once the socket took the one before.
+    pub fn next_asset(&mut self, id: WorkerId) -> Option<MasterToWorker> {
+        let (job, asset, bytes) = self.nodes.get_mut(&id)?.assets.pop()?;
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.asset_bytes_sent += bytes.len() as u64;
+        }
+        Some(MasterToWorker::Asset {
+            id: asset,
+            bytes: bytes.to_vec(),
+        })
     }
 
     /// A photon bucket's batch: merged (kept for the pass's map) if the scheduler says so.

@@ -1,11 +1,15 @@
-//! One worker connection: registration, then messages both ways until either side
-//! ends it. The state changes live in [`crate::state`]; this file moves frames, and
-//! refuses a block no honest render could make ([`crate::validate::check_block`])
-//! before it reaches the state.
+//! One worker connection: registration (within `register_timeout` of the welcome),
+//! then messages both ways until either side ends it. The state changes live in
+//! [`crate::state`]; this file moves frames, and refuses a block no honest render could
+//! make ([`crate::validate::check_block`]) before it reaches the state. Assets asked for
+//! wait in the state's queue for this worker and are sent one at a time, as the socket
+//! takes them ([`crate::state::State::next_asset`]), never queued whole.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use futures::{SinkExt, StreamExt};
+use rayfarm_protocol::text::{MAX_NAME, escape_cut};
 use rayfarm_protocol::{FrameCodec, Hello, MasterToWorker, WorkerToMaster};
 use tokio::sync::mpsc;
 use tokio_util::codec::Framed;
@@ -16,17 +20,24 @@ use crate::validate::check_block;
 
 type Conn = Framed<BoxStream, FrameCodec<WorkerToMaster, MasterToWorker>>;
 
+/// How long the reason for closing may take to reach a worker that does not read.
+const LAST_WORD_WITHIN: Duration = Duration::from_secs(2);
+
 pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> Result<(), String> {
-    let report = match conn.next().await {
-        Some(Ok(WorkerToMaster::Register(r))) => r,
-        Some(Ok(other)) => return Err(format!("expected Register, got {other:?}")),
-        Some(Err(e)) => return Err(e.to_string()),
-        None => return Err("closed before registering".into()),
+    let patience = shared.config.register_timeout;
+    let report = match tokio::time::timeout(patience, conn.next()).await {
+        Ok(Some(Ok(WorkerToMaster::Register(r)))) => r,
+        Ok(Some(Ok(other))) => return Err(format!("expected Register, got {other:?}")),
+        Ok(Some(Err(e))) => return Err(e.to_string()),
+        Ok(None) => return Err("closed before registering".into()),
+        Err(_) => return Err(format!("no Register within {patience:?} of the welcome")),
     };
     let (tx, mut rx) = mpsc::unbounded_channel();
     let id = shared.lock().register(report, tx);
-    tracing::info!(worker = %id, name = %hello.name, "worker joined");
+    tracing::info!(worker = %id, name = %escape_cut(&hello.name, MAX_NAME), "worker joined");
     let mut stop = shared.stop.subscribe();
+    // Whether assets it asked for may be waiting in its queue.
+    let mut assets = false;
     let result = loop {
         tokio::select! {
             msg = conn.next() => match msg {
@@ -34,6 +45,7 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
                     if matches!(m, WorkerToMaster::BlockDone { .. }) {
                         writer_caught_up(&shared).await;
                     }
+                    assets |= matches!(m, WorkerToMaster::AssetRequest { .. });
                     let reply = match &m {
                         WorkerToMaster::BlockDone { lease, block, .. } => match check_block(block) {
                             Ok(()) => None,
@@ -48,7 +60,8 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
                         Reply::Goodbye => break Ok(()),
                         Reply::Close(why) => {
                             tracing::warn!(worker = %id, "closing: {why}");
-                            let _ = conn.send(MasterToWorker::Error { message: why.clone() }).await;
+                            let error = MasterToWorker::Error { message: why.clone() };
+                            let _ = tokio::time::timeout(LAST_WORD_WITHIN, conn.send(error)).await;
                             break Err(why);
                         }
                     }
@@ -64,6 +77,18 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
                 }
                 None => break Ok(()),
             },
+            // One asset at a time, and only once the socket took the one before.
+            () = std::future::ready(()), if assets => {
+                let next = shared.lock().next_asset(id);
+                match next {
+                    Some(m) => {
+                        if let Err(e) = conn.send(m).await {
+                            break Err(e.to_string());
+                        }
+                    }
+                    None => assets = false,
+                }
+            }
             _ = stop.changed() => break Ok(()),
         }
     };

@@ -21,6 +21,7 @@
 //! - [`ids`]: [`JobId`], [`WorkerId`], [`LeaseId`], [`Split`].
 //! - [`worker`]: [`WorkerToMaster`] and [`MasterToWorker`], node reports.
 //! - [`client`]: [`ClientToMaster`] and [`MasterToClient`], the status report.
+//! - [`text`]: strings a peer wrote, escaped for logs and terminals.
 
 #![warn(missing_docs, unreachable_pub)]
 
@@ -33,6 +34,7 @@ pub mod handshake;
 pub mod ids;
 pub mod key_file;
 pub mod private;
+pub mod text;
 pub mod tls;
 pub mod worker;
 

@@ -92,7 +92,7 @@ async fn a_fresh_masters_data_dir_is_0700_and_everything_in_it_0600_during_and_a
     });
     let w = TestWorker::start(&m.addr, "w", 1, slow, &tmp.path().join("cache"));
     m.wait_job(job, "started", |j| j.buckets_done >= 2).await;
-    let checkpoint = data.join(format!("jobs/{job}/film.ckpt"));
+    let checkpoint = data.join(format!("jobs/{job}/checkpoint"));
     let start = Instant::now();
     while !checkpoint.exists() {
         assert!(start.elapsed() < EXIT_WITHIN, "no checkpoint was written");
@@ -108,11 +108,12 @@ async fn a_fresh_masters_data_dir_is_0700_and_everything_in_it_0600_during_and_a
         "tls-key.der",
         "tls.pin",
     ];
-    let (bundle, film) = (
+    let (bundle, checkpoint, tiles) = (
         format!("jobs/{job}/bundle"),
-        format!("jobs/{job}/film.ckpt"),
+        format!("jobs/{job}/checkpoint"),
+        format!("jobs/{job}/tiles"),
     );
-    during.extend([&*bundle, &*film]);
+    during.extend([&*bundle, &*checkpoint, &*tiles]);
     assert_private(&data, &during);
     m.wait_done(job).await;
     w.drain().await.unwrap();
