@@ -1113,7 +1113,7 @@ impl State {
         j.error = error.clone();
         j.finished = Some(Instant::now());
         j.assets = AssetStore::default();
-        if j.film.snapshot().on_disk.contains(&true) && !j.writing {
+        if j.film.has_tiles_on_disk() && !j.writing {
             // Its final tiles go with its files.
             j.film.release();
         }

@@ -74,6 +74,11 @@ impl JobFilm {
         }
     }
 
+    /// Whether some of its tiles are in the data dir only.
+    pub(crate) fn has_tiles_on_disk(&self) -> bool {
+        self.gone.contains(&true)
+    }
+
     /// Lets go of everything (the images on disk remain).
     pub(crate) fn release(&mut self) {
         *self = Self::released_film();
