@@ -2,7 +2,8 @@
 //!
 //! Each camera sample is placed at an offset drawn from the filter's own distribution
 //! and lands in exactly one pixel with weight f/pdf, so pixel blocks need no border and
-//! buckets never overlap. This module owns the filter shapes and their samplers; it
+//! buckets never overlap. This module owns the filter shapes and their samplers, and
+//! the bounds on their parameters ([`check`]: a radius sizes a sampler's table); it
 //! must not know about films or cameras.
 
 use glam::Vec2;
@@ -11,6 +12,43 @@ use crate::description::{FilterDesc, FilterKind};
 
 /// Bins per unit of radius in the tabulated samplers.
 const TABLE_BINS_PER_PIXEL: f32 = 64.0;
+
+/// Largest filter radius, in pixels: pbrt-v4's filters reach 0.5 to 4, and a radius
+/// sizes the tabulated sampler (2 × 64 bins a pixel; 32 pixels make 4096 bins, 16 KiB).
+/// A radius of 1e8 asked for a 51 GB table.
+pub const MAX_FILTER_RADIUS: f32 = 32.0;
+
+/// Refuses a filter that [`Filter::new`] could not build in bounded memory or that
+/// would weigh every sample NaN: a radius not in (0, [`MAX_FILTER_RADIUS`]], a Gaussian
+/// `sigma` not positive and finite, Mitchell `B` or `C` not finite. The message names
+/// the parameter as pbrt-v4 spells it.
+pub fn check(desc: &FilterDesc) -> Result<(), String> {
+    for (name, r) in [("xradius", desc.radius[0]), ("yradius", desc.radius[1])] {
+        check_radius(name, r)?;
+    }
+    match desc.kind {
+        FilterKind::Box | FilterKind::Triangle => Ok(()),
+        FilterKind::Gaussian { sigma } if !(sigma.is_finite() && sigma > 0.0) => {
+            Err(format!("sigma {sigma}: must be positive and finite"))
+        }
+        FilterKind::Gaussian { .. } => Ok(()),
+        FilterKind::Mitchell { b, c } if !(b.is_finite() && c.is_finite()) => {
+            Err(format!("B {b}, C {c}: must be finite"))
+        }
+        FilterKind::Mitchell { .. } => Ok(()),
+    }
+}
+
+/// Refuses radius `r` of the parameter `name` (`xradius`, `yradius`).
+pub fn check_radius(name: &str, r: f32) -> Result<(), String> {
+    if r > 0.0 && r <= MAX_FILTER_RADIUS {
+        Ok(())
+    } else {
+        Err(format!(
+            "{name} {r}: must be positive and at most {MAX_FILTER_RADIUS} pixels"
+        ))
+    }
+}
 
 /// A separable filter ready to be sampled.
 #[derive(Clone, Debug)]
@@ -51,8 +89,9 @@ pub struct FilterSample {
 }
 
 impl Filter {
-    /// Builds the sampler for a described filter.
-    pub fn new(desc: &FilterDesc) -> Self {
+    /// Builds the sampler for a described filter, or says why not ([`check`]).
+    pub fn new(desc: &FilterDesc) -> Result<Self, String> {
+        check(desc)?;
         let axis = |r: f32| -> Axis {
             let r = r.max(1e-3);
             match desc.kind {
@@ -68,10 +107,30 @@ impl Filter {
                 }
             }
         };
-        Self {
+        Ok(Self {
             x: axis(desc.radius[0]),
             y: axis(desc.radius[1]),
+        })
+    }
+
+    /// Bytes its tabulated samplers hold (a box or a triangle holds none): what a
+    /// worker's memory estimate counts for it.
+    pub fn table_bytes(desc: &FilterDesc) -> u64 {
+        let tabulated = matches!(
+            desc.kind,
+            FilterKind::Gaussian { .. } | FilterKind::Mitchell { .. }
+        );
+        if !tabulated {
+            return 0;
         }
+        desc.radius
+            .iter()
+            .map(|&r| {
+                // f and cdf, 4 bytes an entry; a radius past the bound is refused.
+                let r = r.clamp(1e-3, MAX_FILTER_RADIUS);
+                (Table::bins(r) as u64 * 2 + 1) * 4
+            })
+            .sum()
     }
 
     /// Maps a uniform 2D sample to an offset and weight.
@@ -104,8 +163,13 @@ impl Axis {
 }
 
 impl Table {
+    /// Bins of the table for radius `r` (at most [`MAX_FILTER_RADIUS`]).
+    fn bins(r: f32) -> usize {
+        ((2.0 * r * TABLE_BINS_PER_PIXEL).ceil() as usize).max(8)
+    }
+
     fn new(r: f32, f: impl Fn(f32) -> f32) -> Self {
-        let n = ((2.0 * r * TABLE_BINS_PER_PIXEL).ceil() as usize).max(8);
+        let n = Self::bins(r);
         let dx = 2.0 * r / n as f32;
         let vals: Vec<f32> = (0..n).map(|i| f(-r + (i as f32 + 0.5) * dx)).collect();
         let mut cdf = Vec::with_capacity(n + 1);
@@ -175,7 +239,8 @@ mod tests {
         let f = Filter::new(&FilterDesc {
             kind,
             radius: [r, r],
-        });
+        })
+        .unwrap();
         let n = 4096;
         let (mut m1, mut m2, mut maxr) = (0.0, 0.0, 0.0f32);
         let mut wsum = 0.0;
@@ -215,12 +280,60 @@ mod tests {
                 c: 1.0 / 3.0,
             },
             radius: [2.0, 2.0],
-        });
+        })
+        .unwrap();
         let negative = (0..1000)
             .map(|i| f.sample(Vec2::new((i as f32 + 0.5) / 1000.0, 0.5)))
             .filter(|s| s.weight < 0.0)
             .inspect(|s| assert!(s.offset.x.abs() > 1.0))
             .count();
         assert!(negative > 0);
+    }
+
+    #[test]
+    fn a_radius_past_the_bound_or_not_finite_is_refused_before_any_table_is_made() {
+        let gaussian = |r: f32| FilterDesc {
+            kind: FilterKind::Gaussian { sigma: 0.5 },
+            radius: [r, 1.5],
+        };
+        for r in [
+            1e8,
+            1e30,
+            f32::INFINITY,
+            f32::NAN,
+            0.0,
+            -1.0,
+            MAX_FILTER_RADIUS * 1.01,
+        ] {
+            let e = Filter::new(&gaussian(r)).unwrap_err();
+            assert!(
+                e.starts_with(&format!("xradius {r}: must be positive")),
+                "{e}"
+            );
+        }
+        assert!(Filter::new(&gaussian(MAX_FILTER_RADIUS)).is_ok());
+        // f and its CDF: 4096 bins for x, 192 for y.
+        assert_eq!(
+            Filter::table_bytes(&gaussian(MAX_FILTER_RADIUS)),
+            (2 * 4096 + 1 + 2 * 192 + 1) * 4
+        );
+        let bad_sigma = FilterDesc {
+            kind: FilterKind::Gaussian { sigma: 0.0 },
+            radius: [1.5, 1.5],
+        };
+        assert!(check(&bad_sigma).unwrap_err().starts_with("sigma 0"));
+        let bad_mitchell = FilterDesc {
+            kind: FilterKind::Mitchell {
+                b: f32::NAN,
+                c: 0.3,
+            },
+            radius: [2.0, 2.0],
+        };
+        assert!(check(&bad_mitchell).is_err());
+        let boxed = FilterDesc {
+            kind: FilterKind::Box,
+            radius: [0.5, 0.5],
+        };
+        assert_eq!(Filter::table_bytes(&boxed), 0);
     }
 }

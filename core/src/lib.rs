@@ -4,6 +4,7 @@
 //! - [`parse`]: pbrt-v4 (and OBJ) files → [`SceneDescription`] + [`AssetStore`]. No BVH here.
 //! - [`description`]: the scene as serialisable data; what travels to workers.
 //! - [`scene`]: [`Scene::build`] turns a description into something renderable.
+//! - [`bounds`]: the bounds on every scene parameter that sizes an allocation or a loop.
 //! - [`geometry`]: rays, shapes, watertight triangles, the BVH, robust ray spawning.
 //! - [`film`]: [`Bucket`] (pixel rect × sample range), [`PixelBlock`], exact [`Film::merge`].
 //! - [`render`]: [`render_bucket`], the pure function from (scene, bucket) to a block.
@@ -22,6 +23,7 @@
 #![warn(missing_docs, unreachable_pub)]
 
 pub mod adaptive;
+pub mod bounds;
 pub mod bsdf;
 pub mod camera;
 pub mod cputime;

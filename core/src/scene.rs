@@ -76,6 +76,10 @@ pub enum BuildError {
     /// The film has no pixels.
     #[error("film resolution {0}×{1} is empty")]
     EmptyFilm(u32, u32),
+    /// A parameter that sizes an allocation or a loop is past its bound
+    /// ([`crate::bounds::check`]).
+    #[error("{0}")]
+    OutOfBounds(String),
 }
 
 /// A scene ready to render. Immutable and shared by all render threads.
@@ -119,6 +123,10 @@ impl Scene {
         if width == 0 || height == 0 {
             return Err(BuildError::EmptyFilm(width, height));
         }
+        // Before anything is allocated: a description from elsewhere may ask for anything.
+        crate::bounds::check(desc).map_err(BuildError::OutOfBounds)?;
+        crate::texture::check_references(&desc.textures).map_err(BuildError::BadTexture)?;
+        let filter = Filter::new(&desc.filter).map_err(BuildError::OutOfBounds)?;
         let mut warnings = Vec::new();
         let materials: Vec<Material> = desc
             .materials
@@ -274,7 +282,7 @@ impl Scene {
                 width,
                 height,
             ),
-            filter: Filter::new(&desc.filter),
+            filter,
             sampler: desc.sampler.kind,
             seed: desc.sampler.seed,
             max_depth: desc.integrator.max_depth,
@@ -330,9 +338,9 @@ fn render_from_world(camera: &CameraDesc) -> DMat4 {
     }
 }
 
-/// Builds the textures, decoding each image asset once per encoding it is read in.
+/// Builds the textures (checked by [`crate::texture::check_references`]), decoding each
+/// image asset once per encoding it is read in.
 fn build_textures(descs: &[TextureDesc], assets: &AssetStore) -> Result<Vec<Texture>, BuildError> {
-    crate::texture::check_references(descs).map_err(BuildError::BadTexture)?;
     let mut maps: HashMap<(AssetId, [u32; 2]), Arc<ImageMap>> = HashMap::new();
     let mut data: HashMap<AssetId, ImageData> = HashMap::new();
     let bad = |id, texture, reason| BuildError::BadImage {

@@ -90,6 +90,8 @@ pub(crate) struct Builder {
     pub(crate) film_max_component_value: Option<f32>,
     /// Description textures, indexed by `RgbTexture::Texture`.
     pub(crate) textures: Vec<TextureDesc>,
+    /// What a lookup of each of the first textures costs, for the next one's check.
+    pub(crate) texture_costs: Vec<crate::texture::Cost>,
     /// Description materials, indexed by `ShapeDesc::material`.
     pub(crate) materials: Vec<MaterialDesc>,
     /// Index of pbrt's default material once a shape has used it.
@@ -99,6 +101,10 @@ pub(crate) struct Builder {
     /// Lights not bound to shapes.
     pub(crate) lights: Vec<LightDesc>,
     include_depth: u32,
+    /// `Include`s and `Import`s read so far, at any depth ([`crate::bounds::MAX_INCLUDES`]).
+    includes: u32,
+    /// Most shapes the scene may hold: [`crate::bounds::MAX_SHAPES`] (tests lower it).
+    pub(crate) max_shapes: usize,
     /// Set for a scene that is submitted as a bundle: every file it names must resolve
     /// inside this directory (the top-level file's), else an error (see [`confined`]).
     pub(crate) confine: Option<PathBuf>,
@@ -122,11 +128,14 @@ impl Builder {
             integrator: None,
             film_max_component_value: None,
             textures: Vec::new(),
+            texture_costs: Vec::new(),
             materials: Vec::new(),
             default_material: None,
             shapes: Vec::new(),
             lights: Vec::new(),
             include_depth: 0,
+            includes: 0,
+            max_shapes: crate::bounds::MAX_SHAPES,
             confine: None,
         }
     }
@@ -171,6 +180,13 @@ impl Builder {
                 "Include nested deeper than {MAX_INCLUDE_DEPTH} (a cycle?)"
             )));
         }
+        if self.includes >= crate::bounds::MAX_INCLUDES {
+            return Err(loc.error(format!(
+                "more than {} Include and Import directives in one scene (each reads its file again)",
+                crate::bounds::MAX_INCLUDES
+            )));
+        }
+        self.includes += 1;
         let src = std::fs::read_to_string(path)
             .map_err(|e| loc.error(format!("cannot read \"{}\": {e}", path.display())))?;
         self.include_depth += 1;
@@ -369,6 +385,7 @@ impl Builder {
             "Shape" => {
                 let (ty, _) = expect_string(lx, name)?;
                 let params = ParamList::parse(lx)?;
+                self.room_for_shapes(1, &loc)?;
                 let kind = self.shape(&ty, &params, &loc)?;
                 self.add_shape(kind);
                 params.report_unused(&format!("Shape \"{ty}\""), &mut self.warnings);
@@ -465,6 +482,7 @@ impl Builder {
                     .objects
                     .get(&n)
                     .ok_or_else(|| nloc.error(format!("object \"{n}\" is not defined")))?;
+                self.room_for_shapes(shapes.len(), &loc)?;
                 // pbrt-v4: world_from_object = CTM at the instance × CTM at the definition.
                 let instance = self.state.gs.ctm;
                 let placed: Vec<ShapeDesc> = shapes
@@ -492,6 +510,23 @@ impl Builder {
         })
     }
 
+    /// Refuses `more` shapes at `loc` when the scene would then hold more than
+    /// [`Builder::max_shapes`] (world shapes and those of the open object definition).
+    fn room_for_shapes(&self, more: usize, loc: &FileLoc) -> Result<(), ParseError> {
+        let defined = self
+            .state
+            .current_object
+            .as_ref()
+            .map_or(0, |d| d.shapes.len());
+        if self.shapes.len() + defined + more > self.max_shapes {
+            return Err(loc.error(format!(
+                "more than {} shapes once object instances are placed",
+                self.max_shapes
+            )));
+        }
+        Ok(())
+    }
+
     /// Adds a shape with the current graphics state, to the world or the open object.
     pub(crate) fn add_shape(&mut self, kind: ShapeKind) {
         let shape = ShapeDesc {
@@ -511,10 +546,6 @@ impl Builder {
     pub(crate) fn finish(mut self, file: &Path) -> Result<Parsed, ParseError> {
         if let Some((opener, loc)) = self.state.open_scope() {
             return Err(loc.error(format!("{opener} is never closed")));
-        }
-        if !self.in_world {
-            self.warnings
-                .push(format!("{}: the scene has no WorldBegin", file.display()));
         }
         let eof = FileLoc {
             file: Arc::from(file),

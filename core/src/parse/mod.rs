@@ -129,7 +129,35 @@ fn parse_pbrt(src: &str, file: &Path, confine: bool) -> Result<Parsed, ParseErro
         });
     }
     builder.parse_source(src, file)?;
+    if !builder.in_world {
+        return Err(no_world(src, file));
+    }
     builder.finish(file)
+}
+
+/// Why a file that was read to its end without `WorldBegin` is refused: it is empty
+/// (nothing but blanks and comments: pbrt's defaults would render a black 1280×720
+/// frame), or it never began the world (a file cut short, or an `Include`d part given
+/// as the scene). Named at line 1, or at the file's last line.
+fn no_world(src: &str, file: &Path) -> ParseError {
+    let empty = matches!(lexer::Lexer::new(src, file.into()).next_token(), Ok(None));
+    let (line, message) = if empty {
+        (
+            1,
+            "the scene is empty: a pbrt-v4 scene needs WorldBegin and something to render",
+        )
+    } else {
+        (
+            src.lines().count().max(1) as u32,
+            "the scene ends without WorldBegin (a file cut short, or a part of a scene meant to be included?)",
+        )
+    };
+    ParseError {
+        file: file.to_path_buf(),
+        line,
+        column: 1,
+        message: message.into(),
+    }
 }
 
 /// Loads an OBJ model (materials from its MTL) as a scene: a camera framing it, an

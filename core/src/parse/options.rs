@@ -249,15 +249,21 @@ impl Builder {
                 }
                 other => return Err(loc.error(format!("unknown pixel filter \"{other}\""))),
             };
-        let rx = params.float("xradius", default_radius)?;
-        let ry = params.float("yradius", default_radius)?;
-        if !(rx > 0.0 && ry > 0.0) {
-            return Err(loc.error(format!("filter radii must be positive, found {rx} × {ry}")));
+        // A radius sizes the filter's sampling table: bounded here, naming the parameter.
+        let mut radius = [default_radius; 2];
+        for (r, name) in radius.iter_mut().zip(["xradius", "yradius"]) {
+            *r = params.float(name, default_radius)?;
+            if crate::filter::check_radius(name, *r).is_err() {
+                let p = params.find(name).expect("a default radius is in bounds");
+                return Err(p.error(format!(
+                    "must be positive and at most {} pixels, found {r}",
+                    crate::filter::MAX_FILTER_RADIUS
+                )));
+            }
         }
-        Ok(FilterDesc {
-            kind,
-            radius: [rx, ry],
-        })
+        let desc = FilterDesc { kind, radius };
+        crate::filter::check(&desc).map_err(|e| loc.error(format!("PixelFilter \"{ty}\": {e}")))?;
+        Ok(desc)
     }
 
     /// `Integrator`.
@@ -309,6 +315,12 @@ impl Builder {
                 .expect("negative means given")
                 .error("maxdepth must not be negative")
         })?;
+        if max_depth > crate::bounds::MAX_DEPTH {
+            return Err(params.find("maxdepth").expect("given").error(format!(
+                "must be at most {}, found {max_depth}",
+                crate::bounds::MAX_DEPTH
+            )));
+        }
         let rr_depth = positive(params, "rrdepth", IntegratorDesc::DEFAULT_RR_DEPTH)?;
         let max_component_value = max_component_value(params)?;
         if requested.is_some() {
@@ -362,13 +374,14 @@ fn photon_desc(params: &ParamList) -> Result<PhotonDesc, ParseError> {
     let photons_per_pass = match photons {
         -1 => None,
         n => match u32::try_from(n) {
-            Ok(n) if n > 0 => Some(n),
+            Ok(n) if n > 0 && n <= crate::bounds::MAX_PHOTONS_PER_PASS => Some(n),
             _ => {
                 let p = params
                     .find("photonsperiteration")
                     .expect("an invalid value means it was given");
                 return Err(p.error(format!(
-                    "photonsperiteration must be -1 (one per pixel) or in 1..=2^32-1, found {n}"
+                    "photonsperiteration must be -1 (one per pixel) or in 1..={}, found {n}",
+                    crate::bounds::MAX_PHOTONS_PER_PASS
                 )));
             }
         },

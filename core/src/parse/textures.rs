@@ -96,8 +96,22 @@ impl Builder {
             _ => None,
         };
         self.textures.push(desc);
+        self.check_texture_costs(name, loc)?;
         let index = (self.textures.len() - 1) as u32;
         self.name_texture(name, is_float, index, constant, loc)
+    }
+
+    /// Refuses the texture just added, `name`, if a lookup of it would nest too deep or
+    /// evaluate too many textures ([`crate::texture::cost`]); costs of the textures
+    /// added since the last check (image maps of OBJ materials) are caught up first.
+    fn check_texture_costs(&mut self, name: &str, loc: &FileLoc) -> Result<(), ParseError> {
+        while self.texture_costs.len() < self.textures.len() {
+            let i = self.texture_costs.len();
+            let cost = crate::texture::cost(i, &self.textures[i], &self.texture_costs)
+                .map_err(|e| loc.error(format!("texture \"{name}\": {e}")))?;
+            self.texture_costs.push(cost);
+        }
+        Ok(())
     }
 
     fn name_texture(
@@ -168,15 +182,16 @@ impl Builder {
         let format = ImageFormat::of_name(name).map_err(error)?;
         let bytes = std::fs::read(&path).map_err(|e| error(format!("cannot read: {e}")))?;
         let file = ImageFile { format, bytes };
-        // Decoded here only to refuse a bad file now, naming it; what travels is the
-        // file as it was saved.
-        let decoded = file.decode().map_err(error)?;
-        if decoded.non_finite > 0 {
+        // Verified here only to refuse a bad file now, naming it, row by row so that a
+        // file claiming gigabytes costs no more than a row; what travels is the file as
+        // it was saved.
+        let verified = file.verify().map_err(error)?;
+        if verified.non_finite > 0 {
             self.warn(
                 loc,
                 format!(
                     "imagemap \"{name}\": {} NaN or infinite values read as 0",
-                    decoded.non_finite
+                    verified.non_finite
                 ),
             );
         }

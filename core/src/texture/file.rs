@@ -7,9 +7,10 @@
 //! alpha textures) and grey-with-alpha reads as grey. Float texels that are NaN or
 //! infinite read as 0 (and are counted, for the parser's warning). Which encoding
 //! integer texels are in is the texture's business, except that JPEG is sRGB whatever
-//! it says, as in pbrt-v4. The client decodes a file once to refuse a bad one at
-//! submit; the master decodes it to validate, each worker to build. It must not know
-//! about scene files.
+//! it says, as in pbrt-v4. The client and the master verify a file ([`ImageFile::verify`]:
+//! its header first, then its texels row by row or block by block, never holding them
+//! all) to refuse a bad one at submit; each worker decodes it whole to build. It must
+//! not know about scene files.
 
 use std::io::{BufReader, Cursor};
 
@@ -75,6 +76,21 @@ pub struct Decoded {
     pub non_finite: usize,
 }
 
+/// An image file verified: what its header says, and how many float texels are NaN or
+/// infinite (they read as 0).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Verified {
+    /// The header, checked.
+    pub header: Header,
+    /// Float texels that were NaN or infinite.
+    pub non_finite: usize,
+}
+
+/// Largest JPEG that [`ImageFile::verify`] decodes (bytes decoded): the JPEG decoder
+/// has no row-by-row interface, so a larger one is verified by its headers only, and a
+/// worker that cannot decode it fails the job (a 4K × 4K RGB map is 48 MiB).
+pub const JPEG_VERIFY_BYTES: u64 = 64 << 20;
+
 /// What an image file's header says, read without decoding its texels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Header {
@@ -125,6 +141,21 @@ impl ImageFile {
     /// Inverse of [`ImageFile::encode`] (the file itself is not decoded).
     pub fn from_asset(bytes: &[u8]) -> Result<Self, String> {
         postcard::from_bytes(bytes).map_err(|e| e.to_string())
+    }
+
+    /// Checks that the file decodes, without holding its texels: the header first (its
+    /// size bounded before anything is allocated), then every row (PNG) or block
+    /// (OpenEXR) in turn, dropped once read; a PFM is read in place, a JPEG decoded
+    /// whole up to [`JPEG_VERIFY_BYTES`]. The client and the master call it; a worker
+    /// decodes ([`ImageFile::decode`]).
+    pub fn verify(&self) -> Result<Verified, String> {
+        let (header, non_finite) = match self.format {
+            ImageFormat::Png => (verify_png(&self.bytes)?, 0),
+            ImageFormat::Jpeg => (verify_jpeg(&self.bytes)?, 0),
+            ImageFormat::Exr => verify_exr(&self.bytes)?,
+            ImageFormat::Pfm => verify_pfm(&self.bytes)?,
+        };
+        Ok(Verified { header, non_finite })
     }
 
     /// Decodes the file's texels.
@@ -204,6 +235,14 @@ fn png_reader(bytes: &[u8]) -> Result<(PngReader<'_>, Header), String> {
     Ok((reader, header))
 }
 
+/// Decodes a PNG row by row (one row held at a time), to its end.
+fn verify_png(bytes: &[u8]) -> Result<Header, String> {
+    let (mut reader, header) = png_reader(bytes)?;
+    let invalid = |e| format!("not a valid PNG: {e}");
+    while reader.next_row().map_err(invalid)?.is_some() {}
+    Ok(header)
+}
+
 fn read_png(bytes: &[u8]) -> Result<ImageData, String> {
     let (mut reader, header) = png_reader(bytes)?;
     let size = reader
@@ -255,6 +294,16 @@ fn jpeg_header(bytes: &[u8]) -> Result<Header, String> {
     Ok(Header::new(width, height, info.components as usize, false))
 }
 
+/// A JPEG's headers, and its texels decoded (then dropped) when they take at most
+/// [`JPEG_VERIFY_BYTES`].
+fn verify_jpeg(bytes: &[u8]) -> Result<Header, String> {
+    let header = jpeg_header(bytes)?;
+    if header.built_bytes() <= JPEG_VERIFY_BYTES {
+        read_jpeg(bytes)?;
+    }
+    Ok(header)
+}
+
 fn read_jpeg(bytes: &[u8]) -> Result<ImageData, String> {
     use zune_jpeg::zune_core::bytestream::ZCursor;
     use zune_jpeg::zune_core::colorspace::ColorSpace;
@@ -297,6 +346,27 @@ fn exr_header(bytes: &[u8]) -> Result<Header, String> {
         }
     }
     largest.ok_or_else(|| "not a valid OpenEXR file: no layer".to_string())
+}
+
+/// Reads an OpenEXR file as [`read_exr`] does, block by block, counting the RGB values
+/// that are not finite instead of keeping them.
+fn verify_exr(bytes: &[u8]) -> Result<(Header, usize), String> {
+    use exr::prelude::traits::*;
+    let header = exr_header(bytes)?;
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .rgba_channels(
+            |_, _| 0usize,
+            |non_finite: &mut usize, _, (r, g, b, _a): (f32, f32, f32, f32)| {
+                *non_finite += [r, g, b].iter().filter(|v| !v.is_finite()).count();
+            },
+        )
+        .first_valid_layer()
+        .all_attributes()
+        .from_buffered(Cursor::new(bytes))
+        .map_err(exr_invalid)?;
+    Ok((header, image.layer_data.channel_data.pixels))
 }
 
 fn read_exr(bytes: &[u8]) -> Result<ImageData, String> {
@@ -344,11 +414,11 @@ fn pfm_header(bytes: &[u8]) -> Result<(Header, usize, bool), String> {
     Ok((Header::new(width, height, channels, true), pos, scale < 0.0))
 }
 
-/// Portable float map: [`pfm_header`], then rows of f32 from the bottom one up.
-fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
+/// A portable float map's header and its texels' bytes (as many as the header says),
+/// with whether they are little-endian.
+fn pfm_body(bytes: &[u8]) -> Result<(Header, &[u8], bool), String> {
     let (header, pos, little) = pfm_header(bytes)?;
-    let row = header.width as usize * header.channels as usize;
-    let n = row * header.height as usize;
+    let n = header.width as usize * header.channels as usize * header.height as usize;
     let body = bytes
         .get(pos..)
         .filter(|b| b.len() >= n * 4)
@@ -359,17 +429,33 @@ fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
                 n * 4
             )
         })?;
-    let values: Vec<f32> = body[..n * 4]
-        .chunks_exact(4)
-        .map(|b| {
-            let b = [b[0], b[1], b[2], b[3]];
-            if little {
-                f32::from_le_bytes(b)
-            } else {
-                f32::from_be_bytes(b)
-            }
-        })
-        .collect();
+    Ok((header, &body[..n * 4], little))
+}
+
+/// A PFM's values, in file order.
+fn pfm_values(body: &[u8], little: bool) -> impl Iterator<Item = f32> + '_ {
+    body.chunks_exact(4).map(move |b| {
+        let b = [b[0], b[1], b[2], b[3]];
+        if little {
+            f32::from_le_bytes(b)
+        } else {
+            f32::from_be_bytes(b)
+        }
+    })
+}
+
+/// A PFM checked in place: its size, and its values that are not finite.
+fn verify_pfm(bytes: &[u8]) -> Result<(Header, usize), String> {
+    let (header, body, little) = pfm_body(bytes)?;
+    let non_finite = pfm_values(body, little).filter(|v| !v.is_finite()).count();
+    Ok((header, non_finite))
+}
+
+/// Portable float map: [`pfm_header`], then rows of f32 from the bottom one up.
+fn read_pfm(bytes: &[u8]) -> Result<ImageData, String> {
+    let (header, body, little) = pfm_body(bytes)?;
+    let row = header.width as usize * header.channels as usize;
+    let values: Vec<f32> = pfm_values(body, little).collect();
     let texels = values.chunks_exact(row).rev().flatten().copied().collect();
     Ok(ImageData {
         width: header.width,
@@ -505,6 +591,48 @@ mod tests {
         assert!(pfm.decode().unwrap_err().contains("more than"));
     }
 
+    /// A PNG of `w × h` RGBA (8- or 16-bit) whose image data is a zlib stream of
+    /// `zeros` zero bytes, stored: far fewer rows than the header claims.
+    fn short_png(w: u32, h: u32, sixteen: bool, zeros: u16) -> Vec<u8> {
+        let mut ihdr = w.to_be_bytes().to_vec();
+        ihdr.extend(h.to_be_bytes());
+        ihdr.extend([if sixteen { 16 } else { 8 }, 6, 0, 0, 0]);
+        let mut z = vec![0x78, 0x01, 0x01];
+        z.extend(zeros.to_le_bytes());
+        z.extend((!zeros).to_le_bytes());
+        z.extend(std::iter::repeat_n(0, zeros as usize));
+        // Adler-32 of zeros: a = 1, b = their count.
+        z.extend((((zeros as u32) << 16) | 1).to_be_bytes());
+        let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+        png.extend(chunk(b"IHDR", &ihdr));
+        png.extend(chunk(b"IDAT", &z));
+        png.extend(chunk(b"IEND", &[]));
+        png
+    }
+
+    #[test]
+    fn verifying_a_file_short_of_its_header_s_rows_fails_row_by_row() {
+        // 16384² RGBA at 16 bits claims 2 GiB; its data holds part of one row.
+        let file = ImageFile {
+            format: ImageFormat::Png,
+            bytes: short_png(16_384, 16_384, true, 4096),
+        };
+        let h = file.header().unwrap();
+        assert_eq!(h.built_bytes(), 3 << 30);
+        assert!(file.verify().unwrap_err().contains("not a valid PNG"));
+        // A whole small one verifies.
+        let whole = ImageFile {
+            format: ImageFormat::Png,
+            bytes: short_png(2, 2, false, 2 * (1 + 2 * 4)),
+        };
+        assert_eq!(whole.verify().unwrap().header.width, 2);
+        let pfm = ImageFile {
+            format: ImageFormat::Pfm,
+            bytes: b"PF\n16000 16000\n-1\n".to_vec(),
+        };
+        assert!(pfm.verify().unwrap_err().contains("bytes of texels"));
+    }
+
     #[test]
     fn a_header_says_what_decoding_gives() {
         let dir = tempfile::tempdir().unwrap();
@@ -533,7 +661,10 @@ mod tests {
                 format,
                 bytes: std::fs::read(&path).unwrap(),
             };
-            let (h, d) = (file.header().unwrap(), file.decode().unwrap().data);
+            let (h, decoded) = (file.header().unwrap(), file.decode().unwrap());
+            let v = file.verify().unwrap();
+            assert_eq!((v.header, v.non_finite), (h, decoded.non_finite));
+            let d = decoded.data;
             assert_eq!(
                 (h.width, h.height, h.channels),
                 (d.width, d.height, d.channels)

@@ -17,7 +17,9 @@ use glam::Vec2;
 
 use crate::description::{ImageTextureDesc, Rgb, RgbTexture, TextureDesc};
 
-pub use file::{Decoded, Header, ImageFile, ImageFormat, MAX_IMAGE_VALUES};
+pub use file::{
+    Decoded, Header, ImageFile, ImageFormat, JPEG_VERIFY_BYTES, MAX_IMAGE_VALUES, Verified,
+};
 pub use image::{ImageData, ImageMap, MAX_IMAGE_EDGE, Texels, decode_value};
 
 /// A texture ready for lookups.
@@ -100,6 +102,72 @@ impl Texture {
 /// scene's, and shallow enough that evaluating it cannot exhaust a render thread's stack.
 pub const MAX_TEXTURE_DEPTH: u32 = 64;
 
+/// Most textures one lookup may evaluate, each counted as often as it is read
+/// ([`check_references`]): a `mix` of two image maps by a third costs 4, and 40 `mix`es
+/// each reading the one before twice cost 2^40 (a lookup that never ends), though
+/// they nest only 40 deep. At this bound a lookup costs some microseconds.
+pub const MAX_TEXTURE_EVALUATIONS: u64 = 1024;
+
+/// What one lookup of a texture costs at most.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Cost {
+    /// Textures nested in it, itself included: the evaluation's recursion depth.
+    pub depth: u32,
+    /// Textures evaluated, itself included, each as often as it is read.
+    pub evaluations: u64,
+}
+
+/// The cost of texture `i`, `t`, from the costs of the textures before it (`before`,
+/// at least `i` of them), or why it may not be: it reads itself or a later texture, or
+/// nests deeper than [`MAX_TEXTURE_DEPTH`], or costs more than
+/// [`MAX_TEXTURE_EVALUATIONS`].
+pub fn cost(i: usize, t: &TextureDesc, before: &[Cost]) -> Result<Cost, String> {
+    let of = |r: &RgbTexture| -> Result<Cost, String> {
+        match *r {
+            RgbTexture::Constant(_) => Ok(Cost::default()),
+            RgbTexture::Texture(j) if (j as usize) < i => Ok(before[j as usize]),
+            RgbTexture::Texture(j) => Err(format!(
+                "texture {i} reads texture {j}: a texture may read only those before it"
+            )),
+        }
+    };
+    // A checkerboard reads one of its two per lookup; scale and mix may read all.
+    let mut parts = Vec::new();
+    let read = match t {
+        TextureDesc::Checkerboard { tex1, tex2, .. } => {
+            let (a, b) = (of(tex1)?, of(tex2)?);
+            parts.extend([a, b]);
+            a.evaluations.max(b.evaluations)
+        }
+        t => {
+            let mut sum = 0u64;
+            for r in references(t) {
+                let c = of(r)?;
+                parts.push(c);
+                sum = sum.saturating_add(c.evaluations);
+            }
+            sum
+        }
+    };
+    let c = Cost {
+        depth: 1 + parts.iter().map(|c| c.depth).max().unwrap_or(0),
+        evaluations: read.saturating_add(1),
+    };
+    if c.depth > MAX_TEXTURE_DEPTH {
+        return Err(format!(
+            "texture {i} nests {} textures deep, more than {MAX_TEXTURE_DEPTH}",
+            c.depth
+        ));
+    }
+    if c.evaluations > MAX_TEXTURE_EVALUATIONS {
+        return Err(format!(
+            "texture {i} evaluates {} textures a lookup (each as often as it is read), more than {MAX_TEXTURE_EVALUATIONS}",
+            c.evaluations
+        ));
+    }
+    Ok(c)
+}
+
 /// The textures a texture reads.
 fn references(t: &TextureDesc) -> Vec<&RgbTexture> {
     match t {
@@ -111,29 +179,13 @@ fn references(t: &TextureDesc) -> Vec<&RgbTexture> {
 }
 
 /// Whether every texture reads only textures before it (as the parser makes them, so
-/// there is no cycle) and none nests deeper than [`MAX_TEXTURE_DEPTH`]: what makes
-/// [`eval`] end. A description from elsewhere (a client, a test) is checked by it.
+/// there is no cycle), none nests deeper than [`MAX_TEXTURE_DEPTH`] and no lookup
+/// evaluates more than [`MAX_TEXTURE_EVALUATIONS`] ([`cost`]): what makes [`eval`] end,
+/// soon. A description from elsewhere (a client, a test) is checked by it.
 pub fn check_references(textures: &[TextureDesc]) -> Result<(), String> {
-    let mut depth = vec![0u32; textures.len()];
+    let mut costs = Vec::with_capacity(textures.len());
     for (i, t) in textures.iter().enumerate() {
-        let mut d = 1;
-        for r in references(t) {
-            if let RgbTexture::Texture(j) = *r {
-                let j = j as usize;
-                if j >= i {
-                    return Err(format!(
-                        "texture {i} reads texture {j}: a texture may read only those before it"
-                    ));
-                }
-                d = d.max(depth[j] + 1);
-            }
-        }
-        if d > MAX_TEXTURE_DEPTH {
-            return Err(format!(
-                "texture {i} nests {d} textures deep, more than {MAX_TEXTURE_DEPTH}"
-            ));
-        }
-        depth[i] = d;
+        costs.push(cost(i, t, &costs)?);
     }
     Ok(())
 }
@@ -211,6 +263,51 @@ mod tests {
         chain.push(scale(MAX_TEXTURE_DEPTH - 1));
         let deep = check_references(&chain).unwrap_err();
         assert!(deep.contains("more than 64"), "{deep}");
+    }
+
+    #[test]
+    fn a_lookup_is_bounded_by_the_evaluations_it_makes_not_only_by_depth() {
+        // 40 mixes, each reading the one before twice: 40 deep, 2^41 - 1 evaluations.
+        let mix = |of: u32| TextureDesc::Mix {
+            tex1: RgbTexture::Texture(of),
+            tex2: RgbTexture::Texture(of),
+            amount: RgbTexture::Constant(Rgb::splat(0.5)),
+        };
+        let mut bomb = vec![TextureDesc::Constant(Rgb::ONE)];
+        bomb.extend((0..40).map(mix));
+        let e = check_references(&bomb).unwrap_err();
+        assert!(
+            e.starts_with("texture 10 evaluates 2047 textures a lookup"),
+            "{e}"
+        );
+        // Nine levels cost 1023: allowed.
+        assert!(check_references(&bomb[..10]).is_ok());
+        // A checkerboard reads one side per lookup: the dearer one counts.
+        let costs = [
+            Cost {
+                depth: 1,
+                evaluations: 1,
+            },
+            Cost {
+                depth: 3,
+                evaluations: 700,
+            },
+        ];
+        let checker = TextureDesc::Checkerboard {
+            tex1: RgbTexture::Texture(0),
+            tex2: RgbTexture::Texture(1),
+            uscale: 1.0,
+            vscale: 1.0,
+            udelta: 0.0,
+            vdelta: 0.0,
+        };
+        assert_eq!(
+            cost(2, &checker, &costs),
+            Ok(Cost {
+                depth: 4,
+                evaluations: 701
+            })
+        );
     }
 
     fn image_texture(desc: impl FnOnce(&mut ImageTextureDesc)) -> Vec<Texture> {

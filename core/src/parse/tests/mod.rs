@@ -2,6 +2,7 @@
 //! `core/testdata/parse/`, and small inline scenes.
 
 mod bitterli;
+mod bounds;
 mod bundle;
 mod fuzzed;
 mod meshes;

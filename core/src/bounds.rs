@@ -1,0 +1,97 @@
+//! Bounds on what a scene may ask for: every parameter that sizes an allocation or a
+//! loop of the parse, the build or the render, beside the module that owns it where
+//! there is one ([`crate::filter::MAX_FILTER_RADIUS`],
+//! [`crate::texture::MAX_TEXTURE_EVALUATIONS`], [`crate::texture::MAX_IMAGE_VALUES`]),
+//! here otherwise.
+//!
+//! The parser refuses a value past its bound with file:line; [`check`] refuses a
+//! description from elsewhere (the master at submit, [`crate::Scene::build`] on a
+//! worker), naming the field, so that a crafted description errs instead of aborting
+//! a worker. It must not know about files.
+
+use crate::description::{IntegratorKind, SceneDescription};
+
+/// Largest `maxdepth`: bounces per path, hence the loop of every sample (pbrt-v4 has no
+/// bound; the scenes we render ask for 3 to 65). A path traces at most two rays a
+/// bounce, well within what the master accepts of a block (`MAX_RAYS_PER_SAMPLE`).
+pub const MAX_DEPTH: u32 = 1024;
+
+/// Most photon paths a pass may shoot (`photonsperiteration`): a pass's photons are held
+/// whole, by the master while its map is out and by every worker that grids it.
+pub const MAX_PHOTONS_PER_PASS: u32 = 1 << 24;
+
+/// Most shapes a scene may hold once its object instances are placed (each is a
+/// transform, a material and a reference, about 130 bytes): instancing multiplies a
+/// file's shapes, so a file of a few hundred kilobytes could otherwise ask for billions.
+pub const MAX_SHAPES: usize = 1 << 22;
+
+/// Most `Include` and `Import` directives one scene may read, counted over all its
+/// files: each is read again wherever it is named, so two includes a level for 32 levels
+/// would read four billion files.
+pub const MAX_INCLUDES: u32 = 1 << 16;
+
+/// Refuses a description whose filter ([`crate::filter::check`]), path depth or photon
+/// count is past its bound, naming the field. Textures are checked by
+/// [`crate::texture::check_references`], image files by their headers.
+pub fn check(d: &SceneDescription) -> Result<(), String> {
+    crate::filter::check(&d.filter).map_err(|e| format!("filter {e}"))?;
+    let depth = d.integrator.max_depth;
+    if depth > MAX_DEPTH {
+        return Err(format!(
+            "integrator maxdepth {depth}: must be at most {MAX_DEPTH}"
+        ));
+    }
+    let photons = match d.integrator.kind {
+        IntegratorKind::Path => None,
+        IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => p.photons_per_pass,
+        IntegratorKind::CausticPath(c) => c.photons_per_pass,
+    };
+    if let Some(n) = photons
+        && !(1..=MAX_PHOTONS_PER_PASS).contains(&n)
+    {
+        return Err(format!(
+            "integrator photonsperiteration {n}: must be 1..={MAX_PHOTONS_PER_PASS}"
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::description::{FilterKind, PhotonDesc};
+
+    fn scene() -> SceneDescription {
+        let src = "Camera \"perspective\" WorldBegin Shape \"sphere\"";
+        crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt"))
+            .unwrap()
+            .description
+    }
+
+    #[test]
+    fn a_description_past_a_bound_is_refused_naming_the_field() {
+        assert_eq!(check(&scene()), Ok(()));
+        let mut d = scene();
+        d.filter.kind = FilterKind::Gaussian { sigma: 0.5 };
+        d.filter.radius = [1.5, 1e8];
+        let e = check(&d).unwrap_err();
+        assert!(e.starts_with("filter yradius 100000000: must be"), "{e}");
+        let mut d = scene();
+        d.integrator.max_depth = MAX_DEPTH + 1;
+        assert!(
+            check(&d)
+                .unwrap_err()
+                .starts_with("integrator maxdepth 1025")
+        );
+        let mut d = scene();
+        d.integrator.kind = IntegratorKind::Sppm(PhotonDesc {
+            radius: 1.0,
+            photons_per_pass: Some(MAX_PHOTONS_PER_PASS + 1),
+        });
+        assert!(
+            check(&d)
+                .unwrap_err()
+                .contains("photonsperiteration 16777217")
+        );
+    }
+}
