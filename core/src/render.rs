@@ -6,6 +6,11 @@
 //! film sums are exact, any split of the work gives the same film bit for bit. It must
 //! not do I/O.
 //!
+//! A bucket may be given up part way ([`render_bucket_until`]): the loop asks its `stop`
+//! before every pixel and every [`STOP_EVERY`] samples of a pixel, so that a cancel
+//! reaches a pixel of a million samples within a few dozen of them. Asking changes no
+//! sample.
+//!
 //! Two things happen to a sample between the integrator and the film: the scene's
 //! optional clamp ([`clamp_sample`], pbrt-v4's `maxcomponentvalue`), and the count of
 //! fireflies ([`count_fireflies`]), which only observes.
@@ -187,9 +192,39 @@ fn luminance(l: glam::Vec3) -> f32 {
     l.dot(glam::Vec3::new(0.2126, 0.7152, 0.0722))
 }
 
+/// Samples of a pixel between two questions to a render's `stop` ([`render_bucket_until`]).
+pub const STOP_EVERY: u32 = 32;
+
 /// Renders one bucket on the calling thread.
 pub fn render_bucket(scene: &Scene, bucket: &Bucket) -> PixelBlock {
     render_bucket_with_stats(scene, bucket).0
+}
+
+/// [`render_bucket`] of a path-traced scene, given up (`None`) once `stop` says so: it is
+/// asked before each pixel and every [`STOP_EVERY`] samples of a pixel. A photon-mapped
+/// scene's bucket shoots its passes first, which `stop` does not cut short.
+pub fn render_bucket_until(
+    scene: &Scene,
+    bucket: &Bucket,
+    stop: &dyn Fn() -> bool,
+) -> Option<PixelBlock> {
+    let mut block = PixelBlock::new(*bucket);
+    let mut stats = PathStats::default();
+    match scene.photon_setup() {
+        None => {
+            render_samples(scene, &mut block, bucket.samples, None, &mut stats, stop)?;
+        }
+        Some(setup) => {
+            for pass in setup.passes_of(bucket.samples) {
+                let (maps, _) = PassMaps::shoot(scene, pass, 1);
+                let samples = bucket
+                    .samples
+                    .intersect(setup.samples_of_pass(pass, scene.spp()));
+                render_samples(scene, &mut block, samples, Some(&maps), &mut stats, stop)?;
+            }
+        }
+    }
+    Some(block)
 }
 
 /// Renders one bucket on the calling thread, with its ray counts. A photon-mapped
@@ -201,7 +236,11 @@ pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, 
     let mut fireflies = 0;
     match scene.photon_setup() {
         None => {
-            fireflies += render_samples(scene, &mut block, bucket.samples, None, &mut stats);
+            fireflies +=
+                render_samples(scene, &mut block, bucket.samples, None, &mut stats, &|| {
+                    false
+                })
+                .expect("never stopped");
         }
         Some(setup) => {
             for pass in setup.passes_of(bucket.samples) {
@@ -209,7 +248,11 @@ pub fn render_bucket_with_stats(scene: &Scene, bucket: &Bucket) -> (PixelBlock, 
                 let samples = bucket
                     .samples
                     .intersect(setup.samples_of_pass(pass, scene.spp()));
-                fireflies += render_samples(scene, &mut block, samples, Some(&maps), &mut stats);
+                fireflies +=
+                    render_samples(scene, &mut block, samples, Some(&maps), &mut stats, &|| {
+                        false
+                    })
+                    .expect("never stopped");
             }
         }
     }
@@ -246,6 +289,18 @@ pub fn render_bucket_photons(
     bucket: &Bucket,
     maps: &PassMaps,
 ) -> Result<(PixelBlock, RenderStats), PhotonBucketError> {
+    render_bucket_photons_until(scene, bucket, maps, &|| false)
+        .map(|done| done.expect("never stopped"))
+}
+
+/// [`render_bucket_photons`], given up (`Ok(None)`) once `stop` says so, asked as
+/// [`render_bucket_until`] asks it.
+pub fn render_bucket_photons_until(
+    scene: &Scene,
+    bucket: &Bucket,
+    maps: &PassMaps,
+    stop: &dyn Fn() -> bool,
+) -> Result<Option<(PixelBlock, RenderStats)>, PhotonBucketError> {
     let setup = scene
         .photon_setup()
         .ok_or(PhotonBucketError::NotPhotonScene)?;
@@ -260,8 +315,10 @@ pub fn render_bucket_photons(
     }
     let mut block = PixelBlock::new(*bucket);
     let mut stats = PathStats::default();
-    let fireflies = render_samples(scene, &mut block, s, Some(maps), &mut stats);
-    Ok((
+    let Some(fireflies) = render_samples(scene, &mut block, s, Some(maps), &mut stats, stop) else {
+        return Ok(None);
+    };
+    Ok(Some((
         block,
         RenderStats {
             samples: bucket.sample_count(),
@@ -269,18 +326,21 @@ pub fn render_bucket_photons(
             shadow_rays: stats.shadow_rays,
             fireflies,
         },
-    ))
+    )))
 }
 
 /// Adds samples `samples` of every pixel of `block` (whose rect it renders) to its sums;
-/// returns the fireflies counted. `maps` must be given for a photon-mapped scene.
+/// returns the fireflies counted, or `None` when `stop` said stop (asked before each
+/// pixel and every [`STOP_EVERY`] samples; the block is then incomplete). `maps` must be
+/// given for a photon-mapped scene.
 fn render_samples(
     scene: &Scene,
     block: &mut PixelBlock,
     samples: SampleRange,
     maps: Option<&PassMaps>,
     stats: &mut PathStats,
-) -> u64 {
+    stop: &dyn Fn() -> bool,
+) -> Option<u64> {
     let mut fireflies = 0;
     let mut luminances = Vec::with_capacity(samples.len() as usize);
     let spp = scene.spp();
@@ -288,11 +348,22 @@ fn render_samples(
     let r = block.bucket.rect;
     for y in r.y0..r.y1 {
         for x in r.x0..r.x1 {
+            if stop() {
+                return None;
+            }
             let start = Instant::now();
             let rays = stats.rays + stats.shadow_rays;
             let px = block.pixel_mut(x, y);
             luminances.clear();
+            let mut until_asked = STOP_EVERY;
             for index in samples.start..samples.end {
+                until_asked -= 1;
+                if until_asked == 0 {
+                    if stop() {
+                        return None;
+                    }
+                    until_asked = STOP_EVERY;
+                }
                 let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, x, y, index);
                 let fs = scene.filter.sample(sampler.get_2d());
                 let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + fs.offset;
@@ -327,7 +398,7 @@ fn render_samples(
             px.rays += stats.rays + stats.shadow_rays - rays;
         }
     }
-    fireflies
+    Some(fireflies)
 }
 
 /// Renders `buckets` on `threads` threads (one bucket per thread at a time) and merges
@@ -464,6 +535,47 @@ mod tests {
         bad[0] = f32::INFINITY;
         bad[1] = f32::NAN;
         assert_eq!(count_fireflies(&bad), 0);
+    }
+
+    #[test]
+    fn a_render_asks_to_stop_every_few_samples_and_asking_changes_no_sample() {
+        let src = "LookAt 0 0 5  0 0 0  0 1 0 Camera \"perspective\" \
+                   Film \"rgb\" \"integer xresolution\" 4 \"integer yresolution\" 4 \
+                   WorldBegin LightSource \"point\" \"point3 from\" [0 3 3] \
+                   Shape \"sphere\"";
+        let parsed = crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt")).unwrap();
+        let scene = Scene::build(&parsed.description, &parsed.assets).unwrap();
+        let bucket = Bucket {
+            rect: crate::film::Rect {
+                x0: 1,
+                y0: 1,
+                x1: 3,
+                y1: 2,
+            },
+            samples: SampleRange { start: 0, end: 100 },
+        };
+        let asked = std::cell::Cell::new(0);
+        let count = || {
+            asked.set(asked.get() + 1);
+            false
+        };
+        let mut whole = render_bucket_until(&scene, &bucket, &count).unwrap();
+        // Per pixel: before it, and before its samples 31, 63 and 95.
+        assert_eq!(asked.get(), 2 * (1 + 100 / STOP_EVERY));
+        let mut plain = render_bucket(&scene, &bucket);
+        for p in whole.pixels.iter_mut().chain(plain.pixels.iter_mut()) {
+            p.time_ns = 0;
+        }
+        assert_eq!(whole, plain);
+        assert!(whole.pixels.iter().any(|p| p.rgb[0] != 0), "renders black");
+        // Told to stop inside the first pixel: gives up there.
+        asked.set(0);
+        let stop_at_third = || {
+            asked.set(asked.get() + 1);
+            asked.get() >= 3
+        };
+        assert!(render_bucket_until(&scene, &bucket, &stop_at_third).is_none());
+        assert_eq!(asked.get(), 3);
     }
 
     #[test]
