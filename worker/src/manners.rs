@@ -287,19 +287,23 @@ pub struct SceneSize {
     pub items: u64,
     /// Texels of its image maps once built (bytes), each image counted once.
     pub image_bytes: u64,
+    /// The pixel filter's sampling tables (bytes): a few KiB for any filter within
+    /// [`rayfarm_core::filter::MAX_FILTER_RADIUS`], which the build checks first.
+    pub filter_bytes: u64,
 }
 
 /// What `description` is made of: each mesh asset in `assets` decoded once for its
-/// counts (one at a time, freed at once), counted once per shape that places it, and
-/// each image for the bytes its texels take once built (from its header: the build
-/// decodes it, once). An asset that is missing or
-/// does not decode counts nothing here: the build reports it.
+/// counts (one at a time, freed at once), counted once per shape that places it, each
+/// image for the bytes its texels take once built (from its header: the build decodes
+/// it, once), and the filter's tables. An asset that is missing or does not decode
+/// counts nothing here: the build reports it.
 pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneSize {
     let d = description;
     let mut counts: HashMap<AssetId, (u64, u64)> = HashMap::new();
     let mut size = SceneSize {
         asset_bytes: assets.total_bytes() as u64,
         items: (d.shapes.len() + d.materials.len() + d.lights.len()) as u64,
+        filter_bytes: rayfarm_core::filter::Filter::table_bytes(&d.filter),
         ..SceneSize::default()
     };
     for shape in &d.shapes {
@@ -344,6 +348,7 @@ pub fn scene_memory_estimate(size: SceneSize) -> u64 {
         .saturating_add(size.vertices.saturating_mul(PER_VERTEX))
         .saturating_add(size.items.saturating_mul(PER_ITEM))
         .saturating_add(size.image_bytes)
+        .saturating_add(size.filter_bytes)
         .saturating_add(FIXED)
 }
 
@@ -515,6 +520,8 @@ mod tests {
         let one = scene_size(&d, &parsed.assets);
         assert_eq!((one.triangles, one.vertices), (2, 4));
         assert_eq!(one.asset_bytes, parsed.assets.total_bytes() as u64);
+        // pbrt's default filter, a Gaussian of radius 1.5: 192 bins an axis, f and CDF.
+        assert_eq!(one.filter_bytes, 2 * (2 * 192 + 1) * 4);
         let mesh = d.shapes[0].clone();
         d.shapes.push(mesh);
         let two = scene_size(&d, &parsed.assets);
@@ -564,6 +571,7 @@ mod tests {
             vertices: 500_000,
             items: 3,
             image_bytes: 0,
+            filter_bytes: 0,
         });
         assert!(
             need > 430 * mib && need < 445 * mib,

@@ -4,8 +4,10 @@
 //! The daemon pushes tasks and receives finished blocks on a channel; it may pull
 //! queued (not yet started) tasks back out, for a drain, a dropped job, a shrink or a
 //! cancel. A started task is steered through its [`Control`]: the daemon can move its
-//! end up (shrink) or abandon it, both taking effect at the next row boundary. After
-//! each row a thread sleeps as long as the CPU limit asks. No sockets here.
+//! end up (shrink), taking effect at the next row boundary, or abandon it, which the
+//! renderer sees within a few dozen samples of a pixel. After each row a thread sleeps
+//! as long as the CPU limit asks. A task that panics is caught and reported with its
+//! message ([`Done::panic`]); the thread goes on with the next. No sockets here.
 
 use std::collections::VecDeque;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
@@ -42,7 +44,7 @@ pub(crate) struct Control {
     rows_done: AtomicU32,
     /// A render thread has taken the task from the queue.
     started: AtomicBool,
-    /// Set by a cancel: the thread stops at the next row boundary and sends nothing.
+    /// Set by a cancel: the renderer stops within a few dozen samples and nothing is sent.
     cancelled: AtomicBool,
 }
 
@@ -90,14 +92,19 @@ impl Control {
         end
     }
 
-    /// Abandons the task at the next row boundary; nothing will be sent for it.
+    /// Abandons the task within a few dozen samples; nothing will be sent for it.
     pub(crate) fn cancel(&self) {
         self.cancelled.store(true, Ordering::Release);
     }
 
+    /// Whether the task was cancelled.
+    fn is_cancelled(&self) -> bool {
+        self.cancelled.load(Ordering::Acquire)
+    }
+
     /// Claims the next row to render, or `None` when the task is over.
     fn claim_row(&self) -> Option<u32> {
-        if self.cancelled.load(Ordering::Acquire) {
+        if self.is_cancelled() {
             return None;
         }
         self.rows
@@ -116,8 +123,10 @@ pub(crate) struct Done {
     pub(crate) lease: LeaseId,
     pub(crate) job: JobId,
     /// The rows rendered, `[y0, stop)` (`bucket.rect.y1` is where it stopped);
-    /// `None` when the task was cancelled.
+    /// `None` when the task was cancelled or panicked.
     pub(crate) block: Option<PixelBlock>,
+    /// What the renderer's panic said, when it panicked.
+    pub(crate) panic: Option<String>,
     /// Wall-clock time on the thread, CPU-limit sleeps included.
     pub(crate) render_ns: u64,
 }
@@ -211,12 +220,20 @@ fn render_loop(
             }
         };
         let start = Instant::now();
-        let block = render_task(&task, cpu_limit, &mut owed);
+        // A scene that makes the renderer panic fails its job; the thread lives on.
+        let rendered = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            render_task(&task, cpu_limit, &mut owed)
+        }));
+        let (block, panic) = match rendered {
+            Ok(block) => (block, None),
+            Err(p) => (None, Some(panic_message(&*p))),
+        };
         let sent = done.send(Done {
             session: task.session,
             lease: task.lease,
             job: task.job,
             block,
+            panic,
             render_ns: start.elapsed().as_nanos() as u64,
         });
         if sent.is_err() {
@@ -225,18 +242,31 @@ fn render_loop(
     }
 }
 
-/// Renders the task's rows until its control says stop; `None` if cancelled. After each
-/// row, sleeps off what the CPU limit makes it owe once that reaches [`MIN_SLEEP`]
-/// (oversleeping is paid back from the debt).
+/// What a caught panic said (its message when it has one).
+pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "a panic without a message".to_string()
+    }
+}
+
+/// Renders the task's rows until its control says stop; `None` if cancelled (a row cut
+/// short is dropped). After each row, sleeps off what the CPU limit makes it owe once
+/// that reaches [`MIN_SLEEP`] (oversleeping is paid back from the debt).
 fn render_task(task: &Task, cpu_limit: u32, owed: &mut Duration) -> Option<PixelBlock> {
     let control = &task.control;
     control.started.store(true, Ordering::Relaxed);
     let mut block = PixelBlock::new(task.bucket);
     block.pixels.clear();
     let mut end = task.bucket.rect.y0;
+    let cancelled = || control.is_cancelled();
     while let Some(y) = control.claim_row() {
         let row_start = Instant::now();
-        block.pixels.extend(task.scene.render_row(&task.bucket, y));
+        let row = task.scene.render_row_until(&task.bucket, y, &cancelled)?;
+        block.pixels.extend(row);
         control.rows_done.fetch_add(1, Ordering::Relaxed);
         end = y + 1;
         *owed += duty_sleep(row_start.elapsed(), cpu_limit);
@@ -246,7 +276,7 @@ fn render_task(task: &Task, cpu_limit: u32, owed: &mut Duration) -> Option<Pixel
             *owed = owed.saturating_sub(slept.elapsed());
         }
     }
-    if control.cancelled.load(Ordering::Acquire) {
+    if control.is_cancelled() {
         return None;
     }
     block.bucket.rect.y1 = end;
@@ -355,6 +385,83 @@ mod tests {
         t.control.cancel();
         assert_eq!(render(&t, 100), None);
         assert_eq!(t.control.rows_done(), 0);
+    }
+
+    /// A scene whose rows end only when told to stop (a pixel of endless samples), or
+    /// whose renderer panics.
+    enum Hostile {
+        Endless,
+        Panics,
+    }
+
+    impl BuiltScene for Hostile {
+        fn render(&self, _: &Bucket) -> PixelBlock {
+            panic!("a renderer bug")
+        }
+
+        fn render_row_until(
+            &self,
+            bucket: &Bucket,
+            y: u32,
+            stop: &dyn Fn() -> bool,
+        ) -> Option<Vec<rayfarm_core::PixelSums>> {
+            match self {
+                Hostile::Panics => Some(self.render_row(bucket, y)),
+                Hostile::Endless => loop {
+                    if stop() {
+                        return None;
+                    }
+                    std::thread::sleep(Duration::from_millis(1));
+                },
+            }
+        }
+    }
+
+    /// The next task out of the pool, within 30 s.
+    fn next_done(rx: &mut mpsc::UnboundedReceiver<Done>) -> Done {
+        let start = Instant::now();
+        loop {
+            if let Ok(d) = rx.try_recv() {
+                return d;
+            }
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "no task left the pool"
+            );
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+
+    #[test]
+    fn a_panicking_task_is_reported_and_its_thread_renders_the_next() {
+        let (tx, mut rx) = mpsc::unbounded_channel();
+        let pool = Pool::new(1, 100, tx);
+        pool.push(task(Arc::new(Hostile::Panics)));
+        let d = next_done(&mut rx);
+        assert_eq!(
+            (d.block, d.panic.as_deref()),
+            (None, Some("a renderer bug"))
+        );
+        let scene = fake(0);
+        pool.push(task(scene.clone()));
+        let d = next_done(&mut rx);
+        assert_eq!(d.block, Some(scene.render(&BUCKET)));
+        assert_eq!(d.panic, None);
+    }
+
+    #[test]
+    fn a_cancel_reaches_a_row_that_would_never_end() {
+        let (tx, mut rx) = mpsc::unbounded_channel();
+        let pool = Pool::new(1, 100, tx);
+        let t = task(Arc::new(Hostile::Endless));
+        let control = t.control.clone();
+        pool.push(t);
+        while !control.started() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        control.cancel();
+        let d = next_done(&mut rx);
+        assert_eq!((d.block, d.panic), (None, None));
     }
 
     #[test]

@@ -1,9 +1,10 @@
 //! The narrow interface the worker needs from a renderer: build a scene once per job,
 //! then render buckets of it, row by row, on any thread.
 //!
-//! Rows are the unit the daemon can stop at (to shrink or cancel a bucket), so a
-//! renderer must give the same sums for a row whether it renders it alone or as part of
-//! its bucket: each sample is a pure function of (pixel, sample index, seed).
+//! Rows are the unit the daemon can shrink a bucket at, so a renderer must give the same
+//! sums for a row whether it renders it alone or as part of its bucket: each sample is a
+//! pure function of (pixel, sample index, seed). A cancel reaches into a row
+//! ([`BuiltScene::render_row_until`]): a row of one pixel may take minutes.
 //!
 //! [`CoreRenderer`] is rayfarm-core's renderer; for a photon-mapped job it also shoots
 //! photon buckets and holds the photon maps the master merged. [`FakeRenderer`] is a fast,
@@ -28,6 +29,18 @@ pub trait BuiltScene: Send + Sync {
     /// bucket.
     fn render_row(&self, bucket: &Bucket, y: u32) -> Vec<PixelSums> {
         self.render(&row_bucket(bucket, y)).pixels
+    }
+
+    /// [`BuiltScene::render_row`], given up (`None`) soon after `stop` says so: a
+    /// renderer asks it at least every few dozen samples of a pixel, and asking changes
+    /// no sum. The default asks only before the row.
+    fn render_row_until(
+        &self,
+        bucket: &Bucket,
+        y: u32,
+        stop: &dyn Fn() -> bool,
+    ) -> Option<Vec<PixelSums>> {
+        (!stop()).then(|| self.render_row(bucket, y))
     }
 
     /// Shoots photon indices `range` of photon pass `pass`: the photons as map bytes
@@ -177,10 +190,12 @@ impl CoreScene {
     }
 }
 
-impl BuiltScene for CoreScene {
-    fn render(&self, bucket: &Bucket) -> PixelBlock {
+impl CoreScene {
+    /// Renders `bucket`, or gives up once `stop` says so (asked as
+    /// [`rayfarm_core::render::render_bucket_until`] asks it).
+    fn render_until(&self, bucket: &Bucket, stop: &dyn Fn() -> bool) -> Option<PixelBlock> {
         let Some(setup) = self.scene.photon_setup() else {
-            return rayfarm_core::render::render_bucket(&self.scene, bucket);
+            return rayfarm_core::render::render_bucket_until(&self.scene, bucket, stop);
         };
         // Pass by pass, each pass's maps from the cache (shot once however many rows and
         // buckets read it, while the bucket reads no more passes than are kept): the sums
@@ -192,9 +207,13 @@ impl BuiltScene for CoreScene {
                 .expect("a photon scene")
                 .get(&self.scene);
             for part in parts {
-                let (done, _) =
-                    rayfarm_core::render::render_bucket_photons(&self.scene, &part, &maps)
-                        .expect("cut to the pass");
+                let (done, _) = rayfarm_core::render::render_bucket_photons_until(
+                    &self.scene,
+                    &part,
+                    &maps,
+                    stop,
+                )
+                .expect("cut to the pass")?;
                 match block.as_mut() {
                     // The one part of a one-pass bucket is its block, uncopied.
                     None => {
@@ -211,7 +230,23 @@ impl BuiltScene for CoreScene {
                 }
             }
         }
-        block.unwrap_or_else(|| PixelBlock::new(*bucket))
+        Some(block.unwrap_or_else(|| PixelBlock::new(*bucket)))
+    }
+}
+
+impl BuiltScene for CoreScene {
+    fn render(&self, bucket: &Bucket) -> PixelBlock {
+        self.render_until(bucket, &|| false).expect("never stopped")
+    }
+
+    fn render_row_until(
+        &self,
+        bucket: &Bucket,
+        y: u32,
+        stop: &dyn Fn() -> bool,
+    ) -> Option<Vec<PixelSums>> {
+        self.render_until(&row_bucket(bucket, y), stop)
+            .map(|b| b.pixels)
     }
 
     fn shoot_photons(&self, pass: u32, range: std::ops::Range<u32>) -> Result<Vec<u8>, String> {

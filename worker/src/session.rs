@@ -82,7 +82,8 @@ pub(crate) struct Session<'a> {
     paused: bool,
     /// Buckets asked for and not yet assigned, so a resume asks only for the rest.
     owed: u32,
-    /// Jobs this worker declined (not enough memory): their assignments go back.
+    /// Jobs this worker declined (not enough memory) or failed (the build or a render
+    /// failed or panicked): their assignments go back.
     declined: BTreeSet<JobId>,
     /// When the render threads emptied during a drain (acknowledgements awaited since).
     drained_at: Option<Instant>,
@@ -402,6 +403,49 @@ impl<'a> Session<'a> {
         true
     }
 
+    /// `job` failed here (its scene did not build, a photon map did not load, a render
+    /// panicked): tells the master why, once, and gives up the job as a decline does:
+    /// its running buckets are abandoned, every lease of it handed back, its later
+    /// assignments returned. The master decides whether it fails everywhere.
+    fn fail_job(&mut self, job: JobId, error: String, out: &mut Vec<WorkerToMaster>) {
+        if !self.declined.insert(job) {
+            return;
+        }
+        tracing::error!(%job, "the job failed here: {error}");
+        out.push(WorkerToMaster::JobFailed { job, error });
+        let mut leases = Vec::new();
+        if let Some(slot) = self.held.jobs.remove(&job) {
+            leases.extend(slot.waiting.iter().map(|&(l, _)| l));
+            leases.extend(slot.photons_waiting.iter().map(|&(l, _)| l));
+        }
+        self.photon_leases.retain(|&lease, j| {
+            let keep = *j != job;
+            if !keep {
+                leases.push(lease);
+            }
+            keep
+        });
+        self.pool.take_queued(|t| t.job == job);
+        let epoch = self.epoch;
+        self.held.in_pool.retain(|&(e, lease), held| {
+            let keep = held.job != job;
+            if !keep {
+                held.control.cancel();
+                // A lease of an earlier master incarnation means nothing to this one.
+                if e == epoch {
+                    leases.push(lease);
+                }
+            }
+            keep
+        });
+        self.held.drop_job_blocks(job);
+        if !leases.is_empty() {
+            let n = leases.len() as u32;
+            out.push(WorkerToMaster::Return { leases });
+            self.refill(n, out);
+        }
+    }
+
     fn on_message(
         &mut self,
         msg: MasterToWorker,
@@ -599,7 +643,15 @@ impl<'a> Session<'a> {
         let session = self.no;
         tokio::task::spawn_blocking(move || {
             let start = Instant::now();
-            let result = scene.shoot_photons(bucket.pass, bucket.start..bucket.end);
+            let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                scene.shoot_photons(bucket.pass, bucket.start..bucket.end)
+            }))
+            .unwrap_or_else(|p| {
+                Err(format!(
+                    "shooting photons panicked: {}",
+                    crate::pool::panic_message(&*p)
+                ))
+            });
             let _ = tx.send(Shot {
                 session,
                 lease,
@@ -627,10 +679,7 @@ impl<'a> Session<'a> {
                 });
             }
             Ok(_) => {}
-            Err(error) => out.push(WorkerToMaster::JobFailed {
-                job: shot.job,
-                error,
-            }),
+            Err(error) => self.fail_job(shot.job, error, out),
         }
     }
 
@@ -645,8 +694,8 @@ impl<'a> Session<'a> {
             return;
         };
         if let Err(error) = scene.load_photons(&bytes) {
-            tracing::error!(%job, "cannot load a photon map: {error}");
-            out.push(WorkerToMaster::JobFailed { job, error });
+            self.fail_job(job, format!("cannot load a photon map: {error}"), out);
+            return;
         }
         if slot.maps_pending.is_empty() {
             let waiting = std::mem::take(&mut slot.waiting);
@@ -810,7 +859,17 @@ impl<'a> Session<'a> {
         let renderer = self.worker.renderer.clone();
         let tx = built_tx.clone();
         tokio::task::spawn_blocking(move || {
-            let _ = tx.send((job, renderer.build(&desc, &assets)));
+            // A scene that makes the build panic fails the job here; the worker lives on.
+            let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                renderer.build(&desc, &assets)
+            }))
+            .unwrap_or_else(|p| {
+                Err(format!(
+                    "building the scene panicked: {}",
+                    crate::pool::panic_message(&*p)
+                ))
+            });
+            let _ = tx.send((job, built));
         });
     }
 
@@ -829,8 +888,8 @@ impl<'a> Session<'a> {
                 slot.assets = AssetStore::default();
                 for bytes in std::mem::take(&mut slot.maps_ready) {
                     if let Err(error) = scene.load_photons(&bytes) {
-                        tracing::error!(%job, "cannot load a photon map: {error}");
-                        out.push(WorkerToMaster::JobFailed { job, error });
+                        self.fail_job(job, format!("cannot load a photon map: {error}"), out);
+                        return;
                     }
                 }
                 let photons = std::mem::take(&mut slot.photons_waiting);
@@ -846,19 +905,18 @@ impl<'a> Session<'a> {
                     self.shoot(lease, job, bucket, scene.clone());
                 }
             }
-            Err(error) => {
-                tracing::error!(%job, "cannot build the scene: {error}");
-                let slot = self.held.jobs.remove(&job).expect("present");
-                out.push(WorkerToMaster::JobFailed { job, error });
-                self.refill(
-                    (slot.waiting.len() + slot.photons_waiting.len()) as u32,
-                    out,
-                );
-            }
+            Err(error) => self.fail_job(job, format!("cannot build the scene: {error}"), out),
         }
     }
 
     fn on_done(&mut self, done: Done, out: &mut Vec<WorkerToMaster>) {
+        if let Some(panic) = done.panic {
+            // Its lease is still held, unless the job was dropped or failed meanwhile.
+            if self.held.in_pool.contains_key(&(done.session, done.lease)) {
+                self.fail_job(done.job, format!("rendering panicked: {panic}"), out);
+            }
+            return;
+        }
         let Some(key) = self.held.finish(done) else {
             // Cancelled or dropped (the slot was refilled then).
             return;
