@@ -66,6 +66,18 @@ pub struct Settings {
     #[arg(long, value_name = "MIB")]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_scene_mib: Option<u64>,
+    /// Most bytes the images of one submission may decode to, in MiB (as a worker holds
+    /// them: a byte a channel, four for 16-bit and float files)
+    /// [env: RAYFARM_MAX_IMAGE_MIB] [default: 2048].
+    #[arg(long, value_name = "MIB")]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_image_mib: Option<u64>,
+    /// Fail a job once it has failed on this many distinct workers (its scene does not
+    /// build, a render panics); each is kept off the job after its failure
+    /// [env: RAYFARM_FAIL_AFTER_WORKERS] [default: 2].
+    #[arg(long)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fail_after_workers: Option<u32>,
     /// Most connections at once [env: RAYFARM_MAX_CONNECTIONS] [default: 256].
     #[arg(long)]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -97,6 +109,8 @@ pub const KEYS: &[Key] = &[
     key("max_pixels", Kind::Int, false),
     key("max_spp", Kind::Int, false),
     key("max_scene_mib", Kind::Int, false),
+    key("max_image_mib", Kind::Int, false),
+    key("fail_after_workers", Kind::Int, false),
     key("max_connections", Kind::Int, false),
     key("max_connections_per_addr", Kind::Int, false),
     key("finished_films_mib", Kind::Int, false),
@@ -161,6 +175,12 @@ pub fn resolve(layers: &Layers) -> Result<Resolved, ConfigError> {
             ));
         }
         config.limits.max_scene_bytes = bytes;
+    }
+    if let Some(mib) = s.max_image_mib {
+        config.limits.max_image_bytes = positive("max_image_mib", mib)?.saturating_mul(1 << 20);
+    }
+    if let Some(v) = s.fail_after_workers {
+        config.fail_after_workers = positive("fail_after_workers", v.into())? as u32;
     }
     if let Some(v) = s.max_connections {
         config.max_connections = positive("max_connections", v as u64)? as usize;
@@ -230,6 +250,27 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("RAYFARM_MAX_SCENE_MIB"), "{err}");
+    }
+
+    #[test]
+    fn the_image_budget_and_the_poison_threshold_are_settings() {
+        let r = resolve(&layers(Settings::default(), "", &[]).unwrap()).unwrap();
+        assert_eq!(r.config.limits.max_image_bytes, 2 << 30);
+        assert_eq!(r.config.fail_after_workers, 2);
+        let r = resolve(
+            &layers(
+                Settings::default(),
+                "max_image_mib = 8192\n",
+                &[("RAYFARM_FAIL_AFTER_WORKERS", "3")],
+            )
+            .unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r.config.limits.max_image_bytes, 8 << 30);
+        assert_eq!(r.config.fail_after_workers, 3);
+        let err = resolve(&layers(Settings::default(), "fail_after_workers = 0\n", &[]).unwrap())
+            .unwrap_err();
+        assert!(err.to_string().contains("fail_after_workers"), "{err}");
     }
 
     #[test]

@@ -61,6 +61,9 @@ pub struct Config {
     /// Bytes of finished jobs' films kept in memory, newest first
     /// ([`crate::state::FINISHED_FILMS_BYTES`]).
     pub finished_films_bytes: u64,
+    /// Distinct workers a job may fail on before it is failed
+    /// ([`crate::state::DEFAULT_FAIL_AFTER_WORKERS`]).
+    pub fail_after_workers: u32,
 }
 
 impl Config {
@@ -78,6 +81,7 @@ impl Config {
             durability: Default::default(),
             tls: false,
             finished_films_bytes: crate::state::FINISHED_FILMS_BYTES,
+            fail_after_workers: crate::state::DEFAULT_FAIL_AFTER_WORKERS,
         }
     }
 }
@@ -162,6 +166,7 @@ impl Master {
         )
         .map_err(std::io::Error::other)?;
         state.set_finished_films_bytes(config.finished_films_bytes);
+        state.set_fail_after_workers(config.fail_after_workers);
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),

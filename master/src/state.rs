@@ -250,8 +250,14 @@ pub struct State {
     pub nodes: BTreeMap<WorkerId, Node>,
     /// Jobs whose last bucket merged; the server writes their images.
     pub to_write: Vec<JobId>,
-    /// Workers that declined a job, with their reasons (see `decline`).
+    /// Workers that declined a job, with their reasons (see `decline`); a worker that
+    /// failed it is among them (see `job_failed`).
     declined: BTreeMap<JobId, BTreeMap<WorkerId, String>>,
+    /// A job's first error on a worker and how many distinct workers it failed on.
+    failed: BTreeMap<JobId, (String, u32)>,
+    /// Distinct workers a job may fail on before it fails everywhere
+    /// ([`DEFAULT_FAIL_AFTER_WORKERS`] unless set otherwise).
+    fail_after_workers: u32,
     /// Time zero for the scheduler's `now`.
     epoch: Instant,
     /// How often workers heartbeat.
@@ -285,6 +291,12 @@ pub struct State {
 /// default of `finished_films_mib` ([`crate::config`]).
 pub const FINISHED_FILMS_BYTES: u64 = 1 << 30;
 
+/// A job that fails on this many distinct workers (its scene does not build there, a
+/// render panics) is failed, with its first error: a poison job is not retried on worker
+/// after worker, and one bad node does not fail a job. The default of
+/// `fail_after_workers` ([`crate::config`]).
+pub const DEFAULT_FAIL_AFTER_WORKERS: u32 = 2;
+
 impl std::fmt::Debug for State {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("State")
@@ -308,6 +320,8 @@ impl State {
             nodes: BTreeMap::new(),
             to_write: Vec::new(),
             declined: BTreeMap::new(),
+            failed: BTreeMap::new(),
+            fail_after_workers: DEFAULT_FAIL_AFTER_WORKERS,
             epoch: Instant::now(),
             heartbeat,
             last_job: 0,
@@ -676,8 +690,7 @@ impl State {
                 Reply::Continue
             }
             W::JobFailed { job, error } => {
-                tracing::warn!(%job, worker = %id, "job failed on a worker: {error}");
-                self.end_job(job, JobState::Failed, Some(error));
+                self.job_failed(id, job, error);
                 Reply::Continue
             }
             W::JobDeclined { job, reason } => {
@@ -707,20 +720,62 @@ impl State {
         reply
     }
 
+    /// Worker `id` failed `job` (its scene did not build there, a render panicked): as
+    /// after a decline, its buckets go elsewhere (those it holds are requeued at once).
+    /// The job fails, with its first error, once it has failed on `fail_after_workers`
+    /// distinct workers or no connected worker is left that has not failed or declined
+    /// it: a poison job is never retried forever, and the queue moves on.
+    fn job_failed(&mut self, id: WorkerId, job: JobId, error: String) {
+        tracing::warn!(%job, worker = %id, "job failed on a worker: {error}");
+        if self.jobs.get(&job).is_none_or(|j| j.state.is_final()) {
+            return;
+        }
+        let again = self.declined.get(&job).is_some_and(|d| d.contains_key(&id));
+        let (first, workers) = self.failed.entry(job).or_insert((error.clone(), 0));
+        *workers += u32::from(!again);
+        let (first, workers) = (first.clone(), *workers);
+        let now = self.now();
+        let held: Vec<LeaseId> = self
+            .leases
+            .iter()
+            .filter(|(_, l)| l.0 == id && l.1 == job)
+            .map(|(&l, _)| l)
+            .collect();
+        for lease in held {
+            self.sched.on_lease_returned(id, lease, now);
+        }
+        self.sched.exclude(job, id);
+        self.declined
+            .entry(job)
+            .or_default()
+            .insert(id, format!("failed: {error}"));
+        if workers >= self.fail_after_workers || self.nobody_left(job) {
+            let on = if workers == 1 { "worker" } else { "workers" };
+            let error = format!("{first} (failed on {workers} {on})");
+            self.end_job(job, JobState::Failed, Some(error));
+        }
+    }
+
+    /// Whether every connected worker has declined or failed `job`.
+    fn nobody_left(&self, job: JobId) -> bool {
+        let Some(declined) = self.declined.get(&job) else {
+            return false;
+        };
+        self.nodes
+            .iter()
+            .filter(|(_, n)| n.outbox.is_some())
+            .all(|(w, _)| declined.contains_key(w))
+    }
+
     /// Worker `id` will not render `job`: its buckets go elsewhere. When every
-    /// connected worker has declined it, nobody can render it: it fails, with their
-    /// reasons.
+    /// connected worker has declined (or failed) it, nobody can render it: it fails,
+    /// with their reasons.
     fn decline(&mut self, id: WorkerId, job: JobId, reason: String) {
         tracing::warn!(%job, worker = %id, "worker declined the job: {reason}");
         self.sched.exclude(job, id);
-        let declined = self.declined.entry(job).or_default();
-        declined.insert(id, reason);
-        let everyone = self
-            .nodes
-            .iter()
-            .filter(|(_, n)| n.outbox.is_some())
-            .all(|(w, _)| declined.contains_key(w));
-        if everyone {
+        self.declined.entry(job).or_default().insert(id, reason);
+        if self.nobody_left(job) {
+            let declined = &self.declined[&job];
             let reasons: Vec<String> = declined
                 .iter()
                 .map(|(w, r)| {
@@ -880,6 +935,7 @@ impl State {
         self.leases.retain(|_, l| l.1 != job);
         self.adopted.retain(|k, _| k.0 != job);
         self.declined.remove(&job);
+        self.failed.remove(&job);
         self.unscheduled.remove(&job);
         self.release_films();
     }
@@ -900,6 +956,12 @@ impl State {
                 self.jobs.get_mut(&id).expect("listed above").film = Film::new(0, 0);
             }
         }
+    }
+
+    /// Sets how many distinct workers a job may fail on before it fails
+    /// ([`DEFAULT_FAIL_AFTER_WORKERS`]; at least 1).
+    pub fn set_fail_after_workers(&mut self, workers: u32) {
+        self.fail_after_workers = workers.max(1);
     }
 
     /// Sets the budget of finished films ([`FINISHED_FILMS_BYTES`]) and applies it.

@@ -2,9 +2,13 @@
 //!
 //! The client parsed the scene (it has the files; parse errors with file:line:column
 //! are its to report). The master must still not trust what arrives: this module
-//! checks every asset's hash, that every referenced asset and index exists, that each
-//! mesh and image decodes (a mesh's indices in range, an image's texels as many as its
-//! size says, and finite), and that sizes are within the master's limits. It builds nothing heavy (no BVH) and must not touch the network or disk.
+//! checks every asset's hash, that every referenced asset and index exists, that every
+//! parameter that sizes a worker's allocations or loops is within its bound
+//! ([`rayfarm_core::bounds`]), that each mesh decodes with its indices in range, that
+//! the images' headers together claim no more than [`Limits::max_image_bytes`] and each
+//! image then decodes (verified row by row, never held whole), and that sizes are within
+//! the master's limits. It builds nothing heavy (no BVH) and must not touch the network
+//! or disk.
 //!
 //! A worker is not trusted either: [`check_block`] refuses a block whose sums no honest
 //! render of its bucket could hold (more samples than its range, sums beyond what
@@ -36,6 +40,9 @@ pub struct Limits {
     pub max_asset_bytes: u64,
     /// Largest scene: its description and assets, as they travel.
     pub max_scene_bytes: u64,
+    /// Most bytes a submission's images may decode to, as workers hold them
+    /// ([`rayfarm_core::texture::Header::built_bytes`]), summed from their headers.
+    pub max_image_bytes: u64,
 }
 
 impl Default for Limits {
@@ -46,13 +53,20 @@ impl Default for Limits {
             max_spp: 1 << 20,
             max_asset_bytes: 2 << 30,
             max_scene_bytes: rayfarm_protocol::DEFAULT_MAX_FRAME as u64,
+            max_image_bytes: DEFAULT_MAX_IMAGE_BYTES,
         }
     }
 }
 
+/// [`Limits::max_image_bytes`] by default: 2 GiB. A set of 8K maps (8192² RGB at 8 bits
+/// is 192 MiB; a grey one 64 MiB, a 16-bit or float one four times as much) passes with
+/// room, as do a few 16K maps; a 16384² 16-bit RGBA PNG of a megabyte, which claims
+/// 3 GiB, does not. Every worker holds them all while it renders the job.
+pub const DEFAULT_MAX_IMAGE_BYTES: u64 = 2 << 30;
+
 /// Most photon paths a photon-mapped job may shoot per pass: the master holds a pass's
 /// merged photons (21 bytes each, a few per path) while its map is out.
-pub const MAX_PHOTONS_PER_PASS: u32 = 1 << 24;
+pub use rayfarm_core::bounds::MAX_PHOTONS_PER_PASS;
 
 /// A submission that may not be queued; the message names the field.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -118,29 +132,20 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             sub.buckets
         )));
     }
-    let photons = match d.integrator.kind {
+    let radius = match d.integrator.kind {
         IntegratorKind::Path => None,
-        IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => {
-            Some((Some(p.radius), p.photons_per_pass))
-        }
-        IntegratorKind::CausticPath(c) => Some((c.radius, c.photons_per_pass)),
+        IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => Some(p.radius),
+        IntegratorKind::CausticPath(c) => c.radius,
     };
-    if let Some((radius, photons_per_pass)) = photons {
-        if let Some(r) = radius
-            && !(r.is_finite() && r > 0.0)
-        {
-            return Err(bad(format!(
-                "integrator radius {r}: must be positive and finite"
-            )));
-        }
-        if let Some(n) = photons_per_pass
-            && (n == 0 || n > MAX_PHOTONS_PER_PASS)
-        {
-            return Err(bad(format!(
-                "integrator photonsperiteration {n}: must be 1..={MAX_PHOTONS_PER_PASS}"
-            )));
-        }
+    if let Some(r) = radius
+        && !(r.is_finite() && r > 0.0)
+    {
+        return Err(bad(format!(
+            "integrator radius {r}: must be positive and finite"
+        )));
     }
+    // The filter, the depth and the photon count.
+    rayfarm_core::bounds::check(d).map_err(bad)?;
     let fov = d.camera.fov_deg;
     if !(fov > 0.0 && fov < 180.0) {
         return Err(bad(format!(
@@ -179,6 +184,7 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
     }
     let listed: BTreeSet<_> = d.assets.iter().collect();
     let kinds: BTreeMap<_, _> = d.referenced_assets().into_iter().collect();
+    let mut images = Vec::new();
     for id in &d.assets {
         let bytes = store.get(id).ok_or_else(|| {
             bad(format!(
@@ -193,9 +199,10 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
                 check_mesh(&mesh).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
             }
             Some(AssetKind::Image) => {
-                ImageFile::from_asset(bytes)
-                    .and_then(|f| f.decode())
-                    .map_err(|e| bad(format!("asset {}: not an image: {e}", id.to_hex())))?;
+                let not_image = |e| bad(format!("asset {}: not an image: {e}", id.to_hex()));
+                let file = ImageFile::from_asset(bytes).map_err(not_image)?;
+                let header = file.header().map_err(not_image)?;
+                images.push((id, file, header.built_bytes()));
             }
             None => {
                 return Err(bad(format!(
@@ -205,8 +212,42 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             }
         }
     }
+    check_images(&images, limits)?;
     check_indices(d, &listed)?;
     Ok(store)
+}
+
+/// Refuses images whose headers claim more than [`Limits::max_image_bytes`] together
+/// (before any texel is decoded), then verifies each, row by row.
+fn check_images(
+    images: &[(&rayfarm_core::AssetId, ImageFile, u64)],
+    limits: &Limits,
+) -> Result<(), Invalid> {
+    let total = images
+        .iter()
+        .map(|(_, _, b)| *b)
+        .fold(0u64, u64::saturating_add);
+    if total > limits.max_image_bytes {
+        return Err(bad(format!(
+            "images decode to {}, more than the {} limit",
+            size(total),
+            size(limits.max_image_bytes)
+        )));
+    }
+    for (id, file, _) in images {
+        file.verify()
+            .map_err(|e| bad(format!("asset {}: not an image: {e}", id.to_hex())))?;
+    }
+    Ok(())
+}
+
+/// Bytes for a message: GiB with a decimal from 1 GiB, else MiB.
+fn size(bytes: u64) -> String {
+    if bytes >= 1 << 30 {
+        format!("{:.1} GiB", bytes as f64 / (1u64 << 30) as f64)
+    } else {
+        format!("{:.0} MiB", bytes as f64 / (1u64 << 20) as f64)
+    }
 }
 
 /// Longest one pixel of one block may have taken (about 4.9 hours): enough for any
@@ -506,6 +547,71 @@ pub(crate) mod tests {
         };
         let e = validate(&unused, &Limits::default()).unwrap_err().0;
         assert!(e.contains("listed but no shape or texture uses it"), "{e}");
+    }
+
+    #[test]
+    fn images_claiming_more_than_the_limit_are_refused_with_the_figure_before_decoding() {
+        use rayfarm_core::texture::ImageFormat;
+        // A header claiming 16000² RGB floats (2.9 GiB) and not one texel.
+        let bomb = with_image(ImageFormat::Pfm, b"PF\n16000 16000\n-1\n".to_vec());
+        let e = validate(&bomb, &Limits::default()).unwrap_err().0;
+        assert_eq!(e, "images decode to 2.9 GiB, more than the 2.0 GiB limit");
+        // Under a larger limit the header passes and the texels are checked (there are none).
+        let roomy = Limits {
+            max_image_bytes: 4 << 30,
+            ..Limits::default()
+        };
+        let e = validate(&bomb, &roomy).unwrap_err().0;
+        assert!(
+            e.contains("not an image") && e.contains("bytes of texels"),
+            "{e}"
+        );
+        // The limit counts every image of the submission.
+        let mut pfm = b"Pf\n512 512\n-1\n".to_vec();
+        pfm.extend(std::iter::repeat_n(0u8, 512 * 512 * 4));
+        let one = with_image(ImageFormat::Pfm, pfm);
+        let tight = Limits {
+            max_image_bytes: 1 << 20,
+            ..Limits::default()
+        };
+        assert!(validate(&one, &tight).is_ok());
+        let tighter = Limits {
+            max_image_bytes: (1 << 20) - 1,
+            ..Limits::default()
+        };
+        let e = validate(&one, &tighter).unwrap_err().0;
+        assert_eq!(e, "images decode to 1 MiB, more than the 1 MiB limit");
+    }
+
+    #[test]
+    fn a_poison_filter_depth_or_texture_bomb_is_refused_naming_the_field() {
+        let mut s = sample_submission();
+        s.description.filter = FilterDesc {
+            kind: FilterKind::Gaussian { sigma: 0.5 },
+            radius: [1e8, 1e8],
+        };
+        let e = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(
+            e.starts_with("filter xradius 100000000: must be positive"),
+            "{e}"
+        );
+        let mut s = sample_submission();
+        s.description.integrator.max_depth = u32::MAX;
+        let e = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(e.starts_with("integrator maxdepth 4294967295"), "{e}");
+        let mut s = sample_submission();
+        s.description
+            .textures
+            .push(TextureDesc::Constant(Vec3::ONE));
+        for i in 0..40 {
+            s.description.textures.push(TextureDesc::Mix {
+                tex1: RgbTexture::Texture(i),
+                tex2: RgbTexture::Texture(i),
+                amount: RgbTexture::Constant(Vec3::splat(0.5)),
+            });
+        }
+        let e = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(e.starts_with("textures: texture 10 evaluates 2047"), "{e}");
     }
 
     #[test]
