@@ -127,7 +127,8 @@ pub enum JobState {
     Running,
     /// Every bucket merged; the image is written.
     Done,
-    /// A worker could not build the scene, or the image could not be written.
+    /// It failed on enough workers (its scene did not build, a render panicked), or
+    /// the image could not be written.
     Failed,
     /// Cancelled by a client.
     Cancelled,
