@@ -187,7 +187,8 @@ pub mod fuzzing {
     }
 
     /// An image file's bytes, after one byte that picks its format (PNG, JPEG, EXR,
-    /// PFM by its value mod 4) → its texels, as the master decodes a texture it is sent.
+    /// PFM by its value mod 4) → its texels, as a worker decodes a texture it is sent,
+    /// once the master's row-by-row verification has run on it.
     pub fn image(data: &[u8]) -> Result<crate::texture::ImageData, String> {
         use crate::texture::{ImageFile, ImageFormat};
         let (&pick, bytes) = data.split_first().ok_or("empty")?;
@@ -201,6 +202,7 @@ pub mod fuzzing {
             format,
             bytes: bytes.to_vec(),
         };
+        let _ = file.verify();
         file.decode().map(|d| d.data)
     }
 
