@@ -24,6 +24,7 @@ fn limits() -> Limits {
         max_spp: 64,
         max_asset_bytes: 1 << 20,
         max_scene_bytes: 1 << 20,
+        max_image_bytes: 4 << 20,
     }
 }
 

@@ -78,6 +78,9 @@ pub struct Config {
     /// Bytes of finished jobs' films kept in memory, newest first
     /// ([`crate::state::FINISHED_FILMS_BYTES`]).
     pub finished_films_bytes: u64,
+    /// Distinct workers a job may fail on before it is failed
+    /// ([`crate::state::DEFAULT_FAIL_AFTER_WORKERS`]).
+    pub fail_after_workers: u32,
     /// Bytes live jobs may hold in memory: their assets, and from their start the worst
     /// case of their film (144 bytes a pixel); a job that cannot fit alone is refused at
     /// submit, one that cannot fit beside those running waits ([`default_job_memory`]).
@@ -119,6 +122,7 @@ impl Config {
             insecure_plaintext: false,
             finished_films_bytes: crate::state::FINISHED_FILMS_BYTES,
             job_memory_bytes: default_job_memory(),
+            fail_after_workers: crate::state::DEFAULT_FAIL_AFTER_WORKERS,
         }
     }
 }
@@ -221,6 +225,7 @@ impl Master {
             config.max_unauthenticated_per_addr,
             config.max_unauthenticated,
         );
+        state.set_fail_after_workers(config.fail_after_workers);
         Ok(Self {
             shared: Arc::new(Shared {
                 state: Mutex::new(state),

@@ -129,7 +129,35 @@ fn parse_pbrt(src: &str, file: &Path, confine: bool) -> Result<Parsed, ParseErro
         });
     }
     builder.parse_source(src, file)?;
+    if !builder.in_world {
+        return Err(no_world(src, file));
+    }
     builder.finish(file)
+}
+
+/// Why a file that was read to its end without `WorldBegin` is refused: it is empty
+/// (nothing but blanks and comments: pbrt's defaults would render a black 1280×720
+/// frame), or it never began the world (a file cut short, or an `Include`d part given
+/// as the scene). Named at line 1, or at the file's last line.
+fn no_world(src: &str, file: &Path) -> ParseError {
+    let empty = matches!(lexer::Lexer::new(src, file.into()).next_token(), Ok(None));
+    let (line, message) = if empty {
+        (
+            1,
+            "the scene is empty: a pbrt-v4 scene needs WorldBegin and something to render",
+        )
+    } else {
+        (
+            src.lines().count().max(1) as u32,
+            "the scene ends without WorldBegin (a file cut short, or a part of a scene meant to be included?)",
+        )
+    };
+    ParseError {
+        file: file.to_path_buf(),
+        line,
+        column: 1,
+        message: message.into(),
+    }
 }
 
 /// Loads an OBJ model (materials from its MTL) as a scene: a camera framing it, an
@@ -159,7 +187,8 @@ pub mod fuzzing {
     }
 
     /// An image file's bytes, after one byte that picks its format (PNG, JPEG, EXR,
-    /// PFM by its value mod 4) → its texels, as the master decodes a texture it is sent.
+    /// PFM by its value mod 4) → its texels, as a worker decodes a texture it is sent,
+    /// once the master's row-by-row verification has run on it.
     pub fn image(data: &[u8]) -> Result<crate::texture::ImageData, String> {
         use crate::texture::{ImageFile, ImageFormat};
         let (&pick, bytes) = data.split_first().ok_or("empty")?;
@@ -173,6 +202,7 @@ pub mod fuzzing {
             format,
             bytes: bytes.to_vec(),
         };
+        let _ = file.verify();
         file.decode().map(|d| d.data)
     }
 
