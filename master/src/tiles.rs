@@ -290,7 +290,7 @@ impl TileFile {
             .enumerate()
             .filter_map(|(s, h)| h.map(|(seq, crc)| (seq, crc, s as u8)))
             .collect();
-        slots.sort_by(|a, b| b.0.cmp(&a.0));
+        slots.sort_by_key(|s| std::cmp::Reverse(s.0));
         let n = self.grid.rect(tile).area() as usize;
         for (seq, crc, slot) in slots {
             let at = self.offset(tile, slot) + SLOT_HEADER;
