@@ -30,13 +30,26 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn) -> Result<(), Str
             _ = stop.changed() => return Ok(()),
         };
         let reply = answer(&shared, req).await;
-        conn.send(reply).await.map_err(|e| e.to_string())?;
+        let within = shared.config.send_timeout;
+        match tokio::time::timeout(within, conn.send(reply)).await {
+            Ok(sent) => sent.map_err(|e| e.to_string())?,
+            Err(_) => return Err(format!("took no reply for {within:?}")),
+        }
     }
 }
 
 async fn answer(shared: &Arc<Shared>, req: ClientToMaster) -> MasterToClient {
     match req {
         ClientToMaster::Submit(sub) => {
+            // What does not fit is refused before the work (and memory) of checking it.
+            let d = &sub.description;
+            let asset_bytes = sub.assets.iter().map(|(_, b)| b.len() as u64).sum();
+            let refusal = shared
+                .lock()
+                .memory_refusal(d.film.width, d.film.height, asset_bytes);
+            if let Some(message) = refusal {
+                return MasterToClient::Error { message };
+            }
             // Hashing every asset and decoding every mesh and image takes seconds for a
             // large scene: off the runtime's threads, so that no connection waits on it.
             let limits = shared.config.limits.clone();

@@ -2,8 +2,8 @@
 //!
 //! Layout of `DATA_DIR`: `format` ([`DATA_FORMAT`], checked before anything is read),
 //! `epoch` (the incarnation counter, bumped at every start),
-//! `journal` ([`crate::journal`]), and per job `jobs/ID/bundle` and `jobs/ID/film.ckpt`
-//! ([`crate::checkpoint`]).
+//! `journal` ([`crate::journal`]), and per job `jobs/ID/bundle`, `jobs/ID/checkpoint`
+//! ([`crate::checkpoint`]) and `jobs/ID/tiles` ([`crate::tiles`]).
 //!
 //! **Writing.** The master's state (under its lock) never touches the disk: it sends
 //! [`Entry`]s, in event order, down a channel to one writer thread ([`Writer`]), which
@@ -21,9 +21,13 @@
 //! writer for good ([`Writer::failed`]): nothing after it is written or acknowledged,
 //! so what is on disk stays a consistent prefix of what happened.
 //!
-//! **Recovering** ([`recover`]). Each job's film is its checkpoint (if any) plus the
-//! committed blocks journalled after it. Film merges are exact integer sums, so the
-//! recovered film is bit-identical to the one the crashed master held, and the job's
+//! **Recovering** ([`recover`]). A job's committed buckets are its checkpoint's (if
+//! any) and those journalled after it; each tile of its film is its newest copy in the
+//! tile file plus the committed blocks journalled after that copy's seq (checked to add
+//! up to the committed buckets' samples: `crate::state`'s `restore_film`). Film merges
+//! are exact integer sums, so the recovered film is bit-identical to the one the crashed
+//! master held, and the journal's next record is numbered past every seq a checkpoint or
+//! tile copy holds (a compacted journal's last record may be old). The job's
 //! remaining work is its buckets minus the committed blocks ([`remaining`]), cut where
 //! leases in flight at the crash began and ended so that a block a worker held through
 //! the restart matches a bucket exactly. An adaptive job's plan is journalled at each
@@ -39,7 +43,6 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, mpsc};
-use std::time::Duration;
 
 use rayfarm_core::adaptive::Plan;
 use rayfarm_core::film::Tile;
@@ -267,11 +270,13 @@ impl Writer {
         }
     }
 
-    /// Blocks until everything queued so far is on disk (or the writer is gone).
+    /// Blocks until everything queued so far is on disk, or the writer has failed (see
+    /// [`Writer::failed`]) or is gone: however long a slow disk takes, since what waits
+    /// on it (a job's images, a shutdown) must not read what is not written yet.
     pub(crate) fn flush(&self) {
         let (tx, rx) = mpsc::channel();
         self.send(Entry::Flush(tx));
-        let _ = rx.recv_timeout(Duration::from_secs(60));
+        let _ = rx.recv();
     }
 
     /// Why the writer stopped writing, if it did.
@@ -424,16 +429,45 @@ impl WriterThread {
         let mut records = Vec::new();
         let mut steps: Vec<(usize, Step)> = Vec::new();
         let mut after = Vec::new();
-        for e in batch {
+        let mut entries = batch.into_iter();
+        while let Some(e) = entries.next() {
             match e {
                 Entry::Submitted { meta, bundle, done } => {
                     if let Err(e) =
                         checkpoint::save_bundle(&self.data_dir, meta.job, &bundle.submission())
                     {
-                        if let Some(done) = done {
-                            let _ = done.send(Err(e.to_string()));
+                        // Nothing of this batch is written: what was gathered of it, and
+                        // the rest, are refused as after any failure.
+                        let e = e.to_string();
+                        *self.health.failed.lock().expect("writer health") = Some(e.clone());
+                        for (_, step) in steps {
+                            if let Step::Tiles {
+                                job,
+                                tiles,
+                                checkpoint: false,
+                                ..
+                            } = step
+                            {
+                                self.give_back(job, tiles);
+                            }
                         }
-                        return Err(e.to_string());
+                        let unwritten = Err(e.clone());
+                        for a in after {
+                            match a {
+                                After::Wake(tx) => {
+                                    let _ = tx.send(unwritten.clone());
+                                }
+                                After::Flush(tx) => {
+                                    let _ = tx.send(());
+                                }
+                                After::Ack(..) => {}
+                            }
+                        }
+                        if let Some(done) = done {
+                            let _ = done.send(unwritten);
+                        }
+                        self.refuse(entries.collect());
+                        return Err(e);
                     }
                     self.shadows.insert(meta.job, Shadow::default());
                     records.push(Record::JobSubmitted(meta));
@@ -568,8 +602,10 @@ impl WriterThread {
                     let file = match self.tiles.entry(job) {
                         std::collections::btree_map::Entry::Occupied(f) => f.into_mut(),
                         std::collections::btree_map::Entry::Vacant(v) => {
-                            let f = match TileFile::open(&path).map_err(|e| e.to_string())? {
-                                Some(f) if f.grid() == &**grid => f,
+                            // One another grid's, or damaged (recovery did not use it): a
+                            // new one.
+                            let f = match TileFile::open(&path) {
+                                Ok(Some(f)) if f.grid() == &**grid => f,
                                 _ => TileFile::create(&path, grid).map_err(|e| e.to_string())?,
                             };
                             v.insert(f)
@@ -690,6 +726,8 @@ pub(crate) struct RecoveredFilm {
 pub(crate) struct Recovered {
     /// This incarnation's epoch.
     pub(crate) epoch: u64,
+    /// The newest journal position any checkpoint covers.
+    pub(crate) max_covered: u64,
     pub(crate) jobs: Vec<RecoveredJob>,
     pub(crate) journal: Journal,
     pub(crate) job_records: Vec<(u64, Record)>,
@@ -828,11 +866,13 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
     }
     let mut jobs: BTreeMap<JobId, Building> = BTreeMap::new();
     let mut job_records = Vec::new();
+    let mut max_covered = 0;
     for (seq, rec) in replay.records {
         let job = rec.job();
         match rec {
             Record::JobSubmitted(meta) => {
                 let (shadow, film, covered) = recover_checkpoint(data_dir, job);
+                max_covered = max_covered.max(covered);
                 job_records.push((seq, Record::JobSubmitted(meta.clone())));
                 jobs.insert(
                     job,
@@ -956,6 +996,7 @@ pub(crate) fn recover(data_dir: &Path) -> Result<Recovered, String> {
     }
     Ok(Recovered {
         epoch,
+        max_covered,
         jobs: out,
         journal,
         job_records,

@@ -322,6 +322,13 @@ impl Journal {
         self.next_seq
     }
 
+    /// Numbers the next record at least `next`: after a compaction the journal's last
+    /// record may be an old one, and records must never be numbered below what a
+    /// checkpoint or a tile copy says it holds (recovery asks for the newest of those).
+    pub fn advance_to(&mut self, next: u64) {
+        self.next_seq = self.next_seq.max(next);
+    }
+
     /// Appends `records` in one write (not synced: see [`Journal::sync`]); returns the
     /// sequence number of the first.
     pub fn append(&mut self, records: &[Record]) -> Result<u64, JournalError> {

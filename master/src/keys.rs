@@ -64,11 +64,21 @@ fn load_or_create(path: &Path, pin: Option<Pin>) -> Result<Key, KeyError> {
         key: Key::generate()?,
         pin,
     };
-    match private::options().write(true).create_new(true).open(path) {
-        Ok(mut f) => {
-            f.write_all(fresh.to_text().as_bytes())
-                .and_then(|()| f.sync_all())
-                .map_err(io)?;
+    // Written whole beside it and linked into place, which fails if it exists: a crash
+    // never leaves a key file half written, and a master starting beside us keeps its own.
+    let tmp = path.with_extension("key.new");
+    let write_tmp = || -> std::io::Result<()> {
+        let mut f = private::create(&tmp)?;
+        f.write_all(fresh.to_text().as_bytes())?;
+        f.sync_all()
+    };
+    write_tmp().map_err(io)?;
+    let linked = std::fs::hard_link(&tmp, path);
+    let _ = std::fs::remove_file(&tmp);
+    match linked {
+        Ok(()) => {
+            let dir = path.parent().filter(|d| !d.as_os_str().is_empty());
+            crate::journal::sync_dir(dir.unwrap_or(Path::new("."))).map_err(io)?;
             tracing::info!(path = %path.display(), "wrote a new key");
             Ok(fresh.key)
         }

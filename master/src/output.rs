@@ -144,9 +144,22 @@ impl SnapshotRows {
             Some(f) => f.read(i).map_err(std::io::Error::other)?,
             None => None,
         };
+        let samples = |t: &[PixelSums]| -> u64 {
+            t.iter()
+                .map(|p| p.samples as u64 + p.bad_samples as u64)
+                .sum()
+        };
         match stored {
-            Some(t) if t.sums.len() == area => Ok(Arc::new(t.sums)),
-            _ => Err(std::io::Error::other(format!(
+            Some(t) if t.sums.len() == area && samples(&t.sums) == self.snap.merged[i] => {
+                Ok(Arc::new(t.sums))
+            }
+            Some(t) => Err(std::io::Error::other(format!(
+                "{}: tile {i} holds {} samples, its film {}",
+                self.path.display(),
+                samples(&t.sums),
+                self.snap.merged[i]
+            ))),
+            None => Err(std::io::Error::other(format!(
                 "{}: tile {i} is missing",
                 self.path.display()
             ))),

@@ -12,6 +12,21 @@ use std::net::IpAddr;
 
 use tokio::sync::oneshot;
 
+/// The address a socket from `ip` counts under: itself for IPv4 (and IPv4 mapped into
+/// IPv6), its /64 for IPv6, where one host may hold every address of its network.
+pub(crate) fn network(ip: IpAddr) -> IpAddr {
+    match ip {
+        IpAddr::V4(_) => ip,
+        IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
+            Some(v4) => IpAddr::V4(v4),
+            None => {
+                let s = v6.segments();
+                IpAddr::from([s[0], s[1], s[2], s[3], 0, 0, 0, 0])
+            }
+        },
+    }
+}
+
 /// Resolves (with an error) when the socket's place was given to a newer one.
 pub(crate) type Evicted = oneshot::Receiver<()>;
 
@@ -94,6 +109,22 @@ impl Pending {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_ipv6_network_counts_as_one_address() {
+        let a: IpAddr = "2001:db8:1:2:aaaa::1".parse().unwrap();
+        let b: IpAddr = "2001:db8:1:2:bbbb::7".parse().unwrap();
+        let c: IpAddr = "2001:db8:1:3::1".parse().unwrap();
+        assert_eq!(network(a), network(b));
+        assert_ne!(network(a), network(c));
+        let mapped: IpAddr = "::ffff:10.0.0.9".parse().unwrap();
+        assert_eq!(network(mapped), ip(9));
+        let mut p = Pending::new(1, 8);
+        let (_, first, _) = p.enter(network(a));
+        let (_, _, gone) = p.enter(network(b));
+        assert_eq!(gone, Some(network(a)), "b took a's place: the same /64");
+        drop(first);
+    }
 
     fn ip(last: u8) -> IpAddr {
         IpAddr::from([10, 0, 0, last])

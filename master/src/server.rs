@@ -64,6 +64,9 @@ pub struct Config {
     /// A client connection with no request for this long is closed (`submit --wait`
     /// asks for the status several times a second).
     pub client_idle_timeout: Duration,
+    /// Longest one frame may take to leave for a peer (its socket full: the peer reads
+    /// nothing); then its connection is closed, and a worker's leases go elsewhere.
+    pub send_timeout: Duration,
     /// Bounds on submissions.
     pub limits: Limits,
     /// Scheduling policy ([`crate::scheduler::POLICIES`]); unknown names fall back to the
@@ -116,6 +119,7 @@ impl Config {
             handshake_timeout: HANDSHAKE_TIMEOUT,
             register_timeout: Duration::from_secs(10),
             client_idle_timeout: Duration::from_secs(300),
+            send_timeout: Duration::from_secs(120),
             limits: Limits::default(),
             policy: crate::scheduler::POLICIES[0].to_owned(),
             durability: Default::default(),
@@ -178,7 +182,10 @@ impl Shared {
                     let (c, _) = st.counters(job).unwrap_or_default();
                     let buckets = st.bucket_count(job).unwrap_or(j.buckets);
                     let attrs = output::attributes(job, j, buckets, &c);
-                    let keep = j.film.full_bytes() <= shared.config.finished_films_bytes;
+                    // A film the finished budget keeps is read back whole only if some of
+                    // it is in the data dir; one held whole is kept as it is.
+                    let keep = j.film.full_bytes() <= shared.config.finished_films_bytes
+                        && j.film.has_tiles_on_disk();
                     (j.film.snapshot(), attrs, j.estimated_error, keep)
                 };
                 let mut rows = output::SnapshotRows::new(snap, &data_dir, job);
@@ -212,15 +219,15 @@ impl Master {
             .map_err(std::io::Error::other)?;
         let keys = Keys::load_or_create(&config.data_dir, tls.as_ref().map(|t| t.pin))
             .map_err(std::io::Error::other)?;
-        let mut state = State::open(
+        let mut state = State::open_within(
             config.heartbeat,
             &config.policy,
             &config.data_dir,
             config.durability,
+            config.job_memory_bytes,
         )
         .map_err(std::io::Error::other)?;
         state.set_finished_films_bytes(config.finished_films_bytes);
-        state.set_memory_budget(config.job_memory_bytes);
         let pending = Pending::new(
             config.max_unauthenticated_per_addr,
             config.max_unauthenticated,
@@ -403,7 +410,7 @@ impl Unproved {
     /// Gives the socket from `peer` a place, evicting the oldest where the budget is full.
     fn enter(shared: &Arc<Shared>, peer: SocketAddr) -> (Self, Evicted) {
         let mut pending = shared.pending.lock().expect("pending sockets lock");
-        let (ticket, evicted, gone) = pending.enter(peer.ip());
+        let (ticket, evicted, gone) = pending.enter(crate::pending::network(peer.ip()));
         if let Some(ip) = gone {
             tracing::debug!(%peer, "the oldest socket in handshake from {ip} gave its place");
         }

@@ -104,7 +104,12 @@ pub struct Job {
     /// For a job that finished before this incarnation: how long it took, as its EXR
     /// recorded it (its `Instant`s are this incarnation's).
     pub times_recovered: Option<JobTimes>,
+    /// When its images, whose writing failed, are written again.
+    pub(crate) write_retry: Option<Instant>,
 }
+
+/// How long a job whose images could not be written waits before they are tried again.
+pub const WRITE_RETRY: Duration = Duration::from_secs(30);
 
 /// A job's film, nothing merged: a uniform job's tiles cut along its first `buckets`
 /// (each bucket's block then completes its tiles) and final at its `spp`; a staged photon
@@ -214,6 +219,7 @@ impl Job {
             photon_map: None,
             final_counters: None,
             times_recovered: None,
+            write_retry: None,
         }
     }
 }
@@ -852,6 +858,13 @@ impl State {
             }
         }
         self.dispatch();
+        let now_i = Instant::now();
+        for (&id, j) in &mut self.jobs {
+            if j.writing && j.write_retry.is_some_and(|t| t <= now_i) {
+                j.write_retry = None;
+                self.to_write.push(id);
+            }
+        }
         if self
             .writer
             .as_ref()
@@ -1046,6 +1059,9 @@ impl State {
                 Some(bytes) => {
                     n.assets.push(job, a, bytes.clone());
                 }
+                // A photon map the job's next pass replaced: the worker hears of the new
+                // one (an honest worker may ask for the old one late).
+                None if j.photons.is_some() => {}
                 None => {
                     return Reply::Close(format!("asset {} is not part of job {job}", a.to_hex()));
                 }
@@ -1156,27 +1172,27 @@ impl State {
     }
 
     /// Ends a job that did not complete: withdraws its buckets and tells the workers.
+    /// A job whose every bucket is merged (its images being written) has completed:
+    /// nothing ends it now, neither a cancel nor a worker's failure.
     fn end_job(&mut self, job: JobId, state: JobState, error: Option<String>) {
         let Some(j) = self.jobs.get_mut(&job) else {
             return;
         };
-        if j.state.is_final() {
+        if j.state.is_final() || j.writing {
             return;
         }
         j.state = state;
         j.error = error.clone();
         j.finished = Some(Instant::now());
         j.assets = AssetStore::default();
-        if j.film.has_tiles_on_disk() && !j.writing {
+        if j.film.has_tiles_on_disk() {
             // Its final tiles go with its files.
             j.film.release();
         }
         self.journal(Record::JobEnded { job, state, error });
         self.sched.cancel_job(job);
         self.drop_job_on_workers(job);
-        if !self.jobs[&job].writing {
-            self.settle(job);
-        }
+        self.settle(job);
     }
 
     /// Lets go of what a finished job no longer needs: the scheduler's record of it (its
@@ -1239,6 +1255,7 @@ impl State {
     fn drop_job_on_workers(&mut self, job: JobId) {
         for n in self.nodes.values_mut() {
             n.photon_maps.remove(&job);
+            n.assets.drop_job(job);
             if n.known_jobs.remove(&job) {
                 n.send(MasterToWorker::DropJob { job });
             }
@@ -1253,18 +1270,28 @@ impl State {
             match result {
                 Ok(w) => {
                     j.state = JobState::Done;
+                    j.error = None;
                     j.estimated_error.get_or_insert(w.estimate);
                     // Its tiles in the data dir go with its files: what is kept of the
                     // film is the copy the writing made, within the finished budget.
+                    let fits = j.film.full_bytes() <= self.finished_films_bytes;
                     match w.film {
                         Some(f) => j.film = JobFilm::kept(f),
+                        None if fits && !j.film.has_tiles_on_disk() => {
+                            j.film = JobFilm::kept(j.film.held().clone());
+                        }
                         None => j.film.release(),
                     }
                 }
                 Err(e) => {
-                    j.state = JobState::Failed;
-                    j.error = Some(format!("writing the image: {e}"));
-                    j.film.release();
+                    // Its film is whole (in memory and the data dir): writing is tried
+                    // again, and the job waits complete meanwhile (a full disk loses no
+                    // rendered job).
+                    tracing::error!(%job, "writing the image: {e}; trying again in {WRITE_RETRY:?}");
+                    j.error = Some(format!("writing the image: {e} (trying again)"));
+                    j.write_retry = Some(Instant::now() + WRITE_RETRY);
+                    j.writing = written;
+                    return;
                 }
             }
             let (state, error) = (j.state, j.error.clone());

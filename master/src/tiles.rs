@@ -115,6 +115,12 @@ impl TileFile {
         file.write_all(&crc32fast::hash(&body).to_le_bytes())
             .map_err(io)?;
         file.write_all(&body).map_err(io)?;
+        // Whole before any tile is written into it: a file cut short in its header is
+        // not a tile file.
+        file.sync_all().map_err(io)?;
+        if let Some(dir) = path.parent() {
+            crate::journal::sync_dir(dir).map_err(io)?;
+        }
         let base = (16 + body.len() as u64).div_ceil(ALIGN) * ALIGN;
         Ok(Self {
             path: path.to_owned(),
@@ -217,13 +223,13 @@ impl TileFile {
                 ),
             });
         }
+        // Never over the newest copy that reads whole (a torn newer one may go).
+        if self.newest[tile].is_none() {
+            self.read(tile)?;
+        }
         let slot = match self.newest[tile] {
             Some((_, s)) => 1 - s,
-            None => match self.read_headers(tile)? {
-                [Some(a), Some(b)] => u8::from(a.0 > b.0),
-                [Some(_), None] => 1,
-                _ => 0,
-            },
+            None => 0,
         };
         let mut payload = Vec::with_capacity(sums.len() * PixelSums::ENCODED_BYTES);
         for p in sums {

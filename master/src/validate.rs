@@ -11,7 +11,7 @@
 //! or disk.
 //!
 //! A worker is not trusted either: [`check_block`] refuses a block whose sums no honest
-//! render of its bucket could hold (more samples than its range, sums beyond what
+//! render of its bucket could hold (other than its range's samples in a pixel, sums beyond what
 //! finite samples reach, which would overflow the film). That the block is the one its
 //! lease asked for is the scheduler's check.
 
@@ -260,7 +260,7 @@ const MAX_PIXEL_TIME_NS: u64 = 1 << 44;
 const MAX_RAYS_PER_SAMPLE: u64 = 1 << 16;
 
 /// Checks that `block` could come from an honest render of its bucket: one entry per
-/// pixel of its rectangle, no more samples per pixel than its sample range, and sums
+/// pixel of its rectangle, each with its sample range's samples (good or bad), and sums
 /// within what that many finite samples reach. The message names the first bad pixel.
 pub fn check_block(block: &PixelBlock) -> Result<(), Invalid> {
     let b = &block.bucket;
@@ -287,7 +287,9 @@ pub fn check_block(block: &PixelBlock) -> Result<(), Invalid> {
                 r.y0 as usize + i / w
             )
         };
-        if p.samples as u64 + p.bad_samples as u64 > n as u64 {
+        // Every sample of the range lands in its pixel, good or bad: a film's tiles are
+        // checked against their buckets' counts when they are read back after a restart.
+        if p.samples as u64 + p.bad_samples as u64 != n as u64 {
             return Err(bad(format!(
                 "{}: {} samples and {} bad ones, its range has {n}",
                 at(),
@@ -741,6 +743,11 @@ pub(crate) mod tests {
             e.contains("pixel (3, 4): 5 samples") && e.contains("range has 4"),
             "{e}"
         );
+        // Fewer is no honest render either: every sample lands in its pixel.
+        let mut b = block();
+        b.pixels[2].samples -= 1;
+        let e = check_block(&b).unwrap_err().0;
+        assert!(e.contains("pixel (2, 4): 3 samples and 0 bad"), "{e}");
 
         let mut b = block();
         b.pixels[1].rgb[2] = i128::MAX;

@@ -27,7 +27,7 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
     let patience = shared.config.register_timeout;
     let report = match tokio::time::timeout(patience, conn.next()).await {
         Ok(Some(Ok(WorkerToMaster::Register(r)))) => r,
-        Ok(Some(Ok(other))) => return Err(format!("expected Register, got {other:?}")),
+        Ok(Some(Ok(other))) => return Err(format!("expected Register, got {}", other.name())),
         Ok(Some(Err(e))) => return Err(e.to_string()),
         Ok(None) => return Err("closed before registering".into()),
         Err(_) => return Err(format!("no Register within {patience:?} of the welcome")),
@@ -38,6 +38,7 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
     let mut stop = shared.stop.subscribe();
     // Whether assets it asked for may be waiting in its queue.
     let mut assets = false;
+    let within = shared.config.send_timeout;
     let result = loop {
         tokio::select! {
             msg = conn.next() => match msg {
@@ -71,8 +72,8 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
             },
             out = rx.recv() => match out {
                 Some(m) => {
-                    if let Err(e) = conn.send(m).await {
-                        break Err(e.to_string());
+                    if let Err(e) = send_within(&mut conn, m, within).await {
+                        break Err(e);
                     }
                 }
                 None => break Ok(()),
@@ -82,8 +83,8 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
                 let next = shared.lock().next_asset(id);
                 match next {
                     Some(m) => {
-                        if let Err(e) = conn.send(m).await {
-                            break Err(e.to_string());
+                        if let Err(e) = send_within(&mut conn, m, within).await {
+                            break Err(e);
                         }
                     }
                     None => assets = false,
@@ -95,6 +96,14 @@ pub(crate) async fn serve(shared: Arc<Shared>, mut conn: Conn, hello: Hello) -> 
     shared.lock().worker_lost(id);
     tracing::info!(worker = %id, "worker left");
     result
+}
+
+/// Sends `m`, or gives up after `within` (a peer that reads nothing).
+async fn send_within(conn: &mut Conn, m: MasterToWorker, within: Duration) -> Result<(), String> {
+    match tokio::time::timeout(within, conn.send(m)).await {
+        Ok(r) => r.map_err(|e| e.to_string()),
+        Err(_) => Err(format!("took nothing for {within:?}")),
+    }
 }
 
 /// Sums the data dir's writer may have queued before a worker's next block is taken:

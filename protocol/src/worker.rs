@@ -150,6 +150,26 @@ pub enum WorkerToMaster {
     },
 }
 
+impl WorkerToMaster {
+    /// The message's name, for logs (its fields may be large, and are the peer's).
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Register(_) => "Register",
+            Self::Heartbeat(_) => "Heartbeat",
+            Self::Request { .. } => "Request",
+            Self::AssetRequest { .. } => "AssetRequest",
+            Self::BlockDone { .. } => "BlockDone",
+            Self::Return { .. } => "Return",
+            Self::JobFailed { .. } => "JobFailed",
+            Self::Goodbye => "Goodbye",
+            Self::Progress { .. } => "Progress",
+            Self::Shrunk { .. } => "Shrunk",
+            Self::PhotonsDone { .. } => "PhotonsDone",
+            Self::JobDeclined { .. } => "JobDeclined",
+        }
+    }
+}
+
 /// A photon bucket: photon indices `start..end` of photon pass `pass`. The master's
 /// scheduler leases it as the one-row [`Bucket`] of [`PhotonBucket::as_bucket`], so
 /// that it is lost, expired, copied and reassigned like a pixel bucket (and, one row

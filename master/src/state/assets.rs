@@ -39,6 +39,18 @@ impl AssetQueue {
         Some(next)
     }
 
+    /// Forgets what was asked for `job` (it ended, or was dropped from this worker).
+    pub(crate) fn drop_job(&mut self, job: JobId) {
+        let queued = &mut self.queued;
+        self.waiting.retain(|(j, id, _)| {
+            let keep = *j != job;
+            if !keep {
+                queued.remove(id);
+            }
+            keep
+        });
+    }
+
     /// Assets waiting.
     pub(crate) fn len(&self) -> usize {
         self.waiting.len()
@@ -62,8 +74,11 @@ mod tests {
         assert_eq!(q.pop().map(|e| e.1), Some(id));
         assert!(q.pop().is_none());
         assert!(
-            q.push(JobId(1), id, bytes),
+            q.push(JobId(1), id, bytes.clone()),
             "sent, so it may be asked for again"
         );
+        q.drop_job(JobId(1));
+        assert_eq!((q.len(), Arc::strong_count(&bytes)), (0, 1), "let go of");
+        assert!(q.push(JobId(2), id, bytes));
     }
 }

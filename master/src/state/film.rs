@@ -42,6 +42,8 @@ pub(crate) struct FilmSnapshot {
     pub(crate) tiles: Vec<Option<Tile>>,
     /// Tiles in the job's tile file.
     pub(crate) on_disk: Vec<bool>,
+    /// Samples merged into each tile: what a copy read from the file must hold.
+    pub(crate) merged: Vec<u64>,
 }
 
 impl JobFilm {
@@ -93,14 +95,23 @@ impl JobFilm {
 
     /// Merges a recovered block into the tiles `into` accepts (those whose stored copy
     /// is older), without counting it (the counts come from the committed buckets).
+    /// The tiles it merges into are dirty: their copy in the tile file lacks the block,
+    /// so the next checkpoint must write them (the journal may not keep the block past it).
     pub(crate) fn merge_recovered(
         &mut self,
         block: &PixelBlock,
         into: impl Fn(usize) -> bool,
     ) -> Result<(), String> {
+        let grid = self.tiles.grid().clone();
+        let touched: Vec<usize> = grid
+            .tiles_in(block.bucket.rect)
+            .filter(|&i| into(i))
+            .collect();
         self.tiles
-            .merge_where(block, into)
-            .map_err(|e| e.to_string())
+            .merge_where(block, |i| touched.contains(&i))
+            .map_err(|e| e.to_string())?;
+        self.dirty.extend(touched);
+        Ok(())
     }
 
     /// Whether it was let go of.
@@ -211,6 +222,7 @@ impl JobFilm {
             grid: self.grid().clone(),
             tiles: (0..n).map(|i| self.tiles.tile(i).cloned()).collect(),
             on_disk: self.gone.clone(),
+            merged: self.merged.clone(),
         }
     }
 

@@ -23,21 +23,39 @@ impl State {
         data_dir: &Path,
         durability: Durability,
     ) -> Result<Self, String> {
+        Self::open_within(heartbeat, policy, data_dir, durability, u64::MAX)
+    }
+
+    /// [`State::open`], its resumed jobs started as they fit `memory_budget`
+    /// ([`State::set_memory_budget`]) and the others left waiting.
+    pub fn open_within(
+        heartbeat: Duration,
+        policy: &str,
+        data_dir: &Path,
+        durability: Durability,
+        memory_budget: u64,
+    ) -> Result<Self, String> {
         let rec = durable::recover(data_dir)?;
         let mut st = Self::new(heartbeat, policy);
         st.incarnation = rec.epoch;
         st.durability = durability;
+        st.memory_budget = memory_budget;
         let mut shadows = BTreeMap::new();
         let mut resets = Vec::new();
+        // The newest journal position a checkpoint or tile copy holds: the journal's next
+        // record is numbered past it.
+        let mut max_seq = rec.max_covered;
         for rj in rec.jobs {
             let id = rj.meta.job;
             st.last_job = st.last_job.max(id.0);
-            resets.extend(st.restore(rj, data_dir, &mut shadows));
+            resets.extend(st.restore(rj, data_dir, &mut shadows, &mut max_seq));
         }
+        let mut journal = rec.journal;
+        journal.advance_to(max_seq + 1);
         let synced = durable::Synced::default();
         let writer = durable::spawn_writer(
             data_dir.to_owned(),
-            rec.journal,
+            journal,
             shadows,
             rec.job_records,
             durability,
@@ -55,6 +73,7 @@ impl State {
             let finals = st.jobs[&id].film.held_finals();
             st.keep_tiles(id, &finals);
         }
+        st.start_waiting();
         let live = st.jobs.values().filter(|j| !j.state.is_final()).count();
         if !st.jobs.is_empty() {
             tracing::info!(
@@ -76,6 +95,7 @@ impl State {
         rj: RecoveredJob,
         data_dir: &Path,
         shadows: &mut BTreeMap<JobId, durable::Shadow>,
+        max_seq: &mut u64,
     ) -> Vec<Record> {
         let id = rj.meta.job;
         let m = &rj.meta;
@@ -190,7 +210,7 @@ impl State {
             };
             return std::iter::once(reset).chain(planned).collect();
         }
-        let film = match restore_film(m, &sub, &rj.shadow, rj.film, &remaining) {
+        let film = match restore_film(m, &sub, &rj.shadow, rj.film, &remaining, max_seq) {
             Ok(f) => f,
             Err(e) => {
                 // Its merged samples are lost: resubmitting is the only honest way on.
@@ -264,11 +284,11 @@ impl State {
         let pass = (j.adaptive.as_ref().map(|p| p.pass())).or(j.photons.as_ref().map(|p| p.pass));
         tracing::info!(job = %id, committed, remaining = remaining.len(),
             in_flight = j.recovery.in_flight, pass, "job resumed");
-        self.reserved.insert(id, j.film.full_bytes());
         self.jobs.insert(id, j);
         shadows.insert(id, rj.shadow);
-        let now = self.now();
-        self.sched.add_job(id, priority, remaining, now);
+        // It starts again as any job does, when it fits the memory budget.
+        self.unscheduled.insert(id, remaining);
+        self.waiting.push(id);
         Vec::new()
     }
 }
@@ -284,14 +304,16 @@ fn samples_in(grid: &rayfarm_core::TileGrid, tile: usize, b: &Bucket) -> u64 {
 /// A resumed job's film: its tile file's copies, the blocks journalled after them merged
 /// on top, every tile's samples counted from the committed buckets. A tile that is
 /// final and whose copy holds all its blocks stays in the file (read once, to check
-/// it); the others are held. Fails when a tile's committed samples are in no readable
-/// copy (the journal no longer has them).
+/// it); the others are held, and those the journal added to are dirty. Fails when a
+/// tile's copy and the journal do not add up to its committed samples (a damaged file,
+/// or a journal that no longer has them). Raises `max_seq` to the newest copy's seq.
 fn restore_film(
     meta: &crate::journal::JobMeta,
     sub: &rayfarm_protocol::Submission,
     shadow: &durable::Shadow,
     recovered: durable::RecoveredFilm,
     remaining: &[Bucket],
+    max_seq: &mut u64,
 ) -> Result<JobFilm, String> {
     let adaptive = sub.target_error.is_some();
     let staged_photons = meta.adaptive && !adaptive;
@@ -325,32 +347,39 @@ fn restore_film(
             .iter()
             .map(|c| samples_in(&grid, i, &c.bucket))
             .sum();
-        let journalled: u64 = blocks
-            .iter()
-            .map(|(_, b)| samples_in(&grid, i, &b.bucket))
-            .sum();
         let stored = match file.as_mut() {
             Some(f) => f.read(i).map_err(|e| e.to_string())?,
             None => None,
         };
-        if stored.is_none() && total > journalled {
+        let seq = stored.as_ref().map_or(0, |t| t.seq);
+        // Its copy holds every block up to its seq, the journal the rest: together,
+        // exactly the committed buckets' samples (each pixel counts them, good or bad).
+        let in_copy: u64 = stored.as_ref().map_or(0, |t| {
+            t.sums
+                .iter()
+                .map(|p| p.samples as u64 + p.bad_samples as u64)
+                .sum()
+        });
+        let later: u64 = blocks
+            .iter()
+            .filter(|(s, _)| *s > seq)
+            .map(|(_, b)| samples_in(&grid, i, &b.bucket))
+            .sum();
+        if in_copy + later != total {
             return Err(format!(
-                "its film's tile {:?} holds committed samples that neither its tile file nor \
-                 the journal has",
+                "its film's tile {:?} holds {in_copy} samples in its tile file and {later} more \
+                 in the journal, where its committed buckets have {total}",
                 grid.rect(i)
             ));
         }
-        let seq = stored.as_ref().map(|t| t.seq);
-        let later = blocks
-            .iter()
-            .any(|(s, b)| Some(*s) > seq && samples_in(&grid, i, &b.bucket) > 0);
-        gone[i] = stored.is_some() && !later && film.final_at(i, total);
+        *max_seq = (*max_seq).max(seq);
+        gone[i] = stored.is_some() && later == 0 && film.final_at(i, total);
         let tile = match stored {
             Some(t) if !gone[i] => Some(std::sync::Arc::new(t.sums)),
             _ => None,
         };
         film.restore(i, tile, total, gone[i]);
-        stored_seq[i] = seq.unwrap_or(0);
+        stored_seq[i] = seq;
     }
     for (seq, block) in &blocks {
         film.merge_recovered(block, |i| stored_seq[i] < *seq && !gone[i])?;
@@ -656,6 +685,111 @@ mod tests {
         let j = &st.jobs[&job];
         assert!(j.photons.is_some(), "restarted pass-parallel");
         assert_eq!(j.photons.as_ref().unwrap().pass, 0);
+    }
+
+    #[test]
+    fn two_crashes_with_a_compaction_and_checkpoints_between_lose_no_sample() {
+        // Buckets of sample ranges: a tile is final only once its every range is merged,
+        // so tiles stay in memory across the restarts, merged into from the journal.
+        // Fails without recovered merges marked dirty, or with the journal numbering
+        // from its last record after a compaction.
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../scenes/cornell-box.pbrt");
+        let sub = crate::submission::load(
+            Path::new(path),
+            Some(4),
+            Some((32, 16)),
+            Split::Samples,
+            8,
+            0,
+        )
+        .unwrap();
+        let assets = crate::validate::validate(&sub, &Default::default()).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let cfg = Durability {
+            checkpoint_every: 2,
+            compact_bytes: 6 << 10,
+        };
+        // The unbroken run's film.
+        let mut st = State::new(HB, "fcfs");
+        let whole = st.submit(sub.clone(), assets.clone());
+        let (w, mut rx) = worker(&mut st, 4);
+        drive(&mut st, (whole, w, 1), &mut rx, usize::MAX);
+        let want = film_of(&st, None, whole);
+
+        // Three blocks, the third after a checkpoint: it is in the journal only when the
+        // master dies.
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let job = st.submit(sub, assets);
+        let (w, mut rx) = worker(&mut st, 4);
+        assert_eq!(drive(&mut st, (job, w, 1), &mut rx, 3).len(), 3);
+        st.flush();
+        drop((st, rx));
+        // The restart merges it from the journal; a compaction drops it from there (its
+        // tiles must be checkpointed first), and the master dies before it writes more.
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        st.flush();
+        st.tick();
+        st.flush();
+        let (_, replay) = crate::journal::Journal::open(dir.path().join("journal")).unwrap();
+        assert!(
+            !replay
+                .records
+                .iter()
+                .any(|(_, r)| matches!(r, Record::BlockCommitted { .. })),
+            "not compacted"
+        );
+        drop(st);
+        // Two more blocks under the next incarnation (numbered past the checkpoints,
+        // though the compacted journal ends in an old record), a compaction, a crash.
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let (w, mut rx) = worker(&mut st, 4);
+        assert_eq!(drive(&mut st, (job, w, 3), &mut rx, 2).len(), 2);
+        st.flush();
+        st.tick();
+        st.flush();
+        drop((st, rx));
+        // The rest, and the image is the unbroken run's.
+        let mut st = State::open(HB, "fcfs", dir.path(), cfg).unwrap();
+        let j = &st.jobs[&job];
+        assert!(!j.state.is_final(), "{:?}: {:?}", j.state, j.error);
+        assert_eq!(j.recovery.blocks_recovered, 5);
+        let (w, mut rx) = worker(&mut st, 4);
+        drive(&mut st, (job, w, 4), &mut rx, usize::MAX);
+        assert!(st.to_write.contains(&job), "unfinished");
+        assert_eq!(film_of(&st, Some(dir.path()), job), want);
+    }
+
+    #[test]
+    fn a_complete_job_is_not_cancelled_and_a_failed_image_write_is_tried_again() {
+        let (sub, assets) = submission();
+        let mut st = State::new(HB, "fcfs");
+        let job = st.submit(sub, assets);
+        let (w, mut rx) = worker(&mut st, 4);
+        render_all(&mut st, job, w, &mut rx);
+        st.to_write.clear();
+        // Every bucket is merged: a cancel (or a worker's failure) ends it no more.
+        st.cancel(job);
+        assert!(st.jobs[&job].writing && !st.jobs[&job].state.is_final());
+        // The disk is full: the job waits, complete, with why, and is written again.
+        st.images_written(job, Err("1.exr: No space left on device".into()));
+        let j = &st.jobs[&job];
+        assert!(
+            j.writing && !j.state.is_final() && !j.film_released(),
+            "{j:?}"
+        );
+        assert!(
+            j.error.as_deref().unwrap().contains("No space left"),
+            "{j:?}"
+        );
+        st.tick();
+        assert!(st.to_write.is_empty(), "tried again at once");
+        st.jobs.get_mut(&job).unwrap().write_retry = Some(Instant::now());
+        st.tick();
+        assert_eq!(st.to_write, vec![job]);
+        let w = written(&st, None, job);
+        st.images_written(job, Ok(w));
+        let j = &st.jobs[&job];
+        assert_eq!((j.state, j.error.as_deref()), (JobState::Done, None));
     }
 
     #[test]

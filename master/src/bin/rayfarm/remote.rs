@@ -620,8 +620,10 @@ mod tests {
             rayfarm_protocol::text::is_safe(&table.replace('\n', "")),
             "{table:?}"
         );
-        assert_eq!(table.lines().count(), 2 + 1 + 2, "{table}");
-        let nodes: Vec<&str> = table.lines().skip(3).collect();
+        // The refusal and a blank line, then the jobs' table, a blank line, the nodes'.
+        assert_eq!(table.lines().count(), 2 + 2 + 1 + 2, "{table}");
+        assert!(table.starts_with("THE MASTER ACCEPTS NO JOB: it cannot write: \\u{1b}[2J\n"));
+        let nodes: Vec<&str> = table.lines().skip(5).collect();
         assert!(nodes[1].contains("w\\u{1b}[2J\\nINF…"), "{table}");
         assert!(nodes[1].trim_end().ends_with("lost"), "{table}");
         assert!(table.contains("job\\u{9b}31m"), "{table}");
