@@ -398,6 +398,22 @@ impl WriterThread {
         u.extend(tiles.into_iter().map(|(i, t)| (job, i, t)));
     }
 
+    /// [`WriterThread::give_back`] of the final tiles of steps not taken (a checkpoint's
+    /// are copies: their films still hold them).
+    fn give_back_steps(&self, steps: impl Iterator<Item = Step>) {
+        for s in steps {
+            if let Step::Tiles {
+                job,
+                tiles,
+                checkpoint: false,
+                ..
+            } = s
+            {
+                self.give_back(job, tiles);
+            }
+        }
+    }
+
     /// After a failure: nothing is written, nothing acknowledged (workers keep their
     /// blocks for the next master), submitters hear why, flushes return.
     fn refuse(&self, batch: Vec<Entry>) {
@@ -440,17 +456,7 @@ impl WriterThread {
                         // the rest, are refused as after any failure.
                         let e = e.to_string();
                         *self.health.failed.lock().expect("writer health") = Some(e.clone());
-                        for (_, step) in steps {
-                            if let Step::Tiles {
-                                job,
-                                tiles,
-                                checkpoint: false,
-                                ..
-                            } = step
-                            {
-                                self.give_back(job, tiles);
-                            }
-                        }
+                        self.give_back_steps(steps.into_iter().map(|(_, s)| s));
                         let unwritten = Err(e.clone());
                         for a in after {
                             match a {
@@ -543,17 +549,7 @@ impl WriterThread {
             let result = result.and_then(|()| self.take_step(&step));
             if let Err(e) = result {
                 // This step's tiles and the later ones' are not on disk.
-                for (_, s) in std::iter::once((upto, step)).chain(steps) {
-                    if let Step::Tiles {
-                        job,
-                        tiles,
-                        checkpoint: false,
-                        ..
-                    } = s
-                    {
-                        self.give_back(job, tiles);
-                    }
-                }
+                self.give_back_steps(std::iter::once(step).chain(steps.map(|(_, s)| s)));
                 return Err(e);
             }
         }

@@ -201,21 +201,32 @@ impl FilmRows for SnapshotRows {
     }
 }
 
-/// The whole film of `snap` (tests, `Master::film`); blocking.
-pub(crate) fn read_film(snap: FilmSnapshot, data_dir: &Path, job: JobId) -> std::io::Result<Film> {
+/// Reads `snap`'s film top to bottom, a band of rows at a time, into `each`; blocking.
+fn read_bands(
+    snap: FilmSnapshot,
+    data_dir: &Path,
+    job: JobId,
+    mut each: impl FnMut(&[PixelSums]),
+) -> std::io::Result<(u32, u32)> {
     let mut rows = SnapshotRows::new(snap, data_dir, job);
     let (w, h) = (rows.width(), rows.height());
-    let mut pixels = Vec::with_capacity(w as usize * h as usize);
     let mut band = Vec::new();
     for y0 in (0..h).step_by(image::MAX_BAND_ROWS as usize) {
         rows.read_rows(y0, (y0 + image::MAX_BAND_ROWS).min(h), &mut band)?;
-        pixels.extend_from_slice(&band);
+        each(&band);
     }
+    Ok((w, h))
+}
+
+/// The whole film of `snap` (tests, `Master::film`); blocking.
+pub(crate) fn read_film(snap: FilmSnapshot, data_dir: &Path, job: JobId) -> std::io::Result<Film> {
+    let mut pixels = Vec::new();
+    let (w, h) = read_bands(snap, data_dir, job, |band| pixels.extend_from_slice(band))?;
     let mut f = Film::new(w, h);
-    f.merge(&rayfarm_core::PixelBlock {
-        bucket: rayfarm_core::Bucket {
-            rect: rayfarm_core::Rect::full(w, h),
-            samples: rayfarm_core::SampleRange::all(1),
+    f.merge(&PixelBlock {
+        bucket: Bucket {
+            rect: Rect::full(w, h),
+            samples: SampleRange::all(1),
         },
         pixels,
     })
@@ -230,14 +241,10 @@ pub(crate) fn time_map(
     data_dir: &Path,
     job: JobId,
 ) -> std::io::Result<Vec<f32>> {
-    let mut rows = SnapshotRows::new(snap, data_dir, job);
-    let (w, h) = (rows.width(), rows.height());
-    let mut out = Vec::with_capacity(w as usize * h as usize);
-    let mut band = Vec::new();
-    for y0 in (0..h).step_by(image::MAX_BAND_ROWS as usize) {
-        rows.read_rows(y0, (y0 + image::MAX_BAND_ROWS).min(h), &mut band)?;
-        out.extend(band.iter().map(|p| (p.time_ns as f64 * 1e-9) as f32));
-    }
+    let mut out = Vec::new();
+    read_bands(snap, data_dir, job, |band| {
+        out.extend(band.iter().map(|p| (p.time_ns as f64 * 1e-9) as f32))
+    })?;
     Ok(out)
 }
 

@@ -31,26 +31,8 @@ const SLOT_HEADER: u64 = 4 + 4 + 8 + 4 + 4;
 /// Where the first slot starts: a page past the header, at least.
 const ALIGN: u64 = 4096;
 
-/// What went wrong with a tile file.
-#[derive(Debug, thiserror::Error)]
-pub enum TileError {
-    /// Reading or writing failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// The file is not a tile file, or its header is damaged.
-    #[error("{path}: {why}")]
-    Corrupt {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        why: String,
-    },
-}
+/// What went wrong with a tile file: as with the other per-job files.
+pub use crate::checkpoint::FileError as TileError;
 
 /// A tile as read back: its sums and the journal position they cover.
 #[derive(Clone, Debug, PartialEq)]
