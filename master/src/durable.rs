@@ -98,6 +98,18 @@ impl Synced {
     }
 }
 
+/// Tiles of a job's film (on `grid`) to write into its tile file as of the records sent
+/// before them; with `checkpoint`, then its committed and leased buckets too (the state
+/// sends every tile merged into since the last checkpoint). Final tiles (not a
+/// checkpoint's) were let go of by their film: the writer gives back those it could not
+/// write ([`Writer::take_unwritten_tiles`]).
+pub(crate) struct TileWrite {
+    pub(crate) job: JobId,
+    pub(crate) grid: Arc<TileGrid>,
+    pub(crate) tiles: Vec<(usize, Tile)>,
+    pub(crate) checkpoint: bool,
+}
+
 /// What the state asks of the writer, in event order.
 pub(crate) enum Entry {
     /// A job was queued: write its bundle, then its record; then wake `done` with
@@ -109,15 +121,8 @@ pub(crate) enum Entry {
     },
     /// Journal this.
     Record(Record),
-    /// Write these tiles of a job's film (on `grid`) as of the records sent before, into
-    /// its tile file; with `checkpoint`, then its committed and leased buckets too (the
-    /// state sends every tile merged into since the last checkpoint).
-    Tiles {
-        job: JobId,
-        grid: Arc<TileGrid>,
-        tiles: Vec<(usize, Tile)>,
-        checkpoint: bool,
-    },
+    /// Write these tiles of a job's film as of the records sent before ([`TileWrite`]).
+    Tiles(TileWrite),
     /// Every live job was just checkpointed: rewrite the journal down to its job records.
     Compact,
     /// Once everything before is on disk, tell the worker its block is settled.
@@ -134,7 +139,7 @@ impl Entry {
     /// Bytes of sums it carries (tiles, blocks), for the writer's backlog.
     fn sums_bytes(&self) -> u64 {
         let px = match self {
-            Entry::Tiles { tiles, .. } => tiles.iter().map(|(_, t)| t.len()).sum(),
+            Entry::Tiles(w) => w.tiles.iter().map(|(_, t)| t.len()).sum(),
             Entry::Record(Record::BlockCommitted { block, .. }) => block.pixels.len(),
             _ => 0,
         };
@@ -359,12 +364,7 @@ enum After {
 /// What the writer does with a batch's entries, in order, once the records before them
 /// are on disk.
 enum Step {
-    Tiles {
-        job: JobId,
-        grid: Arc<TileGrid>,
-        tiles: Vec<(usize, Tile)>,
-        checkpoint: bool,
-    },
+    Tiles(TileWrite),
     Compact,
 }
 
@@ -402,14 +402,10 @@ impl WriterThread {
     /// are copies: their films still hold them).
     fn give_back_steps(&self, steps: impl Iterator<Item = Step>) {
         for s in steps {
-            if let Step::Tiles {
-                job,
-                tiles,
-                checkpoint: false,
-                ..
-            } = s
+            if let Step::Tiles(w) = s
+                && !w.checkpoint
             {
-                self.give_back(job, tiles);
+                self.give_back(w.job, w.tiles);
             }
         }
     }
@@ -420,12 +416,7 @@ impl WriterThread {
         let why = self.failed().unwrap_or_default();
         for e in batch {
             match e {
-                Entry::Tiles {
-                    job,
-                    tiles,
-                    checkpoint: false,
-                    ..
-                } => self.give_back(job, tiles),
+                Entry::Tiles(w) if !w.checkpoint => self.give_back(w.job, w.tiles),
                 Entry::Submitted {
                     done: Some(done), ..
                 } => {
@@ -482,20 +473,7 @@ impl WriterThread {
                     }
                 }
                 Entry::Record(r) => records.push(r),
-                Entry::Tiles {
-                    job,
-                    grid,
-                    tiles,
-                    checkpoint,
-                } => steps.push((
-                    records.len(),
-                    Step::Tiles {
-                        job,
-                        grid,
-                        tiles,
-                        checkpoint,
-                    },
-                )),
+                Entry::Tiles(w) => steps.push((records.len(), Step::Tiles(w))),
                 Entry::Compact => steps.push((records.len(), Step::Compact)),
                 Entry::Ack { to, epoch, lease } => after.push(After::Ack(to, epoch, lease)),
                 Entry::Flush(tx) => after.push(After::Flush(tx)),
@@ -582,12 +560,12 @@ impl WriterThread {
         self.journal.sync().map_err(|e| e.to_string())?;
         let seq = self.journal.next_seq().saturating_sub(1);
         match step {
-            Step::Tiles {
+            Step::Tiles(TileWrite {
                 job,
                 grid,
                 tiles,
                 checkpoint,
-            } => {
+            }) => {
                 let (job, checkpoint) = (*job, *checkpoint);
                 // An ended job's tiles are not kept.
                 let Some(shadow) = self.shadows.get(&job) else {

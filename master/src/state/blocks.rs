@@ -8,7 +8,7 @@ use rayfarm_core::PixelBlock;
 use rayfarm_protocol::{JobId, LeaseId, WorkerId};
 
 use super::{Reply, State};
-use crate::durable::Entry;
+use crate::durable::{Entry, TileWrite};
 use crate::journal::Record;
 use crate::scheduler::{BucketState, Verdict};
 
@@ -216,12 +216,12 @@ impl State {
             .filter_map(|&i| Some((i, j.film.take_final(i)?)))
             .collect();
         if !tiles.is_empty() {
-            writer.send(Entry::Tiles {
+            writer.send(Entry::Tiles(TileWrite {
                 job,
                 grid: grid.clone(),
                 tiles,
                 checkpoint: false,
-            });
+            }));
         }
         if j.film.merges_since_copy() >= self.durability.checkpoint_every.max(1)
             || j.film.dirty_bytes() >= CHECKPOINT_BYTES
@@ -248,12 +248,12 @@ impl State {
         let (Some(writer), Some(j)) = (&self.writer, self.jobs.get_mut(&job)) else {
             return;
         };
-        writer.send(Entry::Tiles {
+        writer.send(Entry::Tiles(TileWrite {
             job,
             grid: j.film.grid().clone(),
             tiles: j.film.take_dirty(),
             checkpoint: true,
-        });
+        }));
     }
 }
 
