@@ -517,6 +517,7 @@ pub fn local_scene(sub: &Submission) -> rayfarm_core::Scene {
 #[derive(Clone, Default)]
 pub struct Gate {
     open: Arc<std::sync::atomic::AtomicBool>,
+    held: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 impl Gate {
@@ -524,18 +525,28 @@ impl Gate {
     pub fn open(&self) {
         self.open.store(true, std::sync::atomic::Ordering::SeqCst);
     }
+
+    /// How many buckets a render thread holds at the gate now (a bucket a worker
+    /// was assigned may still sit in its queue: only these are rendering).
+    pub fn held(&self) -> usize {
+        self.held.load(std::sync::atomic::Ordering::SeqCst)
+    }
 }
 
 struct GatedScene {
     inner: Arc<dyn rayfarm_worker::BuiltScene>,
     open: Arc<std::sync::atomic::AtomicBool>,
+    held: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 impl rayfarm_worker::BuiltScene for GatedScene {
     fn render(&self, bucket: &rayfarm_core::Bucket) -> rayfarm_core::PixelBlock {
-        while !self.open.load(std::sync::atomic::Ordering::SeqCst) {
+        use std::sync::atomic::Ordering::SeqCst;
+        self.held.fetch_add(1, SeqCst);
+        while !self.open.load(SeqCst) {
             std::thread::sleep(Duration::from_millis(1));
         }
+        self.held.fetch_sub(1, SeqCst);
         self.inner.render(bucket)
     }
 }
@@ -549,6 +560,7 @@ impl Renderer for Gate {
         Ok(Arc::new(GatedScene {
             inner: rayfarm_worker::FakeRenderer::default().build(description, assets)?,
             open: self.open.clone(),
+            held: self.held.clone(),
         }))
     }
 }

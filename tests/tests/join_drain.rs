@@ -49,12 +49,15 @@ async fn a_draining_worker_hands_back_its_buckets_and_exits_cleanly() {
         Arc::new(gate.clone()),
         &cache.path().join("l"),
     );
-    m.wait_job(job, "assigned twice", |_| {
-        m.master
-            .status()
-            .nodes
-            .first()
-            .is_some_and(|n| n.leases == 2)
+    // Both leased, and one on the render thread: a loaded host may not have started
+    // the first when the master counts two leases, and a drain hands back both.
+    m.wait_job(job, "assigned twice, one rendering", |_| {
+        gate.held() == 1
+            && m.master
+                .status()
+                .nodes
+                .first()
+                .is_some_and(|n| n.leases == 2)
     })
     .await;
     let drained = tokio::spawn(leaver.drain());
