@@ -181,6 +181,11 @@ def stage(top, cache, work):
     return os.path.join(dst_root, os.path.basename(top)), stood, missing
 
 
+def is_text(name):
+    """Whether a stand-in replaced pbrt text (an include), not an asset."""
+    return name.lower().endswith((".pbrt", ".pbrt.gz"))
+
+
 def refusal_kind(message):
     """The refusal without its location, quoted names and numbers: what the histogram counts."""
     m = re.sub(r"^\S+?:\d+:\d+:\s*", "", message)
@@ -242,7 +247,10 @@ def main():
 def render(rows, uncached, mismatched, listed, verbose):
     tops = sum(1 for _, _, role in listed if role == "top")
     accepted = sum(r["accepted"] for r in rows)
-    lines = [f"{accepted} of {len(rows)} cached top-level files accepted ({tops} listed, {len(uncached)} not cached)",
+    whole = [r for r in rows if not any(is_text(n) for n in r["stand_ins"])]
+    lines = [f"{accepted} of {len(rows)} cached top-level files accepted ({tops} listed, {len(uncached)} not cached); "
+             f"of the {len(whole)} whose every included .pbrt file is cached, {sum(r['accepted'] for r in whole)} accepted "
+             f"(the others were parsed with empty stand-ins for the includes the cache lacks)",
              "", "| file | result | first refusal | stand-ins | warnings |", "|---|---|---|---|---|"]
     for r in rows:
         stand = ", ".join(r["stand_ins"][:4]) + (f" … ({len(r['stand_ins'])})" if len(r["stand_ins"]) > 4 else "")
@@ -250,7 +258,10 @@ def render(rows, uncached, mismatched, listed, verbose):
             stand += ("; " if stand else "") + "missing: " + ", ".join(r["missing"])
         lines.append(f"| {r['file']} | {'accepted' if r['accepted'] else 'refused'} | "
                      f"{r.get('refusal', '').replace('|', '/')} | {stand} | {len(r['warnings'])} |")
-    hist = collections.Counter(refusal_kind(r["refusal"]) for r in rows if not r["accepted"])
+    hist = collections.Counter(
+        refusal_kind(r["refusal"]) + (" (an include stood in)" if "not defined" in r["refusal"]
+                                      and any(is_text(n) for n in r["stand_ins"]) else "")
+        for r in rows if not r["accepted"])
     lines += ["", "First refusals:", "", "| count | refusal |", "|---:|---|"]
     lines += [f"| {n} | {k.replace('|', '/')} |" for k, n in hist.most_common()]
     if verbose:
