@@ -230,7 +230,8 @@ def main():
                *args.rayfarm_arg]
         rc, so, se, wall, _ = pu.run(cmd, log, args.timeout, cwd=os.path.dirname(staged))
         row = {"file": path, "accepted": rc == 0, "stand_ins": stood, "missing": missing,
-               "warnings": pu.rayfarm_warnings(se), "seconds": round(wall, 2)}
+               "warnings": [w for w in pu.rayfarm_warnings(se) if "--resolution" not in w],  # our 4x4, not the file's
+               "seconds": round(wall, 2)}
         if rc != 0:
             row["refusal"] = pu.rayfarm_error(rc, so, se).replace(work + "/", "")
         rows.append(row)

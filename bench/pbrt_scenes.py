@@ -19,8 +19,9 @@ Run from the project root (release binary: `cargo build --release -p rayfarm-mas
   (d) prints one Markdown table: accepted or refused, warnings, mean bias per channel against pbrt-v4
       and against Tungsten's image box-filtered to the size (and pbrt-v4's own against Tungsten), the
       share of an 8×8 grid of cells whose mean (over the cell's pixels and R, G, B) is within 5% of
-      pbrt-v4's, and both renderers' render seconds and M samples/s at equal spp and threads; then each
-      scene's refusal and first warnings in full.
+      pbrt-v4's, and both renderers' render seconds and M samples/s at equal spp and threads, with the
+      ratio of the two processes' CPU seconds beside (the figure that survives a loaded host); then each
+      scene's refusal and first warnings in full (rayfarm's warning about the copy's savefp16 left out).
 Results: target/bench/pbrt_scenes/results.{md,jsonl}; every command with its output in commands.log.
 Figures only; nothing asserts.
 """
@@ -165,12 +166,14 @@ def rayfarm_render(args, path, label, extra, log):
            *args.rayfarm_arg, *extra]
     rc, out, err, wall, cpu = pu.run(cmd, log, args.timeout, cwd=d)
     render_s, parse_s, build_s = pu.rayfarm_timing(out)
+    # The copy's "savefp16" is there for pbrt-v4; rayfarm's warning about it is not the scene's.
+    warnings = [w.replace(d + "/", "") for w in pu.rayfarm_warnings(err) if "savefp16" not in w]
     r = {"wall_s": wall, "cpu_s": cpu, "render_s": render_s, "parse_s": parse_s, "build_s": build_s,
-         "warnings": pu.rayfarm_warnings(err)}
+         "warnings": warnings}
     if rc == 0 and os.path.exists(exr):
         r["exr"] = exr
     else:
-        r["error"] = pu.rayfarm_error(rc, out, err)
+        r["error"] = pu.rayfarm_error(rc, out, err).replace(d + "/", "")
     return r
 
 
@@ -251,7 +254,7 @@ def main():
 
 def render_table(rows, args, load0):
     head = ("| scene | mode | rayfarm | warn | vs pbrt-v4 % R G B | vs Tungsten % R G B | pbrt-v4 vs Tungsten % | "
-            "cells ≤5% | rayfarm s (cpu) | pbrt-v4 s (cpu) | rayfarm Msps | pbrt-v4 Msps | speed ratio |")
+            "cells ≤5% | rayfarm s (cpu) | pbrt-v4 s (cpu) | rayfarm Msps | pbrt-v4 Msps | speed ratio | cpu ratio |")
     lines = [f"{len(rows)} rows, {args.spp} spp, {args.threads} threads, size ÷ {args.divisor:g}; load "
              f"{load0[0]:.1f} at start, {os.getloadavg()[0]:.1f} at end", "", head,
              "|" + "---|" * (head.count("|") - 1)]
@@ -261,6 +264,7 @@ def render_table(rows, args, load0):
         ok = "exr" in rf
         accepted += ok
         ratio = r["rf_msps"] / r["pbrt_msps"] if r["rf_msps"] and r["pbrt_msps"] else None
+        cpu_ratio = pb["cpu_s"] / rf["cpu_s"] if ok and "exr" in pb and rf["cpu_s"] > 0 else None
         pb_s = f"{fmt(pb.get('render_s'), '.2f')} ({pb['cpu_s']:.1f})" + (" cached" if pb.get("cached") else "")
         if "error" in pb:
             pb_s = "refused"
@@ -268,7 +272,7 @@ def render_table(rows, args, load0):
             f"| {r['scene']} {r['size']} | {r['mode']} | {'accepted' if ok else 'refused'} | {len(rf['warnings'])} | "
             f"{fmt_bias(r.get('vs_pbrt'))} | {fmt_bias(r.get('vs_tungsten'))} | {fmt_bias(r['pbrt_vs_tungsten'])} | "
             f"{fmt(r.get('cells_within'), '.0%')} | {fmt(rf['render_s'], '.2f')} ({rf['cpu_s']:.1f}) | {pb_s} | "
-            f"{fmt(r['rf_msps'], '.3f')} | {fmt(r['pbrt_msps'], '.3f')} | {fmt(ratio, '.2f')} |")
+            f"{fmt(r['rf_msps'], '.3f')} | {fmt(r['pbrt_msps'], '.3f')} | {fmt(ratio, '.2f')} | {fmt(cpu_ratio, '.2f')} |")
     lines += ["", f"accepted: {accepted} of {len(rows)}", ""]
     for r in rows:
         rf, pb = r["rayfarm"], r["pbrt"]
