@@ -163,8 +163,10 @@ def read_exr(path):
         ch = f.channels()
 
         def pick(c):
+            if c in ch:  # the image itself before any layer (rayfarm also writes variance.R, …)
+                return ch[c].pixels
             for n in ch:
-                if n == c or n.endswith("." + c):
+                if n.endswith("." + c) and not n.startswith("variance."):
                     return ch[n].pixels
             raise KeyError(f"{path}: no channel {c} in {list(ch)}")
 
