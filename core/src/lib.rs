@@ -10,6 +10,8 @@
 //! - [`render`]: [`render_bucket`], the pure function from (scene, bucket) to a block.
 //! - [`sampler`], [`filter`], [`camera`], [`bsdf`], [`material`], [`texture`], [`light`], [`integrator`]: the
 //!   pieces of a path sample, each a pure function of its inputs.
+//! - [`spectrum`]: spectral rendering's pieces as pbrt-v4 has them: wavelengths, CIE data, colour
+//!   spaces, RGB → spectrum, named spectra, the sensor.
 //! - [`photon`]: photon mapping (`sppm` as progressive photon mapping, `photonmap` as
 //!   Jensen's final gather): photons, their maps, the camera-side estimators.
 //! - [`image`]: EXR (RGBA + variance, spp, time layers) and PNG preview output, EXR input.
@@ -44,6 +46,7 @@ pub mod reference;
 pub mod render;
 pub mod sampler;
 pub mod scene;
+pub mod spectrum;
 pub mod texture;
 
 pub use description::{AssetId, AssetStore, MeshData, SceneDescription};
