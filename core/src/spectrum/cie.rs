@@ -19,7 +19,7 @@ pub const N_CIE: usize = 471;
 fn nearest(lambda: f32) -> Option<usize> {
     // floor(x + ½) without a libm call: x + ½ ≥ 0 here, where truncation is floor.
     let x = lambda - LAMBDA_MIN + 0.5;
-    (x >= 0.0 && x < N_CIE as f32).then(|| x as usize)
+    (x >= 0.0 && x < N_CIE as f32).then_some(x as usize)
 }
 
 /// x̄, ȳ, z̄ at `lambda` (nearest 1 nm sample; 0 outside the tables).
@@ -85,7 +85,10 @@ impl DenseSpectrum {
 
     /// Largest sample.
     pub fn max_value(&self) -> f32 {
-        self.values.iter().copied().fold(f32::NEG_INFINITY, f32::max)
+        self.values
+            .iter()
+            .copied()
+            .fold(f32::NEG_INFINITY, f32::max)
     }
 }
 
@@ -105,7 +108,9 @@ pub fn spectrum_xyz(s: impl Fn(usize) -> f64) -> [f64; 3] {
 /// Σ ȳ · s at 1 nm, unnormalised: pbrt-v4's `SpectrumToPhotometric`, which its lights divide
 /// their emission by (so that the film, which does not divide by ∫ȳ, sees Y = scale).
 pub fn photometric(s: impl Fn(f32) -> f32) -> f32 {
-    (0..N_CIE).map(|i| CIE_Y[i] as f64 * s(LAMBDA_MIN + i as f32) as f64).sum::<f64>() as f32
+    (0..N_CIE)
+        .map(|i| CIE_Y[i] as f64 * s(LAMBDA_MIN + i as f32) as f64)
+        .sum::<f64>() as f32
 }
 
 /// Linear interpolation in a 5 nm table over 360..=830 nm (clamped at the ends).

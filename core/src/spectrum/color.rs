@@ -62,8 +62,12 @@ impl ColorSpaceId {
 
     /// The colour space (built once per process).
     pub fn get(self) -> &'static ColorSpace {
-        static SPACES: [OnceLock<ColorSpace>; 4] =
-            [OnceLock::new(), OnceLock::new(), OnceLock::new(), OnceLock::new()];
+        static SPACES: [OnceLock<ColorSpace>; 4] = [
+            OnceLock::new(),
+            OnceLock::new(),
+            OnceLock::new(),
+            OnceLock::new(),
+        ];
         SPACES[self as usize].get_or_init(|| ColorSpace::new(self))
     }
 }

@@ -42,6 +42,8 @@
 //! normalised to Y = 1; the sensor does not divide by ∫ȳ (lights do).
 
 pub mod cie;
+#[rustfmt::skip]
+#[allow(clippy::excessive_precision)]
 mod cie_tables;
 pub mod color;
 mod metals;

@@ -111,13 +111,18 @@ impl Fitter {
         let mut t = Vec::with_capacity(N_CIE);
         let mut w = Vec::with_capacity(N_CIE);
         let illum = cs.illuminant.values();
-        for i in 0..N_CIE {
+        for (i, &v) in illum.iter().enumerate() {
             t.push(i as f64 / (N_CIE - 1) as f64);
             let c = cmf_at(i);
-            let k = illum[i] as f64 / CIE_Y_INTEGRAL as f64;
+            let k = v as f64 / CIE_Y_INTEGRAL as f64;
             w.push(DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64) * k);
         }
-        Self { t, w, white: DVec3::from(cs.white_xyz), xyz_from_rgb: cs.xyz_from_rgb_f64 }
+        Self {
+            t,
+            w,
+            white: DVec3::from(cs.white_xyz),
+            xyz_from_rgb: cs.xyz_from_rgb_f64,
+        }
     }
 
     /// XYZ of the sigmoid spectrum under the illuminant, and its derivatives by the coefficients.
@@ -216,8 +221,9 @@ impl RgbToSpectrumTable {
     /// As [`Self::build`] at resolution `res` (≥ 6).
     pub fn build_res(cs: &ColorSpace, res: usize) -> Self {
         assert!(res >= 6);
-        let scale_f64: Vec<f64> =
-            (0..res).map(|k| smoothstep(smoothstep(k as f64 / (res - 1) as f64))).collect();
+        let scale_f64: Vec<f64> = (0..res)
+            .map(|k| smoothstep(smoothstep(k as f64 / (res - 1) as f64)))
+            .collect();
         Self {
             res,
             scale: scale_f64.iter().map(|&v| v as f32).collect(),
@@ -254,6 +260,7 @@ impl RgbToSpectrumTable {
 
     /// Fits one column (largest component `l`, ratios x, y) over every z, sweeping from
     /// `res/5` up and then down, each fit starting from the last (as pbrt-v4's generator).
+    #[allow(clippy::needless_range_loop)]
     fn fit_column(&self, col: usize) -> Box<[SigmoidPolynomial]> {
         let res = self.res;
         let (l, yi, xi) = (col / (res * res), (col / res) % res, col % res);
@@ -288,7 +295,10 @@ impl RgbToSpectrumTable {
 
     /// Number of columns fitted so far, of `3 res²`.
     pub fn columns_fitted(&self) -> (usize, usize) {
-        (self.columns.iter().filter(|c| c.get().is_some()).count(), self.columns.len())
+        (
+            self.columns.iter().filter(|c| c.get().is_some()).count(),
+            self.columns.len(),
+        )
     }
 
     /// Size of the full table in bytes.
@@ -301,7 +311,11 @@ impl RgbToSpectrumTable {
         let [r, g, b] = rgb.map(|v| v.clamp(0.0, 1.0));
         if r == g && g == b {
             // A constant: the sigmoid's inverse at r (±∞ at 0 and 1).
-            return SigmoidPolynomial { c0: 0.0, c1: 0.0, c2: (r - 0.5) / (r * (1.0 - r)).sqrt() };
+            return SigmoidPolynomial {
+                c0: 0.0,
+                c1: 0.0,
+                c2: (r - 0.5) / (r * (1.0 - r)).sqrt(),
+            };
         }
         let v = [r, g, b];
         let maxc = if r > g {
@@ -318,19 +332,26 @@ impl RgbToSpectrumTable {
         let xi = (x as usize).min(n - 2);
         let yi = (y as usize).min(n - 2);
         // Last grid index whose scale is ≤ z, within [0, n − 2].
-        let zi = self.scale.partition_point(|&s| s <= z).saturating_sub(1).min(n - 2);
+        let zi = self
+            .scale
+            .partition_point(|&s| s <= z)
+            .saturating_sub(1)
+            .min(n - 2);
         let (dx, dy) = (x - xi as f32, y - yi as f32);
         let dz = (z - self.scale[zi]) / (self.scale[zi + 1] - self.scale[zi]);
         let col = |i: usize, j: usize| self.column((maxc * n + j) * n + i);
-        let (c00, c10, c01, c11) = (col(xi, yi), col(xi + 1, yi), col(xi, yi + 1), col(xi + 1, yi + 1));
+        let (c00, c10, c01, c11) = (
+            col(xi, yi),
+            col(xi + 1, yi),
+            col(xi, yi + 1),
+            col(xi + 1, yi + 1),
+        );
         let lerp = |t: f32, a: SigmoidPolynomial, b: SigmoidPolynomial| SigmoidPolynomial {
             c0: a.c0 + t * (b.c0 - a.c0),
             c1: a.c1 + t * (b.c1 - a.c1),
             c2: a.c2 + t * (b.c2 - a.c2),
         };
-        let plane = |k: usize| {
-            lerp(dy, lerp(dx, c00[k], c10[k]), lerp(dx, c01[k], c11[k]))
-        };
+        let plane = |k: usize| lerp(dy, lerp(dx, c00[k], c10[k]), lerp(dx, c01[k], c11[k]));
         lerp(dz, plane(zi), plane(zi + 1))
     }
 }
@@ -352,7 +373,11 @@ pub fn rgb_of_polynomial(cs: &ColorSpace, p: SigmoidPolynomial) -> [f64; 3] {
     for (i, &w) in f.w.iter().enumerate() {
         let l = LAMBDA_MIN as f64 + i as f64;
         let x = (a * l + b) * l + c;
-        let s = if x.is_infinite() { if x > 0.0 { 1.0 } else { 0.0 } } else { 0.5 + 0.5 * x / (1.0 + x * x).sqrt() };
+        let s = if x.is_infinite() {
+            if x > 0.0 { 1.0 } else { 0.0 }
+        } else {
+            0.5 + 0.5 * x / (1.0 + x * x).sqrt()
+        };
         xyz += w * s;
     }
     (f.xyz_from_rgb.inverse() * xyz).to_array()

@@ -37,7 +37,13 @@ impl SampledSpectrum {
     }
     /// `self / d` per wavelength, 0 where `d` is 0 (a terminated wavelength).
     pub fn safe_div(self, d: SampledSpectrum) -> Self {
-        Self(std::array::from_fn(|i| if d.0[i] != 0.0 { self.0[i] / d.0[i] } else { 0.0 }))
+        Self(std::array::from_fn(|i| {
+            if d.0[i] != 0.0 {
+                self.0[i] / d.0[i]
+            } else {
+                0.0
+            }
+        }))
     }
     /// Applies `f` to each value.
     pub fn map(self, f: impl Fn(f32) -> f32) -> Self {
@@ -112,11 +118,12 @@ const VIS_B: f64 = 538.0;
 /// tanh(A (360 − B)) and tanh(A (830 − B)): the CDF of sech² is affine in tanh. Literals so the
 /// hot path does no transcendental set-up; `vis_constants_are_derived` checks them.
 const VIS_T0: f32 = -0.856_910_6;
-const VIS_T1: f32 = 0.970_591_35;
+const VIS_T1: f32 = 0.970_591_3;
 /// 1 / ∫ sech²(A (λ − B)) dλ over [360, 830] = A / (T1 − T0).
-const VIS_NORM: f32 = 0.003_939_804_2;
+const VIS_NORM: f32 = 0.003_939_804;
 
 /// The constants above from A and B (f64).
+#[cfg(test)]
 pub(super) fn vis_constants() -> (f64, f64, f64) {
     let t0 = (VIS_A * (LAMBDA_MIN as f64 - VIS_B)).tanh();
     let t1 = (VIS_A * (LAMBDA_MAX as f64 - VIS_B)).tanh();
@@ -124,6 +131,7 @@ pub(super) fn vis_constants() -> (f64, f64, f64) {
 }
 
 /// The literal constants, for the test that they are [`vis_constants`].
+#[cfg(test)]
 pub(super) const VIS_LITERALS: (f32, f32, f32) = (VIS_T0, VIS_T1, VIS_NORM);
 
 /// Density of [`sample_visible_wavelength`] at `lambda` (nm⁻¹); 0 outside [360, 830].
@@ -148,7 +156,10 @@ pub fn sample_visible_wavelength(u: f32) -> f32 {
 fn sample_visible_with_pdf(u: f32) -> (f32, f32) {
     let t = VIS_T0 + u * (VIS_T1 - VIS_T0);
     let lambda = VIS_B as f32 + 0.5 * ((1.0 + t) / (1.0 - t)).ln() / VIS_A as f32;
-    (lambda.clamp(LAMBDA_MIN, LAMBDA_MAX), VIS_NORM * (1.0 - t * t))
+    (
+        lambda.clamp(LAMBDA_MIN, LAMBDA_MAX),
+        VIS_NORM * (1.0 - t * t),
+    )
 }
 
 impl SampledWavelengths {
@@ -177,7 +188,10 @@ impl SampledWavelengths {
                 lambda[i] = LAMBDA_MIN + (lambda[i] - LAMBDA_MAX);
             }
         }
-        Self { lambda, pdf: [1.0 / span; N_SAMPLES] }
+        Self {
+            lambda,
+            pdf: [1.0 / span; N_SAMPLES],
+        }
     }
 
     /// Wavelengths given explicitly (tests, fixed-wavelength tools).

@@ -17,7 +17,9 @@ pub struct RgbAlbedoSpectrum {
 impl RgbAlbedoSpectrum {
     /// Upsamples `rgb` (each component clamped to [0, 1]) in `cs`.
     pub fn new(cs: &ColorSpace, rgb: [f32; 3]) -> Self {
-        Self { poly: cs.rgb_to_spectrum_table().lookup(rgb) }
+        Self {
+            poly: cs.rgb_to_spectrum_table().lookup(rgb),
+        }
     }
     /// Value at `lambda` (nm).
     #[inline]
@@ -37,7 +39,11 @@ fn unbounded_parts(cs: &ColorSpace, rgb: [f32; 3]) -> (f32, SigmoidPolynomial) {
     let rgb = rgb.map(|v| v.max(0.0));
     let m = rgb[0].max(rgb[1]).max(rgb[2]);
     let scale = 2.0 * m;
-    let scaled = if scale > 0.0 { rgb.map(|v| v / scale) } else { [0.0; 3] };
+    let scaled = if scale > 0.0 {
+        rgb.map(|v| v / scale)
+    } else {
+        [0.0; 3]
+    };
     (scale, cs.rgb_to_spectrum_table().lookup(scaled))
 }
 
@@ -85,7 +91,11 @@ impl RgbIlluminantSpectrum {
     /// Upsamples `rgb` (negative components clamped to 0) in `cs`.
     pub fn new(cs: &ColorSpace, rgb: [f32; 3]) -> Self {
         let (scale, poly) = unbounded_parts(cs, rgb);
-        Self { scale, poly, space: cs.id }
+        Self {
+            scale,
+            poly,
+            space: cs.id,
+        }
     }
     /// Value at `lambda` (nm).
     #[inline]
@@ -96,7 +106,11 @@ impl RgbIlluminantSpectrum {
     #[inline]
     pub fn sample(&self, lambda: &SampledWavelengths) -> SampledSpectrum {
         let illum = &self.space.get().illuminant;
-        SampledSpectrum(lambda.lambda().map(|l| self.scale * self.poly.eval(l) * illum.eval(l)))
+        SampledSpectrum(
+            lambda
+                .lambda()
+                .map(|l| self.scale * self.poly.eval(l) * illum.eval(l)),
+        )
     }
 }
 
@@ -128,7 +142,10 @@ impl BlackbodySpectrum {
     /// A blackbody at `t` K.
     pub fn new(t: f32) -> Self {
         let peak = (WIEN_B / t as f64 * 1e9) as f32;
-        Self { t, norm: 1.0 / planck(peak, t) }
+        Self {
+            t,
+            norm: 1.0 / planck(peak, t),
+        }
     }
     /// Value at `lambda` (nm), ≤ 1.
     #[inline]
@@ -150,7 +167,10 @@ impl Sellmeier {
     /// Index of refraction at `lambda` (nm).
     pub fn eval(&self, lambda: f32) -> f32 {
         let l2 = (lambda as f64 * 1e-3).powi(2);
-        let n2 = 1.0 + (0..3).map(|i| self.b[i] * l2 / (l2 - self.c[i])).sum::<f64>();
+        let n2 = 1.0
+            + (0..3)
+                .map(|i| self.b[i] * l2 / (l2 - self.c[i]))
+                .sum::<f64>();
         n2.sqrt() as f32
     }
 }
@@ -250,9 +270,7 @@ pub fn std_illuminant(i: StdIlluminant) -> &'static DenseSpectrum {
     static D65: OnceLock<DenseSpectrum> = OnceLock::new();
     static A: OnceLock<DenseSpectrum> = OnceLock::new();
     match i {
-        StdIlluminant::D65 => {
-            D65.get_or_init(|| ColorSpaceId::Srgb.get().illuminant.clone())
-        }
+        StdIlluminant::D65 => D65.get_or_init(|| ColorSpaceId::Srgb.get().illuminant.clone()),
         StdIlluminant::A => {
             A.get_or_init(|| DenseSpectrum::from_fn(illuminant_a).normalized_to_unit_y())
         }

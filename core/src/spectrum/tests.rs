@@ -1,7 +1,6 @@
 //! Tests of the spectral foundations: pure math, checked against known values and against each
 //! other (fit ↔ integration, sampler ↔ exact integral, sensor ↔ RGB).
 
-
 use super::cie::{N_CIE, cmf_at, d65, daylight_for_temperature, spectrum_xyz};
 use super::color::xyz_to_xy;
 use super::rgb2spec::{fit_exact, rgb_of_polynomial};
@@ -22,7 +21,9 @@ fn rgb_under_illuminant(cs: &ColorSpace, s: impl Fn(f32) -> f32) -> [f64; 3] {
 }
 
 fn max_abs_diff(a: [f64; 3], b: [f32; 3]) -> f64 {
-    (0..3).map(|k| (a[k] - b[k] as f64).abs()).fold(0.0, f64::max)
+    (0..3)
+        .map(|k| (a[k] - b[k] as f64).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -40,9 +41,15 @@ fn cie_y_integrates_to_pbrts_constant() {
 fn d65_white_point() {
     let xyz = DenseSpectrum::from_fn(d65).xyz();
     let (x, y) = xyz_to_xy(xyz);
-    assert!((x - 0.31272).abs() < 5e-5 && (y - 0.32903).abs() < 5e-5, "D65 xy {x} {y}");
+    assert!(
+        (x - 0.31272).abs() < 5e-5 && (y - 0.32903).abs() < 5e-5,
+        "D65 xy {x} {y}"
+    );
     let w = srgb().white_xyz;
-    assert!((w[1] - 1.0).abs() < 1e-6 && (w[0] - 0.9505).abs() < 1e-3 && (w[2] - 1.089).abs() < 2e-3, "{w:?}");
+    assert!(
+        (w[1] - 1.0).abs() < 1e-6 && (w[0] - 0.9505).abs() < 1e-3 && (w[2] - 1.089).abs() < 2e-3,
+        "{w:?}"
+    );
     // Published D65 values at 5 nm points (CIE 15) are the table's.
     assert_eq!(d65(560.0), 100.0);
     assert_eq!(d65(830.0), 60.3125);
@@ -53,7 +60,11 @@ fn d65_white_point() {
 fn srgb_matrices_match_the_standard() {
     let cs = srgb();
     // IEC 61966-2-1's XYZ → sRGB (its white is rounded D65, ours the table's: 1e-3).
-    let std = [[3.2406, -1.5372, -0.4986], [-0.9689, 1.8758, 0.0415], [0.0557, -0.2040, 1.0570]];
+    let std = [
+        [3.2406, -1.5372, -0.4986],
+        [-0.9689, 1.8758, 0.0415],
+        [0.0557, -0.2040, 1.0570],
+    ];
     let m = cs.rgb_from_xyz.transpose().to_cols_array_2d();
     for r in 0..3 {
         for c in 0..3 {
@@ -72,7 +83,9 @@ fn srgb_matrices_match_the_standard() {
     }
     // Rec.2020's luminance coefficients (BT.2020: 0.2627, 0.6780, 0.0593).
     let y = ColorSpaceId::Rec2020.get().xyz_from_rgb.row(1);
-    assert!((y.x - 0.2627).abs() < 5e-4 && (y.y - 0.6780).abs() < 5e-4 && (y.z - 0.0593).abs() < 5e-4);
+    assert!(
+        (y.x - 0.2627).abs() < 5e-4 && (y.y - 0.6780).abs() < 5e-4 && (y.z - 0.0593).abs() < 5e-4
+    );
 }
 
 #[test]
@@ -89,7 +102,11 @@ fn white_and_grey_albedo_are_flat() {
     // A near-white is almost flat.
     let nw = RgbAlbedoSpectrum::new(cs, [0.99, 0.98, 0.99]);
     for l in (400..=700).step_by(10) {
-        assert!((nw.eval(l as f32) - 0.985).abs() < 0.03, "{l}: {}", nw.eval(l as f32));
+        assert!(
+            (nw.eval(l as f32) - 0.985).abs() < 0.03,
+            "{l}: {}",
+            nw.eval(l as f32)
+        );
     }
 }
 
@@ -118,7 +135,9 @@ fn lazy_columns_match_a_full_fill() {
     // A fresh table filled eagerly on 2 threads gives the lazily fitted values bit for bit.
     let cs = srgb();
     let lazy = RgbToSpectrumTable::build_res(cs, 16);
-    let probe: Vec<[f32; 3]> = (0..50).map(|i| [(i % 7) as f32 / 7.0, (i % 5) as f32 / 5.0, 0.9]).collect();
+    let probe: Vec<[f32; 3]> = (0..50)
+        .map(|i| [(i % 7) as f32 / 7.0, (i % 5) as f32 / 5.0, 0.9])
+        .collect();
     let a: Vec<_> = probe.iter().map(|&p| lazy.lookup(p)).collect();
     assert!(lazy.columns_fitted().0 < lazy.columns_fitted().1);
     let full = RgbToSpectrumTable::build_res(cs, 16);
@@ -138,9 +157,15 @@ fn albedo_round_trip_srgb() {
 
 #[test]
 fn albedo_round_trip_other_spaces() {
-    for id in [ColorSpaceId::Rec2020, ColorSpaceId::Aces2065_1, ColorSpaceId::DciP3] {
+    for id in [
+        ColorSpaceId::Rec2020,
+        ColorSpaceId::Aces2065_1,
+        ColorSpaceId::DciP3,
+    ] {
         let (worst, reachable) = albedo_round_trip(id.get(), 2);
-        eprintln!("{id:?} albedo round trip: max |Δrgb| {worst:.2e}, where reachable {reachable:.2e}");
+        eprintln!(
+            "{id:?} albedo round trip: max |Δrgb| {worst:.2e}, where reachable {reachable:.2e}"
+        );
         assert!(reachable < 2e-3, "{id:?} {reachable}");
     }
 }
@@ -149,16 +174,24 @@ fn albedo_round_trip_other_spaces() {
 fn unbounded_and_illuminant_round_trip() {
     let cs = srgb();
     let mut worst = 0.0f64;
-    for rgb in [[2.0, 1.0, 0.5], [10.0, 10.0, 10.0], [0.3, 4.0, 1.2], [1.5, 0.2, 7.0], [0.7, 0.7, 0.2]] {
+    for rgb in [
+        [2.0, 1.0, 0.5],
+        [10.0, 10.0, 10.0],
+        [0.3, 4.0, 1.2],
+        [1.5, 0.2, 7.0],
+        [0.7, 0.7, 0.2],
+    ] {
         let u = RgbUnboundedSpectrum::new(cs, rgb);
         let got = rgb_under_illuminant(cs, |l| u.eval(l));
-        let rel = (0..3).map(|k| (got[k] - rgb[k] as f64).abs() / rgb[0].max(rgb[1]).max(rgb[2]) as f64);
+        let rel =
+            (0..3).map(|k| (got[k] - rgb[k] as f64).abs() / rgb[0].max(rgb[1]).max(rgb[2]) as f64);
         worst = worst.max(rel.fold(0.0, f64::max));
         // The illuminant spectrum's own colour (no extra illuminant) is the RGB.
         let e = RgbIlluminantSpectrum::new(cs, rgb);
         let xyz = spectrum_xyz(|i| e.eval(LAMBDA_MIN + i as f32) as f64);
         let got = (cs.xyz_from_rgb_f64.inverse() * glam::DVec3::from(xyz)).to_array();
-        let rel = (0..3).map(|k| (got[k] - rgb[k] as f64).abs() / rgb[0].max(rgb[1]).max(rgb[2]) as f64);
+        let rel =
+            (0..3).map(|k| (got[k] - rgb[k] as f64).abs() / rgb[0].max(rgb[1]).max(rgb[2]) as f64);
         worst = worst.max(rel.fold(0.0, f64::max));
     }
     assert!(worst < 2e-3, "relative error {worst}");
@@ -203,20 +236,37 @@ fn glass_indices_at_the_d_line() {
         ("glass-F10", 1.72828),
         ("glass-F11", 1.78472),
     ] {
-        assert!((nd(name) - want).abs() < 1e-4, "{name}: {} vs {want}", nd(name));
+        assert!(
+            (nd(name) - want).abs() < 1e-4,
+            "{name}: {} vs {want}",
+            nd(name)
+        );
     }
     let bk7 = named_spectrum("glass-BK7").unwrap();
     assert!(bk7.eval(400.0) > bk7.eval(700.0), "normal dispersion");
-    assert!(matches!(named_spectrum("metal-Cu-eta"), Err(NamedSpectrumError::NoData(_))));
+    assert!(matches!(
+        named_spectrum("metal-Cu-eta"),
+        Err(NamedSpectrumError::NoData(_))
+    ));
     // Silver at 548.6 nm (a Johnson–Christy sample): n 0.06, k 3.586; interpolated between.
-    let (n, k) = (named_spectrum("metal-Ag-eta").unwrap(), named_spectrum("metal-Ag-k").unwrap());
+    let (n, k) = (
+        named_spectrum("metal-Ag-eta").unwrap(),
+        named_spectrum("metal-Ag-k").unwrap(),
+    );
     assert!((n.eval(548.6) - 0.06).abs() < 1e-6 && (k.eval(548.6) - 3.586).abs() < 1e-5);
     assert!((k.eval(534.75) - (3.324 + 3.586) / 2.0).abs() < 1e-4);
     // Normal-incidence reflectance of silver at 550 nm ≈ 0.98.
-    let r = ((n.eval(550.0) - 1.0).powi(2) + k.eval(550.0).powi(2)) / ((n.eval(550.0) + 1.0).powi(2) + k.eval(550.0).powi(2));
+    let r = ((n.eval(550.0) - 1.0).powi(2) + k.eval(550.0).powi(2))
+        / ((n.eval(550.0) + 1.0).powi(2) + k.eval(550.0).powi(2));
     assert!((r - 0.98).abs() < 0.01, "{r}");
-    assert!(matches!(named_spectrum("metal-Zz-eta"), Err(NamedSpectrumError::Unknown(_))));
-    assert!(matches!(named_spectrum("stdillum-D65"), Ok(Spectrum::Illuminant(_))));
+    assert!(matches!(
+        named_spectrum("metal-Zz-eta"),
+        Err(NamedSpectrumError::Unknown(_))
+    ));
+    assert!(matches!(
+        named_spectrum("stdillum-D65"),
+        Ok(Spectrum::Illuminant(_))
+    ));
 }
 
 #[test]
@@ -231,8 +281,9 @@ fn vis_constants_are_derived() {
 fn visible_sampler_is_a_density_and_its_inverse_cdf() {
     // ∫p = 1 (midpoint rule at 0.01 nm).
     let n = 47000;
-    let integral: f64 =
-        (0..n).map(|i| visible_wavelength_pdf(360.0 + (i as f32 + 0.5) * 0.01) as f64 * 0.01).sum();
+    let integral: f64 = (0..n)
+        .map(|i| visible_wavelength_pdf(360.0 + (i as f32 + 0.5) * 0.01) as f64 * 0.01)
+        .sum();
     assert!((integral - 1.0).abs() < 2e-5, "{integral}");
     assert_eq!(sample_visible_wavelength(0.0), 360.0);
     assert!((sample_visible_wavelength(1.0) - 830.0).abs() < 1e-3);
@@ -252,12 +303,21 @@ fn visible_sampler_is_a_density_and_its_inverse_cdf() {
         let u = 0.1 + i as f32 / 4.0;
         assert_eq!(w.get(i), sample_visible_wavelength(u));
         let p = visible_wavelength_pdf(w.get(i));
-        assert!((w.pdf()[i] / p - 1.0).abs() < 1e-5, "{i}: {} vs {p}", w.pdf()[i]);
+        assert!(
+            (w.pdf()[i] / p - 1.0).abs() < 1e-5,
+            "{i}: {} vs {p}",
+            w.pdf()[i]
+        );
     }
 }
 
 /// Sensor XYZ of spectrum `s` estimated with `n` stratified wavelength samples.
-fn mc_sensor(sensor: &Sensor, n: usize, s: impl Fn(&SampledWavelengths) -> SampledSpectrum, terminate: bool) -> [f64; 3] {
+fn mc_sensor(
+    sensor: &Sensor,
+    n: usize,
+    s: impl Fn(&SampledWavelengths) -> SampledSpectrum,
+    terminate: bool,
+) -> [f64; 3] {
     let mut acc = [0.0f64; 3];
     for j in 0..n {
         let mut w = SampledWavelengths::sample_visible((j as f32 + 0.5) / n as f32);
@@ -281,7 +341,12 @@ fn wavelength_sampler_is_unbiased() {
         let est = mc_sensor(&sensor, 1 << 16, |_| SampledSpectrum::splat(1.0), terminate);
         for k in 0..3 {
             let rel = (est[k] - exact[k]).abs() / exact[k];
-            assert!(rel < 2e-3, "terminate {terminate}, channel {k}: {} vs {}", est[k], exact[k]);
+            assert!(
+                rel < 2e-3,
+                "terminate {terminate}, channel {k}: {} vs {}",
+                est[k],
+                exact[k]
+            );
         }
     }
 }
@@ -318,7 +383,10 @@ fn sensor_gives_an_illuminants_rgb() {
         }
         let m = rgb[0].max(rgb[1]).max(rgb[2]) as f64;
         for c in 0..3 {
-            assert!((acc[c] - rgb[c] as f64).abs() / m < 3e-3, "{rgb:?} → {acc:?}");
+            assert!(
+                (acc[c] - rgb[c] as f64).abs() / m < 3e-3,
+                "{rgb:?} → {acc:?}"
+            );
         }
     }
 }
@@ -333,14 +401,19 @@ fn white_balance_maps_white_to_white() {
     assert!((out - want).abs().max_element() < 1e-9, "{out} vs {want}");
     // 6500 K daylight is D65 (CCT 6504 K): white balance to sRGB is nearly the identity.
     let s = Sensor::cie1931(cs, 6500.0, 1.0, 100.0);
-    let d = (s.output_from_sensor - cs.rgb_from_xyz).abs().to_cols_array();
+    let d = (s.output_from_sensor - cs.rgb_from_xyz)
+        .abs()
+        .to_cols_array();
     assert!(d.iter().all(|&v| v < 5e-3), "{d:?}");
     // A 3200 K balance makes a 3200 K blackbody-ish daylight neutral.
     let warm = daylight_for_temperature(4000.0);
     let s = Sensor::cie1931(cs, 4000.0, 1.0, 100.0);
     let xyz = warm.xyz().map(|v| v as f32);
     let rgb = (s.output_from_sensor * glam::Vec3::from(xyz)).to_array();
-    assert!((rgb[0] / rgb[1] - 1.0).abs() < 1e-3 && (rgb[2] / rgb[1] - 1.0).abs() < 1e-3, "{rgb:?}");
+    assert!(
+        (rgb[0] / rgb[1] - 1.0).abs() < 1e-3 && (rgb[2] / rgb[1] - 1.0).abs() < 1e-3,
+        "{rgb:?}"
+    );
     // Imaging ratio: exposure × ISO / 100.
     assert_eq!(Sensor::cie1931(cs, 0.0, 0.5, 400.0).imaging_ratio, 2.0);
 }
@@ -357,19 +430,33 @@ fn bench() {
     let tab = cs.rgb_to_spectrum_table();
     let t = cpu_s();
     let _ = tab.lookup([0.3, 0.5, 0.7]);
-    eprintln!("first lookup (fits 4 columns of {} z): {:.1} ms CPU", tab.res(), (cpu_s() - t) * 1e3);
+    eprintln!(
+        "first lookup (fits 4 columns of {} z): {:.1} ms CPU",
+        tab.res(),
+        (cpu_s() - t) * 1e3
+    );
     let t = crate::cputime::process_cpu_s().unwrap_or(0.0);
     tab.fill(1);
-    eprintln!("whole {}³×3 table ({} KiB), 1 thread: {:.2} s CPU", tab.res(), tab.size_bytes() / 1024, crate::cputime::process_cpu_s().unwrap_or(0.0) - t);
+    eprintln!(
+        "whole {}³×3 table ({} KiB), 1 thread: {:.2} s CPU",
+        tab.res(),
+        tab.size_bytes() / 1024,
+        crate::cputime::process_cpu_s().unwrap_or(0.0) - t
+    );
     let small = RgbToSpectrumTable::build_res(cs, 32);
     let t = crate::cputime::process_cpu_s().unwrap_or(0.0);
     small.fill(1);
-    eprintln!("32³×3 table, 1 thread: {:.2} s CPU", crate::cputime::process_cpu_s().unwrap_or(0.0) - t);
+    eprintln!(
+        "32³×3 table, 1 thread: {:.2} s CPU",
+        crate::cputime::process_cpu_s().unwrap_or(0.0) - t
+    );
     // Table vs exact fit over a pseudo-random set.
     let (mut worst64, mut worst32, mut worst_fit) = (0.0f64, 0.0f64, 0.0f64);
     let mut x = 12345u64;
     let mut rnd = || {
-        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (x >> 40) as f32 / (1u64 << 24) as f32
     };
     for _ in 0..2000 {
@@ -382,7 +469,9 @@ fn bench() {
         worst64 = worst64.max(max_abs_diff(a, e.map(|v| v as f32)));
         worst32 = worst32.max(max_abs_diff(b, e.map(|v| v as f32)));
     }
-    eprintln!("2000 random RGBs: exact fit reaches rgb within {worst_fit:.2e}; table vs exact fit (Δrgb): 64³ {worst64:.2e}, 32³ {worst32:.2e}");
+    eprintln!(
+        "2000 random RGBs: exact fit reaches rgb within {worst_fit:.2e}; table vs exact fit (Δrgb): 64³ {worst64:.2e}, 32³ {worst32:.2e}"
+    );
     // Lookup cost.
     let n = 2_000_000;
     let inputs: Vec<[f32; 3]> = (0..1024).map(|_| [rnd(), rnd(), rnd()]).collect();
@@ -414,5 +503,7 @@ fn bench() {
         sink += rgb[1];
     }
     let sensor_ns = (cpu_s() - t) * 1e9 / n as f64;
-    eprintln!("RGB→albedo lookup {lookup_ns:.1} ns (1024 random RGBs), {hot_ns:.1} ns (8 RGBs, cache-hot); + eval at 4 λ {lookup_sample_ns:.1} ns; sample_visible + sensor → output RGB {sensor_ns:.1} ns (sink {sink})");
+    eprintln!(
+        "RGB→albedo lookup {lookup_ns:.1} ns (1024 random RGBs), {hot_ns:.1} ns (8 RGBs, cache-hot); + eval at 4 λ {lookup_sample_ns:.1} ns; sample_visible + sensor → output RGB {sensor_ns:.1} ns (sink {sink})"
+    );
 }
