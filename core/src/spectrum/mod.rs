@@ -38,6 +38,14 @@
 //!    `lambda.terminate_secondary()` when they refract and use `eta(λ₀)`.
 //! 5. `light.rs`: emitters sample their spectrum at `lambda`.
 //!
+//! # Figures (this host, 2 shared cores, thread CPU time; `bench` test, `--ignored`)
+//! One column of the RGB → spectrum table (64 fits) ≈ 1.1–1.7 ms; the whole 64³×3 sRGB table
+//! (9 MiB) ≈ 20 s on one thread if every column is touched, so columns are fitted lazily (a
+//! scene with a few RGB constants pays milliseconds) and [`RgbToSpectrumTable::fill`] fills it
+//! on many threads. Interpolation error of the 64³ table against the exact fit: ≤ 3.1e-3 in
+//! RGB over 2000 random RGBs (32³: 7.1e-3; pbrt-v4 interpolates the same way). Round trip
+//! RGB → albedo → RGB on an 11³ grid: ≤ 4.7e-4.
+//!
 //! Conventions (pbrt-v4's): wavelengths in nm over [`LAMBDA_MIN`]..=[`LAMBDA_MAX`]; illuminants
 //! normalised to Y = 1; the sensor does not divide by ∫ȳ (lights do).
 

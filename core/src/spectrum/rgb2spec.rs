@@ -331,10 +331,10 @@ impl RgbToSpectrumTable {
         let y = v[(maxc + 2) % 3] * (n - 1) as f32 / z;
         let xi = (x as usize).min(n - 2);
         let yi = (y as usize).min(n - 2);
-        // Last grid index whose scale is ≤ z, within [0, n − 2].
+        // The interval with scale[zi] < z ≤ scale[zi + 1], within [0, n − 2].
         let zi = self
             .scale
-            .partition_point(|&s| s <= z)
+            .partition_point(|&s| s < z)
             .saturating_sub(1)
             .min(n - 2);
         let (dx, dy) = (x - xi as f32, y - yi as f32);
