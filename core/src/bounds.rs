@@ -30,11 +30,17 @@ pub const MAX_SHAPES: usize = 1 << 22;
 /// would read four billion files.
 pub const MAX_INCLUDES: u32 = 1 << 16;
 
+/// Most bytes a gzip-compressed file the scene names (`.pbrt.gz`, `.ply.gz`) may
+/// decompress to: gzip packs up to about a thousand bytes into one, so its size on disk
+/// bounds nothing.
+pub const MAX_GUNZIPPED_BYTES: u64 = 4 << 30;
+
 /// Refuses a description whose filter ([`crate::filter::check`]), path depth or photon
 /// count is past its bound, naming the field. Textures are checked by
 /// [`crate::texture::check_references`], image files by their headers.
 pub fn check(d: &SceneDescription) -> Result<(), String> {
     crate::filter::check(&d.filter).map_err(|e| format!("filter {e}"))?;
+    d.film.sensor.check()?;
     let depth = d.integrator.max_depth;
     if depth > MAX_DEPTH {
         return Err(format!(

@@ -202,6 +202,9 @@ pub struct FilmDesc {
     pub height: u32,
     /// The scene's output file name (informative; the CLI decides where to write).
     pub filename: String,
+    /// pbrt-v4's sensor: exposure and white balance.
+    #[serde(default)]
+    pub sensor: crate::film::SensorDesc,
 }
 
 /// Sampler kinds we implement. Unknown pbrt samplers map to the nearest, with a warning.

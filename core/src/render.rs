@@ -389,6 +389,10 @@ fn render_samples(
                     ) => crate::integrator::li_caustics(scene, ray, &mut sampler, c, stats),
                     _ => li(scene, ray, &mut sampler, stats),
                 };
+                let l = match scene.sensor {
+                    Some(m) => m * l,
+                    None => l,
+                };
                 let l = clamp_sample(l, scene.max_component_value);
                 luminances.push(luminance(l));
                 px.add_sample(l.to_array(), fs.weight);

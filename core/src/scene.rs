@@ -104,6 +104,9 @@ pub struct Scene {
     pub(crate) rr_depth: u32,
     /// Largest RGB component a camera sample may carry (`IntegratorDesc::max_component_value`).
     pub(crate) max_component_value: Option<f32>,
+    /// The film's sensor on each camera sample, `None` for the identity
+    /// ([`crate::film::SensorDesc::matrix`]).
+    pub(crate) sensor: Option<glam::Mat3>,
     /// Photon settings; `None` for path tracing (no photon is ever shot).
     photons: Option<crate::photon::PhotonSetup>,
     /// `"causticpath"` only: where caustic photons are aimed ([`crate::photon::aim`]).
@@ -288,6 +291,7 @@ impl Scene {
             max_depth: desc.integrator.max_depth,
             rr_depth: desc.integrator.rr_depth,
             max_component_value: desc.integrator.max_component_value,
+            sensor: desc.film.sensor.matrix(),
             photons,
             width,
             height,

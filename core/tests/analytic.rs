@@ -24,6 +24,7 @@ fn base(
             width: 16,
             height: 16,
             filename: "test.exr".into(),
+            sensor: Default::default(),
         },
         sampler: SamplerDesc {
             kind: SamplerKind::Sobol,

@@ -22,6 +22,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             width: 16,
             height: 16,
             filename: "test.exr".into(),
+            sensor: Default::default(),
         },
         sampler: SamplerDesc {
             kind: SamplerKind::Sobol,

@@ -446,6 +446,7 @@ pub(crate) mod tests {
                 width: 16,
                 height: 12,
                 filename: "t.exr".into(),
+                sensor: Default::default(),
             },
             sampler: SamplerDesc {
                 kind: SamplerKind::Sobol,

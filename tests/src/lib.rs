@@ -423,6 +423,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 width: w,
                 height: h,
                 filename: "quad.exr".into(),
+                sensor: Default::default(),
             },
             sampler: SamplerDesc {
                 kind: SamplerKind::Sobol,

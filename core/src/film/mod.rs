@@ -10,7 +10,10 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+mod sensor;
 mod tiled;
+
+pub use sensor::{SensorDesc, WHITE_BALANCE_RANGE};
 
 pub use tiled::{MAX_TILE_SIDE, Tile, TileFilm, TileGrid};
 

@@ -1,7 +1,9 @@
 //! Directives → description parts: the [`Builder`] and its dispatch on directive names.
 //!
 //! Owns reading each directive's arguments, the transform and scoping directives, object
-//! instancing, `Include`, and the checks of where a directive may appear. Cameras and
+//! instancing, `Include` and `Import`, named materials used before their definition
+//! (pbrt-v4 resolves names once the scene is read), and the checks of where a directive
+//! may appear. Cameras and
 //! other rendering options live in `options.rs`, materials and textures in
 //! `materials.rs`, shapes and lights in `shapes.rs`. It must not read mesh files itself
 //! (`ply.rs`, `obj.rs` do).
@@ -88,6 +90,9 @@ pub(crate) struct Builder {
     /// `Film "float maxcomponentvalue"` (pbrt-v4's place for it): used when the
     /// `Integrator` gives none.
     pub(crate) film_max_component_value: Option<f32>,
+    /// The camera's shutter interval, which scales the film's imaging ratio (pbrt-v4's
+    /// exposure time; 1 without a `Camera`).
+    pub(crate) exposure_time: f32,
     /// Description textures, indexed by `RgbTexture::Texture`.
     pub(crate) textures: Vec<TextureDesc>,
     /// What a lookup of each of the first textures costs, for the next one's check.
@@ -96,6 +101,9 @@ pub(crate) struct Builder {
     pub(crate) materials: Vec<MaterialDesc>,
     /// Index of pbrt's default material once a shape has used it.
     default_material: Option<u32>,
+    /// Named materials used (`NamedMaterial`) before any `MakeNamedMaterial` of theirs:
+    /// the index that stands for each until it is defined, and where it was first used.
+    pending_materials: HashMap<String, (u32, FileLoc)>,
     /// World shapes (instances already flattened).
     pub(crate) shapes: Vec<ShapeDesc>,
     /// Lights not bound to shapes.
@@ -105,6 +113,9 @@ pub(crate) struct Builder {
     includes: u32,
     /// Most shapes the scene may hold: [`crate::bounds::MAX_SHAPES`] (tests lower it).
     pub(crate) max_shapes: usize,
+    /// Most bytes a `.gz` file may decompress to: [`crate::bounds::MAX_GUNZIPPED_BYTES`]
+    /// (tests lower it).
+    pub(crate) max_gunzipped: u64,
     /// Set for a scene that is submitted as a bundle: every file it names must resolve
     /// inside this directory (the top-level file's), else an error (see [`confined`]).
     pub(crate) confine: Option<PathBuf>,
@@ -127,15 +138,18 @@ impl Builder {
             filter: None,
             integrator: None,
             film_max_component_value: None,
+            exposure_time: 1.0,
             textures: Vec::new(),
             texture_costs: Vec::new(),
             materials: Vec::new(),
             default_material: None,
+            pending_materials: HashMap::new(),
             shapes: Vec::new(),
             lights: Vec::new(),
             include_depth: 0,
             includes: 0,
             max_shapes: crate::bounds::MAX_SHAPES,
+            max_gunzipped: crate::bounds::MAX_GUNZIPPED_BYTES,
             confine: None,
         }
     }
@@ -187,7 +201,7 @@ impl Builder {
             )));
         }
         self.includes += 1;
-        let src = std::fs::read_to_string(path)
+        let src = super::gz::read_text(path, self.max_gunzipped)
             .map_err(|e| loc.error(format!("cannot read \"{}\": {e}", path.display())))?;
         self.include_depth += 1;
         let result = self.parse_source(&src, path);
@@ -195,16 +209,61 @@ impl Builder {
         result
     }
 
+    /// Reads the file `path` named by an `Import` at `loc`: as pbrt-v4 does, it is read
+    /// with a copy of the graphics state, so that what it defines (shapes, named
+    /// materials, textures, objects) is kept and its transforms and current material are
+    /// not. It must close every scope it opens.
+    fn import(&mut self, path: &Path, loc: &FileLoc) -> Result<(), ParseError> {
+        let saved = self.state.gs.clone();
+        let depth = self.state.depth();
+        self.include(path, loc)?;
+        if self.state.depth() != depth {
+            let (opener, open) = self.state.open_scope().expect("deeper than before");
+            return Err(open.error(format!(
+                "{opener} is not closed by the end of the file Import'ed at {loc}"
+            )));
+        }
+        self.state.gs = saved;
+        Ok(())
+    }
+
+    /// The material index of the named material `name` used at `loc`: its own, or, before
+    /// it is defined, one that stands for it until `MakeNamedMaterial` gives it (pbrt-v4
+    /// resolves named materials once the whole scene is read).
+    pub(crate) fn named_material_index(&mut self, name: &str, loc: &FileLoc) -> u32 {
+        if let Some(&i) = self.state.named_materials.get(name) {
+            return i;
+        }
+        if let Some((i, _)) = self.pending_materials.get(name) {
+            return *i;
+        }
+        self.materials.push(super::materials::default_material());
+        let i = (self.materials.len() - 1) as u32;
+        self.pending_materials
+            .insert(name.to_string(), (i, loc.clone()));
+        i
+    }
+
     fn directive(&mut self, lx: &mut Lexer<'_>, tok: Token<'_>) -> Result<(), ParseError> {
         let loc = lx.loc(&tok);
         let name = tok.text;
         match name {
-            "Include" | "Import" => {
+            "Include" => {
                 let (file, _) = expect_string(lx, name)?;
                 let path = self
                     .resolve(&file)
                     .map_err(|m| loc.error(format!("{name} {m}")))?;
                 self.include(&path, &loc)?;
+            }
+            "Import" => {
+                let (file, _) = expect_string(lx, name)?;
+                if !self.in_world {
+                    return Err(loc.error("Import is only allowed after WorldBegin"));
+                }
+                let path = self
+                    .resolve(&file)
+                    .map_err(|m| loc.error(format!("{name} {m}")))?;
+                self.import(&path, &loc)?;
             }
             "AttributeBegin" => self.state.push(Scope::Attribute, loc),
             "AttributeEnd" => self.state.pop(Scope::Attribute, &loc, name)?,
@@ -423,15 +482,15 @@ impl Builder {
                     })?
                     .to_string();
                 let index = self.material(&ty, &params, &loc)?;
+                if let Some((stand_in, _)) = self.pending_materials.remove(&n) {
+                    self.materials[stand_in as usize] = self.materials[index as usize].clone();
+                }
                 self.state.named_materials.insert(n.clone(), index);
                 params.report_unused(&format!("MakeNamedMaterial \"{n}\""), &mut self.warnings);
             }
             "NamedMaterial" => {
                 let (n, nloc) = expect_string(lx, name)?;
-                let index =
-                    *self.state.named_materials.get(&n).ok_or_else(|| {
-                        nloc.error(format!("named material \"{n}\" is not defined"))
-                    })?;
+                let index = self.named_material_index(&n, &nloc);
                 self.state.gs.material = Some(index);
             }
             "Texture" => {
@@ -547,6 +606,11 @@ impl Builder {
         if let Some((opener, loc)) = self.state.open_scope() {
             return Err(loc.error(format!("{opener} is never closed")));
         }
+        if let Some((name, (_, loc))) = self.pending_materials.iter().min_by_key(|(_, (i, _))| *i) {
+            return Err(loc.error(format!(
+                "named material \"{name}\" is not defined (no MakeNamedMaterial \"{name}\" in the scene)"
+            )));
+        }
         let eof = FileLoc {
             file: Arc::from(file),
             line: 1,
@@ -556,10 +620,11 @@ impl Builder {
             Some(c) => c,
             None => self.default_camera(),
         };
-        let film = match self.film.take() {
+        let mut film = match self.film.take() {
             Some(f) => f,
             None => self.film_from("rgb", &ParamList::default(), &eof)?,
         };
+        film.sensor.imaging_ratio *= self.exposure_time;
         let sampler = match self.sampler.take() {
             Some(s) => s,
             None => self.sampler_from("zsobol", &ParamList::default(), &eof)?,

@@ -24,6 +24,7 @@
 
 mod args;
 mod directives;
+mod gz;
 mod lexer;
 mod materials;
 mod obj;
@@ -64,19 +65,35 @@ pub struct ParseError {
     pub message: String,
 }
 
-/// Loads a scene by extension: `.pbrt` as pbrt-v4, `.obj` as a model with a framing camera.
-pub fn load(path: &Path) -> Result<Parsed, ParseError> {
-    match path
+/// A scene file's extension, lower case, with `.pbrt.gz` read as `pbrt`.
+fn scene_extension(path: &Path) -> Option<String> {
+    let plain = if gz::is_gzip(path) {
+        Path::new(path.file_stem()?)
+    } else {
+        path
+    };
+    plain
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
-        .as_deref()
-    {
+        .filter(|e| e == "pbrt" || !gz::is_gzip(path))
+}
+
+/// Reads a top-level scene file (decompressed when its name ends in `.gz`).
+fn read_scene(path: &Path) -> Result<String, ParseError> {
+    gz::read_text(path, crate::bounds::MAX_GUNZIPPED_BYTES)
+        .map_err(|e| whole_file_error(path, format!("cannot read the scene: {e}")))
+}
+
+/// Loads a scene by extension: `.pbrt` (or `.pbrt.gz`) as pbrt-v4, `.obj` as a model
+/// with a framing camera.
+pub fn load(path: &Path) -> Result<Parsed, ParseError> {
+    match scene_extension(path).as_deref() {
         Some("pbrt") => parse_pbrt_file(path),
         Some("obj") => load_obj_model(path),
         _ => Err(whole_file_error(
             path,
-            "expected a .pbrt scene or an .obj model",
+            "expected a .pbrt (or .pbrt.gz) scene or an .obj model",
         )),
     }
 }
@@ -85,29 +102,22 @@ pub fn load(path: &Path) -> Result<Parsed, ParseError> {
 /// (`Include`, `Import`, `plymesh`, `objmesh`, spectrum files, `imagemap` files, an OBJ's
 /// MTL and its `map_Kd` images) must lie inside the top-level file's directory.
 pub fn load_bundle(path: &Path) -> Result<Parsed, ParseError> {
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .as_deref()
-    {
+    match scene_extension(path).as_deref() {
         Some("pbrt") => {
-            let src = std::fs::read_to_string(path)
-                .map_err(|e| whole_file_error(path, format!("cannot read the scene: {e}")))?;
+            let src = read_scene(path)?;
             parse_pbrt(&src, path, true)
         }
         Some("obj") => obj::load_obj_model(path, true),
         _ => Err(whole_file_error(
             path,
-            "expected a .pbrt scene or an .obj model",
+            "expected a .pbrt (or .pbrt.gz) scene or an .obj model",
         )),
     }
 }
 
 /// Parses the pbrt-v4 scene file at `path` (and everything it includes).
 pub fn parse_pbrt_file(path: &Path) -> Result<Parsed, ParseError> {
-    let src = std::fs::read_to_string(path)
-        .map_err(|e| whole_file_error(path, format!("cannot read the scene: {e}")))?;
+    let src = read_scene(path)?;
     parse_pbrt_str(&src, path)
 }
 
@@ -187,7 +197,7 @@ pub mod fuzzing {
     }
 
     /// An image file's bytes, after one byte that picks its format (PNG, JPEG, EXR,
-    /// PFM by its value mod 4) → its texels, as a worker decodes a texture it is sent,
+    /// PFM, TGA, HDR, QOI, BMP by its value mod 8) → its texels, as a worker decodes a texture it is sent,
     /// once the master's row-by-row verification has run on it.
     pub fn image(data: &[u8]) -> Result<crate::texture::ImageData, String> {
         use crate::texture::{ImageFile, ImageFormat};
@@ -197,7 +207,11 @@ pub mod fuzzing {
             ImageFormat::Jpeg,
             ImageFormat::Exr,
             ImageFormat::Pfm,
-        ][pick as usize % 4];
+            ImageFormat::Tga,
+            ImageFormat::Hdr,
+            ImageFormat::Qoi,
+            ImageFormat::Bmp,
+        ][pick as usize % 8];
         let file = ImageFile {
             format,
             bytes: bytes.to_vec(),

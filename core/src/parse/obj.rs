@@ -278,6 +278,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         width: 800,
         height: 600,
         filename: format!("{stem}.exr"),
+        sensor: Default::default(),
     });
     b.sampler = Some(SamplerDesc {
         kind: SamplerKind::Sobol,

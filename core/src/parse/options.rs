@@ -15,6 +15,7 @@ use crate::description::{
     CameraDesc, CausticDesc, FilmDesc, FilterDesc, FilterKind, IntegratorDesc, IntegratorKind,
     PhotonDesc, SamplerDesc, SamplerKind,
 };
+use crate::film::SensorDesc;
 
 impl Builder {
     /// `Camera`: the CTM becomes camera-from-world and names the "camera" system.
@@ -50,14 +51,7 @@ impl Builder {
         }
         let lens_radius = params.float("lensradius", 0.0)?;
         let focal_distance = params.float("focaldistance", 1e6)?;
-        for ignored in ["shutteropen", "shutterclose"] {
-            if params.find(ignored).is_some() {
-                self.warn(
-                    loc,
-                    format!("camera \"{ignored}\" ignored: motion blur is not supported"),
-                );
-            }
-        }
+        self.exposure_time = self.shutter_interval(params, loc)?;
         self.state
             .named_coord
             .insert("camera".into(), camera_from_world.inverse());
@@ -118,14 +112,7 @@ impl Builder {
                 );
             }
         }
-        for ignored in [
-            "iso",
-            "exposuretime",
-            "whitebalance",
-            "sensor",
-            "diagonal",
-            "savefp16",
-        ] {
+        for ignored in ["diagonal", "savefp16"] {
             if params.find(ignored).is_some() {
                 self.warn(
                     loc,
@@ -135,11 +122,70 @@ impl Builder {
         }
         // pbrt-v4 reads the clamp from the film; it is applied where the integrator's is.
         self.film_max_component_value = max_component_value(params)?;
+        let sensor = self.sensor(params, loc)?;
         Ok(FilmDesc {
             width,
             height,
             filename,
+            sensor,
         })
+    }
+
+    /// pbrt-v4's sensor parameters of the film: `iso` (100), `whitebalance` (0: none, or
+    /// 6500 for a sensor other than `cie1931`), `sensor` (`cie1931`; others are read as
+    /// it, with a warning). The imaging ratio's shutter interval is the camera's, applied
+    /// when the scene is finished.
+    fn sensor(&mut self, params: &ParamList, loc: &FileLoc) -> Result<SensorDesc, ParseError> {
+        let iso = params.float("iso", 100.0)?;
+        if !(iso.is_finite() && iso > 0.0) {
+            let p = params.find("iso").expect("a bad value was given");
+            return Err(p.error(format!("iso must be positive, found {iso}")));
+        }
+        let sensor = params.string("sensor")?.unwrap_or("cie1931").to_string();
+        let mut white = params.float("whitebalance", 0.0)?;
+        if sensor != "cie1931" {
+            self.warn(
+                loc,
+                format!(
+                    "Film \"sensor\" \"{sensor}\" read as \"cie1931\": RGB transport has no camera response curves"
+                ),
+            );
+            if white == 0.0 {
+                white = 6500.0;
+            }
+        }
+        let (lo, hi) = crate::film::WHITE_BALANCE_RANGE;
+        if white != 0.0 && !(lo..=hi).contains(&white) {
+            let p = params.find("whitebalance").expect("a bad value was given");
+            return Err(p.error(format!(
+                "whitebalance must be 0 (none) or {lo} to {hi} kelvin, found {white}"
+            )));
+        }
+        Ok(SensorDesc {
+            imaging_ratio: iso / 100.0,
+            white_balance: (white != 0.0).then_some(white),
+        })
+    }
+
+    /// The camera's `shutteropen` (0) to `shutterclose` (1): its length scales the image,
+    /// as pbrt-v4's imaging ratio does (ends given in the wrong order are swapped, with a
+    /// warning, as pbrt-v4 does).
+    fn shutter_interval(&mut self, params: &ParamList, loc: &FileLoc) -> Result<f32, ParseError> {
+        let open = params.float("shutteropen", 0.0)?;
+        let close = params.float("shutterclose", 1.0)?;
+        if close < open {
+            self.warn(
+                loc,
+                format!("camera shutterclose {close} before shutteropen {open}: swapped"),
+            );
+        }
+        let t = (close - open).abs();
+        if !(t.is_finite() && t > 0.0) {
+            return Err(loc.error(format!(
+                "the camera's shutter interval {open} to {close} is empty: the image would be black"
+            )));
+        }
+        Ok(t)
     }
 
     /// `Sampler`.

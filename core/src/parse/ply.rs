@@ -13,9 +13,11 @@ use glam::{Vec2, Vec3};
 
 use crate::description::MeshData;
 
-/// Reads the PLY file at `path`.
-pub(crate) fn read_ply(path: &Path) -> Result<MeshData, String> {
-    let bytes = std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+/// Reads the PLY file at `path` (decompressed when its name ends in `.gz`, to at most
+/// `max_gunzipped` bytes).
+pub(crate) fn read_ply(path: &Path, max_gunzipped: u64) -> Result<MeshData, String> {
+    let bytes = super::gz::read(path, max_gunzipped)
+        .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
     parse_ply(&bytes)
 }
 

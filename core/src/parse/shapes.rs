@@ -77,7 +77,7 @@ impl Builder {
                     return Ok(ShapeKind::Mesh { asset: *id });
                 }
                 let mesh = if ty == "plymesh" {
-                    ply::read_ply(&path)
+                    ply::read_ply(&path, self.max_gunzipped)
                 } else {
                     obj::read_obj_mesh(&path)
                 }
@@ -193,7 +193,7 @@ impl Builder {
                     direction,
                     intensity,
                     cone_angle_deg: params.float("coneangle", 30.0)?,
-                    cone_delta_deg: params.float("conedelta", 5.0)?,
+                    cone_delta_deg: params.float("conedeltaangle", 5.0)?,
                 })
             }
             "distant" => {

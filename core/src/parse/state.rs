@@ -142,6 +142,11 @@ impl State {
         }
     }
 
+    /// How many scopes are open.
+    pub(crate) fn depth(&self) -> usize {
+        self.stack.len()
+    }
+
     /// The innermost open scope, for the "unclosed at end of file" check.
     pub(crate) fn open_scope(&self) -> Option<(&'static str, &FileLoc)> {
         self.stack.last().map(|(s, _, loc)| (s.opener(), loc))

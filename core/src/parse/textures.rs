@@ -264,13 +264,13 @@ impl Builder {
                     "unknown encoding \"{e}\" (sRGB, linear or \"gamma G\")"
                 ))
             })?,
-            (ImageFormat::Jpeg, e) => {
+            (f, e) if f.always_srgb() => {
                 if e.is_some_and(|e| parse_encoding(e) != Some(ColorEncoding::Srgb)) {
-                    self.warn(loc, format!("imagemap \"{name}\": a JPEG is read as sRGB, whatever \"encoding\" says"));
+                    self.warn(loc, format!("imagemap \"{name}\": a {} is read as sRGB, whatever \"encoding\" says (as in pbrt-v4)", f.name()));
                 }
                 ColorEncoding::Srgb
             }
-            (ImageFormat::Exr | ImageFormat::Pfm, _) => default_encoding(format),
+            _ => default_encoding(format),
         };
         if let Some(m) = params.string("mapping")?
             && m != "uv"

@@ -1,13 +1,14 @@
 //! Texture image files as assets ([`ImageFile`]: the file's own bytes, which is what
 //! travels, compressed as its author saved it) and their decoding into
-//! [`ImageData`] (PNG, JPEG, OpenEXR, PFM).
+//! [`ImageData`] (PNG, JPEG, OpenEXR, PFM here; TGA, Radiance HDR, QOI and BMP in
+//! [`super::formats`]).
 //!
 //! Decoding keeps the texels as the file stores them (8- or 16-bit encoded values, or
 //! floats) with one or three channels: an alpha channel is dropped (rayfarm has no
 //! alpha textures) and grey-with-alpha reads as grey. Float texels that are NaN or
 //! infinite read as 0 (and are counted, for the parser's warning). Which encoding
-//! integer texels are in is the texture's business, except that JPEG is sRGB whatever
-//! it says, as in pbrt-v4. The client and the master verify a file ([`ImageFile::verify`]:
+//! integer texels are in is the texture's business, except that JPEG, TGA, QOI and BMP
+//! are sRGB whatever it says, as in pbrt-v4 (which reads them all through one decoder). The client and the master verify a file ([`ImageFile::verify`]:
 //! its header first, then its texels row by row or block by block, never holding them
 //! all) to refuse a bad one at submit; each worker decodes it whole to build. It must
 //! not know about scene files.
@@ -29,6 +30,14 @@ pub enum ImageFormat {
     Exr,
     /// Portable float map: linear floats.
     Pfm,
+    /// Truevision TGA: 8-bit sRGB.
+    Tga,
+    /// Radiance RGBE (`.hdr`): linear floats.
+    Hdr,
+    /// Quite OK Image format: 8-bit sRGB.
+    Qoi,
+    /// Windows bitmap: 8-bit sRGB.
+    Bmp,
 }
 
 impl ImageFormat {
@@ -44,9 +53,13 @@ impl ImageFormat {
             "jpg" | "jpeg" => ImageFormat::Jpeg,
             "exr" => ImageFormat::Exr,
             "pfm" => ImageFormat::Pfm,
+            "tga" => ImageFormat::Tga,
+            "hdr" => ImageFormat::Hdr,
+            "qoi" => ImageFormat::Qoi,
+            "bmp" => ImageFormat::Bmp,
             other => {
                 return Err(format!(
-                    "the \".{other}\" image format is not supported (PNG, JPEG, EXR and PFM are)"
+                    "the \".{other}\" image format is not supported (PNG, JPEG, EXR, PFM, TGA, HDR, QOI and BMP are)"
                 ));
             }
         })
@@ -54,7 +67,30 @@ impl ImageFormat {
 
     /// Whether its texels are linear floats (no encoding applies).
     pub fn is_float(self) -> bool {
-        matches!(self, ImageFormat::Exr | ImageFormat::Pfm)
+        matches!(self, ImageFormat::Exr | ImageFormat::Pfm | ImageFormat::Hdr)
+    }
+
+    /// The format's usual name.
+    pub fn name(self) -> &'static str {
+        match self {
+            ImageFormat::Png => "PNG",
+            ImageFormat::Jpeg => "JPEG",
+            ImageFormat::Exr => "OpenEXR",
+            ImageFormat::Pfm => "PFM",
+            ImageFormat::Tga => "TGA",
+            ImageFormat::Hdr => "Radiance HDR",
+            ImageFormat::Qoi => "QOI",
+            ImageFormat::Bmp => "BMP",
+        }
+    }
+
+    /// Whether pbrt-v4 reads its integer texels as sRGB whatever the texture's
+    /// `encoding` says (the formats it reads through one general decoder).
+    pub fn always_srgb(self) -> bool {
+        matches!(
+            self,
+            ImageFormat::Jpeg | ImageFormat::Tga | ImageFormat::Qoi | ImageFormat::Bmp
+        )
     }
 }
 
@@ -86,8 +122,8 @@ pub struct Verified {
     pub non_finite: usize,
 }
 
-/// Largest JPEG that [`ImageFile::verify`] decodes (bytes decoded): the JPEG decoder
-/// has no row-by-row interface, so a larger one is verified by its headers only, and a
+/// Largest JPEG (or TGA, HDR, QOI, BMP) that [`ImageFile::verify`] decodes (bytes
+/// decoded): their decoders have no row-by-row interface, so a larger one is verified by its headers only, and a
 /// worker that cannot decode it fails the job (a 4K × 4K RGB map is 48 MiB).
 pub const JPEG_VERIFY_BYTES: u64 = 64 << 20;
 
@@ -105,7 +141,7 @@ pub struct Header {
 }
 
 impl Header {
-    fn new(width: u32, height: u32, stored_channels: usize, wide: bool) -> Self {
+    pub(super) fn new(width: u32, height: u32, stored_channels: usize, wide: bool) -> Self {
         Self {
             width,
             height,
@@ -130,6 +166,9 @@ impl ImageFile {
             ImageFormat::Jpeg => jpeg_header(&self.bytes),
             ImageFormat::Exr => exr_header(&self.bytes),
             ImageFormat::Pfm => pfm_header(&self.bytes).map(|(h, _, _)| h),
+            f @ (ImageFormat::Tga | ImageFormat::Hdr | ImageFormat::Qoi | ImageFormat::Bmp) => {
+                super::formats::header(f, &self.bytes)
+            }
         }
     }
 
@@ -154,6 +193,9 @@ impl ImageFile {
             ImageFormat::Jpeg => (verify_jpeg(&self.bytes)?, 0),
             ImageFormat::Exr => verify_exr(&self.bytes)?,
             ImageFormat::Pfm => verify_pfm(&self.bytes)?,
+            f @ (ImageFormat::Tga | ImageFormat::Hdr | ImageFormat::Qoi | ImageFormat::Bmp) => {
+                verify_whole(f, &self.bytes)?
+            }
         };
         Ok(Verified { header, non_finite })
     }
@@ -165,6 +207,9 @@ impl ImageFile {
             ImageFormat::Jpeg => read_jpeg(&self.bytes)?,
             ImageFormat::Exr => read_exr(&self.bytes)?,
             ImageFormat::Pfm => read_pfm(&self.bytes)?,
+            f @ (ImageFormat::Tga | ImageFormat::Hdr | ImageFormat::Qoi | ImageFormat::Bmp) => {
+                super::formats::read(f, &self.bytes)?
+            }
         };
         let mut non_finite = 0;
         if let Texels::F32(v) = &mut data.texels {
@@ -185,7 +230,7 @@ pub const MAX_IMAGE_VALUES: u64 = 1 << 30;
 
 /// Refuses a header's size: an empty edge, one beyond [`MAX_IMAGE_EDGE`], or more than
 /// [`MAX_IMAGE_VALUES`] values over `channels` channels.
-fn check_edges(width: u32, height: u32, channels: usize) -> Result<(), String> {
+pub(super) fn check_edges(width: u32, height: u32, channels: usize) -> Result<(), String> {
     if width == 0 || height == 0 || width > MAX_IMAGE_EDGE || height > MAX_IMAGE_EDGE {
         return Err(format!(
             "{width}×{height}: each edge must be 1 to {MAX_IMAGE_EDGE} pixels"
@@ -292,6 +337,20 @@ fn jpeg_header(bytes: &[u8]) -> Result<Header, String> {
     let (width, height) = (info.width as u32, info.height as u32);
     check_edges(width, height, 3)?;
     Ok(Header::new(width, height, info.components as usize, false))
+}
+
+/// A TGA, HDR, QOI or BMP file's header, and its texels decoded (then dropped, non-finite
+/// ones counted) when they take at most [`JPEG_VERIFY_BYTES`]: their decoders, like the
+/// JPEG one, have no row-by-row interface.
+fn verify_whole(format: ImageFormat, bytes: &[u8]) -> Result<(Header, usize), String> {
+    let header = super::formats::header(format, bytes)?;
+    let mut non_finite = 0;
+    if header.built_bytes() <= JPEG_VERIFY_BYTES
+        && let Texels::F32(v) = super::formats::read(format, bytes)?.texels
+    {
+        non_finite = v.iter().filter(|x| !x.is_finite()).count();
+    }
+    Ok((header, non_finite))
 }
 
 /// A JPEG's headers, and its texels decoded (then dropped) when they take at most
@@ -692,12 +751,12 @@ mod tests {
         let jpg = dir.path().join("a.jpg");
         std::fs::write(&jpg, b"\xff\xd8\xff\xe0 garbage").unwrap();
         assert!(read_image(&jpg).unwrap_err().contains("not a valid JPEG"));
-        let tga = dir.path().join("a.tga");
-        std::fs::write(&tga, b"").unwrap();
+        let tif = dir.path().join("a.tif");
+        std::fs::write(&tif, b"").unwrap();
         assert!(
-            read_image(&tga)
+            read_image(&tif)
                 .unwrap_err()
-                .contains("\".tga\" image format is not supported")
+                .contains("\".tif\" image format is not supported")
         );
         assert!(
             read_image(&dir.path().join("missing.png"))

@@ -9,6 +9,7 @@
 //! must not know what a value is used for (a material clamps a reflectance).
 
 mod file;
+mod formats;
 mod image;
 
 use std::sync::Arc;

@@ -30,6 +30,7 @@ pub(crate) fn scene(
             width: size,
             height: size,
             filename: "hard.exr".into(),
+            sensor: Default::default(),
         },
         sampler: SamplerDesc {
             kind: SamplerKind::Sobol,

@@ -4,6 +4,7 @@
 mod bitterli;
 mod bounds;
 mod bundle;
+mod files;
 mod fuzzed;
 mod meshes;
 mod options;

@@ -144,7 +144,7 @@ fn errors_inside_an_included_file_name_that_file() {
 }
 
 #[test]
-fn include_and_import_share_the_graphics_state() {
+fn include_shares_the_graphics_state() {
     let p = parse_pbrt_file(&testdata("include_ok.pbrt")).unwrap();
     let s = &p.description.shapes;
     assert_eq!(s.len(), 2);

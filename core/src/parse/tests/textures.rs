@@ -151,8 +151,8 @@ fn a_bad_imagemap_is_refused_naming_the_file_and_line() {
             "imagemap \"broken.png\": not a valid PNG",
         ),
         (
-            "\"string filename\" \"ok.tga\"",
-            "\".tga\" image format is not supported",
+            "\"string filename\" \"ok.tif\"",
+            "\".tif\" image format is not supported",
         ),
         ("", "imagemap needs \"string filename\""),
         (
