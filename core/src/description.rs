@@ -343,6 +343,77 @@ pub enum RgbTexture {
     Texture(u32),
 }
 
+/// A float value or a float texture reference (pbrt-v4's `FloatTexture` parameters:
+/// roughness, amount, ...). A texture's value is its first channel.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum FloatTexture {
+    /// A constant.
+    Constant(f32),
+    /// Index into [`SceneDescription::textures`].
+    Texture(u32),
+}
+
+impl From<f32> for FloatTexture {
+    fn from(v: f32) -> Self {
+        FloatTexture::Constant(v)
+    }
+}
+
+impl FloatTexture {
+    /// The constant, if it is one.
+    pub fn constant(&self) -> Option<f32> {
+        match *self {
+            FloatTexture::Constant(v) => Some(v),
+            FloatTexture::Texture(_) => None,
+        }
+    }
+}
+
+/// How a 2D texture finds its `(s, t)` (pbrt-v4's `TextureMapping2D`), beside the
+/// `uscale`, `vscale`, `udelta`, `vdelta` its texture holds. Projections read the
+/// hit point in the texture's space: `texture_from_world` is the inverse of the CTM
+/// at the `Texture` directive.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub enum Projection {
+    /// `uv`: `s = uscale·u + udelta`, `t = vscale·v + vdelta`.
+    #[default]
+    Uv,
+    /// `spherical`: `s = θ/π`, `t = φ/2π` of the point about the texture origin.
+    Spherical {
+        /// Texture from world space.
+        texture_from_world: Mat4,
+    },
+    /// `cylindrical`: `s = (π + atan2(y, x))/2π`, `t = z`.
+    Cylindrical {
+        /// Texture from world space.
+        texture_from_world: Mat4,
+    },
+    /// `planar`: `s = udelta + p·v1`, `t = vdelta + p·v2`.
+    Planar {
+        /// Texture from world space.
+        texture_from_world: Mat4,
+        /// The s axis.
+        v1: Vec3,
+        /// The t axis.
+        v2: Vec3,
+    },
+}
+
+/// A 2D mapping with its scales and offsets (the textures added with the mappings).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mapping2D {
+    /// Which mapping.
+    pub projection: Projection,
+    /// u scale (`uv` only).
+    pub uscale: f32,
+    /// v scale (`uv` only).
+    pub vscale: f32,
+    /// s offset (`uv`, `planar`).
+    pub udelta: f32,
+    /// t offset (`uv`, `planar`).
+    pub vdelta: f32,
+}
+
 /// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"|"scale"|"mix"`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum TextureDesc {
@@ -362,6 +433,51 @@ pub enum TextureDesc {
         udelta: f32,
         /// v offset.
         vdelta: f32,
+        /// A projection other than `uv`, if the texture gives one.
+        #[serde(default)]
+        projection: Projection,
+    },
+    /// `checkerboard` with `dimension` 3: cells of the point in texture space.
+    Checkerboard3D {
+        /// Value where floor(x) + floor(y) + floor(z) is even.
+        tex1: RgbTexture,
+        /// Value where it is odd.
+        tex2: RgbTexture,
+        /// Texture from world space.
+        texture_from_world: Mat4,
+    },
+    /// `bilerp`: bilinear between four corner values over `(s, t)`.
+    Bilerp {
+        /// How `(s, t)` is found.
+        mapping: Mapping2D,
+        /// At (0, 0), (0, 1), (1, 0), (1, 1).
+        v: [Rgb; 4],
+    },
+    /// `directionmix`: `|n·dir|·tex1 + (1 − |n·dir|)·tex2`, `n` the geometric normal.
+    DirectionMix {
+        /// Facing `dir`.
+        tex1: RgbTexture,
+        /// Perpendicular to it.
+        tex2: RgbTexture,
+        /// Unit direction in world space.
+        dir: Vec3,
+    },
+    /// `dots`: polka dots on a noise-chosen subset of the unit cells of `(s, t)`.
+    Dots {
+        /// How `(s, t)` is found.
+        mapping: Mapping2D,
+        /// Value inside a dot.
+        inside: RgbTexture,
+        /// Value outside.
+        outside: RgbTexture,
+    },
+    /// `fbm`, `wrinkled`, `windy`, `marble`: Perlin-noise textures of the point in
+    /// texture space.
+    Noise {
+        /// Which one, with its parameters.
+        kind: NoiseKind,
+        /// Texture from world space.
+        texture_from_world: Mat4,
     },
     /// `imagemap`: an image file, as an [`crate::texture::ImageFile`] asset.
     Image(ImageTextureDesc),
@@ -380,6 +496,38 @@ pub enum TextureDesc {
         tex2: RgbTexture,
         /// The blend (a float texture: equal channels).
         amount: RgbTexture,
+    },
+}
+
+/// pbrt-v4's noise textures.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum NoiseKind {
+    /// Fractional Brownian motion: `octaves` of noise, each `omega` (`roughness`) as strong.
+    Fbm {
+        /// Octaves.
+        octaves: u32,
+        /// Amplitude ratio of successive octaves.
+        omega: f32,
+    },
+    /// Turbulence: fBm of the absolute value of noise.
+    Wrinkled {
+        /// Octaves.
+        octaves: u32,
+        /// Amplitude ratio of successive octaves.
+        omega: f32,
+    },
+    /// Waves: a low-frequency fBm's magnitude times a higher one.
+    Windy,
+    /// Marble's colour spline of `y + variation·fBm`, a spectrum texture.
+    Marble {
+        /// Octaves.
+        octaves: u32,
+        /// Amplitude ratio of successive octaves.
+        omega: f32,
+        /// Factor on the point.
+        scale: f32,
+        /// Strength of the fBm perturbation.
+        variation: f32,
     },
 }
 
@@ -409,6 +557,9 @@ pub struct ImageTextureDesc {
     pub udelta: f32,
     /// v offset.
     pub vdelta: f32,
+    /// A projection other than `uv`, if the texture gives one.
+    #[serde(default)]
+    pub projection: Projection,
 }
 
 impl ImageTextureDesc {
@@ -428,6 +579,7 @@ impl ImageTextureDesc {
             vscale: 1.0,
             udelta: 0.0,
             vdelta: 0.0,
+            projection: Projection::Uv,
         }
     }
 }
@@ -469,9 +621,9 @@ pub enum TexelFilter {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Roughness {
     /// Along u.
-    pub u: f32,
+    pub u: FloatTexture,
     /// Along v.
-    pub v: f32,
+    pub v: FloatTexture,
     /// pbrt's `remaproughness` (default true): treat u, v as perceptual roughness.
     pub remap: bool,
     /// Normal distribution. pbrt-v4 files always give Trowbridge–Reitz; Beckmann exists for
@@ -544,6 +696,23 @@ pub enum MaterialDesc {
     },
     /// `interface` or `none`: no surface, only a boundary rays pass straight through.
     Interface,
+    /// `mix`: per hit, one of two materials, the second with probability `amount`
+    /// (pbrt-v4's deterministic choice by a hash of the hit point and direction).
+    Mix {
+        /// Indices into [`SceneDescription::materials`].
+        materials: [u32; 2],
+        /// Probability of the second.
+        amount: FloatTexture,
+    },
+    /// `diffusetransmission`: Lambertian reflection and Lambertian transmission.
+    DiffuseTransmission {
+        /// Reflected albedo (times `scale`, clamped to [0, 1] per hit).
+        reflectance: RgbTexture,
+        /// Transmitted albedo (times `scale`, clamped to [0, 1] per hit).
+        transmittance: RgbTexture,
+        /// Factor on both.
+        scale: f32,
+    },
 }
 
 /// A diffuse area light bound to one shape.

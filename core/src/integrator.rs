@@ -12,6 +12,7 @@
 
 use glam::Vec3A;
 
+use crate::texture::TextureCtx;
 use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
 use crate::geometry::{Ray, SurfaceHit, spawn_ray, spawn_ray_between};
@@ -132,7 +133,7 @@ fn path(
             }
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(hit.uv, &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
             skips += 1;
             if skips > 256 {
                 break;

@@ -1,14 +1,17 @@
 //! Materials: described parameters + textures → a [`Bsdf`] at a surface point.
 //!
 //! Owns the mapping from pbrt-v4 material parameters (roughness remapping, conductor
-//! `reflectance`) to BSDF lobes, with textures looked up by [`crate::texture`]. It must
-//! not sample anything or know about lights.
+//! `reflectance`) to BSDF lobes, with textures looked up by [`crate::texture`], and
+//! `mix`'s choice of one material per hit ([`mix`]). It must not sample anything or
+//! know about lights.
 
-use glam::Vec2;
+mod mix;
 
 use crate::bsdf::{Beckmann, Bsdf, Microfacet, TrowbridgeReitz};
 use crate::description::{ConductorSpec, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness};
-use crate::texture::{Texture, eval};
+use crate::texture::{Texture, TextureCtx, eval, eval_float};
+
+pub use mix::MAX_MIX_DEPTH;
 
 /// A material ready for shading.
 #[derive(Clone, Debug)]
@@ -35,32 +38,83 @@ pub enum Material {
         /// α values; `None` when effectively smooth.
         distrib: Option<Microfacet>,
     },
+    /// Conductor whose roughness is a texture: α found per hit.
+    TexturedConductor {
+        /// Optical constants.
+        spec: ConductorSpec,
+        /// The roughness textures.
+        roughness: Roughness,
+    },
     /// No surface: rays continue through.
     Interface,
+    /// `mix`: one of two materials per hit ([`mix`]).
+    Mix(Box<mix::Mix>),
+    /// Lambertian reflection and transmission.
+    DiffuseTransmission {
+        /// Reflectance (before `scale`).
+        reflectance: RgbTexture,
+        /// Transmittance (before `scale`).
+        transmittance: RgbTexture,
+        /// Factor on both.
+        scale: f32,
+    },
 }
 
 impl Material {
-    /// Converts a description; pushes a warning for every parameter that is not honoured.
+    /// Converts every material of a description (a `mix` reads the others), pushing a
+    /// warning for every parameter that is not honoured; refuses a `mix` that names a
+    /// material that does not exist or nests deeper than [`MAX_MIX_DEPTH`] (a cycle).
+    pub fn build_all(descs: &[MaterialDesc], warnings: &mut Vec<String>) -> Result<Vec<Self>, String> {
+        (0..descs.len())
+            .map(|i| mix::build(descs, i, 0, warnings))
+            .collect()
+    }
+
+    /// Converts a description that is not a `mix` (a `mix` reads other materials:
+    /// [`Material::build_all`]); pushes a warning for every parameter that is not
+    /// honoured.
     pub fn new(desc: &MaterialDesc, warnings: &mut Vec<String>) -> Self {
         match desc {
             MaterialDesc::Diffuse { reflectance } => Material::Diffuse {
                 reflectance: *reflectance,
             },
             MaterialDesc::Dielectric { eta, roughness } => {
-                if alphas(roughness).is_some() {
+                if constant_alphas(roughness).is_none_or(|a| a.is_some()) {
                     warnings.push(format!(
-                        "rough dielectrics are not implemented: roughness {}/{} rendered as smooth",
+                        "rough dielectrics are not implemented: roughness {:?}/{:?} rendered as smooth",
                         roughness.u, roughness.v
                     ));
                 }
                 Material::Dielectric { eta: *eta }
             }
             MaterialDesc::ThinDielectric { eta } => Material::ThinDielectric { eta: *eta },
-            MaterialDesc::Conductor { spec, roughness } => Material::Conductor {
-                spec: *spec,
-                distrib: alphas(roughness),
+            MaterialDesc::Conductor { spec, roughness } => match constant_alphas(roughness) {
+                Some(distrib) => Material::Conductor {
+                    spec: *spec,
+                    distrib,
+                },
+                None => Material::TexturedConductor {
+                    spec: *spec,
+                    roughness: *roughness,
+                },
             },
             MaterialDesc::Interface => Material::Interface,
+            MaterialDesc::DiffuseTransmission {
+                reflectance,
+                transmittance,
+                scale,
+            } => Material::DiffuseTransmission {
+                reflectance: *reflectance,
+                transmittance: *transmittance,
+                scale: *scale,
+            },
+            // Resolved by `build_all`; alone it has nothing to mix.
+            MaterialDesc::Mix { .. } => {
+                warnings.push("a mix material built without its components is black".into());
+                Material::Diffuse {
+                    reflectance: RgbTexture::Constant(Rgb::ZERO),
+                }
+            }
         }
     }
 
@@ -68,7 +122,10 @@ impl Material {
     /// straight through (an interface): where a caustic can begin.
     pub fn can_scatter_specularly(&self) -> bool {
         match self {
-            Material::Diffuse { .. } => false,
+            Material::Diffuse { .. }
+            | Material::DiffuseTransmission { .. }
+            | Material::TexturedConductor { .. } => false,
+            Material::Mix(m) => m.materials.iter().any(Material::can_scatter_specularly),
             Material::Conductor { distrib, .. } => distrib.is_none(),
             Material::Dielectric { .. } | Material::ThinDielectric { .. } | Material::Interface => {
                 true
@@ -76,47 +133,80 @@ impl Material {
         }
     }
 
-    /// The BSDF at texture coordinates `uv`, or `None` for an interface.
-    pub fn bsdf(&self, uv: Vec2, textures: &[Texture]) -> Option<Bsdf> {
+    /// The BSDF at the hit `ctx`, or `None` for an interface.
+    pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture]) -> Option<Bsdf> {
         Some(match self {
             Material::Diffuse { reflectance } => Bsdf::Diffuse {
-                r: eval(reflectance, uv, textures).clamp(Rgb::ZERO, Rgb::ONE),
+                r: eval(reflectance, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE),
             },
             Material::Dielectric { eta } => Bsdf::SmoothDielectric { eta: *eta },
             Material::ThinDielectric { eta } => Bsdf::ThinDielectric { eta: *eta },
-            Material::Conductor { spec, distrib } => {
-                let (eta, k, scale) = match spec {
-                    ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
-                    ConductorSpec::ScaledEtaK { eta, k, scale } => {
-                        (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE))
-                    }
-                    // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
-                    ConductorSpec::Reflectance(r) => {
-                        let r = eval(r, uv, textures).clamp(Rgb::ZERO, Rgb::splat(0.9999));
-                        (
-                            Rgb::ONE,
-                            2.0 * r.map(f32::sqrt) / (Rgb::ONE - r).map(f32::sqrt),
-                            Rgb::ONE,
-                        )
-                    }
-                };
-                match distrib {
-                    None => Bsdf::SmoothConductor { eta, k, scale },
-                    Some(d) => Bsdf::RoughConductor {
-                        eta,
-                        k,
-                        scale,
-                        distrib: *d,
-                    },
-                }
+            Material::Conductor { spec, distrib } => conductor(spec, *distrib, ctx, textures),
+            Material::TexturedConductor { spec, roughness } => {
+                let (u, v) = (
+                    eval_float(&roughness.u, ctx, textures),
+                    eval_float(&roughness.v, ctx, textures),
+                );
+                conductor(spec, alphas(roughness, u, v), ctx, textures)
             }
             Material::Interface => return None,
+            Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures),
+            Material::DiffuseTransmission {
+                reflectance,
+                transmittance,
+                scale,
+            } => {
+                let r = (*scale * eval(reflectance, ctx, textures)).clamp(Rgb::ZERO, Rgb::ONE);
+                let t = (*scale * eval(transmittance, ctx, textures)).clamp(Rgb::ZERO, Rgb::ONE);
+                Bsdf::DiffuseTransmission { r, t }
+            }
         })
     }
 }
 
-/// α values for a roughness, or `None` when the surface is effectively smooth.
-fn alphas(r: &Roughness) -> Option<Microfacet> {
+/// A conductor's BSDF with α values `distrib`.
+#[inline]
+fn conductor(
+    spec: &ConductorSpec,
+    distrib: Option<Microfacet>,
+    ctx: &TextureCtx,
+    textures: &[Texture],
+) -> Bsdf {
+    let (eta, k, scale) = match spec {
+        ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
+        ConductorSpec::ScaledEtaK { eta, k, scale } => {
+            (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE))
+        }
+        // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
+        ConductorSpec::Reflectance(r) => {
+            let r = eval(r, ctx, textures).clamp(Rgb::ZERO, Rgb::splat(0.9999));
+            (
+                Rgb::ONE,
+                2.0 * r.map(f32::sqrt) / (Rgb::ONE - r).map(f32::sqrt),
+                Rgb::ONE,
+            )
+        }
+    };
+    match distrib {
+        None => Bsdf::SmoothConductor { eta, k, scale },
+        Some(d) => Bsdf::RoughConductor {
+            eta,
+            k,
+            scale,
+            distrib: d,
+        },
+    }
+}
+
+/// α values for a roughness that is constant (`None` where it is a texture), `None`
+/// inside when the surface is effectively smooth.
+fn constant_alphas(r: &Roughness) -> Option<Option<Microfacet>> {
+    Some(alphas(r, r.u.constant()?, r.v.constant()?))
+}
+
+/// α values for a roughness of values `u`, `v`, or `None` when the surface is
+/// effectively smooth.
+fn alphas(r: &Roughness, u: f32, v: f32) -> Option<Microfacet> {
     let map = |x: f32| {
         if r.remap {
             TrowbridgeReitz::roughness_to_alpha(x)
@@ -124,7 +214,7 @@ fn alphas(r: &Roughness) -> Option<Microfacet> {
             x
         }
     };
-    let (alpha_x, alpha_y) = (map(r.u), map(r.v));
+    let (alpha_x, alpha_y) = (map(u), map(v));
     if (TrowbridgeReitz { alpha_x, alpha_y }).effectively_smooth() {
         return None;
     }
@@ -144,8 +234,8 @@ mod tests {
     fn scaled_conductor_scales_the_fresnel_term_at_every_angle() {
         let (eta, k) = (Rgb::new(0.2, 0.92, 1.1), Rgb::new(3.9, 2.45, 2.14));
         let roughness = Roughness {
-            u: 0.1,
-            v: 0.1,
+            u: 0.1.into(),
+            v: 0.1.into(),
             remap: false,
             distribution: MicrofacetKind::Beckmann,
         };
@@ -154,7 +244,7 @@ mod tests {
                 &MaterialDesc::Conductor { spec, roughness },
                 &mut Vec::new(),
             );
-            m.bsdf(Vec2::ZERO, &[]).unwrap()
+            m.bsdf(&TextureCtx::at_uv(glam::Vec2::ZERO), &[]).unwrap()
         };
         let plain = build(ConductorSpec::EtaK { eta, k });
         let scale = Rgb::new(0.3, 0.5, 1.0);
@@ -185,26 +275,27 @@ mod tests {
     #[test]
     fn roughness_remapping_follows_pbrt() {
         let r = Roughness {
-            u: 0.25,
-            v: 0.25,
+            u: 0.25.into(),
+            v: 0.25.into(),
             remap: true,
             distribution: Default::default(),
         };
-        assert!(matches!(alphas(&r), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_x == 0.5));
+        assert!(matches!(constant_alphas(&r).unwrap(), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_x == 0.5));
         let raw = Roughness {
-            u: 0.25,
-            v: 0.01,
+            u: 0.25.into(),
+            v: 0.01.into(),
             remap: false,
             distribution: Default::default(),
         };
-        assert!(matches!(alphas(&raw), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_y == 0.01));
+        assert!(matches!(constant_alphas(&raw).unwrap(), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_y == 0.01));
         assert!(
-            alphas(&Roughness {
-                u: 0.0,
-                v: 0.0,
+            constant_alphas(&Roughness {
+                u: 0.0.into(),
+                v: 0.0.into(),
                 remap: true,
                 distribution: Default::default(),
             })
+            .unwrap()
             .is_none()
         );
     }

@@ -40,6 +40,9 @@ pub enum BuildError {
     /// ([`crate::texture::check_references`]).
     #[error("textures: {0}")]
     BadTexture(String),
+    /// A `mix` material names a material that does not exist, or nests too deep.
+    #[error("materials: {0}")]
+    BadMixMaterial(String),
     /// A texture's image is not in the store.
     #[error("asset {0:?} is referenced by texture {1} but was not provided")]
     MissingImage(AssetId, usize),
@@ -128,11 +131,8 @@ impl Scene {
         crate::texture::check_references(&desc.textures).map_err(BuildError::BadTexture)?;
         let filter = Filter::new(&desc.filter).map_err(BuildError::OutOfBounds)?;
         let mut warnings = Vec::new();
-        let materials: Vec<Material> = desc
-            .materials
-            .iter()
-            .map(|m| Material::new(m, &mut warnings))
-            .collect();
+        let materials = Material::build_all(&desc.materials, &mut warnings)
+            .map_err(BuildError::BadMixMaterial)?;
         let render_from_world = render_from_world(&desc.camera);
         let mut shapes = Vec::with_capacity(desc.shapes.len());
         let mut shape_material = Vec::with_capacity(desc.shapes.len());
@@ -265,7 +265,11 @@ impl Scene {
         Ok(Scene {
             photon_targets,
             accel,
-            textures: build_textures(&desc.textures, assets)?,
+            textures: build_textures(
+                &desc.textures,
+                assets,
+                render_from_world.inverse().as_mat4(),
+            )?,
             materials,
             shape_material,
             shape_light,
@@ -340,7 +344,11 @@ fn render_from_world(camera: &CameraDesc) -> DMat4 {
 
 /// Builds the textures (checked by [`crate::texture::check_references`]), decoding each
 /// image asset once per encoding it is read in.
-fn build_textures(descs: &[TextureDesc], assets: &AssetStore) -> Result<Vec<Texture>, BuildError> {
+fn build_textures(
+    descs: &[TextureDesc],
+    assets: &AssetStore,
+    world_from_render: glam::Mat4,
+) -> Result<Vec<Texture>, BuildError> {
     let mut maps: HashMap<(AssetId, [u32; 2]), Arc<ImageMap>> = HashMap::new();
     let mut data: HashMap<AssetId, ImageData> = HashMap::new();
     let bad = |id, texture, reason| BuildError::BadImage {
@@ -353,7 +361,7 @@ fn build_textures(descs: &[TextureDesc], assets: &AssetStore) -> Result<Vec<Text
         .enumerate()
         .map(|(i, d)| {
             let TextureDesc::Image(image) = d else {
-                return Ok(Texture::Plain(d.clone()));
+                return Ok(Texture::Plain(crate::texture::from_render(d, world_from_render)));
             };
             let id = image.asset;
             let texels = match data.entry(id) {
@@ -369,7 +377,10 @@ fn build_textures(descs: &[TextureDesc], assets: &AssetStore) -> Result<Vec<Text
                 .entry(key)
                 .or_insert_with(|| Arc::new(ImageMap::build(texels, image.encoding)))
                 .clone();
-            Ok(Texture::Image { map, desc: *image })
+            let TextureDesc::Image(desc) = crate::texture::from_render(d, world_from_render) else {
+                unreachable!("an image stays an image")
+            };
+            Ok(Texture::Image { map, desc })
         })
         .collect()
 }

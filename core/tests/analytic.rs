@@ -184,8 +184,8 @@ fn two_spheres_scene() -> SceneDescription {
                     k: Vec3::new(3.9, 2.4, 2.1),
                 },
                 roughness: Roughness {
-                    u: 0.2,
-                    v: 0.2,
+                    u: 0.2.into(),
+                    v: 0.2.into(),
                     remap: false,
                     distribution: Default::default(),
                 },

@@ -185,8 +185,8 @@ fn white_conductor(roughness: f32) -> MaterialDesc {
     MaterialDesc::Conductor {
         spec: ConductorSpec::Reflectance(RgbTexture::Constant(Vec3::ONE)),
         roughness: Roughness {
-            u: roughness,
-            v: roughness,
+            u: roughness.into(),
+            v: roughness.into(),
             remap: false,
             distribution: MicrofacetKind::TrowbridgeReitz,
         },
@@ -257,8 +257,8 @@ fn white_furnace_with_a_white_conductor_sphere_conserves_energy_within_one_perce
                 k: Vec3::ZERO,
             },
             roughness: Roughness {
-                u: 0.0,
-                v: 0.0,
+                u: 0.0.into(),
+                v: 0.0.into(),
                 remap: false,
                 distribution: MicrofacetKind::TrowbridgeReitz,
             },

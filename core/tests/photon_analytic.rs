@@ -195,8 +195,8 @@ fn furnace_with_glass(kind: IntegratorKind, spp: u32) -> SceneDescription {
     desc.materials.push(MaterialDesc::Dielectric {
         eta: 1.5,
         roughness: Roughness {
-            u: 0.0,
-            v: 0.0,
+            u: 0.0.into(),
+            v: 0.0.into(),
             remap: false,
             distribution: Default::default(),
         },

@@ -6,6 +6,7 @@
 
 mod beckmann;
 mod dielectric;
+mod diffuse_transmission;
 mod fresnel;
 mod microfacet;
 
@@ -105,6 +106,13 @@ pub enum Bsdf {
         /// Microfacet distribution.
         distrib: Microfacet,
     },
+    /// Lambertian reflection and Lambertian transmission.
+    DiffuseTransmission {
+        /// Reflectance.
+        r: Rgb,
+        /// Transmittance.
+        t: Rgb,
+    },
 }
 
 /// A sampled direction.
@@ -152,6 +160,7 @@ impl Bsdf {
                 scale,
                 distrib,
             } => scale * rough_conductor_f(wo, wi, eta, k, &distrib),
+            Bsdf::DiffuseTransmission { r, t } => diffuse_transmission::f(r, t, wo, wi),
             _ => Rgb::ZERO,
         }
     }
@@ -173,6 +182,7 @@ impl Bsdf {
                 let wm = face_forward(wm.normalize(), Vec3A::Z);
                 distrib.pdf(wo, wm) / (4.0 * wo.dot(wm).abs())
             }
+            Bsdf::DiffuseTransmission { r, t } => diffuse_transmission::pdf(r, t, wo, wi),
             _ => 0.0,
         }
     }
@@ -231,6 +241,7 @@ impl Bsdf {
                     eta: 1.0,
                 })
             }
+            Bsdf::DiffuseTransmission { r, t } => diffuse_transmission::sample(r, t, wo, uc, u),
         }
     }
 }

@@ -1,8 +1,9 @@
 //! Materials and spectrum-valued parameters.
 //!
 //! Owns pbrt-v4's material defaults (diffuse reflectance 0.5, dielectric eta 1.5,
-//! conductor = copper, roughness 0 with `remaproughness` true), the mapping of materials
-//! rayfarm lacks to the nearest one it has (with a warning), and reading
+//! conductor = copper, roughness 0 with `remaproughness` true; float parameters may
+//! be float textures), the mapping of materials rayfarm lacks to the nearest one it
+//! has (with a warning), and reading
 //! `rgb`/`spectrum`/`blackbody`/`texture` parameters (the `Texture` directive is
 //! [`super::textures`]'). It must not know about shapes or lights beyond sharing the spectrum
 //! reader with them.
@@ -14,7 +15,7 @@ use super::directives::Builder;
 use super::lexer::FileLoc;
 use super::params::{Param, ParamList, Values};
 use super::spectrum::{self, Named, SpectrumUse};
-use crate::description::{ConductorSpec, MaterialDesc, Rgb, RgbTexture, Roughness};
+use crate::description::{ConductorSpec, FloatTexture, MaterialDesc, Rgb, RgbTexture, Roughness};
 
 /// pbrt-v4's default material: diffuse with reflectance 0.5.
 pub(crate) fn default_material() -> MaterialDesc {
@@ -47,16 +48,16 @@ impl Builder {
             },
             "conductor" => self.conductor(params, "", loc)?,
             "interface" | "none" | "" => MaterialDesc::Interface,
-            "coateddiffuse" | "diffusetransmission" | "subsurface" | "hair" | "measured" => {
-                let default = if ty == "diffusetransmission" {
-                    0.25
-                } else {
-                    0.5
-                };
+            "diffusetransmission" => MaterialDesc::DiffuseTransmission {
+                reflectance: self.spectrum_texture(params, "reflectance", Vec3::splat(0.25))?,
+                transmittance: self.spectrum_texture(params, "transmittance", Vec3::splat(0.25))?,
+                scale: self.finite(params, "scale", 1.0)?,
+            },
+            "coateddiffuse" | "subsurface" | "hair" | "measured" => {
                 let reflectance = if ty == "measured" {
-                    RgbTexture::Constant(Vec3::splat(default))
+                    RgbTexture::Constant(Vec3::splat(0.5))
                 } else {
-                    self.spectrum_texture(params, "reflectance", Vec3::splat(default))?
+                    self.spectrum_texture(params, "reflectance", Vec3::splat(0.5))?
                 };
                 self.substituted(loc, params, ty, "diffuse with its reflectance");
                 MaterialDesc::Diffuse { reflectance }
@@ -78,7 +79,7 @@ impl Builder {
         params.mark_all_used();
     }
 
-    /// `mix`: rayfarm keeps the material with the larger weight.
+    /// `mix`: two named materials and `amount`, the probability of the second.
     fn mix(&mut self, params: &ParamList, loc: &FileLoc) -> Result<u32, ParseError> {
         let p = params
             .find("materials")
@@ -87,20 +88,17 @@ impl Builder {
         if names.len() != 2 {
             return Err(p.error(format!("expected 2 material names, found {}", names.len())));
         }
-        let amount = self.float_param(params, "amount", 0.5)?;
-        let chosen = &names[usize::from(amount > 0.5)];
-        let index = *self
-            .state
-            .named_materials
-            .get(chosen)
-            .ok_or_else(|| p.error(format!("named material \"{chosen}\" is not defined")))?;
-        self.substituted(
-            loc,
-            params,
-            "mix",
-            &format!("its larger component \"{chosen}\""),
-        );
-        Ok(index)
+        let mut materials = [0u32; 2];
+        for (slot, name) in materials.iter_mut().zip(names) {
+            *slot = *self
+                .state
+                .named_materials
+                .get(name)
+                .ok_or_else(|| p.error(format!("named material \"{name}\" is not defined")))?;
+        }
+        let amount = self.material_float(params, "amount", 0.5)?;
+        self.materials.push(MaterialDesc::Mix { materials, amount });
+        Ok((self.materials.len() - 1) as u32)
     }
 
     /// `conductor` (or the conductor of `coatedconductor`, with `prefix` "conductor.").
@@ -148,9 +146,16 @@ impl Builder {
     /// `roughness`, `uroughness`, `vroughness` (each defaulting to `roughness`, 0) and
     /// `remaproughness` (default true).
     fn roughness(&mut self, params: &ParamList, prefix: &str) -> Result<Roughness, ParseError> {
-        let r = self.float_param(params, &format!("{prefix}roughness"), 0.0)?;
-        let u = self.float_param(params, &format!("{prefix}uroughness"), r)?;
-        let v = self.float_param(params, &format!("{prefix}vroughness"), r)?;
+        let r = self.material_float(params, &format!("{prefix}roughness"), 0.0)?;
+        let one = |b: &mut Self, name: String| -> Result<FloatTexture, ParseError> {
+            if params.has(&name) {
+                b.material_float(params, &name, 0.0)
+            } else {
+                Ok(r)
+            }
+        };
+        let u = one(self, format!("{prefix}uroughness"))?;
+        let v = one(self, format!("{prefix}vroughness"))?;
         Ok(Roughness {
             u,
             v,

@@ -33,6 +33,7 @@ mod ply;
 mod shapes;
 mod spectrum;
 mod state;
+mod procedural;
 mod textures;
 
 use std::path::{Path, PathBuf};

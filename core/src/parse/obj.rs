@@ -111,8 +111,8 @@ fn mtl_material(m: &tobj::Material) -> (MaterialDesc, Option<Rgb>) {
         MaterialDesc::Dielectric {
             eta,
             roughness: Roughness {
-                u: 0.0,
-                v: 0.0,
+                u: 0.0.into(),
+                v: 0.0.into(),
                 remap: false,
                 distribution: Default::default(),
             },
@@ -123,8 +123,8 @@ fn mtl_material(m: &tobj::Material) -> (MaterialDesc, Option<Rgb>) {
         MaterialDesc::Conductor {
             spec: ConductorSpec::Reflectance(RgbTexture::Constant(ks.min(Vec3::ONE))),
             roughness: Roughness {
-                u: alpha,
-                v: alpha,
+                u: alpha.into(),
+                v: alpha.into(),
                 remap: false,
                 distribution: Default::default(),
             },

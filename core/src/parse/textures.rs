@@ -1,5 +1,6 @@
-//! The `Texture` directive: pbrt-v4's `constant`, `checkerboard`, `imagemap`, `scale`
-//! and `mix` classes, as float or spectrum textures.
+//! The `Texture` directive: pbrt-v4's `constant`, `checkerboard` (2D and 3D),
+//! `imagemap`, `scale` and `mix` classes, as float or spectrum textures (the other
+//! classes are [`super::procedural`]'s; `ptex` is refused).
 //!
 //! Owns their parameters and defaults, and which image files a scene reads (each once,
 //! however many textures name it; [`crate::texture::ImageFile`] decodes them). It must not evaluate
@@ -13,6 +14,7 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::state::FloatTexture;
 use crate::description::AssetId;
+use crate::description::FloatTexture as DescFloatTexture;
 use crate::description::{
     ColorEncoding, ImageTextureDesc, RgbTexture, TexelFilter, TextureDesc, WrapMode,
 };
@@ -52,29 +54,31 @@ impl Builder {
                     return self.name_texture(name, is_float, i, None, loc);
                 }
             },
-            "checkerboard" => {
-                let dim = params.int("dimension", 2)?;
-                if dim != 2 {
-                    let p = params.find("dimension").expect("given");
-                    return Err(p.error("only 2D checkerboards are supported"));
+            "checkerboard" => match params.int("dimension", 2)? {
+                2 => {
+                    let m = self.mapping_2d(params, loc)?;
+                    TextureDesc::Checkerboard {
+                        tex1: value(self, "tex1", 1.0)?,
+                        tex2: value(self, "tex2", 0.0)?,
+                        uscale: m.uscale,
+                        vscale: m.vscale,
+                        udelta: m.udelta,
+                        vdelta: m.vdelta,
+                        projection: m.projection,
+                    }
                 }
-                if let Some(m) = params.string("mapping")?
-                    && m != "uv"
-                {
-                    let p = params.find("mapping").expect("given");
-                    return Err(p.error(format!(
-                        "texture mapping \"{m}\" is not supported (only \"uv\")"
-                    )));
-                }
-                TextureDesc::Checkerboard {
+                3 => TextureDesc::Checkerboard3D {
                     tex1: value(self, "tex1", 1.0)?,
                     tex2: value(self, "tex2", 0.0)?,
-                    uscale: params.float("uscale", 1.0)?,
-                    vscale: params.float("vscale", 1.0)?,
-                    udelta: params.float("udelta", 0.0)?,
-                    vdelta: params.float("vdelta", 0.0)?,
+                    texture_from_world: self.texture_from_world(loc)?,
+                },
+                d => {
+                    let p = params.find("dimension").expect("given");
+                    return Err(p.error(format!(
+                        "a checkerboard has dimension 2 or 3, found {d}"
+                    )));
                 }
-            }
+            },
             "imagemap" => TextureDesc::Image(self.image_texture(params, loc, is_float)?),
             "scale" => TextureDesc::Scale {
                 tex: value(self, "tex", 1.0)?,
@@ -85,9 +89,17 @@ impl Builder {
                 tex2: value(self, "tex2", 1.0)?,
                 amount: self.float_texture(params, "amount", 0.5)?,
             },
+            "bilerp" | "directionmix" | "dots" | "fbm" | "wrinkled" | "windy" | "marble" => {
+                self.procedural_texture(class, is_float, params, loc)?
+            }
+            "ptex" => {
+                return Err(loc.error(
+                    "texture class \"ptex\" is not supported: rayfarm reads no Ptex files (convert the texture to an imagemap)",
+                ));
+            }
             other => {
                 return Err(loc.error(format!(
-                    "texture class \"{other}\" is not supported (only \"constant\", \"checkerboard\", \"imagemap\", \"scale\" and \"mix\")"
+                    "unknown texture class \"{other}\" (constant, checkerboard, imagemap, scale, mix, directionmix, bilerp, dots, fbm, wrinkled, windy, marble)"
                 )));
             }
         };
@@ -163,6 +175,20 @@ impl Builder {
             },
             _ => Err(p.error("expected type float or texture")),
         }
+    }
+
+    /// A float parameter of a material that may be a float texture (roughness,
+    /// amount, ...).
+    pub(crate) fn material_float(
+        &mut self,
+        params: &ParamList,
+        name: &str,
+        default: f32,
+    ) -> Result<DescFloatTexture, ParseError> {
+        Ok(match self.float_texture(params, name, default)? {
+            RgbTexture::Constant(v) => DescFloatTexture::Constant(v.x),
+            RgbTexture::Texture(i) => DescFloatTexture::Texture(i),
+        })
     }
 
     /// The asset of the image file `name` (resolved as any file the scene names), read
@@ -272,35 +298,18 @@ impl Builder {
             }
             (ImageFormat::Exr | ImageFormat::Pfm, _) => default_encoding(format),
         };
-        if let Some(m) = params.string("mapping")?
-            && m != "uv"
-        {
-            let p = params.find("mapping").expect("given");
-            return Err(p.error(format!(
-                "texture mapping \"{m}\" is not supported (only \"uv\")"
-            )));
-        }
-        let finite = |n: &str, d: f32| -> Result<f32, ParseError> {
-            let v = params.float(n, d)?;
-            if v.is_finite() {
-                Ok(v)
-            } else {
-                Err(params
-                    .find(n)
-                    .expect("given")
-                    .error(format!("{n} must be finite, found {v}")))
-            }
-        };
+        let m = self.mapping_2d(params, loc)?;
         Ok(ImageTextureDesc {
             wrap,
             filter,
-            scale: finite("scale", 1.0)?,
+            scale: self.finite(params, "scale", 1.0)?,
             invert: params.bool("invert", false)?,
             float: is_float,
-            uscale: finite("uscale", 1.0)?,
-            vscale: finite("vscale", 1.0)?,
-            udelta: finite("udelta", 0.0)?,
-            vdelta: finite("vdelta", 0.0)?,
+            uscale: m.uscale,
+            vscale: m.vscale,
+            udelta: m.udelta,
+            vdelta: m.vdelta,
+            projection: m.projection,
             ..ImageTextureDesc::new(asset, encoding)
         })
     }

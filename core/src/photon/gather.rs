@@ -12,6 +12,7 @@
 use glam::Vec3A;
 
 use super::PassMaps;
+use crate::texture::TextureCtx;
 use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
 use crate::geometry::{Ray, SurfaceHit, spawn_ray};
@@ -58,7 +59,7 @@ fn walk_to_diffuse(
             *l += beta * scene.lights[(first + hit.prim) as usize].emitted(hit.n, wo);
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(hit.uv, &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
             skips += 1;
             if skips > MAX_SKIPS {
                 return None;

@@ -127,13 +127,12 @@ impl PhotonSetup {
         let setup = Self::new(&desc.integrator.kind, pixels, diagonal)?;
         let caustics_possible = || {
             // Each material once (scenes have many shapes and few materials).
-            let specular: Vec<bool> = desc
-                .materials
-                .iter()
-                .map(|m| {
-                    crate::material::Material::new(m, &mut Vec::new()).can_scatter_specularly()
-                })
-                .collect();
+            let specular: Vec<bool> =
+                crate::material::Material::build_all(&desc.materials, &mut Vec::new())
+                    .unwrap_or_default()
+                    .iter()
+                    .map(crate::material::Material::can_scatter_specularly)
+                    .collect();
             desc.shapes
                 .iter()
                 .any(|s| specular.get(s.material as usize) == Some(&true))

@@ -17,6 +17,7 @@ use glam::{Vec2, Vec3A};
 
 use super::aim;
 use super::record::Photon;
+use crate::texture::TextureCtx;
 use crate::bsdf::{Frame, cosine_hemisphere};
 use crate::description::{Rgb, SamplerKind};
 use crate::geometry::{Ray, spawn_ray};
@@ -168,7 +169,7 @@ fn trace(
             break;
         };
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(hit.uv, &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, -ray.d), &scene.textures) else {
             skips += 1;
             if skips > 256 {
                 break;

@@ -1,21 +1,27 @@
 //! Textures: a description's [`TextureDesc`]s built into lookups ([`Texture`]), and
-//! their evaluation at a surface point's `(u, v)`.
+//! their evaluation at a surface hit ([`TextureCtx`]: point, normal, `(u, v)`).
 //!
-//! Owns pbrt-v4's texture semantics: the `uv` mapping (`uscale`, `vscale`, `udelta`,
-//! `vdelta`), the checkerboard, image maps with their flip of `t` (texture space has
-//! `(0, 0)` at the lower left, images at the upper left), `scale` and `invert`, and the
-//! `scale` and `mix` textures of other textures. A texture names only textures defined
+//! Owns pbrt-v4's texture semantics: the mappings ([`mapping`]), the 2D and 3D
+//! checkerboards, image maps with their flip of `t` (texture space has `(0, 0)` at the
+//! lower left, images at the upper left), `scale` and `invert`, the `scale`, `mix` and
+//! `directionmix` textures of other textures, and the procedural ones (`bilerp`,
+//! `dots`, and the Perlin-noise `fbm`, `wrinkled`, `windy`, `marble`: [`noise`]). A texture names only textures defined
 //! before it (the parser resolves names as it reads), so evaluation always ends. It
 //! must not know what a value is used for (a material clamps a reflectance).
 
 mod file;
 mod image;
+pub mod mapping;
+pub mod noise;
+mod procedural;
 
 use std::sync::Arc;
 
-use glam::Vec2;
-
-use crate::description::{ImageTextureDesc, Rgb, RgbTexture, TextureDesc};
+use crate::description::{
+    FloatTexture, ImageTextureDesc, Projection, Rgb, RgbTexture, TextureDesc,
+};
+use mapping::map_2d;
+pub use mapping::TextureCtx;
 
 pub use file::{
     Decoded, Header, ImageFile, ImageFormat, JPEG_VERIFY_BYTES, MAX_IMAGE_VALUES, Verified,
@@ -38,8 +44,8 @@ pub enum Texture {
 }
 
 impl Texture {
-    /// The value at texture coordinates `uv`.
-    fn value(&self, uv: Vec2, textures: &[Texture]) -> Rgb {
+    /// The value at the hit `ctx`.
+    fn value(&self, ctx: &TextureCtx, textures: &[Texture]) -> Rgb {
         match self {
             Texture::Plain(TextureDesc::Constant(c)) => *c,
             Texture::Plain(TextureDesc::Checkerboard {
@@ -49,31 +55,69 @@ impl Texture {
                 vscale,
                 udelta,
                 vdelta,
+                projection,
             }) => {
-                let u = uv.x * uscale + udelta;
-                let v = uv.y * vscale + vdelta;
-                let even = (u.floor() as i64 + v.floor() as i64).rem_euclid(2) == 0;
-                eval(if even { tex1 } else { tex2 }, uv, textures)
+                let st = map_2d(projection, [*uscale, *vscale, *udelta, *vdelta], ctx);
+                let even = (st.x.floor() as i64 + st.y.floor() as i64).rem_euclid(2) == 0;
+                eval(if even { tex1 } else { tex2 }, ctx, textures)
             }
+            Texture::Plain(TextureDesc::Checkerboard3D {
+                tex1,
+                tex2,
+                texture_from_world,
+            }) => {
+                let even = procedural::checker_3d_even(ctx.point_in(texture_from_world));
+                eval(if even { tex1 } else { tex2 }, ctx, textures)
+            }
+            Texture::Plain(TextureDesc::Bilerp { mapping, v }) => {
+                procedural::bilerp(mapping::map(mapping, ctx), v)
+            }
+            Texture::Plain(TextureDesc::DirectionMix { tex1, tex2, dir }) => {
+                let t = ctx.n.dot(glam::Vec3A::from(*dir)).abs();
+                // Each side only where it counts, as pbrt-v4 evaluates them.
+                let a = if t != 0.0 {
+                    eval(tex1, ctx, textures) * t
+                } else {
+                    Rgb::ZERO
+                };
+                let b = if t != 1.0 {
+                    eval(tex2, ctx, textures) * (1.0 - t)
+                } else {
+                    Rgb::ZERO
+                };
+                a + b
+            }
+            Texture::Plain(TextureDesc::Dots {
+                mapping,
+                inside,
+                outside,
+            }) => {
+                let dot = procedural::inside_dot(mapping::map(mapping, ctx));
+                eval(if dot { inside } else { outside }, ctx, textures)
+            }
+            Texture::Plain(TextureDesc::Noise {
+                kind,
+                texture_from_world,
+            }) => procedural::noise_value(kind, ctx.point_in(texture_from_world)),
             Texture::Plain(TextureDesc::Scale { tex, scale }) => {
-                let k = eval(scale, uv, textures).x;
+                let k = eval(scale, ctx, textures).x;
                 if k == 0.0 {
                     // pbrt-v4: a zero scale is black even where `tex` is not finite.
                     Rgb::ZERO
                 } else {
-                    eval(tex, uv, textures) * k
+                    eval(tex, ctx, textures) * k
                 }
             }
             Texture::Plain(TextureDesc::Mix { tex1, tex2, amount }) => {
-                let t = eval(amount, uv, textures).x;
+                let t = eval(amount, ctx, textures).x;
                 // Each side only where it counts, as pbrt-v4 evaluates them.
                 let a = if t != 1.0 {
-                    eval(tex1, uv, textures) * (1.0 - t)
+                    eval(tex1, ctx, textures) * (1.0 - t)
                 } else {
                     Rgb::ZERO
                 };
                 let b = if t != 0.0 {
-                    eval(tex2, uv, textures) * t
+                    eval(tex2, ctx, textures) * t
                 } else {
                     Rgb::ZERO
                 };
@@ -82,9 +126,12 @@ impl Texture {
             // Built as `Texture::Image`; a plain one has no texels to read.
             Texture::Plain(TextureDesc::Image(_)) => Rgb::ZERO,
             Texture::Image { map, desc } => {
-                let s = uv.x * desc.uscale + desc.udelta;
-                let t = 1.0 - (uv.y * desc.vscale + desc.vdelta);
-                let mut v = map.lookup(s, t, desc.filter, desc.wrap);
+                let st = map_2d(
+                    &desc.projection,
+                    [desc.uscale, desc.vscale, desc.udelta, desc.vdelta],
+                    ctx,
+                );
+                let mut v = map.lookup(st.x, 1.0 - st.y, desc.filter, desc.wrap);
                 if desc.float {
                     v = Rgb::splat(v.x);
                 }
@@ -96,6 +143,40 @@ impl Texture {
             }
         }
     }
+}
+
+/// `d` with its transforms from world space made transforms from render space
+/// (`world_from_render`), as a scene's hits are.
+pub fn from_render(d: &TextureDesc, world_from_render: glam::Mat4) -> TextureDesc {
+    let fix = |m: &mut glam::Mat4| *m *= world_from_render;
+    let fix_projection = |p: &mut Projection| match p {
+        Projection::Uv => {}
+        Projection::Spherical { texture_from_world }
+        | Projection::Cylindrical { texture_from_world }
+        | Projection::Planar {
+            texture_from_world, ..
+        } => fix(texture_from_world),
+    };
+    let mut d = d.clone();
+    match &mut d {
+        TextureDesc::Checkerboard { projection, .. } => fix_projection(projection),
+        TextureDesc::Image(i) => fix_projection(&mut i.projection),
+        TextureDesc::Bilerp { mapping, .. } | TextureDesc::Dots { mapping, .. } => {
+            fix_projection(&mut mapping.projection)
+        }
+        TextureDesc::Checkerboard3D {
+            texture_from_world, ..
+        }
+        | TextureDesc::Noise {
+            texture_from_world, ..
+        } => fix(texture_from_world),
+        // Render space is world space moved: directions are the same.
+        TextureDesc::DirectionMix { .. }
+        | TextureDesc::Constant(_)
+        | TextureDesc::Scale { .. }
+        | TextureDesc::Mix { .. } => {}
+    }
+    d
 }
 
 /// Deepest nesting of textures in textures ([`check_references`]): far beyond any
@@ -134,7 +215,13 @@ pub fn cost(i: usize, t: &TextureDesc, before: &[Cost]) -> Result<Cost, String> 
     // A checkerboard reads one of its two per lookup; scale and mix may read all.
     let mut parts = Vec::new();
     let read = match t {
-        TextureDesc::Checkerboard { tex1, tex2, .. } => {
+        TextureDesc::Checkerboard { tex1, tex2, .. }
+        | TextureDesc::Checkerboard3D { tex1, tex2, .. }
+        | TextureDesc::Dots {
+            inside: tex1,
+            outside: tex2,
+            ..
+        } => {
             let (a, b) = (of(tex1)?, of(tex2)?);
             parts.extend([a, b]);
             a.evaluations.max(b.evaluations)
@@ -174,7 +261,15 @@ fn references(t: &TextureDesc) -> Vec<&RgbTexture> {
         TextureDesc::Checkerboard { tex1, tex2, .. } => vec![tex1, tex2],
         TextureDesc::Scale { tex, scale } => vec![tex, scale],
         TextureDesc::Mix { tex1, tex2, amount } => vec![tex1, tex2, amount],
-        TextureDesc::Constant(_) | TextureDesc::Image(_) => vec![],
+        TextureDesc::Checkerboard3D { tex1, tex2, .. }
+        | TextureDesc::DirectionMix { tex1, tex2, .. } => vec![tex1, tex2],
+        TextureDesc::Dots {
+            inside, outside, ..
+        } => vec![inside, outside],
+        TextureDesc::Constant(_)
+        | TextureDesc::Image(_)
+        | TextureDesc::Bilerp { .. }
+        | TextureDesc::Noise { .. } => vec![],
     }
 }
 
@@ -190,19 +285,32 @@ pub fn check_references(textures: &[TextureDesc]) -> Result<(), String> {
     Ok(())
 }
 
-/// Evaluates a colour texture at `uv`.
-pub fn eval(t: &RgbTexture, uv: Vec2, textures: &[Texture]) -> Rgb {
+/// Evaluates a colour texture at the hit `ctx`. A constant reads nothing of `ctx`.
+#[inline]
+pub fn eval(t: &RgbTexture, ctx: &TextureCtx, textures: &[Texture]) -> Rgb {
     match t {
         RgbTexture::Constant(c) => *c,
         RgbTexture::Texture(i) => textures
             .get(*i as usize)
-            .map_or(Rgb::ZERO, |t| t.value(uv, textures)),
+            .map_or(Rgb::ZERO, |t| t.value(ctx, textures)),
+    }
+}
+
+/// Evaluates a float texture at the hit `ctx`: a texture's first channel.
+#[inline]
+pub fn eval_float(t: &FloatTexture, ctx: &TextureCtx, textures: &[Texture]) -> f32 {
+    match t {
+        FloatTexture::Constant(v) => *v,
+        FloatTexture::Texture(i) => textures
+            .get(*i as usize)
+            .map_or(0.0, |t| t.value(ctx, textures).x),
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glam::Vec2;
     use crate::description::{AssetId, ColorEncoding, TexelFilter};
 
     #[test]
@@ -214,11 +322,12 @@ mod tests {
             vscale: 4.0,
             udelta: 0.0,
             vdelta: 0.0,
+            projection: Default::default(),
         })];
         let t = RgbTexture::Texture(0);
-        assert_eq!(eval(&t, Vec2::new(0.1, 0.1), &textures), Rgb::ONE);
-        assert_eq!(eval(&t, Vec2::new(0.3, 0.1), &textures), Rgb::ZERO);
-        assert_eq!(eval(&t, Vec2::new(0.3, 0.3), &textures), Rgb::ONE);
+        assert_eq!(eval(&t, &TextureCtx::at_uv(Vec2::new(0.1, 0.1)), &textures), Rgb::ONE);
+        assert_eq!(eval(&t, &TextureCtx::at_uv(Vec2::new(0.3, 0.1)), &textures), Rgb::ZERO);
+        assert_eq!(eval(&t, &TextureCtx::at_uv(Vec2::new(0.3, 0.3)), &textures), Rgb::ONE);
     }
 
     #[test]
@@ -242,7 +351,7 @@ mod tests {
         ];
         assert!(check_references(&descs).is_ok());
         let built: Vec<Texture> = descs.into_iter().map(Texture::Plain).collect();
-        let at = |i| eval(&RgbTexture::Texture(i), Vec2::ZERO, &built);
+        let at = |i| eval(&RgbTexture::Texture(i), &TextureCtx::at_uv(Vec2::ZERO), &built);
         assert_eq!(at(1), Rgb::new(0.1, 0.2, 0.4));
         assert_eq!(at(2), Rgb::new(0.4, 0.55, 0.85));
         assert_eq!(at(3), Rgb::ZERO);
@@ -300,6 +409,7 @@ mod tests {
             vscale: 1.0,
             udelta: 0.0,
             vdelta: 0.0,
+            projection: Default::default(),
         };
         assert_eq!(
             cost(2, &checker, &costs),
@@ -332,18 +442,18 @@ mod tests {
     #[test]
     fn an_image_s_top_row_is_at_high_v() {
         let t = image_texture(|_| ());
-        let at = |v| eval(&RgbTexture::Texture(0), Vec2::new(0.5, v), &t);
+        let at = |v| eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(Vec2::new(0.5, v)), &t);
         assert_eq!(at(0.9), Rgb::new(0.8, 0.0, 0.0));
         assert_eq!(at(0.1), Rgb::new(0.0, 0.0, 0.4));
         // vdelta moves it by half a period; vscale 2 repeats it twice.
         let shifted = image_texture(|d| d.vdelta = 0.5);
         assert_eq!(
-            eval(&RgbTexture::Texture(0), Vec2::new(0.5, 0.9), &shifted),
+            eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(Vec2::new(0.5, 0.9)), &shifted),
             Rgb::new(0.0, 0.0, 0.4)
         );
         let twice = image_texture(|d| d.vscale = 2.0);
         assert_eq!(
-            eval(&RgbTexture::Texture(0), Vec2::new(0.5, 0.2), &twice),
+            eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(Vec2::new(0.5, 0.2)), &twice),
             Rgb::new(0.0, 0.0, 0.4)
         );
     }
@@ -352,7 +462,7 @@ mod tests {
     fn scale_invert_and_float_apply_as_in_pbrt() {
         let uv = Vec2::new(0.5, 0.9);
         let get =
-            |f: fn(&mut ImageTextureDesc)| eval(&RgbTexture::Texture(0), uv, &image_texture(f));
+            |f: fn(&mut ImageTextureDesc)| eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(uv), &image_texture(f));
         assert_eq!(get(|d| d.scale = 0.5), Rgb::new(0.4, 0.0, 0.0));
         // Inverted after scaling, and never negative: 1 − 2·0.8 < 0.
         assert_eq!(

@@ -78,8 +78,8 @@ pub(crate) fn glass(eta: f32) -> MaterialDesc {
     MaterialDesc::Dielectric {
         eta,
         roughness: Roughness {
-            u: 0.0,
-            v: 0.0,
+            u: 0.0.into(),
+            v: 0.0.into(),
             remap: true,
             distribution: MicrofacetKind::TrowbridgeReitz,
         },

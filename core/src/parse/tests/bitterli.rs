@@ -83,7 +83,7 @@ fn veach_mis_loads() {
     assert_eq!(*k, Vec3::new(3.912949, 2.452848, 2.142188));
     assert_eq!(
         (roughness.u, roughness.v, roughness.remap),
-        (0.01, 0.01, false)
+        (0.01.into(), 0.01.into(), false)
     );
     // The sphere of radius 1 sits at (0, 6.5, -2.8).
     let i = d

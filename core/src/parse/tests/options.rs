@@ -137,7 +137,7 @@ fn named_spectra_for_dielectrics_and_conductors() {
         panic!()
     };
     assert!((eta.x - 0.2004).abs() < 1e-3);
-    assert_eq!((roughness.u, roughness.remap), (0.0, true));
+    assert_eq!((roughness.u, roughness.remap), (0.0.into(), true));
     let MaterialDesc::Conductor {
         spec: ConductorSpec::Reflectance(_),
         roughness,
@@ -145,7 +145,7 @@ fn named_spectra_for_dielectrics_and_conductors() {
     else {
         panic!()
     };
-    assert_eq!((roughness.u, roughness.v), (0.3, 0.3));
+    assert_eq!((roughness.u, roughness.v), (0.3.into(), 0.3.into()));
     assert_eq!(m[4], MaterialDesc::ThinDielectric { eta: 1.5 });
     assert_eq!(m[5], MaterialDesc::Interface);
 }
@@ -199,6 +199,7 @@ fn checkerboard_textures_take_values_or_textures() {
             vscale: 8.0,
             udelta: 0.0,
             vdelta: 0.0,
+            projection: Default::default(),
         }
     );
     assert_eq!(
@@ -208,7 +209,10 @@ fn checkerboard_textures_take_values_or_textures() {
         }
     );
     let err = parse_err("WorldBegin Texture \"t\" \"spectrum\" \"fbm\"");
-    assert!(err.message.contains("\"fbm\" is not supported"), "{err}");
+    assert!(err.message.contains("no spectrum texture \"fbm\""), "{err}");
+    let err = parse_err("WorldBegin Texture \"t\" \"float\" \"ptex\"");
+    assert!(err.message.contains("\"ptex\" is not supported"), "{err}");
+    assert_eq!((err.line, err.column), (1, 12), "{err}");
 }
 
 #[test]

@@ -64,6 +64,7 @@ fn an_imagemap_reads_its_file_once_with_pbrt_defaults() {
             vscale: 1.0,
             udelta: 0.0,
             vdelta: 0.0,
+            projection: Default::default(),
         }
     );
     assert_eq!(
@@ -168,8 +169,8 @@ fn a_bad_imagemap_is_refused_naming_the_file_and_line() {
             "unknown encoding \"log\"",
         ),
         (
-            "\"string filename\" \"ok.png\" \"string mapping\" \"spherical\"",
-            "mapping \"spherical\" is not supported",
+            "\"string filename\" \"ok.png\" \"string mapping\" \"cubic\"",
+            "unknown texture mapping \"cubic\"",
         ),
     ];
     for (params, expected) in cases {
