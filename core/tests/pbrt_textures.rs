@@ -22,11 +22,13 @@ fn data(name: &str) -> PathBuf {
 /// rayfarm's render of `name.pbrt` and pbrt-v4's reference `name.exr`.
 fn render_and_reference(name: &str) -> (RgbImage, RgbImage) {
     let parsed = parse_pbrt_file(&data(&format!("{name}.pbrt"))).unwrap_or_else(|e| panic!("{e}"));
-    assert!(
-        parsed.warnings.is_empty(),
-        "{name}: warnings {:?}",
-        parsed.warnings
-    );
+    // The only one expected: the Film's `savefp16`, which is for pbrt-v4.
+    let unexpected: Vec<_> = parsed
+        .warnings
+        .iter()
+        .filter(|w| !w.contains("savefp16"))
+        .collect();
+    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
     let scene = Scene::build(&parsed.description, &parsed.assets).expect("builds");
     let (w, h) = scene.resolution();
     let film = render_film(
@@ -40,9 +42,12 @@ fn render_and_reference(name: &str) -> (RgbImage, RgbImage) {
     (RgbImage::from_film(&film), reference)
 }
 
-/// Checks the means per channel within `mean_tol` (relative) and each of 8 × 8 cells
-/// within `cell_tol` (relative) plus 4 standard errors of the cell's mean.
-fn compare(name: &str, mean_tol: f64, cell_tol: f64) {
+/// Checks the means per channel within `mean_tol` (relative), each of 8 × 8 cells
+/// within `cell_tol` (relative) plus 4 standard errors of the cell's mean, and the
+/// mean absolute difference of the half-resolution images within `max_mad` of the
+/// image's mean (what catches a noise pattern slightly off: pbrt-v4's octave ratio
+/// 1.99 taken as 2 doubles it for fbm and wrinkled, and adds a third for marble).
+fn compare(name: &str, mean_tol: f64, cell_tol: f64, max_mad: f64) {
     let (ours, theirs) = render_and_reference(name);
     let (a, b) = (ours.mean(), theirs.mean());
     for c in 0..3 {
@@ -51,6 +56,25 @@ fn compare(name: &str, mean_tol: f64, cell_tol: f64) {
             "{name}: mean {a:?} against pbrt-v4's {b:?}"
         );
     }
+    // Pixel by pixel, at half resolution (a quarter of the noise): the mean
+    // absolute difference relative to the image's mean.
+    let (ha, hb) = (
+        ours.box_downsample(ours.width / 2, ours.height / 2).unwrap(),
+        theirs.box_downsample(ours.width / 2, ours.height / 2).unwrap(),
+    );
+    let mad: f64 = ha
+        .data
+        .iter()
+        .zip(&hb.data)
+        .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs() as f64).sum::<f64>() / 3.0)
+        .sum::<f64>()
+        / ha.data.len() as f64
+        / (b.iter().sum::<f64>() / 3.0);
+    eprintln!("{name}: mean absolute difference {mad:.5} of the mean");
+    assert!(
+        mad < max_mad,
+        "{name}: half-resolution pixels differ by {mad:.5} of the mean on average, more than {max_mad}"
+    );
     let (ca, cb) = (
         ours.box_downsample(8, 8).unwrap(),
         theirs.box_downsample(8, 8).unwrap(),
@@ -84,42 +108,43 @@ fn compare(name: &str, mean_tol: f64, cell_tol: f64) {
 
 #[test]
 fn a_3d_checkerboard_in_the_texture_s_space_matches_pbrt() {
-    compare("tex_checker3d", 0.01, 0.03);
+    compare("tex_checker3d", 0.01, 0.03, 0.008);
 }
 
 #[test]
 fn a_planar_mapped_rotated_checkerboard_matches_pbrt() {
-    compare("tex_planar", 0.01, 0.03);
+    compare("tex_planar", 0.01, 0.03, 0.008);
 }
 
 #[test]
 fn fbm_noise_matches_pbrt_cell_by_cell() {
-    compare("tex_fbm", 0.01, 0.03);
+    compare("tex_fbm", 0.01, 0.03, 0.0037);
 }
 
 #[test]
 fn wrinkled_noise_matches_pbrt_cell_by_cell() {
-    compare("tex_wrinkled", 0.01, 0.03);
+    compare("tex_wrinkled", 0.01, 0.03, 0.0037);
 }
 
 #[test]
 fn marble_matches_pbrt_cell_by_cell() {
     // Marble's colours are near greys (blue up to 0.33 against 0.2): 2% for the
     // spectral round trip.
-    compare("tex_marble", 0.02, 0.04);
+    compare("tex_marble", 0.02, 0.04, 0.0037);
 }
 
 #[test]
 fn dots_lie_where_pbrt_puts_them_with_its_inside_and_outside() {
-    compare("tex_dots", 0.01, 0.03);
+    compare("tex_dots", 0.01, 0.03, 0.008);
 }
 
 #[test]
 fn a_mix_of_two_diffuse_materials_is_their_amount_weighted_mean() {
-    compare("mix_diffuse", 0.01, 0.03);
+    // Each sample sees one of the two: the pixels are noisy (0.034 of the mean).
+    compare("mix_diffuse", 0.01, 0.03, 0.045);
 }
 
 #[test]
 fn a_diffuse_transmitter_lit_from_behind_matches_pbrt() {
-    compare("difftrans_sheet", 0.01, 0.03);
+    compare("difftrans_sheet", 0.01, 0.03, 0.006);
 }
