@@ -12,7 +12,6 @@
 
 use glam::Vec3A;
 
-use crate::texture::TextureCtx;
 use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
 use crate::geometry::{Ray, SurfaceHit, spawn_ray, spawn_ray_between};
@@ -21,6 +20,7 @@ use crate::photon::PhotonMap;
 use crate::photon::gather::reflected_at;
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::texture::TextureCtx;
 
 /// Counters of one path, for figures (rays per second).
 #[derive(Clone, Copy, Debug, Default)]

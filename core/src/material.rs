@@ -64,7 +64,10 @@ impl Material {
     /// Converts every material of a description (a `mix` reads the others), pushing a
     /// warning for every parameter that is not honoured; refuses a `mix` that names a
     /// material that does not exist or nests deeper than [`MAX_MIX_DEPTH`] (a cycle).
-    pub fn build_all(descs: &[MaterialDesc], warnings: &mut Vec<String>) -> Result<Vec<Self>, String> {
+    pub fn build_all(
+        descs: &[MaterialDesc],
+        warnings: &mut Vec<String>,
+    ) -> Result<Vec<Self>, String> {
         (0..descs.len())
             .map(|i| mix::build(descs, i, 0, warnings))
             .collect()
@@ -174,9 +177,7 @@ fn conductor(
 ) -> Bsdf {
     let (eta, k, scale) = match spec {
         ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
-        ConductorSpec::ScaledEtaK { eta, k, scale } => {
-            (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE))
-        }
+        ConductorSpec::ScaledEtaK { eta, k, scale } => (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE)),
         // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
         ConductorSpec::Reflectance(r) => {
             let r = eval(r, ctx, textures).clamp(Rgb::ZERO, Rgb::splat(0.9999));
@@ -229,6 +230,7 @@ fn alphas(r: &Roughness, u: f32, v: f32) -> Option<Microfacet> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::description::FloatTexture;
 
     #[test]
     fn scaled_conductor_scales_the_fresnel_term_at_every_angle() {
@@ -280,14 +282,18 @@ mod tests {
             remap: true,
             distribution: Default::default(),
         };
-        assert!(matches!(constant_alphas(&r).unwrap(), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_x == 0.5));
+        assert!(
+            matches!(constant_alphas(&r).unwrap(), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_x == 0.5)
+        );
         let raw = Roughness {
             u: 0.25.into(),
             v: 0.01.into(),
             remap: false,
             distribution: Default::default(),
         };
-        assert!(matches!(constant_alphas(&raw).unwrap(), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_y == 0.01));
+        assert!(
+            matches!(constant_alphas(&raw).unwrap(), Some(Microfacet::TrowbridgeReitz(t)) if t.alpha_y == 0.01)
+        );
         assert!(
             constant_alphas(&Roughness {
                 u: 0.0.into(),
@@ -298,5 +304,43 @@ mod tests {
             .unwrap()
             .is_none()
         );
+    }
+
+    #[test]
+    fn a_textured_roughness_is_read_per_hit_as_its_constant_would_be() {
+        let textured = Roughness {
+            u: FloatTexture::Texture(0),
+            v: FloatTexture::Texture(0),
+            remap: true,
+            distribution: Default::default(),
+        };
+        let constant = Roughness {
+            u: 0.3.into(),
+            v: 0.3.into(),
+            ..textured
+        };
+        let spec = ConductorSpec::EtaK {
+            eta: Rgb::splat(0.2),
+            k: Rgb::splat(3.0),
+        };
+        let textures = [Texture::Plain(crate::description::TextureDesc::Constant(
+            Rgb::splat(0.3),
+        ))];
+        let ctx = TextureCtx::at_uv(glam::Vec2::ZERO);
+        let build = |roughness| {
+            Material::new(
+                &MaterialDesc::Conductor { spec, roughness },
+                &mut Vec::new(),
+            )
+            .bsdf(&ctx, &textures)
+            .unwrap()
+        };
+        let (a, b) = (build(textured), build(constant));
+        let (wo, wi) = (
+            glam::Vec3A::new(0.3, 0.1, 0.9).normalize(),
+            glam::Vec3A::new(-0.2, 0.0, 0.95).normalize(),
+        );
+        assert!(a.f(wo, wi).x > 0.0);
+        assert_eq!(a.f(wo, wi), b.f(wo, wi));
     }
 }

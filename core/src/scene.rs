@@ -361,7 +361,10 @@ fn build_textures(
         .enumerate()
         .map(|(i, d)| {
             let TextureDesc::Image(image) = d else {
-                return Ok(Texture::Plain(crate::texture::from_render(d, world_from_render)));
+                return Ok(Texture::Plain(crate::texture::from_render(
+                    d,
+                    world_from_render,
+                )));
             };
             let id = image.asset;
             let texels = match data.entry(id) {

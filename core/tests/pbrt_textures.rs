@@ -59,8 +59,11 @@ fn compare(name: &str, mean_tol: f64, cell_tol: f64, max_mad: f64) {
     // Pixel by pixel, at half resolution (a quarter of the noise): the mean
     // absolute difference relative to the image's mean.
     let (ha, hb) = (
-        ours.box_downsample(ours.width / 2, ours.height / 2).unwrap(),
-        theirs.box_downsample(ours.width / 2, ours.height / 2).unwrap(),
+        ours.box_downsample(ours.width / 2, ours.height / 2)
+            .unwrap(),
+        theirs
+            .box_downsample(ours.width / 2, ours.height / 2)
+            .unwrap(),
     );
     let mad: f64 = ha
         .data
@@ -98,7 +101,9 @@ fn compare(name: &str, mean_tol: f64, cell_tol: f64, max_mad: f64) {
                 let se = (var / (n - 1.0) / n).sqrt();
                 let (x, y) = (mean, cb.data[i][c] as f64);
                 if (x - y).abs() > cell_tol * y.abs() + 4.0 * se + 1e-3 {
-                    bad.push(format!("cell ({cx}, {cy}) channel {c}: {x:.4} against {y:.4}"));
+                    bad.push(format!(
+                        "cell ({cx}, {cy}) channel {c}: {x:.4} against {y:.4}"
+                    ));
                 }
             }
         }

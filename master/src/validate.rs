@@ -377,6 +377,14 @@ fn check_indices(
     for (i, m) in d.materials.iter().enumerate() {
         let ok = match m {
             MaterialDesc::Diffuse { reflectance } => tex_ok(reflectance),
+            MaterialDesc::DiffuseTransmission {
+                reflectance,
+                transmittance,
+                ..
+            } => tex_ok(reflectance) && tex_ok(transmittance),
+            MaterialDesc::Mix { materials, .. } => {
+                materials.iter().all(|&m| (m as usize) < d.materials.len())
+            }
             MaterialDesc::Conductor {
                 spec: rayfarm_core::description::ConductorSpec::Reflectance(t),
                 ..
@@ -385,7 +393,7 @@ fn check_indices(
         };
         if !ok {
             return Err(bad(format!(
-                "materials[{i}]: refers to a texture beyond the {ntex} given"
+                "materials[{i}]: refers to a texture beyond the {ntex} given, or a mix to a material beyond those given"
             )));
         }
     }

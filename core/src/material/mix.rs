@@ -136,7 +136,9 @@ mod tests {
         ];
         let built = Material::build_all(&descs, &mut Vec::new()).unwrap();
         let n = 20_000;
-        let second = (0..n).filter(|&i| albedo(&built[2], &ctx(i)) == 0.8).count();
+        let second = (0..n)
+            .filter(|&i| albedo(&built[2], &ctx(i)) == 0.8)
+            .count();
         let share = second as f32 / n as f32;
         // Binomial σ = 0.0032: 5σ.
         assert!((share - 0.3).abs() < 0.016, "{share}");
@@ -177,7 +179,9 @@ mod tests {
         ];
         let built = Material::build_all(&descs, &mut Vec::new()).unwrap();
         let n = 20_000;
-        let top = (0..n).filter(|&i| albedo(&built[4], &ctx(i)) == 0.8).count();
+        let top = (0..n)
+            .filter(|&i| albedo(&built[4], &ctx(i)) == 0.8)
+            .count();
         let share = top as f32 / n as f32;
         assert!((share - 0.25).abs() < 0.016, "{share}");
         let cycle = [MaterialDesc::Mix {

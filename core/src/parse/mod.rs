@@ -30,10 +30,10 @@ mod obj;
 mod options;
 mod params;
 mod ply;
+mod procedural;
 mod shapes;
 mod spectrum;
 mod state;
-mod procedural;
 mod textures;
 
 use std::path::{Path, PathBuf};

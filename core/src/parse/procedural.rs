@@ -32,7 +32,12 @@ impl Builder {
     }
 
     /// A finite float parameter.
-    pub(crate) fn finite(&self, params: &ParamList, name: &str, default: f32) -> Result<f32, ParseError> {
+    pub(crate) fn finite(
+        &self,
+        params: &ParamList,
+        name: &str,
+        default: f32,
+    ) -> Result<f32, ParseError> {
         let v = params.float(name, default)?;
         if v.is_finite() {
             Ok(v)
@@ -189,7 +194,12 @@ impl Builder {
             },
             "directionmix" => {
                 let given = self.vector(params, "dir", Vec3::Y)?;
-                let dir = self.state.gs.ctm.transform_vector3(given).normalize_or_zero();
+                let dir = self
+                    .state
+                    .gs
+                    .ctm
+                    .transform_vector3(given)
+                    .normalize_or_zero();
                 if dir == Vec3::ZERO || !dir.is_finite() {
                     return Err(loc.error("directionmix: \"dir\" must be a non-zero direction"));
                 }

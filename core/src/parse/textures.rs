@@ -74,9 +74,7 @@ impl Builder {
                 },
                 d => {
                     let p = params.find("dimension").expect("given");
-                    return Err(p.error(format!(
-                        "a checkerboard has dimension 2 or 3, found {d}"
-                    )));
+                    return Err(p.error(format!("a checkerboard has dimension 2 or 3, found {d}")));
                 }
             },
             "imagemap" => TextureDesc::Image(self.image_texture(params, loc, is_float)?),

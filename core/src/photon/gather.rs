@@ -12,13 +12,13 @@
 use glam::Vec3A;
 
 use super::PassMaps;
-use crate::texture::TextureCtx;
 use crate::bsdf::{Bsdf, Frame};
 use crate::description::Rgb;
 use crate::geometry::{Ray, SurfaceHit, spawn_ray};
 use crate::integrator::{PathStats, sample_direct};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::texture::TextureCtx;
 
 /// Interfaces a ray may cross without scattering before it is given up.
 const MAX_SKIPS: u32 = 256;

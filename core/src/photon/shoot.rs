@@ -17,13 +17,13 @@ use glam::{Vec2, Vec3A};
 
 use super::aim;
 use super::record::Photon;
-use crate::texture::TextureCtx;
 use crate::bsdf::{Frame, cosine_hemisphere};
 use crate::description::{Rgb, SamplerKind};
 use crate::geometry::{Ray, spawn_ray};
 use crate::light::{Light, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::texture::TextureCtx;
 
 /// Salt on the seed for photon samples, so they never repeat a camera sample's numbers.
 const PHOTON_SALT: u64 = 0x5048_4f54_4f4e_5321;

@@ -61,10 +61,7 @@ pub fn map_2d(
     ctx: &TextureCtx,
 ) -> Vec2 {
     match projection {
-        Projection::Uv => Vec2::new(
-            uscale * ctx.uv.x + udelta,
-            vscale * ctx.uv.y + vdelta,
-        ),
+        Projection::Uv => Vec2::new(uscale * ctx.uv.x + udelta, vscale * ctx.uv.y + vdelta),
         Projection::Spherical { texture_from_world } => {
             let q = ctx.point_in(texture_from_world).normalize_or_zero();
             // θ from +z, φ about z in [0, 2π).
@@ -99,11 +96,7 @@ pub fn map_2d(
 /// `(s, t)` of `ctx` under `m`.
 #[inline]
 pub fn map(m: &Mapping2D, ctx: &TextureCtx) -> Vec2 {
-    map_2d(
-        &m.projection,
-        [m.uscale, m.vscale, m.udelta, m.vdelta],
-        ctx,
-    )
+    map_2d(&m.projection, [m.uscale, m.vscale, m.udelta, m.vdelta], ctx)
 }
 
 #[cfg(test)]

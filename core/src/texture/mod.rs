@@ -20,8 +20,8 @@ use std::sync::Arc;
 use crate::description::{
     FloatTexture, ImageTextureDesc, Projection, Rgb, RgbTexture, TextureDesc,
 };
-use mapping::map_2d;
 pub use mapping::TextureCtx;
+use mapping::map_2d;
 
 pub use file::{
     Decoded, Header, ImageFile, ImageFormat, JPEG_VERIFY_BYTES, MAX_IMAGE_VALUES, Verified,
@@ -310,8 +310,8 @@ pub fn eval_float(t: &FloatTexture, ctx: &TextureCtx, textures: &[Texture]) -> f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glam::Vec2;
     use crate::description::{AssetId, ColorEncoding, TexelFilter};
+    use glam::Vec2;
 
     #[test]
     fn checkerboard_alternates_in_u_and_v() {
@@ -325,9 +325,18 @@ mod tests {
             projection: Default::default(),
         })];
         let t = RgbTexture::Texture(0);
-        assert_eq!(eval(&t, &TextureCtx::at_uv(Vec2::new(0.1, 0.1)), &textures), Rgb::ONE);
-        assert_eq!(eval(&t, &TextureCtx::at_uv(Vec2::new(0.3, 0.1)), &textures), Rgb::ZERO);
-        assert_eq!(eval(&t, &TextureCtx::at_uv(Vec2::new(0.3, 0.3)), &textures), Rgb::ONE);
+        assert_eq!(
+            eval(&t, &TextureCtx::at_uv(Vec2::new(0.1, 0.1)), &textures),
+            Rgb::ONE
+        );
+        assert_eq!(
+            eval(&t, &TextureCtx::at_uv(Vec2::new(0.3, 0.1)), &textures),
+            Rgb::ZERO
+        );
+        assert_eq!(
+            eval(&t, &TextureCtx::at_uv(Vec2::new(0.3, 0.3)), &textures),
+            Rgb::ONE
+        );
     }
 
     #[test]
@@ -351,7 +360,13 @@ mod tests {
         ];
         assert!(check_references(&descs).is_ok());
         let built: Vec<Texture> = descs.into_iter().map(Texture::Plain).collect();
-        let at = |i| eval(&RgbTexture::Texture(i), &TextureCtx::at_uv(Vec2::ZERO), &built);
+        let at = |i| {
+            eval(
+                &RgbTexture::Texture(i),
+                &TextureCtx::at_uv(Vec2::ZERO),
+                &built,
+            )
+        };
         assert_eq!(at(1), Rgb::new(0.1, 0.2, 0.4));
         assert_eq!(at(2), Rgb::new(0.4, 0.55, 0.85));
         assert_eq!(at(3), Rgb::ZERO);
@@ -442,18 +457,32 @@ mod tests {
     #[test]
     fn an_image_s_top_row_is_at_high_v() {
         let t = image_texture(|_| ());
-        let at = |v| eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(Vec2::new(0.5, v)), &t);
+        let at = |v| {
+            eval(
+                &RgbTexture::Texture(0),
+                &TextureCtx::at_uv(Vec2::new(0.5, v)),
+                &t,
+            )
+        };
         assert_eq!(at(0.9), Rgb::new(0.8, 0.0, 0.0));
         assert_eq!(at(0.1), Rgb::new(0.0, 0.0, 0.4));
         // vdelta moves it by half a period; vscale 2 repeats it twice.
         let shifted = image_texture(|d| d.vdelta = 0.5);
         assert_eq!(
-            eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(Vec2::new(0.5, 0.9)), &shifted),
+            eval(
+                &RgbTexture::Texture(0),
+                &TextureCtx::at_uv(Vec2::new(0.5, 0.9)),
+                &shifted
+            ),
             Rgb::new(0.0, 0.0, 0.4)
         );
         let twice = image_texture(|d| d.vscale = 2.0);
         assert_eq!(
-            eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(Vec2::new(0.5, 0.2)), &twice),
+            eval(
+                &RgbTexture::Texture(0),
+                &TextureCtx::at_uv(Vec2::new(0.5, 0.2)),
+                &twice
+            ),
             Rgb::new(0.0, 0.0, 0.4)
         );
     }
@@ -461,8 +490,13 @@ mod tests {
     #[test]
     fn scale_invert_and_float_apply_as_in_pbrt() {
         let uv = Vec2::new(0.5, 0.9);
-        let get =
-            |f: fn(&mut ImageTextureDesc)| eval(&RgbTexture::Texture(0), &TextureCtx::at_uv(uv), &image_texture(f));
+        let get = |f: fn(&mut ImageTextureDesc)| {
+            eval(
+                &RgbTexture::Texture(0),
+                &TextureCtx::at_uv(uv),
+                &image_texture(f),
+            )
+        };
         assert_eq!(get(|d| d.scale = 0.5), Rgb::new(0.4, 0.0, 0.0));
         // Inverted after scaling, and never negative: 1 − 2·0.8 < 0.
         assert_eq!(
@@ -474,5 +508,67 @@ mod tests {
         );
         // A float texture reads the first channel.
         assert_eq!(get(|d| d.float = true), Rgb::splat(0.8));
+    }
+
+    #[test]
+    fn directionmix_weighs_by_the_normal_s_cosine_to_its_direction() {
+        let built = vec![Texture::Plain(TextureDesc::DirectionMix {
+            tex1: RgbTexture::Constant(Rgb::splat(1.0)),
+            tex2: RgbTexture::Constant(Rgb::splat(0.0)),
+            dir: glam::Vec3::Y,
+        })];
+        let at = |n: glam::Vec3A| {
+            let ctx = TextureCtx {
+                n,
+                ..TextureCtx::at_uv(Vec2::ZERO)
+            };
+            eval(&RgbTexture::Texture(0), &ctx, &built).x
+        };
+        assert_eq!(at(glam::Vec3A::Y), 1.0);
+        assert_eq!(at(-glam::Vec3A::Y), 1.0);
+        assert_eq!(at(glam::Vec3A::X), 0.0);
+        let n = glam::Vec3A::new(0.6, 0.8, 0.0);
+        assert!((at(n) - 0.8).abs() < 1e-6);
+        // A float texture reads the first channel; a constant reads nothing.
+        let f = eval_float(
+            &FloatTexture::Texture(0),
+            &TextureCtx::at_uv(Vec2::ZERO),
+            &built,
+        );
+        assert_eq!(f, 0.0);
+        assert_eq!(
+            eval_float(
+                &FloatTexture::Constant(0.3),
+                &TextureCtx::at_uv(Vec2::ZERO),
+                &[]
+            ),
+            0.3
+        );
+    }
+
+    #[test]
+    fn a_texture_s_transforms_are_moved_into_render_space() {
+        // Render space is world space moved by −eye: a point p_render is p_render + eye
+        // in world space.
+        let eye = glam::Vec3::new(5.0, 0.0, 0.0);
+        let d = TextureDesc::Checkerboard3D {
+            tex1: RgbTexture::Constant(Rgb::ONE),
+            tex2: RgbTexture::Constant(Rgb::ZERO),
+            texture_from_world: glam::Mat4::IDENTITY,
+        };
+        let built = vec![Texture::Plain(from_render(
+            &d,
+            glam::Mat4::from_translation(eye),
+        ))];
+        let at = |p: glam::Vec3| {
+            let ctx = TextureCtx {
+                p: p.into(),
+                ..TextureCtx::at_uv(Vec2::ZERO)
+            };
+            eval(&RgbTexture::Texture(0), &ctx, &built).x
+        };
+        // Render (−4.5, .5, .5) is world (0.5, .5, .5): an even cell.
+        assert_eq!(at(glam::Vec3::new(-4.5, 0.5, 0.5)), 1.0);
+        assert_eq!(at(glam::Vec3::new(-3.5, 0.5, 0.5)), 0.0);
     }
 }

@@ -36,8 +36,16 @@ fn perm(i: i32) -> i32 {
 fn gradient(x: i32, y: i32, z: i32, d: Vec3) -> f32 {
     let h = perm(perm(perm(x) + y) + z) & 15;
     // Twelve edge directions of a cube (four repeated), by the low four bits.
-    let a = if h < 8 || h == 12 || h == 13 { d.x } else { d.y };
-    let b = if h < 4 || h == 12 || h == 13 { d.y } else { d.z };
+    let a = if h < 8 || h == 12 || h == 13 {
+        d.x
+    } else {
+        d.y
+    };
+    let b = if h < 4 || h == 12 || h == 13 {
+        d.y
+    } else {
+        d.z
+    };
     let a = if h & 1 != 0 { -a } else { a };
     let b = if h & 2 != 0 { -b } else { b };
     a + b
@@ -131,7 +139,11 @@ mod tests {
 
     #[test]
     fn noise_vanishes_on_the_lattice_and_is_continuous_across_it() {
-        for p in [Vec3::ZERO, Vec3::new(3.0, -7.0, 12.0), Vec3::new(255.0, 256.0, 1.0)] {
+        for p in [
+            Vec3::ZERO,
+            Vec3::new(3.0, -7.0, 12.0),
+            Vec3::new(255.0, 256.0, 1.0),
+        ] {
             assert_eq!(noise(p), 0.0);
             let e = Vec3::splat(1e-4);
             assert!((noise(p + e) - noise(p - e)).abs() < 1e-3);

@@ -7,6 +7,7 @@ mod bundle;
 mod fuzzed;
 mod meshes;
 mod options;
+mod procedural;
 mod syntax;
 mod textures;
 
