@@ -153,3 +153,10 @@ fn a_mix_of_two_diffuse_materials_is_their_amount_weighted_mean() {
 fn a_diffuse_transmitter_lit_from_behind_matches_pbrt() {
     compare("difftrans_sheet", 0.01, 0.03, 0.006);
 }
+
+#[test]
+fn spherical_and_cylindrical_mappings_on_a_sphere_match_pbrt() {
+    // A bilerp over the sphere's spherical (s, t) about a rotated frame, mixed with
+    // rings of a checkerboard in cylindrical t (a scaled, moved frame).
+    compare("tex_spherical", 0.01, 0.03, 0.008);
+}
