@@ -31,6 +31,7 @@ mod obj;
 mod options;
 mod params;
 mod ply;
+mod procedural;
 mod shapes;
 mod spectrum;
 mod state;

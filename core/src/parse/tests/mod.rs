@@ -8,6 +8,7 @@ mod files;
 mod fuzzed;
 mod meshes;
 mod options;
+mod procedural;
 mod syntax;
 mod textures;
 
