@@ -544,6 +544,46 @@ pub enum MaterialDesc {
     },
     /// `interface` or `none`: no surface, only a boundary rays pass straight through.
     Interface,
+    /// pbrt-v4's `coateddiffuse`: a dielectric coat over a diffuse base.
+    CoatedDiffuse {
+        /// The base's albedo.
+        reflectance: RgbTexture,
+        /// The coat's microfacet roughness.
+        roughness: Roughness,
+        /// The coat's index of refraction.
+        eta: f32,
+        /// The slab between coat and base.
+        layer: LayerDesc,
+    },
+    /// pbrt-v4's `coatedconductor`: a dielectric coat over a conductor.
+    CoatedConductor {
+        /// The coat's microfacet roughness (`interface.*roughness`).
+        interface_roughness: Roughness,
+        /// The coat's index of refraction (`interface.eta`).
+        interface_eta: f32,
+        /// The conductor's constants (`conductor.eta`/`conductor.k` or `reflectance`),
+        /// relative to the outside as written; the material divides them by the coat's.
+        conductor: ConductorSpec,
+        /// The conductor's roughness (`conductor.*roughness`).
+        conductor_roughness: Roughness,
+        /// The slab between coat and base.
+        layer: LayerDesc,
+    },
+}
+
+/// The slab of pbrt-v4's layered materials and the estimator's effort.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LayerDesc {
+    /// Thickness in mean free paths (default 0.01).
+    pub thickness: f32,
+    /// Single-scattering albedo (default 0: absorbing only).
+    pub albedo: RgbTexture,
+    /// Henyey–Greenstein asymmetry (default 0).
+    pub g: f32,
+    /// Most scattering events of a walk (default 10).
+    pub max_depth: u32,
+    /// Walks per f and pdf estimate (default 1).
+    pub n_samples: u32,
 }
 
 /// A diffuse area light bound to one shape.

@@ -6,8 +6,10 @@
 
 use glam::Vec2;
 
-use crate::bsdf::{Beckmann, Bsdf, Microfacet, TrowbridgeReitz};
-use crate::description::{ConductorSpec, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness};
+use crate::bsdf::{Base, Beckmann, Bsdf, Coat, Layered, Microfacet, TrowbridgeReitz};
+use crate::description::{
+    ConductorSpec, LayerDesc, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness,
+};
 use crate::texture::{Texture, eval};
 
 /// A material ready for shading.
@@ -35,25 +37,63 @@ pub enum Material {
         /// α values; `None` when effectively smooth.
         distrib: Option<Microfacet>,
     },
+    /// Microfacet dielectric.
+    RoughDielectric {
+        /// Relative IOR (≠ 1).
+        eta: f32,
+        /// Microfacet distribution.
+        distrib: Microfacet,
+    },
+    /// `coateddiffuse` or `coatedconductor`.
+    Layered {
+        /// The dielectric on top.
+        coat: Coat,
+        /// What lies under it.
+        base: LayeredBase,
+        /// Slab thickness, albedo, g and the estimator's effort (pbrt-v4's parameters).
+        thickness: f32,
+        /// Slab albedo.
+        albedo: RgbTexture,
+        /// Henyey–Greenstein asymmetry.
+        g: f32,
+        /// Most events of a walk.
+        max_depth: u32,
+        /// Walks per estimate.
+        n_samples: u32,
+    },
     /// No surface: rays continue through.
     Interface,
 }
 
+/// The base of a layered material, textures unresolved.
+#[derive(Clone, Debug)]
+pub enum LayeredBase {
+    /// Diffuse albedo.
+    Diffuse(RgbTexture),
+    /// A conductor; its constants are divided by the coat's IOR when resolved.
+    Conductor {
+        /// Optical constants as written.
+        spec: ConductorSpec,
+        /// α values; `None` when effectively smooth.
+        distrib: Option<Microfacet>,
+    },
+}
+
 impl Material {
     /// Converts a description; pushes a warning for every parameter that is not honoured.
-    pub fn new(desc: &MaterialDesc, warnings: &mut Vec<String>) -> Self {
+    pub fn new(desc: &MaterialDesc, _warnings: &mut Vec<String>) -> Self {
         match desc {
             MaterialDesc::Diffuse { reflectance } => Material::Diffuse {
                 reflectance: *reflectance,
             },
             MaterialDesc::Dielectric { eta, roughness } => {
-                if alphas(roughness).is_some() {
-                    warnings.push(format!(
-                        "rough dielectrics are not implemented: roughness {}/{} rendered as smooth",
-                        roughness.u, roughness.v
-                    ));
+                // pbrt-v4: an index of 1 is an invisible interface, however rough.
+                match alphas(roughness) {
+                    Some(distrib) if *eta != 1.0 => {
+                        Material::RoughDielectric { eta: *eta, distrib }
+                    }
+                    _ => Material::Dielectric { eta: *eta },
                 }
-                Material::Dielectric { eta: *eta }
             }
             MaterialDesc::ThinDielectric { eta } => Material::ThinDielectric { eta: *eta },
             MaterialDesc::Conductor { spec, roughness } => Material::Conductor {
@@ -61,6 +101,43 @@ impl Material {
                 distrib: alphas(roughness),
             },
             MaterialDesc::Interface => Material::Interface,
+            MaterialDesc::CoatedDiffuse {
+                reflectance,
+                roughness,
+                eta,
+                layer,
+            } => Material::layered(
+                Coat::new(*eta, alphas(roughness)),
+                LayeredBase::Diffuse(*reflectance),
+                layer,
+            ),
+            MaterialDesc::CoatedConductor {
+                interface_roughness,
+                interface_eta,
+                conductor,
+                conductor_roughness,
+                layer,
+            } => Material::layered(
+                Coat::new(*interface_eta, alphas(interface_roughness)),
+                LayeredBase::Conductor {
+                    spec: *conductor,
+                    distrib: alphas(conductor_roughness),
+                },
+                layer,
+            ),
+        }
+    }
+
+    fn layered(coat: Coat, base: LayeredBase, layer: &LayerDesc) -> Self {
+        Material::Layered {
+            coat,
+            base,
+            // pbrt-v4 keeps the slab from vanishing, so that walks stay well defined.
+            thickness: layer.thickness.max(f32::MIN_POSITIVE),
+            albedo: layer.albedo,
+            g: layer.g.clamp(-1.0, 1.0),
+            max_depth: layer.max_depth,
+            n_samples: layer.n_samples.max(1),
         }
     }
 
@@ -70,6 +147,9 @@ impl Material {
         match self {
             Material::Diffuse { .. } => false,
             Material::Conductor { distrib, .. } => distrib.is_none(),
+            Material::RoughDielectric { .. } => false,
+            // A smooth coat reflects like a mirror whatever lies under it.
+            Material::Layered { coat, .. } => coat.distrib.is_none(),
             Material::Dielectric { .. } | Material::ThinDielectric { .. } | Material::Interface => {
                 true
             }
@@ -85,21 +165,7 @@ impl Material {
             Material::Dielectric { eta } => Bsdf::SmoothDielectric { eta: *eta },
             Material::ThinDielectric { eta } => Bsdf::ThinDielectric { eta: *eta },
             Material::Conductor { spec, distrib } => {
-                let (eta, k, scale) = match spec {
-                    ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
-                    ConductorSpec::ScaledEtaK { eta, k, scale } => {
-                        (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE))
-                    }
-                    // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
-                    ConductorSpec::Reflectance(r) => {
-                        let r = eval(r, uv, textures).clamp(Rgb::ZERO, Rgb::splat(0.9999));
-                        (
-                            Rgb::ONE,
-                            2.0 * r.map(f32::sqrt) / (Rgb::ONE - r).map(f32::sqrt),
-                            Rgb::ONE,
-                        )
-                    }
-                };
+                let (eta, k, scale) = conductor_constants(spec, uv, textures);
                 match distrib {
                     None => Bsdf::SmoothConductor { eta, k, scale },
                     Some(d) => Bsdf::RoughConductor {
@@ -110,8 +176,59 @@ impl Material {
                     },
                 }
             }
+            Material::RoughDielectric { eta, distrib } => Bsdf::RoughDielectric {
+                eta: *eta,
+                distrib: *distrib,
+            },
+            Material::Layered {
+                coat,
+                base,
+                thickness,
+                albedo,
+                g,
+                max_depth,
+                n_samples,
+            } => Bsdf::Layered(Layered {
+                coat: *coat,
+                base: match base {
+                    LayeredBase::Diffuse(r) => Base::Diffuse {
+                        r: eval(r, uv, textures).clamp(Rgb::ZERO, Rgb::ONE),
+                    },
+                    // pbrt-v4: the conductor lies under the coat, so relative to its index.
+                    LayeredBase::Conductor { spec, distrib } => {
+                        let (eta, k, _) = conductor_constants(spec, uv, textures);
+                        Base::Conductor {
+                            eta: eta / coat.eta,
+                            k: k / coat.eta,
+                            distrib: *distrib,
+                        }
+                    }
+                },
+                thickness: *thickness,
+                albedo: eval(albedo, uv, textures).clamp(Rgb::ZERO, Rgb::ONE),
+                g: *g,
+                max_depth: *max_depth,
+                n_samples: *n_samples,
+            }),
             Material::Interface => return None,
         })
+    }
+}
+
+/// A conductor's (eta, k, scale) at `uv`.
+fn conductor_constants(spec: &ConductorSpec, uv: Vec2, textures: &[Texture]) -> (Rgb, Rgb, Rgb) {
+    match spec {
+        ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
+        ConductorSpec::ScaledEtaK { eta, k, scale } => (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE)),
+        // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
+        ConductorSpec::Reflectance(r) => {
+            let r = eval(r, uv, textures).clamp(Rgb::ZERO, Rgb::splat(0.9999));
+            (
+                Rgb::ONE,
+                2.0 * r.map(f32::sqrt) / (Rgb::ONE - r).map(f32::sqrt),
+                Rgb::ONE,
+            )
+        }
     }
 }
 

@@ -7,12 +7,15 @@
 mod beckmann;
 mod dielectric;
 mod fresnel;
+mod layered;
 mod microfacet;
 
 use glam::{Vec2, Vec3A};
 
 pub use beckmann::{Beckmann, Microfacet};
+pub use dielectric::{Lobes, Transport};
 pub use fresnel::{fr_complex, fr_dielectric};
+pub use layered::{Base, Coat, Layered};
 pub use microfacet::TrowbridgeReitz;
 
 use crate::description::Rgb;
@@ -80,6 +83,15 @@ pub enum Bsdf {
         /// Relative IOR.
         eta: f32,
     },
+    /// Microfacet dielectric interface (pbrt-v4's rough `dielectric`); `eta` ≠ 1.
+    RoughDielectric {
+        /// Relative IOR.
+        eta: f32,
+        /// Microfacet distribution.
+        distrib: Microfacet,
+    },
+    /// pbrt-v4's stochastic layered BSDF: `coateddiffuse` and `coatedconductor`.
+    Layered(Layered),
     /// Thin dielectric slab: reflection + straight-through transmission.
     ThinDielectric {
         /// IOR.
@@ -130,14 +142,17 @@ impl Bsdf {
             Bsdf::SmoothDielectric { .. }
                 | Bsdf::ThinDielectric { .. }
                 | Bsdf::SmoothConductor { .. }
-        )
+        ) || matches!(self, Bsdf::Layered(l) if l.is_specular())
     }
 
     /// Whether rotating the local frame about its normal changes nothing (no
     /// anisotropic lobe), so that any tangent will do ([`Frame::around`]).
     pub fn is_isotropic(&self) -> bool {
         match self {
-            Bsdf::RoughConductor { distrib, .. } => distrib.is_isotropic(),
+            Bsdf::RoughConductor { distrib, .. } | Bsdf::RoughDielectric { distrib, .. } => {
+                distrib.is_isotropic()
+            }
+            Bsdf::Layered(l) => l.is_isotropic(),
             _ => true,
         }
     }
@@ -152,6 +167,14 @@ impl Bsdf {
                 scale,
                 distrib,
             } => scale * rough_conductor_f(wo, wi, eta, k, &distrib),
+            Bsdf::RoughDielectric { eta, distrib } => Rgb::splat(dielectric::rough_f(
+                wo,
+                wi,
+                eta,
+                &distrib,
+                Transport::Radiance,
+            )),
+            Bsdf::Layered(ref l) => l.f(wo, wi),
             _ => Rgb::ZERO,
         }
     }
@@ -173,6 +196,10 @@ impl Bsdf {
                 let wm = face_forward(wm.normalize(), Vec3A::Z);
                 distrib.pdf(wo, wm) / (4.0 * wo.dot(wm).abs())
             }
+            Bsdf::RoughDielectric { eta, distrib } => {
+                dielectric::rough_pdf(wo, wi, eta, &distrib, Lobes::All)
+            }
+            Bsdf::Layered(ref l) => l.pdf(wo, wi),
             _ => 0.0,
         }
     }
@@ -198,6 +225,10 @@ impl Bsdf {
                 })
             }
             Bsdf::SmoothDielectric { eta } => dielectric::sample_smooth(wo, eta, uc),
+            Bsdf::RoughDielectric { eta, distrib } => {
+                dielectric::sample_rough(wo, eta, &distrib, uc, u, Lobes::All, Transport::Radiance)
+            }
+            Bsdf::Layered(ref l) => l.sample(wo, uc, u),
             Bsdf::ThinDielectric { eta } => dielectric::sample_thin(wo, eta, uc),
             Bsdf::SmoothConductor { eta, k, scale } => {
                 let wi = Vec3A::new(-wo.x, -wo.y, wo.z);

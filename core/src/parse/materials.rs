@@ -14,7 +14,7 @@ use super::directives::Builder;
 use super::lexer::FileLoc;
 use super::params::{Param, ParamList, Values};
 use super::spectrum::{self, Named, SpectrumUse};
-use crate::description::{ConductorSpec, MaterialDesc, Rgb, RgbTexture, Roughness};
+use crate::description::{ConductorSpec, LayerDesc, MaterialDesc, Rgb, RgbTexture, Roughness};
 
 /// pbrt-v4's default material: diffuse with reflectance 0.5.
 pub(crate) fn default_material() -> MaterialDesc {
@@ -47,7 +47,29 @@ impl Builder {
             },
             "conductor" => self.conductor(params, "", loc)?,
             "interface" | "none" | "" => MaterialDesc::Interface,
-            "coateddiffuse" | "diffusetransmission" | "subsurface" | "hair" | "measured" => {
+            "coateddiffuse" => MaterialDesc::CoatedDiffuse {
+                reflectance: self.spectrum_texture(params, "reflectance", Vec3::splat(0.5))?,
+                roughness: self.roughness(params, "")?,
+                eta: self.eta_named(params, "eta")?,
+                layer: self.layer(params)?,
+            },
+            "coatedconductor" => {
+                let MaterialDesc::Conductor {
+                    spec,
+                    roughness: conductor_roughness,
+                } = self.conductor(params, "conductor.", loc)?
+                else {
+                    unreachable!("conductor() gives a conductor")
+                };
+                MaterialDesc::CoatedConductor {
+                    interface_roughness: self.roughness(params, "interface.")?,
+                    interface_eta: self.eta_named(params, "interface.eta")?,
+                    conductor: spec,
+                    conductor_roughness,
+                    layer: self.layer(params)?,
+                }
+            }
+            "diffusetransmission" | "subsurface" | "hair" | "measured" => {
                 let default = if ty == "diffusetransmission" {
                     0.25
                 } else {
@@ -60,11 +82,6 @@ impl Builder {
                 };
                 self.substituted(loc, params, ty, "diffuse with its reflectance");
                 MaterialDesc::Diffuse { reflectance }
-            }
-            "coatedconductor" => {
-                let m = self.conductor(params, "conductor.", loc)?;
-                self.substituted(loc, params, ty, "conductor without the coating");
-                m
             }
             "mix" => return self.mix(params, loc),
             other => return Err(loc.error(format!("unknown material type \"{other}\""))),
@@ -159,14 +176,43 @@ impl Builder {
         })
     }
 
-    /// A dielectric's `eta`: a float, a float texture that is constant, or a spectrum
-    /// (named glass, or sampled) reduced to its value at the d line. Default 1.5.
+    /// The slab of `coateddiffuse` and `coatedconductor`, with pbrt-v4's defaults.
+    fn layer(&mut self, params: &ParamList) -> Result<LayerDesc, ParseError> {
+        let count = |name: &str, default: i64| -> Result<u32, ParseError> {
+            let n = params.int(name, default)?;
+            u32::try_from(n)
+                .ok()
+                .filter(|&n| n > 0 || name == "maxdepth")
+                .ok_or_else(|| {
+                    params
+                        .find(name)
+                        .expect("a default is valid")
+                        .error(format!("{name} must be positive, found {n}"))
+                })
+        };
+        Ok(LayerDesc {
+            thickness: self.float_param(params, "thickness", 0.01)?,
+            albedo: self.spectrum_texture(params, "albedo", Vec3::ZERO)?,
+            g: self.float_param(params, "g", 0.0)?.clamp(-1.0, 1.0),
+            max_depth: count("maxdepth", 10)?,
+            n_samples: count("nsamples", 1)?,
+        })
+    }
+
+    /// A dielectric's `eta`.
     fn eta(&mut self, params: &ParamList) -> Result<f32, ParseError> {
-        let Some(p) = params.find("eta") else {
+        self.eta_named(params, "eta")
+    }
+
+    /// A dielectric's `eta` (or a coat's `interface.eta`): a float, a float texture that
+    /// is constant, or a spectrum (named glass, or sampled) reduced to its value at the d
+    /// line. Default 1.5.
+    fn eta_named(&mut self, params: &ParamList, name: &str) -> Result<f32, ParseError> {
+        let Some(p) = params.find(name) else {
             return Ok(1.5);
         };
         let eta = match p.ty.as_str() {
-            "float" | "texture" => self.float_param(params, "eta", 1.5)?,
+            "float" | "texture" => self.float_param(params, name, 1.5)?,
             "spectrum" => match &p.values {
                 Values::Strs(_) => match spectrum::named(p.one_str()?) {
                     Some(Named::Ior(n)) => n,

@@ -154,7 +154,7 @@ fn named_spectra_for_dielectrics_and_conductors() {
 fn substituted_materials_warn_and_keep_their_reflectance() {
     let p = parse(
         "WorldBegin\n\
-         Material \"coateddiffuse\" \"rgb reflectance\" [0.2 0.3 0.4] \"float roughness\" 0.1\n\
+         Material \"subsurface\" \"rgb reflectance\" [0.2 0.3 0.4] \"float roughness\" 0.1\n\
          Shape \"sphere\"",
     );
     assert_eq!(
@@ -164,11 +164,76 @@ fn substituted_materials_warn_and_keep_their_reflectance() {
         }
     );
     assert!(
-        has_warning(&p, "\"coateddiffuse\" substituted by diffuse"),
+        has_warning(&p, "\"subsurface\" substituted by diffuse"),
         "{:?}",
         p.warnings
     );
     assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+}
+
+#[test]
+fn coated_materials_read_pbrt_v4_parameters_and_defaults() {
+    use crate::description::LayerDesc;
+    let p = parse(
+        "WorldBegin\n\
+         Material \"coateddiffuse\"\n\
+         Shape \"sphere\"\n\
+         Material \"coatedconductor\" \"float interface.eta\" 1.3 \"float interface.uroughness\" 0.1\n\
+           \"rgb conductor.eta\" [0.2 0.3 0.4] \"rgb conductor.k\" [3 3 3] \"float conductor.roughness\" 0.2\n\
+           \"float thickness\" 0.5 \"rgb albedo\" [0.5 0.5 0.5] \"float g\" 0.3 \"integer maxdepth\" 5\n\
+           \"integer nsamples\" 2 \"bool remaproughness\" false\n\
+         Shape \"sphere\"",
+    );
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+    let MaterialDesc::CoatedDiffuse {
+        reflectance,
+        roughness,
+        eta,
+        layer,
+    } = &p.description.materials[0]
+    else {
+        panic!("{:?}", p.description.materials[0])
+    };
+    assert_eq!(*reflectance, RgbTexture::Constant(Vec3::splat(0.5)));
+    assert_eq!(
+        (roughness.u, roughness.v, roughness.remap, *eta),
+        (0.0, 0.0, true, 1.5)
+    );
+    let defaults = LayerDesc {
+        thickness: 0.01,
+        albedo: RgbTexture::Constant(Vec3::ZERO),
+        g: 0.0,
+        max_depth: 10,
+        n_samples: 1,
+    };
+    assert_eq!(*layer, defaults);
+    let MaterialDesc::CoatedConductor {
+        interface_roughness,
+        interface_eta,
+        conductor: ConductorSpec::EtaK { eta, k },
+        conductor_roughness,
+        layer,
+    } = &p.description.materials[1]
+    else {
+        panic!("{:?}", p.description.materials[1])
+    };
+    assert_eq!((interface_roughness.u, interface_roughness.v), (0.1, 0.0));
+    assert_eq!(*interface_eta, 1.3);
+    assert_eq!((*eta, *k), (Vec3::new(0.2, 0.3, 0.4), Vec3::splat(3.0)));
+    assert_eq!(
+        (conductor_roughness.u, conductor_roughness.remap),
+        (0.2, false)
+    );
+    assert_eq!(
+        *layer,
+        LayerDesc {
+            thickness: 0.5,
+            albedo: RgbTexture::Constant(Vec3::splat(0.5)),
+            g: 0.3,
+            max_depth: 5,
+            n_samples: 2,
+        }
+    );
 }
 
 #[test]
