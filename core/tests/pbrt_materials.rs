@@ -77,8 +77,8 @@ fn coatedconductor_with_reflectance_and_an_absorbing_coat() {
 // The glass spheres focus the distant light onto the floor through a sharp lobe (α 0.05
 // along u in the anisotropic one): a caustic that both renderers reach only through
 // the glass's own light samples, heavy-tailed at 64 spp, where the per-pixel variance
-// estimate undershoots. Measured z² 3.09 and 2.3 % beyond 4σ (anisotropic), with the
-// mean within 0.5 %; the bounds leave room for that and no more.
+// estimate undershoots. Measured z² 1.25 and 0.9 % beyond 4σ (isotropic, mean −0.04 %),
+// 3.09 and 2.3 % (anisotropic, mean −0.42 %); the bounds leave room for that and no more.
 #[test]
 fn rough_dielectric() {
     check("dielectric_rough", 64, 0.01, 4.5, 0.04);

@@ -381,6 +381,18 @@ fn check_indices(
                 spec: rayfarm_core::description::ConductorSpec::Reflectance(t),
                 ..
             } => tex_ok(t),
+            MaterialDesc::CoatedDiffuse {
+                reflectance, layer, ..
+            } => tex_ok(reflectance) && tex_ok(&layer.albedo),
+            MaterialDesc::CoatedConductor {
+                conductor, layer, ..
+            } => {
+                tex_ok(&layer.albedo)
+                    && match conductor {
+                        rayfarm_core::description::ConductorSpec::Reflectance(t) => tex_ok(t),
+                        _ => true,
+                    }
+            }
             _ => true,
         };
         if !ok {
