@@ -2,15 +2,17 @@
 //!
 //! Owns the mapping from pbrt-v4 material parameters (roughness remapping, conductor
 //! `reflectance`) to BSDF lobes, with textures looked up by [`crate::texture`], and
-//! `mix`'s choice of one material per hit ([`mix`]). It must not sample anything or
-//! know about lights.
+//! `mix`'s choice of one material per hit ([`mix`]), pbrt-v4's layered materials'
+//! coat and base ([`layered`]). It must not sample anything or know about lights.
 
+mod layered;
 mod mix;
 
 use crate::bsdf::{Beckmann, Bsdf, Microfacet, TrowbridgeReitz};
 use crate::description::{ConductorSpec, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness};
 use crate::texture::{Texture, TextureCtx, eval, eval_float};
 
+pub use layered::LayeredMaterial;
 pub use mix::MAX_MIX_DEPTH;
 
 /// A material ready for shading.
@@ -38,6 +40,22 @@ pub enum Material {
         /// α values; `None` when effectively smooth.
         distrib: Option<Microfacet>,
     },
+    /// Microfacet dielectric.
+    RoughDielectric {
+        /// Relative IOR (≠ 1).
+        eta: f32,
+        /// Microfacet distribution.
+        distrib: Microfacet,
+    },
+    /// Dielectric whose roughness is a texture: α found per hit (smooth where it is 0).
+    TexturedDielectric {
+        /// Relative IOR (≠ 1).
+        eta: f32,
+        /// The roughness textures.
+        roughness: Roughness,
+    },
+    /// `coateddiffuse` or `coatedconductor` ([`layered`]).
+    Layered(Box<LayeredMaterial>),
     /// Conductor whose roughness is a texture: α found per hit.
     TexturedConductor {
         /// Optical constants.
@@ -81,15 +99,16 @@ impl Material {
             MaterialDesc::Diffuse { reflectance } => Material::Diffuse {
                 reflectance: *reflectance,
             },
-            MaterialDesc::Dielectric { eta, roughness } => {
-                if constant_alphas(roughness).is_none_or(|a| a.is_some()) {
-                    warnings.push(format!(
-                        "rough dielectrics are not implemented: roughness {:?}/{:?} rendered as smooth",
-                        roughness.u, roughness.v
-                    ));
-                }
-                Material::Dielectric { eta: *eta }
-            }
+            // pbrt-v4: an index of 1 is an invisible interface, however rough.
+            MaterialDesc::Dielectric { eta, roughness } => match constant_alphas(roughness) {
+                _ if *eta == 1.0 => Material::Dielectric { eta: *eta },
+                Some(Some(distrib)) => Material::RoughDielectric { eta: *eta, distrib },
+                Some(None) => Material::Dielectric { eta: *eta },
+                None => Material::TexturedDielectric {
+                    eta: *eta,
+                    roughness: *roughness,
+                },
+            },
             MaterialDesc::ThinDielectric { eta } => Material::ThinDielectric { eta: *eta },
             MaterialDesc::Conductor { spec, roughness } => match constant_alphas(roughness) {
                 Some(distrib) => Material::Conductor {
@@ -111,6 +130,9 @@ impl Material {
                 transmittance: *transmittance,
                 scale: *scale,
             },
+            MaterialDesc::CoatedDiffuse { .. } | MaterialDesc::CoatedConductor { .. } => {
+                Material::Layered(Box::new(LayeredMaterial::new(desc)))
+            }
             // Resolved by `build_all`; alone it has nothing to mix.
             MaterialDesc::Mix { .. } => {
                 warnings.push("a mix material built without its components is black".into());
@@ -130,6 +152,11 @@ impl Material {
             | Material::TexturedConductor { .. } => false,
             Material::Mix(m) => m.materials.iter().any(Material::can_scatter_specularly),
             Material::Conductor { distrib, .. } => distrib.is_none(),
+            Material::RoughDielectric { .. } => false,
+            // Smooth where its roughness texture is 0.
+            Material::TexturedDielectric { .. } => true,
+            // A smooth coat reflects like a mirror whatever lies under it.
+            Material::Layered(l) => l.can_scatter_specularly(),
             Material::Dielectric { .. } | Material::ThinDielectric { .. } | Material::Interface => {
                 true
             }
@@ -152,6 +179,21 @@ impl Material {
                 );
                 conductor(spec, alphas(roughness, u, v), ctx, textures)
             }
+            Material::RoughDielectric { eta, distrib } => Bsdf::RoughDielectric {
+                eta: *eta,
+                distrib: *distrib,
+            },
+            Material::TexturedDielectric { eta, roughness } => {
+                let (u, v) = (
+                    eval_float(&roughness.u, ctx, textures),
+                    eval_float(&roughness.v, ctx, textures),
+                );
+                match alphas(roughness, u, v) {
+                    Some(distrib) => Bsdf::RoughDielectric { eta: *eta, distrib },
+                    None => Bsdf::SmoothDielectric { eta: *eta },
+                }
+            }
+            Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures)),
             Material::Interface => return None,
             Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures),
             Material::DiffuseTransmission {
@@ -175,7 +217,26 @@ fn conductor(
     ctx: &TextureCtx,
     textures: &[Texture],
 ) -> Bsdf {
-    let (eta, k, scale) = match spec {
+    let (eta, k, scale) = conductor_constants(spec, ctx, textures);
+    match distrib {
+        None => Bsdf::SmoothConductor { eta, k, scale },
+        Some(d) => Bsdf::RoughConductor {
+            eta,
+            k,
+            scale,
+            distrib: d,
+        },
+    }
+}
+
+/// A conductor's (eta, k, scale) at a hit.
+#[inline]
+fn conductor_constants(
+    spec: &ConductorSpec,
+    ctx: &TextureCtx,
+    textures: &[Texture],
+) -> (Rgb, Rgb, Rgb) {
+    match spec {
         ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
         ConductorSpec::ScaledEtaK { eta, k, scale } => (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE)),
         // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
@@ -187,15 +248,6 @@ fn conductor(
                 Rgb::ONE,
             )
         }
-    };
-    match distrib {
-        None => Bsdf::SmoothConductor { eta, k, scale },
-        Some(d) => Bsdf::RoughConductor {
-            eta,
-            k,
-            scale,
-            distrib: d,
-        },
     }
 }
 

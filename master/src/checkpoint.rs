@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 use crate::journal::sync_dir;
 
 /// First bytes of a checkpoint file; the digit is its format (3: the film is in the
-/// tile file, as [`crate::durable`]'s data format 4).
+/// tile file, as [`crate::durable`]'s data format 4 and later).
 const CKPT_MAGIC: &[u8; 8] = b"RFCKPT3\n";
 /// First bytes of a bundle file.
 const BUNDLE_MAGIC: &[u8; 8] = b"RFBNDL1\n";

@@ -713,8 +713,10 @@ pub(crate) struct Recovered {
 /// 3: jobs' passes ([`Record::PassPlanned`], [`Record::PhotonPass`]) and their
 /// submission time (`JobMeta::submitted_ms`, which a format-2 record lacks: postcard
 /// would not decode it, and the journal would be cut there). 4: films in tile files
-/// (`jobs/ID/tiles`), checkpoints without them (`jobs/ID/checkpoint`).
-pub(crate) const DATA_FORMAT: u32 = 4;
+/// (`jobs/ID/tiles`), checkpoints without them (`jobs/ID/checkpoint`). 5: scene
+/// descriptions with textured roughness, layered, mix and diffuse-transmission materials,
+/// procedural textures and mappings, and the film's sensor.
+pub(crate) const DATA_FORMAT: u32 = 5;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
 /// no journal yet. A data dir of another format (or of format 1, which had no such file)
@@ -1089,7 +1091,7 @@ mod tests {
         check_format(&dir).unwrap();
         // Another format (the last one's, or a later one's): refused, naming the dir and
         // both formats, and left as it is.
-        for other in ["3\n", "5\n"] {
+        for other in ["4\n", "6\n"] {
             std::fs::write(dir.join("format"), other).unwrap();
             let e = check_format(&dir).unwrap_err();
             assert!(
@@ -1097,7 +1099,7 @@ mod tests {
                     && e.contains(&format!("format {}", other.trim())),
                 "{e}"
             );
-            assert!(e.contains("reads format 4"), "{e}");
+            assert!(e.contains("reads format 5"), "{e}");
             assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), other);
         }
         // Format 1: a journal and no format file; the journal is not touched.

@@ -1,0 +1,162 @@
+//! pbrt-v4's layered materials (`coateddiffuse`, `coatedconductor`): their coat, base
+//! and slab, with textures resolved per hit into a [`Layered`] BSDF.
+//!
+//! Owns only the mapping from the description to the BSDF's parameters (the conductor
+//! under the coat is relative to the coat's index, as pbrt-v4 has it); the random walk
+//! itself is [`crate::bsdf`]'s.
+
+use super::{alphas, conductor_constants, constant_alphas};
+use crate::bsdf::{Base, Coat, Layered, Microfacet};
+use crate::description::{ConductorSpec, LayerDesc, MaterialDesc, Rgb, RgbTexture, Roughness};
+use crate::texture::{Texture, TextureCtx, eval, eval_float};
+
+/// A roughness known at build time, or one looked up per hit.
+#[derive(Clone, Debug)]
+enum Alphas {
+    /// Constant α values (`None`: smooth).
+    Constant(Option<Microfacet>),
+    /// Textured roughness.
+    Textured(Roughness),
+}
+
+impl Alphas {
+    fn of(r: &Roughness) -> Self {
+        match constant_alphas(r) {
+            Some(a) => Alphas::Constant(a),
+            None => Alphas::Textured(*r),
+        }
+    }
+
+    #[inline]
+    fn at(&self, ctx: &TextureCtx, textures: &[Texture]) -> Option<Microfacet> {
+        match self {
+            Alphas::Constant(a) => *a,
+            Alphas::Textured(r) => alphas(
+                r,
+                eval_float(&r.u, ctx, textures),
+                eval_float(&r.v, ctx, textures),
+            ),
+        }
+    }
+
+    /// Whether it may be smooth somewhere.
+    fn may_be_smooth(&self) -> bool {
+        match self {
+            Alphas::Constant(a) => a.is_none(),
+            Alphas::Textured(_) => true,
+        }
+    }
+}
+
+/// What lies under the coat, textures unresolved.
+#[derive(Clone, Debug)]
+enum LayeredBase {
+    /// Diffuse albedo.
+    Diffuse(RgbTexture),
+    /// A conductor; its constants are divided by the coat's IOR when resolved.
+    Conductor {
+        /// Optical constants as written.
+        spec: ConductorSpec,
+        /// Its roughness.
+        alphas: Alphas,
+    },
+}
+
+/// A `coateddiffuse` or `coatedconductor` ready for shading.
+#[derive(Clone, Debug)]
+pub struct LayeredMaterial {
+    eta: f32,
+    coat: Alphas,
+    base: LayeredBase,
+    thickness: f32,
+    albedo: RgbTexture,
+    g: f32,
+    max_depth: u32,
+    n_samples: u32,
+}
+
+impl LayeredMaterial {
+    /// Converts a `CoatedDiffuse` or `CoatedConductor` description.
+    ///
+    /// # Panics
+    /// On any other material (the caller matches first).
+    pub fn new(desc: &MaterialDesc) -> Self {
+        let (eta, coat, base, layer) = match desc {
+            MaterialDesc::CoatedDiffuse {
+                reflectance,
+                roughness,
+                eta,
+                layer,
+            } => (
+                *eta,
+                Alphas::of(roughness),
+                LayeredBase::Diffuse(*reflectance),
+                layer,
+            ),
+            MaterialDesc::CoatedConductor {
+                interface_roughness,
+                interface_eta,
+                conductor,
+                conductor_roughness,
+                layer,
+            } => (
+                *interface_eta,
+                Alphas::of(interface_roughness),
+                LayeredBase::Conductor {
+                    spec: *conductor,
+                    alphas: Alphas::of(conductor_roughness),
+                },
+                layer,
+            ),
+            other => panic!("not a layered material: {other:?}"),
+        };
+        Self::with_layer(eta, coat, base, layer)
+    }
+
+    fn with_layer(eta: f32, coat: Alphas, base: LayeredBase, layer: &LayerDesc) -> Self {
+        Self {
+            eta,
+            coat,
+            base,
+            // pbrt-v4 keeps the slab from vanishing, so that walks stay well defined.
+            thickness: layer.thickness.max(f32::MIN_POSITIVE),
+            albedo: layer.albedo,
+            g: layer.g.clamp(-1.0, 1.0),
+            max_depth: layer.max_depth,
+            n_samples: layer.n_samples.max(1),
+        }
+    }
+
+    /// Whether a smooth coat can make it reflect like a mirror.
+    pub fn can_scatter_specularly(&self) -> bool {
+        self.coat.may_be_smooth()
+    }
+
+    /// The BSDF at a hit.
+    pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture]) -> Layered {
+        let coat = Coat::new(self.eta, self.coat.at(ctx, textures));
+        let base = match &self.base {
+            LayeredBase::Diffuse(r) => Base::Diffuse {
+                r: eval(r, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE),
+            },
+            // pbrt-v4: the conductor lies under the coat, so relative to its index.
+            LayeredBase::Conductor { spec, alphas } => {
+                let (eta, k, _) = conductor_constants(spec, ctx, textures);
+                Base::Conductor {
+                    eta: eta / coat.eta,
+                    k: k / coat.eta,
+                    distrib: alphas.at(ctx, textures),
+                }
+            }
+        };
+        Layered {
+            coat,
+            base,
+            thickness: self.thickness,
+            albedo: eval(&self.albedo, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE),
+            g: self.g,
+            max_depth: self.max_depth,
+            n_samples: self.n_samples,
+        }
+    }
+}
