@@ -1087,7 +1087,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // A new dir gets the format file; reading it again is fine.
         check_format(&dir).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "4\n");
+        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "5\n");
         check_format(&dir).unwrap();
         // Another format (the last one's, or a later one's): refused, naming the dir and
         // both formats, and left as it is.

@@ -245,8 +245,8 @@ pub(super) fn check_edges(width: u32, height: u32, channels: usize) -> Result<()
     Ok(())
 }
 
-/// Keeps channels `keep` of every `stride` values.
-fn select<T: Copy>(v: &[T], stride: usize, keep: usize) -> Vec<T> {
+/// Keeps channels `keep` of every `stride` values (drops alpha).
+pub(super) fn select<T: Copy>(v: &[T], stride: usize, keep: usize) -> Vec<T> {
     if stride == keep {
         return v.to_vec();
     }

@@ -14,7 +14,7 @@ use std::io::Cursor;
 
 use ::image::{ColorType, ImageDecoder, ImageError, Limits};
 
-use super::file::{Header, ImageFormat, check_edges};
+use super::file::{Header, ImageFormat, check_edges, select};
 use super::{ImageData, Texels};
 
 /// Most texels one byte of each format can stand for (its densest run-length
@@ -121,16 +121,6 @@ pub(super) fn read(format: ImageFormat, bytes: &[u8]) -> Result<ImageData, Strin
         channels: header.channels,
         texels,
     })
-}
-
-/// Keeps channels `keep` of every `stride` values (drops alpha).
-fn select<T: Copy>(v: &[T], stride: usize, keep: usize) -> Vec<T> {
-    if stride == keep {
-        return v.to_vec();
-    }
-    v.chunks_exact(stride)
-        .flat_map(|px| px[..keep].iter().copied())
-        .collect()
 }
 
 #[cfg(test)]
