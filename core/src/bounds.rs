@@ -9,7 +9,7 @@
 //! worker), naming the field, so that a crafted description errs instead of aborting
 //! a worker. It must not know about files.
 
-use crate::description::{IntegratorKind, SceneDescription};
+use crate::description::{IntegratorKind, LayerDesc, MaterialDesc, SceneDescription};
 
 /// Largest `maxdepth`: bounces per path, hence the loop of every sample (pbrt-v4 has no
 /// bound; the scenes we render ask for 3 to 65). A path traces at most two rays a
@@ -29,6 +29,12 @@ pub const MAX_SHAPES: usize = 1 << 22;
 /// files: each is read again wherever it is named, so two includes a level for 32 levels
 /// would read four billion files.
 pub const MAX_INCLUDES: u32 = 1 << 16;
+
+/// Most scattering events a layered material's estimate may take (`maxdepth` ×
+/// `nsamples` of `coateddiffuse`/`coatedconductor`): every BSDF evaluation, sample and
+/// pdf of such a surface walks that many times (pbrt-v4's defaults: 10 × 1; it has no
+/// bound).
+pub const MAX_LAYER_EVENTS: u32 = 4096;
 
 /// Most bytes a gzip-compressed file the scene names (`.pbrt.gz`, `.ply.gz`) may
 /// decompress to: gzip packs up to about a thousand bytes into one, so its size on disk
@@ -52,11 +58,30 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
         IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => p.photons_per_pass,
         IntegratorKind::CausticPath(c) => c.photons_per_pass,
     };
+    for (i, m) in d.materials.iter().enumerate() {
+        if let MaterialDesc::CoatedDiffuse { layer, .. }
+        | MaterialDesc::CoatedConductor { layer, .. } = m
+        {
+            check_layer(layer).map_err(|e| format!("material {i}: {e}"))?;
+        }
+    }
     if let Some(n) = photons
         && !(1..=MAX_PHOTONS_PER_PASS).contains(&n)
     {
         return Err(format!(
             "integrator photonsperiteration {n}: must be 1..={MAX_PHOTONS_PER_PASS}"
+        ));
+    }
+    Ok(())
+}
+
+/// Refuses a layered material's slab whose walks would be past [`MAX_LAYER_EVENTS`].
+pub fn check_layer(l: &LayerDesc) -> Result<(), String> {
+    let events = u64::from(l.max_depth.max(1)) * u64::from(l.n_samples);
+    if events > u64::from(MAX_LAYER_EVENTS) {
+        return Err(format!(
+            "maxdepth {} × nsamples {} = {events} scattering events an estimate: must be at most {MAX_LAYER_EVENTS}",
+            l.max_depth, l.n_samples
         ));
     }
     Ok(())
@@ -99,5 +124,16 @@ mod tests {
                 .unwrap_err()
                 .contains("photonsperiteration 16777217")
         );
+        let src = "Camera \"perspective\" WorldBegin Material \"coateddiffuse\" Shape \"sphere\"";
+        let mut d = crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt"))
+            .unwrap()
+            .description;
+        assert_eq!(check(&d), Ok(()));
+        let Some(MaterialDesc::CoatedDiffuse { layer, .. }) = d.materials.last_mut() else {
+            panic!("{:?}", d.materials)
+        };
+        layer.n_samples = 1 << 20;
+        let e = check(&d).unwrap_err();
+        assert!(e.contains("nsamples 1048576"), "{e}");
     }
 }

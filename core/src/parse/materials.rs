@@ -197,13 +197,18 @@ impl Builder {
                         .error(format!("{name} must be positive, found {n}"))
                 })
         };
-        Ok(LayerDesc {
+        let layer = LayerDesc {
             thickness: self.float_param(params, "thickness", 0.01)?,
             albedo: self.spectrum_texture(params, "albedo", Vec3::ZERO)?,
             g: self.float_param(params, "g", 0.0)?.clamp(-1.0, 1.0),
             max_depth: count("maxdepth", 10)?,
             n_samples: count("nsamples", 1)?,
-        })
+        };
+        if let Err(e) = crate::bounds::check_layer(&layer) {
+            let p = params.find("nsamples").or_else(|| params.find("maxdepth"));
+            return Err(p.expect("a default is within bounds").error(e));
+        }
+        Ok(layer)
     }
 
     /// A dielectric's `eta`.

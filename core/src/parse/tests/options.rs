@@ -240,6 +240,17 @@ fn coated_materials_read_pbrt_v4_parameters_and_defaults() {
 }
 
 #[test]
+fn a_layered_walk_past_its_bound_is_refused_where_it_is_asked_for() {
+    let err = parse_err(
+        "WorldBegin\nMaterial \"coateddiffuse\" \"integer maxdepth\" 100\n  \"integer nsamples\" 1000",
+    );
+    assert!(
+        err.message.contains("maxdepth 100 × nsamples 1000") && err.to_string().contains(":3:"),
+        "{err}"
+    );
+}
+
+#[test]
 fn conductor_with_reflectance_and_eta_is_an_error() {
     let err = parse_err(
         "WorldBegin Material \"conductor\" \"rgb reflectance\" [1 1 1] \"rgb eta\" [1 1 1]",
