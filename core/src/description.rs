@@ -146,6 +146,10 @@ pub struct SceneDescription {
     pub lights: Vec<LightDesc>,
     /// Every asset the description references.
     pub assets: Vec<AssetId>,
+    /// Spectra the file gave as spectra (named, sampled, blackbody), referenced by index
+    /// from lights and materials: what spectral transport uses where RGB transport uses the
+    /// RGB beside each reference.
+    pub spectra: Vec<crate::spectrum::Spectrum>,
 }
 
 /// What an asset is, by what references it.
@@ -326,6 +330,43 @@ pub struct IntegratorDesc {
     pub max_component_value: Option<f32>,
     /// Name the scene asked for, when it was mapped to a different [`IntegratorKind`].
     pub requested: Option<String>,
+    /// How paths carry colour.
+    pub colour: ColourMode,
+}
+
+/// How paths carry colour.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ColourMode {
+    /// Radiance at sampled wavelengths, as pbrt-v4 renders: reflectances and emission
+    /// upsampled from RGB, named spectra sampled, the film's sensor integrating the
+    /// colour-matching functions. The default for pbrt-v4 files.
+    Spectral,
+    /// Linear sRGB channels, as Tungsten and Mitsuba's RGB variants render: faster, and
+    /// what RGB references show. Photon integrators always carry RGB.
+    #[default]
+    Rgb,
+}
+
+impl ColourMode {
+    /// By the name the CLI takes (`spectral`, `rgb`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "spectral" => Some(Self::Spectral),
+            "rgb" => Some(Self::Rgb),
+            _ => None,
+        }
+    }
+}
+
+/// A light's emission as the file gave it, a spectrum: entry `spectrum` of
+/// [`SceneDescription::spectra`] times `scale` (the light's `scale` over the spectrum's
+/// photometric integral, pbrt-v4's normalisation; the RGB beside it has luminance `scale`'s).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LightSpectrum {
+    /// Index into [`SceneDescription::spectra`].
+    pub spectrum: u32,
+    /// Factor on its values.
+    pub scale: f32,
 }
 
 impl IntegratorDesc {
@@ -668,6 +709,16 @@ pub enum ConductorSpec {
         /// Factor on the Fresnel reflectance, per channel, in [0, 1].
         scale: Rgb,
     },
+    /// Complex index of refraction given as spectra (pbrt-v4's `metal-Cu-eta`, sampled
+    /// data): their RGB fits for RGB transport, the spectra for spectral transport.
+    Measured {
+        /// Real part, RGB.
+        eta: Rgb,
+        /// Imaginary part, RGB.
+        k: Rgb,
+        /// Indices of eta's and k's spectra in [`SceneDescription::spectra`].
+        spectra: [u32; 2],
+    },
 }
 
 /// Materials we implement.
@@ -680,10 +731,14 @@ pub enum MaterialDesc {
     },
     /// Dielectric interface (smooth when roughness is zero).
     Dielectric {
-        /// Relative index of refraction (inside over outside).
+        /// Relative index of refraction (inside over outside); for a spectrum, its value
+        /// at the d line (587.6 nm), what RGB transport uses.
         eta: f32,
         /// Microfacet roughness.
         roughness: Roughness,
+        /// `eta` as a spectrum varying with λ (a named glass, sampled data), index into
+        /// [`SceneDescription::spectra`]: spectral transport disperses.
+        dispersion: Option<u32>,
     },
     /// Thin dielectric slab (smooth).
     ThinDielectric {
@@ -765,6 +820,8 @@ pub struct AreaLightDesc {
     pub radiance: Rgb,
     /// Emit from both sides; otherwise only on the side the surface normal faces.
     pub two_sided: bool,
+    /// The emission as a spectrum, when the file gave one.
+    pub spectrum: Option<LightSpectrum>,
 }
 
 /// Geometric kinds.
@@ -815,6 +872,8 @@ pub enum LightDesc {
         position: Vec3,
         /// Radiant intensity.
         intensity: Rgb,
+        /// The emission as a spectrum, when the file gave one.
+        spectrum: Option<LightSpectrum>,
     },
     /// Spot light with pbrt's smooth falloff between `cone_delta` and `cone_angle`.
     Spot {
@@ -824,6 +883,8 @@ pub enum LightDesc {
         direction: Vec3,
         /// Radiant intensity on the axis.
         intensity: Rgb,
+        /// The emission as a spectrum, when the file gave one.
+        spectrum: Option<LightSpectrum>,
         /// Total cone half-angle in degrees.
         cone_angle_deg: f32,
         /// Width of the falloff band in degrees.
@@ -835,10 +896,14 @@ pub enum LightDesc {
         to_light: Vec3,
         /// Radiance-like irradiance scale.
         radiance: Rgb,
+        /// The emission as a spectrum, when the file gave one.
+        spectrum: Option<LightSpectrum>,
     },
     /// Uniform environment light.
     Infinite {
         /// Constant radiance.
         radiance: Rgb,
+        /// The emission as a spectrum, when the file gave one.
+        spectrum: Option<LightSpectrum>,
     },
 }

@@ -20,6 +20,7 @@ use crate::photon::PhotonMap;
 use crate::photon::gather::reflected_at;
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::spectrum::Channels;
 use crate::texture::TextureCtx;
 
 /// Counters of one path, for figures (rays per second).
@@ -64,9 +65,15 @@ enum Tail {
     Caustic,
 }
 
-/// Estimates the radiance arriving along `ray`.
-pub fn li(scene: &Scene, ray: Ray, sampler: &mut PixelSampler, stats: &mut PathStats) -> Rgb {
-    path(scene, ray, sampler, stats, None)
+/// Estimates the radiance arriving along `ray`, in the lanes `ch`.
+pub fn li(
+    scene: &Scene,
+    ray: Ray,
+    sampler: &mut PixelSampler,
+    stats: &mut PathStats,
+    ch: &Channels,
+) -> Rgb {
+    path(scene, ray, sampler, stats, None, ch)
 }
 
 /// `"causticpath"`'s estimate along `ray`: [`li`], except that at every non-specular
@@ -81,7 +88,7 @@ pub fn li_caustics(
     caustics: &PhotonMap,
     stats: &mut PathStats,
 ) -> Rgb {
-    path(scene, ray, sampler, stats, Some(caustics))
+    path(scene, ray, sampler, stats, Some(caustics), &Channels::Rgb)
 }
 
 #[inline(always)]
@@ -91,6 +98,7 @@ fn path(
     sampler: &mut PixelSampler,
     stats: &mut PathStats,
     caustics: Option<&PhotonMap>,
+    ch: &Channels,
 ) -> Rgb {
     let mut tail = Tail::FromCamera;
     let mut l = Rgb::ZERO;
@@ -105,7 +113,7 @@ fn path(
         let Some(hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             for &i in &scene.infinite_lights {
                 let light = &scene.lights[i as usize];
-                let le = light.emitted(Vec3A::ZERO, Vec3A::ZERO);
+                let le = light.emitted(Vec3A::ZERO, Vec3A::ZERO, ch);
                 l += beta
                     * le
                     * emission_weight(scene, &prev, i, |lt| {
@@ -120,7 +128,7 @@ fn path(
         {
             let index = first + hit.prim;
             let light = &scene.lights[index as usize];
-            let le = light.emitted(hit.n, wo);
+            let le = light.emitted(hit.n, wo, ch);
             if le != Rgb::ZERO {
                 let from = prev.as_ref().map_or(Vec3A::ZERO, |v| v.p);
                 // From the previous scattering vertex, which interfaces may lie between.
@@ -133,7 +141,7 @@ fn path(
             }
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures, ch) else {
             skips += 1;
             if skips > 256 {
                 break;
@@ -167,7 +175,7 @@ fn path(
             let u_light2 = sampler.get_2d();
             l += beta
                 * sample_direct(
-                    scene, &hit, &bsdf, &frame, wo_local, u_light, u_light2, stats, true,
+                    scene, &hit, &bsdf, &frame, wo_local, u_light, u_light2, stats, true, ch,
                 );
             if let Some(map) = caustics {
                 // A photon of b bounces makes a path of depth + b scattering events,
@@ -268,12 +276,13 @@ pub(crate) fn sample_direct(
     u: glam::Vec2,
     stats: &mut PathStats,
     mis: bool,
+    ch: &Channels,
 ) -> Rgb {
     let Some((index, pmf)) = scene.chooser.sample(u_choose) else {
         return Rgb::ZERO;
     };
     let light = &scene.lights[index as usize];
-    let Some(ls) = light.sample_li(hit.p, u) else {
+    let Some(ls) = light.sample_li(hit.p, u, ch) else {
         return Rgb::ZERO;
     };
     if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {

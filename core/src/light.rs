@@ -12,6 +12,36 @@ use glam::{Mat4, Vec2, Vec3A};
 use crate::bsdf::Frame;
 use crate::description::Rgb;
 use crate::geometry::gamma;
+use crate::spectrum::Channels;
+
+/// A light's colour: its RGB, for RGB transport, and the index of its dense spectrum in
+/// the scene's [`crate::spectrum::SpectralScene::emission`], for spectral transport.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Emission {
+    /// Linear sRGB radiance or intensity.
+    pub rgb: Rgb,
+    /// Index of its spectrum (unused in RGB transport).
+    pub spectrum: u32,
+}
+
+impl Emission {
+    /// No emission.
+    pub const BLACK: Emission = Emission {
+        rgb: Rgb::ZERO,
+        spectrum: 0,
+    };
+
+    /// RGB only (a scene rendered in RGB, tests).
+    pub fn rgb(rgb: Rgb) -> Self {
+        Self { rgb, spectrum: 0 }
+    }
+
+    /// In the lanes `ch`.
+    #[inline]
+    pub fn at(&self, ch: &Channels) -> Rgb {
+        ch.emission(self.spectrum, self.rgb)
+    }
+}
 
 /// One light.
 #[derive(Clone, Debug)]
@@ -25,7 +55,7 @@ pub enum Light {
         /// Area.
         area: f32,
         /// Emitted radiance.
-        radiance: Rgb,
+        radiance: Emission,
         /// Emits on both sides.
         two_sided: bool,
     },
@@ -38,7 +68,7 @@ pub enum Light {
         /// Normals point inwards.
         inward: bool,
         /// Emitted radiance.
-        radiance: Rgb,
+        radiance: Emission,
         /// Emits on both sides.
         two_sided: bool,
     },
@@ -57,7 +87,7 @@ pub enum Light {
         /// World-space area.
         area: f32,
         /// Emitted radiance.
-        radiance: Rgb,
+        radiance: Emission,
         /// Emits on both sides.
         two_sided: bool,
     },
@@ -66,7 +96,7 @@ pub enum Light {
         /// Position.
         p: Vec3A,
         /// Intensity.
-        intensity: Rgb,
+        intensity: Emission,
     },
     /// Spot light.
     Spot {
@@ -75,7 +105,7 @@ pub enum Light {
         /// Axis.
         axis: Vec3A,
         /// Intensity on the axis.
-        intensity: Rgb,
+        intensity: Emission,
         /// cos of the full cone angle.
         cos_total: f32,
         /// cos of where the falloff starts.
@@ -86,14 +116,14 @@ pub enum Light {
         /// Unit direction towards the light.
         w: Vec3A,
         /// Radiance.
-        radiance: Rgb,
+        radiance: Emission,
         /// Scene bounding-sphere radius (for power).
         scene_radius: f32,
     },
     /// Uniform environment.
     Infinite {
         /// Radiance.
-        radiance: Rgb,
+        radiance: Emission,
         /// Scene bounding-sphere radius (for power).
         scene_radius: f32,
     },
@@ -127,8 +157,10 @@ impl Light {
         )
     }
 
-    /// Emitted radiance leaving an area light's surface with normal `n` in direction `w`.
-    pub fn emitted(&self, n: Vec3A, w: Vec3A) -> Rgb {
+    /// Emitted radiance leaving an area light's surface with normal `n` in direction `w`,
+    /// in the lanes `ch`.
+    #[inline]
+    pub fn emitted(&self, n: Vec3A, w: Vec3A, ch: &Channels) -> Rgb {
         match *self {
             Light::Triangle {
                 radiance,
@@ -146,19 +178,19 @@ impl Light {
                 ..
             } => {
                 if two_sided || n.dot(w) > 0.0 {
-                    radiance
+                    radiance.at(ch)
                 } else {
                     Rgb::ZERO
                 }
             }
-            Light::Infinite { radiance, .. } => radiance,
+            Light::Infinite { radiance, .. } => radiance.at(ch),
             _ => Rgb::ZERO,
         }
     }
 
     /// Rough total power, for choosing lights in proportion to it.
     pub fn power(&self) -> f32 {
-        let lum = |c: Rgb| (0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z).max(0.0);
+        let lum = |e: Emission| (0.2126 * e.rgb.x + 0.7152 * e.rgb.y + 0.0722 * e.rgb.z).max(0.0);
         match *self {
             Light::Triangle {
                 area,
@@ -199,8 +231,8 @@ impl Light {
         }
     }
 
-    /// Samples incident radiance at `p` (a surface point with error bound `_err`).
-    pub fn sample_li(&self, p: Vec3A, u: Vec2) -> Option<LightSample> {
+    /// Samples incident radiance at `p`, in the lanes `ch`.
+    pub fn sample_li(&self, p: Vec3A, u: Vec2, ch: &Channels) -> Option<LightSample> {
         let area_sample = |q: Vec3A, n: Vec3A, err: Vec3A, pdf_area: f32| -> Option<LightSample> {
             let d = q - p;
             let dist2 = d.length_squared();
@@ -212,7 +244,7 @@ impl Light {
             if cos == 0.0 {
                 return None;
             }
-            let li = self.emitted(n, -wi);
+            let li = self.emitted(n, -wi, ch);
             Some(LightSample {
                 li,
                 wi,
@@ -285,7 +317,7 @@ impl Light {
                 let q = center + outward * radius;
                 let wi = (q - p).normalize();
                 let n = if inward { -outward } else { outward };
-                let li = self.emitted(n, -wi);
+                let li = self.emitted(n, -wi, ch);
                 Some(LightSample {
                     li,
                     wi,
@@ -300,7 +332,7 @@ impl Light {
                 let d = lp - p;
                 let dist2 = d.length_squared();
                 (dist2 > 0.0).then(|| LightSample {
-                    li: intensity / dist2,
+                    li: intensity.at(ch) / dist2,
                     wi: d / dist2.sqrt(),
                     pdf: 1.0,
                     p: lp,
@@ -325,7 +357,7 @@ impl Light {
                 let cos = (-wi).dot(axis);
                 let falloff = smooth_step(cos_total, cos_start, cos);
                 (falloff > 0.0).then(|| LightSample {
-                    li: intensity * falloff / dist2,
+                    li: intensity.at(ch) * falloff / dist2,
                     wi,
                     pdf: 1.0,
                     p: lp,
@@ -335,7 +367,7 @@ impl Light {
                 })
             }
             Light::Distant { w, radiance, .. } => Some(LightSample {
-                li: radiance,
+                li: radiance.at(ch),
                 wi: w,
                 pdf: 1.0,
                 p: Vec3A::ZERO,
@@ -344,7 +376,7 @@ impl Light {
                 at_infinity: true,
             }),
             Light::Infinite { radiance, .. } => Some(LightSample {
-                li: radiance,
+                li: radiance.at(ch),
                 wi: uniform_sphere(u),
                 pdf: 1.0 / (4.0 * PI),
                 p: Vec3A::ZERO,
@@ -509,7 +541,7 @@ mod tests {
             center: Vec3A::new(0.0, 0.0, 5.0),
             radius: 1.0,
             inward: false,
-            radiance: Rgb::ONE,
+            radiance: Emission::rgb(Rgb::ONE),
             two_sided: false,
         }
     }
@@ -519,7 +551,7 @@ mod tests {
         let l = sphere();
         for i in 0..100 {
             let u = Vec2::new((i as f32 + 0.5) / 100.0, (i * 37 % 100) as f32 / 100.0);
-            let s = l.sample_li(Vec3A::ZERO, u).unwrap();
+            let s = l.sample_li(Vec3A::ZERO, u, &Channels::Rgb).unwrap();
             assert!(((s.p - Vec3A::new(0.0, 0.0, 5.0)).length() - 1.0).abs() < 1e-4);
             assert!(s.n.dot(-s.wi) > -1e-4, "sample on the far side");
             let pdf = l.pdf_li(Vec3A::ZERO, s.wi, s.n, (s.p).length());
@@ -538,7 +570,7 @@ mod tests {
             ],
             n: Vec3A::new(0.0, 0.0, -1.0),
             area: 0.02,
-            radiance: Rgb::ONE,
+            radiance: Emission::rgb(Rgb::ONE),
             two_sided: false,
         };
         let mut sum = 0.0;
@@ -547,7 +579,7 @@ mod tests {
                 (i % 20) as f32 / 20.0 + 0.025,
                 (i / 20) as f32 / 20.0 + 0.025,
             );
-            sum += 1.0 / l.sample_li(Vec3A::ZERO, u).unwrap().pdf;
+            sum += 1.0 / l.sample_li(Vec3A::ZERO, u, &Channels::Rgb).unwrap().pdf;
         }
         assert!((sum / 400.0 - 0.02 / 100.0).abs() < 1e-6);
     }
@@ -555,15 +587,15 @@ mod tests {
     #[test]
     fn one_sided_emission_only_leaves_the_front() {
         let l = sphere();
-        assert_eq!(l.emitted(Vec3A::Z, Vec3A::Z), Rgb::ONE);
-        assert_eq!(l.emitted(Vec3A::Z, -Vec3A::Z), Rgb::ZERO);
+        assert_eq!(l.emitted(Vec3A::Z, Vec3A::Z, &Channels::Rgb), Rgb::ONE);
+        assert_eq!(l.emitted(Vec3A::Z, -Vec3A::Z, &Channels::Rgb), Rgb::ZERO);
     }
 
     #[test]
     fn chooser_follows_power_and_skips_dark_lights() {
         let mk = |r: f32| Light::Point {
             p: Vec3A::ZERO,
-            intensity: Rgb::splat(r),
+            intensity: Emission::rgb(Rgb::splat(r)),
         };
         let c = LightChooser::new(&[mk(1.0), mk(0.0), mk(3.0)]);
         assert!((c.pmf(0) - 0.25).abs() < 1e-6 && c.pmf(1) == 0.0);

@@ -10,6 +10,7 @@ mod mix;
 
 use crate::bsdf::{Beckmann, Bsdf, Microfacet, TrowbridgeReitz};
 use crate::description::{ConductorSpec, MaterialDesc, MicrofacetKind, Rgb, RgbTexture, Roughness};
+use crate::spectrum::Channels;
 use crate::texture::{Texture, TextureCtx, eval, eval_float};
 
 pub use layered::LayeredMaterial;
@@ -27,6 +28,8 @@ pub enum Material {
     Dielectric {
         /// Relative IOR.
         eta: f32,
+        /// IOR as a spectrum: spectral transport disperses ([`Channels::disperse`]).
+        dispersion: Option<u32>,
     },
     /// Smooth thin dielectric.
     ThinDielectric {
@@ -44,6 +47,8 @@ pub enum Material {
     RoughDielectric {
         /// Relative IOR (≠ 1).
         eta: f32,
+        /// IOR as a spectrum.
+        dispersion: Option<u32>,
         /// Microfacet distribution.
         distrib: Microfacet,
     },
@@ -51,6 +56,8 @@ pub enum Material {
     TexturedDielectric {
         /// Relative IOR (≠ 1).
         eta: f32,
+        /// IOR as a spectrum.
+        dispersion: Option<u32>,
         /// The roughness textures.
         roughness: Roughness,
     },
@@ -100,15 +107,29 @@ impl Material {
                 reflectance: *reflectance,
             },
             // pbrt-v4: an index of 1 is an invisible interface, however rough.
-            MaterialDesc::Dielectric { eta, roughness } => match constant_alphas(roughness) {
-                _ if *eta == 1.0 => Material::Dielectric { eta: *eta },
-                Some(Some(distrib)) => Material::RoughDielectric { eta: *eta, distrib },
-                Some(None) => Material::Dielectric { eta: *eta },
-                None => Material::TexturedDielectric {
-                    eta: *eta,
-                    roughness: *roughness,
-                },
-            },
+            MaterialDesc::Dielectric {
+                eta,
+                roughness,
+                dispersion,
+            } => {
+                let (eta, dispersion) = (*eta, *dispersion);
+                match constant_alphas(roughness) {
+                    _ if eta == 1.0 && dispersion.is_none() => {
+                        Material::Dielectric { eta, dispersion }
+                    }
+                    Some(Some(distrib)) => Material::RoughDielectric {
+                        eta,
+                        dispersion,
+                        distrib,
+                    },
+                    Some(None) => Material::Dielectric { eta, dispersion },
+                    None => Material::TexturedDielectric {
+                        eta,
+                        dispersion,
+                        roughness: *roughness,
+                    },
+                }
+            }
             MaterialDesc::ThinDielectric { eta } => Material::ThinDielectric { eta: *eta },
             MaterialDesc::Conductor { spec, roughness } => match constant_alphas(roughness) {
                 Some(distrib) => Material::Conductor {
@@ -163,39 +184,51 @@ impl Material {
         }
     }
 
-    /// The BSDF at the hit `ctx`, or `None` for an interface.
-    pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture]) -> Option<Bsdf> {
+    /// The BSDF at the hit `ctx`, in the lanes `ch`, or `None` for an interface.
+    pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture], ch: &Channels) -> Option<Bsdf> {
+        let albedo = |t: &RgbTexture| ch.albedo(eval(t, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE));
         Some(match self {
             Material::Diffuse { reflectance } => Bsdf::Diffuse {
-                r: eval(reflectance, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE),
+                r: albedo(reflectance),
             },
-            Material::Dielectric { eta } => Bsdf::SmoothDielectric { eta: *eta },
+            Material::Dielectric { eta, dispersion } => Bsdf::SmoothDielectric {
+                eta: eta_at(*eta, *dispersion, ch),
+            },
             Material::ThinDielectric { eta } => Bsdf::ThinDielectric { eta: *eta },
-            Material::Conductor { spec, distrib } => conductor(spec, *distrib, ctx, textures),
+            Material::Conductor { spec, distrib } => conductor(spec, *distrib, ctx, textures, ch),
             Material::TexturedConductor { spec, roughness } => {
                 let (u, v) = (
                     eval_float(&roughness.u, ctx, textures),
                     eval_float(&roughness.v, ctx, textures),
                 );
-                conductor(spec, alphas(roughness, u, v), ctx, textures)
+                conductor(spec, alphas(roughness, u, v), ctx, textures, ch)
             }
-            Material::RoughDielectric { eta, distrib } => Bsdf::RoughDielectric {
-                eta: *eta,
+            Material::RoughDielectric {
+                eta,
+                dispersion,
+                distrib,
+            } => Bsdf::RoughDielectric {
+                eta: eta_at(*eta, *dispersion, ch),
                 distrib: *distrib,
             },
-            Material::TexturedDielectric { eta, roughness } => {
+            Material::TexturedDielectric {
+                eta,
+                dispersion,
+                roughness,
+            } => {
                 let (u, v) = (
                     eval_float(&roughness.u, ctx, textures),
                     eval_float(&roughness.v, ctx, textures),
                 );
+                let eta = eta_at(*eta, *dispersion, ch);
                 match alphas(roughness, u, v) {
-                    Some(distrib) => Bsdf::RoughDielectric { eta: *eta, distrib },
-                    None => Bsdf::SmoothDielectric { eta: *eta },
+                    Some(distrib) => Bsdf::RoughDielectric { eta, distrib },
+                    None => Bsdf::SmoothDielectric { eta },
                 }
             }
-            Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures)),
+            Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures, ch)),
             Material::Interface => return None,
-            Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures),
+            Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures, ch),
             Material::DiffuseTransmission {
                 reflectance,
                 transmittance,
@@ -203,9 +236,52 @@ impl Material {
             } => {
                 let r = (*scale * eval(reflectance, ctx, textures)).clamp(Rgb::ZERO, Rgb::ONE);
                 let t = (*scale * eval(transmittance, ctx, textures)).clamp(Rgb::ZERO, Rgb::ONE);
-                Bsdf::DiffuseTransmission { r, t }
+                Bsdf::DiffuseTransmission {
+                    r: ch.albedo(r),
+                    t: ch.albedo(t),
+                }
             }
         })
+    }
+
+    /// For spectral transport: conductors' RGB eta and k as spectra added to `spectra`
+    /// (upsampled once here rather than at every hit), so every conductor reads its
+    /// constants by index.
+    pub fn measure_conductors(&mut self, spectra: &mut Vec<crate::spectrum::Spectrum>) {
+        let spec = match self {
+            Material::Conductor { spec, .. } | Material::TexturedConductor { spec, .. } => spec,
+            Material::Layered(l) => match l.conductor_mut() {
+                Some(spec) => spec,
+                None => return,
+            },
+            Material::Mix(m) => {
+                for x in &mut m.materials {
+                    x.measure_conductors(spectra);
+                }
+                return;
+            }
+            _ => return,
+        };
+        if let ConductorSpec::EtaK { eta, k } = *spec {
+            let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
+            let mut add = |rgb: Rgb| {
+                spectra.push(crate::spectrum::Spectrum::RgbUnbounded(
+                    crate::spectrum::RgbUnboundedSpectrum::new(srgb, rgb.to_array()),
+                ));
+                (spectra.len() - 1) as u32
+            };
+            let spectra = [add(eta), add(k)];
+            *spec = ConductorSpec::Measured { eta, k, spectra };
+        }
+    }
+}
+
+/// A dielectric's index of refraction in the lanes `ch`.
+#[inline]
+fn eta_at(eta: f32, dispersion: Option<u32>, ch: &Channels) -> f32 {
+    match dispersion {
+        None => eta,
+        Some(i) => ch.disperse(i, eta),
     }
 }
 
@@ -216,8 +292,9 @@ fn conductor(
     distrib: Option<Microfacet>,
     ctx: &TextureCtx,
     textures: &[Texture],
+    ch: &Channels,
 ) -> Bsdf {
-    let (eta, k, scale) = conductor_constants(spec, ctx, textures);
+    let (eta, k, scale) = conductor_constants(spec, ctx, textures, ch);
     match distrib {
         None => Bsdf::SmoothConductor { eta, k, scale },
         Some(d) => Bsdf::RoughConductor {
@@ -229,19 +306,30 @@ fn conductor(
     }
 }
 
-/// A conductor's (eta, k, scale) at a hit.
+/// A conductor's (eta, k, scale) at a hit, in the lanes `ch`.
 #[inline]
 fn conductor_constants(
     spec: &ConductorSpec,
     ctx: &TextureCtx,
     textures: &[Texture],
+    ch: &Channels,
 ) -> (Rgb, Rgb, Rgb) {
     match spec {
-        ConductorSpec::EtaK { eta, k } => (*eta, *k, Rgb::ONE),
-        ConductorSpec::ScaledEtaK { eta, k, scale } => (*eta, *k, scale.clamp(Rgb::ZERO, Rgb::ONE)),
+        ConductorSpec::EtaK { eta, k } => (ch.unbounded(*eta), ch.unbounded(*k), Rgb::ONE),
+        ConductorSpec::Measured { eta, k, spectra } => (
+            ch.spectrum(spectra[0], *eta),
+            ch.spectrum(spectra[1], *k),
+            Rgb::ONE,
+        ),
+        ConductorSpec::ScaledEtaK { eta, k, scale } => (
+            ch.unbounded(*eta),
+            ch.unbounded(*k),
+            ch.albedo(scale.clamp(Rgb::ZERO, Rgb::ONE)),
+        ),
         // pbrt-v4: eta = 1 and k chosen so that normal-incidence Fresnel equals r.
         ConductorSpec::Reflectance(r) => {
-            let r = eval(r, ctx, textures).clamp(Rgb::ZERO, Rgb::splat(0.9999));
+            let r = ch.albedo(eval(r, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE));
+            let r = r.clamp(Rgb::ZERO, Rgb::splat(0.9999));
             (
                 Rgb::ONE,
                 2.0 * r.map(f32::sqrt) / (Rgb::ONE - r).map(f32::sqrt),
@@ -298,7 +386,8 @@ mod tests {
                 &MaterialDesc::Conductor { spec, roughness },
                 &mut Vec::new(),
             );
-            m.bsdf(&TextureCtx::at_uv(glam::Vec2::ZERO), &[]).unwrap()
+            m.bsdf(&TextureCtx::at_uv(glam::Vec2::ZERO), &[], &Channels::Rgb)
+                .unwrap()
         };
         let plain = build(ConductorSpec::EtaK { eta, k });
         let scale = Rgb::new(0.3, 0.5, 1.0);
@@ -384,7 +473,7 @@ mod tests {
                 &MaterialDesc::Conductor { spec, roughness },
                 &mut Vec::new(),
             )
-            .bsdf(&ctx, &textures)
+            .bsdf(&ctx, &textures, &Channels::Rgb)
             .unwrap()
         };
         let (a, b) = (build(textured), build(constant));

@@ -27,6 +27,7 @@ use crate::integrator::{PathStats, li};
 use crate::photon::{Method, PassMaps, gather};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::spectrum::{Channels, SpectralPath};
 
 /// Settings that override what the scene file says (every CLI flag of `rayfarm render`).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -41,6 +42,9 @@ pub struct Overrides {
     pub seed: Option<u64>,
     /// Integrator by pbrt name.
     pub integrator: Option<String>,
+    /// How paths carry colour (`--colour spectral|rgb`).
+    #[serde(default)]
+    pub colour: Option<crate::description::ColourMode>,
 }
 
 impl Overrides {
@@ -119,6 +123,9 @@ impl Overrides {
             desc.integrator.requested =
                 (!matches!(name.as_str(), "path" | "sppm" | "photonmap" | "causticpath"))
                     .then(|| name.clone());
+        }
+        if let Some(c) = self.colour {
+            desc.integrator.colour = c;
         }
         Ok(warnings)
     }
@@ -374,6 +381,15 @@ fn render_samples(
                     Vec2::ZERO
                 };
                 let ray = scene.camera.ray(film, u_lens);
+                if let Some(spectral) = &scene.spectral {
+                    // One more dimension, after the camera's (RGB transport draws none).
+                    let path = SpectralPath::new(spectral, sampler.get_1d());
+                    let l = li(scene, ray, &mut sampler, stats, &Channels::Spectral(&path));
+                    let l = clamp_sample(spectral.film_rgb(l, &path), scene.max_component_value);
+                    luminances.push(luminance(l));
+                    px.add_sample(l.to_array(), fs.weight);
+                    continue;
+                }
                 let l = match (method, maps) {
                     (Some(Method::Progressive), Some(m)) => {
                         gather::li_progressive(scene, ray, &mut sampler, m, stats)
@@ -387,7 +403,7 @@ fn render_samples(
                             caustic: Some(c), ..
                         }),
                     ) => crate::integrator::li_caustics(scene, ray, &mut sampler, c, stats),
-                    _ => li(scene, ray, &mut sampler, stats),
+                    _ => li(scene, ray, &mut sampler, stats, &Channels::Rgb),
                 };
                 let l = match scene.sensor {
                     Some(m) => m * l,

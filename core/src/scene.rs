@@ -21,13 +21,14 @@ use thiserror::Error;
 
 use crate::camera::Camera;
 use crate::description::{
-    AssetId, AssetStore, CameraDesc, LightDesc, MeshData, SamplerKind, SceneDescription, ShapeKind,
-    TextureDesc,
+    AssetId, AssetStore, CameraDesc, ColourMode, IntegratorKind, LightDesc, LightSpectrum,
+    MeshData, SamplerKind, SceneDescription, ShapeKind, TextureDesc,
 };
 use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
-use crate::light::{Light, LightChooser};
+use crate::light::{Emission, Light, LightChooser};
 use crate::material::Material;
+use crate::spectrum::{DenseSpectrum, Spectrum};
 use crate::texture::{ImageData, ImageFile, ImageMap, Texture};
 
 /// Why a description could not be built.
@@ -108,8 +109,10 @@ pub struct Scene {
     /// Largest RGB component a camera sample may carry (`IntegratorDesc::max_component_value`).
     pub(crate) max_component_value: Option<f32>,
     /// The film's sensor on each camera sample, `None` for the identity
-    /// ([`crate::film::SensorDesc::matrix`]).
+    /// ([`crate::film::SensorDesc::matrix`]); RGB transport only.
     pub(crate) sensor: Option<glam::Mat3>,
+    /// What spectral transport reads; `None` when paths carry RGB.
+    pub(crate) spectral: Option<crate::spectrum::SpectralScene>,
     /// Photon settings; `None` for path tracing (no photon is ever shot).
     photons: Option<crate::photon::PhotonSetup>,
     /// `"causticpath"` only: where caustic photons are aimed ([`crate::photon::aim`]).
@@ -134,8 +137,16 @@ impl Scene {
         crate::texture::check_references(&desc.textures).map_err(BuildError::BadTexture)?;
         let filter = Filter::new(&desc.filter).map_err(BuildError::OutOfBounds)?;
         let mut warnings = Vec::new();
-        let materials = Material::build_all(&desc.materials, &mut warnings)
+        let mut materials = Material::build_all(&desc.materials, &mut warnings)
             .map_err(BuildError::BadMixMaterial)?;
+        let spectral = spectral_transport(desc, &mut warnings);
+        let mut spectra = desc.spectra.clone();
+        if spectral {
+            for m in &mut materials {
+                m.measure_conductors(&mut spectra);
+            }
+        }
+        let mut emission = spectral.then(Vec::new);
         let render_from_world = render_from_world(&desc.camera);
         let mut shapes = Vec::with_capacity(desc.shapes.len());
         let mut shape_material = Vec::with_capacity(desc.shapes.len());
@@ -209,7 +220,7 @@ impl Scene {
             shape_light[i] = Some(lights.len() as u32);
             add_area_lights(
                 &accel.shapes()[i],
-                area.radiance,
+                emission_of(area.radiance, area.spectrum, &desc.spectra, &mut emission),
                 area.two_sided,
                 &mut lights,
                 &mut warnings,
@@ -219,41 +230,59 @@ impl Scene {
         let to_render =
             |p: Vec3| Vec3A::from(render_from_world.transform_point3(p.as_dvec3()).as_vec3());
         for l in &desc.lights {
+            let mut colour = |rgb, s| emission_of(rgb, s, &desc.spectra, &mut emission);
             lights.push(match *l {
                 LightDesc::Point {
                     position,
                     intensity,
+                    spectrum,
                 } => Light::Point {
                     p: to_render(position),
-                    intensity,
+                    intensity: colour(intensity, spectrum),
                 },
                 LightDesc::Spot {
                     position,
                     direction,
                     intensity,
+                    spectrum,
                     cone_angle_deg,
                     cone_delta_deg,
                 } => Light::Spot {
                     p: to_render(position),
                     axis: Vec3A::from(direction).normalize(),
-                    intensity,
+                    intensity: colour(intensity, spectrum),
                     cos_total: cone_angle_deg.to_radians().cos(),
                     cos_start: (cone_angle_deg - cone_delta_deg).to_radians().cos(),
                 },
-                LightDesc::Distant { to_light, radiance } => Light::Distant {
-                    w: Vec3A::from(to_light).normalize(),
+                LightDesc::Distant {
+                    to_light,
                     radiance,
+                    spectrum,
+                } => Light::Distant {
+                    w: Vec3A::from(to_light).normalize(),
+                    radiance: colour(radiance, spectrum),
                     scene_radius,
                 },
-                LightDesc::Infinite { radiance } => {
+                LightDesc::Infinite { radiance, spectrum } => {
                     infinite_lights.push(lights.len() as u32);
                     Light::Infinite {
-                        radiance,
+                        radiance: colour(radiance, spectrum),
                         scene_radius,
                     }
                 }
             });
         }
+        let spectral = emission.map(|emission| {
+            let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
+            let s = &desc.film.sensor;
+            let sensor = crate::spectrum::Sensor::cie1931(
+                srgb,
+                s.white_balance.unwrap_or(0.0),
+                s.imaging_ratio,
+                100.0,
+            );
+            crate::spectrum::SpectralScene::new(srgb, sensor, spectra, emission)
+        });
         let chooser = LightChooser::new(&lights);
         if lights.is_empty() {
             warnings.push("the scene has no lights: the image will be black".into());
@@ -296,6 +325,7 @@ impl Scene {
             rr_depth: desc.integrator.rr_depth,
             max_component_value: desc.integrator.max_component_value,
             sensor: desc.film.sensor.matrix(),
+            spectral,
             photons,
             width,
             height,
@@ -543,9 +573,56 @@ fn repair_from_neighbours(
     Repair::Fixed(fixed, bad)
 }
 
+/// Whether paths carry spectra: what the description asks, unless photons carry RGB.
+fn spectral_transport(desc: &SceneDescription, warnings: &mut Vec<String>) -> bool {
+    if desc.integrator.colour != ColourMode::Spectral {
+        return false;
+    }
+    if desc.integrator.kind != IntegratorKind::Path {
+        warnings.push("photon passes carry RGB: the scene renders in RGB, not spectrally".into());
+        return false;
+    }
+    true
+}
+
+/// A light's [`Emission`]: for spectral transport (`emission` given) its dense spectrum,
+/// pbrt-v4's normalisation included, is added to `emission`: the file's spectrum, or its
+/// RGB upsampled as an illuminant over the illuminant's photometric integral.
+fn emission_of(
+    rgb: Vec3,
+    spectrum: Option<LightSpectrum>,
+    spectra: &[Spectrum],
+    emission: &mut Option<Vec<DenseSpectrum>>,
+) -> Emission {
+    let Some(emission) = emission else {
+        return Emission::rgb(rgb);
+    };
+    let dense = match spectrum.and_then(|ls| Some((spectra.get(ls.spectrum as usize)?, ls.scale))) {
+        Some((s, scale)) => DenseSpectrum::from_fn(|l| s.eval(l) * scale),
+        None => {
+            let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
+            let s = crate::spectrum::RgbIlluminantSpectrum::new(srgb, rgb.to_array());
+            let k = 1.0 / crate::spectrum::photometric(|l| srgb.illuminant.eval(l));
+            DenseSpectrum::from_fn(|l| s.eval(l) * k)
+        }
+    };
+    // Equal spectra (every triangle of a mesh, the same lamp twice) share one.
+    let index = match emission.iter().position(|e| *e == dense) {
+        Some(i) => i,
+        None => {
+            emission.push(dense);
+            emission.len() - 1
+        }
+    };
+    Emission {
+        rgb,
+        spectrum: index as u32,
+    }
+}
+
 fn add_area_lights(
     shape: &Shape,
-    radiance: Vec3,
+    radiance: Emission,
     two_sided: bool,
     lights: &mut Vec<Light>,
     warnings: &mut Vec<String>,
@@ -562,7 +639,7 @@ fn add_area_lights(
                         p,
                         n: Vec3A::Z,
                         area: 0.0,
-                        radiance: Vec3::ZERO,
+                        radiance: Emission::BLACK,
                         two_sided,
                     });
                     continue;

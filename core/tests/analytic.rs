@@ -13,6 +13,7 @@ fn base(
     spp: u32,
 ) -> SceneDescription {
     SceneDescription {
+        spectra: Vec::new(),
         camera: CameraDesc {
             camera_from_world: Mat4::IDENTITY,
             fov_deg: 60.0,
@@ -36,6 +37,7 @@ fn base(
             radius: [1.5, 1.5],
         },
         integrator: IntegratorDesc {
+            colour: rayfarm_core::description::ColourMode::Rgb,
             kind: IntegratorKind::Path,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -78,6 +80,7 @@ fn render_all(desc: &SceneDescription) -> Film {
 fn furnace_emissive_diffuse_sphere_averages_one() {
     // Le = 0.5, albedo 0.5: L = Le / (1 − ρ) = 1 everywhere inside.
     let light = AreaLightDesc {
+        spectrum: None,
         radiance: Vec3::splat(0.5),
         two_sided: false,
     };
@@ -100,6 +103,7 @@ fn russian_roulette_from_any_depth_keeps_the_furnace_at_one_and_shortens_paths()
     // Roulette changes variance only: wherever it starts, the image still averages 1, and
     // the earlier it starts the fewer rays the same samples trace.
     let light = AreaLightDesc {
+        spectrum: None,
         radiance: Vec3::splat(0.5),
         two_sided: false,
     };
@@ -134,6 +138,7 @@ fn furnace_point_light_of_intensity_pi_in_diffuse_sphere_averages_one() {
         vec![unit_sphere(None)],
         vec![diffuse(0.5)],
         vec![LightDesc::Point {
+            spectrum: None,
             position: Vec3::ZERO,
             intensity: Vec3::splat(std::f32::consts::PI),
         }],
@@ -160,6 +165,7 @@ fn two_spheres_scene() -> SceneDescription {
                 world_from_object: Mat4::from_translation(Vec3::new(-0.6, 0.5, 2.5)),
                 material: 0,
                 area_light: Some(AreaLightDesc {
+                    spectrum: None,
                     radiance: Vec3::new(4.0, 3.0, 2.0),
                     two_sided: false,
                 }),
@@ -193,6 +199,7 @@ fn two_spheres_scene() -> SceneDescription {
             },
         ],
         vec![LightDesc::Infinite {
+            spectrum: None,
             radiance: Vec3::splat(0.2),
         }],
         12,

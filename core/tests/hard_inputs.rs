@@ -87,6 +87,7 @@ fn samples_that_are_nan_or_infinite_by_construction_are_counted_and_never_reach_
     for radiance in [Vec3::new(f32::NAN, 1.0, 1.0), Vec3::splat(f32::INFINITY)] {
         let shapes = vec![ShapeDesc {
             area_light: Some(AreaLightDesc {
+                spectrum: None,
                 radiance,
                 two_sided: true,
             }),
@@ -136,10 +137,12 @@ fn a_camera_grazing_a_plane_and_tangent_to_a_sphere_renders_without_bad_samples(
     ];
     let lights = vec![
         LightDesc::Distant {
+            spectrum: None,
             to_light: Vec3::new(0.3, 1.0, -0.2).normalize(),
             radiance: Vec3::splat(2.0),
         },
         LightDesc::Infinite {
+            spectrum: None,
             radiance: Vec3::splat(0.2),
         },
     ];

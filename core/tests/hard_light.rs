@@ -40,10 +40,12 @@ fn slab_scene(slab: Option<MaterialDesc>, assets: &mut AssetStore) -> SceneDescr
     }
     let lights = vec![
         LightDesc::Point {
+            spectrum: None,
             position: Vec3::new(-1.0, 1.5, 3.0),
             intensity: Vec3::splat(6.0),
         },
         LightDesc::Infinite {
+            spectrum: None,
             radiance: Vec3::splat(0.2),
         },
     ];
@@ -102,6 +104,7 @@ fn inside_glass_sphere(eta: f32) -> SceneDescription {
         0,
     )];
     let lights = vec![LightDesc::Infinite {
+        spectrum: None,
         radiance: Vec3::ONE,
     }];
     let mut desc = scene(shapes, vec![glass(eta)], lights, 16, 64);
@@ -176,6 +179,7 @@ fn furnace(material: MaterialDesc) -> SceneDescription {
         0,
     )];
     let lights = vec![LightDesc::Infinite {
+        spectrum: None,
         radiance: Vec3::ONE,
     }];
     scene(shapes, vec![material], lights, 16, 64)
@@ -292,6 +296,7 @@ fn caustic_scene(ball: MaterialDesc) -> SceneDescription {
         ),
         ShapeDesc {
             area_light: Some(AreaLightDesc {
+                spectrum: None,
                 radiance: Vec3::splat(1e3),
                 two_sided: false,
             }),

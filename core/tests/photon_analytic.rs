@@ -11,6 +11,7 @@ use rayfarm_core::{AssetStore, Bucket, Film, Rect, SampleRange, Scene};
 /// Inside a unit sphere of albedo 0.5 emitting 0.5 (pbrt-v4's furnace): L = 1 everywhere.
 fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
     SceneDescription {
+        spectra: Vec::new(),
         camera: CameraDesc {
             camera_from_world: Mat4::IDENTITY,
             fov_deg: 60.0,
@@ -34,6 +35,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             radius: [0.5, 0.5],
         },
         integrator: IntegratorDesc {
+            colour: rayfarm_core::description::ColourMode::Rgb,
             kind,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -49,6 +51,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             world_from_object: Mat4::IDENTITY,
             material: 0,
             area_light: Some(AreaLightDesc {
+                spectrum: None,
                 radiance: Vec3::splat(0.5),
                 two_sided: false,
             }),
@@ -194,6 +197,7 @@ fn photon_films_do_not_depend_on_how_the_image_is_cut() {
 fn furnace_with_glass(kind: IntegratorKind, spp: u32) -> SceneDescription {
     let mut desc = furnace(kind, spp);
     desc.materials.push(MaterialDesc::Dielectric {
+        dispersion: None,
         eta: 1.5,
         roughness: Roughness {
             u: 0.0.into(),

@@ -26,11 +26,10 @@ pub enum LoadError {
     },
 }
 
-/// Loads `scene` with overrides; returns the submission and the parser's warnings.
+/// Loads `scene` with `overrides`; returns the submission and the parser's warnings.
 pub fn load_with_warnings(
     scene: &Path,
-    spp: Option<u32>,
-    resolution: Option<(u32, u32)>,
+    overrides: &rayfarm_core::render::Overrides,
     split: Split,
     buckets: u32,
     priority: i32,
@@ -38,11 +37,6 @@ pub fn load_with_warnings(
     let parsed = rayfarm_core::parse::load_bundle(scene)?;
     let mut warnings = parsed.warnings;
     let mut description = parsed.description;
-    let overrides = rayfarm_core::render::Overrides {
-        spp,
-        resolution,
-        ..Default::default()
-    };
     warnings.extend(
         overrides
             .apply(&mut description)
@@ -98,7 +92,12 @@ pub fn load(
     buckets: u32,
     priority: i32,
 ) -> Result<Submission, LoadError> {
-    load_with_warnings(scene, spp, resolution, split, buckets, priority).map(|(s, _)| s)
+    let overrides = rayfarm_core::render::Overrides {
+        spp,
+        resolution,
+        ..Default::default()
+    };
+    load_with_warnings(scene, &overrides, split, buckets, priority).map(|(s, _)| s)
 }
 
 /// Makes `sub` an adaptive job: each tile sampled until its estimated relative error

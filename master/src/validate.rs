@@ -455,6 +455,7 @@ pub(crate) mod tests {
         let bytes = mesh.encode();
         let id = rayfarm_core::AssetId::of(&bytes);
         let description = SceneDescription {
+            spectra: Vec::new(),
             camera: CameraDesc {
                 camera_from_world: Mat4::from_translation(Vec3::new(0.0, -1.0, 3.0)),
                 fov_deg: 45.0,
@@ -478,6 +479,7 @@ pub(crate) mod tests {
                 radius: [0.5, 0.5],
             },
             integrator: IntegratorDesc {
+                colour: rayfarm_core::description::ColourMode::Rgb,
                 kind: IntegratorKind::Path,
                 max_depth: 5,
                 rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -496,6 +498,7 @@ pub(crate) mod tests {
                 reverse_orientation: false,
             }],
             lights: vec![LightDesc::Point {
+                spectrum: None,
                 position: Vec3::new(0.0, 3.0, 0.0),
                 intensity: Vec3::splat(10.0),
             }],

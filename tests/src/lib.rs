@@ -412,6 +412,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
     Submission {
         name: "quad".into(),
         description: SceneDescription {
+            spectra: Vec::new(),
             camera: CameraDesc {
                 camera_from_world: Mat4::from_translation(Vec3::new(0.0, -1.0, 3.0)),
                 fov_deg: 45.0,
@@ -435,6 +436,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 radius: [0.5, 0.5],
             },
             integrator: IntegratorDesc {
+                colour: rayfarm_core::description::ColourMode::Rgb,
                 kind: IntegratorKind::Path,
                 max_depth: 5,
                 rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -453,6 +455,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 reverse_orientation: false,
             }],
             lights: vec![LightDesc::Point {
+                spectrum: None,
                 position: Vec3::new(0.0, 3.0, 0.0),
                 intensity: Vec3::splat(10.0),
             }],

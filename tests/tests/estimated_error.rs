@@ -53,6 +53,7 @@ async fn a_finished_job_reports_its_estimated_error_in_status_and_exr() {
     sky.description.assets.clear();
     sky.assets.clear();
     sky.description.lights = vec![LightDesc::Infinite {
+        spectrum: None,
         radiance: glam::Vec3::splat(0.5),
     }];
     let job = submit(&m.addr, sky).await;

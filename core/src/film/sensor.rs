@@ -205,7 +205,9 @@ mod tests {
              Sampler \"independent\" \"integer pixelsamples\" 2\n\
              WorldBegin\nLightSource \"infinite\" \"rgb L\" [0.5 0.5 0.5]\n"
         );
-        let p = crate::parse::parse_pbrt_str(&src, std::path::Path::new("sky.pbrt")).unwrap();
+        let mut p = crate::parse::parse_pbrt_str(&src, std::path::Path::new("sky.pbrt")).unwrap();
+        // The RGB sensor; the spectral one is `spectrum::Sensor`'s.
+        p.description.integrator.colour = crate::description::ColourMode::Rgb;
         let scene = crate::Scene::build(&p.description, &p.assets).unwrap();
         let (w, h) = scene.resolution();
         let buckets = crate::Bucket::tiled(w, h, 4, crate::SampleRange::all(scene.spp()));

@@ -8,6 +8,7 @@
 use super::{alphas, conductor_constants, constant_alphas};
 use crate::bsdf::{Base, Coat, Layered, Microfacet};
 use crate::description::{ConductorSpec, LayerDesc, MaterialDesc, Rgb, RgbTexture, Roughness};
+use crate::spectrum::Channels;
 use crate::texture::{Texture, TextureCtx, eval, eval_float};
 
 /// A roughness known at build time, or one looked up per hit.
@@ -132,16 +133,23 @@ impl LayeredMaterial {
         self.coat.may_be_smooth()
     }
 
-    /// The BSDF at a hit.
-    pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture]) -> Layered {
+    /// The conductor under the coat, if that is the base.
+    pub(super) fn conductor_mut(&mut self) -> Option<&mut ConductorSpec> {
+        match &mut self.base {
+            LayeredBase::Conductor { spec, .. } => Some(spec),
+            LayeredBase::Diffuse(_) => None,
+        }
+    }
+
+    /// The BSDF at a hit, in the lanes `ch`.
+    pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture], ch: &Channels) -> Layered {
         let coat = Coat::new(self.eta, self.coat.at(ctx, textures));
+        let albedo = |t: &RgbTexture| ch.albedo(eval(t, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE));
         let base = match &self.base {
-            LayeredBase::Diffuse(r) => Base::Diffuse {
-                r: eval(r, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE),
-            },
+            LayeredBase::Diffuse(r) => Base::Diffuse { r: albedo(r) },
             // pbrt-v4: the conductor lies under the coat, so relative to its index.
             LayeredBase::Conductor { spec, alphas } => {
-                let (eta, k, _) = conductor_constants(spec, ctx, textures);
+                let (eta, k, _) = conductor_constants(spec, ctx, textures, ch);
                 Base::Conductor {
                     eta: eta / coat.eta,
                     k: k / coat.eta,
@@ -153,7 +161,7 @@ impl LayeredMaterial {
             coat,
             base,
             thickness: self.thickness,
-            albedo: eval(&self.albedo, ctx, textures).clamp(Rgb::ZERO, Rgb::ONE),
+            albedo: albedo(&self.albedo),
             g: self.g,
             max_depth: self.max_depth,
             n_samples: self.n_samples,

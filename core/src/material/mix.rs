@@ -108,7 +108,7 @@ mod tests {
     }
 
     fn albedo(m: &Material, ctx: &TextureCtx) -> f32 {
-        match m.bsdf(ctx, &[]) {
+        match m.bsdf(ctx, &[], &crate::spectrum::Channels::Rgb) {
             Some(Bsdf::Diffuse { r }) => r.x,
             other => panic!("{other:?}"),
         }

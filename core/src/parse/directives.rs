@@ -108,6 +108,8 @@ pub(crate) struct Builder {
     pub(crate) shapes: Vec<ShapeDesc>,
     /// Lights not bound to shapes.
     pub(crate) lights: Vec<LightDesc>,
+    /// Spectra the file gave, referenced by index from lights and materials.
+    pub(crate) spectra: Vec<crate::spectrum::Spectrum>,
     include_depth: u32,
     /// `Include`s and `Import`s read so far, at any depth ([`crate::bounds::MAX_INCLUDES`]).
     includes: u32,
@@ -146,6 +148,7 @@ impl Builder {
             pending_materials: HashMap::new(),
             shapes: Vec::new(),
             lights: Vec::new(),
+            spectra: Vec::new(),
             include_depth: 0,
             includes: 0,
             max_shapes: crate::bounds::MAX_SHAPES,
@@ -651,6 +654,7 @@ impl Builder {
             shapes: self.shapes,
             lights: self.lights,
             assets: Vec::new(),
+            spectra: self.spectra,
         };
         // Only what a shape or texture references travels with the scene.
         let asset_ids: Vec<AssetId> = description

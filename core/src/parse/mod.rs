@@ -33,6 +33,7 @@ mod params;
 mod ply;
 mod procedural;
 mod shapes;
+mod spectra;
 mod spectrum;
 mod state;
 mod textures;

@@ -16,9 +16,9 @@ use super::lexer::FileLoc;
 use super::state;
 use super::{ParseError, Parsed};
 use crate::description::{
-    AreaLightDesc, CameraDesc, ConductorSpec, FilmDesc, FilterDesc, FilterKind, IntegratorDesc,
-    IntegratorKind, LightDesc, MaterialDesc, MeshData, Rgb, RgbTexture, Roughness, SamplerDesc,
-    SamplerKind, ShapeDesc, ShapeKind,
+    AreaLightDesc, CameraDesc, ColourMode, ConductorSpec, FilmDesc, FilterDesc, FilterKind,
+    IntegratorDesc, IntegratorKind, LightDesc, MaterialDesc, MeshData, Rgb, RgbTexture, Roughness,
+    SamplerDesc, SamplerKind, ShapeDesc, ShapeKind,
 };
 
 /// Full vertical field of view of the framing camera, degrees.
@@ -116,6 +116,7 @@ fn mtl_material(m: &tobj::Material) -> (MaterialDesc, Option<Rgb>) {
                 remap: false,
                 distribution: Default::default(),
             },
+            dispersion: None,
         }
     } else if ke.is_none() && ns >= METAL_MIN_NS && ks.max_element() > kd.max_element() {
         // Blinn–Phong exponent → microfacet alpha: alpha = sqrt(2 / (Ns + 2)).
@@ -252,6 +253,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
             area_light: emission.map(|radiance| AreaLightDesc {
                 radiance,
                 two_sided: false,
+                spectrum: None,
             }),
             reverse_orientation: false,
         });
@@ -266,6 +268,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         );
         b.lights.push(LightDesc::Infinite {
             radiance: Vec3::ONE,
+            spectrum: None,
         });
     }
     let stem = path
@@ -295,6 +298,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
         max_component_value: None,
         requested: None,
+        colour: ColourMode::Rgb,
     });
     b.finish(path)
 }

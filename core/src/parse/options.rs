@@ -12,8 +12,8 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::state;
 use crate::description::{
-    CameraDesc, CausticDesc, FilmDesc, FilterDesc, FilterKind, IntegratorDesc, IntegratorKind,
-    PhotonDesc, SamplerDesc, SamplerKind,
+    CameraDesc, CausticDesc, ColourMode, FilmDesc, FilterDesc, FilterKind, IntegratorDesc,
+    IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
 };
 use crate::film::SensorDesc;
 
@@ -385,12 +385,19 @@ impl Builder {
             }
             _ => IntegratorKind::Path,
         };
+        // pbrt-v4 renders every file spectrally; rayfarm's photon passes carry RGB.
+        let colour = if kind == IntegratorKind::Path {
+            ColourMode::Spectral
+        } else {
+            ColourMode::Rgb
+        };
         Ok(IntegratorDesc {
             kind,
             max_depth,
             rr_depth,
             max_component_value,
             requested,
+            colour,
         })
     }
 }

@@ -12,9 +12,12 @@ use super::ParseError;
 use super::directives::Builder;
 use super::lexer::FileLoc;
 use super::params::ParamList;
+use super::spectra::Colour;
 use super::spectrum::SpectrumUse;
 use super::{obj, ply};
-use crate::description::{AreaLightDesc, AssetId, LightDesc, MeshData, Rgb, ShapeKind};
+use crate::description::{
+    AreaLightDesc, AssetId, LightDesc, LightSpectrum, MeshData, Rgb, ShapeKind,
+};
 
 impl Builder {
     /// The geometry of `Shape "ty"`.
@@ -156,10 +159,11 @@ impl Builder {
         if params.find("filename").is_some() {
             return Err(loc.error("image area lights (\"filename\") are not supported"));
         }
-        let radiance = self.light_colour(params, "L", loc)?;
+        let (radiance, spectrum) = self.light_colour(params, "L", loc)?;
         Ok(AreaLightDesc {
             radiance,
             two_sided: params.bool("twosided", false)?,
+            spectrum,
         })
     }
 
@@ -173,15 +177,16 @@ impl Builder {
         let ctm = self.state.gs.ctm;
         match ty {
             "point" => {
-                let intensity = self.light_colour(params, "I", loc)?;
+                let (intensity, spectrum) = self.light_colour(params, "I", loc)?;
                 let from = params.point3("from", Vec3::ZERO)?;
                 Ok(LightDesc::Point {
                     position: ctm.transform_point3(from),
                     intensity,
+                    spectrum,
                 })
             }
             "spot" => {
-                let intensity = self.light_colour(params, "I", loc)?;
+                let (intensity, spectrum) = self.light_colour(params, "I", loc)?;
                 let from = params.point3("from", Vec3::ZERO)?;
                 let to = params.point3("to", Vec3::Z)?;
                 let direction = ctm
@@ -192,19 +197,24 @@ impl Builder {
                     position: ctm.transform_point3(from),
                     direction,
                     intensity,
+                    spectrum,
                     cone_angle_deg: params.float("coneangle", 30.0)?,
                     cone_delta_deg: params.float("conedeltaangle", 5.0)?,
                 })
             }
             "distant" => {
-                let radiance = self.light_colour(params, "L", loc)?;
+                let (radiance, spectrum) = self.light_colour(params, "L", loc)?;
                 let from = params.point3("from", Vec3::ZERO)?;
                 let to = params.point3("to", Vec3::Z)?;
                 let to_light = ctm
                     .transform_vector3(from - to)
                     .try_normalize()
                     .ok_or_else(|| loc.error("distant light: \"from\" and \"to\" coincide"))?;
-                Ok(LightDesc::Distant { to_light, radiance })
+                Ok(LightDesc::Distant {
+                    to_light,
+                    radiance,
+                    spectrum,
+                })
             }
             "infinite" => {
                 if let Some(p) = params.find("filename") {
@@ -215,9 +225,8 @@ impl Builder {
                 if params.find("portal").is_some() {
                     self.warn(loc, "infinite light \"portal\" ignored");
                 }
-                Ok(LightDesc::Infinite {
-                    radiance: self.light_colour(params, "L", loc)?,
-                })
+                let (radiance, spectrum) = self.light_colour(params, "L", loc)?;
+                Ok(LightDesc::Infinite { radiance, spectrum })
             }
             "goniometric" | "projection" => {
                 Err(loc.error(format!("light \"{ty}\" is not supported")))
@@ -226,14 +235,20 @@ impl Builder {
         }
     }
 
-    /// A light's colour `name` (default white) times `scale`; `power` is reported ignored.
+    /// A light's colour `name` (default white: the colour space's illuminant) times
+    /// `scale`, with its spectrum when the file gave one; `power` is reported ignored.
     fn light_colour(
         &mut self,
         params: &ParamList,
         name: &str,
         loc: &FileLoc,
-    ) -> Result<Rgb, ParseError> {
-        let colour = self.spectrum_constant(params, name, Vec3::ONE, SpectrumUse::Illuminant)?;
+    ) -> Result<(Rgb, Option<LightSpectrum>), ParseError> {
+        let colour = self.colour_constant(
+            params,
+            name,
+            Colour::rgb(Vec3::ONE),
+            SpectrumUse::Illuminant,
+        )?;
         let scale = params.float("scale", 1.0)?;
         if params.find("power").is_some() {
             self.warn(
@@ -241,7 +256,8 @@ impl Builder {
                 "light \"power\" ignored: the light's colour and scale are used as given",
             );
         }
-        Ok(colour * scale)
+        let rgb = colour.rgb * scale;
+        Ok((rgb, self.light_spectrum(colour, scale)))
     }
 }
 

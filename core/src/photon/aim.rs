@@ -280,7 +280,10 @@ mod tests {
             }),
             sphere(Mat4::IDENTITY),
         ];
-        let glass = Material::Dielectric { eta: 1.5 };
+        let glass = Material::Dielectric {
+            dispersion: None,
+            eta: 1.5,
+        };
         let white = Material::Diffuse {
             reflectance: crate::description::RgbTexture::Constant(Vec3::ONE),
         };

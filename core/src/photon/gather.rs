@@ -18,6 +18,7 @@ use crate::geometry::{Ray, SurfaceHit, spawn_ray};
 use crate::integrator::{PathStats, sample_direct};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::spectrum::Channels;
 use crate::texture::TextureCtx;
 
 /// Interfaces a ray may cross without scattering before it is given up.
@@ -50,16 +51,22 @@ fn walk_to_diffuse(
         stats.rays += 1;
         let Some(hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             for &i in &scene.infinite_lights {
-                *l += beta * scene.lights[i as usize].emitted(Vec3A::ZERO, Vec3A::ZERO);
+                *l += beta
+                    * scene.lights[i as usize].emitted(Vec3A::ZERO, Vec3A::ZERO, &Channels::Rgb);
             }
             return None;
         };
         let wo = -ray.d;
         if let Some(first) = scene.shape_light[hit.shape as usize] {
-            *l += beta * scene.lights[(first + hit.prim) as usize].emitted(hit.n, wo);
+            *l +=
+                beta * scene.lights[(first + hit.prim) as usize].emitted(hit.n, wo, &Channels::Rgb);
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
+        let Some(bsdf) = material.bsdf(
+            &TextureCtx::of_hit(&hit, wo),
+            &scene.textures,
+            &Channels::Rgb,
+        ) else {
             skips += 1;
             if skips > MAX_SKIPS {
                 return None;
@@ -107,7 +114,19 @@ fn direct_at_first_diffuse(
         return (l, None);
     };
     let (u1, u2) = (sampler.get_1d(), sampler.get_2d());
-    l += v.beta * sample_direct(scene, &v.hit, &v.bsdf, &v.frame, v.wo, u1, u2, stats, false);
+    l += v.beta
+        * sample_direct(
+            scene,
+            &v.hit,
+            &v.bsdf,
+            &v.frame,
+            v.wo,
+            u1,
+            u2,
+            stats,
+            false,
+            &Channels::Rgb,
+        );
     (l, Some(v))
 }
 

@@ -23,6 +23,7 @@ use crate::geometry::{Ray, spawn_ray};
 use crate::light::{Light, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
+use crate::spectrum::Channels;
 use crate::texture::TextureCtx;
 
 /// Salt on the seed for photon samples, so they never repeat a camera sample's numbers.
@@ -169,7 +170,11 @@ fn trace(
             break;
         };
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, -ray.d), &scene.textures) else {
+        let Some(bsdf) = material.bsdf(
+            &TextureCtx::of_hit(&hit, -ray.d),
+            &scene.textures,
+            &Channels::Rgb,
+        ) else {
             skips += 1;
             if skips > 256 {
                 break;
@@ -249,7 +254,7 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
                 err: (v[0].abs() + v[1].abs() + v[2].abs()) * crate::geometry::gamma(6),
                 n: Some(n),
                 two_sided,
-                scale: radiance * area,
+                scale: radiance.rgb * area,
             })
         }
         Light::Disk {
@@ -269,7 +274,7 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
                 err: q.abs() * crate::geometry::gamma(6),
                 n: Some(n),
                 two_sided,
-                scale: radiance * area,
+                scale: radiance.rgb * area,
             })
         }
         Light::Sphere {
@@ -286,7 +291,7 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
                 err: q.abs() * crate::geometry::gamma(5),
                 n: Some(if inward { -s } else { s }),
                 two_sided,
-                scale: radiance * (4.0 * PI * radius * radius),
+                scale: radiance.rgb * (4.0 * PI * radius * radius),
             })
         }
         Light::Point { p, intensity } | Light::Spot { p, intensity, .. } => Some(Origin {
@@ -294,7 +299,7 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
             err: Vec3A::ZERO,
             n: None,
             two_sided: false,
-            scale: intensity,
+            scale: intensity.rgb,
         }),
         Light::Distant { .. } | Light::Infinite { .. } => None,
     }

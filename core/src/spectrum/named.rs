@@ -8,9 +8,12 @@
 //! Sellmeier fits of the glasses pbrt-v4's tables sample (N-BK7, N-BAF10, N-FK51A, N-LASF9,
 //! N-SF5, N-SF10, N-SF11; coefficients from SCHOTT's catalogue as republished by
 //! refractiveindex.info), not pbrt-v4's piecewise-linear samples of them. Metals: Ag and Au from
-//! Johnson & Christy 1972 ([`super::metals`]); Al, Cu, CuZn, MgO, TiO2 are refused with
-//! [`NamedSpectrumError::NoData`] until measured tables are added.
+//! Johnson & Christy 1972 ([`super::metals`]); Cu, Al, MgO, TiO2 from the luxpop.com tables
+//! ([`super::metal_tables`], the measurements pbrt-v4 samples); CuZn (brass) is refused with
+//! [`NamedSpectrumError::NoData`] until a measured table is added (the parser then upsamples
+//! its RGB fit, with a warning).
 
+use super::metal_tables as lux;
 use super::metals::{AG_K, AG_N, AU_K, AU_N, JC_LAMBDA_NM};
 use super::spectra::{PiecewiseLinear, Sellmeier, Spectrum, StdIlluminant};
 
@@ -89,7 +92,15 @@ fn measured(values: &[f32; 49]) -> Spectrum {
     })
 }
 
-/// pbrt-v4 names whose data rayfarm lacks: measured metals other than Ag and Au, F-series and D50 illuminants, ACES D60
+/// A luxpop table as a spectrum.
+fn tabulated(lambda: &[f32], values: &[f32]) -> Spectrum {
+    Spectrum::PiecewiseLinear(PiecewiseLinear {
+        lambda: lambda.to_vec(),
+        values: values.to_vec(),
+    })
+}
+
+/// pbrt-v4 names whose data rayfarm lacks: brass (CuZn), F-series and D50 illuminants, ACES D60
 /// as pbrt-v4 tabulates it, camera sensors.
 fn known_without_data(name: &str) -> bool {
     if let Some(rest) = name.strip_prefix("metal-") {
@@ -117,6 +128,14 @@ pub fn named_spectrum(name: &str) -> Result<Spectrum, NamedSpectrumError> {
         "metal-Ag-k" => Ok(measured(&AG_K)),
         "metal-Au-eta" => Ok(measured(&AU_N)),
         "metal-Au-k" => Ok(measured(&AU_K)),
+        "metal-Cu-eta" => Ok(tabulated(&lux::CU_LAMBDA, &lux::CU_N)),
+        "metal-Cu-k" => Ok(tabulated(&lux::CU_LAMBDA, &lux::CU_K)),
+        "metal-Al-eta" => Ok(tabulated(&lux::AL_LAMBDA, &lux::AL_N)),
+        "metal-Al-k" => Ok(tabulated(&lux::AL_LAMBDA, &lux::AL_K)),
+        "metal-MgO-eta" => Ok(tabulated(&lux::MGO_LAMBDA, &lux::MGO_N)),
+        "metal-MgO-k" => Ok(tabulated(&lux::MGO_LAMBDA, &lux::MGO_K)),
+        "metal-TiO2-eta" => Ok(tabulated(&lux::TIO2_LAMBDA, &lux::TIO2_N)),
+        "metal-TiO2-k" => Ok(tabulated(&lux::TIO2_LAMBDA, &lux::TIO2_K)),
         _ if known_without_data(name) => Err(NamedSpectrumError::NoData(name.to_string())),
         _ => Err(NamedSpectrumError::Unknown(name.to_string())),
     }

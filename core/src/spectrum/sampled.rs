@@ -1,8 +1,8 @@
-//! Four radiance values at four wavelengths ([`SampledSpectrum`]) and the wavelengths
+//! Four radiance values at the wavelengths ([`SampledSpectrum`]) and the wavelengths
 //! themselves with their densities ([`SampledWavelengths`]).
 //!
-//! Wavelengths are drawn as pbrt-v4 draws them: one uniform number `u` rotated by i/4 for the
-//! i-th wavelength (stratified over the four), each warped through the visible-importance
+//! Wavelengths are drawn as pbrt-v4 draws them: one uniform number `u` rotated by i/3 for the
+//! i-th wavelength (stratified over the three), each warped through the visible-importance
 //! density p(λ) ∝ sech²(A (λ − B)) on [360, 830] nm (A = 0.0072 nm⁻¹, B = 538 nm). The
 //! normalising constant and the inverse CDF are derived here from A and B, not tabulated.
 
@@ -10,7 +10,7 @@ use std::ops::{Add, AddAssign, Div, Index, IndexMut, Mul, MulAssign, Sub};
 
 use super::{LAMBDA_MAX, LAMBDA_MIN, N_SAMPLES};
 
-/// Values of a spectrum at the four wavelengths of a [`SampledWavelengths`].
+/// Values of a spectrum at the the wavelengths of a [`SampledWavelengths`].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct SampledSpectrum(pub [f32; N_SAMPLES]);
 
@@ -19,15 +19,15 @@ impl SampledSpectrum {
     pub const fn splat(v: f32) -> Self {
         Self([v; N_SAMPLES])
     }
-    /// Largest of the four values.
+    /// Largest of the three values.
     pub fn max_value(&self) -> f32 {
         self.0.iter().copied().fold(f32::NEG_INFINITY, f32::max)
     }
-    /// Smallest of the four values.
+    /// Smallest of the three values.
     pub fn min_value(&self) -> f32 {
         self.0.iter().copied().fold(f32::INFINITY, f32::min)
     }
-    /// Mean of the four values.
+    /// Mean of the three values.
     pub fn average(&self) -> f32 {
         self.0.iter().sum::<f32>() / N_SAMPLES as f32
     }
@@ -103,7 +103,7 @@ impl Div<f32> for SampledSpectrum {
     }
 }
 
-/// A (hero) wavelength and three companions, with the density each was drawn with.
+/// A (hero) wavelength and two companions, with the density each was drawn with.
 /// A density of 0 marks a terminated (secondary) wavelength: it carries no estimate.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SampledWavelengths {
@@ -163,7 +163,7 @@ fn sample_visible_with_pdf(u: f32) -> (f32, f32) {
 }
 
 impl SampledWavelengths {
-    /// pbrt-v4's `SampleVisible`: wavelength i from `u + i/4` (wrapped into [0, 1)).
+    /// pbrt-v4's `SampleVisible`: wavelength i from `u + i/3` (wrapped into [0, 1)).
     pub fn sample_visible(u: f32) -> Self {
         let mut lambda = [0.0; N_SAMPLES];
         let mut pdf = [0.0; N_SAMPLES];
@@ -220,8 +220,8 @@ impl SampledWavelengths {
     }
 
     /// Keeps only the hero wavelength, as at a dispersive interface whose direction depends on
-    /// λ: the others' densities become 0 and the hero's is divided by 4, so that the hero alone
-    /// stays an unbiased estimate of the whole (the film averages over the four). Idempotent.
+    /// λ: the others' densities become 0 and the hero's is divided by 3, so that the hero alone
+    /// stays an unbiased estimate of the whole (the film averages over the three). Idempotent.
     pub fn terminate_secondary(&mut self) {
         if self.secondary_terminated() {
             return;

@@ -1,7 +1,7 @@
-//! The film's sensor: four radiance samples at four wavelengths → one RGB contribution, as
+//! The film's sensor: three radiance samples at three wavelengths → one RGB contribution, as
 //! pbrt-v4's default `cie1931` sensor and `RGBFilm` compute it.
 //!
-//! Sensor RGB is the Monte Carlo estimate of ∫ x̄ȳz̄(λ) L(λ) dλ: the mean over the four of
+//! Sensor RGB is the Monte Carlo estimate of ∫ x̄ȳz̄(λ) L(λ) dλ: the mean over the three of
 //! x̄ȳz̄(λᵢ) L(λᵢ) / p(λᵢ) (a terminated wavelength, p = 0, counts 0), times the imaging
 //! ratio (exposure time × ISO / 100). Like pbrt-v4's it does not divide by ∫ȳ: pbrt-v4's
 //! lights divide their emission by [`super::photometric`] of their spectrum instead. White

@@ -26,7 +26,7 @@ impl RgbAlbedoSpectrum {
     pub fn eval(&self, lambda: f32) -> f32 {
         self.poly.eval(lambda)
     }
-    /// Values at the four wavelengths.
+    /// Values at the the wavelengths.
     #[inline]
     pub fn sample(&self, lambda: &SampledWavelengths) -> SampledSpectrum {
         SampledSpectrum(lambda.lambda().map(|l| self.poly.eval(l)))
@@ -68,7 +68,7 @@ impl RgbUnboundedSpectrum {
     pub fn eval(&self, lambda: f32) -> f32 {
         self.scale * self.poly.eval(lambda)
     }
-    /// Values at the four wavelengths.
+    /// Values at the the wavelengths.
     #[inline]
     pub fn sample(&self, lambda: &SampledWavelengths) -> SampledSpectrum {
         SampledSpectrum(lambda.lambda().map(|l| self.eval(l)))
@@ -102,7 +102,7 @@ impl RgbIlluminantSpectrum {
     pub fn eval(&self, lambda: f32) -> f32 {
         self.scale * self.poly.eval(lambda) * self.space.get().illuminant.eval(lambda)
     }
-    /// Values at the four wavelengths.
+    /// Values at the the wavelengths.
     #[inline]
     pub fn sample(&self, lambda: &SampledWavelengths) -> SampledSpectrum {
         let illum = &self.space.get().illuminant;
@@ -249,7 +249,7 @@ impl Spectrum {
         }
     }
 
-    /// Values at the four wavelengths.
+    /// Values at the the wavelengths.
     pub fn sample(&self, lambda: &SampledWavelengths) -> SampledSpectrum {
         match self {
             Self::RgbAlbedo(s) => s.sample(lambda),

@@ -245,9 +245,29 @@ fn glass_indices_at_the_d_line() {
     let bk7 = named_spectrum("glass-BK7").unwrap();
     assert!(bk7.eval(400.0) > bk7.eval(700.0), "normal dispersion");
     assert!(matches!(
-        named_spectrum("metal-Cu-eta"),
+        named_spectrum("metal-CuZn-eta"),
         Err(NamedSpectrumError::NoData(_))
     ));
+    // Copper (luxpop) reflects red far more than blue at normal incidence: ≈ 0.96 at 700 nm,
+    // ≈ 0.5 at 450 nm; aluminium ≈ 0.9 across the visible.
+    let r0 = |name: &str, l: f32| {
+        let (n, k) = (
+            named_spectrum(&format!("metal-{name}-eta"))
+                .unwrap()
+                .eval(l),
+            named_spectrum(&format!("metal-{name}-k")).unwrap().eval(l),
+        );
+        ((n - 1.0).powi(2) + k * k) / ((n + 1.0).powi(2) + k * k)
+    };
+    assert!(r0("Cu", 700.0) > 0.93 && (0.4..0.65).contains(&r0("Cu", 450.0)));
+    for l in [450.0, 550.0, 650.0] {
+        assert!(
+            (0.85..0.95).contains(&r0("Al", l)),
+            "Al {l}: {}",
+            r0("Al", l)
+        );
+    }
+    assert!(r0("TiO2", 600.0) > 0.15 && r0("MgO", 500.0) < 0.1);
     // Silver at 548.6 nm (a Johnson–Christy sample): n 0.06, k 3.586; interpolated between.
     let (n, k) = (
         named_spectrum("metal-Ag-eta").unwrap(),
@@ -297,10 +317,10 @@ fn visible_sampler_is_a_density_and_its_inverse_cdf() {
     // pbrt-v4's published closed form: p(λ) = 0.0039398042 / cosh²(0.0072 (λ − 538)).
     let c = (0.0072f64 * (500.0 - 538.0)).cosh();
     assert!((visible_wavelength_pdf(500.0) as f64 - 0.0039398042 / (c * c)).abs() < 1e-9);
-    // Four wavelengths, stratified: u + i/4.
+    // N_SAMPLES wavelengths, stratified: u + i/N.
     let w = SampledWavelengths::sample_visible(0.1);
-    for i in 0..4 {
-        let u = 0.1 + i as f32 / 4.0;
+    for i in 0..N_SAMPLES {
+        let u = 0.1 + i as f32 / N_SAMPLES as f32;
         assert_eq!(w.get(i), sample_visible_wavelength(u));
         let p = visible_wavelength_pdf(w.get(i));
         assert!(
@@ -356,12 +376,12 @@ fn terminate_secondary_keeps_the_hero() {
     let mut w = SampledWavelengths::sample_visible(0.3);
     let p0 = w.pdf()[0];
     w.terminate_secondary();
-    assert_eq!(w.pdf().0, [p0 / 4.0, 0.0, 0.0, 0.0]);
+    assert_eq!(w.pdf().0, [p0 / 3.0, 0.0, 0.0]);
     w.terminate_secondary();
-    assert_eq!(w.pdf()[0], p0 / 4.0);
+    assert_eq!(w.pdf()[0], p0 / 3.0);
     assert!(w.secondary_terminated());
-    let s = SampledSpectrum([1.0, 2.0, 3.0, 4.0]).safe_div(w.pdf());
-    assert_eq!(&s.0[1..], &[0.0, 0.0, 0.0]);
+    let s = SampledSpectrum([1.0, 2.0, 3.0]).safe_div(w.pdf());
+    assert_eq!(&s.0[1..], &[0.0, 0.0]);
 }
 
 #[test]

@@ -19,6 +19,7 @@ pub(crate) fn scene(
     spp: u32,
 ) -> SceneDescription {
     SceneDescription {
+        spectra: Vec::new(),
         camera: CameraDesc {
             camera_from_world: Mat4::IDENTITY,
             fov_deg: 40.0,
@@ -42,6 +43,7 @@ pub(crate) fn scene(
             radius: [0.5, 0.5],
         },
         integrator: IntegratorDesc {
+            colour: rayfarm_core::description::ColourMode::Rgb,
             kind: IntegratorKind::Path,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -77,6 +79,7 @@ pub(crate) fn diffuse(r: f32) -> MaterialDesc {
 /// Smooth dielectric of relative IOR `eta`.
 pub(crate) fn glass(eta: f32) -> MaterialDesc {
     MaterialDesc::Dielectric {
+        dispersion: None,
         eta,
         roughness: Roughness {
             u: 0.0.into(),

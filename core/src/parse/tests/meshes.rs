@@ -116,6 +116,7 @@ fn obj_model_without_emitters_gets_an_environment_light() {
     assert_eq!(
         p.description.lights,
         vec![LightDesc::Infinite {
+            spectrum: None,
             radiance: Vec3::ONE
         }]
     );

@@ -119,24 +119,45 @@ fn named_spectra_for_dielectrics_and_conductors() {
          Material \"thindielectric\"\nMaterial \"interface\"",
     );
     let m = &p.description.materials;
-    assert!(matches!(m[0], MaterialDesc::Dielectric { eta, .. } if (eta - 1.5168).abs() < 1e-4));
+    // The glass disperses: its Sellmeier spectrum travels beside its d-line index.
+    let MaterialDesc::Dielectric {
+        eta,
+        dispersion: Some(glass),
+        ..
+    } = m[0]
+    else {
+        panic!("{:?}", m[0])
+    };
+    assert!((eta - 1.5168).abs() < 1e-4);
+    let spectra = &p.description.spectra;
+    assert!((spectra[glass as usize].eval(587.6) - 1.5168).abs() < 1e-3);
     let MaterialDesc::Conductor {
-        spec: ConductorSpec::EtaK { eta, .. },
+        spec: ConductorSpec::Measured {
+            eta, spectra: gold, ..
+        },
         ..
     } = m[1]
     else {
         panic!()
     };
     assert!((eta.z - 1.442).abs() < 1e-2, "gold eta {eta}");
-    // pbrt-v4's default conductor is copper.
+    // Johnson & Christy's gold at 450.9 nm: n 1.38.
+    assert!((spectra[gold[0] as usize].eval(450.9) - 1.38).abs() < 1e-3);
+    // pbrt-v4's default conductor is copper, measured.
     let MaterialDesc::Conductor {
-        spec: ConductorSpec::EtaK { eta, .. },
+        spec: ConductorSpec::Measured {
+            eta, spectra: cu, ..
+        },
         roughness,
     } = m[2]
     else {
         panic!()
     };
     assert!((eta.x - 0.2004).abs() < 1e-3);
+    assert!(
+        spectra[cu[1] as usize].eval(700.0) > 3.5,
+        "copper k at 700 nm"
+    );
     assert_eq!((roughness.u, roughness.remap), (0.0.into(), true));
     let MaterialDesc::Conductor {
         spec: ConductorSpec::Reflectance(_),
@@ -314,11 +335,7 @@ fn blackbody_and_sampled_spectra_convert() {
         panic!()
     };
     assert!((c - Vec3::splat(0.5)).abs().max_element() < 1e-3, "{c}");
-    assert!(
-        has_warning(&p, "converted approximately"),
-        "{:?}",
-        p.warnings
-    );
+    assert!(has_warning(&p, "approximate RGB"), "{:?}", p.warnings);
 }
 
 // --- Lights --------------------------------------------------------------------------
@@ -337,6 +354,7 @@ fn lights_follow_the_ctm_and_pbrt_defaults() {
     assert_eq!(
         l[0],
         LightDesc::Point {
+            spectrum: None,
             position: Vec3::new(1.0, 10.0, 0.0),
             intensity: Vec3::new(2.0, 4.0, 6.0)
         }
@@ -344,6 +362,7 @@ fn lights_follow_the_ctm_and_pbrt_defaults() {
     assert_eq!(
         l[1],
         LightDesc::Spot {
+            spectrum: None,
             position: Vec3::new(0.0, 10.0, 0.0),
             direction: Vec3::NEG_Y,
             intensity: Vec3::ONE,
@@ -354,6 +373,7 @@ fn lights_follow_the_ctm_and_pbrt_defaults() {
     assert_eq!(
         l[2],
         LightDesc::Distant {
+            spectrum: None,
             to_light: Vec3::NEG_Z,
             radiance: Vec3::splat(3.0)
         }
@@ -361,6 +381,7 @@ fn lights_follow_the_ctm_and_pbrt_defaults() {
     assert_eq!(
         l[3],
         LightDesc::Infinite {
+            spectrum: None,
             radiance: Vec3::splat(0.5)
         }
     );

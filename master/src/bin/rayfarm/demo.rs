@@ -56,7 +56,7 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
     let scene = args.scene.unwrap_or_else(default_scene);
-    let sub = remote::load_submission(&scene, args.spp, args.resolution, args.split, 0, 0)?;
+    let sub = remote::load_submission(&scene, args.spp, args.resolution, None, args.split, 0, 0)?;
     let rt = tokio::runtime::Runtime::new()?;
     rt.block_on(async move {
         let master = Master::new(Config::new("demo-data"))?;

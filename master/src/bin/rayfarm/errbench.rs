@@ -165,6 +165,7 @@ pub(crate) async fn measure_farm(
             &args.scene,
             Some(spp),
             args.resolution,
+            None,
             Split::Auto,
             0,
             0,

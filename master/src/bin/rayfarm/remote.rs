@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{Context, bail};
+use rayfarm_core::description::ColourMode;
 use rayfarm_core::estimate::ErrorEstimate;
 use rayfarm_master::client::Client;
 use rayfarm_protocol::text::{escape, escape_cut};
@@ -93,6 +94,10 @@ pub(crate) struct SubmitArgs {
     /// Resolution WxH (overrides the scene).
     #[arg(long, value_parser = parse_resolution)]
     pub(crate) resolution: Option<(u32, u32)>,
+    /// How paths carry colour: spectral (as pbrt-v4 renders, the default for pbrt-v4
+    /// files) or rgb (faster; what Tungsten's and Mitsuba's RGB references show).
+    #[arg(long, value_parser = parse_colour)]
+    pub(crate) colour: Option<ColourMode>,
     /// How to cut the image into buckets: pixels, samples, tiles, or auto (the master
     /// chooses split and bucket count). An sppm or causticpath job split by samples
     /// renders each photon pass whole on one worker, which shoots it (auto: when there
@@ -120,6 +125,11 @@ pub(crate) struct SubmitArgs {
 }
 
 /// `WxH` → (w, h).
+/// `--colour`: `spectral` or `rgb`.
+pub(crate) fn parse_colour(s: &str) -> Result<ColourMode, String> {
+    ColourMode::from_name(s).ok_or_else(|| format!("{s:?}: expected spectral or rgb"))
+}
+
 pub(crate) fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once(['x', 'X'])
@@ -170,16 +180,24 @@ pub(crate) fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
 }
 
 /// Parses the scene, applies overrides, and packs it with its assets; prints warnings.
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn load_submission(
     scene: &Path,
     spp: Option<u32>,
     resolution: Option<(u32, u32)>,
+    colour: Option<ColourMode>,
     split: Split,
     buckets: u32,
     priority: i32,
 ) -> anyhow::Result<Submission> {
+    let overrides = rayfarm_core::render::Overrides {
+        spp,
+        resolution,
+        colour,
+        ..Default::default()
+    };
     let (sub, warnings) = rayfarm_master::submission::load_with_warnings(
-        scene, spp, resolution, split, buckets, priority,
+        scene, &overrides, split, buckets, priority,
     )?;
     for w in &warnings {
         eprintln!("warning: {w}");
@@ -192,6 +210,7 @@ pub(crate) fn submit(args: SubmitArgs) -> anyhow::Result<()> {
         &args.scene,
         args.spp,
         args.resolution,
+        args.colour,
         args.split,
         args.buckets,
         args.priority,

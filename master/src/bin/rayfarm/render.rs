@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
+use rayfarm_core::description::ColourMode;
 use rayfarm_core::image::{ExrMeta, write_exr, write_png};
 use rayfarm_core::render::{Overrides, default_threads, render_film_with_stats};
 use rayfarm_core::{SampleRange, Scene};
@@ -65,6 +66,10 @@ pub(crate) struct RenderSettings {
     /// photon maps); other pbrt names map to path with a warning.
     #[arg(long)]
     pub(crate) integrator: Option<String>,
+    /// How paths carry colour: spectral (as pbrt-v4 renders, the default for pbrt-v4
+    /// files) or rgb (faster; what Tungsten's and Mitsuba's RGB references show).
+    #[arg(long, value_parser = crate::remote::parse_colour)]
+    pub(crate) colour: Option<ColourMode>,
 }
 
 impl RenderSettings {
@@ -75,6 +80,7 @@ impl RenderSettings {
             max_depth: self.max_depth,
             seed: self.seed,
             integrator: self.integrator.clone(),
+            colour: self.colour,
         }
     }
 }

@@ -1,0 +1,171 @@
+//! What the three lanes of a path's colour mean: linear RGB, or radiance at three
+//! sampled wavelengths ([`Channels`]), and what turns a scene's colours into lanes.
+//!
+//! Transport keeps one type for both (`Rgb`, three `f32`s): a BSDF multiplies lane by
+//! lane whatever the lanes are. The difference lies at the edges, and it is all here:
+//! a reflectance given as RGB is upsampled at the path's wavelengths
+//! ([`Channels::albedo`]), a spectrum the file gave is sampled at them
+//! ([`Channels::spectrum`]), a light's emission is read from its dense spectrum
+//! ([`Channels::emission`]), a dispersive interface keeps the hero wavelength only
+//! ([`Channels::disperse`]), and the sensor turns the lanes into the film's RGB
+//! ([`SpectralScene::film_rgb`]). In RGB mode every one of these is the identity, one
+//! branch on a value the whole path shares.
+//!
+//! Owns the per-scene spectral data ([`SpectralScene`]) and the per-sample wavelengths
+//! ([`SpectralPath`]). It must not know about rays, materials or lights beyond the
+//! values they hand it.
+
+use std::cell::Cell;
+
+use glam::Vec3;
+
+use super::cie::DenseSpectrum;
+use super::color::ColorSpace;
+use super::rgb2spec::RgbToSpectrumTable;
+use super::sampled::{SampledSpectrum, SampledWavelengths};
+use super::sensor::Sensor;
+use super::spectra::{RgbAlbedoSpectrum, RgbUnboundedSpectrum, Spectrum};
+
+/// What spectral transport needs of a scene, built once with it.
+#[derive(Debug)]
+pub struct SpectralScene {
+    /// The colour space RGB parameters are in (sRGB).
+    pub space: &'static ColorSpace,
+    /// Its RGB → spectrum table.
+    table: &'static RgbToSpectrumTable,
+    /// The film's sensor.
+    pub sensor: Sensor,
+    /// The description's spectra (conductors' eta and k, glasses' eta).
+    pub spectra: Vec<Spectrum>,
+    /// Every light's emission, normalised and scaled as pbrt-v4's lights are, by
+    /// [`crate::light::Emission::spectrum`].
+    pub emission: Vec<DenseSpectrum>,
+}
+
+impl SpectralScene {
+    /// Spectral data in `space` with `sensor`, `spectra` and `emission`.
+    pub fn new(
+        space: &'static ColorSpace,
+        sensor: Sensor,
+        spectra: Vec<Spectrum>,
+        emission: Vec<DenseSpectrum>,
+    ) -> Self {
+        Self {
+            space,
+            table: space.rgb_to_spectrum_table(),
+            sensor,
+            spectra,
+            emission,
+        }
+    }
+
+    /// The film's RGB of the radiance `l` a path at `path`'s wavelengths carried.
+    #[inline]
+    pub fn film_rgb(&self, l: Vec3, path: &SpectralPath) -> Vec3 {
+        let mut lambda = path.lambda;
+        if path.dispersed.get() {
+            lambda.terminate_secondary();
+        }
+        Vec3::from(
+            self.sensor
+                .to_output_rgb(SampledSpectrum(l.to_array()), &lambda),
+        )
+    }
+}
+
+/// One camera sample's wavelengths, and whether a dispersive interface ended all but
+/// the hero's estimate.
+#[derive(Debug)]
+pub struct SpectralPath<'a> {
+    /// The wavelengths.
+    pub lambda: SampledWavelengths,
+    scene: &'a SpectralScene,
+    dispersed: Cell<bool>,
+}
+
+impl<'a> SpectralPath<'a> {
+    /// Wavelengths from the sample's `u` (pbrt-v4's visible-importance sampling).
+    #[inline]
+    pub fn new(scene: &'a SpectralScene, u: f32) -> Self {
+        Self {
+            lambda: SampledWavelengths::sample_visible(u),
+            scene,
+            dispersed: Cell::new(false),
+        }
+    }
+}
+
+/// How a path's three lanes are to be read.
+#[derive(Clone, Copy, Debug)]
+pub enum Channels<'a> {
+    /// Linear RGB: colours are used as given.
+    Rgb,
+    /// Radiance at the wavelengths of a [`SpectralPath`].
+    Spectral(&'a SpectralPath<'a>),
+}
+
+impl Channels<'_> {
+    /// A reflectance given as RGB in [0, 1], in these lanes.
+    #[inline]
+    pub fn albedo(&self, rgb: Vec3) -> Vec3 {
+        match self {
+            Channels::Rgb => rgb,
+            Channels::Spectral(p) => {
+                let s = RgbAlbedoSpectrum {
+                    poly: p.scene.table.lookup(rgb.to_array()),
+                };
+                Vec3::from(s.sample(&p.lambda).0)
+            }
+        }
+    }
+
+    /// A non-negative quantity given as RGB (no upper bound), in these lanes.
+    #[inline]
+    pub fn unbounded(&self, rgb: Vec3) -> Vec3 {
+        match self {
+            Channels::Rgb => rgb,
+            Channels::Spectral(p) => {
+                let s = RgbUnboundedSpectrum::new(p.scene.space, rgb.to_array());
+                Vec3::from(p.lambda.lambda().map(|l| s.eval(l)))
+            }
+        }
+    }
+
+    /// Spectrum `index` of the scene's table, in these lanes; `rgb`, its RGB, in RGB.
+    #[inline]
+    pub fn spectrum(&self, index: u32, rgb: Vec3) -> Vec3 {
+        match self {
+            Channels::Rgb => rgb,
+            Channels::Spectral(p) => {
+                let s = &p.scene.spectra[index as usize];
+                Vec3::from(s.sample(&p.lambda).0)
+            }
+        }
+    }
+
+    /// Emission spectrum `index` of the scene, in these lanes; `rgb` in RGB.
+    #[inline]
+    pub fn emission(&self, index: u32, rgb: Vec3) -> Vec3 {
+        match self {
+            Channels::Rgb => rgb,
+            Channels::Spectral(p) => {
+                let s = &p.scene.emission[index as usize];
+                Vec3::from(p.lambda.lambda().map(|l| s.eval(l)))
+            }
+        }
+    }
+
+    /// A dispersive interface's index of refraction: spectrum `index` at the hero
+    /// wavelength, whose lane alone goes on counting (pbrt-v4's `TerminateSecondary`);
+    /// `eta` (its value at the d line) in RGB.
+    #[inline]
+    pub fn disperse(&self, index: u32, eta: f32) -> f32 {
+        match self {
+            Channels::Rgb => eta,
+            Channels::Spectral(p) => {
+                p.dispersed.set(true);
+                p.scene.spectra[index as usize].eval(p.lambda.get(0))
+            }
+        }
+    }
+}
