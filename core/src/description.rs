@@ -741,6 +741,18 @@ pub enum MaterialDesc {
         /// The slab between coat and base.
         layer: LayerDesc,
     },
+    /// A material with pbrt-v4's `displacement` (bump mapping) or `normalmap`: the
+    /// shading normal is perturbed before `material`'s BSDF is built
+    /// ([`crate::surface::bump`]).
+    Bumped {
+        /// Index into [`SceneDescription::materials`] (never a `mix` or another `Bumped`).
+        material: u32,
+        /// Displacement along the normal (ignored when there is a normal map, as in pbrt-v4).
+        displacement: Option<FloatTexture>,
+        /// Index into [`SceneDescription::textures`] of the normal map: a linear RGB
+        /// image texture in tangent space (x along ∂p/∂u, z along the normal).
+        normal_map: Option<u32>,
+    },
 }
 
 /// The slab of pbrt-v4's layered materials and the estimator's effort.
@@ -804,6 +816,10 @@ pub struct ShapeDesc {
     pub area_light: Option<AreaLightDesc>,
     /// pbrt's `ReverseOrientation` (flips which side is the front for emission and normals).
     pub reverse_orientation: bool,
+    /// pbrt-v4's `alpha` cutout (`None`: opaque): where it is below 1 a ray passes with
+    /// probability 1 − alpha, by a hash of the ray ([`crate::surface::alpha`]); an area
+    /// light's emission is masked by it too.
+    pub alpha: Option<FloatTexture>,
 }
 
 /// Lights that are not attached to shapes. Intensities already include `scale`.

@@ -120,7 +120,7 @@ fn path(
         {
             let index = first + hit.prim;
             let light = &scene.lights[index as usize];
-            let le = light.emitted(hit.n, wo);
+            let le = crate::surface::alpha::emitted(scene, light, index, &hit, wo);
             if le != Rgb::ZERO {
                 let from = prev.as_ref().map_or(Vec3A::ZERO, |v| v.p);
                 // From the previous scattering vertex, which interfaces may lie between.
@@ -133,6 +133,7 @@ fn path(
             }
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
+        let hit = scene.shade(material, hit, wo);
         let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
             skips += 1;
             if skips > 256 {
@@ -279,6 +280,10 @@ pub(crate) fn sample_direct(
     if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {
         return Rgb::ZERO;
     }
+    let cut = crate::surface::alpha::light_sample(scene, index, &ls);
+    if cut == crate::surface::alpha::SampleCut::Masked {
+        return Rgb::ZERO;
+    }
     let wi_local = frame.to_local(ls.wi);
     let f = bsdf.f(wo, wi_local) * ls.wi.dot(hit.ns).abs();
     if f == Rgb::ZERO {
@@ -289,7 +294,7 @@ pub(crate) fn sample_direct(
         return Rgb::ZERO;
     }
     let p_l = pmf * ls.pdf;
-    let w = if !mis || light.is_delta() {
+    let w = if !mis || light.is_delta() || cut == crate::surface::alpha::SampleCut::Alone {
         1.0
     } else {
         power_heuristic(p_l, bsdf.pdf(wo, wi_local))

@@ -47,6 +47,7 @@ pub mod render;
 pub mod sampler;
 pub mod scene;
 pub mod spectrum;
+pub mod surface;
 pub mod texture;
 
 pub use description::{AssetId, AssetStore, MeshData, SceneDescription};

@@ -76,6 +76,9 @@ pub enum Material {
         /// Factor on both.
         scale: f32,
     },
+    /// A material under a bump or normal map ([`crate::surface::bump`]): its BSDF is the
+    /// inner one's, in the frame of the perturbed shading normal.
+    Bumped(Box<crate::surface::bump::Bumped>),
 }
 
 impl Material {
@@ -134,7 +137,7 @@ impl Material {
                 Material::Layered(Box::new(LayeredMaterial::new(desc)))
             }
             // Resolved by `build_all`; alone it has nothing to mix.
-            MaterialDesc::Mix { .. } => {
+            MaterialDesc::Mix { .. } | MaterialDesc::Bumped { .. } => {
                 warnings.push("a mix material built without its components is black".into());
                 Material::Diffuse {
                     reflectance: RgbTexture::Constant(Rgb::ZERO),
@@ -151,6 +154,7 @@ impl Material {
             | Material::DiffuseTransmission { .. }
             | Material::TexturedConductor { .. } => false,
             Material::Mix(m) => m.materials.iter().any(Material::can_scatter_specularly),
+            Material::Bumped(b) => b.material.can_scatter_specularly(),
             Material::Conductor { distrib, .. } => distrib.is_none(),
             Material::RoughDielectric { .. } => false,
             // Smooth where its roughness texture is 0.
@@ -196,6 +200,7 @@ impl Material {
             Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures)),
             Material::Interface => return None,
             Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures),
+            Material::Bumped(b) => return b.material.bsdf(ctx, textures),
             Material::DiffuseTransmission {
                 reflectance,
                 transmittance,

@@ -25,7 +25,7 @@ use crate::description::{
     TextureDesc,
 };
 use crate::filter::Filter;
-use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
+use crate::geometry::{Accel, Disk, Shape, Sphere, SurfaceHit, TriangleMesh};
 use crate::light::{Light, LightChooser};
 use crate::material::Material;
 use crate::texture::{ImageData, ImageFile, ImageMap, Texture};
@@ -90,11 +90,16 @@ pub struct Scene {
     pub(crate) accel: Accel,
     pub(crate) textures: Vec<Texture>,
     pub(crate) materials: Vec<Material>,
+    /// Some material is bump or normal mapped ([`crate::surface::bump`]): hits need
+    /// their shading normal perturbed before a BSDF is built.
+    pub(crate) bumped: bool,
     /// Material of each shape (indices into `materials`).
     pub(crate) shape_material: Vec<u32>,
     /// First light index of each emissive shape (meshes: one light per triangle, in order).
     pub(crate) shape_light: Vec<Option<u32>>,
     pub(crate) lights: Vec<Light>,
+    /// Area lights on shapes with alpha ([`crate::surface::alpha`]); empty in most scenes.
+    pub(crate) light_cutouts: crate::surface::alpha::LightCutouts,
     pub(crate) chooser: LightChooser,
     /// Indices of lights that a ray escaping the scene sees.
     pub(crate) infinite_lights: Vec<u32>,
@@ -194,7 +199,18 @@ impl Scene {
             shapes.push(shape);
             shape_material.push(s.material);
         }
-        let accel = Accel::build(shapes);
+        let textures = build_textures(
+            &desc.textures,
+            assets,
+            render_from_world.inverse().as_mat4(),
+        )?;
+        let mut accel = Accel::build(shapes);
+        let alpha: Vec<_> = desc.shapes.iter().map(|s| s.alpha).collect();
+        if alpha.iter().any(Option::is_some) {
+            let cut: Vec<bool> = alpha.iter().map(Option::is_some).collect();
+            let test = crate::surface::alpha::AlphaTest::new(alpha, textures.clone());
+            accel.set_cutouts(&cut, Arc::new(test));
+        }
         let (lo, hi) = accel.bounds();
         let scene_radius = if lo.cmple(hi).all() {
             ((hi - lo).length() * 0.5).max(1e-3)
@@ -204,9 +220,11 @@ impl Scene {
 
         let mut lights = Vec::new();
         let mut shape_light = vec![None; desc.shapes.len()];
+        let mut light_cutouts = crate::surface::alpha::LightCutouts::default();
         for (i, s) in desc.shapes.iter().enumerate() {
             let Some(area) = &s.area_light else { continue };
-            shape_light[i] = Some(lights.len() as u32);
+            let first = lights.len() as u32;
+            shape_light[i] = Some(first);
             add_area_lights(
                 &accel.shapes()[i],
                 area.radiance,
@@ -214,6 +232,9 @@ impl Scene {
                 &mut lights,
                 &mut warnings,
             );
+            if let Some(alpha) = s.alpha {
+                light_cutouts.add(first, lights.len() as u32 - first, i as u32, alpha);
+            }
         }
         let mut infinite_lights = Vec::new();
         let to_render =
@@ -268,15 +289,13 @@ impl Scene {
         Ok(Scene {
             photon_targets,
             accel,
-            textures: build_textures(
-                &desc.textures,
-                assets,
-                render_from_world.inverse().as_mat4(),
-            )?,
+            textures,
+            bumped: materials.iter().any(crate::surface::bump::has_map),
             materials,
             shape_material,
             shape_light,
             lights,
+            light_cutouts,
             chooser,
             infinite_lights,
             camera: Camera::new(
@@ -323,6 +342,16 @@ impl Scene {
     /// Number of triangles in the scene.
     pub fn triangle_count(&self) -> usize {
         self.triangles
+    }
+
+    /// `hit` (on a shape with `material`, seen from `wo`) with the shading normal the
+    /// material's bump or normal map gives it; `hit` itself in scenes without maps.
+    #[inline]
+    pub(crate) fn shade(&self, material: &Material, hit: SurfaceHit, wo: Vec3A) -> SurfaceHit {
+        if !self.bumped {
+            return hit;
+        }
+        crate::surface::bump::shade(material, &self.accel, &self.textures, hit, wo)
     }
 
     /// Number of lights (each emissive triangle counts once).

@@ -58,6 +58,7 @@ fn unit_sphere(area_light: Option<AreaLightDesc>) -> ShapeDesc {
         area_light,
         // Normals point inwards, towards the camera at the centre.
         reverse_orientation: true,
+        alpha: None,
     }
 }
 
@@ -154,6 +155,7 @@ fn two_spheres_scene() -> SceneDescription {
                 material: 1,
                 area_light: None,
                 reverse_orientation: false,
+                alpha: None,
             },
             ShapeDesc {
                 kind: ShapeKind::Sphere { radius: 0.3 },
@@ -164,6 +166,7 @@ fn two_spheres_scene() -> SceneDescription {
                     two_sided: false,
                 }),
                 reverse_orientation: false,
+                alpha: None,
             },
             ShapeDesc {
                 kind: ShapeKind::Disk {
@@ -175,6 +178,7 @@ fn two_spheres_scene() -> SceneDescription {
                 material: 0,
                 area_light: None,
                 reverse_orientation: true,
+                alpha: None,
             },
         ],
         vec![

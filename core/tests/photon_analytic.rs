@@ -53,6 +53,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
                 two_sided: false,
             }),
             reverse_orientation: true,
+            alpha: None,
         }],
         lights: vec![],
         assets: vec![],
@@ -208,6 +209,7 @@ fn furnace_with_glass(kind: IntegratorKind, spp: u32) -> SceneDescription {
         material: 1,
         area_light: None,
         reverse_orientation: false,
+        alpha: None,
     });
     desc
 }

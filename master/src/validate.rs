@@ -494,6 +494,7 @@ pub(crate) mod tests {
                 material: 0,
                 area_light: None,
                 reverse_orientation: false,
+                alpha: None,
             }],
             lights: vec![LightDesc::Point {
                 position: Vec3::new(0.0, 3.0, 0.0),

@@ -451,6 +451,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 material: 0,
                 area_light: None,
                 reverse_orientation: false,
+                alpha: None,
             }],
             lights: vec![LightDesc::Point {
                 position: Vec3::new(0.0, 3.0, 0.0),

@@ -24,26 +24,26 @@ use super::wide::{LANES, collapse};
 use super::{Ray, Shape, SurfaceHit};
 
 /// Marks a [`PrimRef::prim`] that indexes [`Accel::analytic`] rather than a triangle.
-const ANALYTIC: u32 = 1 << 31;
+pub(super) const ANALYTIC: u32 = 1 << 31;
 
 /// What a leaf lane refers to.
 #[derive(Clone, Copy, Debug)]
-struct PrimRef {
+pub(super) struct PrimRef {
     /// Index into [`Accel::shapes`].
-    shape: u32,
+    pub(super) shape: u32,
     /// Triangle index in the mesh, or `ANALYTIC | index into Accel::analytic`.
-    prim: u32,
+    pub(super) prim: u32,
 }
 
 /// An analytic shape prepared for ray queries.
 #[derive(Clone, Debug)]
-enum Analytic {
+pub(super) enum Analytic {
     Sphere(SphereAccel),
     Disk(DiskAccel),
 }
 
 impl Analytic {
-    fn intersect_t(&self, ray: &Ray, t_max: f32) -> Option<(f32, DVec3)> {
+    pub(super) fn intersect_t(&self, ray: &Ray, t_max: f32) -> Option<(f32, DVec3)> {
         match self {
             Analytic::Sphere(s) => s.intersect_t(ray, t_max),
             Analytic::Disk(d) => d.intersect_t(ray, t_max),
@@ -60,12 +60,15 @@ pub struct Accel {
     nodes: HugeArray<WideNode>,
     /// Leaf blocks: the triangles of block b's lanes (NaN in lanes that hold an
     /// analytic shape or nothing; the nodes' lane masks say which).
-    blocks: HugeArray<TriangleBlock>,
+    pub(super) blocks: HugeArray<TriangleBlock>,
     /// Per block lane ("slot" 4·b + lane): what it refers to (`refs[0]`'s value in
     /// lanes that hold nothing, never read).
-    refs: HugeArray<PrimRef>,
+    pub(super) refs: HugeArray<PrimRef>,
     /// Spheres and disks, referenced from `refs`.
-    analytic: Vec<Analytic>,
+    pub(super) analytic: Vec<Analytic>,
+    /// Alpha cutouts, `None` when no shape has one: queries then take the path they
+    /// always took ([`super::cutout`]).
+    pub(super) cutouts: Option<super::cutout::Cutouts>,
     /// World bounds of everything (min > max when empty).
     bounds: (Vec3A, Vec3A),
     /// The CPU has AVX2 and FMA (detected at build): use the 8-lane node test.
@@ -74,13 +77,13 @@ pub struct Accel {
 
 /// A candidate hit found during traversal.
 #[derive(Clone, Copy, Debug)]
-enum Candidate {
+pub(super) enum Candidate {
     Triangle(TriangleHit),
     Analytic(f32, DVec3),
 }
 
 impl Candidate {
-    fn t(&self) -> f32 {
+    pub(super) fn t(&self) -> f32 {
         match self {
             Candidate::Triangle(h) => h.t,
             Candidate::Analytic(t, _) => *t,
@@ -187,6 +190,7 @@ impl Accel {
             blocks: HugeArray::new(&blocks),
             refs: HugeArray::new(&lane_refs),
             analytic,
+            cutouts: None,
             bounds,
             avx2: super::node::has_avx2(),
         }
@@ -202,21 +206,29 @@ impl Accel {
         self.bounds
     }
 
-    /// Closest hit with t in (0, t_max).
+    /// Closest hit with t in (0, t_max) (that an alpha cutout keeps).
     pub fn intersect(&self, ray: &Ray, t_max: f32) -> Option<SurfaceHit> {
-        let (slot, c) = self.query::<false>(ray, t_max)?;
+        let (slot, c) = if self.cutouts.is_some() {
+            self.query::<false, true>(ray, t_max)?
+        } else {
+            self.query::<false, false>(ray, t_max)?
+        };
         Some(self.surface_hit(slot, &c))
     }
 
-    /// Whether anything is hit with t in (0, t_max); stops at the first hit found.
+    /// Whether anything is hit with t in (0, t_max) (that an alpha cutout keeps); stops
+    /// at the first hit found.
     pub fn occluded(&self, ray: &Ray, t_max: f32) -> bool {
-        self.query::<true>(ray, t_max).is_some()
+        if self.cutouts.is_some() {
+            return self.query::<true, true>(ray, t_max).is_some();
+        }
+        self.query::<true, false>(ray, t_max).is_some()
     }
 
     /// Closest hit t and triangle-or-shape identity only, for the benchmark: returns
     /// (t, shape, prim).
     pub fn intersect_t(&self, ray: &Ray, t_max: f32) -> Option<(f32, u32, u32)> {
-        let (slot, c) = self.query::<false>(ray, t_max)?;
+        let (slot, c) = self.query::<false, false>(ray, t_max)?;
         let r = self.refs[slot as usize];
         Some((
             c.t(),
@@ -225,7 +237,7 @@ impl Accel {
         ))
     }
 
-    fn surface_hit(&self, slot: u32, c: &Candidate) -> SurfaceHit {
+    pub(super) fn surface_hit(&self, slot: u32, c: &Candidate) -> SurfaceHit {
         let r = self.refs[slot as usize];
         match (c, &self.shapes[r.shape as usize]) {
             (Candidate::Triangle(h), Shape::Mesh(mesh)) => surface_hit(mesh, r.shape, r.prim, h),
@@ -237,9 +249,11 @@ impl Accel {
         }
     }
 
-    /// Tests a leaf's lanes: the nearest hit below t_max, as (slot, hit).
+    /// Tests a leaf's lanes: the nearest hit below t_max, as (slot, hit). With `CUT`,
+    /// lanes of shapes with an alpha cutout are tested one by one and a hit counts
+    /// only where the cutout keeps it ([`super::cutout`]).
     #[inline(always)]
-    fn test_leaf(
+    fn test_leaf<const CUT: bool>(
         &self,
         leaf: LeafRef,
         ray: &Ray,
@@ -249,11 +263,18 @@ impl Accel {
         let block_index = leaf.first / LANES as u32;
         let base = block_index * LANES as u32;
         let block = &self.blocks[block_index as usize];
-        let lanes = ((1 << leaf.count) - 1) << (leaf.first - base);
-        // Lanes without a triangle in a leaf hold analytic shapes.
-        let analytic = block.empty_lanes() & lanes;
+        let mut lanes = ((1 << leaf.count) - 1) << (leaf.first - base);
         let mut best = None;
         let mut t_max = t_max;
+        if CUT && let Some(cut) = &self.cutouts {
+            let cut_lanes = cut.lanes(block_index) & lanes;
+            if cut_lanes != 0 {
+                lanes &= !cut_lanes;
+                best = self.test_cut_lanes(cut, base, cut_lanes, ray, wr, &mut t_max);
+            }
+        }
+        // Lanes without a triangle in a leaf hold analytic shapes.
+        let analytic = block.empty_lanes() & lanes;
         if lanes & !analytic != 0
             && let Some((l, h)) = wr.intersect_block(block, lanes & !analytic, t_max)
         {
@@ -276,13 +297,17 @@ impl Accel {
 
     /// Runs [`Accel::traverse`] with the fastest node test this CPU has.
     #[inline(always)]
-    fn query<const ANY: bool>(&self, ray: &Ray, t_max: f32) -> Option<(u32, Candidate)> {
+    fn query<const ANY: bool, const CUT: bool>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+    ) -> Option<(u32, Candidate)> {
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only after run-time detection of AVX2 and FMA.
-            return unsafe { self.traverse_avx2::<ANY>(ray, t_max) };
+            return unsafe { self.traverse_avx2::<ANY, CUT>(ray, t_max) };
         }
-        self.traverse::<ANY, _, super::node::Lanes4>(
+        self.traverse_cut::<ANY, CUT, _, super::node::Lanes4>(
             ray,
             t_max,
             &mut SpillStack::<INLINE_STACK>::new(),
@@ -292,12 +317,12 @@ impl Accel {
     /// The traversal compiled for AVX2 + FMA, so that [`super::node::Avx2`] inlines.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn traverse_avx2<const ANY: bool>(
+    unsafe fn traverse_avx2<const ANY: bool, const CUT: bool>(
         &self,
         ray: &Ray,
         t_max: f32,
     ) -> Option<(u32, Candidate)> {
-        self.traverse::<ANY, _, super::node::Avx2>(
+        self.traverse_cut::<ANY, CUT, _, super::node::Avx2>(
             ray,
             t_max,
             &mut SpillStack::<INLINE_STACK>::new(),
@@ -310,8 +335,19 @@ impl Accel {
     /// a node's test meets, the nearest is visited next and the others wait on the
     /// stack with their entry t, nearest on top, so that an entry beyond the closest
     /// hit found by the time it is popped is dropped without loading its node or block.
-    #[inline(always)]
+    #[cfg(test)]
     fn traverse<const ANY: bool, S: TraversalStack, T: ChildTest>(
+        &self,
+        ray: &Ray,
+        t_max: f32,
+        stack: &mut S,
+    ) -> Option<(u32, Candidate)> {
+        self.traverse_cut::<ANY, false, S, T>(ray, t_max, stack)
+    }
+
+    /// [`Accel::traverse`]; with `CUT`, leaves honour the alpha cutouts.
+    #[inline(always)]
+    fn traverse_cut<const ANY: bool, const CUT: bool, S: TraversalStack, T: ChildTest>(
         &self,
         ray: &Ray,
         t_max: f32,
@@ -342,7 +378,9 @@ impl Accel {
                 continue;
             }
             if e.x & LEAF != 0 {
-                if let Some((slot, c)) = self.test_leaf(LeafRef::decode(e.x), ray, &wr, t_max) {
+                if let Some((slot, c)) =
+                    self.test_leaf::<CUT>(LeafRef::decode(e.x), ray, &wr, t_max)
+                {
                     if ANY {
                         return Some((slot, c));
                     }

@@ -16,13 +16,17 @@
 //!   tests (portable, AVX2), `stack` the spilling stack, `huge` the huge-page hint for
 //!   the node and leaf arrays.
 //! - [`spawn`]: [`offset_ray_origin`], [`spawn_ray`], [`spawn_ray_between`].
+//! - [`cutout`]: alpha cutouts in the queries (a [`HitFilter`] says which hits count).
+//! - [`partials`]: a hit's shading partial derivatives, for bump and normal mapping.
 
 use glam::{Mat4, Vec2, Vec3A};
 
 pub mod bvh;
+pub mod cutout;
 pub mod disk;
 mod huge;
 mod node;
+pub mod partials;
 pub mod spawn;
 pub mod sphere;
 mod stack;
@@ -55,6 +59,7 @@ mod test_rng {
 }
 
 pub use bvh::Accel;
+pub use cutout::HitFilter;
 pub use spawn::{offset_ray_origin, spawn_ray, spawn_ray_between};
 
 /// pbrt's γ(n) = nε / (1 − nε), ε = 2⁻²⁴: the bound on relative error after n roundings.

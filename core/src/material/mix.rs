@@ -55,6 +55,24 @@ pub(super) fn build(
             descs.len()
         ));
     };
+    if let MaterialDesc::Bumped {
+        material,
+        displacement,
+        normal_map,
+    } = desc
+    {
+        if depth >= MAX_MIX_DEPTH {
+            return Err(format!(
+                "material {i}: bump-mapped materials nest more than {MAX_MIX_DEPTH} deep (one that contains itself?)"
+            ));
+        }
+        let inner = build(descs, *material as usize, depth + 1, warnings)?;
+        return Ok(crate::surface::bump::Bumped::material(
+            inner,
+            *displacement,
+            *normal_map,
+        ));
+    }
     let MaterialDesc::Mix { materials, amount } = desc else {
         return Ok(Material::new(desc, warnings));
     };

@@ -446,7 +446,8 @@ impl Builder {
                 let params = ParamList::parse(lx)?;
                 self.room_for_shapes(1, &loc)?;
                 let kind = self.shape(&ty, &params, &loc)?;
-                self.add_shape(kind);
+                let alpha = self.shape_alpha(&params)?;
+                self.add_shape(kind, alpha);
                 params.report_unused(&format!("Shape \"{ty}\""), &mut self.warnings);
             }
             "LightSource" => {
@@ -587,13 +588,18 @@ impl Builder {
     }
 
     /// Adds a shape with the current graphics state, to the world or the open object.
-    pub(crate) fn add_shape(&mut self, kind: ShapeKind) {
+    pub(crate) fn add_shape(
+        &mut self,
+        kind: ShapeKind,
+        alpha: Option<crate::description::FloatTexture>,
+    ) {
         let shape = ShapeDesc {
             kind,
             world_from_object: self.state.gs.ctm,
             material: self.current_material(),
             area_light: self.state.gs.area_light.clone(),
             reverse_orientation: self.state.gs.reverse_orientation,
+            alpha,
         };
         match &mut self.state.current_object {
             Some(def) => def.shapes.push(shape),

@@ -89,8 +89,13 @@ impl Builder {
             "mix" => return self.mix(params, loc),
             other => return Err(loc.error(format!("unknown material type \"{other}\""))),
         };
+        let interface = desc == MaterialDesc::Interface;
         self.materials.push(desc);
-        Ok((self.materials.len() - 1) as u32)
+        let index = (self.materials.len() - 1) as u32;
+        if interface {
+            return Ok(index);
+        }
+        self.with_surface_detail(index, params)
     }
 
     fn substituted(&mut self, loc: &FileLoc, params: &ParamList, ty: &str, by: &str) {

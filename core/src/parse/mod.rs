@@ -35,6 +35,7 @@ mod procedural;
 mod shapes;
 mod spectrum;
 mod state;
+mod surface;
 mod textures;
 
 use std::path::{Path, PathBuf};

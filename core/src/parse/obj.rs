@@ -254,6 +254,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
                 two_sided: false,
             }),
             reverse_orientation: false,
+            alpha: None,
         });
     }
     if b.shapes.is_empty() {

@@ -196,13 +196,24 @@ impl Builder {
         name: &str,
         loc: &FileLoc,
     ) -> Result<(AssetId, ImageFormat), ParseError> {
+        self.image_asset_for("imagemap", name, loc)
+    }
+
+    /// [`Builder::image_asset`] for a parameter other than an `imagemap`'s: errors
+    /// name `what` (a material's `normalmap`).
+    pub(crate) fn image_asset_for(
+        &mut self,
+        what: &str,
+        name: &str,
+        loc: &FileLoc,
+    ) -> Result<(AssetId, ImageFormat), ParseError> {
         let path = self
             .resolve(name)
-            .map_err(|m| loc.error(format!("imagemap {m}")))?;
+            .map_err(|m| loc.error(format!("{what} {m}")))?;
         if let Some(known) = self.image_files.get(&path) {
             return Ok(*known);
         }
-        let error = |e: String| loc.error(format!("imagemap \"{name}\": {e}"));
+        let error = |e: String| loc.error(format!("{what} \"{name}\": {e}"));
         let format = ImageFormat::of_name(name).map_err(error)?;
         let bytes = std::fs::read(&path).map_err(|e| error(format!("cannot read: {e}")))?;
         let file = ImageFile { format, bytes };
@@ -214,7 +225,7 @@ impl Builder {
             self.warn(
                 loc,
                 format!(
-                    "imagemap \"{name}\": {} NaN or infinite values read as 0",
+                    "{what} \"{name}\": {} NaN or infinite values read as 0",
                     verified.non_finite
                 ),
             );

@@ -56,9 +56,12 @@ fn walk_to_diffuse(
         };
         let wo = -ray.d;
         if let Some(first) = scene.shape_light[hit.shape as usize] {
-            *l += beta * scene.lights[(first + hit.prim) as usize].emitted(hit.n, wo);
+            let index = first + hit.prim;
+            let light = &scene.lights[index as usize];
+            *l += beta * crate::surface::alpha::emitted(scene, light, index, &hit, wo);
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
+        let hit = scene.shade(material, hit, wo);
         let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
             skips += 1;
             if skips > MAX_SKIPS {

@@ -169,6 +169,7 @@ fn trace(
             break;
         };
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
+        let hit = scene.shade(material, hit, -ray.d);
         let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, -ray.d), &scene.textures) else {
             skips += 1;
             if skips > 256 {

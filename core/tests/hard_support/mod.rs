@@ -64,6 +64,7 @@ pub(crate) fn shape(kind: ShapeKind, world_from_object: Mat4, material: u32) -> 
         material,
         area_light: None,
         reverse_orientation: false,
+        alpha: None,
     }
 }
 

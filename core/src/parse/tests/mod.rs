@@ -9,6 +9,7 @@ mod fuzzed;
 mod meshes;
 mod options;
 mod procedural;
+mod surface;
 mod syntax;
 mod textures;
 
