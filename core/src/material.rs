@@ -83,6 +83,9 @@ pub enum Material {
         /// Factor on both.
         scale: f32,
     },
+    /// A material under a bump or normal map ([`crate::surface::bump`]): its BSDF is the
+    /// inner one's, in the frame of the perturbed shading normal.
+    Bumped(Box<crate::surface::bump::Bumped>),
 }
 
 impl Material {
@@ -155,7 +158,7 @@ impl Material {
                 Material::Layered(Box::new(LayeredMaterial::new(desc)))
             }
             // Resolved by `build_all`; alone it has nothing to mix.
-            MaterialDesc::Mix { .. } => {
+            MaterialDesc::Mix { .. } | MaterialDesc::Bumped { .. } => {
                 warnings.push("a mix material built without its components is black".into());
                 Material::Diffuse {
                     reflectance: RgbTexture::Constant(Rgb::ZERO),
@@ -172,6 +175,7 @@ impl Material {
             | Material::DiffuseTransmission { .. }
             | Material::TexturedConductor { .. } => false,
             Material::Mix(m) => m.materials.iter().any(Material::can_scatter_specularly),
+            Material::Bumped(b) => b.material.can_scatter_specularly(),
             Material::Conductor { distrib, .. } => distrib.is_none(),
             Material::RoughDielectric { .. } => false,
             // Smooth where its roughness texture is 0.
@@ -229,6 +233,7 @@ impl Material {
             Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures, ch)),
             Material::Interface => return None,
             Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures, ch),
+            Material::Bumped(b) => return b.material.bsdf(ctx, textures, ch),
             Material::DiffuseTransmission {
                 reflectance,
                 transmittance,
@@ -260,6 +265,7 @@ impl Material {
                 }
                 return;
             }
+            Material::Bumped(b) => return b.material.measure_conductors(spectra),
             _ => return,
         };
         if let ConductorSpec::EtaK { eta, k } = *spec {

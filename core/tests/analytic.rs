@@ -60,6 +60,7 @@ fn unit_sphere(area_light: Option<AreaLightDesc>) -> ShapeDesc {
         area_light,
         // Normals point inwards, towards the camera at the centre.
         reverse_orientation: true,
+        alpha: None,
     }
 }
 
@@ -159,6 +160,7 @@ fn two_spheres_scene() -> SceneDescription {
                 material: 1,
                 area_light: None,
                 reverse_orientation: false,
+                alpha: None,
             },
             ShapeDesc {
                 kind: ShapeKind::Sphere { radius: 0.3 },
@@ -170,6 +172,7 @@ fn two_spheres_scene() -> SceneDescription {
                     two_sided: false,
                 }),
                 reverse_orientation: false,
+                alpha: None,
             },
             ShapeDesc {
                 kind: ShapeKind::Disk {
@@ -181,6 +184,7 @@ fn two_spheres_scene() -> SceneDescription {
                 material: 0,
                 area_light: None,
                 reverse_orientation: true,
+                alpha: None,
             },
         ],
         vec![

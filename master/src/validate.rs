@@ -496,6 +496,7 @@ pub(crate) mod tests {
                 material: 0,
                 area_light: None,
                 reverse_orientation: false,
+                alpha: None,
             }],
             lights: vec![LightDesc::Point {
                 spectrum: None,

@@ -453,6 +453,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 material: 0,
                 area_light: None,
                 reverse_orientation: false,
+                alpha: None,
             }],
             lights: vec![LightDesc::Point {
                 spectrum: None,

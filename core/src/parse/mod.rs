@@ -36,6 +36,7 @@ mod shapes;
 mod spectra;
 mod spectrum;
 mod state;
+mod surface;
 mod textures;
 
 use std::path::{Path, PathBuf};

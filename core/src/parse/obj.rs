@@ -256,6 +256,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
                 spectrum: None,
             }),
             reverse_orientation: false,
+            alpha: None,
         });
     }
     if b.shapes.is_empty() {

@@ -58,8 +58,8 @@ pub mod cie;
 #[allow(clippy::excessive_precision)]
 mod cie_tables;
 pub mod color;
-mod metals;
 #[rustfmt::skip]
+#[allow(clippy::approx_constant)] // measured data, not π
 mod metal_tables;
 pub mod named;
 pub mod rgb2spec;

@@ -268,17 +268,16 @@ fn glass_indices_at_the_d_line() {
         );
     }
     assert!(r0("TiO2", 600.0) > 0.15 && r0("MgO", 500.0) < 0.1);
-    // Silver at 548.6 nm (a Johnson–Christy sample): n 0.06, k 3.586; interpolated between.
+    // Silver (luxpop) at 550 nm: n ≈ 0.125, k ≈ 3.34.
     let (n, k) = (
         named_spectrum("metal-Ag-eta").unwrap(),
         named_spectrum("metal-Ag-k").unwrap(),
     );
-    assert!((n.eval(548.6) - 0.06).abs() < 1e-6 && (k.eval(548.6) - 3.586).abs() < 1e-5);
-    assert!((k.eval(534.75) - (3.324 + 3.586) / 2.0).abs() < 1e-4);
-    // Normal-incidence reflectance of silver at 550 nm ≈ 0.98.
+    assert!((0.1..0.15).contains(&n.eval(550.0)) && (3.2..3.5).contains(&k.eval(550.0)));
+    // Normal-incidence reflectance of silver at 550 nm ≈ 0.96.
     let r = ((n.eval(550.0) - 1.0).powi(2) + k.eval(550.0).powi(2))
         / ((n.eval(550.0) + 1.0).powi(2) + k.eval(550.0).powi(2));
-    assert!((r - 0.98).abs() < 0.01, "{r}");
+    assert!((r - 0.96).abs() < 0.01, "{r}");
     assert!(matches!(
         named_spectrum("metal-Zz-eta"),
         Err(NamedSpectrumError::Unknown(_))

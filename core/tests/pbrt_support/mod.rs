@@ -56,6 +56,17 @@ pub(crate) const SYSTEMATIC: f64 = 0.003;
 /// Renders `NAME.pbrt` with rayfarm at `spp` (on `threads` threads) and compares it with
 /// `NAME.exr`, rendered by pbrt-v4 at `pbrt_spp`.
 pub(crate) fn compare(name: &str, spp: u32, pbrt_spp: u32, threads: usize) -> Report {
+    compare_in(name, spp, pbrt_spp, threads, None)
+}
+
+/// [`compare`], with paths carrying colour as `colour` says (`None`: as the file says).
+pub(crate) fn compare_in(
+    name: &str,
+    spp: u32,
+    pbrt_spp: u32,
+    threads: usize,
+    colour: Option<rayfarm_core::description::ColourMode>,
+) -> Report {
     let dir = data_dir();
     let parsed =
         parse_pbrt_file(&dir.join(format!("{name}.pbrt"))).unwrap_or_else(|e| panic!("{e}"));
@@ -64,6 +75,7 @@ pub(crate) fn compare(name: &str, spp: u32, pbrt_spp: u32, threads: usize) -> Re
     warnings.extend(
         Overrides {
             spp: Some(spp),
+            colour,
             ..Default::default()
         }
         .apply(&mut desc)

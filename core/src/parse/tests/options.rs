@@ -141,8 +141,8 @@ fn named_spectra_for_dielectrics_and_conductors() {
         panic!()
     };
     assert!((eta.z - 1.442).abs() < 1e-2, "gold eta {eta}");
-    // Johnson & Christy's gold at 450.9 nm: n 1.38.
-    assert!((spectra[gold[0] as usize].eval(450.9) - 1.38).abs() < 1e-3);
+    // Gold (luxpop) at 450 nm: n ≈ 1.51.
+    assert!((spectra[gold[0] as usize].eval(450.0) - 1.508).abs() < 2e-2);
     // pbrt-v4's default conductor is copper, measured.
     let MaterialDesc::Conductor {
         spec: ConductorSpec::Measured {

@@ -1,0 +1,71 @@
+//! Spectral transport against pbrt-v4 itself, on scenes where it matters: saturated
+//! reflectances under a coloured sky and a blackbody sun, measured metals (pbrt-v4's
+//! default copper, gold), and a dispersive glass. Each `NAME.exr` beside its `NAME.pbrt`
+//! in `tests/data/pbrt_v4/` is pbrt-v4's render (README there). rayfarm in its default
+//! mode for a pbrt-v4 file (spectral) must agree within noise; in RGB mode, the first two
+//! must not, which is what shows the comparison can tell.
+
+use rayfarm_core::description::ColourMode;
+
+mod pbrt_support;
+
+/// pbrt-v4's samples per pixel in the references.
+const PBRT_SPP: u32 = 1024;
+
+fn report(name: &str, colour: Option<ColourMode>, spp: u32) -> pbrt_support::Report {
+    let start = std::time::Instant::now();
+    let r = pbrt_support::compare_in(name, spp, PBRT_SPP, 2, colour);
+    eprintln!(
+        "{name} ({colour:?}): {:.2?}; ours {:.4?} pbrt {:.4?} bias {:+.4?} mean z² {:.3} outliers {:.4}",
+        start.elapsed(),
+        r.ours,
+        r.pbrt,
+        r.bias,
+        r.mean_z2,
+        r.outliers
+    );
+    let unexpected: Vec<_> = r
+        .warnings
+        .iter()
+        .filter(|w| !w.contains("unused parameter") && !w.contains("savefp16"))
+        .collect();
+    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
+    r
+}
+
+fn agrees(name: &str, spp: u32) {
+    let r = report(name, None, spp);
+    assert!(r.max_bias() < 0.01, "{name}: mean off by {:+.4?}", r.bias);
+    assert!(r.mean_z2 < 1.2, "{name}: mean z² {}", r.mean_z2);
+    assert!(r.outliers < 0.01, "{name}: {} beyond 4σ", r.outliers);
+}
+
+#[test]
+fn saturated_colours_under_a_blackbody_sun_match_pbrt() {
+    agrees("spectral_colours", 256);
+    // RGB transport is a different renderer here: a blackbody sun on saturated
+    // reflectances is where upsampling to spectra changes the image.
+    let rgb = report("spectral_colours", Some(ColourMode::Rgb), 64);
+    assert!(
+        rgb.mean_z2 > 4.0,
+        "RGB transport agrees too well: z² {}",
+        rgb.mean_z2
+    );
+}
+
+#[test]
+fn measured_copper_and_gold_match_pbrt() {
+    agrees("spectral_metals", 256);
+    // RGB fits of the optical constants: 3% dark in blue at this roughness.
+    let rgb = report("spectral_metals", Some(ColourMode::Rgb), 256);
+    assert!(
+        rgb.max_bias() > 0.02,
+        "RGB transport agrees too well: {:+.4?}",
+        rgb.bias
+    );
+}
+
+#[test]
+fn a_dispersive_glass_matches_pbrt() {
+    agrees("spectral_glass", 256);
+}
