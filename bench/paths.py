@@ -79,8 +79,9 @@ def mitsuba(args, scene, variant, spp, seed, out, log, sampler=None):
 def rayfarm(args, pbrt, spp, out, log, extra=()):
     """(render s as rayfarm prints it, process wall s, process cpu s: parse and build are milliseconds).
     `spp` None leaves the count to `extra` (e.g. `--target-error`)."""
+    # RGB transport: Mitsuba's variants here and Tungsten's references are RGB.
     cmd = [args.rayfarm, "render", pbrt, *(["--spp", str(spp)] if spp is not None else []),
-           "--threads", str(args.threads), "-o", out, *extra]
+           "--threads", str(args.threads), "--colour", "rgb", "-o", out, *extra]
     stdout, stderr, wall, cpu = run(cmd, log)
     m = re.search(r"([0-9.]+) s render", stdout)
     for line in stderr.splitlines():

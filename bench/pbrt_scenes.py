@@ -2,7 +2,7 @@
 """Bitterli's scenes (pbrt-v4 conversion) rendered by rayfarm and by pbrt-v4 at one size and spp.
 
   target/bench/venv/bin/python bench/pbrt_scenes.py [--divisor 8] [--spp 64] [--threads 2]
-      [--scenes coffee,teapot] [--mode default] [--mode rgb="--transport rgb"] [--rayfarm-arg=--seed=1]
+      [--scenes coffee,teapot] [--mode default] [--mode rgb="--colour rgb"] [--rayfarm-arg=--seed=1]
 
 Run from the project root (release binary: `cargo build --release -p rayfarm-master`; pbrt-v4:
 ../shared/tools/pbrt-v4/setup.sh, or the main checkout's copy). For each scene folder of

@@ -59,6 +59,8 @@ fn convergence(
         Overrides {
             spp: Some(spp),
             resolution: Some((width, height)),
+            // Tungsten renders RGB.
+            colour: Some(rayfarm_core::description::ColourMode::Rgb),
             ..Default::default()
         }
         .apply(&mut desc)

@@ -69,3 +69,9 @@ fn measured_copper_and_gold_match_pbrt() {
 fn a_dispersive_glass_matches_pbrt() {
     agrees("spectral_glass", 256);
 }
+
+#[test]
+fn the_sensor_exposes_and_white_balances_as_pbrt() {
+    // iso 200 doubles the image; balancing for 3000 K turns the blackbody sun white.
+    agrees("spectral_sensor", 256);
+}

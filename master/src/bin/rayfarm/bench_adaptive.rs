@@ -174,6 +174,8 @@ fn compare_scene(
         Overrides {
             spp: Some(spp),
             resolution: Some((w, h)),
+            // Against Tungsten's RGB references: RGB transport.
+            colour: Some(rayfarm_core::description::ColourMode::Rgb),
             ..Default::default()
         }
         .apply(&mut desc)

@@ -20,6 +20,7 @@ use rayfarm_master::sim::svg::{Line, LineChart, PALETTE, Pt};
 use rayfarm_protocol::Split;
 
 use crate::render::{RenderSettings, load_scene, local_buckets};
+use rayfarm_core::description::ColourMode;
 
 /// Arguments of `rayfarm bench error`.
 #[derive(clap::Args)]
@@ -121,6 +122,8 @@ pub(crate) fn measure_local(
     let mut rows = Vec::new();
     for &spp in spps {
         let settings = RenderSettings {
+            // Against Tungsten's RGB reference: RGB transport.
+            colour: Some(ColourMode::Rgb),
             spp: Some(spp),
             resolution: args.resolution,
             ..RenderSettings::default()
@@ -165,7 +168,7 @@ pub(crate) async fn measure_farm(
             &args.scene,
             Some(spp),
             args.resolution,
-            None,
+            Some(ColourMode::Rgb),
             Split::Auto,
             0,
             0,
@@ -367,6 +370,8 @@ mod tests {
     /// comparison downsamples it).
     fn reference(dir: &Path) -> PathBuf {
         let settings = RenderSettings {
+            // Against Tungsten's RGB reference: RGB transport.
+            colour: Some(ColourMode::Rgb),
             spp: Some(256),
             resolution: Some((32, 32)),
             ..RenderSettings::default()
