@@ -29,7 +29,11 @@ fn render_and_reference(name: &str) -> (RgbImage, RgbImage) {
         .filter(|w| !w.contains("savefp16"))
         .collect();
     assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
-    let scene = Scene::build(&parsed.description, &parsed.assets).expect("builds");
+    // Neutral greys: RGB transport equals pbrt-v4's spectral in expectation, with less
+    // colour noise a sample, so the per-pixel bounds stay tight (`pbrt_spectral` tests colour).
+    let mut desc = parsed.description.clone();
+    desc.integrator.colour = rayfarm_core::description::ColourMode::Rgb;
+    let scene = Scene::build(&desc, &parsed.assets).expect("builds");
     let (w, h) = scene.resolution();
     let film = render_film(
         &scene,

@@ -29,7 +29,10 @@ fn quad_scene(dir: &Path, material: &str, spp: u32) -> Parsed {
 }
 
 fn render(p: &Parsed) -> Film {
-    let scene = Scene::build(&p.description, &p.assets).expect("builds");
+    // RGB transport: these compare texels with the reflectances they decode to, exactly.
+    let mut desc = p.description.clone();
+    desc.integrator.colour = rayfarm_core::description::ColourMode::Rgb;
+    let scene = Scene::build(&desc, &p.assets).expect("builds");
     let (w, h) = scene.resolution();
     render_film(
         &scene,

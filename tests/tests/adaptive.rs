@@ -19,6 +19,8 @@ const MAX_SPP: u32 = 64;
 
 fn adaptive_cornell() -> Submission {
     let mut sub = cornell(16, (48, 48), Split::Auto, 0);
+    // The target is set for RGB transport's noise (spectral takes every tile to the cap).
+    sub.description.integrator.colour = rayfarm_core::description::ColourMode::Rgb;
     make_adaptive(&mut sub, TARGET, Some(MAX_SPP));
     sub
 }
