@@ -21,7 +21,7 @@ use glam::Vec3;
 
 use super::cie::DenseSpectrum;
 use super::color::ColorSpace;
-use super::rgb2spec::RgbToSpectrumTable;
+use super::rgb2spec::{RgbToSpectrumTable, SigmoidPolynomial};
 use super::sampled::{SampledSpectrum, SampledWavelengths};
 use super::sensor::Sensor;
 use super::spectra::{RgbAlbedoSpectrum, RgbUnboundedSpectrum, Spectrum};
@@ -95,6 +95,52 @@ impl<'a> SpectralPath<'a> {
     }
 }
 
+/// Slots of the per-thread cache of table lookups: a scene's constant reflectances (most
+/// of a scene's hits) find theirs without the table's search and interpolation.
+const CACHE_SLOTS: usize = 256;
+
+/// One slot: the table's address and the RGB's bits it holds the polynomial of.
+#[derive(Clone, Copy)]
+struct Slot {
+    table: usize,
+    rgb: [u32; 3],
+    poly: SigmoidPolynomial,
+}
+
+thread_local! {
+    static LOOKUPS: std::cell::RefCell<[Slot; CACHE_SLOTS]> = const {
+        std::cell::RefCell::new(
+            [Slot { table: 0, rgb: [0; 3], poly: SigmoidPolynomial { c0: 0.0, c1: 0.0, c2: 0.0 } };
+                CACHE_SLOTS],
+        )
+    };
+}
+
+/// `table.lookup(rgb)`, remembered per thread by the RGB's bits (a pure function, so the
+/// cache changes no value: farm renders stay bit-identical).
+#[inline]
+fn cached_lookup(table: &RgbToSpectrumTable, rgb: [f32; 3]) -> SigmoidPolynomial {
+    let bits = rgb.map(f32::to_bits);
+    let id = table as *const RgbToSpectrumTable as usize;
+    let h = (bits[0].wrapping_mul(0x9e37_79b1) ^ bits[1].wrapping_mul(0x85eb_ca77) ^ bits[2])
+        .wrapping_mul(0xc2b2_ae3d);
+    let i = (h >> 24) as usize % CACHE_SLOTS;
+    LOOKUPS.with(|cache| {
+        let mut cache = cache.borrow_mut();
+        let slot = &mut cache[i];
+        if slot.table == id && slot.rgb == bits {
+            return slot.poly;
+        }
+        let poly = table.lookup(rgb);
+        *slot = Slot {
+            table: id,
+            rgb: bits,
+            poly,
+        };
+        poly
+    })
+}
+
 /// How a path's three lanes are to be read.
 #[derive(Clone, Copy, Debug)]
 pub enum Channels<'a> {
@@ -112,7 +158,7 @@ impl Channels<'_> {
             Channels::Rgb => rgb,
             Channels::Spectral(p) => {
                 let s = RgbAlbedoSpectrum {
-                    poly: p.scene.table.lookup(rgb.to_array()),
+                    poly: cached_lookup(p.scene.table, rgb.to_array()),
                 };
                 Vec3::from(s.sample(&p.lambda).0)
             }
