@@ -193,7 +193,7 @@ impl Material {
                     None => Bsdf::SmoothDielectric { eta: *eta },
                 }
             }
-            Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures)),
+            Material::Layered(l) => Bsdf::Layered(l.boxed_bsdf(ctx, textures)),
             Material::Interface => return None,
             Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures),
             Material::DiffuseTransmission {

@@ -213,11 +213,15 @@ impl Rng {
 
 impl Layered {
     /// Only delta lobes: smooth coat, smooth conductor, nothing scattering between.
+    /// Out of line, as [`Layered::is_isotropic`]: inlined, they lengthened [`Bsdf`]'s
+    /// queries for every other BSDF.
+    #[inline(never)]
     pub fn is_specular(&self) -> bool {
         self.coat.specular() && self.base.specular() && self.albedo == Rgb::ZERO
     }
 
     /// No anisotropic microfacets in either interface.
+    #[inline(never)]
     pub fn is_isotropic(&self) -> bool {
         let iso = |d: &Option<Microfacet>| d.as_ref().is_none_or(Microfacet::is_isotropic);
         iso(&self.coat.distrib)

@@ -72,7 +72,15 @@ impl Frame {
 }
 
 /// The closed set of BSDFs.
-#[derive(Clone, Copy, Debug)]
+///
+/// Built once per path vertex and passed around by reference, so it is kept small: a
+/// variant whose parameters outgrow the conductors' (the layered BSDF's 80 bytes) is
+/// held out of line, where only hits on it pay for the allocation ([`BSDF_MAX_BYTES`]).
+/// The tag is a plain `u32` (`repr`): in a niche of the microfacets' tag, as Rust lays
+/// it out otherwise, reading it cost every vertex a dozen instructions in
+/// [`Bsdf::is_isotropic`] alone.
+#[derive(Clone, Debug)]
+#[repr(u32)]
 pub enum Bsdf {
     /// Lambertian reflection.
     Diffuse {
@@ -91,8 +99,9 @@ pub enum Bsdf {
         /// Microfacet distribution.
         distrib: Microfacet,
     },
-    /// pbrt-v4's stochastic layered BSDF: `coateddiffuse` and `coatedconductor`.
-    Layered(Layered),
+    /// pbrt-v4's stochastic layered BSDF: `coateddiffuse` and `coatedconductor`; boxed,
+    /// since by value it made every BSDF 88 bytes.
+    Layered(Box<Layered>),
     /// Thin dielectric slab: reflection + straight-through transmission.
     ThinDielectric {
         /// IOR.
@@ -126,6 +135,11 @@ pub enum Bsdf {
         t: Rgb,
     },
 }
+
+/// The most bytes a [`Bsdf`] may take: the rough conductor's 52 (its largest variant
+/// before layered materials) rounded up to the box's 8-byte alignment. A unit test holds
+/// it, so that a new variant cannot grow every vertex of a diffuse scene unnoticed.
+pub const BSDF_MAX_BYTES: usize = 56;
 
 /// A sampled direction.
 #[derive(Clone, Copy, Debug)]

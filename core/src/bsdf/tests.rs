@@ -359,7 +359,7 @@ fn an_invisible_coat_leaves_its_base_as_it_is() {
     assert!(coat.distrib.is_none(), "eta 1 is smooth however rough");
     let (wo, wi) = (dir(0.5, 0.2), dir(1.0, 2.5));
     for base in [diffuse, cond(Some(tr(0.3, 0.2)))] {
-        let l = Bsdf::Layered(layered(coat, base, f32::MIN_POSITIVE, 0.0, 0.0));
+        let l = Bsdf::Layered(Box::new(layered(coat, base, f32::MIN_POSITIVE, 0.0, 0.0)));
         let plain = match base {
             Base::Diffuse { r } => Bsdf::Diffuse { r },
             Base::Conductor { eta, k, distrib } => Bsdf::RoughConductor {
@@ -378,7 +378,7 @@ fn an_invisible_coat_leaves_its_base_as_it_is() {
         }
         assert_eq!(l.f(wo, -wi), Rgb::ZERO);
     }
-    let mirror = Bsdf::Layered(layered(coat, cond(None), 1e-30, 0.0, 0.0));
+    let mirror = Bsdf::Layered(Box::new(layered(coat, cond(None), 1e-30, 0.0, 0.0)));
     assert!(mirror.is_specular());
     let s = mirror.sample(wo, 0.3, Vec2::new(0.2, 0.6)).unwrap();
     let expect = fr_complex(wo.z, Rgb::new(0.2, 0.92, 1.1), Rgb::new(3.9, 2.45, 2.14));
@@ -406,7 +406,7 @@ fn a_white_coated_diffuse_without_absorption_reflects_everything() {
         let mut l = layered(coat, white, thickness, albedo, g);
         // Enough events that truncation loses nothing measurable.
         l.max_depth = 10_000;
-        Bsdf::Layered(l)
+        Bsdf::Layered(Box::new(l))
     };
     for (b, wo) in [
         (
@@ -460,7 +460,7 @@ fn layered_sampling_agrees_with_its_f_and_pdf() {
         ),
     ];
     for l in cases {
-        let b = Bsdf::Layered(l);
+        let b = Bsdf::Layered(Box::new(l));
         let wo = dir(0.6, 0.4);
         let n = 150;
         // Sampled albedo against ∫ f cos over the hemisphere; pdf as reported.
@@ -512,7 +512,7 @@ fn layered_f_is_reciprocal_within_noise() {
         0.2,
     );
     l.n_samples = 4096;
-    let b = Bsdf::Layered(l);
+    let b = Bsdf::Layered(Box::new(l));
     for (wo, wi) in [
         (dir(0.3, 0.0), dir(1.1, 2.0)),
         (dir(0.9, 1.0), dir(0.1, 4.0)),
@@ -524,4 +524,17 @@ fn layered_f_is_reciprocal_within_noise() {
         // reciprocal: its MIS weights between coat and base are not symmetric).
         assert!((a - c).abs() < 0.12 * a.max(c), "{wo} {wi}: {a} vs {c}");
     }
+}
+
+#[test]
+fn a_bsdf_stays_as_small_as_before_layered_materials() {
+    // 52 bytes before the layered BSDF (the rough conductor's three colours and its
+    // microfacets), 88 with the layered one held by value; boxed it costs the pointer's
+    // alignment alone.
+    assert!(
+        std::mem::size_of::<Bsdf>() <= BSDF_MAX_BYTES,
+        "Bsdf is {} bytes",
+        std::mem::size_of::<Bsdf>()
+    );
+    assert!(std::mem::size_of::<Option<Bsdf>>() <= BSDF_MAX_BYTES);
 }

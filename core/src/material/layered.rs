@@ -132,6 +132,15 @@ impl LayeredMaterial {
         self.coat.may_be_smooth()
     }
 
+    /// The BSDF at a hit, boxed ([`crate::bsdf::Bsdf::Layered`]). Out of line and cold:
+    /// inlined into [`super::Material::bsdf`], the allocation's code cost every diffuse
+    /// hit 11 instructions (cachegrind, cornell-box).
+    #[cold]
+    #[inline(never)]
+    pub fn boxed_bsdf(&self, ctx: &TextureCtx, textures: &[Texture]) -> Box<Layered> {
+        Box::new(self.bsdf(ctx, textures))
+    }
+
     /// The BSDF at a hit.
     pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture]) -> Layered {
         let coat = Coat::new(self.eta, self.coat.at(ctx, textures));
