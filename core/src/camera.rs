@@ -2,12 +2,17 @@
 //!
 //! Camera space is left-handed: +z forward, +y up, +x towards raster +x. The field of
 //! view spans the shorter image axis. This module owns raster → world ray generation
-//! only; it must not know about samplers or films beyond their sizes.
+//! and pbrt-v4's approximate ray differentials ([`differentials`]); it must not know
+//! about samplers or films beyond their sizes.
 
 use glam::{Mat4, Vec2, Vec3, Vec3A};
 
 use crate::description::CameraDesc;
 use crate::geometry::Ray;
+
+mod differentials;
+
+pub use differentials::{CameraDifferentials, rotate_from_to};
 
 /// A camera ready to generate rays for a `width × height` film.
 #[derive(Clone, Debug)]

@@ -609,15 +609,31 @@ pub enum WrapMode {
     Clamp,
 }
 
-/// How an image map interpolates between texels. pbrt-v4's MIP-mapped filters
-/// (`trilinear`, `ewa`) read as bilinear: rayfarm has no ray differentials to pick a
-/// level by, and the pixel's samples filter the texture instead.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// How an image map interpolates between texels. `Point` and `Bilinear` read the image
+/// itself (pbrt-v4 reads them at the MIP level the footprint picks; rayfarm leaves the
+/// filtering to the pixel's samples and computes no footprint for them); `Trilinear` and
+/// `Ewa` filter over the footprint that the hit's approximate ray differentials give
+/// ([`crate::differentials`], [`crate::texture::MipMap`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum TexelFilter {
     /// The nearest texel.
     Point,
     /// The four nearest texels, bilinearly weighted.
     Bilinear,
+    /// Bilinear in the two MIP levels about the footprint's widest extent, blended.
+    Trilinear,
+    /// pbrt-v4's elliptically weighted average over the footprint.
+    Ewa {
+        /// Largest ratio of the ellipse's axes (`maxanisotropy`, default 8).
+        max_anisotropy: f32,
+    },
+}
+
+impl TexelFilter {
+    /// Whether it filters over a footprint (needs ray differentials and a MIP map).
+    pub fn needs_footprint(self) -> bool {
+        matches!(self, TexelFilter::Trilinear | TexelFilter::Ewa { .. })
+    }
 }
 
 /// Microfacet roughness as written in the scene, before `remaproughness`.

@@ -20,7 +20,6 @@ use crate::photon::PhotonMap;
 use crate::photon::gather::reflected_at;
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
-use crate::texture::TextureCtx;
 
 /// Counters of one path, for figures (rays per second).
 #[derive(Clone, Copy, Debug, Default)]
@@ -133,7 +132,7 @@ fn path(
             }
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&scene.texture_ctx(&hit, wo), &scene.textures) else {
             skips += 1;
             if skips > 256 {
                 break;

@@ -30,6 +30,7 @@ pub mod bsdf;
 pub mod camera;
 pub mod cputime;
 pub mod description;
+pub mod differentials;
 pub mod estimate;
 pub mod film;
 pub mod filter;

@@ -12,10 +12,6 @@
 //! to the f32 spacing at 1e5 (1/128), and hit points' error bounds, hence ray-spawn
 //! offsets, stay proportional to the distance from the camera.
 
-use std::collections::HashMap;
-use std::collections::hash_map::Entry;
-use std::sync::Arc;
-
 use glam::{DMat4, DVec3, Mat4, Vec3, Vec3A};
 use thiserror::Error;
 
@@ -28,7 +24,10 @@ use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, TriangleMesh};
 use crate::light::{Light, LightChooser};
 use crate::material::Material;
-use crate::texture::{ImageData, ImageFile, ImageMap, Texture};
+
+mod textures;
+use crate::texture::Texture;
+use textures::build_textures;
 
 /// Why a description could not be built.
 #[derive(Debug, Error)]
@@ -99,6 +98,9 @@ pub struct Scene {
     /// Indices of lights that a ray escaping the scene sees.
     pub(crate) infinite_lights: Vec<u32>,
     pub(crate) camera: Camera,
+    /// The camera's footprint approximation, only when a texture filters over one
+    /// ([`crate::differentials`]).
+    pub(crate) footprints: Option<crate::camera::CameraDifferentials>,
     pub(crate) filter: Filter,
     pub(crate) sampler: SamplerKind,
     pub(crate) seed: u64,
@@ -265,6 +267,16 @@ impl Scene {
             }
             _ => Vec::new(),
         };
+        let camera = Camera::new(
+            &CameraDesc {
+                camera_from_world: (desc.camera.camera_from_world.as_dmat4()
+                    * render_from_world.inverse())
+                .as_mat4(),
+                ..desc.camera.clone()
+            },
+            width,
+            height,
+        );
         Ok(Scene {
             photon_targets,
             accel,
@@ -279,16 +291,12 @@ impl Scene {
             lights,
             chooser,
             infinite_lights,
-            camera: Camera::new(
-                &CameraDesc {
-                    camera_from_world: (desc.camera.camera_from_world.as_dmat4()
-                        * render_from_world.inverse())
-                    .as_mat4(),
-                    ..desc.camera.clone()
-                },
-                width,
-                height,
-            ),
+            footprints: desc
+                .textures
+                .iter()
+                .any(|t| matches!(t, TextureDesc::Image(i) if i.filter.needs_footprint()))
+                .then(|| camera.differentials(desc.sampler.samples_per_pixel)),
+            camera,
             filter,
             sampler: desc.sampler.kind,
             seed: desc.sampler.seed,
@@ -343,62 +351,6 @@ fn render_from_world(camera: &CameraDesc) -> DMat4 {
         DMat4::from_translation(-eye)
     } else {
         DMat4::IDENTITY
-    }
-}
-
-/// Builds the textures (checked by [`crate::texture::check_references`]), decoding each
-/// image asset once per encoding it is read in.
-fn build_textures(
-    descs: &[TextureDesc],
-    assets: &AssetStore,
-    world_from_render: glam::Mat4,
-) -> Result<Vec<Texture>, BuildError> {
-    let mut maps: HashMap<(AssetId, [u32; 2]), Arc<ImageMap>> = HashMap::new();
-    let mut data: HashMap<AssetId, ImageData> = HashMap::new();
-    let bad = |id, texture, reason| BuildError::BadImage {
-        id,
-        texture,
-        reason,
-    };
-    descs
-        .iter()
-        .enumerate()
-        .map(|(i, d)| {
-            let TextureDesc::Image(image) = d else {
-                return Ok(Texture::Plain(crate::texture::from_render(
-                    d,
-                    world_from_render,
-                )));
-            };
-            let id = image.asset;
-            let texels = match data.entry(id) {
-                Entry::Occupied(e) => e.into_mut(),
-                Entry::Vacant(v) => {
-                    let bytes = assets.get(&id).ok_or(BuildError::MissingImage(id, i))?;
-                    let file = ImageFile::from_asset(bytes).map_err(|r| bad(id, i, r))?;
-                    v.insert(file.decode().map_err(|r| bad(id, i, r))?.data)
-                }
-            };
-            let key = (id, encoding_key(image.encoding));
-            let map = maps
-                .entry(key)
-                .or_insert_with(|| Arc::new(ImageMap::build(texels, image.encoding)))
-                .clone();
-            let TextureDesc::Image(desc) = crate::texture::from_render(d, world_from_render) else {
-                unreachable!("an image stays an image")
-            };
-            Ok(Texture::Image { map, desc })
-        })
-        .collect()
-}
-
-/// A hashable stand-in for an encoding (its variant and γ's bits).
-fn encoding_key(e: crate::description::ColorEncoding) -> [u32; 2] {
-    use crate::description::ColorEncoding::*;
-    match e {
-        Linear => [0, 0],
-        Srgb => [1, 0],
-        Gamma(g) => [2, g.to_bits()],
     }
 }
 

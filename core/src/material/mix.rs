@@ -121,6 +121,7 @@ mod tests {
             n: Vec3A::Z,
             uv: Vec2::ZERO,
             wo: Vec3A::new(0.0, 0.6, 0.8),
+            ..TextureCtx::at_uv(Vec2::ZERO)
         }
     }
 

@@ -251,16 +251,12 @@ impl Builder {
             .ok_or_else(|| loc.error("imagemap needs \"string filename\""))?
             .to_string();
         let (asset, format) = self.image_asset(&name, loc)?;
+        let max_anisotropy = params.float("maxanisotropy", 8.0)?;
         let filter = match params.string("filter")?.unwrap_or("bilinear") {
             "point" => TexelFilter::Point,
             "bilinear" => TexelFilter::Bilinear,
-            f @ ("trilinear" | "ewa") => {
-                self.warn(
-                    loc,
-                    format!("imagemap filter \"{f}\" read as \"bilinear\" at full resolution: the pixel's samples filter the texture"),
-                );
-                TexelFilter::Bilinear
-            }
+            "trilinear" => TexelFilter::Trilinear,
+            "ewa" => TexelFilter::Ewa { max_anisotropy },
             other => {
                 let p = params.find("filter").expect("given");
                 return Err(p.error(format!(
@@ -268,7 +264,6 @@ impl Builder {
                 )));
             }
         };
-        let _ = params.float("maxanisotropy", 8.0)?;
         let wrap = match params.string("wrap")?.unwrap_or("repeat") {
             "repeat" => WrapMode::Repeat,
             "black" => WrapMode::Black,

@@ -18,7 +18,6 @@ use crate::geometry::{Ray, SurfaceHit, spawn_ray};
 use crate::integrator::{PathStats, sample_direct};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
-use crate::texture::TextureCtx;
 
 /// Interfaces a ray may cross without scattering before it is given up.
 const MAX_SKIPS: u32 = 256;
@@ -59,7 +58,7 @@ fn walk_to_diffuse(
             *l += beta * scene.lights[(first + hit.prim) as usize].emitted(hit.n, wo);
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&scene.texture_ctx(&hit, wo), &scene.textures) else {
             skips += 1;
             if skips > MAX_SKIPS {
                 return None;

@@ -23,7 +23,6 @@ use crate::geometry::{Ray, spawn_ray};
 use crate::light::{Light, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
-use crate::texture::TextureCtx;
 
 /// Salt on the seed for photon samples, so they never repeat a camera sample's numbers.
 const PHOTON_SALT: u64 = 0x5048_4f54_4f4e_5321;
@@ -169,7 +168,7 @@ fn trace(
             break;
         };
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, -ray.d), &scene.textures) else {
+        let Some(bsdf) = material.bsdf(&scene.texture_ctx(&hit, -ray.d), &scene.textures) else {
             skips += 1;
             if skips > 256 {
                 break;

@@ -153,9 +153,36 @@ impl ImageMap {
         }
     }
 
+    /// A map of linear `texels` (`width × height × channels`, as [`ImageData`]'s).
+    pub(super) fn from_linear(width: u32, height: u32, channels: u8, texels: Vec<f32>) -> Self {
+        debug_assert_eq!(
+            texels.len(),
+            width as usize * height as usize * channels as usize
+        );
+        Self {
+            width,
+            height,
+            channels,
+            stored: Stored::F32(texels),
+        }
+    }
+
+    /// Width, height and channels.
+    pub(super) fn size(&self) -> (u32, u32, u8) {
+        (self.width, self.height, self.channels)
+    }
+
+    /// Every texel's linear values, as [`ImageMap::from_linear`] takes them.
+    pub(super) fn linear_texels(&self) -> Vec<f32> {
+        match &self.stored {
+            Stored::U8 { texels, table } => texels.iter().map(|&v| table[v as usize]).collect(),
+            Stored::F32(v) => v.clone(),
+        }
+    }
+
     /// The value of texel `(x, y)` (which may lie outside the image) under `wrap`:
     /// RGB, grey images on every channel.
-    fn texel(&self, x: i64, y: i64, wrap: WrapMode) -> Rgb {
+    pub(super) fn texel_at(&self, x: i64, y: i64, wrap: WrapMode) -> Rgb {
         let (w, h) = (self.width as i64, self.height as i64);
         let (x, y) = match wrap {
             WrapMode::Repeat => (x.rem_euclid(w), y.rem_euclid(h)),
@@ -192,15 +219,16 @@ impl ImageMap {
             return Rgb::ZERO;
         }
         match filter {
-            TexelFilter::Point => self.texel(x.round() as i64, y.round() as i64, wrap),
-            TexelFilter::Bilinear => {
+            TexelFilter::Point => self.texel_at(x.round() as i64, y.round() as i64, wrap),
+            // The MIP-mapped filters read their levels so ([`super::mipmap`]).
+            TexelFilter::Bilinear | TexelFilter::Trilinear | TexelFilter::Ewa { .. } => {
                 let (x0, y0) = (x.floor(), y.floor());
                 let (dx, dy) = (x - x0, y - y0);
                 let (xi, yi) = (x0 as i64, y0 as i64);
-                (self.texel(xi, yi, wrap) * (1.0 - dx) + self.texel(xi + 1, yi, wrap) * dx)
+                (self.texel_at(xi, yi, wrap) * (1.0 - dx) + self.texel_at(xi + 1, yi, wrap) * dx)
                     * (1.0 - dy)
-                    + (self.texel(xi, yi + 1, wrap) * (1.0 - dx)
-                        + self.texel(xi + 1, yi + 1, wrap) * dx)
+                    + (self.texel_at(xi, yi + 1, wrap) * (1.0 - dx)
+                        + self.texel_at(xi + 1, yi + 1, wrap) * dx)
                         * dy
             }
         }

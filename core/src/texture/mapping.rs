@@ -2,16 +2,18 @@
 //! (`uv`, `spherical`, `cylindrical`, `planar`) and 3D mapping (the point in texture
 //! space).
 //!
-//! Owns turning a hit into texture coordinates. It must not evaluate a texture. Ray
-//! differentials are not part of the context: rayfarm filters textures by the pixel's
-//! samples, so every lookup is a point lookup (pbrt-v4's with zero footprint).
+//! Owns turning a hit into texture coordinates, and (for the MIP-mapped filters) the
+//! footprint's derivatives through the mapping ([`map_2d_footprint`]). It must not
+//! evaluate a texture, nor find the footprint ([`crate::differentials`] fills it in, and
+//! only for scenes with a `trilinear` or `ewa` image texture: every other lookup is a
+//! point lookup, pbrt-v4's with zero footprint, the pixel's samples filtering it).
 
 use glam::{Mat4, Vec2, Vec3, Vec3A};
 
 use crate::description::{Mapping2D, Projection};
 
-/// What a texture may read of a surface hit (pbrt-v4's `TextureEvalContext`, less the
-/// derivatives; plus `wo` of its `MaterialEvalContext`, which `mix` hashes).
+/// What a texture may read of a surface hit (pbrt-v4's `TextureEvalContext`; plus `wo`
+/// of its `MaterialEvalContext`, which `mix` hashes).
 #[derive(Clone, Copy, Debug)]
 pub struct TextureCtx {
     /// The point, in render space (world space moved to the camera: textures built
@@ -23,6 +25,15 @@ pub struct TextureCtx {
     pub uv: Vec2,
     /// Unit direction towards the viewer (the ray's origin), world space.
     pub wo: Vec3A,
+    /// Change of `p` from one pixel to the next in x and in y (render space), zero
+    /// unless the scene filters a texture over a footprint.
+    pub dpdx: Vec3A,
+    /// See `dpdx`.
+    pub dpdy: Vec3A,
+    /// (∂u/∂x, ∂v/∂x), as `dpdx`.
+    pub duvdx: Vec2,
+    /// (∂u/∂y, ∂v/∂y), as `dpdx`.
+    pub duvdy: Vec2,
 }
 
 impl TextureCtx {
@@ -34,6 +45,7 @@ impl TextureCtx {
             n: hit.n,
             uv: hit.uv,
             wo,
+            ..Self::at_uv(hit.uv)
         }
     }
 
@@ -44,6 +56,10 @@ impl TextureCtx {
             n: Vec3A::Z,
             uv,
             wo: Vec3A::Z,
+            dpdx: Vec3A::ZERO,
+            dpdy: Vec3A::ZERO,
+            duvdx: Vec2::ZERO,
+            duvdy: Vec2::ZERO,
         }
     }
 
@@ -91,6 +107,58 @@ pub fn map_2d(
             Vec2::new(udelta + q.dot(*v1), vdelta + q.dot(*v2))
         }
     }
+}
+
+/// `(s, t)` of `ctx` under `projection` (as [`map_2d`]) with its derivatives in x and
+/// y, `(∂s/∂x, ∂t/∂x)` and `(∂s/∂y, ∂t/∂y)`, from the context's, as pbrt-v4's mappings
+/// find them (its spherical mapping pairs s, the polar angle, with the azimuth's
+/// derivative and t with the polar angle's; rayfarm follows, so that footprints agree).
+/// Derivatives that are not finite (the axis of a spherical mapping) are 0.
+pub fn map_2d_footprint(
+    projection: &Projection,
+    scales: [f32; 4],
+    ctx: &TextureCtx,
+) -> (Vec2, Vec2, Vec2) {
+    let st = map_2d(projection, scales, ctx);
+    let [uscale, vscale, ..] = scales;
+    let through = |m: &Mat4, ds: &dyn Fn(Vec3) -> Vec3, dt: &dyn Fn(Vec3) -> Vec3| {
+        let q = ctx.point_in(m);
+        let (dx, dy) = (
+            m.transform_vector3(Vec3::from(ctx.dpdx)),
+            m.transform_vector3(Vec3::from(ctx.dpdy)),
+        );
+        let (gs, gt) = (ds(q), dt(q));
+        (
+            Vec2::new(gs.dot(dx), gt.dot(dx)),
+            Vec2::new(gs.dot(dy), gt.dot(dy)),
+        )
+    };
+    let azimuth =
+        |q: Vec3| Vec3::new(-q.y, q.x, 0.0) / (std::f32::consts::TAU * (q.x * q.x + q.y * q.y));
+    let (dx, dy) = match projection {
+        Projection::Uv => (
+            Vec2::new(uscale, vscale) * ctx.duvdx,
+            Vec2::new(uscale, vscale) * ctx.duvdy,
+        ),
+        Projection::Spherical { texture_from_world } => {
+            through(texture_from_world, &azimuth, &|q| {
+                let rho2 = q.x * q.x + q.y * q.y;
+                let rho = rho2.sqrt();
+                Vec3::new(q.x * q.z / rho, q.y * q.z / rho, -rho)
+                    / (std::f32::consts::PI * (rho2 + q.z * q.z))
+            })
+        }
+        Projection::Cylindrical { texture_from_world } => {
+            through(texture_from_world, &azimuth, &|_| Vec3::Z)
+        }
+        Projection::Planar {
+            texture_from_world,
+            v1,
+            v2,
+        } => through(texture_from_world, &|_| *v1, &|_| *v2),
+    };
+    let finite = |v: Vec2| Vec2::new(v.x, v.y).map(|c| if c.is_finite() { c } else { 0.0 });
+    (st, finite(dx), finite(dy))
 }
 
 /// `(s, t)` of `ctx` under `m`.

@@ -3,7 +3,8 @@
 //!
 //! Owns pbrt-v4's texture semantics: the mappings ([`mapping`]), the 2D and 3D
 //! checkerboards, image maps with their flip of `t` (texture space has `(0, 0)` at the
-//! lower left, images at the upper left), `scale` and `invert`, the `scale`, `mix` and
+//! lower left, images at the upper left) and their MIP-mapped filters over the hit's
+//! footprint ([`mipmap`], [`resample`]), `scale` and `invert`, the `scale`, `mix` and
 //! `directionmix` textures of other textures, and the procedural ones (`bilerp`,
 //! `dots`, and the Perlin-noise `fbm`, `wrinkled`, `windy`, `marble`: [`noise`]). A texture names only textures defined
 //! before it (the parser resolves names as it reads), so evaluation always ends. It
@@ -13,8 +14,10 @@ mod file;
 mod formats;
 mod image;
 pub mod mapping;
+mod mipmap;
 pub mod noise;
 mod procedural;
+mod resample;
 
 use std::sync::Arc;
 
@@ -22,12 +25,13 @@ use crate::description::{
     FloatTexture, ImageTextureDesc, Projection, Rgb, RgbTexture, TextureDesc,
 };
 pub use mapping::TextureCtx;
-use mapping::map_2d;
+use mapping::{map_2d, map_2d_footprint};
 
 pub use file::{
     Decoded, Header, ImageFile, ImageFormat, JPEG_VERIFY_BYTES, MAX_IMAGE_VALUES, Verified,
 };
 pub use image::{ImageData, ImageMap, MAX_IMAGE_EDGE, Texels, decode_value};
+pub use mipmap::{EWA_LUT_SIZE, EWA_WEIGHTS, MAX_ANISOTROPY, MipMap};
 
 /// A texture ready for lookups.
 #[derive(Clone, Debug)]
@@ -41,6 +45,8 @@ pub enum Texture {
         map: Arc<ImageMap>,
         /// The `imagemap` parameters.
         desc: ImageTextureDesc,
+        /// Its MIP pyramid, for the filters over a footprint (`trilinear`, `ewa`).
+        mip: Option<Arc<MipMap>>,
     },
 }
 
@@ -126,13 +132,19 @@ impl Texture {
             }
             // Built as `Texture::Image`; a plain one has no texels to read.
             Texture::Plain(TextureDesc::Image(_)) => Rgb::ZERO,
-            Texture::Image { map, desc } => {
-                let st = map_2d(
-                    &desc.projection,
-                    [desc.uscale, desc.vscale, desc.udelta, desc.vdelta],
-                    ctx,
-                );
-                let mut v = map.lookup(st.x, 1.0 - st.y, desc.filter, desc.wrap);
+            Texture::Image { map, desc, mip } => {
+                let scales = [desc.uscale, desc.vscale, desc.udelta, desc.vdelta];
+                let mut v = match mip {
+                    // pbrt-v4 flips t but not its derivatives.
+                    Some(mip) => {
+                        let (st, dx, dy) = map_2d_footprint(&desc.projection, scales, ctx);
+                        mip.filter(glam::Vec2::new(st.x, 1.0 - st.y), dx, dy, desc.filter)
+                    }
+                    None => {
+                        let st = map_2d(&desc.projection, scales, ctx);
+                        map.lookup(st.x, 1.0 - st.y, desc.filter, desc.wrap)
+                    }
+                };
                 if desc.float {
                     v = Rgb::splat(v.x);
                 }
@@ -452,6 +464,7 @@ mod tests {
         vec![Texture::Image {
             map: Arc::new(ImageMap::build(&data, d.encoding)),
             desc: d,
+            mip: None,
         }]
     }
 

@@ -111,7 +111,7 @@ fn jpeg_is_srgb_and_float_files_are_linear_whatever_the_scene_says() {
         dir.path(),
         "Texture \"j\" \"spectrum\" \"imagemap\" \"string filename\" \"orange_16x8.jpg\" \"string encoding\" \"linear\"\n\
          Texture \"g\" \"spectrum\" \"imagemap\" \"string filename\" \"grey_8x8.jpg\"\n\
-         Texture \"f\" \"spectrum\" \"imagemap\" \"string filename\" \"sky.pfm\" \"string filter\" \"ewa\"",
+         Texture \"f\" \"spectrum\" \"imagemap\" \"string filename\" \"sky.pfm\" \"string filter\" \"ewa\" \"float maxanisotropy\" 4",
     )
     .unwrap();
     assert_eq!(image_desc(&p, 0).encoding, ColorEncoding::Srgb);
@@ -134,7 +134,13 @@ fn jpeg_is_srgb_and_float_files_are_linear_whatever_the_scene_says() {
     assert_eq!(image_data(&p, 2).texels, Texels::F32(vec![0.5, 2.0, 8.0]));
     let w = p.warnings.join("\n");
     assert!(w.contains("a JPEG is read as sRGB"), "{w}");
-    assert!(w.contains("filter \"ewa\" read as \"bilinear\""), "{w}");
+    assert!(!w.contains("filter"), "{w}");
+    assert_eq!(
+        image_desc(&p, 2).filter,
+        TexelFilter::Ewa {
+            max_anisotropy: 4.0
+        }
+    );
 }
 
 #[test]
