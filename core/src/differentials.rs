@@ -23,19 +23,32 @@ use crate::texture::TextureCtx;
 
 impl Scene {
     /// The context textures are evaluated in at `hit`, seen from `wo`: with the
-    /// footprint when the scene filters a texture over one.
-    #[inline]
+    /// footprint when the scene filters a texture over one. Inlined, and the footprint
+    /// out of line: as a call, the plain context cost every vertex of cornell-box 23
+    /// instructions (1% of a sample).
+    #[inline(always)]
     pub(crate) fn texture_ctx(&self, hit: &SurfaceHit, wo: Vec3A) -> TextureCtx {
-        let mut ctx = TextureCtx::of_hit(hit, wo);
-        if let Some(camera) = &self.footprints {
-            let (dpdx, dpdy) = camera.footprint(hit.p, hit.n, wo);
-            let (dpdu, dpdv) = partials(&self.accel.shapes()[hit.shape as usize], hit);
-            let (duvdx, duvdy) = uv_derivatives(dpdu, dpdv, dpdx, dpdy);
-            ctx.dpdx = dpdx;
-            ctx.dpdy = dpdy;
-            ctx.duvdx = duvdx;
-            ctx.duvdy = duvdy;
+        match &self.footprints {
+            None => TextureCtx::of_hit(hit, wo),
+            Some(camera) => self.texture_ctx_with_footprint(hit, wo, camera),
         }
+    }
+
+    #[inline(never)]
+    fn texture_ctx_with_footprint(
+        &self,
+        hit: &SurfaceHit,
+        wo: Vec3A,
+        camera: &crate::camera::CameraDifferentials,
+    ) -> TextureCtx {
+        let mut ctx = TextureCtx::of_hit(hit, wo);
+        let (dpdx, dpdy) = camera.footprint(hit.p, hit.n, wo);
+        let (dpdu, dpdv) = partials(&self.accel.shapes()[hit.shape as usize], hit);
+        let (duvdx, duvdy) = uv_derivatives(dpdu, dpdv, dpdx, dpdy);
+        ctx.dpdx = dpdx;
+        ctx.dpdy = dpdy;
+        ctx.duvdx = duvdx;
+        ctx.duvdy = duvdy;
         ctx
     }
 }
