@@ -73,8 +73,9 @@ pub(crate) struct Recovered {
 /// would not decode it, and the journal would be cut there). 4: films in tile files
 /// (`jobs/ID/tiles`), checkpoints without them (`jobs/ID/checkpoint`). 5: scene
 /// descriptions with textured roughness, layered, mix and diffuse-transmission materials,
-/// procedural textures and mappings, and the film's sensor.
-pub(crate) const DATA_FORMAT: u32 = 5;
+/// procedural textures and mappings, and the film's sensor. 6: image textures'
+/// `trilinear` and `ewa` filters (`TexelFilter::Trilinear`, `TexelFilter::Ewa`).
+pub(crate) const DATA_FORMAT: u32 = 6;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
 /// no journal yet. A data dir of another format (or of format 1, which had no such file)
