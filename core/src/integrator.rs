@@ -21,7 +21,6 @@ use crate::photon::gather::reflected_at;
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 use crate::spectrum::Channels;
-use crate::texture::TextureCtx;
 
 /// Counters of one path, for figures (rays per second).
 #[derive(Clone, Copy, Debug, Default)]
@@ -142,7 +141,7 @@ fn path(
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
         let hit = scene.shade(material, hit, wo);
-        let Some(bsdf) = material.bsdf(&TextureCtx::of_hit(&hit, wo), &scene.textures, ch) else {
+        let Some(bsdf) = material.bsdf(&scene.texture_ctx(&hit, wo), &scene.textures, ch) else {
             skips += 1;
             if skips > 256 {
                 break;

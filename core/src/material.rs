@@ -230,7 +230,7 @@ impl Material {
                     None => Bsdf::SmoothDielectric { eta },
                 }
             }
-            Material::Layered(l) => Bsdf::Layered(l.bsdf(ctx, textures, ch)),
+            Material::Layered(l) => Bsdf::Layered(l.boxed_bsdf(ctx, textures, ch)),
             Material::Interface => return None,
             Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures, ch),
             Material::Bumped(b) => return b.material.bsdf(ctx, textures, ch),

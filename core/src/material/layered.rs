@@ -141,6 +141,20 @@ impl LayeredMaterial {
         }
     }
 
+    /// The BSDF at a hit, boxed ([`crate::bsdf::Bsdf::Layered`]). Out of line and cold:
+    /// inlined into [`super::Material::bsdf`], the allocation's code cost every diffuse
+    /// hit 11 instructions (cachegrind, cornell-box).
+    #[cold]
+    #[inline(never)]
+    pub fn boxed_bsdf(
+        &self,
+        ctx: &TextureCtx,
+        textures: &[Texture],
+        ch: &Channels,
+    ) -> Box<Layered> {
+        Box::new(self.bsdf(ctx, textures, ch))
+    }
+
     /// The BSDF at a hit, in the lanes `ch`.
     pub fn bsdf(&self, ctx: &TextureCtx, textures: &[Texture], ch: &Channels) -> Layered {
         let coat = Coat::new(self.eta, self.coat.at(ctx, textures));

@@ -19,7 +19,6 @@ use crate::integrator::{PathStats, sample_direct};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 use crate::spectrum::Channels;
-use crate::texture::TextureCtx;
 
 /// Interfaces a ray may cross without scattering before it is given up.
 const MAX_SKIPS: u32 = 256;
@@ -66,7 +65,7 @@ fn walk_to_diffuse(
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
         let hit = scene.shade(material, hit, wo);
         let Some(bsdf) = material.bsdf(
-            &TextureCtx::of_hit(&hit, wo),
+            &scene.texture_ctx(&hit, wo),
             &scene.textures,
             &Channels::Rgb,
         ) else {

@@ -24,7 +24,6 @@ use crate::light::{Light, uniform_cone, uniform_sphere, uniform_triangle};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 use crate::spectrum::Channels;
-use crate::texture::TextureCtx;
 
 /// Salt on the seed for photon samples, so they never repeat a camera sample's numbers.
 const PHOTON_SALT: u64 = 0x5048_4f54_4f4e_5321;
@@ -172,7 +171,7 @@ fn trace(
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
         let hit = scene.shade(material, hit, -ray.d);
         let Some(bsdf) = material.bsdf(
-            &TextureCtx::of_hit(&hit, -ray.d),
+            &scene.texture_ctx(&hit, -ray.d),
             &scene.textures,
             &Channels::Rgb,
         ) else {

@@ -151,12 +151,7 @@ fn masked_at(scene: &Scene, l: &CutLight, hit: &SurfaceHit) -> bool {
     if l.invisible {
         return false;
     }
-    let ctx = TextureCtx {
-        p: hit.p,
-        n: hit.n,
-        uv: hit.uv,
-        wo: Vec3A::ZERO,
-    };
+    let ctx = TextureCtx::of_hit(hit, Vec3A::ZERO);
     let a = eval_float(&l.alpha, &ctx, &scene.textures);
     !(a >= 1.0 || (a > 0.0 && passes(a, point_hash(hit.p))))
 }

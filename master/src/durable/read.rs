@@ -74,7 +74,9 @@ pub(crate) struct Recovered {
 /// (`jobs/ID/tiles`), checkpoints without them (`jobs/ID/checkpoint`). 5: scene
 /// descriptions with textured roughness, layered, mix and diffuse-transmission materials,
 /// procedural textures and mappings, and the film's sensor. 6: shapes' alpha cutouts
-/// (`ShapeDesc::alpha`) and bump- or normal-mapped materials (`MaterialDesc::Bumped`).
+/// (`ShapeDesc::alpha`), bump- or normal-mapped materials (`MaterialDesc::Bumped`), image
+/// textures' `trilinear` and `ewa` filters, lights' and materials' spectra, and the
+/// integrator's colour mode (`ColourMode`).
 pub(crate) const DATA_FORMAT: u32 = 6;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
