@@ -17,6 +17,7 @@ Figures only: it asserts nothing. Writes under target/bench/fast_path/ only.
 import argparse
 import os
 import re
+import shlex
 import statistics
 import struct
 import subprocess
@@ -95,11 +96,12 @@ def exr_pixels(path, keep=("R", "G", "B")):
     return rows
 
 
-def render(binary, scene, spp, out, threads):
+def render(command, scene, spp, out, threads):
+    binary, extra = command[0], command[1:]
     before = os.times()
     t0 = time.perf_counter()
     proc = subprocess.run(
-        [binary, "render", scene, "-o", out, "--spp", str(spp), "--threads", str(threads)],
+        [binary, "render", scene, "-o", out, "--spp", str(spp), "--threads", str(threads), *extra],
         capture_output=True,
         text=True,
     )
@@ -120,13 +122,14 @@ def render(binary, scene, spp, out, threads):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--bin", action="append", required=True, metavar="LABEL=PATH")
+    ap.add_argument("--bin", action="append", required=True, metavar="LABEL=PATH [ARGS]",
+                    help="a binary and arguments for its renders, e.g. 'rgb=target/release/rayfarm --colour rgb'")
     ap.add_argument("--scene", default="scenes/cornell-box.pbrt")
     ap.add_argument("--spp", type=int, default=32)
     ap.add_argument("--rounds", type=int, default=12)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
-    bins = [b.split("=", 1) for b in args.bin]
+    bins = [(label, shlex.split(rest)) for label, rest in (b.split("=", 1) for b in args.bin)]
     outdir = os.path.join("target", "bench", "fast_path")
     os.makedirs(outdir, exist_ok=True)
     host = subprocess.run(

@@ -109,7 +109,7 @@ fn path(
     let mut skips = 0u32;
     loop {
         stats.rays += 1;
-        let Some(hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
+        let Some(mut hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             for &i in &scene.infinite_lights {
                 let light = &scene.lights[i as usize];
                 let le = light.emitted(Vec3A::ZERO, Vec3A::ZERO, ch);
@@ -140,7 +140,7 @@ fn path(
             }
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let hit = scene.shade(material, hit, wo);
+        scene.shade(material, &mut hit, wo);
         let Some(bsdf) = material.bsdf(&scene.texture_ctx(&hit, wo), &scene.textures, ch) else {
             skips += 1;
             if skips > 256 {

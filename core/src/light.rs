@@ -37,7 +37,7 @@ impl Emission {
     }
 
     /// In the lanes `ch`.
-    #[inline]
+    #[inline(always)]
     pub fn at(&self, ch: &Channels) -> Rgb {
         ch.emission(self.spectrum, self.rgb)
     }

@@ -382,14 +382,19 @@ impl Scene {
         self.triangles
     }
 
-    /// `hit` (on a shape with `material`, seen from `wo`) with the shading normal the
-    /// material's bump or normal map gives it; `hit` itself in scenes without maps.
-    #[inline]
-    pub(crate) fn shade(&self, material: &Material, hit: SurfaceHit, wo: Vec3A) -> SurfaceHit {
-        if !self.bumped {
-            return hit;
+    /// Gives `hit` (on a shape with `material`, seen from `wo`) the shading normal the
+    /// material's bump or normal map gives it; leaves it alone in scenes without maps
+    /// (in place: the hit is not copied on the path every scene takes).
+    #[inline(always)]
+    pub(crate) fn shade(&self, material: &Material, hit: &mut SurfaceHit, wo: Vec3A) {
+        if self.bumped {
+            self.shade_bumped(material, hit, wo);
         }
-        crate::surface::bump::shade(material, &self.accel, &self.textures, hit, wo)
+    }
+
+    #[inline(never)]
+    fn shade_bumped(&self, material: &Material, hit: &mut SurfaceHit, wo: Vec3A) {
+        *hit = crate::surface::bump::shade(material, &self.accel, &self.textures, *hit, wo);
     }
 
     /// Number of lights (each emissive triangle counts once).

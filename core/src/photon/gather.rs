@@ -48,7 +48,7 @@ fn walk_to_diffuse(
     let mut depth = 0u32;
     loop {
         stats.rays += 1;
-        let Some(hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
+        let Some(mut hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             for &i in &scene.infinite_lights {
                 *l += beta
                     * scene.lights[i as usize].emitted(Vec3A::ZERO, Vec3A::ZERO, &Channels::Rgb);
@@ -63,7 +63,7 @@ fn walk_to_diffuse(
                 * crate::surface::alpha::emitted(scene, light, index, &hit, wo, &Channels::Rgb);
         }
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let hit = scene.shade(material, hit, wo);
+        scene.shade(material, &mut hit, wo);
         let Some(bsdf) = material.bsdf(
             &scene.texture_ctx(&hit, wo),
             &scene.textures,

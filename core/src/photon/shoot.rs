@@ -165,11 +165,11 @@ fn trace(
     let mut only_specular = true;
     while depth < scene.max_depth {
         stats.rays += 1;
-        let Some(hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
+        let Some(mut hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             break;
         };
         let material = &scene.materials[scene.shape_material[hit.shape as usize] as usize];
-        let hit = scene.shade(material, hit, -ray.d);
+        scene.shade(material, &mut hit, -ray.d);
         let Some(bsdf) = material.bsdf(
             &scene.texture_ctx(&hit, -ray.d),
             &scene.textures,

@@ -151,67 +151,87 @@ pub enum Channels<'a> {
 }
 
 impl Channels<'_> {
+    // Each is the identity in RGB, inlined into the hot path as one branch; the spectral
+    // work is out of line, so RGB transport's code stays as it was.
+
     /// A reflectance given as RGB in [0, 1], in these lanes.
-    #[inline]
+    #[inline(always)]
     pub fn albedo(&self, rgb: Vec3) -> Vec3 {
         match self {
             Channels::Rgb => rgb,
-            Channels::Spectral(p) => {
-                let s = RgbAlbedoSpectrum {
-                    poly: cached_lookup(p.scene.table, rgb.to_array()),
-                };
-                Vec3::from(s.sample(&p.lambda).0)
-            }
+            Channels::Spectral(p) => p.albedo(rgb),
         }
     }
 
     /// A non-negative quantity given as RGB (no upper bound), in these lanes.
-    #[inline]
+    #[inline(always)]
     pub fn unbounded(&self, rgb: Vec3) -> Vec3 {
         match self {
             Channels::Rgb => rgb,
-            Channels::Spectral(p) => {
-                let s = RgbUnboundedSpectrum::new(p.scene.space, rgb.to_array());
-                Vec3::from(p.lambda.lambda().map(|l| s.eval(l)))
-            }
+            Channels::Spectral(p) => p.unbounded(rgb),
         }
     }
 
     /// Spectrum `index` of the scene's table, in these lanes; `rgb`, its RGB, in RGB.
-    #[inline]
+    #[inline(always)]
     pub fn spectrum(&self, index: u32, rgb: Vec3) -> Vec3 {
         match self {
             Channels::Rgb => rgb,
-            Channels::Spectral(p) => {
-                let s = &p.scene.spectra[index as usize];
-                Vec3::from(s.sample(&p.lambda).0)
-            }
+            Channels::Spectral(p) => p.spectrum(index),
         }
     }
 
     /// Emission spectrum `index` of the scene, in these lanes; `rgb` in RGB.
-    #[inline]
+    #[inline(always)]
     pub fn emission(&self, index: u32, rgb: Vec3) -> Vec3 {
         match self {
             Channels::Rgb => rgb,
-            Channels::Spectral(p) => {
-                let s = &p.scene.emission[index as usize];
-                Vec3::from(p.lambda.lambda().map(|l| s.eval(l)))
-            }
+            Channels::Spectral(p) => p.emission(index),
         }
     }
 
     /// A dispersive interface's index of refraction: spectrum `index` at the hero
     /// wavelength, whose lane alone goes on counting (pbrt-v4's `TerminateSecondary`);
     /// `eta` (its value at the d line) in RGB.
-    #[inline]
+    #[inline(always)]
     pub fn disperse(&self, index: u32, eta: f32) -> f32 {
         match self {
             Channels::Rgb => eta,
-            Channels::Spectral(p) => {
-                p.dispersed.set(true);
-                p.scene.spectra[index as usize].eval(p.lambda.get(0))
-            }
+            Channels::Spectral(p) => p.disperse(index),
         }
+    }
+}
+
+impl SpectralPath<'_> {
+    #[inline(never)]
+    fn albedo(&self, rgb: Vec3) -> Vec3 {
+        let s = RgbAlbedoSpectrum {
+            poly: cached_lookup(self.scene.table, rgb.to_array()),
+        };
+        Vec3::from(s.sample(&self.lambda).0)
+    }
+
+    #[inline(never)]
+    fn unbounded(&self, rgb: Vec3) -> Vec3 {
+        let s = RgbUnboundedSpectrum::new(self.scene.space, rgb.to_array());
+        Vec3::from(self.lambda.lambda().map(|l| s.eval(l)))
+    }
+
+    #[inline(never)]
+    fn spectrum(&self, index: u32) -> Vec3 {
+        let s = &self.scene.spectra[index as usize];
+        Vec3::from(s.sample(&self.lambda).0)
+    }
+
+    #[inline(never)]
+    fn emission(&self, index: u32) -> Vec3 {
+        let s = &self.scene.emission[index as usize];
+        Vec3::from(self.lambda.lambda().map(|l| s.eval(l)))
+    }
+
+    #[inline(never)]
+    fn disperse(&self, index: u32) -> f32 {
+        self.dispersed.set(true);
+        self.scene.spectra[index as usize].eval(self.lambda.get(0))
     }
 }
