@@ -9,7 +9,10 @@
 //! worker), naming the field, so that a crafted description errs instead of aborting
 //! a worker. It must not know about files.
 
-use crate::description::{IntegratorKind, LayerDesc, MaterialDesc, SceneDescription};
+use crate::description::{
+    ConductorSpec, IntegratorKind, LayerDesc, LightDesc, LightSpectrum, MaterialDesc,
+    SceneDescription,
+};
 
 /// Largest `maxdepth`: bounces per path, hence the loop of every sample (pbrt-v4 has no
 /// bound; the scenes we render ask for 3 to 65). A path traces at most two rays a
@@ -65,12 +68,68 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
             check_layer(layer).map_err(|e| format!("material {i}: {e}"))?;
         }
     }
+    check_spectra(d)?;
     if let Some(n) = photons
         && !(1..=MAX_PHOTONS_PER_PASS).contains(&n)
     {
         return Err(format!(
             "integrator photonsperiteration {n}: must be 1..={MAX_PHOTONS_PER_PASS}"
         ));
+    }
+    Ok(())
+}
+
+/// Refuses a description's spectra that no spectrum has, and references to spectra it
+/// does not hold (by materials' dispersion and measured conductors, and by lights).
+fn check_spectra(d: &SceneDescription) -> Result<(), String> {
+    for (i, s) in d.spectra.iter().enumerate() {
+        s.check().map_err(|e| format!("spectrum {i}: {e}"))?;
+    }
+    let n = d.spectra.len();
+    let refer = |what: String, i: u32| {
+        if (i as usize) < n {
+            Ok(())
+        } else {
+            Err(format!("{what} names spectrum {i} of {n}"))
+        }
+    };
+    let conductor = |what: String, spec: &ConductorSpec| match spec {
+        ConductorSpec::Measured { spectra, .. } => {
+            spectra.iter().try_for_each(|&s| refer(what.clone(), s))
+        }
+        _ => Ok(()),
+    };
+    for (i, m) in d.materials.iter().enumerate() {
+        match m {
+            MaterialDesc::Dielectric {
+                dispersion: Some(s),
+                ..
+            } => refer(format!("material {i}"), *s)?,
+            MaterialDesc::Conductor { spec, .. } => conductor(format!("material {i}"), spec)?,
+            MaterialDesc::CoatedConductor {
+                conductor: spec, ..
+            } => conductor(format!("material {i}"), spec)?,
+            _ => {}
+        }
+    }
+    let light = |what: String, s: &Option<LightSpectrum>| match s {
+        Some(ls) if !ls.scale.is_finite() => Err(format!("{what}: spectrum scale {}", ls.scale)),
+        Some(ls) => refer(what, ls.spectrum),
+        None => Ok(()),
+    };
+    for (i, s) in d.shapes.iter().enumerate() {
+        if let Some(a) = &s.area_light {
+            light(format!("shape {i}'s area light"), &a.spectrum)?;
+        }
+    }
+    for (i, l) in d.lights.iter().enumerate() {
+        let s = match l {
+            LightDesc::Point { spectrum, .. }
+            | LightDesc::Spot { spectrum, .. }
+            | LightDesc::Distant { spectrum, .. }
+            | LightDesc::Infinite { spectrum, .. } => spectrum,
+        };
+        light(format!("light {i}"), s)?;
     }
     Ok(())
 }
@@ -91,6 +150,55 @@ pub fn check_layer(l: &LayerDesc) -> Result<(), String> {
 mod tests {
     use super::*;
     use crate::description::{FilterKind, PhotonDesc};
+
+    #[test]
+    fn spectra_that_are_malformed_or_missing_are_refused() {
+        use crate::spectrum::{PiecewiseLinear, Spectrum};
+        let src = "Camera \"perspective\" WorldBegin Material \"conductor\" \
+                   Material \"dielectric\" \"spectrum eta\" \"glass-BK7\" Shape \"sphere\"";
+        let d = crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt"))
+            .unwrap()
+            .description;
+        assert_eq!(check(&d), Ok(()));
+        assert_eq!(d.spectra.len(), 3, "copper's eta and k, BK7");
+        // A conductor, a glass and a light naming spectra the description lacks.
+        let mut cut = d.clone();
+        cut.spectra.truncate(1);
+        let e = check(&cut).unwrap_err();
+        assert!(e.starts_with("material 0 names spectrum 1 of 1"), "{e}");
+        let mut cut = d.clone();
+        cut.spectra.truncate(2);
+        assert!(
+            check(&cut)
+                .unwrap_err()
+                .starts_with("material 1 names spectrum 2 of 2")
+        );
+        let mut lit = d.clone();
+        lit.lights.push(LightDesc::Infinite {
+            radiance: glam::Vec3::ONE,
+            spectrum: Some(LightSpectrum {
+                spectrum: 7,
+                scale: 1.0,
+            }),
+        });
+        assert!(
+            check(&lit)
+                .unwrap_err()
+                .starts_with("light 0 names spectrum 7 of 3")
+        );
+        // Tabulated data a worker cannot evaluate: empty, unequal, decreasing, not finite.
+        for (lambda, values) in [
+            (vec![], vec![]),
+            (vec![400.0, 500.0], vec![1.0]),
+            (vec![500.0, 400.0], vec![1.0, 1.0]),
+            (vec![400.0, 500.0], vec![1.0, f32::NAN]),
+        ] {
+            let mut bad = d.clone();
+            bad.spectra[2] = Spectrum::PiecewiseLinear(PiecewiseLinear { lambda, values });
+            let e = check(&bad).unwrap_err();
+            assert!(e.starts_with("spectrum 2: "), "{e}");
+        }
+    }
 
     fn scene() -> SceneDescription {
         let src = "Camera \"perspective\" WorldBegin Shape \"sphere\"";

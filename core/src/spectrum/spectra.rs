@@ -258,10 +258,58 @@ impl Spectrum {
         }
     }
 
+    /// Refuses values no spectrum has (a description from elsewhere): tabulated data
+    /// empty, of unequal lengths, longer than [`MAX_SPECTRUM_SAMPLES`], with wavelengths
+    /// not increasing, or any value or coefficient not finite; a blackbody not above 0 K.
+    pub fn check(&self) -> Result<(), String> {
+        let finite = |v: &[f32]| v.iter().all(|x| x.is_finite());
+        match self {
+            Self::Constant(c) if !c.is_finite() => Err(format!("constant {c}")),
+            Self::Blackbody(b) if !(b.t.is_finite() && b.t > 0.0) => {
+                Err(format!("blackbody at {} K", b.t))
+            }
+            Self::Sellmeier(g) if !g.b.iter().chain(&g.c).all(|x| x.is_finite()) => {
+                Err("Sellmeier coefficients not finite".into())
+            }
+            Self::PiecewiseLinear(p) => {
+                let n = p.lambda.len();
+                if n == 0 || n != p.values.len() || n > MAX_SPECTRUM_SAMPLES {
+                    return Err(format!(
+                        "{n} wavelengths and {} values (1 to {MAX_SPECTRUM_SAMPLES}, as many of each)",
+                        p.values.len()
+                    ));
+                }
+                if !finite(&p.lambda)
+                    || !finite(&p.values)
+                    || p.lambda.windows(2).any(|w| w[1] <= w[0])
+                {
+                    return Err("wavelengths must increase and values be finite".into());
+                }
+                Ok(())
+            }
+            Self::RgbAlbedo(s) if !poly_finite(&s.poly) => Err("polynomial not finite".into()),
+            Self::RgbUnbounded(s) if !(poly_finite(&s.poly) && s.scale.is_finite()) => {
+                Err("polynomial not finite".into())
+            }
+            Self::RgbIlluminant(s) if !(poly_finite(&s.poly) && s.scale.is_finite()) => {
+                Err("polynomial not finite".into())
+            }
+            _ => Ok(()),
+        }
+    }
+
     /// True when its value depends on λ (a dielectric with such an `eta` disperses).
     pub fn varies(&self) -> bool {
         !matches!(self, Self::Constant(_))
     }
+}
+
+/// Most (λ, value) samples a tabulated spectrum may have (pbrt-v4's measured data have
+/// fewer than 500; a description from elsewhere may not ask a worker for more).
+pub const MAX_SPECTRUM_SAMPLES: usize = 4096;
+
+fn poly_finite(p: &SigmoidPolynomial) -> bool {
+    p.c0.is_finite() && p.c1.is_finite() && p.c2.is_finite()
 }
 
 /// The CIE illuminant, normalised to Y = 1 (built once).
