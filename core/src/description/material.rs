@@ -158,12 +158,12 @@ pub enum MaterialDesc {
 /// The slab of pbrt-v4's layered materials and the estimator's effort.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LayerDesc {
-    /// Thickness in mean free paths (default 0.01).
-    pub thickness: f32,
+    /// Thickness in mean free paths (default 0.01); a float texture, as in pbrt-v4.
+    pub thickness: FloatTexture,
     /// Single-scattering albedo (default 0: absorbing only).
     pub albedo: RgbTexture,
-    /// Henyey–Greenstein asymmetry (default 0).
-    pub g: f32,
+    /// Henyey–Greenstein asymmetry (default 0), clamped to [−1, 1] where it is read.
+    pub g: FloatTexture,
     /// Most scattering events of a walk (default 10).
     pub max_depth: u32,
     /// Walks per f and pdf estimate (default 1).

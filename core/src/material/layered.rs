@@ -7,7 +7,9 @@
 
 use super::{alphas, conductor_constants, constant_alphas};
 use crate::bsdf::{Base, Coat, Layered, Microfacet};
-use crate::description::{ConductorSpec, LayerDesc, MaterialDesc, Rgb, RgbTexture, Roughness};
+use crate::description::{
+    ConductorSpec, FloatTexture, LayerDesc, MaterialDesc, Rgb, RgbTexture, Roughness,
+};
 use crate::spectrum::Channels;
 use crate::texture::{Texture, TextureCtx, eval, eval_float};
 
@@ -69,9 +71,9 @@ pub struct LayeredMaterial {
     eta: f32,
     coat: Alphas,
     base: LayeredBase,
-    thickness: f32,
+    thickness: FloatTexture,
     albedo: RgbTexture,
-    g: f32,
+    g: FloatTexture,
     max_depth: u32,
     n_samples: u32,
 }
@@ -119,10 +121,9 @@ impl LayeredMaterial {
             eta,
             coat,
             base,
-            // pbrt-v4 keeps the slab from vanishing, so that walks stay well defined.
-            thickness: layer.thickness.max(f32::MIN_POSITIVE),
+            thickness: layer.thickness,
             albedo: layer.albedo,
-            g: layer.g.clamp(-1.0, 1.0),
+            g: layer.g,
             max_depth: layer.max_depth,
             n_samples: layer.n_samples.max(1),
         }
@@ -174,11 +175,51 @@ impl LayeredMaterial {
         Layered {
             coat,
             base,
-            thickness: self.thickness,
+            // pbrt-v4 keeps the slab from vanishing, so that walks stay well defined.
+            thickness: eval_float(&self.thickness, ctx, textures).max(f32::MIN_POSITIVE),
             albedo: albedo(&self.albedo),
-            g: self.g,
+            g: eval_float(&self.g, ctx, textures).clamp(-1.0, 1.0),
             max_depth: self.max_depth,
             n_samples: self.n_samples,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::description::TextureDesc;
+    use crate::parse::parse_pbrt_str;
+
+    /// `thickness` and `g` may be float textures (pbrt-v4's): a constant texture gives the
+    /// BSDF its constant gives, and a different value a different BSDF.
+    #[test]
+    fn a_textured_thickness_and_g_are_read_per_hit() {
+        let src = |thickness: &str, g: &str| {
+            format!(
+                "WorldBegin\nTexture \"t\" \"float\" \"constant\" \"float value\" 0.4\n\
+                 Texture \"g\" \"float\" \"constant\" \"float value\" 0.6\n\
+                 Material \"coateddiffuse\" \"rgb albedo\" [0.5 0.5 0.5] {thickness} {g}\n\
+                 Shape \"sphere\""
+            )
+        };
+        let bsdf = |thickness: &str, g: &str| {
+            let p = parse_pbrt_str(&src(thickness, g), std::path::Path::new("t.pbrt")).unwrap();
+            let textures: Vec<_> = p
+                .description
+                .textures
+                .iter()
+                .map(|t: &TextureDesc| crate::texture::Texture::Plain(t.clone()))
+                .collect();
+            let m = LayeredMaterial::new(&p.description.materials[0]);
+            let ctx = TextureCtx::at_uv(glam::Vec2::ZERO);
+            m.bsdf(&ctx, &textures, &Channels::Rgb)
+        };
+        let textured = bsdf("\"texture thickness\" \"t\"", "\"texture g\" \"g\"");
+        let constant = bsdf("\"float thickness\" 0.4", "\"float g\" 0.6");
+        assert_eq!((textured.thickness, textured.g), (0.4, 0.6));
+        assert_eq!((constant.thickness, constant.g), (0.4, 0.6));
+        let other = bsdf("\"float thickness\" 0.1", "\"float g\" -0.2");
+        assert_eq!((other.thickness, other.g), (0.1, -0.2));
     }
 }

@@ -223,9 +223,12 @@ impl Builder {
                 })
         };
         let layer = LayerDesc {
-            thickness: self.float_param(params, "thickness", 0.01)?,
+            thickness: self.material_float(params, "thickness", 0.01)?,
             albedo: self.spectrum_texture(params, "albedo", Vec3::ZERO)?,
-            g: self.float_param(params, "g", 0.0)?.clamp(-1.0, 1.0),
+            g: match self.material_float(params, "g", 0.0)? {
+                FloatTexture::Constant(g) => FloatTexture::Constant(g.clamp(-1.0, 1.0)),
+                t => t,
+            },
             max_depth: count("maxdepth", 10)?,
             n_samples: count("nsamples", 1)?,
         };

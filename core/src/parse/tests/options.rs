@@ -221,9 +221,9 @@ fn coated_materials_read_pbrt_v4_parameters_and_defaults() {
         (0.0.into(), 0.0.into(), true, 1.5)
     );
     let defaults = LayerDesc {
-        thickness: 0.01,
+        thickness: 0.01.into(),
         albedo: RgbTexture::Constant(Vec3::ZERO),
-        g: 0.0,
+        g: 0.0.into(),
         max_depth: 10,
         n_samples: 1,
     };
@@ -251,9 +251,9 @@ fn coated_materials_read_pbrt_v4_parameters_and_defaults() {
     assert_eq!(
         *layer,
         LayerDesc {
-            thickness: 0.5,
+            thickness: 0.5.into(),
             albedo: RgbTexture::Constant(Vec3::splat(0.5)),
-            g: 0.3,
+            g: 0.3.into(),
             max_depth: 5,
             n_samples: 2,
         }
