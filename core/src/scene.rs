@@ -327,11 +327,12 @@ impl Scene {
             width,
             height,
         );
+        let bumped = materials.iter().any(crate::surface::bump::has_map);
         Ok(Scene {
             photon_targets,
             accel,
             textures,
-            bumped: materials.iter().any(crate::surface::bump::has_map),
+            bumped,
             materials,
             shape_material,
             shape_light,
@@ -339,11 +340,14 @@ impl Scene {
             light_cutouts,
             chooser,
             infinite_lights,
-            footprints: desc
-                .textures
-                .iter()
-                .any(|t| matches!(t, TextureDesc::Image(i) if i.filter.needs_footprint()))
-                .then(|| camera.differentials(desc.sampler.samples_per_pixel)),
+            // Filtered image textures and bump maps (whose step is half the footprint, as
+            // pbrt-v4's) read the hit's footprint; no other scene computes one.
+            footprints: (bumped
+                || desc
+                    .textures
+                    .iter()
+                    .any(|t| matches!(t, TextureDesc::Image(i) if i.filter.needs_footprint())))
+            .then(|| camera.differentials(desc.sampler.samples_per_pixel)),
             camera,
             filter,
             sampler: desc.sampler.kind,
@@ -394,7 +398,8 @@ impl Scene {
 
     #[inline(never)]
     fn shade_bumped(&self, material: &Material, hit: &mut SurfaceHit, wo: Vec3A) {
-        *hit = crate::surface::bump::shade(material, &self.accel, &self.textures, *hit, wo);
+        let ctx = self.texture_ctx(hit, wo);
+        *hit = crate::surface::bump::shade(material, &self.accel, &self.textures, *hit, &ctx);
     }
 
     /// Number of lights (each emissive triangle counts once).

@@ -3,8 +3,9 @@
 //!
 //! Bump mapping moves the surface along its shading normal by a float texture d and
 //! differentiates: ∂p'/∂u = ∂p/∂u + (∂d/∂u) ns + d ∂n/∂u, likewise in v, with ∂d/∂u a
-//! forward difference over du = 0.0005 (pbrt-v4's step where a hit has no uv
-//! differentials; rayfarm's lookups are point lookups, see [`crate::texture::TextureCtx`]).
+//! forward difference over half the hit's footprint in u (and v), as pbrt-v4 steps
+//! (the footprint from pbrt-v4's approximate ray differentials, [`crate::differentials`]),
+//! or 0.0005, pbrt-v4's step where the footprint is empty.
 //! Normal mapping reads a tangent-space normal (RGB in [0, 1] → [−1, 1]) from an image at
 //! (u, 1 − v), in the frame x = ∂p/∂u, z = ns, and makes ∂p/∂u, ∂p/∂v orthogonal to it.
 //! Either way the new normal is ∂p'/∂u × ∂p'/∂v, turned to the geometric normal's side.
@@ -52,10 +53,10 @@ impl Bumped {
         accel: &Accel,
         textures: &[Texture],
         hit: SurfaceHit,
-        wo: Vec3A,
+        ctx: &TextureCtx,
     ) -> SurfaceHit {
         let part = accel.partials(&hit);
-        let ctx = TextureCtx::of_hit(&hit, wo);
+        let ctx = *ctx;
         let (dpdu, dpdv) = if let Some(map) = self.normal_map {
             let c = eval(&RgbTexture::Texture(map), &ctx, textures);
             let local = (Vec3A::from(c) * 2.0 - Vec3A::ONE).normalize_or_zero();
@@ -76,7 +77,17 @@ impl Bumped {
                 };
                 eval_float(d, &shifted, textures)
             };
-            let (du, dv) = (BUMP_DELTA, BUMP_DELTA);
+            // pbrt-v4: half the footprint's extent in u and in v, the fixed step without one.
+            let step = |a: f32, b: f32| {
+                let d = 0.5 * (a.abs() + b.abs());
+                if d > 0.0 && d.is_finite() {
+                    d
+                } else {
+                    BUMP_DELTA
+                }
+            };
+            let du = step(ctx.duvdx.x, ctx.duvdy.x);
+            let dv = step(ctx.duvdx.y, ctx.duvdy.y);
             let u_displace = at(du * part.dpdu, Vec2::new(du, 0.0));
             let v_displace = at(dv * part.dpdv, Vec2::new(0.0, dv));
             let displace = eval_float(d, &ctx, textures);
@@ -117,17 +128,14 @@ pub fn shade(
     accel: &Accel,
     textures: &[Texture],
     hit: SurfaceHit,
-    wo: Vec3A,
+    ctx: &TextureCtx,
 ) -> SurfaceHit {
     let mut m = material;
-    if matches!(m, Material::Mix(_)) {
-        let ctx = TextureCtx::of_hit(&hit, wo);
-        while let Material::Mix(x) = m {
-            m = x.choose(&ctx, textures);
-        }
+    while let Material::Mix(x) = m {
+        m = x.choose(ctx, textures);
     }
     match m {
-        Material::Bumped(b) => b.perturb(accel, textures, hit, wo),
+        Material::Bumped(b) => b.perturb(accel, textures, hit, ctx),
         _ => hit,
     }
 }
