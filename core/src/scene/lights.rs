@@ -1,0 +1,147 @@
+//! Building a scene's lights: each emissive shape's lights (a mesh's, one a triangle) and
+//! each light's [`Emission`], with its dense spectrum when paths carry spectra
+//! (pbrt-v4's normalisation). It must not sample or evaluate lights ([`crate::light`] does).
+
+use glam::{Vec3, Vec3A};
+
+use crate::description::{ColourMode, IntegratorKind, LightSpectrum, SceneDescription};
+use crate::geometry::Shape;
+use crate::light::{Emission, Light};
+use crate::spectrum::{DenseSpectrum, Spectrum};
+
+/// Whether paths carry spectra: what the description asks, unless photons carry RGB.
+pub(super) fn spectral_transport(desc: &SceneDescription, warnings: &mut Vec<String>) -> bool {
+    if desc.integrator.colour != ColourMode::Spectral {
+        return false;
+    }
+    if desc.integrator.kind != IntegratorKind::Path {
+        warnings.push("photon passes carry RGB: the scene renders in RGB, not spectrally".into());
+        return false;
+    }
+    true
+}
+
+/// A light's [`Emission`]: for spectral transport (`emission` given) its dense spectrum,
+/// pbrt-v4's normalisation included, is added to `emission`: the file's spectrum, or its
+/// RGB upsampled as an illuminant over the illuminant's photometric integral.
+pub(super) fn emission_of(
+    rgb: Vec3,
+    spectrum: Option<LightSpectrum>,
+    spectra: &[Spectrum],
+    emission: &mut Option<Vec<DenseSpectrum>>,
+) -> Emission {
+    let Some(emission) = emission else {
+        return Emission::rgb(rgb);
+    };
+    let dense = match spectrum.and_then(|ls| Some((spectra.get(ls.spectrum as usize)?, ls.scale))) {
+        Some((s, scale)) => DenseSpectrum::from_fn(|l| s.eval(l) * scale),
+        None => {
+            let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
+            let s = crate::spectrum::RgbIlluminantSpectrum::new(srgb, rgb.to_array());
+            let k = 1.0 / crate::spectrum::photometric(|l| srgb.illuminant.eval(l));
+            DenseSpectrum::from_fn(|l| s.eval(l) * k)
+        }
+    };
+    // Equal spectra (every triangle of a mesh, the same lamp twice) share one.
+    let index = match emission.iter().position(|e| *e == dense) {
+        Some(i) => i,
+        None => {
+            emission.push(dense);
+            emission.len() - 1
+        }
+    };
+    Emission {
+        rgb,
+        spectrum: index as u32,
+    }
+}
+
+pub(super) fn add_area_lights(
+    shape: &Shape,
+    radiance: Emission,
+    two_sided: bool,
+    lights: &mut Vec<Light>,
+    warnings: &mut Vec<String>,
+) {
+    match shape {
+        Shape::Mesh(m) => {
+            for t in 0..m.triangle_count() {
+                let p = m.triangle(t);
+                let c = (p[0] - p[2]).cross(p[1] - p[2]);
+                let area = 0.5 * c.length();
+                if area == 0.0 {
+                    // Degenerate triangles emit nothing but keep the index mapping intact.
+                    lights.push(Light::Triangle {
+                        p,
+                        n: Vec3A::Z,
+                        area: 0.0,
+                        radiance: Emission::BLACK,
+                        two_sided,
+                    });
+                    continue;
+                }
+                let mut n = c / (2.0 * area);
+                if !m.normals.is_empty() {
+                    let idx = &m.indices[3 * t as usize..3 * t as usize + 3];
+                    let ns: Vec3A = idx.iter().map(|&i| m.normals[i as usize]).sum();
+                    if n.dot(ns) < 0.0 {
+                        n = -n;
+                    }
+                } else if m.flip_normals {
+                    n = -n;
+                }
+                lights.push(Light::Triangle {
+                    p,
+                    n,
+                    area,
+                    radiance,
+                    two_sided,
+                });
+            }
+        }
+        Shape::Sphere(s) => {
+            let center = Vec3A::from(s.world_from_object.transform_point3(Vec3::ZERO));
+            let sx = s.world_from_object.transform_vector3(Vec3::X).length();
+            let sy = s.world_from_object.transform_vector3(Vec3::Y).length();
+            let sz = s.world_from_object.transform_vector3(Vec3::Z).length();
+            if (sx - sy).abs() > 1e-4 * sx || (sx - sz).abs() > 1e-4 * sx {
+                warnings.push(format!(
+                    "emissive sphere with non-uniform scale ({sx}, {sy}, {sz}) is sampled as a sphere of radius {}",
+                    s.radius * sx
+                ));
+            }
+            lights.push(Light::Sphere {
+                center,
+                radius: s.radius * sx,
+                inward: s.flip_normals,
+                radiance,
+                two_sided,
+            });
+        }
+        Shape::Disk(d) => {
+            let xf = d.world_from_object;
+            let nz = glam::Mat3::from_mat4(xf).inverse().transpose() * Vec3::Z;
+            let mut n = Vec3A::from(nz.normalize());
+            if d.flip_normals {
+                n = -n;
+            }
+            let scale = xf
+                .transform_vector3(Vec3::X)
+                .cross(xf.transform_vector3(Vec3::Y))
+                .length();
+            let area = std::f32::consts::PI
+                * (d.radius * d.radius - d.inner_radius * d.inner_radius)
+                * scale;
+            lights.push(Light::Disk {
+                world_from_object: xf,
+                n,
+                height: d.height,
+                radius: d.radius,
+                inner_radius: d.inner_radius,
+                area,
+                radiance,
+                two_sided,
+            });
+        }
+    }
+}
