@@ -18,23 +18,7 @@ const NOISE_Z2: f64 = 1.0;
 /// per-pixel error within `z2_bound` (see [`NOISE_Z2`]) with under `outlier_bound` of the
 /// pixel channels beyond 4σ.
 fn check(name: &str, spp: u32, mean_bound: f64, z2_bound: f64, outlier_bound: f64) {
-    let start = std::time::Instant::now();
-    let r = pbrt_support::compare(name, spp, PBRT_SPP, 2);
-    eprintln!(
-        "{name}: {:.2?}; ours {:.4?} pbrt {:.4?} bias {:+.4?} mean z² {:.3} outliers {:.4}",
-        start.elapsed(),
-        r.ours,
-        r.pbrt,
-        r.bias,
-        r.mean_z2,
-        r.outliers
-    );
-    let unexpected: Vec<_> = r
-        .warnings
-        .iter()
-        .filter(|w| !w.contains("unused parameter") && !w.contains("savefp16"))
-        .collect();
-    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
+    let r = pbrt_support::reported(name, spp, PBRT_SPP, None, &["unused parameter"]);
     assert!(
         r.max_bias() < mean_bound,
         "{name}: mean off by {:+.4?} (bound {mean_bound})",

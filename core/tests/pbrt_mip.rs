@@ -18,20 +18,10 @@ use rayfarm_core::render::{Overrides, render_film};
 use rayfarm_core::texture::{ImageFile, ImageFormat, Texels};
 use rayfarm_core::{Bucket, SampleRange, Scene};
 
-use pbrt_support::{compare, data_dir};
+use pbrt_support::data_dir;
 
 fn check(name: &str) {
-    let r = compare(name, 64, 1024, 2);
-    eprintln!(
-        "{name}: bias {:?}, mean z² {:.3}, outliers {:.4}, ours {:?}, pbrt {:?}",
-        r.bias, r.mean_z2, r.outliers, r.ours, r.pbrt
-    );
-    let unexpected: Vec<_> = r
-        .warnings
-        .iter()
-        .filter(|w| !w.contains("savefp16"))
-        .collect();
-    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
+    let r = pbrt_support::reported(name, 64, 1024, None, &[]);
     // Only the mean: the noise model of `compare` takes pbrt-v4's as ours scaled, and
     // ours is 0 on the white sky where pbrt-v4's spectral sampling is not (mean z² 6,
     // nearly all of it there). Pixel by pixel: the next test, with both noises measured.

@@ -13,24 +13,7 @@ mod pbrt_support;
 const PBRT_SPP: u32 = 1024;
 
 fn report(name: &str, colour: Option<ColourMode>, spp: u32) -> pbrt_support::Report {
-    let start = std::time::Instant::now();
-    let r = pbrt_support::compare_in(name, spp, PBRT_SPP, 2, colour);
-    eprintln!(
-        "{name} ({colour:?}): {:.2?}; ours {:.4?} pbrt {:.4?} bias {:+.4?} mean z² {:.3} outliers {:.4}",
-        start.elapsed(),
-        r.ours,
-        r.pbrt,
-        r.bias,
-        r.mean_z2,
-        r.outliers
-    );
-    let unexpected: Vec<_> = r
-        .warnings
-        .iter()
-        .filter(|w| !w.contains("unused parameter") && !w.contains("savefp16"))
-        .collect();
-    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
-    r
+    pbrt_support::reported(name, spp, PBRT_SPP, colour, &["unused parameter"])
 }
 
 fn agrees(name: &str, spp: u32) {

@@ -13,23 +13,7 @@ const PBRT_SPP: u32 = 1024;
 /// [`pbrt_support::Report::mean_z2`]) under `z2_bound` and under `outlier_bound` of the
 /// pixel channels beyond 4σ.
 fn check(name: &str, spp: u32, z2_bound: f64, outlier_bound: f64) {
-    let start = std::time::Instant::now();
-    let r = pbrt_support::compare(name, spp, PBRT_SPP, 2);
-    eprintln!(
-        "{name}: {:.2?}; ours {:.4?} pbrt {:.4?} bias {:+.4?} mean z² {:.3} outliers {:.4}",
-        start.elapsed(),
-        r.ours,
-        r.pbrt,
-        r.bias,
-        r.mean_z2,
-        r.outliers
-    );
-    let unexpected: Vec<_> = r
-        .warnings
-        .iter()
-        .filter(|w| !w.contains("savefp16"))
-        .collect();
-    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
+    let r = pbrt_support::reported(name, spp, PBRT_SPP, None, &[]);
     assert!(
         r.max_bias() < 0.01,
         "{name}: mean off by {:+.4?} (bound 0.01)",

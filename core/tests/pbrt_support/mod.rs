@@ -59,6 +59,36 @@ pub(crate) fn compare(name: &str, spp: u32, pbrt_spp: u32, threads: usize) -> Re
     compare_in(name, spp, pbrt_spp, threads, None)
 }
 
+/// [`compare_in`], timed and printed on stderr (the figures a test run shows), with the
+/// load's warnings checked: none may remain but the Film's `savefp16` (pbrt-v4's) and
+/// those containing one of `allowed`.
+pub(crate) fn reported(
+    name: &str,
+    spp: u32,
+    pbrt_spp: u32,
+    colour: Option<rayfarm_core::description::ColourMode>,
+    allowed: &[&str],
+) -> Report {
+    let start = std::time::Instant::now();
+    let r = compare_in(name, spp, pbrt_spp, 2, colour);
+    eprintln!(
+        "{name} ({colour:?}): {:.2?}; ours {:.4?} pbrt {:.4?} bias {:+.4?} mean z² {:.3} outliers {:.4}",
+        start.elapsed(),
+        r.ours,
+        r.pbrt,
+        r.bias,
+        r.mean_z2,
+        r.outliers
+    );
+    let unexpected: Vec<_> = r
+        .warnings
+        .iter()
+        .filter(|w| !w.contains("savefp16") && !allowed.iter().any(|a| w.contains(a)))
+        .collect();
+    assert!(unexpected.is_empty(), "{name}: warnings {unexpected:?}");
+    r
+}
+
 /// [`compare`], with paths carrying colour as `colour` says (`None`: as the file says).
 pub(crate) fn compare_in(
     name: &str,
