@@ -269,11 +269,8 @@ impl Material {
             _ => return,
         };
         if let ConductorSpec::EtaK { eta, k } = *spec {
-            let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
             let mut add = |rgb: Rgb| {
-                spectra.push(crate::spectrum::Spectrum::RgbUnbounded(
-                    crate::spectrum::RgbUnboundedSpectrum::new(srgb, rgb.to_array()),
-                ));
+                spectra.push(crate::spectrum::Spectrum::unbounded_srgb(rgb.to_array()));
                 (spectra.len() - 1) as u32
             };
             let spectra = [add(eta), add(k)];

@@ -17,7 +17,7 @@ use super::spectrum::{self, Named, SpectrumUse};
 use crate::description::{
     ConductorSpec, FloatTexture, LayerDesc, MaterialDesc, RgbTexture, Roughness,
 };
-use crate::spectrum::{ColorSpaceId, RgbUnboundedSpectrum, Spectrum, named_spectrum};
+use crate::spectrum::{Spectrum, named_spectrum};
 
 /// pbrt-v4's default material: diffuse with reflectance 0.5.
 pub(crate) fn default_material() -> MaterialDesc {
@@ -172,11 +172,9 @@ impl Builder {
                 k: k.rgb,
             };
         }
-        let srgb = ColorSpaceId::Srgb.get();
         let mut index = |c: &Colour| {
-            let s = c.spectrum.clone().unwrap_or_else(|| {
-                Spectrum::RgbUnbounded(RgbUnboundedSpectrum::new(srgb, c.rgb.to_array()))
-            });
+            let s =
+                (c.spectrum.clone()).unwrap_or_else(|| Spectrum::unbounded_srgb(c.rgb.to_array()));
             self.add_spectrum(s)
         };
         let spectra = [index(&eta), index(&k)];

@@ -180,10 +180,9 @@ impl Builder {
         );
         Colour {
             rgb: spectrum::sampled(pairs, usage),
-            spectrum: Some(Spectrum::PiecewiseLinear(PiecewiseLinear {
-                lambda: pairs.iter().map(|&(l, _)| l).collect(),
-                values: pairs.iter().map(|&(_, v)| v).collect(),
-            })),
+            spectrum: Some(Spectrum::PiecewiseLinear(PiecewiseLinear::from_pairs(
+                pairs,
+            ))),
         }
     }
 
@@ -283,10 +282,7 @@ impl Builder {
                         ),
                     );
                     let flat = pairs.iter().all(|&(_, v)| v == pairs[0].1);
-                    let s = Spectrum::PiecewiseLinear(PiecewiseLinear {
-                        lambda: pairs.iter().map(|&(l, _)| l).collect(),
-                        values: pairs.iter().map(|&(_, v)| v).collect(),
-                    });
+                    let s = Spectrum::PiecewiseLinear(PiecewiseLinear::from_pairs(&pairs));
                     (
                         spectrum::interpolate(&pairs, D_LINE_NM),
                         (!flat).then_some(s),

@@ -186,6 +186,14 @@ pub struct PiecewiseLinear {
 }
 
 impl PiecewiseLinear {
+    /// From (λ, value) pairs (wavelengths increasing).
+    pub fn from_pairs(pairs: &[(f32, f32)]) -> Self {
+        Self {
+            lambda: pairs.iter().map(|&(l, _)| l).collect(),
+            values: pairs.iter().map(|&(_, v)| v).collect(),
+        }
+    }
+
     /// Value at `lambda` (nm).
     pub fn eval(&self, lambda: f32) -> f32 {
         let (ls, vs) = (&self.lambda, &self.values);
@@ -256,6 +264,12 @@ impl Spectrum {
             Self::RgbIlluminant(s) => s.sample(lambda),
             _ => SampledSpectrum(lambda.lambda().map(|l| self.eval(l))),
         }
+    }
+
+    /// pbrt-v4's `RGBUnboundedSpectrum` of an sRGB triple (a conductor's eta or k given
+    /// as RGB).
+    pub fn unbounded_srgb(rgb: [f32; 3]) -> Self {
+        Self::RgbUnbounded(RgbUnboundedSpectrum::new(ColorSpaceId::Srgb.get(), rgb))
     }
 
     /// Refuses values no spectrum has (a description from elsewhere): tabulated data
