@@ -10,8 +10,8 @@
 //! a worker. It must not know about files.
 
 use crate::description::{
-    ConductorSpec, IntegratorKind, LayerDesc, LightDesc, LightSpectrum, MaterialDesc,
-    SceneDescription,
+    ConductorSpec, EnvironmentDesc, IntegratorKind, LayerDesc, LightDesc, LightSpectrum,
+    MaterialDesc, SceneDescription,
 };
 
 /// Largest `maxdepth`: bounces per path, hence the loop of every sample (pbrt-v4 has no
@@ -128,8 +128,35 @@ fn check_spectra(d: &SceneDescription) -> Result<(), String> {
             | LightDesc::Spot { spectrum, .. }
             | LightDesc::Distant { spectrum, .. }
             | LightDesc::Infinite { spectrum, .. } => spectrum,
+            LightDesc::Environment(e) => {
+                check_environment(e).map_err(|m| format!("light {i}: {m}"))?;
+                continue;
+            }
         };
         light(format!("light {i}"), s)?;
+    }
+    Ok(())
+}
+
+/// Refuses an environment map's numbers that no map has: a scale or illuminance that
+/// is negative or not finite, a transform whose directions cannot be inverted, a
+/// portal corner that is not finite.
+fn check_environment(e: &EnvironmentDesc) -> Result<(), String> {
+    if !(e.scale.is_finite() && e.scale >= 0.0) {
+        return Err(format!("environment scale {}", e.scale));
+    }
+    if let Some(lux) = e.illuminance
+        && !(lux.is_finite() && lux > 0.0)
+    {
+        return Err(format!("environment illuminance {lux}"));
+    }
+    let m = glam::Mat3::from_mat4(e.world_from_light);
+    let det = m.determinant();
+    if !(m.is_finite() && det.is_normal()) {
+        return Err("environment transform is singular or not finite".into());
+    }
+    if e.portal.is_some_and(|p| p.iter().any(|c| !c.is_finite())) {
+        return Err("environment portal corner not finite".into());
     }
     Ok(())
 }

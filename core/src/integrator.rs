@@ -112,11 +112,11 @@ fn path(
         let Some(mut hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             for &i in &scene.infinite_lights {
                 let light = &scene.lights[i as usize];
-                let le = light.emitted(Vec3A::ZERO, Vec3A::ZERO, ch);
+                let le = light.escaped(ray.o, ray.d, ch);
                 l += beta
                     * le
                     * emission_weight(scene, &prev, i, |lt| {
-                        lt.pdf_li(Vec3A::ZERO, ray.d, Vec3A::ZERO, 0.0)
+                        lt.pdf_li(ray.o, ray.d, Vec3A::ZERO, 0.0)
                     });
             }
             break;
@@ -282,7 +282,7 @@ pub(crate) fn sample_direct(
         return Rgb::ZERO;
     };
     let light = &scene.lights[index as usize];
-    let Some(ls) = light.sample_li(hit.p, u, ch) else {
+    let Some(ls) = light.sample_li(hit.p, u, mis, ch) else {
         return Rgb::ZERO;
     };
     if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {

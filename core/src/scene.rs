@@ -29,7 +29,7 @@ use crate::material::Material;
 mod lights;
 mod textures;
 use crate::texture::Texture;
-use lights::{add_area_lights, emission_of, spectral_transport};
+use lights::{add_area_lights, emission_of, environment_light, spectral_transport};
 use textures::build_textures;
 
 /// Why a description could not be built.
@@ -77,6 +77,14 @@ pub enum BuildError {
         material: u32,
         /// Number of materials.
         count: usize,
+    },
+    /// An environment map's asset is missing, does not decode, or is no equal-area square.
+    #[error("light {light}: {reason}")]
+    BadLight {
+        /// Index of the light in the description.
+        light: usize,
+        /// What is wrong.
+        reason: String,
     },
     /// The film has no pixels.
     #[error("film resolution {0}×{1} is empty")]
@@ -252,9 +260,11 @@ impl Scene {
             }
         }
         let mut infinite_lights = Vec::new();
+        let light_base = lights.len();
         let to_render =
             |p: Vec3| Vec3A::from(render_from_world.transform_point3(p.as_dvec3()).as_vec3());
         for l in &desc.lights {
+            let light_index = lights.len() - light_base;
             let mut colour = |rgb, s| emission_of(rgb, s, &desc.spectra, &mut emission);
             lights.push(match *l {
                 LightDesc::Point {
@@ -294,6 +304,15 @@ impl Scene {
                         radiance: colour(radiance, spectrum),
                         scene_radius,
                     }
+                }
+                LightDesc::Environment(ref e) => {
+                    infinite_lights.push(lights.len() as u32);
+                    environment_light(e, assets, render_from_world, scene_radius).map_err(
+                        |reason| BuildError::BadLight {
+                            light: light_index,
+                            reason,
+                        },
+                    )?
                 }
             });
         }

@@ -168,3 +168,31 @@ async fn a_textured_scene_renders_on_the_farm_as_it_does_locally() {
     }
     m.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_environment_map_seen_through_a_portal_renders_on_the_farm_as_locally() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../core/tests/data/pbrt_v4/env_portal.pbrt");
+    let sub = rayfarm_master::submission::load(&path, Some(4), Some((24, 24)), Split::Pixels, 6, 0)
+        .expect("env_portal.pbrt loads");
+    // The map travels as an image asset, once.
+    let images: Vec<_> = sub
+        .description
+        .referenced_assets()
+        .into_iter()
+        .filter(|(_, kind)| *kind == rayfarm_core::description::AssetKind::Image)
+        .collect();
+    assert_eq!(images.len(), 1, "{images:?}");
+    let local = local_film(&sub);
+    let job = submit(&m.addr, sub).await;
+    m.wait_done(job).await;
+    m.assert_exactly_once(job);
+    assert_same_image(&m.master.film(job).unwrap(), &local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}

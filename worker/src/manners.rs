@@ -11,7 +11,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::time::Duration;
 
-use rayfarm_core::description::{AssetKind, ShapeKind};
+use rayfarm_core::description::{AssetKind, LightDesc, ShapeKind};
 use rayfarm_core::texture::ImageFile;
 use rayfarm_core::{AssetId, AssetStore, MeshData, SceneDescription};
 
@@ -320,13 +320,29 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
             size.vertices += v;
         }
     }
+    let header = |id: &AssetId| {
+        assets
+            .get(id)
+            .and_then(|b| ImageFile::from_asset(b).ok())
+            .and_then(|f| f.header().ok())
+    };
     for (id, kind) in d.referenced_assets() {
         if kind == AssetKind::Image {
-            size.image_bytes += assets
-                .get(&id)
-                .and_then(|b| ImageFile::from_asset(b).ok())
-                .and_then(|f| f.header().ok())
-                .map_or(0, |h| h.built_bytes());
+            size.image_bytes += header(&id).map_or(0, |h| h.built_bytes());
+        }
+    }
+    // An environment map holds its texels as floats beside its sampling tables (and a
+    // portal's rectified image), not as the file stored them.
+    for light in &d.lights {
+        if let LightDesc::Environment(e) = light {
+            let per = rayfarm_core::light::environment::BYTES_PER_TEXEL
+                + if e.portal.is_some() {
+                    rayfarm_core::light::portal::BYTES_PER_TEXEL
+                } else {
+                    0
+                };
+            size.image_bytes +=
+                header(&e.asset).map_or(0, |h| u64::from(h.width) * u64::from(h.height) * per);
         }
     }
     size

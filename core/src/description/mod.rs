@@ -163,8 +163,9 @@ pub enum AssetKind {
 }
 
 impl SceneDescription {
-    /// The assets its shapes and textures reference, each once: meshes in the order
-    /// shapes first use them, then images in the order of the textures.
+    /// The assets its shapes, textures and lights reference, each once: meshes in the
+    /// order shapes first use them, then images in the order of the textures, then
+    /// environment maps in the order of the lights.
     pub fn referenced_assets(&self) -> Vec<(AssetId, AssetKind)> {
         let mut seen = std::collections::HashSet::new();
         let meshes = self.shapes.iter().filter_map(|s| match s.kind {
@@ -175,8 +176,13 @@ impl SceneDescription {
             TextureDesc::Image(i) => Some((i.asset, AssetKind::Image)),
             _ => None,
         });
+        let environments = self.lights.iter().filter_map(|l| match l {
+            LightDesc::Environment(e) => Some((e.asset, AssetKind::Image)),
+            _ => None,
+        });
         meshes
             .chain(images)
+            .chain(environments)
             .filter(|(id, _)| seen.insert(*id))
             .collect()
     }
@@ -482,4 +488,23 @@ pub enum LightDesc {
         /// The emission as a spectrum, when the file gave one.
         spectrum: Option<LightSpectrum>,
     },
+    /// Environment map (`"infinite"` with a `filename`): a square image in pbrt-v4's
+    /// equal-area octahedral parameterisation, as an [`AssetKind::Image`] asset.
+    Environment(EnvironmentDesc),
+}
+
+/// An environment map's description: what [`crate::light::EnvironmentMap`] is built from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EnvironmentDesc {
+    /// The image file ([`crate::texture::ImageFile`]'s canonical bytes).
+    pub asset: AssetId,
+    /// Light space → world (the CTM at the `LightSource`); only its linear part counts.
+    pub world_from_light: Mat4,
+    /// `scale`: multiplies every texel.
+    pub scale: f32,
+    /// `illuminance` (lux, > 0): the map is scaled so that an upward-facing patch
+    /// receives it from the upper hemisphere (computed from the texels at build).
+    pub illuminance: Option<f32>,
+    /// `portal`: four world-space corners of the rectangle the map is seen through.
+    pub portal: Option<[Vec3; 4]>,
 }

@@ -74,7 +74,14 @@ pub(crate) struct Builder {
     /// Mesh files already read (each is read once however often it is used).
     pub(crate) mesh_files: HashMap<PathBuf, AssetId>,
     /// Image files already read, with the kind of file each was.
-    pub(crate) image_files: HashMap<PathBuf, (AssetId, crate::texture::ImageFormat)>,
+    pub(crate) image_files: HashMap<
+        PathBuf,
+        (
+            AssetId,
+            crate::texture::ImageFormat,
+            crate::texture::Verified,
+        ),
+    >,
     /// After `WorldBegin`.
     pub(crate) in_world: bool,
     /// Set by `Camera`.

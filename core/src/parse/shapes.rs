@@ -16,8 +16,9 @@ use super::spectra::Colour;
 use super::spectrum::SpectrumUse;
 use super::{obj, ply};
 use crate::description::{
-    AreaLightDesc, AssetId, LightDesc, LightSpectrum, MeshData, Rgb, ShapeKind,
+    AreaLightDesc, AssetId, EnvironmentDesc, LightDesc, LightSpectrum, MeshData, Rgb, ShapeKind,
 };
+use crate::texture::{ImageFile, ImageFormat};
 
 impl Builder {
     /// The geometry of `Shape "ty"`.
@@ -167,7 +168,7 @@ impl Builder {
         })
     }
 
-    /// `LightSource`: point, spot, distant, infinite (uniform only).
+    /// `LightSource`: point, spot, distant, infinite (uniform, or an image).
     pub(crate) fn light_source(
         &mut self,
         ty: &str,
@@ -216,23 +217,90 @@ impl Builder {
                     spectrum,
                 })
             }
-            "infinite" => {
-                if let Some(p) = params.find("filename") {
-                    return Err(
-                        p.error("environment maps are not supported (only a uniform \"L\")")
-                    );
-                }
-                if params.find("portal").is_some() {
-                    self.warn(loc, "infinite light \"portal\" ignored");
-                }
-                let (radiance, spectrum) = self.light_colour(params, "L", loc)?;
-                Ok(LightDesc::Infinite { radiance, spectrum })
-            }
+            "infinite" => self.infinite_light(params, loc),
             "goniometric" | "projection" => {
                 Err(loc.error(format!("light \"{ty}\" is not supported")))
             }
             other => Err(loc.error(format!("unknown light \"{other}\""))),
         }
+    }
+
+    /// `LightSource "infinite"`, as pbrt-v4 reads it: uniform (`L`, default the colour
+    /// space's illuminant) unless a `filename` or a `portal` is given, then an image (a
+    /// portal with `L` only makes a 1×1 one); `illuminance` scales either to give that
+    /// many lux to an upward-facing patch; `L` and `filename` together are refused.
+    fn infinite_light(
+        &mut self,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<LightDesc, ParseError> {
+        let filename = params.string("filename")?;
+        let portal = match params.vec3s("portal", &["point3", "point"])? {
+            None => None,
+            Some(p) => Some(<[Vec3; 4]>::try_from(p).map_err(|p| {
+                params
+                    .find("portal")
+                    .expect("given")
+                    .error(format!("a portal is 4 points, found {}", p.len()))
+            })?),
+        };
+        let illuminance = match params.float("illuminance", -1.0)? {
+            e if e > 0.0 => Some(e),
+            _ => None,
+        };
+        if filename.is_none() && portal.is_none() {
+            let (mut radiance, mut spectrum) = self.light_colour(params, "L", loc)?;
+            if let Some(e) = illuminance {
+                // A uniform radiance L gives an upward patch π L.
+                let k = e / std::f32::consts::PI;
+                radiance *= k;
+                if let Some(s) = spectrum.as_mut() {
+                    s.scale *= k;
+                }
+            }
+            return Ok(LightDesc::Infinite { radiance, spectrum });
+        }
+        let asset = match filename {
+            Some(name) => {
+                if let Some(l) = params.find("L") {
+                    return Err(l.error("an infinite light takes \"L\" or \"filename\", not both"));
+                }
+                let name = name.to_owned();
+                let (id, _, verified) = self.image_file("infinite light", &name, loc, false)?;
+                let h = verified.header;
+                if h.width != h.height {
+                    let p = params.find("filename").expect("given");
+                    return Err(p.error(format!(
+                        "\"{name}\": {}×{} is not square, so not an equal-area \
+                         environment map (pbrt-v4 reads no other)",
+                        h.width, h.height
+                    )));
+                }
+                id
+            }
+            None => {
+                let colour = self.colour_constant(
+                    params,
+                    "L",
+                    Colour::rgb(Vec3::ONE),
+                    SpectrumUse::Illuminant,
+                )?;
+                if colour.spectrum.is_some() {
+                    self.warn(
+                        loc,
+                        "infinite light: a spectral \"L\" with a portal is read as its RGB",
+                    );
+                }
+                self.assets.insert(uniform_pfm(colour.rgb).encode())
+            }
+        };
+        Ok(LightDesc::Environment(EnvironmentDesc {
+            asset,
+            world_from_light: self.state.gs.ctm,
+            scale: params.float("scale", 1.0)?,
+            illuminance,
+            portal,
+        }))
     }
 
     /// A light's colour `name` (default white: the colour space's illuminant) times
@@ -258,6 +326,18 @@ impl Builder {
         }
         let rgb = colour.rgb * scale;
         Ok((rgb, self.light_spectrum(colour, scale)))
+    }
+}
+
+/// A 1×1 portable float map of `rgb`: a uniform environment seen through a portal.
+fn uniform_pfm(rgb: Vec3) -> ImageFile {
+    let mut bytes = b"PF\n1 1\n-1.0\n".to_vec();
+    for v in rgb.to_array() {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    ImageFile {
+        format: ImageFormat::Pfm,
+        bytes,
     }
 }
 

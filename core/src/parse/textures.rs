@@ -18,7 +18,7 @@ use crate::description::FloatTexture as DescFloatTexture;
 use crate::description::{
     ColorEncoding, ImageTextureDesc, RgbTexture, TexelFilter, TextureDesc, WrapMode,
 };
-use crate::texture::{ImageFile, ImageFormat};
+use crate::texture::{ImageFile, ImageFormat, Verified};
 
 impl Builder {
     /// `Texture "name" "spectrum"|"float" "constant"|"checkerboard"|"imagemap"|"scale"|"mix"`.
@@ -207,32 +207,56 @@ impl Builder {
         name: &str,
         loc: &FileLoc,
     ) -> Result<(AssetId, ImageFormat), ParseError> {
+        self.image_file(what, name, loc, true)
+            .map(|(id, format, _)| (id, format))
+    }
+
+    /// The asset of the image file `name`, read and verified the first time anything
+    /// names it, with what its verification found. NaN or infinite texels read as 0
+    /// with a warning where `non_finite_ok`, else refuse the file (a light's image).
+    pub(crate) fn image_file(
+        &mut self,
+        what: &str,
+        name: &str,
+        loc: &FileLoc,
+        non_finite_ok: bool,
+    ) -> Result<(AssetId, ImageFormat, Verified), ParseError> {
         let path = self
             .resolve(name)
             .map_err(|m| loc.error(format!("{what} {m}")))?;
-        if let Some(known) = self.image_files.get(&path) {
-            return Ok(*known);
-        }
         let error = |e: String| loc.error(format!("{what} \"{name}\": {e}"));
-        let format = ImageFormat::of_name(name).map_err(error)?;
-        let bytes = std::fs::read(&path).map_err(|e| error(format!("cannot read: {e}")))?;
-        let file = ImageFile { format, bytes };
-        // Verified here only to refuse a bad file now, naming it, row by row so that a
-        // file claiming gigabytes costs no more than a row; what travels is the file as
-        // it was saved.
-        let verified = file.verify().map_err(error)?;
-        if verified.non_finite > 0 {
-            self.warn(
-                loc,
-                format!(
-                    "{what} \"{name}\": {} NaN or infinite values read as 0",
-                    verified.non_finite
-                ),
-            );
+        let known = self.image_files.get(&path).copied();
+        let (id, format, verified) = match known {
+            Some(k) => k,
+            None => {
+                let format = ImageFormat::of_name(name).map_err(error)?;
+                let bytes = std::fs::read(&path).map_err(|e| error(format!("cannot read: {e}")))?;
+                let file = ImageFile { format, bytes };
+                // Verified here only to refuse a bad file now, naming it, row by row so
+                // that a file claiming gigabytes costs no more than a row; what travels
+                // is the file as it was saved.
+                let verified = file.verify().map_err(error)?;
+                if verified.non_finite > 0 && non_finite_ok {
+                    self.warn(
+                        loc,
+                        format!(
+                            "{what} \"{name}\": {} NaN or infinite values read as 0",
+                            verified.non_finite
+                        ),
+                    );
+                }
+                let id = self.assets.insert(file.encode());
+                self.image_files.insert(path, (id, format, verified));
+                (id, format, verified)
+            }
+        };
+        if verified.non_finite > 0 && !non_finite_ok {
+            return Err(error(format!(
+                "{} NaN or infinite values: not suitable as a light",
+                verified.non_finite
+            )));
         }
-        let id = self.assets.insert(file.encode());
-        self.image_files.insert(path, (id, format));
-        Ok((id, format))
+        Ok((id, format, verified))
     }
 
     /// A spectrum `imagemap` of the file `name` with every parameter at its default

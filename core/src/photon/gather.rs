@@ -50,8 +50,7 @@ fn walk_to_diffuse(
         stats.rays += 1;
         let Some(mut hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
             for &i in &scene.infinite_lights {
-                *l += beta
-                    * scene.lights[i as usize].emitted(Vec3A::ZERO, Vec3A::ZERO, &Channels::Rgb);
+                *l += beta * scene.lights[i as usize].escaped(ray.o, ray.d, &Channels::Rgb);
             }
             return None;
         };

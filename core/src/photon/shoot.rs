@@ -301,7 +301,7 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
             two_sided: false,
             scale: intensity.rgb,
         }),
-        Light::Distant { .. } | Light::Infinite { .. } => None,
+        Light::Distant { .. } | Light::Infinite { .. } | Light::Environment { .. } => None,
     }
 }
 

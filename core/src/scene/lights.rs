@@ -2,12 +2,18 @@
 //! each light's [`Emission`], with its dense spectrum when paths carry spectra
 //! (pbrt-v4's normalisation). It must not sample or evaluate lights ([`crate::light`] does).
 
-use glam::{Vec3, Vec3A};
+use std::sync::Arc;
 
-use crate::description::{ColourMode, IntegratorKind, LightSpectrum, SceneDescription};
+use glam::{DMat4, Mat3A, Vec3, Vec3A};
+
+use crate::description::{
+    AssetStore, ColorEncoding, ColourMode, EnvironmentDesc, IntegratorKind, LightSpectrum,
+    SceneDescription,
+};
 use crate::geometry::Shape;
-use crate::light::{Emission, Light};
+use crate::light::{Emission, EnvironmentMap, Light};
 use crate::spectrum::{DenseSpectrum, Spectrum};
+use crate::texture::{ImageFile, ImageMap};
 
 /// Whether paths carry spectra: what the description asks, unless photons carry RGB.
 pub(super) fn spectral_transport(desc: &SceneDescription, warnings: &mut Vec<String>) -> bool {
@@ -54,6 +60,55 @@ pub(super) fn emission_of(
         rgb,
         spectrum: index as u32,
     }
+}
+
+/// An environment map's light: its image decoded (integer texels as sRGB, as pbrt-v4
+/// reads them), checked square and finite, scaled by `scale` and to `illuminance`, its
+/// portal moved into render space.
+pub(super) fn environment_light(
+    e: &EnvironmentDesc,
+    assets: &AssetStore,
+    render_from_world: DMat4,
+    scene_radius: f32,
+) -> Result<Light, String> {
+    let id = e.asset;
+    let bytes = assets
+        .get(&id)
+        .ok_or_else(|| format!("environment map asset {} was not provided", id.to_hex()))?;
+    let decoded = ImageFile::from_asset(bytes)
+        .and_then(|f| f.decode())
+        .map_err(|r| format!("environment map asset {}: {r}", id.to_hex()))?;
+    if decoded.non_finite > 0 {
+        return Err(format!(
+            "environment map: {} NaN or infinite values: not suitable as a light",
+            decoded.non_finite
+        ));
+    }
+    let data = decoded.data;
+    if data.width != data.height {
+        return Err(format!(
+            "environment map: {}×{} is not square, so not an equal-area map",
+            data.width, data.height
+        ));
+    }
+    let texels = ImageMap::build(&data, ColorEncoding::Srgb).rgb_texels();
+    let mut scale = e.scale;
+    if let Some(lux) = e.illuminance {
+        let k = crate::light::environment::map_illuminance(&texels, data.width);
+        if k > 0.0 {
+            scale *= (lux as f64 / k) as f32;
+        }
+    }
+    let to_render =
+        |p: Vec3| Vec3A::from(render_from_world.transform_point3(p.as_dvec3()).as_vec3());
+    let portal = e.portal.map(|p| p.map(to_render));
+    // Render space is world space translated: directions keep the light's rotation.
+    let render_from_light = Mat3A::from_mat4(e.world_from_light);
+    let map = EnvironmentMap::new(data.width, texels, scale, render_from_light, portal)?;
+    Ok(Light::Environment {
+        map: Arc::new(map),
+        scene_radius,
+    })
 }
 
 pub(super) fn add_area_lights(

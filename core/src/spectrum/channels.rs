@@ -24,7 +24,7 @@ use super::color::ColorSpace;
 use super::rgb2spec::{RgbToSpectrumTable, SigmoidPolynomial};
 use super::sampled::{SampledSpectrum, SampledWavelengths};
 use super::sensor::Sensor;
-use super::spectra::{RgbAlbedoSpectrum, RgbUnboundedSpectrum, Spectrum};
+use super::spectra::{RgbAlbedoSpectrum, RgbIlluminantSpectrum, RgbUnboundedSpectrum, Spectrum};
 
 /// What spectral transport needs of a scene, built once with it.
 #[derive(Debug)]
@@ -40,6 +40,9 @@ pub struct SpectralScene {
     /// Every light's emission, normalised and scaled as pbrt-v4's lights are, by
     /// [`crate::light::Emission::spectrum`].
     pub emission: Vec<DenseSpectrum>,
+    /// 1 over the photometric integral of the colour space's illuminant: pbrt-v4's
+    /// normalisation of an RGB illuminant (an environment map's texels).
+    illuminant_norm: f32,
 }
 
 impl SpectralScene {
@@ -56,6 +59,7 @@ impl SpectralScene {
             sensor,
             spectra,
             emission,
+            illuminant_norm: 1.0 / super::photometric(|l| space.illuminant.eval(l)),
         }
     }
 
@@ -190,6 +194,17 @@ impl Channels<'_> {
         }
     }
 
+    /// Radiance given as linear RGB (an environment map's texel): in spectral lanes the
+    /// RGB upsampled as an illuminant of the colour space, normalised as pbrt-v4's lights
+    /// are (an RGB of 1 has a luminance of 1).
+    #[inline(always)]
+    pub fn illuminant(&self, rgb: Vec3) -> Vec3 {
+        match self {
+            Channels::Rgb => rgb,
+            Channels::Spectral(p) => p.illuminant(rgb),
+        }
+    }
+
     /// A dispersive interface's index of refraction: spectrum `index` at the hero
     /// wavelength, whose lane alone goes on counting (pbrt-v4's `TerminateSecondary`);
     /// `eta` (its value at the d line) in RGB.
@@ -227,6 +242,12 @@ impl SpectralPath<'_> {
     fn emission(&self, index: u32) -> Vec3 {
         let s = &self.scene.emission[index as usize];
         Vec3::from(self.lambda.lambda().map(|l| s.eval(l)))
+    }
+
+    #[inline(never)]
+    fn illuminant(&self, rgb: Vec3) -> Vec3 {
+        let s = RgbIlluminantSpectrum::new(self.scene.space, rgb.to_array());
+        Vec3::from(s.sample(&self.lambda).0) * self.scene.illuminant_norm
     }
 
     #[inline(never)]

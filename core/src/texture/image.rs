@@ -167,6 +167,16 @@ impl ImageMap {
         }
     }
 
+    /// Every texel's linear RGB (grey on every channel), row-major from the top row: what
+    /// an environment map is built from.
+    pub fn rgb_texels(&self) -> Vec<Rgb> {
+        let (w, h) = (self.width as i64, self.height as i64);
+        (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| self.texel_at(x, y, WrapMode::Clamp))
+            .collect()
+    }
+
     /// Width, height and channels.
     pub(super) fn size(&self) -> (u32, u32, u8) {
         (self.width, self.height, self.channels)

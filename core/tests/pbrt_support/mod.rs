@@ -31,7 +31,8 @@ pub(crate) struct Report {
     pub(crate) pbrt: [f64; 3],
     /// (ours − pbrt) / pbrt per channel.
     pub(crate) bias: [f64; 3],
-    /// Mean over pixels and channels of (ours − pbrt)² / (σ²ours + σ²pbrt + systematic²):
+    /// Mean over pixels and channels of (ours − pbrt)² / (σ²ours + σ²pbrt + systematic² +
+    /// floor²):
     /// at most about 1 when the images differ by noise only (less with QMC samples, whose
     /// error is below their variance estimate).
     pub(crate) mean_z2: f64,
@@ -52,6 +53,11 @@ impl Report {
 /// spectral round trip of a grey (sky 0.4 → spectrum → sensor → RGB) is not exact, which
 /// shows where rayfarm's estimate is nearly noise-free (a smooth coat mirroring the sky).
 pub(crate) const SYSTEMATIC: f64 = 0.003;
+
+/// Per-pixel difference allowed beside noise, relative to pbrt-v4's image mean: where a
+/// pixel is all but black (a corner only rare paths reach) one renderer may find none
+/// of them, and a variance estimate of 0 would make any difference count without bound.
+pub(crate) const FLOOR: f64 = 0.001;
 
 /// Renders `NAME.pbrt` with rayfarm at `spp` (on `threads` threads) and compares it with
 /// `NAME.exr`, rendered by pbrt-v4 at `pbrt_spp`.
@@ -97,9 +103,34 @@ pub(crate) fn compare_in(
     threads: usize,
     colour: Option<rayfarm_core::description::ColourMode>,
 ) -> Report {
+    let path = data_dir().join(format!("{name}.pbrt"));
+    let parsed = parse_pbrt_file(&path).unwrap_or_else(|e| panic!("{e}"));
+    compare_parsed(name, parsed, spp, pbrt_spp, threads, colour)
+}
+
+/// [`compare_in`] of the scene `src` (read as if it were `NAME.pbrt`, so that the files
+/// it names resolve beside it) against `NAME.exr`: a variant of a stored scene.
+pub(crate) fn compare_src(
+    name: &str,
+    src: &str,
+    spp: u32,
+    pbrt_spp: u32,
+    colour: Option<rayfarm_core::description::ColourMode>,
+) -> Report {
+    let path = data_dir().join(format!("{name}.pbrt"));
+    let parsed = rayfarm_core::parse::parse_pbrt_str(src, &path).unwrap_or_else(|e| panic!("{e}"));
+    compare_parsed(name, parsed, spp, pbrt_spp, 2, colour)
+}
+
+fn compare_parsed(
+    name: &str,
+    parsed: rayfarm_core::parse::Parsed,
+    spp: u32,
+    pbrt_spp: u32,
+    threads: usize,
+    colour: Option<rayfarm_core::description::ColourMode>,
+) -> Report {
     let dir = data_dir();
-    let parsed =
-        parse_pbrt_file(&dir.join(format!("{name}.pbrt"))).unwrap_or_else(|e| panic!("{e}"));
     let mut desc = parsed.description.clone();
     let mut warnings = parsed.warnings.clone();
     warnings.extend(
@@ -134,7 +165,9 @@ pub(crate) fn compare_in(
     for ((p, a), b) in film.pixels().iter().zip(&ours.data).zip(&reference.data) {
         let var = p.variance();
         for c in 0..3 {
-            let sigma2 = var[c] * (1.0 + ratio) + (SYSTEMATIC * f64::from(b[c])).powi(2);
+            let sigma2 = var[c] * (1.0 + ratio)
+                + (SYSTEMATIC * f64::from(b[c])).powi(2)
+                + (FLOOR * pbrt_mean[c]).powi(2);
             let d = f64::from(a[c]) - f64::from(b[c]);
             if sigma2 > 0.0 {
                 let z = d * d / sigma2;

@@ -388,13 +388,90 @@ fn lights_follow_the_ctm_and_pbrt_defaults() {
     assert!(has_warning(&p, "\"power\" ignored"), "{:?}", p.warnings);
 }
 
+/// A `w × h` PFM of `v` in a fresh directory, and that directory.
+fn pfm_dir(w: u32, h: u32, v: f32) -> tempfile::TempDir {
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = format!("PF\n{w} {h}\n-1.0\n").into_bytes();
+    for _ in 0..w * h * 3 {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(dir.path().join("sky.pfm"), bytes).unwrap();
+    dir
+}
+
+fn parse_in(dir: &tempfile::TempDir, src: &str) -> Result<crate::parse::Parsed, ParseError> {
+    crate::parse::parse_pbrt_str(src, &dir.path().join("scene.pbrt"))
+}
+
 #[test]
-fn environment_maps_are_refused() {
-    let err = parse_err("WorldBegin LightSource \"infinite\" \"string filename\" \"sky.exr\"");
+fn environment_maps_are_read_with_their_transform_scale_illuminance_and_portal() {
+    let dir = pfm_dir(4, 4, 0.5);
+    let p = parse_in(
+        &dir,
+        "WorldBegin\nAttributeBegin\nRotate -90 1 0 0\nLightSource \"infinite\" \"string filename\" \"sky.pfm\" \
+         \"float scale\" 2 \"float illuminance\" 3 \"point3 portal\" [0 0 1 0 1 1 1 1 1 1 0 1]\nAttributeEnd",
+    )
+    .unwrap();
+    let [LightDesc::Environment(e)] = p.description.lights.as_slice() else {
+        panic!("{:?}", p.description.lights)
+    };
+    assert_eq!((e.scale, e.illuminance), (2.0, Some(3.0)));
+    let up = e.world_from_light.transform_vector3(Vec3::Z);
     assert!(
-        err.message.contains("environment maps are not supported"),
-        "{err}"
+        (up - Vec3::Y).length() < 1e-6,
+        "light-space z is world y: {up}"
     );
+    assert_eq!(e.portal.unwrap()[2], Vec3::new(1.0, 1.0, 1.0));
+    assert!(p.assets.contains(&e.asset));
+    assert_eq!(
+        p.description.referenced_assets(),
+        vec![(e.asset, crate::description::AssetKind::Image)],
+        "the map travels as an image asset"
+    );
+    // A uniform light's illuminance: L = E / π.
+    let u = parse("WorldBegin LightSource \"infinite\" \"float illuminance\" 3.14159265");
+    let [LightDesc::Infinite { radiance, .. }] = u.description.lights.as_slice() else {
+        panic!()
+    };
+    assert!((radiance.x - 1.0).abs() < 1e-5, "{radiance}");
+}
+
+#[test]
+fn environment_maps_pbrt_cannot_use_are_refused_naming_the_parameter() {
+    let square = pfm_dir(4, 4, 1.0);
+    let cases = [
+        (
+            pfm_dir(4, 2, 1.0),
+            "\"string filename\" \"sky.pfm\"",
+            "not square",
+        ),
+        (
+            pfm_dir(2, 2, f32::NAN),
+            "\"string filename\" \"sky.pfm\"",
+            "not suitable as a light",
+        ),
+        (
+            square,
+            "\"string filename\" \"sky.pfm\" \"rgb L\" [1 1 1]",
+            "not both",
+        ),
+        (
+            pfm_dir(2, 2, 1.0),
+            "\"string filename\" \"none.pfm\"",
+            "none.pfm",
+        ),
+        (
+            pfm_dir(2, 2, 1.0),
+            "\"string filename\" \"sky.pfm\" \"point3 portal\" [0 0 0 1 1 1]",
+            "4 points",
+        ),
+    ];
+    for (dir, params, what) in cases {
+        let src = format!("WorldBegin\nLightSource \"infinite\" {params}");
+        let e = parse_in(&dir, &src).map(|_| ()).unwrap_err();
+        assert!(e.message.contains(what), "{params}: {e}");
+        assert_eq!(e.line, 2, "{e}");
+    }
 }
 
 #[test]

@@ -1,11 +1,18 @@
 //! Lights: emission, sampling of incident radiance, and the power-based light chooser.
 //!
 //! Owns the closed set of light kinds (area triangles, spheres, disks; point, spot,
-//! distant, uniform infinite) and their solid-angle pdfs, which the path integrator
-//! needs for multiple importance sampling. It must not trace rays: visibility is the
-//! integrator's business.
+//! distant, uniform infinite, environment maps in [`environment`]) and their solid-angle
+//! pdfs, which the path integrator needs for multiple importance sampling. It must not
+//! trace rays: visibility is the integrator's business.
+
+pub mod distribution;
+pub mod environment;
+pub mod portal;
 
 use std::f32::consts::PI;
+use std::sync::Arc;
+
+pub use environment::EnvironmentMap;
 
 use glam::{Mat4, Vec2, Vec3A};
 
@@ -127,6 +134,13 @@ pub enum Light {
         /// Scene bounding-sphere radius (for power).
         scene_radius: f32,
     },
+    /// Environment map.
+    Environment {
+        /// The map, shared by every clone of the light.
+        map: Arc<EnvironmentMap>,
+        /// Scene bounding-sphere radius (for power).
+        scene_radius: f32,
+    },
 }
 
 /// Incident radiance sampled from a light.
@@ -183,7 +197,17 @@ impl Light {
                     Rgb::ZERO
                 }
             }
+            _ => Rgb::ZERO,
+        }
+    }
+
+    /// Radiance a ray from `o` along unit `d` that leaves the scene receives from this
+    /// light (lights at infinity; zero for the others), in the lanes `ch`.
+    #[inline]
+    pub fn escaped(&self, o: Vec3A, d: Vec3A, ch: &Channels) -> Rgb {
+        match self {
             Light::Infinite { radiance, .. } => radiance.at(ch),
+            Light::Environment { map, .. } => map.le(o, d, ch),
             _ => Rgb::ZERO,
         }
     }
@@ -228,11 +252,17 @@ impl Light {
                 radiance,
                 scene_radius,
             } => 4.0 * PI * PI * scene_radius * scene_radius * lum(radiance),
+            Light::Environment {
+                ref map,
+                scene_radius,
+            } => map.power(scene_radius),
         }
     }
 
-    /// Samples incident radiance at `p`, in the lanes `ch`.
-    pub fn sample_li(&self, p: Vec3A, u: Vec2, ch: &Channels) -> Option<LightSample> {
+    /// Samples incident radiance at `p`, in the lanes `ch`. With `mis` the sample will
+    /// be weighted against BSDF sampling, which lets an environment map leave its dim
+    /// parts to the BSDF (pbrt-v4's `allowIncompletePDF`); [`Light::pdf_li`] assumes it.
+    pub fn sample_li(&self, p: Vec3A, u: Vec2, mis: bool, ch: &Channels) -> Option<LightSample> {
         let area_sample = |q: Vec3A, n: Vec3A, err: Vec3A, pdf_area: f32| -> Option<LightSample> {
             let d = q - p;
             let dist2 = d.length_squared();
@@ -384,6 +414,18 @@ impl Light {
                 p_error: Vec3A::ZERO,
                 at_infinity: true,
             }),
+            Light::Environment { ref map, .. } => {
+                let (wi, pdf, li) = map.sample(p, u, mis, ch)?;
+                Some(LightSample {
+                    li,
+                    wi,
+                    pdf,
+                    p: Vec3A::ZERO,
+                    n: Vec3A::ZERO,
+                    p_error: Vec3A::ZERO,
+                    at_infinity: true,
+                })
+            }
         }
     }
 
@@ -409,6 +451,7 @@ impl Light {
                 }
             }
             Light::Infinite { .. } => 1.0 / (4.0 * PI),
+            Light::Environment { ref map, .. } => map.pdf(p, wi, true),
             _ => 0.0,
         }
     }
@@ -481,27 +524,63 @@ pub fn uniform_sphere(u: Vec2) -> Vec3A {
     Vec3A::new(r * phi.cos(), r * phi.sin(), z)
 }
 
-/// Chooses lights in proportion to their power.
+/// Chooses lights as pbrt-v4's default light sampler does between the two kinds: each
+/// light at infinity (distant, uniform, environment map) with probability 1 / (n + 1)
+/// for n of them (1 / n without other lights), the others in proportion to their
+/// power. By power alone a sky would take nearly every sample (its power is counted
+/// over the scene's whole bounding disk), leaving a room's lamps to a few.
 #[derive(Clone, Debug, Default)]
 pub struct LightChooser {
-    /// Cumulative power, normalised, one entry per light plus a leading 0.
+    /// Cumulative probability, one entry per light plus a leading 0.
     cdf: Vec<f32>,
 }
 
 impl LightChooser {
-    /// Builds the distribution (uniform when every power is zero).
+    /// Builds the distribution (uniform over the others when each of their powers is zero).
     pub fn new(lights: &[Light]) -> Self {
-        let mut p: Vec<f64> = lights.iter().map(|l| l.power().max(0.0) as f64).collect();
+        let at_infinity = |l: &Light| {
+            matches!(
+                l,
+                Light::Distant { .. } | Light::Infinite { .. } | Light::Environment { .. }
+            )
+        };
+        let n_inf = lights.iter().filter(|l| at_infinity(l)).count();
+        let n_other = lights.len() - n_inf;
+        let mut p: Vec<f64> = lights
+            .iter()
+            .map(|l| {
+                if at_infinity(l) {
+                    0.0
+                } else {
+                    l.power().max(0.0) as f64
+                }
+            })
+            .collect();
         if p.iter().sum::<f64>() <= 0.0 {
-            p.iter_mut().for_each(|x| *x = 1.0);
+            for (x, l) in p.iter_mut().zip(lights) {
+                *x = if at_infinity(l) { 0.0 } else { 1.0 };
+            }
         }
-        let total: f64 = p.iter().sum();
+        let others: f64 = p.iter().sum();
+        let share_inf = if n_other == 0 {
+            1.0 / n_inf.max(1) as f64
+        } else {
+            1.0 / (n_inf + 1) as f64
+        };
+        let share_others = 1.0 - share_inf * n_inf as f64;
+        for (x, l) in p.iter_mut().zip(lights) {
+            *x = if at_infinity(l) {
+                share_inf
+            } else {
+                *x / others * share_others
+            };
+        }
         let mut cdf = Vec::with_capacity(p.len() + 1);
         let mut acc = 0.0;
         cdf.push(0.0);
         for x in p {
             acc += x;
-            cdf.push((acc / total) as f32);
+            cdf.push(acc as f32);
         }
         if let Some(last) = cdf.last_mut() {
             *last = 1.0;
@@ -551,7 +630,7 @@ mod tests {
         let l = sphere();
         for i in 0..100 {
             let u = Vec2::new((i as f32 + 0.5) / 100.0, (i * 37 % 100) as f32 / 100.0);
-            let s = l.sample_li(Vec3A::ZERO, u, &Channels::Rgb).unwrap();
+            let s = l.sample_li(Vec3A::ZERO, u, true, &Channels::Rgb).unwrap();
             assert!(((s.p - Vec3A::new(0.0, 0.0, 5.0)).length() - 1.0).abs() < 1e-4);
             assert!(s.n.dot(-s.wi) > -1e-4, "sample on the far side");
             let pdf = l.pdf_li(Vec3A::ZERO, s.wi, s.n, (s.p).length());
@@ -579,7 +658,10 @@ mod tests {
                 (i % 20) as f32 / 20.0 + 0.025,
                 (i / 20) as f32 / 20.0 + 0.025,
             );
-            sum += 1.0 / l.sample_li(Vec3A::ZERO, u, &Channels::Rgb).unwrap().pdf;
+            sum += 1.0
+                / l.sample_li(Vec3A::ZERO, u, true, &Channels::Rgb)
+                    .unwrap()
+                    .pdf;
         }
         assert!((sum / 400.0 - 0.02 / 100.0).abs() < 1e-6);
     }
@@ -602,5 +684,22 @@ mod tests {
         assert_eq!(c.sample(0.25).unwrap().0, 2);
         assert_eq!(c.sample(0.1).unwrap().0, 0);
         assert!(LightChooser::new(&[]).sample(0.5).is_none());
+    }
+
+    #[test]
+    fn lights_at_infinity_take_their_share_whatever_their_power() {
+        let point = |r: f32| Light::Point {
+            p: Vec3A::ZERO,
+            intensity: Emission::rgb(Rgb::splat(r)),
+        };
+        let sky = Light::Infinite {
+            radiance: Emission::rgb(Rgb::ONE),
+            scene_radius: 1e3,
+        };
+        let c = LightChooser::new(&[point(1.0), sky.clone(), point(3.0)]);
+        assert!((c.pmf(1) - 0.5).abs() < 1e-6, "one sky: half");
+        assert!((c.pmf(0) - 0.125).abs() < 1e-6 && (c.pmf(2) - 0.375).abs() < 1e-6);
+        let c = LightChooser::new(&[sky.clone(), sky]);
+        assert!((c.pmf(0) - 0.5).abs() < 1e-6 && (c.pmf(1) - 0.5).abs() < 1e-6);
     }
 }
