@@ -40,8 +40,9 @@ import pbrt_util as pu
 LIST = os.path.join(pu.ROOT, "bench", "pbrt_collection_files.txt")
 CACHE = os.path.join(pu.ROOT, "target", "bench", "pbrt-v4-scenes")
 OUT = os.path.join(pu.ROOT, "target", "bench", "pbrt_collection")
-# Quoted file names a pbrt-v4 file may reference, by what follows the last dot (".gz" keeps the one before).
-NAME = re.compile(r'"([^"\s]+\.(?:pbrt|ply|png|exr|pfm|tga|hdr|bmp|qoi|jpe?g|spd|nvdb|bsdf|ptx|obj)(?:\.gz)?)"',
+# Quoted file names a pbrt-v4 file may reference, by what follows the last dot (".gz" keeps the one before);
+# names may hold spaces (kroken's "textures/Fabric - Chaise longue.png").
+NAME = re.compile(r'"([^"\n]+?\.(?:pbrt|ply|png|exr|pfm|tga|hdr|bmp|qoi|jpe?g|spd|nvdb|bsdf|ptx|obj)(?:\.gz)?)"',
                   re.IGNORECASE)
 
 

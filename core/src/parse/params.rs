@@ -46,6 +46,9 @@ pub(crate) struct Param {
     pub(crate) loc: FileLoc,
     /// Set by every lookup; unset ones become "unused parameter" warnings.
     used: Cell<bool>,
+    /// A later parameter of a name given before: never looked up (pbrt-v4 reads the
+    /// first), reported as such.
+    repeated: bool,
 }
 
 impl Param {
@@ -156,9 +159,7 @@ impl ParamList {
             if !KNOWN_TYPES.contains(&ty) {
                 return Err(loc.error(format!("unknown parameter type \"{ty}\" in \"{decl}\"")));
             }
-            if params.iter().any(|p| p.name == name) {
-                return Err(loc.error(format!("parameter \"{name}\" given twice")));
-            }
+            let repeated = params.iter().any(|p| p.name == name);
             let values = parse_values(lexer, &decl, &loc)?;
             params.push(Param {
                 ty: ty.to_string(),
@@ -166,6 +167,7 @@ impl ParamList {
                 values,
                 loc,
                 used: Cell::new(false),
+                repeated,
             });
         }
         Ok(Self { params })
@@ -173,7 +175,7 @@ impl ParamList {
 
     /// The parameter called `name`, marked used.
     pub(crate) fn find(&self, name: &str) -> Option<&Param> {
-        let p = self.params.iter().find(|p| p.name == name)?;
+        let p = self.params.iter().find(|p| p.name == name && !p.repeated)?;
         p.used.set(true);
         Some(p)
     }
@@ -337,13 +339,18 @@ impl ParamList {
         }
     }
 
-    /// One warning per parameter that no lookup touched.
+    /// One warning per parameter that no lookup touched, and per repeated one.
     pub(crate) fn report_unused(&self, what: &str, warnings: &mut Vec<String>) {
         for p in self.params.iter().filter(|p| !p.used.get()) {
-            warnings.push(
-                p.loc
-                    .warning(format!("unused parameter {} for {what}", p.decl())),
-            );
+            let message = if p.repeated {
+                format!(
+                    "parameter {} given again for {what}: the first is used, as pbrt-v4 does",
+                    p.decl()
+                )
+            } else {
+                format!("unused parameter {} for {what}", p.decl())
+            };
+            warnings.push(p.loc.warning(message));
         }
     }
 }
@@ -532,7 +539,13 @@ mod tests {
     }
 
     #[test]
-    fn duplicate_parameter_is_an_error() {
-        assert!(parse("\"float a\" 1 \"float a\" 2").is_err());
+    fn a_repeated_parameter_reads_its_first_value_with_a_warning_as_pbrt() {
+        // pbrt-v4 renders watercolor/camera-2.pbrt, which gives "focaldistance" twice.
+        let p = parse("\"float a\" 1\n\"float a\" 2").unwrap();
+        assert_eq!(p.float("a", 0.0).unwrap(), 1.0);
+        let mut w = Vec::new();
+        p.report_unused("Camera", &mut w);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].starts_with("p.pbrt:2:1: parameter \"float a\" given again"), "{}", w[0]);
     }
 }
