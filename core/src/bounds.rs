@@ -50,6 +50,17 @@ pub const MAX_GUNZIPPED_BYTES: u64 = 4 << 30;
 pub fn check(d: &SceneDescription) -> Result<(), String> {
     crate::filter::check(&d.filter).map_err(|e| format!("filter {e}"))?;
     d.film.sensor.check()?;
+    if let Some(c) = &d.film.crop {
+        let [x0, x1, y0, y1] = c.window;
+        let ordered = (0.0..=1.0).contains(&x0) && x0 <= x1 && x1 <= 1.0;
+        let ordered = ordered && (0.0..=1.0).contains(&y0) && y0 <= y1 && y1 <= 1.0;
+        if !ordered || c.size() != (d.film.width, d.film.height) {
+            return Err(format!(
+                "film crop window {:?} of {}×{} is not the film's {}×{}",
+                c.window, c.full_width, c.full_height, d.film.width, d.film.height
+            ));
+        }
+    }
     let depth = d.integrator.max_depth;
     if depth > MAX_DEPTH {
         return Err(format!(

@@ -61,14 +61,29 @@ impl Overrides {
             if w == 0 || h == 0 {
                 return Err(format!("--resolution {w}x{h} has no pixels"));
             }
-            let (ow, oh) = (desc.film.width, desc.film.height);
+            // With a crop window the resolution is the whole frame's, as the file's is.
+            let (ow, oh) = desc
+                .film
+                .crop
+                .map_or((desc.film.width, desc.film.height), |c| {
+                    (c.full_width, c.full_height)
+                });
             if (w as u64 * oh as u64) != (h as u64 * ow as u64) {
                 warnings.push(format!(
                     "--resolution {w}x{h} changes the aspect ratio of the scene's {ow}x{oh}"
                 ));
             }
-            desc.film.width = w;
-            desc.film.height = h;
+            (desc.film.width, desc.film.height) = (w, h);
+            if let Some(c) = desc.film.crop.as_mut() {
+                (c.full_width, c.full_height) = (w, h);
+                let (cw, ch) = c.size();
+                if cw == 0 || ch == 0 {
+                    return Err(format!(
+                        "--resolution {w}x{h} leaves the crop window no pixels"
+                    ));
+                }
+                (desc.film.width, desc.film.height) = (cw, ch);
+            }
         }
         if let Some(d) = self.max_depth {
             desc.integrator.max_depth = d;
@@ -371,9 +386,11 @@ fn render_samples(
                     }
                     until_asked = STOP_EVERY;
                 }
-                let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, x, y, index);
+                // A cropped film's pixel is its frame's (x0 + x, y0 + y): the same samples.
+                let (fx, fy) = (x + scene.crop_origin.0, y + scene.crop_origin.1);
+                let mut sampler = PixelSampler::new(scene.sampler, spp, scene.seed, fx, fy, index);
                 let fs = scene.filter.sample(sampler.get_2d());
-                let film = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) + fs.offset;
+                let film = Vec2::new(fx as f32 + 0.5, fy as f32 + 0.5) + fs.offset;
                 let u_lens = if scene.camera.has_lens() {
                     sampler.get_2d()
                 } else {
@@ -609,5 +626,73 @@ mod tests {
                 .x
                 .is_nan()
         );
+    }
+
+    #[test]
+    fn a_cropped_film_renders_its_part_of_the_frame_sample_for_sample() {
+        let src = |film: &str| {
+            format!(
+                "LookAt 0 0 5  0 0 0  0 1 0 Camera \"perspective\" \"float fov\" 30 \
+                 Film \"rgb\" \"integer xresolution\" 12 \"integer yresolution\" 8 {film} \
+                 WorldBegin LightSource \"point\" \"point3 from\" [0 3 3] \"rgb I\" [9 9 9] \
+                 Material \"diffuse\" \"rgb reflectance\" [0.7 0.3 0.2] Shape \"sphere\""
+            )
+        };
+        let film_of = |film: &str, o: &Overrides| {
+            let parsed =
+                crate::parse::parse_pbrt_str(&src(film), std::path::Path::new("t.pbrt")).unwrap();
+            let mut desc = parsed.description.clone();
+            o.apply(&mut desc).unwrap();
+            let scene = Scene::build(&desc, &parsed.assets).unwrap();
+            let (w, h) = scene.resolution();
+            let film = render_film(
+                &scene,
+                &Bucket::tiled(w, h, 4, SampleRange::all(8)),
+                1,
+                &|_| {},
+            );
+            (w, h, crate::image::RgbImage::from_film(&film))
+        };
+        let o = Overrides {
+            spp: Some(8),
+            ..Default::default()
+        };
+        let (_, _, full) = film_of("", &o);
+        // pbrt-v4's rounding: columns ⌈12·0.2⌉ = 3 to ⌈12·0.75⌉ = 9, rows 2 to 6; either order.
+        for film in [
+            "\"float cropwindow\" [0.2 0.75 0.25 0.7]",
+            "\"float cropwindow\" [0.75 0.2 0.7 0.25]",
+            "\"integer pixelbounds\" [3 9 2 6]",
+        ] {
+            let (w, h, part) = film_of(film, &o);
+            assert_eq!((w, h), (6, 4), "{film}");
+            for y in 0..4 {
+                for x in 0..6 {
+                    assert_eq!(
+                        part.data[y * 6 + x],
+                        full.data[(y + 2) * 12 + x + 3],
+                        "{film}: pixel ({x}, {y})"
+                    );
+                }
+            }
+        }
+        // --resolution is the frame's: the window scales with it.
+        let twice = Overrides {
+            resolution: Some((24, 16)),
+            ..o
+        };
+        let (w, h, _) = film_of("\"float cropwindow\" [0.2 0.75 0.25 0.7]", &twice);
+        assert_eq!(
+            (w, h),
+            (13, 8),
+            "columns ⌈4.8⌉ = 5 to 18, rows 4 to ⌈11.2⌉ = 12"
+        );
+        let e = crate::parse::parse_pbrt_str(
+            &src("\"float cropwindow\" [0.5 0.5 0 1]"),
+            std::path::Path::new("t.pbrt"),
+        )
+        .map(|_| ())
+        .unwrap_err();
+        assert!(e.message.contains("no pixels"), "{e}");
     }
 }

@@ -116,6 +116,8 @@ pub struct Scene {
     pub(crate) camera: Camera,
     /// The camera's footprint approximation, only when a texture filters over one
     /// ([`crate::differentials`]).
+    /// The frame's pixel a cropped film's (0, 0) is ((0, 0) uncropped).
+    pub(crate) crop_origin: (u32, u32),
     pub(crate) footprints: Option<crate::camera::CameraDifferentials>,
     pub(crate) filter: Filter,
     pub(crate) sampler: SamplerKind,
@@ -338,6 +340,14 @@ impl Scene {
             }
             _ => Vec::new(),
         };
+        // A cropped film sees part of its frame: the camera is the frame's.
+        let (frame_w, frame_h, crop_origin) = match desc.film.crop {
+            Some(c) => {
+                let [x0, _, y0, _] = c.pixel_bounds();
+                (c.full_width, c.full_height, (x0, y0))
+            }
+            None => (width, height, (0, 0)),
+        };
         let camera = Camera::new(
             &CameraDesc {
                 camera_from_world: (desc.camera.camera_from_world.as_dmat4()
@@ -345,8 +355,8 @@ impl Scene {
                 .as_mat4(),
                 ..desc.camera.clone()
             },
-            width,
-            height,
+            frame_w,
+            frame_h,
         );
         let bumped = materials.iter().any(crate::surface::bump::has_map);
         Ok(Scene {
@@ -370,6 +380,7 @@ impl Scene {
                     .any(|t| matches!(t, TextureDesc::Image(i) if i.filter.needs_footprint())))
             .then(|| camera.differentials(desc.sampler.samples_per_pixel)),
             camera,
+            crop_origin,
             filter,
             sampler: desc.sampler.kind,
             seed: desc.sampler.seed,

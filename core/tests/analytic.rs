@@ -26,6 +26,7 @@ fn base(
             height: 16,
             filename: "test.exr".into(),
             sensor: Default::default(),
+            crop: None,
         },
         sampler: SamplerDesc {
             kind: SamplerKind::Sobol,

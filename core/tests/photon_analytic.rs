@@ -24,6 +24,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             height: 16,
             filename: "test.exr".into(),
             sensor: Default::default(),
+            crop: None,
         },
         sampler: SamplerDesc {
             kind: SamplerKind::Sobol,

@@ -468,6 +468,7 @@ pub(crate) mod tests {
                 height: 12,
                 filename: "t.exr".into(),
                 sensor: Default::default(),
+                crop: None,
             },
             sampler: SamplerDesc {
                 kind: SamplerKind::Sobol,

@@ -425,6 +425,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 height: h,
                 filename: "quad.exr".into(),
                 sensor: Default::default(),
+                crop: None,
             },
             sampler: SamplerDesc {
                 kind: SamplerKind::Sobol,

@@ -216,6 +216,49 @@ pub struct FilmDesc {
     /// pbrt-v4's sensor: exposure and white balance.
     #[serde(default)]
     pub sensor: crate::film::SensorDesc,
+    /// `cropwindow` / `pixelbounds`: the image is this part of a larger frame, and
+    /// `width × height` is the part's size.
+    #[serde(default)]
+    pub crop: Option<CropDesc>,
+}
+
+/// The part of a frame a cropped film renders: the frame's size and the window, as
+/// fractions (x0, x1, y0, y1; y down) of it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CropDesc {
+    /// The whole frame's width in pixels (`xresolution`).
+    pub full_width: u32,
+    /// The whole frame's height in pixels (`yresolution`).
+    pub full_height: u32,
+    /// x0, x1, y0, y1 in [0, 1], x0 ≤ x1 and y0 ≤ y1.
+    pub window: [f32; 4],
+}
+
+impl CropDesc {
+    /// The frame's pixels it covers, as pbrt-v4 rounds them: columns `x0..x1`, rows
+    /// `y0..y1` (each bound ⌈size × fraction⌉, less 10⁻⁴ of a pixel so that a
+    /// `pixelbounds` read back as fractions gives its own pixels).
+    pub fn pixel_bounds(&self) -> [u32; 4] {
+        let [x0, x1, y0, y1] = self.window;
+        let at = |size: u32, f: f32| {
+            ((size as f64 * f.clamp(0.0, 1.0) as f64 - 1e-4)
+                .ceil()
+                .max(0.0) as u32)
+                .min(size)
+        };
+        [
+            at(self.full_width, x0),
+            at(self.full_width, x1),
+            at(self.full_height, y0),
+            at(self.full_height, y1),
+        ]
+    }
+
+    /// The part's size in pixels.
+    pub fn size(&self) -> (u32, u32) {
+        let [x0, x1, y0, y1] = self.pixel_bounds();
+        (x1.saturating_sub(x0), y1.saturating_sub(y0))
+    }
 }
 
 /// Sampler kinds we implement. Unknown pbrt samplers map to the nearest, with a warning.

@@ -283,6 +283,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         height: 600,
         filename: format!("{stem}.exr"),
         sensor: Default::default(),
+        crop: None,
     });
     b.sampler = Some(SamplerDesc {
         kind: SamplerKind::Sobol,

@@ -12,8 +12,8 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::state;
 use crate::description::{
-    CameraDesc, CausticDesc, ColourMode, FilmDesc, FilterDesc, FilterKind, IntegratorDesc,
-    IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
+    CameraDesc, CausticDesc, ColourMode, CropDesc, FilmDesc, FilterDesc, FilterKind,
+    IntegratorDesc, IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
 };
 use crate::film::SensorDesc;
 
@@ -104,14 +104,7 @@ impl Builder {
         let width = positive(params, "xresolution", 1280)?;
         let height = positive(params, "yresolution", 720)?;
         let filename = params.string("filename")?.unwrap_or("pbrt.exr").to_string();
-        for ignored in ["cropwindow", "pixelbounds"] {
-            if params.find(ignored).is_some() {
-                self.warn(
-                    loc,
-                    format!("Film \"{ignored}\" ignored: the full image is rendered"),
-                );
-            }
-        }
+        let crop = film_crop(params, width, height)?;
         for ignored in ["diagonal", "savefp16"] {
             if params.find(ignored).is_some() {
                 self.warn(
@@ -123,11 +116,13 @@ impl Builder {
         // pbrt-v4 reads the clamp from the film; it is applied where the integrator's is.
         self.film_max_component_value = max_component_value(params)?;
         let sensor = self.sensor(params, loc)?;
+        let (width, height) = crop.map_or((width, height), |c| c.size());
         Ok(FilmDesc {
             width,
             height,
             filename,
             sensor,
+            crop,
         })
     }
 
@@ -400,6 +395,49 @@ impl Builder {
             colour,
         })
     }
+}
+
+/// `Film`'s `cropwindow` (x0 x1 y0 y1 as fractions) or `pixelbounds` (x0 x1 y0 y1 in
+/// pixels) of a `width × height` frame, as pbrt-v4 reads them: each pair in either order,
+/// clamped to the frame; a part without pixels is refused.
+fn film_crop(params: &ParamList, width: u32, height: u32) -> Result<Option<CropDesc>, ParseError> {
+    let (name, window) = if let Some(v) = params.floats("cropwindow")? {
+        ("cropwindow", v.to_vec())
+    } else if let Some(p) = params.find("pixelbounds") {
+        p.check_type(&["integer"])?;
+        let size = [width, width, height, height];
+        let v = p.nums()?;
+        (
+            "pixelbounds",
+            v.iter().zip(size).map(|(&p, s)| p / s as f64).collect(),
+        )
+    } else {
+        return Ok(None);
+    };
+    let p = params.find(name).expect("given");
+    let [a, b, c, d] = <[f64; 4]>::try_from(window.as_slice())
+        .map_err(|_| p.error(format!("expected 4 values, found {}", window.len())))?;
+    if ![a, b, c, d].iter().all(|v| v.is_finite()) {
+        return Err(p.error("values must be finite"));
+    }
+    let unit = |v: f64| v.clamp(0.0, 1.0) as f32;
+    let crop = CropDesc {
+        full_width: width,
+        full_height: height,
+        window: [
+            unit(a.min(b)),
+            unit(a.max(b)),
+            unit(c.min(d)),
+            unit(c.max(d)),
+        ],
+    };
+    let (w, h) = crop.size();
+    if w == 0 || h == 0 {
+        return Err(p.error(format!(
+            "the {name} of the {width}×{height} frame has no pixels"
+        )));
+    }
+    Ok(Some(crop))
 }
 
 /// `"float maxcomponentvalue"`, if given: positive (infinity means no clamp, as in pbrt-v4).

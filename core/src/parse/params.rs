@@ -103,7 +103,7 @@ impl Param {
         Ok(std::array::from_fn(|i| v[i] as f32))
     }
 
-    fn check_type(&self, allowed: &[&str]) -> Result<(), ParseError> {
+    pub(crate) fn check_type(&self, allowed: &[&str]) -> Result<(), ParseError> {
         if allowed.contains(&self.ty.as_str()) {
             Ok(())
         } else {
@@ -546,6 +546,10 @@ mod tests {
         let mut w = Vec::new();
         p.report_unused("Camera", &mut w);
         assert_eq!(w.len(), 1, "{w:?}");
-        assert!(w[0].starts_with("p.pbrt:2:1: parameter \"float a\" given again"), "{}", w[0]);
+        assert!(
+            w[0].starts_with("p.pbrt:2:1: parameter \"float a\" given again"),
+            "{}",
+            w[0]
+        );
     }
 }

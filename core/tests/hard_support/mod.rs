@@ -32,6 +32,7 @@ pub(crate) fn scene(
             height: size,
             filename: "hard.exr".into(),
             sensor: Default::default(),
+            crop: None,
         },
         sampler: SamplerDesc {
             kind: SamplerKind::Sobol,

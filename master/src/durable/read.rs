@@ -77,7 +77,7 @@ pub(crate) struct Recovered {
 /// (`ShapeDesc::alpha`), bump- or normal-mapped materials (`MaterialDesc::Bumped`), image
 /// textures' `trilinear` and `ewa` filters, lights' and materials' spectra, and the
 /// integrator's colour mode (`ColourMode`). 7: environment-map lights
-/// (`LightDesc::Environment`).
+/// (`LightDesc::Environment`) and cropped films (`FilmDesc::crop`).
 pub(crate) const DATA_FORMAT: u32 = 7;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds

@@ -36,11 +36,11 @@ fn option_substitutions_warn() {
     assert!(matches!(d.filter.kind, FilterKind::Mitchell { .. }));
     assert_eq!(d.integrator.max_depth, 3);
     assert_eq!(d.integrator.requested, None);
+    assert_eq!(d.film.crop.map(|c| c.window), Some([0.0, 1.0, 0.0, 1.0]));
     for w in [
         "\"halton\" substituted",
         "\"lanczos\" substituted",
         "\"gbuffer\" rendered as \"rgb\"",
-        "cropwindow",
     ] {
         assert!(has_warning(&p, w), "missing {w}: {:?}", p.warnings);
     }
