@@ -57,7 +57,7 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
         ));
     }
     let photons = match d.integrator.kind {
-        IntegratorKind::Path => None,
+        IntegratorKind::Path | IntegratorKind::VolPath => None,
         IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => p.photons_per_pass,
         IntegratorKind::CausticPath(c) => c.photons_per_pass,
     };
@@ -69,6 +69,7 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
         }
     }
     check_spectra(d)?;
+    check_media(d)?;
     if let Some(n) = photons
         && !(1..=MAX_PHOTONS_PER_PASS).contains(&n)
     {
@@ -130,6 +131,64 @@ fn check_spectra(d: &SceneDescription) -> Result<(), String> {
             | LightDesc::Infinite { spectrum, .. } => spectrum,
         };
         light(format!("light {i}"), s)?;
+    }
+    Ok(())
+}
+
+/// Refuses media whose coefficients are not finite and non-negative, whose `g` is outside
+/// (−1, 1), or whose spectra are missing, and interfaces or a camera naming media the
+/// description does not hold.
+fn check_media(d: &SceneDescription) -> Result<(), String> {
+    let n = d.spectra.len();
+    for (i, m) in d.media.iter().enumerate() {
+        for (field, c) in [("sigma_a", &m.sigma_a), ("sigma_s", &m.sigma_s)] {
+            if !(c.rgb.is_finite() && c.rgb.min_element() >= 0.0) {
+                return Err(format!(
+                    "medium {i} {field} {}: must be finite and non-negative",
+                    c.rgb
+                ));
+            }
+            if let Some(s) = c.spectrum {
+                if !(s.scale.is_finite() && s.scale >= 0.0) {
+                    return Err(format!("medium {i} {field}: spectrum scale {}", s.scale));
+                }
+                if s.spectrum as usize >= n {
+                    return Err(format!(
+                        "medium {i} {field} names spectrum {} of {n}",
+                        s.spectrum
+                    ));
+                }
+            }
+        }
+        if !(m.le.is_finite() && m.le.min_element() >= 0.0) {
+            return Err(format!(
+                "medium {i} Le {}: must be finite and non-negative",
+                m.le
+            ));
+        }
+        if let Some(s) = m.le_spectrum
+            && (!s.scale.is_finite() || s.spectrum as usize >= n)
+        {
+            return Err(format!(
+                "medium {i} Le names spectrum {} of {n} scaled by {}",
+                s.spectrum, s.scale
+            ));
+        }
+        if !(m.g > -1.0 && m.g < 1.0) {
+            return Err(format!("medium {i} g {}: must lie in (-1, 1)", m.g));
+        }
+    }
+    let media = d.media.len();
+    let refer = |what: String, m: Option<u32>| match m {
+        Some(m) if m as usize >= media => Err(format!("{what} names medium {m} of {media}")),
+        _ => Ok(()),
+    };
+    refer("the camera".into(), d.camera_medium)?;
+    for (i, s) in d.shapes.iter().enumerate() {
+        if let Some(mi) = s.medium_interface {
+            refer(format!("shape {i}'s inside"), mi.inside)?;
+            refer(format!("shape {i}'s outside"), mi.outside)?;
+        }
     }
     Ok(())
 }

@@ -50,6 +50,7 @@ pub mod scene;
 pub mod spectrum;
 pub mod surface;
 pub mod texture;
+pub mod volume;
 
 pub use description::{AssetId, AssetStore, MeshData, SceneDescription};
 pub use film::{

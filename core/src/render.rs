@@ -28,6 +28,7 @@ use crate::photon::{Method, PassMaps, gather};
 use crate::sampler::PixelSampler;
 use crate::scene::Scene;
 use crate::spectrum::{Channels, SpectralPath};
+use crate::volume::volpath;
 
 /// Settings that override what the scene file says (every CLI flag of `rayfarm render`).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -95,7 +96,7 @@ impl Overrides {
                     },
                     c,
                 ),
-                IntegratorKind::Path => (
+                IntegratorKind::Path | IntegratorKind::VolPath => (
                     crate::photon::DEFAULT_PHOTON_DESC,
                     CausticDesc {
                         radius: None,
@@ -108,7 +109,8 @@ impl Overrides {
                 "sppm" => IntegratorKind::Sppm(photons),
                 "photonmap" => IntegratorKind::PhotonMap(photons),
                 "causticpath" => IntegratorKind::CausticPath(caustics),
-                "volpath" | "bdpt" | "mlt" | "simplepath" | "lightpath" => {
+                "volpath" => IntegratorKind::VolPath,
+                "bdpt" | "mlt" | "simplepath" | "lightpath" => {
                     warnings.push(format!(
                         "integrator \"{name}\" is not implemented; using \"path\""
                     ));
@@ -116,13 +118,15 @@ impl Overrides {
                 }
                 other => {
                     return Err(format!(
-                        "unknown integrator \"{other}\" (expected path, sppm, photonmap or causticpath)"
+                        "unknown integrator \"{other}\" (expected path, volpath, sppm, photonmap or causticpath)"
                     ));
                 }
             };
-            desc.integrator.requested =
-                (!matches!(name.as_str(), "path" | "sppm" | "photonmap" | "causticpath"))
-                    .then(|| name.clone());
+            desc.integrator.requested = (!matches!(
+                name.as_str(),
+                "path" | "volpath" | "sppm" | "photonmap" | "causticpath"
+            ))
+            .then(|| name.clone());
         }
         if let Some(c) = self.colour {
             desc.integrator.colour = c;
@@ -384,7 +388,11 @@ fn render_samples(
                 if let Some(spectral) = &scene.spectral {
                     // One more dimension, after the camera's (RGB transport draws none).
                     let path = SpectralPath::new(spectral, sampler.get_1d());
-                    let l = li(scene, ray, &mut sampler, stats, &Channels::Spectral(&path));
+                    let ch = Channels::Spectral(&path);
+                    let l = match &scene.media {
+                        Some(media) => volpath::li(scene, media, ray, &mut sampler, stats, &ch),
+                        None => li(scene, ray, &mut sampler, stats, &ch),
+                    };
                     let l = clamp_sample(spectral.film_rgb(l, &path), scene.max_component_value);
                     luminances.push(luminance(l));
                     px.add_sample(l.to_array(), fs.weight);
@@ -403,7 +411,12 @@ fn render_samples(
                             caustic: Some(c), ..
                         }),
                     ) => crate::integrator::li_caustics(scene, ray, &mut sampler, c, stats),
-                    _ => li(scene, ray, &mut sampler, stats, &Channels::Rgb),
+                    _ => match &scene.media {
+                        Some(media) => {
+                            volpath::li(scene, media, ray, &mut sampler, stats, &Channels::Rgb)
+                        }
+                        None => li(scene, ray, &mut sampler, stats, &Channels::Rgb),
+                    },
                 };
                 let l = match scene.sensor {
                     Some(m) => m * l,

@@ -122,6 +122,9 @@ pub struct Scene {
     pub(crate) sensor: Option<glam::Mat3>,
     /// What spectral transport reads; `None` when paths carry RGB.
     pub(crate) spectral: Option<crate::spectrum::SpectralScene>,
+    /// Media, for `"volpath"` in a scene that has them; `None` renders with the path
+    /// tracer ([`crate::volume`]).
+    pub(crate) media: Option<crate::volume::SceneMedia>,
     /// Photon settings; `None` for path tracing (no photon is ever shot).
     photons: Option<crate::photon::PhotonSetup>,
     /// `"causticpath"` only: where caustic photons are aimed ([`crate::photon::aim`]).
@@ -297,6 +300,11 @@ impl Scene {
                 }
             });
         }
+        let media = crate::volume::SceneMedia::build(
+            desc,
+            |rgb, s| emission_of(rgb, s, &desc.spectra, &mut emission),
+            &mut warnings,
+        );
         let spectral = emission.map(|emission| {
             let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
             let s = &desc.film.sensor;
@@ -359,6 +367,7 @@ impl Scene {
             max_component_value: desc.integrator.max_component_value,
             sensor: desc.film.sensor.matrix(),
             spectral,
+            media,
             photons,
             width,
             height,

@@ -14,6 +14,8 @@ fn base(
 ) -> SceneDescription {
     SceneDescription {
         spectra: Vec::new(),
+        media: Vec::new(),
+        camera_medium: None,
         camera: CameraDesc {
             camera_from_world: Mat4::IDENTITY,
             fov_deg: 60.0,
@@ -61,6 +63,7 @@ fn unit_sphere(area_light: Option<AreaLightDesc>) -> ShapeDesc {
         // Normals point inwards, towards the camera at the centre.
         reverse_orientation: true,
         alpha: None,
+        medium_interface: None,
     }
 }
 
@@ -161,6 +164,7 @@ fn two_spheres_scene() -> SceneDescription {
                 area_light: None,
                 reverse_orientation: false,
                 alpha: None,
+                medium_interface: None,
             },
             ShapeDesc {
                 kind: ShapeKind::Sphere { radius: 0.3 },
@@ -173,6 +177,7 @@ fn two_spheres_scene() -> SceneDescription {
                 }),
                 reverse_orientation: false,
                 alpha: None,
+                medium_interface: None,
             },
             ShapeDesc {
                 kind: ShapeKind::Disk {
@@ -185,6 +190,7 @@ fn two_spheres_scene() -> SceneDescription {
                 area_light: None,
                 reverse_orientation: true,
                 alpha: None,
+                medium_interface: None,
             },
         ],
         vec![

@@ -12,6 +12,8 @@ use rayfarm_core::{AssetStore, Bucket, Film, Rect, SampleRange, Scene};
 fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
     SceneDescription {
         spectra: Vec::new(),
+        media: Vec::new(),
+        camera_medium: None,
         camera: CameraDesc {
             camera_from_world: Mat4::IDENTITY,
             fov_deg: 60.0,
@@ -57,6 +59,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             }),
             reverse_orientation: true,
             alpha: None,
+            medium_interface: None,
         }],
         lights: vec![],
         assets: vec![],
@@ -214,6 +217,7 @@ fn furnace_with_glass(kind: IntegratorKind, spp: u32) -> SceneDescription {
         area_light: None,
         reverse_orientation: false,
         alpha: None,
+        medium_interface: None,
     });
     desc
 }

@@ -133,7 +133,7 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
         )));
     }
     let radius = match d.integrator.kind {
-        IntegratorKind::Path => None,
+        IntegratorKind::Path | IntegratorKind::VolPath => None,
         IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => Some(p.radius),
         IntegratorKind::CausticPath(c) => c.radius,
     };
@@ -456,6 +456,8 @@ pub(crate) mod tests {
         let id = rayfarm_core::AssetId::of(&bytes);
         let description = SceneDescription {
             spectra: Vec::new(),
+            media: Vec::new(),
+            camera_medium: None,
             camera: CameraDesc {
                 camera_from_world: Mat4::from_translation(Vec3::new(0.0, -1.0, 3.0)),
                 fov_deg: 45.0,
@@ -497,6 +499,7 @@ pub(crate) mod tests {
                 area_light: None,
                 reverse_orientation: false,
                 alpha: None,
+                medium_interface: None,
             }],
             lights: vec![LightDesc::Point {
                 spectrum: None,

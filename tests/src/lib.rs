@@ -413,6 +413,8 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
         name: "quad".into(),
         description: SceneDescription {
             spectra: Vec::new(),
+            media: Vec::new(),
+            camera_medium: None,
             camera: CameraDesc {
                 camera_from_world: Mat4::from_translation(Vec3::new(0.0, -1.0, 3.0)),
                 fov_deg: 45.0,
@@ -454,6 +456,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 area_light: None,
                 reverse_orientation: false,
                 alpha: None,
+                medium_interface: None,
             }],
             lights: vec![LightDesc::Point {
                 spectrum: None,

@@ -151,6 +151,13 @@ pub struct SceneDescription {
     /// from lights and materials: what spectral transport uses where RGB transport uses the
     /// RGB beside each reference.
     pub spectra: Vec<crate::spectrum::Spectrum>,
+    /// Participating media (`MakeNamedMedium`), referenced by index from shapes'
+    /// interfaces and the camera.
+    #[serde(default)]
+    pub media: Vec<MediumDesc>,
+    /// The medium the camera sits in (the outside medium current at `Camera`).
+    #[serde(default)]
+    pub camera_medium: Option<u32>,
 }
 
 /// What an asset is, by what references it.
@@ -279,6 +286,9 @@ pub enum IntegratorKind {
     /// radius ([`crate::photon`]). Consistent, not unbiased: it converges to what `"path"`
     /// converges to, and far faster where a caustic is seen through diffuse surfaces.
     CausticPath(CausticDesc),
+    /// pbrt-v4's `"volpath"`: path tracing through participating media ([`crate::volume`]).
+    /// A scene without media renders exactly as [`IntegratorKind::Path`].
+    VolPath,
 }
 
 /// `"causticpath"`'s parameters (pbrt-v4's SPPM names).
@@ -380,9 +390,11 @@ impl IntegratorDesc {
 }
 
 mod material;
+mod medium;
 mod texture;
 
 pub use material::*;
+pub use medium::*;
 pub use texture::*;
 
 /// A diffuse area light bound to one shape.
@@ -437,6 +449,9 @@ pub struct ShapeDesc {
     /// probability 1 − alpha, by a hash of the ray ([`crate::surface::alpha`]); an area
     /// light's emission is masked by it too.
     pub alpha: Option<FloatTexture>,
+    /// The media on its two sides, when they differ (`MediumInterface`).
+    #[serde(default)]
+    pub medium_interface: Option<MediumInterfaceDesc>,
 }
 
 /// Lights that are not attached to shapes. Intensities already include `scale`.

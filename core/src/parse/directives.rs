@@ -21,7 +21,8 @@ use super::state::{self, ObjectDef, Scope, State};
 use super::{ParseError, Parsed};
 use crate::description::{
     AssetId, AssetStore, CameraDesc, FilmDesc, FilterDesc, IntegratorDesc, LightDesc, MaterialDesc,
-    SamplerDesc, SceneDescription, ShapeDesc, ShapeKind, TextureDesc,
+    MediumDesc, MediumInterfaceDesc, SamplerDesc, SceneDescription, ShapeDesc, ShapeKind,
+    TextureDesc,
 };
 
 /// Deepest `Include` nesting accepted (a cycle would otherwise recurse forever).
@@ -79,6 +80,10 @@ pub(crate) struct Builder {
     pub(crate) in_world: bool,
     /// Set by `Camera`.
     pub(crate) camera: Option<CameraDesc>,
+    /// The outside medium current at `Camera`.
+    pub(crate) camera_medium: Option<u32>,
+    /// `MakeNamedMedium`s, indexed by `MediumInterfaceDesc`.
+    pub(crate) media: Vec<MediumDesc>,
     /// Set by `Film`.
     pub(crate) film: Option<FilmDesc>,
     /// Set by `Sampler`.
@@ -135,6 +140,8 @@ impl Builder {
             image_files: HashMap::new(),
             in_world: false,
             camera: None,
+            camera_medium: None,
+            media: Vec::new(),
             film: None,
             sampler: None,
             filter: None,
@@ -366,7 +373,10 @@ impl Builder {
                 let params = ParamList::parse(lx)?;
                 let what = format!("{name} \"{ty}\"");
                 match name {
-                    "Camera" => self.camera(&ty, &params, &loc)?,
+                    "Camera" => {
+                        self.camera(&ty, &params, &loc)?;
+                        self.camera_medium = self.state.gs.outside_medium;
+                    }
                     "Film" => self.film(&ty, &params, &loc)?,
                     "Sampler" => self.sampler(&ty, &params, &loc)?,
                     "PixelFilter" => self.pixel_filter(&ty, &params, &loc)?,
@@ -409,22 +419,10 @@ impl Builder {
             }
             "MakeNamedMedium" => {
                 let (n, _) = expect_string(lx, name)?;
-                ParamList::parse(lx)?.mark_all_used();
-                self.warn(
-                    &loc,
-                    format!("medium \"{n}\" ignored: media are not supported"),
-                );
+                let params = ParamList::parse(lx)?;
+                self.make_named_medium(&n, &params, &loc)?;
             }
-            "MediumInterface" => {
-                expect_string(lx, name)?;
-                // The exterior name is optional.
-                if let Some(t) = lx.peek()?
-                    && t.kind == TokenKind::Str
-                {
-                    lx.next_token()?;
-                }
-                self.warn(&loc, "MediumInterface ignored: media are not supported");
-            }
+            "MediumInterface" => self.medium_interface(lx, &loc)?,
             "Shape" | "LightSource" | "AreaLightSource" | "Material" | "MakeNamedMaterial"
             | "NamedMaterial" | "Texture" | "ObjectBegin" | "ObjectEnd" | "ObjectInstance" => {
                 if !self.in_world {
@@ -603,11 +601,18 @@ impl Builder {
             area_light: self.state.gs.area_light.clone(),
             reverse_orientation: self.state.gs.reverse_orientation,
             alpha,
+            medium_interface: self.medium_interface_now(),
         };
         match &mut self.state.current_object {
             Some(def) => def.shapes.push(shape),
             None => self.shapes.push(shape),
         }
+    }
+
+    /// The interface the next shape carries: only where its two sides differ.
+    fn medium_interface_now(&self) -> Option<MediumInterfaceDesc> {
+        let (inside, outside) = (self.state.gs.inside_medium, self.state.gs.outside_medium);
+        (inside != outside).then_some(MediumInterfaceDesc { inside, outside })
     }
 
     /// Checks that every scope is closed and assembles the result.
@@ -661,6 +666,8 @@ impl Builder {
             lights: self.lights,
             assets: Vec::new(),
             spectra: self.spectra,
+            media: self.media,
+            camera_medium: self.camera_medium,
         };
         // Only what a shape or texture references travels with the scene.
         let asset_ids: Vec<AssetId> = description

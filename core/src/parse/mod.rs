@@ -27,6 +27,7 @@ mod directives;
 mod gz;
 mod lexer;
 mod materials;
+mod media;
 mod obj;
 mod options;
 mod params;

@@ -257,6 +257,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
             }),
             reverse_orientation: false,
             alpha: None,
+            medium_interface: None,
         });
     }
     if b.shapes.is_empty() {

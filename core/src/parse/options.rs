@@ -323,8 +323,8 @@ impl Builder {
         Ok(())
     }
 
-    /// An integrator from `ty`: "path" and "volpath" (pbrt's default) are path tracing,
-    /// "sppm", "photonmap" and "causticpath" (rayfarm names) photon mapping; the others
+    /// An integrator from `ty`: "path", "volpath" (pbrt's default: path tracing through
+    /// media), "sppm", "photonmap" and "causticpath" (rayfarm names) photon mapping; the others
     /// map to path tracing with a warning and `requested` set.
     pub(crate) fn integrator_from(
         &mut self,
@@ -383,10 +383,11 @@ impl Builder {
                     photons_per_pass: d.photons_per_pass,
                 })
             }
+            "volpath" => IntegratorKind::VolPath,
             _ => IntegratorKind::Path,
         };
         // pbrt-v4 renders every file spectrally; rayfarm's photon passes carry RGB.
-        let colour = if kind == IntegratorKind::Path {
+        let colour = if matches!(kind, IntegratorKind::Path | IntegratorKind::VolPath) {
             ColourMode::Spectral
         } else {
             ColourMode::Rgb

@@ -28,6 +28,10 @@ pub(crate) struct GraphicsState {
     pub(crate) material: Option<u32>,
     /// Set by `AreaLightSource`; every following shape in scope emits.
     pub(crate) area_light: Option<AreaLightDesc>,
+    /// `MediumInterface`'s inside medium for the next shapes (`None`: vacuum).
+    pub(crate) inside_medium: Option<u32>,
+    /// `MediumInterface`'s outside medium for the next shapes and the camera.
+    pub(crate) outside_medium: Option<u32>,
 }
 
 impl Default for GraphicsState {
@@ -37,6 +41,8 @@ impl Default for GraphicsState {
             reverse_orientation: false,
             material: None,
             area_light: None,
+            inside_medium: None,
+            outside_medium: None,
         }
     }
 }
@@ -91,6 +97,8 @@ pub(crate) struct State {
     pub(crate) named_coord: HashMap<String, Mat4>,
     /// `MakeNamedMaterial` names → material index.
     pub(crate) named_materials: HashMap<String, u32>,
+    /// `MakeNamedMedium` names → medium index (`None`: a type that stands for vacuum).
+    pub(crate) named_media: HashMap<String, Option<u32>>,
     /// `Texture "name" "spectrum"` → texture index.
     pub(crate) spectrum_textures: HashMap<String, u32>,
     /// `Texture "name" "float"`.

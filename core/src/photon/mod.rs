@@ -88,7 +88,7 @@ impl PhotonSetup {
     /// tracing.
     pub fn new(kind: &IntegratorKind, pixels: u64, diagonal: f32) -> Option<Self> {
         let (method, d, pixels) = match *kind {
-            IntegratorKind::Path => return None,
+            IntegratorKind::Path | IntegratorKind::VolPath => return None,
             IntegratorKind::Sppm(d) => (Method::Progressive, d, pixels),
             IntegratorKind::PhotonMap(d) => (Method::FinalGather, d, pixels),
             IntegratorKind::CausticPath(c) => {

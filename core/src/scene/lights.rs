@@ -14,7 +14,10 @@ pub(super) fn spectral_transport(desc: &SceneDescription, warnings: &mut Vec<Str
     if desc.integrator.colour != ColourMode::Spectral {
         return false;
     }
-    if desc.integrator.kind != IntegratorKind::Path {
+    if !matches!(
+        desc.integrator.kind,
+        IntegratorKind::Path | IntegratorKind::VolPath
+    ) {
         warnings.push("photon passes carry RGB: the scene renders in RGB, not spectrally".into());
         return false;
     }

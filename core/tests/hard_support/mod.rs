@@ -20,6 +20,8 @@ pub(crate) fn scene(
 ) -> SceneDescription {
     SceneDescription {
         spectra: Vec::new(),
+        media: Vec::new(),
+        camera_medium: None,
         camera: CameraDesc {
             camera_from_world: Mat4::IDENTITY,
             fov_deg: 40.0,
@@ -67,6 +69,7 @@ pub(crate) fn shape(kind: ShapeKind, world_from_object: Mat4, material: u32) -> 
         area_light: None,
         reverse_orientation: false,
         alpha: None,
+        medium_interface: None,
     }
 }
 

@@ -89,21 +89,72 @@ fn causticpath_reads_the_photon_parameters_and_an_absent_radius_is_automatic() {
 }
 
 #[test]
-fn media_options_and_attributes_warn() {
+fn options_and_attributes_warn() {
     let p = parse(
         "Option \"bool disablepixeljitter\" true\nColorSpace \"aces2065-1\"\nWorldBegin\n\
-         MakeNamedMedium \"fog\" \"string type\" \"homogeneous\"\nMediumInterface \"fog\" \"\"\n\
          Attribute \"shape\" \"float radius\" 2",
     );
-    for w in [
-        "Option",
-        "ColorSpace",
-        "media are not supported",
-        "MediumInterface",
-        "Attribute",
-    ] {
+    for w in ["Option", "ColorSpace", "Attribute"] {
         assert!(has_warning(&p, w), "missing {w}: {:?}", p.warnings);
     }
+}
+
+#[test]
+fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_camera() {
+    use crate::description::{IntegratorKind, MediumInterfaceDesc};
+    let p = parse(
+        "MakeNamedMedium \"fog\" \"string type\" \"homogeneous\" \"float scale\" 2 \"float g\" 0.3\n\
+         MakeNamedMedium \"ink\" \"string type\" \"homogeneous\" \"rgb sigma_a\" [1 2 3] \"rgb sigma_s\" [0 0 0] \
+         \"rgb Le\" [1 1 1] \"float Lescale\" 0.5\n\
+         MediumInterface \"fog\"\nCamera \"perspective\"\nWorldBegin\n\
+         Shape \"sphere\"\n\
+         AttributeBegin MediumInterface \"ink\" \"fog\" Material \"interface\" Shape \"sphere\" AttributeEnd\n\
+         MakeNamedMedium \"grid\" \"string type\" \"uniformgrid\" \"float density\" [1]\n\
+         MediumInterface \"grid\" \"\" Shape \"sphere\"",
+    );
+    let d = &p.description;
+    assert_eq!(
+        d.integrator.kind,
+        IntegratorKind::VolPath,
+        "pbrt-v4's default"
+    );
+    assert_eq!(d.media.len(), 2);
+    assert_eq!(
+        d.media[0].sigma_a.rgb,
+        Vec3::splat(2.0),
+        "default 1, scaled"
+    );
+    assert_eq!(d.media[0].sigma_s.rgb, Vec3::splat(2.0));
+    assert_eq!((d.media[0].g, d.media[0].le), (0.3, Vec3::ZERO));
+    assert_eq!(d.media[1].sigma_a.rgb, Vec3::new(1.0, 2.0, 3.0));
+    assert_eq!(d.media[1].le, Vec3::splat(0.5));
+    assert_eq!(d.camera_medium, Some(0), "one name is both sides");
+    // fog on both sides is no interface; ink inside fog; the grid stands for vacuum.
+    let faces: Vec<_> = d.shapes.iter().map(|s| s.medium_interface).collect();
+    assert_eq!(
+        faces,
+        [
+            None,
+            Some(MediumInterfaceDesc {
+                inside: Some(1),
+                outside: Some(0)
+            }),
+            None,
+        ]
+    );
+    assert!(
+        has_warning(&p, "\"uniformgrid\" ignored"),
+        "{:?}",
+        p.warnings
+    );
+    let e = parse_err("WorldBegin MediumInterface \"nowhere\" \"\"");
+    assert!(e.message.contains("\"nowhere\" is not defined"), "{e}");
+    let e = parse_err(
+        "MakeNamedMedium \"m\" \"string type\" \"homogeneous\" \"string preset\" \"Wholemilk\"",
+    );
+    assert!(e.message.contains("presets are not supported"), "{e}");
+    let e = parse_err("MakeNamedMedium \"m\" \"string type\" \"homogeneous\" \"float g\" 1");
+    assert!(e.message.contains("g must lie in (-1, 1)"), "{e}");
 }
 
 // --- Materials and textures ----------------------------------------------------------

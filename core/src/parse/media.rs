@@ -1,0 +1,151 @@
+//! `MakeNamedMedium` and `MediumInterface`: pbrt-v4's media and the interfaces that the
+//! following shapes (and the camera) take from the graphics state.
+//!
+//! Owns the parameters of each medium type and their defaults (pbrt-v4's: `sigma_a` and
+//! `sigma_s` 1, `scale` 1, `g` 0, `Le` 0, `Lescale` 1) and the resolution of medium names.
+//! Types rayfarm does not render (the grids, `cloud`, `nanovdb`) are warned about and
+//! stand for vacuum. It must not build media ([`crate::volume`] does).
+
+use glam::Vec3;
+
+use super::ParseError;
+use super::directives::Builder;
+use super::lexer::{FileLoc, Lexer, TokenKind};
+use super::params::ParamList;
+use super::spectra::Colour;
+use super::spectrum::SpectrumUse;
+use crate::description::{LightSpectrum, MediumDesc, MediumKind, MediumSpectrum};
+
+/// pbrt-v4's heterogeneous media, which rayfarm does not render.
+const UNSUPPORTED: [&str; 4] = ["uniformgrid", "rgbgrid", "cloud", "nanovdb"];
+
+impl Builder {
+    /// `MakeNamedMedium "name" "string type" ...`.
+    pub(crate) fn make_named_medium(
+        &mut self,
+        name: &str,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<(), ParseError> {
+        let ty = params
+            .string("type")?
+            .ok_or_else(|| loc.error(format!("medium \"{name}\" has no \"string type\"")))?
+            .to_string();
+        if self.state.named_media.contains_key(name) {
+            return Err(loc.error(format!("medium \"{name}\" is defined twice")));
+        }
+        let kind = match ty.as_str() {
+            "homogeneous" => MediumKind::Homogeneous,
+            t if UNSUPPORTED.contains(&t) => {
+                params.mark_all_used();
+                self.warn(
+                    loc,
+                    format!(
+                        "medium \"{name}\" of type \"{t}\" ignored (rayfarm renders only \
+                         \"homogeneous\" media, not {}): it stands for vacuum",
+                        UNSUPPORTED.join(", ")
+                    ),
+                );
+                self.state.named_media.insert(name.to_string(), None);
+                return Ok(());
+            }
+            other => return Err(loc.error(format!("unknown medium type \"{other}\""))),
+        };
+        if let Some(p) = params.find("preset") {
+            return Err(p.error(
+                "measured media presets are not supported: give sigma_a and sigma_s \
+                 (pbrt-v4's GetMediumScatteringProperties values, in mm⁻¹)",
+            ));
+        }
+        let scale = params.float("scale", 1.0)?;
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(loc.error(format!(
+                "medium \"{name}\": scale must be finite and non-negative, found {scale}"
+            )));
+        }
+        let sigma_a = self.coefficient(params, "sigma_a", scale)?;
+        let sigma_s = self.coefficient(params, "sigma_s", scale)?;
+        let g = params.float("g", 0.0)?;
+        if !(g > -1.0 && g < 1.0) {
+            return Err(params
+                .find("g")
+                .expect("given: the default is 0")
+                .error(format!("g must lie in (-1, 1), found {g}")));
+        }
+        let le = self.colour_constant(
+            params,
+            "Le",
+            Colour::rgb(Vec3::ZERO),
+            SpectrumUse::Illuminant,
+        )?;
+        let le_scale = params.float("Lescale", 1.0)?;
+        let le_rgb = le.rgb * le_scale;
+        let le_spectrum = self.light_spectrum(le, le_scale);
+        self.media.push(MediumDesc {
+            name: name.to_string(),
+            kind,
+            sigma_a,
+            sigma_s,
+            g,
+            le: le_rgb,
+            le_spectrum,
+        });
+        let index = (self.media.len() - 1) as u32;
+        self.state.named_media.insert(name.to_string(), Some(index));
+        params.report_unused(&format!("MakeNamedMedium \"{name}\""), &mut self.warnings);
+        Ok(())
+    }
+
+    /// `sigma_a` or `sigma_s`, default 1, times `scale`.
+    fn coefficient(
+        &mut self,
+        params: &ParamList,
+        name: &str,
+        scale: f32,
+    ) -> Result<MediumSpectrum, ParseError> {
+        let c = self.colour_constant(params, name, Colour::rgb(Vec3::ONE), SpectrumUse::Albedo)?;
+        let spectrum = c.spectrum.map(|s| LightSpectrum {
+            spectrum: self.add_spectrum(s),
+            scale,
+        });
+        Ok(MediumSpectrum {
+            rgb: c.rgb * scale,
+            spectrum,
+        })
+    }
+
+    /// `MediumInterface "inside" ["outside"]`: one name means both sides.
+    pub(crate) fn medium_interface(
+        &mut self,
+        lx: &mut Lexer<'_>,
+        loc: &FileLoc,
+    ) -> Result<(), ParseError> {
+        let (inside, _) = super::args::expect_string(lx, "MediumInterface")?;
+        let outside = match lx.peek()? {
+            Some(t) if t.kind == TokenKind::Str => {
+                let (o, _) = super::args::expect_string(lx, "MediumInterface")?;
+                o
+            }
+            _ => inside.clone(),
+        };
+        let inside = self.medium_named(&inside, loc)?;
+        let outside = self.medium_named(&outside, loc)?;
+        self.state.gs.inside_medium = inside;
+        self.state.gs.outside_medium = outside;
+        Ok(())
+    }
+
+    /// The index of medium `name` (`""` and ignored types are vacuum).
+    fn medium_named(&self, name: &str, loc: &FileLoc) -> Result<Option<u32>, ParseError> {
+        if name.is_empty() {
+            return Ok(None);
+        }
+        match self.state.named_media.get(name) {
+            Some(m) => Ok(*m),
+            None => Err(loc.error(format!(
+                "medium \"{name}\" is not defined (rayfarm needs its MakeNamedMedium before \
+                 the MediumInterface that names it)"
+            ))),
+        }
+    }
+}
