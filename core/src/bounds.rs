@@ -211,6 +211,41 @@ mod tests {
     use crate::description::{FilterKind, PhotonDesc};
 
     #[test]
+    fn media_with_bad_coefficients_or_missing_indices_are_refused_naming_the_field() {
+        let src = "MakeNamedMedium \"fog\" \"string type\" \"homogeneous\"\n\
+                   MediumInterface \"fog\" Camera \"perspective\" WorldBegin\n\
+                   MediumInterface \"fog\" \"\" Material \"interface\" Shape \"sphere\"";
+        let d = crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt"))
+            .unwrap()
+            .description;
+        assert_eq!(check(&d), Ok(()));
+        let refused = |f: &dyn Fn(&mut SceneDescription), needle: &str| {
+            let mut bad = d.clone();
+            f(&mut bad);
+            let e = check(&bad).unwrap_err();
+            assert!(e.contains(needle), "{e} lacks {needle}");
+        };
+        refused(&|d| d.media[0].sigma_a.rgb.x = -1.0, "medium 0 sigma_a");
+        refused(&|d| d.media[0].sigma_s.rgb.y = f32::NAN, "medium 0 sigma_s");
+        refused(&|d| d.media[0].le.z = f32::INFINITY, "medium 0 Le");
+        refused(&|d| d.media[0].g = 1.0, "medium 0 g");
+        refused(&|d| d.camera_medium = Some(1), "the camera names medium 1 of 1");
+        refused(
+            &|d| d.shapes[0].medium_interface.as_mut().unwrap().inside = Some(3),
+            "shape 0's inside names medium 3 of 1",
+        );
+        refused(
+            &|d| {
+                d.media[0].sigma_s.spectrum = Some(LightSpectrum {
+                    spectrum: 9,
+                    scale: 1.0,
+                })
+            },
+            "medium 0 sigma_s names spectrum 9",
+        );
+    }
+
+    #[test]
     fn spectra_that_are_malformed_or_missing_are_refused() {
         use crate::spectrum::{PiecewiseLinear, Spectrum};
         let src = "Camera \"perspective\" WorldBegin Material \"conductor\" \

@@ -168,3 +168,26 @@ async fn a_textured_scene_renders_on_the_farm_as_it_does_locally() {
     }
     m.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scene_with_media_renders_on_three_workers_as_it_does_locally() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
+    // Smoke in an interface sphere under a spot light: volpath, spectral, per-segment RNGs.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../core/tests/data/pbrt_v4/medium_sphere.pbrt");
+    let sub = rayfarm_master::submission::load(&path, Some(8), Some((32, 32)), Split::Pixels, 12, 0)
+        .expect("medium_sphere.pbrt loads");
+    assert_eq!(sub.description.media.len(), 1);
+    let local = local_film(&sub);
+    assert!(local.mean_rgb()[0] > 0.1, "{:?}", local.mean_rgb());
+    let job = submit(&m.addr, sub).await;
+    m.wait_done(job).await;
+    m.assert_exactly_once(job);
+    assert_same_image(&m.master.film(job).unwrap(), &local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}
