@@ -229,7 +229,10 @@ mod tests {
         refused(&|d| d.media[0].sigma_s.rgb.y = f32::NAN, "medium 0 sigma_s");
         refused(&|d| d.media[0].le.z = f32::INFINITY, "medium 0 Le");
         refused(&|d| d.media[0].g = 1.0, "medium 0 g");
-        refused(&|d| d.camera_medium = Some(1), "the camera names medium 1 of 1");
+        refused(
+            &|d| d.camera_medium = Some(1),
+            "the camera names medium 1 of 1",
+        );
         refused(
             &|d| d.shapes[0].medium_interface.as_mut().unwrap().inside = Some(3),
             "shape 0's inside names medium 3 of 1",

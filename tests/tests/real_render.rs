@@ -177,8 +177,9 @@ async fn a_scene_with_media_renders_on_three_workers_as_it_does_locally() {
     // Smoke in an interface sphere under a spot light: volpath, spectral, per-segment RNGs.
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../core/tests/data/pbrt_v4/medium_sphere.pbrt");
-    let sub = rayfarm_master::submission::load(&path, Some(8), Some((32, 32)), Split::Pixels, 12, 0)
-        .expect("medium_sphere.pbrt loads");
+    let sub =
+        rayfarm_master::submission::load(&path, Some(8), Some((32, 32)), Split::Pixels, 12, 0)
+            .expect("medium_sphere.pbrt loads");
     assert_eq!(sub.description.media.len(), 1);
     let local = local_film(&sub);
     assert!(local.mean_rgb()[0] > 0.1, "{:?}", local.mean_rgb());
