@@ -10,7 +10,7 @@
 //! a worker. It must not know about files.
 
 use crate::description::{
-    ConductorSpec, IntegratorKind, LayerDesc, LightDesc, LightSpectrum, MaterialDesc,
+    ConductorSpec, IntegratorKind, LayerDesc, LightDesc, LightSpectrum, MaterialDesc, MediumKind,
     SceneDescription,
 };
 
@@ -27,6 +27,10 @@ pub const MAX_PHOTONS_PER_PASS: u32 = 1 << 24;
 /// transform, a material and a reference, about 130 bytes): instancing multiplies a
 /// file's shapes, so a file of a few hundred kilobytes could otherwise ask for billions.
 pub const MAX_SHAPES: usize = 1 << 22;
+
+/// Most values a `uniformgrid` medium's density may hold (each is 4 bytes of the
+/// description that travels to every worker).
+pub const MAX_GRID_VALUES: u64 = 1 << 24;
 
 /// Most `Include` and `Import` directives one scene may read, counted over all its
 /// files: each is read again wherever it is named, so two includes a level for 32 levels
@@ -173,6 +177,31 @@ fn check_media(d: &SceneDescription) -> Result<(), String> {
                 "medium {i} Le names spectrum {} of {n} scaled by {}",
                 s.spectrum, s.scale
             ));
+        }
+        if let MediumKind::UniformGrid(grid) = &m.kind {
+            let count: u64 = grid.n.iter().map(|&v| v as u64).product();
+            if grid.n.contains(&0) || count > MAX_GRID_VALUES || grid.density.len() as u64 != count
+            {
+                return Err(format!(
+                    "medium {i} density: {} values for a grid of {:?} (at most {MAX_GRID_VALUES})",
+                    grid.density.len(),
+                    grid.n
+                ));
+            }
+            if grid.density.iter().any(|d| !(d.is_finite() && *d >= 0.0)) {
+                return Err(format!(
+                    "medium {i} density: values must be finite and non-negative"
+                ));
+            }
+            if !(grid.p0.is_finite() && grid.p1.is_finite() && grid.p0.cmplt(grid.p1).all()) {
+                return Err(format!(
+                    "medium {i} p0 {} p1 {}: an empty box",
+                    grid.p0, grid.p1
+                ));
+            }
+        }
+        if !m.world_from_medium.is_finite() {
+            return Err(format!("medium {i} transform is not finite"));
         }
         if !(m.g > -1.0 && m.g < 1.0) {
             return Err(format!("medium {i} g {}: must lie in (-1, 1)", m.g));

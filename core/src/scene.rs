@@ -302,6 +302,7 @@ impl Scene {
         }
         let media = crate::volume::SceneMedia::build(
             desc,
+            render_from_world,
             |rgb, s| emission_of(rgb, s, &desc.spectra, &mut emission),
             &mut warnings,
         );

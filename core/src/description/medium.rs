@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use glam::{Mat4, Vec3};
+
 use super::{LightSpectrum, Rgb};
 
 /// A coefficient given as a spectrum parameter: its RGB (RGB transport, and spectral
@@ -25,6 +27,23 @@ pub struct MediumSpectrum {
 pub enum MediumKind {
     /// pbrt-v4's `"homogeneous"`: the same coefficients everywhere.
     Homogeneous,
+    /// pbrt-v4's `"uniformgrid"`: the coefficients times a density sampled on a grid over
+    /// the box `p0`–`p1` of the medium's space (trilinear between cell centres, zero
+    /// outside the box).
+    UniformGrid(DensityGrid),
+}
+
+/// A density grid: `nx × ny × nz` values, x fastest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DensityGrid {
+    /// Samples per axis.
+    pub n: [u32; 3],
+    /// `n[0] · n[1] · n[2]` non-negative values.
+    pub density: Vec<f32>,
+    /// The box's low corner in medium space.
+    pub p0: Vec3,
+    /// The box's high corner.
+    pub p1: Vec3,
 }
 
 /// One `MakeNamedMedium`.
@@ -34,6 +53,8 @@ pub struct MediumDesc {
     pub name: String,
     /// How its density varies.
     pub kind: MediumKind,
+    /// Medium space → world (the CTM at `MakeNamedMedium`), where its grid lies.
+    pub world_from_medium: Mat4,
     /// Absorption coefficient per unit length, `scale` already applied.
     pub sigma_a: MediumSpectrum,
     /// Scattering coefficient per unit length, `scale` already applied.

@@ -3,8 +3,8 @@
 //!
 //! Owns the parameters of each medium type and their defaults (pbrt-v4's: `sigma_a` and
 //! `sigma_s` 1, `scale` 1, `g` 0, `Le` 0, `Lescale` 1) and the resolution of medium names.
-//! Types rayfarm does not render (the grids, `cloud`, `nanovdb`) are warned about and
-//! stand for vacuum. It must not build media ([`crate::volume`] does).
+//! `uniformgrid` reads its density grid; types rayfarm does not render (`rgbgrid`,
+//! `cloud`, `nanovdb`) are warned about and stand for vacuum. It must not build media ([`crate::volume`] does).
 
 use glam::Vec3;
 
@@ -14,10 +14,10 @@ use super::lexer::{FileLoc, Lexer, TokenKind};
 use super::params::ParamList;
 use super::spectra::Colour;
 use super::spectrum::SpectrumUse;
-use crate::description::{LightSpectrum, MediumDesc, MediumKind, MediumSpectrum};
+use crate::description::{DensityGrid, LightSpectrum, MediumDesc, MediumKind, MediumSpectrum};
 
-/// pbrt-v4's heterogeneous media, which rayfarm does not render.
-const UNSUPPORTED: [&str; 4] = ["uniformgrid", "rgbgrid", "cloud", "nanovdb"];
+/// pbrt-v4's heterogeneous media that rayfarm does not render.
+const UNSUPPORTED: [&str; 3] = ["rgbgrid", "cloud", "nanovdb"];
 
 impl Builder {
     /// `MakeNamedMedium "name" "string type" ...`.
@@ -36,13 +36,14 @@ impl Builder {
         }
         let kind = match ty.as_str() {
             "homogeneous" => MediumKind::Homogeneous,
+            "uniformgrid" => MediumKind::UniformGrid(self.density_grid(name, params, loc)?),
             t if UNSUPPORTED.contains(&t) => {
                 params.mark_all_used();
                 self.warn(
                     loc,
                     format!(
-                        "medium \"{name}\" of type \"{t}\" ignored (rayfarm renders only \
-                         \"homogeneous\" media, not {}): it stands for vacuum",
+                        "medium \"{name}\" of type \"{t}\" ignored (rayfarm renders \
+                         \"homogeneous\" and \"uniformgrid\" media, not {}): it stands for vacuum",
                         UNSUPPORTED.join(", ")
                     ),
                 );
@@ -81,9 +82,15 @@ impl Builder {
         let le_scale = params.float("Lescale", 1.0)?;
         let le_rgb = le.rgb * le_scale;
         let le_spectrum = self.light_spectrum(le, le_scale);
+        if matches!(kind, MediumKind::UniformGrid(_)) && le_rgb != Vec3::ZERO {
+            return Err(loc.error(format!(
+                "medium \"{name}\": emission (Le) of a grid medium is not supported"
+            )));
+        }
         self.media.push(MediumDesc {
             name: name.to_string(),
             kind,
+            world_from_medium: self.state.gs.ctm,
             sigma_a,
             sigma_s,
             g,
@@ -94,6 +101,58 @@ impl Builder {
         self.state.named_media.insert(name.to_string(), Some(index));
         params.report_unused(&format!("MakeNamedMedium \"{name}\""), &mut self.warnings);
         Ok(())
+    }
+
+    /// `uniformgrid`'s `nx`, `ny`, `nz` (default 1), `density` (as many values, each
+    /// finite and non-negative) and its box `p0`–`p1` (default the unit cube).
+    fn density_grid(
+        &mut self,
+        name: &str,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<DensityGrid, ParseError> {
+        let mut n = [0u32; 3];
+        for (i, axis) in ["nx", "ny", "nz"].iter().enumerate() {
+            let v = params.int(axis, 1)?;
+            n[i] = u32::try_from(v).ok().filter(|&v| v >= 1).ok_or_else(|| {
+                loc.error(format!(
+                    "medium \"{name}\": {axis} must be positive, found {v}"
+                ))
+            })?;
+        }
+        let count = n.iter().map(|&v| v as u64).product::<u64>();
+        if count > crate::bounds::MAX_GRID_VALUES {
+            return Err(loc.error(format!(
+                "medium \"{name}\": {count} density values, at most {} are accepted",
+                crate::bounds::MAX_GRID_VALUES
+            )));
+        }
+        let values = params
+            .floats("density")?
+            .ok_or_else(|| loc.error(format!("medium \"{name}\": no \"float density\" values")))?;
+        if values.len() as u64 != count {
+            return Err(loc.error(format!(
+                "medium \"{name}\": {} density values for a {}×{}×{} grid",
+                values.len(),
+                n[0],
+                n[1],
+                n[2]
+            )));
+        }
+        let density: Vec<f32> = values.iter().map(|&v| v as f32).collect();
+        if density.iter().any(|d| !(d.is_finite() && *d >= 0.0)) {
+            return Err(loc.error(format!(
+                "medium \"{name}\": density values must be finite and non-negative"
+            )));
+        }
+        let p0 = params.point3("p0", Vec3::ZERO)?;
+        let p1 = params.point3("p1", Vec3::ONE)?;
+        if !(p0.is_finite() && p1.is_finite() && p0.cmplt(p1).all()) {
+            return Err(loc.error(format!(
+                "medium \"{name}\": p0 {p0} must lie below p1 {p1} on every axis"
+            )));
+        }
+        Ok(DensityGrid { n, density, p0, p1 })
     }
 
     /// `sigma_a` or `sigma_s`, default 1, times `scale`.

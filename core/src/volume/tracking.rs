@@ -120,20 +120,22 @@ impl Transmittance {
         r_u: Rgb::ONE,
     };
 
-    /// Ratio tracking through `length` of a medium of coefficients `c`, drawing from
-    /// `rng` only; Russian roulette where the estimate falls below 0.05. Returns false
-    /// once the estimate is zero.
+    /// Ratio tracking through `length` of a medium of coefficients `c` times
+    /// `density(distance)`, drawing from `rng` only; Russian roulette where the estimate
+    /// falls below 0.05. Returns false once the estimate is zero.
     pub fn track(
         &mut self,
         c: &super::Coefficients,
         length: f32,
         hero: usize,
         rng: &mut Rng,
+        density: impl Fn(f32) -> f32,
     ) -> bool {
-        let sigma_n = (c.sigma_maj - c.sigma_a - c.sigma_s).max(Rgb::ZERO);
         let u = rng.uniform();
         let mut zero = false;
-        let t_maj = sample_majorant(c.sigma_maj, length, hero, u, rng, |_, t_maj, rng| {
+        let t_maj = sample_majorant(c.sigma_maj, length, hero, u, rng, |t, t_maj, rng| {
+            let d = density(t);
+            let sigma_n = (c.sigma_maj - (c.sigma_a + c.sigma_s) * d).max(Rgb::ZERO);
             let pdf = lane(t_maj, hero) * lane(c.sigma_maj, hero);
             self.t_ray *= t_maj * sigma_n / pdf;
             self.r_l *= t_maj * c.sigma_maj / pdf;
@@ -198,7 +200,7 @@ mod tests {
                 let mut rng = Rng::new(i, 7);
                 let hero = (rng.uniform() * 3.0) as usize % 3;
                 let mut tr = Transmittance::ONE;
-                tr.track(&c, d, hero, &mut rng);
+                tr.track(&c, d, hero, &mut rng, |_| 1.0);
                 // A shadow ray to a delta light: no unidirectional technique to weigh.
                 let est = (tr.t_ray / average(tr.r_l)).as_dvec3();
                 sum += est;

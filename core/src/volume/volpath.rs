@@ -106,20 +106,24 @@ pub fn li(
             let medium_ref = &media.media[m as usize];
             let c = medium_ref.coefficients(ch);
             let le = medium_ref.le.map(|e| e.at(ch));
-            let sigma_n = (c.sigma_maj - c.sigma_a - c.sigma_s).max(Rgb::ZERO);
             let (mut scattered, mut terminated) = (None, false);
-            let t_maj = sample_majorant(c.sigma_maj, length, hero, u, &mut rng, |t, t_maj, rng| {
+            // A grid is empty outside its box: the walk covers the part of the ray inside.
+            let span = medium_ref.clip(ray.o, dir, length);
+            let walk = |t, t_maj: Rgb, rng: &mut Rng| {
+                let p = ray.o + dir * (span.map_or(0.0, |s| s.0) + t);
+                let density = medium_ref.density(p);
+                let (sigma_a, sigma_s) = (c.sigma_a * density, c.sigma_s * density);
                 let h = lane(c.sigma_maj, hero) * lane(t_maj, hero);
                 if let Some(le) = le
                     && s.depth < scene.max_depth
                 {
                     let r_e = s.r_u * c.sigma_maj * t_maj / h;
                     if r_e != Rgb::ZERO {
-                        s.l += s.beta * t_maj / h * c.sigma_a * le / average(r_e);
+                        s.l += s.beta * t_maj / h * sigma_a * le / average(r_e);
                     }
                 }
-                let p_absorb = lane(c.sigma_a, hero) / lane(c.sigma_maj, hero);
-                let p_scatter = lane(c.sigma_s, hero) / lane(c.sigma_maj, hero);
+                let p_absorb = lane(sigma_a, hero) / lane(c.sigma_maj, hero);
+                let p_scatter = lane(sigma_s, hero) / lane(c.sigma_maj, hero);
                 let um = rng.uniform();
                 if um < p_absorb {
                     terminated = true;
@@ -131,13 +135,14 @@ pub fn li(
                         return false;
                     }
                     s.depth += 1;
-                    let pdf = lane(t_maj, hero) * lane(c.sigma_s, hero);
-                    s.beta *= t_maj * c.sigma_s / pdf;
-                    s.r_u *= t_maj * c.sigma_s / pdf;
-                    scattered = Some(ray.o + dir * t);
+                    let pdf = lane(t_maj, hero) * lane(sigma_s, hero);
+                    s.beta *= t_maj * sigma_s / pdf;
+                    s.r_u *= t_maj * sigma_s / pdf;
+                    scattered = Some(p);
                     return false;
                 }
-                // A null collision (none in a homogeneous medium but for rounding).
+                // A null collision (in a homogeneous medium, only by rounding).
+                let sigma_n = (c.sigma_maj - sigma_a - sigma_s).max(Rgb::ZERO);
                 let pdf = lane(t_maj, hero) * lane(sigma_n, hero);
                 if pdf == 0.0 {
                     s.beta = Rgb::ZERO;
@@ -147,7 +152,11 @@ pub fn li(
                     s.r_l *= t_maj * c.sigma_maj / pdf;
                 }
                 s.beta != Rgb::ZERO && s.r_u != Rgb::ZERO
-            });
+            };
+            let t_maj = match span {
+                Some((t0, t1)) => sample_majorant(c.sigma_maj, t1 - t0, hero, u, &mut rng, walk),
+                None => Rgb::ONE,
+            };
             if terminated || s.beta == Rgb::ZERO || s.r_u == Rgb::ZERO {
                 return s.l;
             }
@@ -403,8 +412,14 @@ fn shadow(
             let length = hit.as_ref().map_or(t_max, |h| h.t) * len;
             let rng =
                 rng.get_or_insert_with(|| Rng::from_floats(&ray.o.to_array(), &ray.d.to_array()));
-            let c = media.media[m as usize].coefficients(ch);
-            if !tr.track(&c, length, hero, rng) {
+            let medium = &media.media[m as usize];
+            let c = medium.coefficients(ch);
+            let dir = ray.d / len;
+            if let Some((t0, t1)) = medium.clip(ray.o, dir, length)
+                && !tr.track(&c, t1 - t0, hero, rng, |t| {
+                    medium.density(ray.o + dir * (t0 + t))
+                })
+            {
                 return None;
             }
         }

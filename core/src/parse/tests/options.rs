@@ -109,7 +109,7 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
          MediumInterface \"fog\"\nCamera \"perspective\"\nWorldBegin\n\
          Shape \"sphere\"\n\
          AttributeBegin MediumInterface \"ink\" \"fog\" Material \"interface\" Shape \"sphere\" AttributeEnd\n\
-         MakeNamedMedium \"grid\" \"string type\" \"uniformgrid\" \"float density\" [1]\n\
+         MakeNamedMedium \"grid\" \"string type\" \"nanovdb\" \"string filename\" \"x.nvdb\"\n\
          MediumInterface \"grid\" \"\" Shape \"sphere\"",
     );
     let d = &p.description;
@@ -142,10 +142,35 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
             None,
         ]
     );
+    assert!(has_warning(&p, "\"nanovdb\" ignored"), "{:?}", p.warnings);
+    let p = parse(
+        "WorldBegin Translate 1 2 3 MakeNamedMedium \"g\" \"string type\" \"uniformgrid\" \
+         \"integer nx\" 2 \"integer ny\" 1 \"integer nz\" 1 \"float density\" [0.5 2] \
+         \"point3 p1\" [2 1 1]",
+    );
+    let m = &p.description.media[0];
+    assert_eq!(
+        m.world_from_medium.w_axis.truncate(),
+        Vec3::new(1.0, 2.0, 3.0)
+    );
+    let crate::description::MediumKind::UniformGrid(g) = &m.kind else {
+        panic!("{:?}", m.kind);
+    };
+    assert_eq!(
+        (g.n, &g.density[..], g.p0, g.p1),
+        (
+            [2, 1, 1],
+            &[0.5, 2.0][..],
+            Vec3::ZERO,
+            Vec3::new(2.0, 1.0, 1.0)
+        )
+    );
+    let e = parse_err(
+        "MakeNamedMedium \"g\" \"string type\" \"uniformgrid\" \"integer nx\" 2 \"float density\" [1]",
+    );
     assert!(
-        has_warning(&p, "\"uniformgrid\" ignored"),
-        "{:?}",
-        p.warnings
+        e.message.contains("1 density values for a 2×1×1 grid"),
+        "{e}"
     );
     let e = parse_err("WorldBegin MediumInterface \"nowhere\" \"\"");
     assert!(e.message.contains("\"nowhere\" is not defined"), "{e}");
