@@ -11,7 +11,7 @@
 
 use crate::description::{
     ConductorSpec, EnvironmentDesc, IntegratorKind, LayerDesc, LightDesc, LightSpectrum,
-    MaterialDesc, SceneDescription,
+    MaterialDesc, MediumKind, SceneDescription,
 };
 
 /// Largest `maxdepth`: bounces per path, hence the loop of every sample (pbrt-v4 has no
@@ -27,6 +27,10 @@ pub const MAX_PHOTONS_PER_PASS: u32 = 1 << 24;
 /// transform, a material and a reference, about 130 bytes): instancing multiplies a
 /// file's shapes, so a file of a few hundred kilobytes could otherwise ask for billions.
 pub const MAX_SHAPES: usize = 1 << 22;
+
+/// Most values a `uniformgrid` medium's density may hold (each is 4 bytes of the
+/// description that travels to every worker).
+pub const MAX_GRID_VALUES: u64 = 1 << 24;
 
 /// Most `Include` and `Import` directives one scene may read, counted over all its
 /// files: each is read again wherever it is named, so two includes a level for 32 levels
@@ -68,7 +72,7 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
         ));
     }
     let photons = match d.integrator.kind {
-        IntegratorKind::Path => None,
+        IntegratorKind::Path | IntegratorKind::VolPath => None,
         IntegratorKind::Sppm(p) | IntegratorKind::PhotonMap(p) => p.photons_per_pass,
         IntegratorKind::CausticPath(c) => c.photons_per_pass,
     };
@@ -80,6 +84,7 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
         }
     }
     check_spectra(d)?;
+    check_media(d)?;
     if let Some(n) = photons
         && !(1..=MAX_PHOTONS_PER_PASS).contains(&n)
     {
@@ -172,6 +177,89 @@ fn check_environment(e: &EnvironmentDesc) -> Result<(), String> {
     Ok(())
 }
 
+/// Refuses media whose coefficients are not finite and non-negative, whose `g` is outside
+/// (−1, 1), or whose spectra are missing, and interfaces or a camera naming media the
+/// description does not hold.
+fn check_media(d: &SceneDescription) -> Result<(), String> {
+    let n = d.spectra.len();
+    for (i, m) in d.media.iter().enumerate() {
+        for (field, c) in [("sigma_a", &m.sigma_a), ("sigma_s", &m.sigma_s)] {
+            if !(c.rgb.is_finite() && c.rgb.min_element() >= 0.0) {
+                return Err(format!(
+                    "medium {i} {field} {}: must be finite and non-negative",
+                    c.rgb
+                ));
+            }
+            if let Some(s) = c.spectrum {
+                if !(s.scale.is_finite() && s.scale >= 0.0) {
+                    return Err(format!("medium {i} {field}: spectrum scale {}", s.scale));
+                }
+                if s.spectrum as usize >= n {
+                    return Err(format!(
+                        "medium {i} {field} names spectrum {} of {n}",
+                        s.spectrum
+                    ));
+                }
+            }
+        }
+        if !(m.le.is_finite() && m.le.min_element() >= 0.0) {
+            return Err(format!(
+                "medium {i} Le {}: must be finite and non-negative",
+                m.le
+            ));
+        }
+        if let Some(s) = m.le_spectrum
+            && (!s.scale.is_finite() || s.spectrum as usize >= n)
+        {
+            return Err(format!(
+                "medium {i} Le names spectrum {} of {n} scaled by {}",
+                s.spectrum, s.scale
+            ));
+        }
+        if let MediumKind::UniformGrid(grid) = &m.kind {
+            let count: u64 = grid.n.iter().map(|&v| v as u64).product();
+            if grid.n.contains(&0) || count > MAX_GRID_VALUES || grid.density.len() as u64 != count
+            {
+                return Err(format!(
+                    "medium {i} density: {} values for a grid of {:?} (at most {MAX_GRID_VALUES})",
+                    grid.density.len(),
+                    grid.n
+                ));
+            }
+            if grid.density.iter().any(|d| !(d.is_finite() && *d >= 0.0)) {
+                return Err(format!(
+                    "medium {i} density: values must be finite and non-negative"
+                ));
+            }
+            if !(grid.p0.is_finite() && grid.p1.is_finite() && grid.p0.cmplt(grid.p1).all()) {
+                return Err(format!(
+                    "medium {i} p0 {} p1 {}: an empty box",
+                    grid.p0, grid.p1
+                ));
+            }
+        }
+        if !m.world_from_medium.is_finite() {
+            return Err(format!("medium {i} transform is not finite"));
+        }
+        if !(m.g > -1.0 && m.g < 1.0) {
+            return Err(format!("medium {i} g {}: must lie in (-1, 1)", m.g));
+        }
+    }
+    let media = d.media.len();
+    let refer = |what: String, m: Option<u32>| match m {
+        Some(m) if m as usize >= media => Err(format!("{what} names medium {m} of {media}")),
+        _ => Ok(()),
+    };
+    refer("the camera".into(), d.camera_medium)?;
+    for (i, s) in d.shapes.iter().enumerate() {
+        if let Some(mi) = s.medium_interface {
+            refer(format!("shape {i}'s inside"), mi.inside)?;
+            refer(format!("shape {i}'s outside"), mi.outside)?;
+        }
+    }
+    Ok(())
+}
+
 /// Refuses a layered material's slab whose walks would be past [`MAX_LAYER_EVENTS`].
 pub fn check_layer(l: &LayerDesc) -> Result<(), String> {
     let events = u64::from(l.max_depth.max(1)) * u64::from(l.n_samples);
@@ -188,6 +276,44 @@ pub fn check_layer(l: &LayerDesc) -> Result<(), String> {
 mod tests {
     use super::*;
     use crate::description::{FilterKind, PhotonDesc};
+
+    #[test]
+    fn media_with_bad_coefficients_or_missing_indices_are_refused_naming_the_field() {
+        let src = "MakeNamedMedium \"fog\" \"string type\" \"homogeneous\"\n\
+                   MediumInterface \"fog\" Camera \"perspective\" WorldBegin\n\
+                   MediumInterface \"fog\" \"\" Material \"interface\" Shape \"sphere\"";
+        let d = crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt"))
+            .unwrap()
+            .description;
+        assert_eq!(check(&d), Ok(()));
+        let refused = |f: &dyn Fn(&mut SceneDescription), needle: &str| {
+            let mut bad = d.clone();
+            f(&mut bad);
+            let e = check(&bad).unwrap_err();
+            assert!(e.contains(needle), "{e} lacks {needle}");
+        };
+        refused(&|d| d.media[0].sigma_a.rgb.x = -1.0, "medium 0 sigma_a");
+        refused(&|d| d.media[0].sigma_s.rgb.y = f32::NAN, "medium 0 sigma_s");
+        refused(&|d| d.media[0].le.z = f32::INFINITY, "medium 0 Le");
+        refused(&|d| d.media[0].g = 1.0, "medium 0 g");
+        refused(
+            &|d| d.camera_medium = Some(1),
+            "the camera names medium 1 of 1",
+        );
+        refused(
+            &|d| d.shapes[0].medium_interface.as_mut().unwrap().inside = Some(3),
+            "shape 0's inside names medium 3 of 1",
+        );
+        refused(
+            &|d| {
+                d.media[0].sigma_s.spectrum = Some(LightSpectrum {
+                    spectrum: 9,
+                    scale: 1.0,
+                })
+            },
+            "medium 0 sigma_s names spectrum 9",
+        );
+    }
 
     #[test]
     fn spectra_that_are_malformed_or_missing_are_refused() {

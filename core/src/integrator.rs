@@ -116,7 +116,14 @@ fn path(
                 l += beta
                     * le
                     * emission_weight(scene, &prev, i, |lt| {
-                        lt.pdf_li(ray.o, ray.d, Vec3A::ZERO, 0.0)
+                        // From the vertex that sampled the direction (as its light
+                        // sample's pdf was), not an interface passed since.
+                        lt.pdf_li(
+                            prev.as_ref().map_or(ray.o, |v| v.p),
+                            ray.d,
+                            Vec3A::ZERO,
+                            0.0,
+                        )
                     });
             }
             break;

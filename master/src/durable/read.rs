@@ -77,7 +77,9 @@ pub(crate) struct Recovered {
 /// (`ShapeDesc::alpha`), bump- or normal-mapped materials (`MaterialDesc::Bumped`), image
 /// textures' `trilinear` and `ewa` filters, lights' and materials' spectra, and the
 /// integrator's colour mode (`ColourMode`). 7: environment-map lights
-/// (`LightDesc::Environment`) and cropped films (`FilmDesc::crop`).
+/// (`LightDesc::Environment`), cropped films (`FilmDesc::crop`), participating media
+/// (`SceneDescription::media`, `camera_medium`, `ShapeDesc::medium_interface`) and the
+/// `volpath` integrator.
 pub(crate) const DATA_FORMAT: u32 = 7;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
