@@ -9,6 +9,7 @@ mod dielectric;
 mod diffuse_transmission;
 mod fresnel;
 mod layered;
+pub mod measured;
 mod microfacet;
 
 use glam::{Vec2, Vec3A};
@@ -134,6 +135,14 @@ pub enum Bsdf {
         /// Transmittance.
         t: Rgb,
     },
+    /// pbrt-v4's `measured`: a tabulated BRDF ([`measured`]), shared, evaluated in
+    /// `lanes`.
+    Measured {
+        /// The tables.
+        brdf: std::sync::Arc<measured::MeasuredBrdf>,
+        /// RGB or the path's wavelengths.
+        lanes: measured::Lanes,
+    },
 }
 
 /// The most bytes a [`Bsdf`] may take: the rough conductor's 52 (its largest variant
@@ -175,6 +184,7 @@ impl Bsdf {
                 distrib.is_isotropic()
             }
             Bsdf::Layered(l) => l.is_isotropic(),
+            Bsdf::Measured { brdf, .. } => brdf.is_isotropic(),
             _ => true,
         }
     }
@@ -198,6 +208,7 @@ impl Bsdf {
                 Transport::Radiance,
             )),
             Bsdf::Layered(ref l) => l.f(wo, wi),
+            Bsdf::Measured { ref brdf, lanes } => brdf.f(wo, wi, lanes),
             _ => Rgb::ZERO,
         }
     }
@@ -224,6 +235,7 @@ impl Bsdf {
                 dielectric::rough_pdf(wo, wi, eta, &distrib, Lobes::All)
             }
             Bsdf::Layered(ref l) => l.pdf(wo, wi),
+            Bsdf::Measured { ref brdf, .. } => brdf.pdf(wo, wi),
             _ => 0.0,
         }
     }
@@ -287,6 +299,7 @@ impl Bsdf {
                 })
             }
             Bsdf::DiffuseTransmission { r, t } => diffuse_transmission::sample(r, t, wo, uc, u),
+            Bsdf::Measured { ref brdf, lanes } => brdf.sample(wo, u, lanes),
         }
     }
 }
