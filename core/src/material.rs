@@ -83,6 +83,14 @@ pub enum Material {
         /// Factor on both.
         scale: f32,
     },
+    /// pbrt-v4's `measured`: the tables of `asset`, found by [`Material::resolve_measured`]
+    /// (black until then).
+    Measured {
+        /// The table's asset.
+        asset: crate::description::AssetId,
+        /// The built tables.
+        brdf: Option<std::sync::Arc<crate::bsdf::measured::MeasuredBrdf>>,
+    },
     /// A material under a bump or normal map ([`crate::surface::bump`]): its BSDF is the
     /// inner one's, in the frame of the perturbed shading normal.
     Bumped(Box<crate::surface::bump::Bumped>),
@@ -157,6 +165,10 @@ impl Material {
             MaterialDesc::CoatedDiffuse { .. } | MaterialDesc::CoatedConductor { .. } => {
                 Material::Layered(Box::new(LayeredMaterial::new(desc)))
             }
+            MaterialDesc::Measured { asset } => Material::Measured {
+                asset: *asset,
+                brdf: None,
+            },
             // Resolved by `build_all`; alone it has nothing to mix.
             MaterialDesc::Mix { .. } | MaterialDesc::Bumped { .. } => {
                 warnings.push("a mix material built without its components is black".into());
@@ -173,6 +185,7 @@ impl Material {
         match self {
             Material::Diffuse { .. }
             | Material::DiffuseTransmission { .. }
+            | Material::Measured { .. }
             | Material::TexturedConductor { .. } => false,
             Material::Mix(m) => m.materials.iter().any(Material::can_scatter_specularly),
             Material::Bumped(b) => b.material.can_scatter_specularly(),
@@ -232,6 +245,13 @@ impl Material {
             }
             Material::Layered(l) => Bsdf::Layered(l.boxed_bsdf(ctx, textures, ch)),
             Material::Interface => return None,
+            Material::Measured { brdf, .. } => match brdf {
+                Some(brdf) => Bsdf::Measured {
+                    brdf: brdf.clone(),
+                    lanes: ch.lanes(),
+                },
+                None => Bsdf::Diffuse { r: Rgb::ZERO },
+            },
             Material::Mix(m) => return m.choose(ctx, textures).bsdf(ctx, textures, ch),
             Material::Bumped(b) => return b.material.bsdf(ctx, textures, ch),
             Material::DiffuseTransmission {
@@ -247,6 +267,26 @@ impl Material {
                 }
             }
         })
+    }
+
+    /// Gives `measured` materials (within a mix or under a bump map too) their tables
+    /// from `tables`, by asset.
+    pub fn resolve_measured(
+        &mut self,
+        tables: &std::collections::HashMap<
+            crate::description::AssetId,
+            std::sync::Arc<crate::bsdf::measured::MeasuredBrdf>,
+        >,
+    ) {
+        match self {
+            Material::Measured { asset, brdf } => *brdf = tables.get(asset).cloned(),
+            Material::Mix(m) => m
+                .materials
+                .iter_mut()
+                .for_each(|x| x.resolve_measured(tables)),
+            Material::Bumped(b) => b.material.resolve_measured(tables),
+            _ => {}
+        }
     }
 
     /// For spectral transport: conductors' RGB eta and k as spectra added to `spectra`

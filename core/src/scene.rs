@@ -2,8 +2,8 @@
 //!
 //! Owns the step that pbrt-v4 calls creating the scene: decoding mesh and image assets,
 //! transforming them to world space, building the BVH, resolving materials and lights
-//! and the camera (textures in `scene/textures.rs`, lights and their emission spectra in
-//! `scene/lights.rs`). Workers run it once per job. It must not parse files (that is
+//! and the camera (textures in `scene/textures.rs`, measured BRDFs' tables in
+//! `scene/measured.rs`, lights and their emission spectra in `scene/lights.rs`). Workers run it once per job. It must not parse files (that is
 //! [`crate::parse`]) nor render (that is [`crate::render`]).
 //!
 //! Everything is built in pbrt-v4's default rendering space, "cameraworld": world space
@@ -27,6 +27,7 @@ use crate::light::{Light, LightChooser};
 use crate::material::Material;
 
 mod lights;
+mod measured;
 mod textures;
 use crate::texture::Texture;
 use lights::{add_area_lights, emission_of, spectral_transport};
@@ -65,6 +66,19 @@ pub enum BuildError {
         id: AssetId,
         /// Index of the shape using it.
         shape: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A `measured` material's table is not in the store.
+    #[error("asset {0:?} is referenced by material {1} but was not provided")]
+    MissingMeasured(AssetId, usize),
+    /// An asset's bytes do not decode as a measured BRDF.
+    #[error("asset {id:?} (material {material}) is not a valid measured BRDF: {reason}")]
+    BadMeasured {
+        /// The asset.
+        id: AssetId,
+        /// Index of the material using it.
+        material: usize,
         /// What is wrong.
         reason: String,
     },
@@ -148,6 +162,12 @@ impl Scene {
         let mut warnings = Vec::new();
         let mut materials = Material::build_all(&desc.materials, &mut warnings)
             .map_err(BuildError::BadMixMaterial)?;
+        let measured = measured::build_measured(&desc.materials, assets)?;
+        if !measured.is_empty() {
+            materials
+                .iter_mut()
+                .for_each(|m| m.resolve_measured(&measured));
+        }
         let spectral = spectral_transport(desc, &mut warnings);
         let mut spectra = desc.spectra.clone();
         if spectral {

@@ -697,11 +697,11 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // A new dir gets the format file; reading it again is fine.
         check_format(&dir).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "6\n");
+        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "7\n");
         check_format(&dir).unwrap();
         // Another format (the last one's, or a later one's): refused, naming the dir and
         // both formats, and left as it is.
-        for other in ["5\n", "7\n"] {
+        for other in ["6\n", "8\n"] {
             std::fs::write(dir.join("format"), other).unwrap();
             let e = check_format(&dir).unwrap_err();
             assert!(
@@ -709,7 +709,7 @@ mod tests {
                     && e.contains(&format!("format {}", other.trim())),
                 "{e}"
             );
-            assert!(e.contains("reads format 6"), "{e}");
+            assert!(e.contains("reads format 7"), "{e}");
             assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), other);
         }
         // Format 1: a journal and no format file; the journal is not touched.

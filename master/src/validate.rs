@@ -204,9 +204,13 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
                 let header = file.header().map_err(not_image)?;
                 images.push((id, file, header.built_bytes()));
             }
+            Some(AssetKind::Measured) => {
+                rayfarm_core::bsdf::measured::MeasuredTable::decode(bytes)
+                    .map_err(|e| bad(format!("asset {}: not a measured BRDF: {e}", id.to_hex())))?;
+            }
             None => {
                 return Err(bad(format!(
-                    "asset {}: listed but no shape or texture uses it",
+                    "asset {}: listed but no shape, texture or material uses it",
                     id.to_hex()
                 )));
             }
@@ -375,6 +379,14 @@ fn check_indices(
         }
     }
     for (i, m) in d.materials.iter().enumerate() {
+        if let MaterialDesc::Measured { asset } = m {
+            if !listed.contains(asset) {
+                return Err(bad(format!(
+                    "materials[{i}]: measured asset {} is not in the description's asset list",
+                    asset.to_hex()
+                )));
+            }
+        }
         let ok = match m {
             MaterialDesc::Diffuse { reflectance } => tex_ok(reflectance),
             MaterialDesc::DiffuseTransmission {
@@ -573,7 +585,10 @@ pub(crate) mod tests {
             reflectance: RgbTexture::Constant(Vec3::ONE),
         };
         let e = validate(&unused, &Limits::default()).unwrap_err().0;
-        assert!(e.contains("listed but no shape or texture uses it"), "{e}");
+        assert!(
+            e.contains("listed but no shape, texture or material uses it"),
+            "{e}"
+        );
     }
 
     #[test]

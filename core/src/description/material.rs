@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{FloatTexture, Rgb, RgbTexture};
+use super::{AssetId, FloatTexture, Rgb, RgbTexture};
 
 /// Microfacet roughness as written in the scene, before `remaproughness`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -152,6 +152,12 @@ pub enum MaterialDesc {
         /// Index into [`SceneDescription::textures`] of the normal map: a linear RGB
         /// image texture in tangent space (x along ∂p/∂u, z along the normal).
         normal_map: Option<u32>,
+    },
+    /// pbrt-v4's `measured`: a BRDF tabulated from an RGL `.bsdf` file, read at parse
+    /// into a [`crate::bsdf::measured::MeasuredTable`] asset.
+    Measured {
+        /// The table's asset.
+        asset: AssetId,
     },
 }
 

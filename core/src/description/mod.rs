@@ -160,11 +160,14 @@ pub enum AssetKind {
     Mesh,
     /// A texture's [`crate::texture::ImageFile`].
     Image,
+    /// A `measured` material's [`crate::bsdf::measured::MeasuredTable`].
+    Measured,
 }
 
 impl SceneDescription {
-    /// The assets its shapes and textures reference, each once: meshes in the order
-    /// shapes first use them, then images in the order of the textures.
+    /// The assets its shapes, textures and materials reference, each once: meshes in the
+    /// order shapes first use them, then images in the order of the textures, then
+    /// measured BRDFs in the order of the materials.
     pub fn referenced_assets(&self) -> Vec<(AssetId, AssetKind)> {
         let mut seen = std::collections::HashSet::new();
         let meshes = self.shapes.iter().filter_map(|s| match s.kind {
@@ -175,8 +178,13 @@ impl SceneDescription {
             TextureDesc::Image(i) => Some((i.asset, AssetKind::Image)),
             _ => None,
         });
+        let measured = self.materials.iter().filter_map(|m| match m {
+            MaterialDesc::Measured { asset } => Some((*asset, AssetKind::Measured)),
+            _ => None,
+        });
         meshes
             .chain(images)
+            .chain(measured)
             .filter(|(id, _)| seen.insert(*id))
             .collect()
     }

@@ -75,6 +75,8 @@ pub(crate) struct Builder {
     pub(crate) mesh_files: HashMap<PathBuf, AssetId>,
     /// Image files already read, with the kind of file each was.
     pub(crate) image_files: HashMap<PathBuf, (AssetId, crate::texture::ImageFormat)>,
+    /// `measured` materials' files read so far, by resolved path.
+    pub(crate) measured_files: HashMap<PathBuf, AssetId>,
     /// After `WorldBegin`.
     pub(crate) in_world: bool,
     /// Set by `Camera`.
@@ -133,6 +135,7 @@ impl Builder {
             assets: AssetStore::default(),
             mesh_files: HashMap::new(),
             image_files: HashMap::new(),
+            measured_files: HashMap::new(),
             in_world: false,
             camera: None,
             film: None,
@@ -662,7 +665,7 @@ impl Builder {
             assets: Vec::new(),
             spectra: self.spectra,
         };
-        // Only what a shape or texture references travels with the scene.
+        // Only what a shape, texture or material references travels with the scene.
         let asset_ids: Vec<AssetId> = description
             .referenced_assets()
             .into_iter()

@@ -3,7 +3,8 @@
 //! Owns pbrt-v4's material defaults (diffuse reflectance 0.5, dielectric eta 1.5,
 //! conductor = copper, roughness 0 with `remaproughness` true; float parameters may
 //! be float textures), the mapping of materials rayfarm lacks to the nearest one it
-//! has (with a warning). Spectrum-valued parameters are read by [`super::spectra`], the
+//! has (with a warning: `hair`) or their refusal (`subsurface`), and reading `measured`'s
+//! tensor file into an asset. Spectrum-valued parameters are read by [`super::spectra`], the
 //! `Texture` directive by [`super::textures`]. It must not know about shapes or lights.
 
 use glam::Vec3;
@@ -14,8 +15,9 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::spectra::Colour;
 use super::spectrum::{self, Named, SpectrumUse};
+use crate::bsdf::measured::MeasuredTable;
 use crate::description::{
-    ConductorSpec, FloatTexture, LayerDesc, MaterialDesc, RgbTexture, Roughness,
+    AssetId, ConductorSpec, FloatTexture, LayerDesc, MaterialDesc, RgbTexture, Roughness,
 };
 use crate::spectrum::{Spectrum, named_spectrum};
 
@@ -78,12 +80,17 @@ impl Builder {
                     layer: self.layer(params)?,
                 }
             }
-            "subsurface" | "hair" | "measured" => {
-                let reflectance = if ty == "measured" {
-                    RgbTexture::Constant(Vec3::splat(0.5))
-                } else {
-                    self.spectrum_texture(params, "reflectance", Vec3::splat(0.5))?
-                };
+            "measured" => MaterialDesc::Measured {
+                asset: self.measured(params, loc)?,
+            },
+            "subsurface" => {
+                return Err(loc.error(
+                    "material \"subsurface\" is not supported: rayfarm has no subsurface \
+                     scattering (pbrt-v4's BSSRDF); use \"coateddiffuse\" or \"diffuse\" instead",
+                ));
+            }
+            "hair" => {
+                let reflectance = self.spectrum_texture(params, "reflectance", Vec3::splat(0.5))?;
                 self.substituted(loc, params, ty, "diffuse with its reflectance");
                 MaterialDesc::Diffuse { reflectance }
             }
@@ -97,6 +104,27 @@ impl Builder {
             return Ok(index);
         }
         self.with_surface_detail(index, params)
+    }
+
+    /// `measured`'s `filename`: the RGL tensor file, read and checked the first time a
+    /// material names it, as a [`MeasuredTable`] asset.
+    fn measured(&mut self, params: &ParamList, loc: &FileLoc) -> Result<AssetId, ParseError> {
+        let name = params
+            .string("filename")?
+            .ok_or_else(|| loc.error("material \"measured\" needs \"string filename\""))?
+            .to_owned();
+        let path = self
+            .resolve(&name)
+            .map_err(|m| loc.error(format!("measured filename {m}")))?;
+        if let Some(id) = self.measured_files.get(&path) {
+            return Ok(*id);
+        }
+        let error = |e: String| loc.error(format!("measured BRDF \"{name}\": {e}"));
+        let bytes = std::fs::read(&path).map_err(|e| error(format!("cannot read: {e}")))?;
+        let table = MeasuredTable::read(&bytes).map_err(|e| error(e.to_string()))?;
+        let id = self.assets.insert(table.encode());
+        self.measured_files.insert(path, id);
+        Ok(id)
     }
 
     fn substituted(&mut self, loc: &FileLoc, params: &ParamList, ty: &str, by: &str) {

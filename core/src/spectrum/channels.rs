@@ -202,6 +202,17 @@ impl Channels<'_> {
     }
 }
 
+impl Channels<'_> {
+    /// What a measured BRDF evaluates in: RGB, or the path's wavelengths.
+    #[inline]
+    pub fn lanes(&self) -> crate::bsdf::measured::Lanes {
+        match self {
+            Channels::Rgb => crate::bsdf::measured::Lanes::Rgb,
+            Channels::Spectral(p) => crate::bsdf::measured::Lanes::Spectral(*p.lambda.lambda()),
+        }
+    }
+}
+
 impl SpectralPath<'_> {
     #[inline(never)]
     fn albedo(&self, rgb: Vec3) -> Vec3 {

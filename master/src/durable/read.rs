@@ -76,8 +76,9 @@ pub(crate) struct Recovered {
 /// procedural textures and mappings, and the film's sensor. 6: shapes' alpha cutouts
 /// (`ShapeDesc::alpha`), bump- or normal-mapped materials (`MaterialDesc::Bumped`), image
 /// textures' `trilinear` and `ewa` filters, lights' and materials' spectra, and the
-/// integrator's colour mode (`ColourMode`).
-pub(crate) const DATA_FORMAT: u32 = 6;
+/// integrator's colour mode (`ColourMode`). 7: `measured` materials
+/// (`MaterialDesc::Measured`) and their table assets.
+pub(crate) const DATA_FORMAT: u32 = 7;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
 /// no journal yet. A data dir of another format (or of format 1, which had no such file)

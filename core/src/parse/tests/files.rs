@@ -244,3 +244,40 @@ fn iso_and_the_shutter_interval_scale_the_image_as_pbrt_v4_does() {
         "{e}"
     );
 }
+
+#[test]
+fn a_measured_material_reads_its_file_once_into_an_asset_and_refuses_a_bad_one() {
+    use crate::bsdf::measured::{MeasuredTable, synth};
+    let dir = tempfile::tempdir().unwrap();
+    let table = synth::lambertian(&[(400.0, 0.5), (700.0, 0.5)], 3, 8, 6);
+    std::fs::write(dir.path().join("grey.bsdf"), table.to_tensor_file()).unwrap();
+    let p = load_in(
+        dir.path(),
+        "WorldBegin\nMaterial \"measured\" \"string filename\" \"grey.bsdf\"\nShape \"sphere\"\n\
+         Material \"measured\" \"string filename\" \"grey.bsdf\"\nShape \"sphere\"",
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let MaterialDesc::Measured { asset } = p.description.materials[0] else {
+        panic!("{:?}", p.description.materials[0]);
+    };
+    assert_eq!(p.description.materials[1], p.description.materials[0]);
+    assert_eq!(p.description.assets, vec![asset]);
+    assert_eq!(
+        MeasuredTable::decode(p.assets.get(&asset).unwrap()).unwrap(),
+        table
+    );
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+    let mut cut = table.to_tensor_file();
+    cut.truncate(cut.len() / 2);
+    std::fs::write(dir.path().join("cut.bsdf"), cut).unwrap();
+    let e = load_in(
+        dir.path(),
+        "WorldBegin\nMaterial \"measured\" \"string filename\" \"cut.bsdf\"",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("scene.pbrt:2:") && e.contains("\"cut.bsdf\": truncated"),
+        "{e}"
+    );
+}

@@ -175,7 +175,7 @@ fn named_spectra_for_dielectrics_and_conductors() {
 fn substituted_materials_warn_and_keep_their_reflectance() {
     let p = parse(
         "WorldBegin\n\
-         Material \"subsurface\" \"rgb reflectance\" [0.2 0.3 0.4] \"float roughness\" 0.1\n\
+         Material \"hair\" \"rgb reflectance\" [0.2 0.3 0.4] \"float beta_m\" 0.1\n\
          Shape \"sphere\"",
     );
     assert_eq!(
@@ -185,11 +185,19 @@ fn substituted_materials_warn_and_keep_their_reflectance() {
         }
     );
     assert!(
-        has_warning(&p, "\"subsurface\" substituted by diffuse"),
+        has_warning(&p, "\"hair\" substituted by diffuse"),
         "{:?}",
         p.warnings
     );
     assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+}
+
+#[test]
+fn subsurface_is_refused_naming_where() {
+    let e = parse_err("WorldBegin\n  Material \"subsurface\" \"float eta\" 1.33\nShape \"sphere\"")
+        .to_string();
+    assert!(e.contains("inline.pbrt:2:3"), "{e}");
+    assert!(e.contains("\"subsurface\" is not supported"), "{e}");
 }
 
 #[test]
