@@ -379,13 +379,13 @@ fn check_indices(
         }
     }
     for (i, m) in d.materials.iter().enumerate() {
-        if let MaterialDesc::Measured { asset } = m {
-            if !listed.contains(asset) {
-                return Err(bad(format!(
-                    "materials[{i}]: measured asset {} is not in the description's asset list",
-                    asset.to_hex()
-                )));
-            }
+        if let MaterialDesc::Measured { asset } = m
+            && !listed.contains(asset)
+        {
+            return Err(bad(format!(
+                "materials[{i}]: measured asset {} is not in the description's asset list",
+                asset.to_hex()
+            )));
         }
         let ok = match m {
             MaterialDesc::Diffuse { reflectance } => tex_ok(reflectance),

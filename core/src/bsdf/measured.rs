@@ -137,8 +137,10 @@ impl MeasuredBrdf {
         for slice in t.spectra.values.chunks_exact(nl * cell) {
             for c in 0..3 {
                 rgb.extend((0..cell).map(|i| {
-                    (0..nl)
-                        .map(|k| weights[k][c] * slice[k * cell + i])
+                    weights
+                        .iter()
+                        .enumerate()
+                        .map(|(k, w)| w[c] * slice[k * cell + i])
                         .sum::<f32>()
                 }));
             }

@@ -8,7 +8,8 @@
 //! [`MeasuredTable::read`] checks everything before it allocates (every size against the
 //! file's length) and refuses, naming the field, what pbrt-v4 would refuse or read out
 //! of bounds: a missing field, a wrong type or shape, a parameter axis that is not
-//! increasing, a table that is not finite or a sampling table with no mass.
+//! increasing, a table that is not finite, a negative D, a σ that is not positive or a
+//! sampling table with no mass.
 //!
 //! Owns the file format and [`MeasuredTable`]'s encoding; building the warps from a table
 //! is [`super::MeasuredBrdf`]'s. It must not evaluate the BRDF.
@@ -367,6 +368,20 @@ impl MeasuredTable {
         }
         if (self.spectra.nx, self.spectra.ny) != (l.nx, l.ny) {
             return Err(shape_error("spectra", "grid differs from luminance's"));
+        }
+        // f divides by σ and scales by D: a negative D or a σ that is not positive would
+        // make it negative or infinite.
+        if self.ndf.values.iter().any(|&x| x < 0.0) {
+            return Err(FormatError::Values {
+                field: "ndf",
+                why: "negative values".into(),
+            });
+        }
+        if self.sigma.values.iter().any(|&x| x <= 0.0) {
+            return Err(FormatError::Values {
+                field: "sigma",
+                why: "values that are not positive".into(),
+            });
         }
         for (field, g) in [("vndf", &self.vndf), ("luminance", &self.luminance)] {
             let n = (g.nx * g.ny) as usize;

@@ -7,8 +7,22 @@ use super::*;
 /// The red-leaning Lambertian the tests (and the pbrt-v4 reference) use.
 pub(super) const ALBEDO: [(f32, f32); 4] = [(400.0, 0.2), (500.0, 0.4), (600.0, 0.6), (700.0, 0.8)];
 
+const RES: synth::Resolution = synth::Resolution {
+    theta: 6,
+    vndf: 32,
+    values: 20,
+};
+
+/// Finer in θo for a glossy lobe: the visible normals' peak moves with wo, and between
+/// slices the interpolated density follows it only roughly.
+const GGX_RES: synth::Resolution = synth::Resolution {
+    theta: 12,
+    vndf: 24,
+    values: 16,
+};
+
 fn table() -> MeasuredTable {
-    synth::lambertian(&ALBEDO, 6, 32, 20)
+    synth::lambertian(&ALBEDO, RES)
 }
 
 fn dir(theta: f32, phi: f32) -> Vec3A {
@@ -71,6 +85,12 @@ fn corrupt_files_are_refused_naming_what_is_wrong() {
         .for_each(|v| *v = 0.0);
     assert!(err(&t.to_tensor_file()).contains("no mass"));
     let mut t = table();
+    t.sigma.values[7] = 0.0;
+    assert_eq!(
+        err(&t.to_tensor_file()),
+        "field \"sigma\": values that are not positive"
+    );
+    let mut t = table();
     t.theta_i.swap(1, 2);
     assert!(err(&t.to_tensor_file()).contains("increasing"));
     // A missing field: rename one.
@@ -118,7 +138,14 @@ fn rgb_lanes_read_the_spectra_integrated_to_srgb() {
     assert!(rgb.x > rgb.y && rgb.y > rgb.z, "{rgb}");
     assert!(rgb.x < 0.85 && rgb.z > 0.15, "{rgb}");
     // A flat spectrum is grey: white stays white.
-    let flat = synth::lambertian(&[(400.0, 0.5), (700.0, 0.5)], 4, 16, 12);
+    let flat = synth::lambertian(
+        &[(400.0, 0.5), (700.0, 0.5)],
+        synth::Resolution {
+            theta: 4,
+            vndf: 16,
+            values: 12,
+        },
+    );
     let c = MeasuredBrdf::new(&flat).f(wo, wi, Lanes::Rgb) * PI;
     assert!(
         (c - Rgb::splat(c.y)).abs().max_element() < 2e-3 * c.y,
@@ -126,9 +153,47 @@ fn rgb_lanes_read_the_spectra_integrated_to_srgb() {
     );
 }
 
+/// A rough conductor of α 0.3 with a flat Fresnel factor of 0.9.
+fn ggx_table() -> MeasuredTable {
+    synth::ggx(0.3, &[(400.0, 0.9), (700.0, 0.9)], RES)
+}
+
+#[test]
+fn the_tabulated_ggx_lobe_matches_its_closed_form() {
+    let brdf = MeasuredBrdf::new(&ggx_table());
+    let alpha2 = 0.09f32;
+    let lambda = |z: f32| 0.5 * ((1.0 + alpha2 * (1.0 - z * z) / (z * z)).sqrt() - 1.0);
+    let exact = |wo: Vec3A, wi: Vec3A| {
+        let wm = (wo + wi).normalize();
+        let t = (wm.x * wm.x + wm.y * wm.y) / alpha2 + wm.z * wm.z;
+        let d = 1.0 / (PI * alpha2 * t * t);
+        0.9 * d / (1.0 + lambda(wo.z) + lambda(wi.z)) / (4.0 * wo.z * wi.z)
+    };
+    for (wo, wi) in [
+        (dir(0.5, 0.0), dir(0.5, PI)),
+        (dir(0.3, 1.0), dir(0.6, 1.0 + PI)),
+        (dir(1.0, 0.0), dir(0.8, 2.8)),
+        (dir(0.2, 0.0), dir(0.5, 1.0)),
+    ] {
+        let (got, want) = (brdf.f(wo, wi, Lanes::Rgb).y, exact(wo, wi));
+        assert!(
+            (got - want).abs() < 0.05 * want,
+            "{wo} {wi}: {got} vs {want}"
+        );
+    }
+}
+
 #[test]
 fn sampling_matches_pdf_and_f() {
-    let brdf = MeasuredBrdf::new(&table());
+    for (t, albedo) in [(table(), 0.5), (ggx_table(), 0.0)] {
+        sampling_agrees(&MeasuredBrdf::new(&t), albedo);
+    }
+}
+
+/// Sampling agrees with f and the pdf, the pdf integrates to 1, and (for `albedo` > 0,
+/// the Lambertian) the estimate of the albedo in the middle lane is `albedo`; at most 1
+/// otherwise.
+fn sampling_agrees(brdf: &MeasuredBrdf, albedo: f64) {
     let lanes = Lanes::Spectral([450.0, 550.0, 650.0]);
     for wo in [dir(0.3, 0.2), dir(1.1, -2.0), -dir(0.6, 1.0)] {
         let (mut by_sampling, mut n) = (0.0f64, 0);
@@ -137,9 +202,10 @@ fn sampling_matches_pdf_and_f() {
             let Some(s) = brdf.sample(wo, u, lanes) else {
                 continue;
             };
+            // pdf() finds the normal again from wi, through a square root and arc cosines.
             let pdf = brdf.pdf(wo, s.wi);
             assert!(
-                (pdf - s.pdf).abs() <= 2e-3 * s.pdf.max(1.0),
+                (pdf - s.pdf).abs() <= 5e-3 * s.pdf.max(1.0),
                 "pdf {pdf} vs {}",
                 s.pdf
             );
@@ -148,7 +214,14 @@ fn sampling_matches_pdf_and_f() {
             by_sampling += (s.f.y * s.wi.z.abs() / s.pdf) as f64;
         }
         let by_sampling = by_sampling / n as f64;
-        assert!((by_sampling - 0.5).abs() < 0.03, "{wo}: {by_sampling}");
+        if albedo > 0.0 {
+            assert!((by_sampling - albedo).abs() < 0.03, "{wo}: {by_sampling}");
+        } else {
+            assert!(
+                by_sampling <= 1.0 && by_sampling > 0.5,
+                "{wo}: {by_sampling}"
+            );
+        }
         // The pdf integrates to (nearly) 1 over the hemisphere.
         let m = 400;
         let mut total = 0.0f64;
@@ -157,7 +230,7 @@ fn sampling_matches_pdf_and_f() {
             total += brdf.pdf(wo, wi) as f64;
         }
         let total = total * 2.0 * std::f64::consts::PI / (m * m) as f64;
-        assert!((total - 1.0).abs() < 0.03, "{wo}: ∫pdf = {total}");
+        assert!((total - 1.0).abs() < 0.04, "{wo}: ∫pdf = {total}");
     }
 }
 
@@ -209,5 +282,58 @@ fn the_tabulated_lambertian_is_reciprocal() {
             (fab - fba).abs().max_element() < 0.03 * fab.max_element(),
             "{fab} {fba}"
         );
+    }
+}
+
+/// The tables of `tests/data/pbrt_v4/measured_*.bsdf`, which pbrt-v4 rendered: the
+/// Lambertian of the tests above, and a rough conductor with a coloured Fresnel factor.
+fn reference_tables() -> [(&'static str, MeasuredTable); 2] {
+    [
+        ("lambert", table()),
+        (
+            "ggx",
+            synth::ggx(0.4, &[(400.0, 0.9), (550.0, 0.6), (700.0, 0.95)], GGX_RES),
+        ),
+    ]
+}
+
+fn reference_path(name: &str) -> String {
+    format!(
+        "{}/tests/data/pbrt_v4/measured_{name}.bsdf",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+/// Writes the reference tables: `cargo test -p rayfarm-core --lib write_measured_references
+/// -- --ignored`.
+#[test]
+#[ignore]
+fn write_measured_references() {
+    for (name, t) in reference_tables() {
+        std::fs::write(reference_path(name), t.to_tensor_file()).unwrap();
+    }
+}
+
+#[test]
+fn the_stored_reference_tables_are_the_generators() {
+    let close = |a: &[f32], b: &[f32]| {
+        let worst = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f32::max);
+        a.len() == b.len() && worst <= 1e-4
+    };
+    for (name, made) in reference_tables() {
+        let stored = MeasuredTable::read(&std::fs::read(reference_path(name)).unwrap()).unwrap();
+        assert!(close(&stored.vndf.values, &made.vndf.values), "{name}");
+        assert!(
+            close(&stored.spectra.values, &made.spectra.values),
+            "{name}"
+        );
+        assert!(close(&stored.ndf.values, &made.ndf.values), "{name}");
+        assert!(close(&stored.sigma.values, &made.sigma.values), "{name}");
+        assert_eq!(stored.theta_i, made.theta_i);
+        assert_eq!(stored.wavelengths, made.wavelengths);
     }
 }

@@ -249,7 +249,14 @@ fn iso_and_the_shutter_interval_scale_the_image_as_pbrt_v4_does() {
 fn a_measured_material_reads_its_file_once_into_an_asset_and_refuses_a_bad_one() {
     use crate::bsdf::measured::{MeasuredTable, synth};
     let dir = tempfile::tempdir().unwrap();
-    let table = synth::lambertian(&[(400.0, 0.5), (700.0, 0.5)], 3, 8, 6);
+    let table = synth::lambertian(
+        &[(400.0, 0.5), (700.0, 0.5)],
+        synth::Resolution {
+            theta: 3,
+            vndf: 8,
+            values: 6,
+        },
+    );
     std::fs::write(dir.path().join("grey.bsdf"), table.to_tensor_file()).unwrap();
     let p = load_in(
         dir.path(),
