@@ -592,6 +592,41 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_measured_asset_is_checked_at_submit_and_a_bad_one_refused() {
+        use rayfarm_core::bsdf::measured::synth;
+        let with_table = |bytes: Vec<u8>| {
+            let mut s = sample_submission();
+            let id = rayfarm_core::AssetId::of(&bytes);
+            s.description.materials[0] = MaterialDesc::Measured { asset: id };
+            s.description.assets.push(id);
+            s.assets.push((id, bytes));
+            s
+        };
+        let res = synth::Resolution {
+            theta: 3,
+            vndf: 6,
+            values: 4,
+        };
+        let table = synth::lambertian(&[(400.0, 0.5), (700.0, 0.5)], res);
+        assert!(validate(&with_table(table.encode()), &Limits::default()).is_ok());
+        // A table whose σ is not positive decodes but is refused, naming the asset.
+        let mut bad_sigma = table.clone();
+        bad_sigma.sigma.values[0] = -1.0;
+        let bad = with_table(bad_sigma.encode());
+        let id = bad.description.assets[1].to_hex();
+        let e = validate(&bad, &Limits::default()).unwrap_err().0;
+        assert!(
+            e.starts_with(&format!("asset {id}: not a measured BRDF")),
+            "{e}"
+        );
+        assert!(e.contains("sigma"), "{e}");
+        let mut unlisted = with_table(table.encode());
+        unlisted.description.assets.pop();
+        let e = validate(&unlisted, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("materials[0]: measured asset"), "{e}");
+    }
+
+    #[test]
     fn images_claiming_more_than_the_limit_are_refused_with_the_figure_before_decoding() {
         use rayfarm_core::texture::ImageFormat;
         // A header claiming 16000² RGB floats (2.9 GiB) and not one texel.

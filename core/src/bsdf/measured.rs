@@ -11,7 +11,10 @@
 //! with D (`ndf`) and σ (`sigma`) tabulated too. Sampling warps a uniform point by the
 //! luminance of M (`luminance`), then by `vndf`, and reflects `wo` about the normal; its
 //! density is the two warps' densities over the Jacobian 4 (wo·wm) 2π² u sin θm of
-//! square → normal → direction. All as pbrt-v4's `MeasuredBxDF`, which this follows.
+//! square → normal → direction. All as pbrt-v4's `MeasuredBxDF`, which this follows
+//! (an older pbrt-v4 source conditioned `f` and `PDF` on wi; the book and the pbrt-v4
+//! build the tests compare with condition all three on wo, and `tests/pbrt_measured.rs`
+//! agrees with its renders). The file's `jacobian` flag is read and ignored, as there.
 //!
 //! Spectral transport evaluates M at the path's wavelengths, as pbrt-v4 does (linear
 //! between the table's wavelengths, constant beyond them). RGB transport reads an RGB
