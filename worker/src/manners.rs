@@ -287,6 +287,10 @@ pub struct SceneSize {
     pub items: u64,
     /// Texels of its image maps once built (bytes), each image counted once.
     pub image_bytes: u64,
+    /// Its measured BRDFs' tables once built (bytes), each counted once: at most four
+    /// times the encoded table (the decoded copy, the sampling tables' integrals, and the
+    /// RGB table, three times the spectra of a one-wavelength table).
+    pub measured_bytes: u64,
     /// The pixel filter's sampling tables (bytes): a few KiB for any filter within
     /// [`rayfarm_core::filter::MAX_FILTER_RADIUS`], which the build checks first.
     pub filter_bytes: u64,
@@ -295,7 +299,7 @@ pub struct SceneSize {
 /// What `description` is made of: each mesh asset in `assets` decoded once for its
 /// counts (one at a time, freed at once), counted once per shape that places it, each
 /// image for the bytes its texels take once built (from its header: the build decodes
-/// it, once), and the filter's tables. An asset that is missing or does not decode
+/// it, once), each measured BRDF for its built tables, and the filter's tables. An asset that is missing or does not decode
 /// counts nothing here: the build reports it.
 pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneSize {
     let d = description;
@@ -321,6 +325,9 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
         }
     }
     for (id, kind) in d.referenced_assets() {
+        if kind == AssetKind::Measured {
+            size.measured_bytes += 4 * assets.get(&id).map_or(0, |b| b.len() as u64);
+        }
         if kind == AssetKind::Image {
             size.image_bytes += assets
                 .get(&id)
@@ -348,6 +355,7 @@ pub fn scene_memory_estimate(size: SceneSize) -> u64 {
         .saturating_add(size.vertices.saturating_mul(PER_VERTEX))
         .saturating_add(size.items.saturating_mul(PER_ITEM))
         .saturating_add(size.image_bytes)
+        .saturating_add(size.measured_bytes)
         .saturating_add(size.filter_bytes)
         .saturating_add(FIXED)
 }
@@ -562,6 +570,36 @@ mod tests {
     }
 
     #[test]
+    fn a_measured_brdf_counts_its_built_tables_once() {
+        use rayfarm_core::bsdf::measured::synth;
+        let dir = tempfile::tempdir().unwrap();
+        let res = synth::Resolution {
+            theta: 3,
+            vndf: 6,
+            values: 4,
+        };
+        let table = synth::lambertian(&[(400.0, 0.5), (700.0, 0.5)], res);
+        std::fs::write(dir.path().join("m.bsdf"), table.to_tensor_file()).unwrap();
+        let scene = dir.path().join("t.pbrt");
+        std::fs::write(
+            &scene,
+            "WorldBegin\nMaterial \"measured\" \"string filename\" \"m.bsdf\"\n\
+             Shape \"sphere\"\nShape \"sphere\"",
+        )
+        .unwrap();
+        let parsed = rayfarm_core::parse::parse_pbrt_file(&scene).unwrap();
+        let size = scene_size(&parsed.description, &parsed.assets);
+        assert_eq!(size.measured_bytes, 4 * table.encode().len() as u64);
+        assert!(
+            scene_memory_estimate(size)
+                > scene_memory_estimate(SceneSize {
+                    measured_bytes: 0,
+                    ..size
+                })
+        );
+    }
+
+    #[test]
     fn memory_is_refused_when_the_scene_exceeds_free_memory_or_the_cap() {
         let mib = 1u64 << 20;
         // A million triangles on half a million vertices, 16 MiB encoded.
@@ -571,6 +609,7 @@ mod tests {
             vertices: 500_000,
             items: 3,
             image_bytes: 0,
+            measured_bytes: 0,
             filter_bytes: 0,
         });
         assert!(
