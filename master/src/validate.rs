@@ -204,9 +204,13 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
                 let header = file.header().map_err(not_image)?;
                 images.push((id, file, header.built_bytes()));
             }
+            Some(AssetKind::Measured) => {
+                rayfarm_core::bsdf::measured::MeasuredTable::decode(bytes)
+                    .map_err(|e| bad(format!("asset {}: not a measured BRDF: {e}", id.to_hex())))?;
+            }
             None => {
                 return Err(bad(format!(
-                    "asset {}: listed but no shape or texture uses it",
+                    "asset {}: listed but no shape, texture or material uses it",
                     id.to_hex()
                 )));
             }
@@ -375,6 +379,14 @@ fn check_indices(
         }
     }
     for (i, m) in d.materials.iter().enumerate() {
+        if let MaterialDesc::Measured { asset } = m
+            && !listed.contains(asset)
+        {
+            return Err(bad(format!(
+                "materials[{i}]: measured asset {} is not in the description's asset list",
+                asset.to_hex()
+            )));
+        }
         let ok = match m {
             MaterialDesc::Diffuse { reflectance } => tex_ok(reflectance),
             MaterialDesc::DiffuseTransmission {
@@ -577,7 +589,45 @@ pub(crate) mod tests {
             reflectance: RgbTexture::Constant(Vec3::ONE),
         };
         let e = validate(&unused, &Limits::default()).unwrap_err().0;
-        assert!(e.contains("listed but no shape or texture uses it"), "{e}");
+        assert!(
+            e.contains("listed but no shape, texture or material uses it"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_measured_asset_is_checked_at_submit_and_a_bad_one_refused() {
+        use rayfarm_core::bsdf::measured::synth;
+        let with_table = |bytes: Vec<u8>| {
+            let mut s = sample_submission();
+            let id = rayfarm_core::AssetId::of(&bytes);
+            s.description.materials[0] = MaterialDesc::Measured { asset: id };
+            s.description.assets.push(id);
+            s.assets.push((id, bytes));
+            s
+        };
+        let res = synth::Resolution {
+            theta: 3,
+            vndf: 6,
+            values: 4,
+        };
+        let table = synth::lambertian(&[(400.0, 0.5), (700.0, 0.5)], res);
+        assert!(validate(&with_table(table.encode()), &Limits::default()).is_ok());
+        // A table whose σ is not positive decodes but is refused, naming the asset.
+        let mut bad_sigma = table.clone();
+        bad_sigma.sigma.values[0] = -1.0;
+        let bad = with_table(bad_sigma.encode());
+        let id = bad.description.assets[1].to_hex();
+        let e = validate(&bad, &Limits::default()).unwrap_err().0;
+        assert!(
+            e.starts_with(&format!("asset {id}: not a measured BRDF")),
+            "{e}"
+        );
+        assert!(e.contains("sigma"), "{e}");
+        let mut unlisted = with_table(table.encode());
+        unlisted.description.assets.pop();
+        let e = validate(&unlisted, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("materials[0]: measured asset"), "{e}");
     }
 
     #[test]

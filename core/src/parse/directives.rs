@@ -83,6 +83,8 @@ pub(crate) struct Builder {
             crate::texture::Verified,
         ),
     >,
+    /// `measured` materials' files read so far, by resolved path.
+    pub(crate) measured_files: HashMap<PathBuf, AssetId>,
     /// After `WorldBegin`.
     pub(crate) in_world: bool,
     /// Set by `Camera`.
@@ -145,6 +147,7 @@ impl Builder {
             assets: AssetStore::default(),
             mesh_files: HashMap::new(),
             image_files: HashMap::new(),
+            measured_files: HashMap::new(),
             in_world: false,
             camera: None,
             camera_medium: None,
@@ -676,7 +679,7 @@ impl Builder {
             media: self.media,
             camera_medium: self.camera_medium,
         };
-        // Only what a shape or texture references travels with the scene.
+        // Only what a shape, texture or material references travels with the scene.
         let asset_ids: Vec<AssetId> = description
             .referenced_assets()
             .into_iter()

@@ -78,8 +78,9 @@ pub(crate) struct Recovered {
 /// textures' `trilinear` and `ewa` filters, lights' and materials' spectra, and the
 /// integrator's colour mode (`ColourMode`). 7: environment-map lights
 /// (`LightDesc::Environment`), cropped films (`FilmDesc::crop`), participating media
-/// (`SceneDescription::media`, `camera_medium`, `ShapeDesc::medium_interface`) and the
-/// `volpath` integrator.
+/// (`SceneDescription::media`, `camera_medium`, `ShapeDesc::medium_interface`), the
+/// `volpath` integrator, and `measured` materials (`MaterialDesc::Measured`) with their
+/// table assets.
 pub(crate) const DATA_FORMAT: u32 = 7;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
