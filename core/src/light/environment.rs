@@ -164,6 +164,11 @@ impl EnvironmentMap {
         Ok(map)
     }
 
+    /// The portal the map is seen through, if any.
+    pub fn portal(&self) -> Option<&PortalMap> {
+        self.portal.as_ref()
+    }
+
     /// Edge of the square, in texels.
     pub fn res(&self) -> u32 {
         self.res

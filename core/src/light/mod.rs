@@ -575,11 +575,23 @@ impl LightChooser {
                 *x / others * share_others
             };
         }
-        let mut cdf = Vec::with_capacity(p.len() + 1);
+        Self::from_weights(&p)
+    }
+
+    /// Chooses light `i` in proportion to `weights[i]` (negative ones count as 0; all
+    /// lights alike when none is positive).
+    pub fn from_weights(weights: &[f64]) -> Self {
+        let w: Vec<f64> = weights.iter().map(|&w| w.max(0.0)).collect();
+        let total: f64 = w.iter().sum();
+        let mut cdf = Vec::with_capacity(w.len() + 1);
         let mut acc = 0.0;
         cdf.push(0.0);
-        for x in p {
-            acc += x;
+        for x in &w {
+            acc += if total > 0.0 {
+                x / total
+            } else {
+                1.0 / w.len() as f64
+            };
             cdf.push(acc as f32);
         }
         if let Some(last) = cdf.last_mut() {

@@ -165,6 +165,51 @@ impl PortalMap {
     }
 }
 
+impl PortalMap {
+    /// The portal's edges from corner 0 along `x` and `y` (signed lengths).
+    fn extent(&self) -> (f32, f32) {
+        let e = self.corners[1] - self.corners[0];
+        (e.dot(self.x), e.dot(self.y))
+    }
+
+    /// A photon entering through the portal (`"sppm"`, `"photonmap"`): a point uniform on
+    /// the rectangle by `u_pos`, a direction towards the sky from the whole rectified
+    /// image by `u_dir`, and the power Le · cos θ · area / pdf that crosses the window
+    /// along it. Returns (point, unit direction towards the sky, power in RGB).
+    pub fn emit(&self, u_pos: Vec2, u_dir: Vec2) -> Option<(Vec3A, Vec3A, Rgb)> {
+        let whole = Window::new(Vec2::ZERO, Vec2::ONE);
+        let (uv, map_pdf) = self.distribution.sample(u_dir, &whole)?;
+        let (wi, dw_duv) = self.render_from_image(uv);
+        let cos = wi.dot(self.z);
+        if dw_duv <= 0.0 || map_pdf <= 0.0 || cos <= 0.0 {
+            return None;
+        }
+        let (a, b) = self.extent();
+        let p = self.corners[0] + self.x * (u_pos.x * a) + self.y * (u_pos.y * b);
+        let pdf = map_pdf / dw_duv;
+        Some((p, wi, self.texel(uv) * (cos * (a * b).abs() / pdf)))
+    }
+
+    /// The luminous power that enters through the window: area × ∫ L cos θ dω over the
+    /// sky side (what [`PortalMap::emit`]'s photons carry in all, by luminance), by the
+    /// midpoint rule over the texels: a weight for choosing lights, not an estimate.
+    pub fn flux(&self) -> f32 {
+        let n = self.res as usize;
+        let mut sum = 0.0f64;
+        for j in 0..n {
+            for i in 0..n {
+                let uv = Vec2::new((i as f32 + 0.5) / n as f32, (j as f32 + 0.5) / n as f32);
+                let (w, dw_duv) = self.render_from_image(uv);
+                let t = self.texels[j * n + i];
+                let lum = 0.2126 * t.x + 0.7152 * t.y + 0.0722 * t.z;
+                sum += (lum * w.dot(self.z).max(0.0) * dw_duv) as f64;
+            }
+        }
+        let (a, b) = self.extent();
+        (sum / (n * n) as f64 * (a * b).abs() as f64) as f32
+    }
+}
+
 impl std::fmt::Debug for PortalMap {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PortalMap")
@@ -235,6 +280,34 @@ mod tests {
         let truth = rect(1.0, 0.5, 1.0);
         let est = sum / (m * m) as f64;
         assert!((est / truth - 1.0).abs() < 2e-3, "{est} vs {truth}");
+    }
+
+    #[test]
+    fn photons_through_the_window_carry_its_flux() {
+        // A constant sky of 1 over a whole hemisphere through a 2 × 1 window: π · 2.
+        let map = window_map();
+        let portal = map.portal().unwrap();
+        let truth = 2.0 * PI as f64;
+        // The flux is a midpoint sum over the texels (it only weighs the light's photons).
+        assert!(
+            (portal.flux() as f64 / truth - 1.0).abs() < 0.03,
+            "{}",
+            portal.flux()
+        );
+        let (mut sum, m) = (0.0f64, 128);
+        for i in 0..m * m {
+            let g = |k: usize| (k as f32 + 0.5) / m as f32;
+            let (u_pos, u_dir) = (Vec2::new(g(i % m), g(i / m)), Vec2::new(g(i / m), g(i % m)));
+            let (p, wi, beta) = portal.emit(u_pos, u_dir).unwrap();
+            assert!(
+                (p.y - 1.0).abs() < 1e-5 && (0.0..=2.0).contains(&p.x),
+                "{p}"
+            );
+            assert!((0.0..=1.0).contains(&p.z) && wi.y > 0.0, "{p} {wi}");
+            sum += beta.x as f64;
+        }
+        let est = sum / (m * m) as f64;
+        assert!((est / truth - 1.0).abs() < 0.01, "{est} vs {truth}");
     }
 
     #[test]
