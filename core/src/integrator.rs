@@ -77,9 +77,9 @@ pub fn li(
 
 /// `"causticpath"`'s estimate along `ray`: [`li`], except that at every non-specular
 /// vertex the caustic map `caustics` adds the light arriving through specular bounces
-/// from lights with area, and emission that the path meets the same way (a non-delta
-/// sample, then delta ones only) is left out, since those photons carry it. Lights at
-/// infinity shoot no photons, so what reaches a path from them still counts.
+/// from every light (those at infinity included), and emission that the path meets the
+/// same way (a non-delta sample, then delta ones only), from a surface or escaping the
+/// scene, is left out, since those photons carry it.
 pub fn li_caustics(
     scene: &Scene,
     ray: Ray,
@@ -110,6 +110,9 @@ fn path(
     loop {
         stats.rays += 1;
         let Some(mut hit) = scene.accel.intersect(&ray, f32::INFINITY) else {
+            if caustics.is_some() && tail == Tail::Caustic {
+                break; // A caustic from a light at infinity: the photons carry it.
+            }
             for &i in &scene.infinite_lights {
                 let light = &scene.lights[i as usize];
                 let le = light.escaped(ray.o, ray.d, ch);

@@ -134,6 +134,8 @@ pub struct Scene {
     photons: Option<crate::photon::PhotonSetup>,
     /// `"causticpath"` only: where caustic photons are aimed ([`crate::photon::aim`]).
     pub(crate) photon_targets: Vec<crate::photon::aim::Target>,
+    /// Photon scenes only: the photon light chooser and the scene's centre.
+    pub(crate) photon_lights: crate::photon::infinite::PhotonLights,
     width: u32,
     height: u32,
     spp: u32,
@@ -338,6 +340,10 @@ impl Scene {
             }
             _ => Vec::new(),
         };
+        let photon_lights = match photons {
+            Some(_) => crate::photon::infinite::PhotonLights::new(&lights, accel.bounds()),
+            None => Default::default(),
+        };
         let camera = Camera::new(
             &CameraDesc {
                 camera_from_world: (desc.camera.camera_from_world.as_dmat4()
@@ -351,6 +357,7 @@ impl Scene {
         let bumped = materials.iter().any(crate::surface::bump::has_map);
         Ok(Scene {
             photon_targets,
+            photon_lights,
             accel,
             textures,
             bumped,

@@ -6,8 +6,15 @@
 //! and there the density estimate of the pass's photons (all but the direct ones, which
 //! light sampling already counts). [`li_final_gather`] (Jensen): the same direct light,
 //! caustics from the caustic map, and indirect light from one gather ray whose first
-//! non-specular hit reads the global map. Every number comes from the
-//! [`PixelSampler`] in a fixed order. It must not shoot photons or know about buckets.
+//! non-specular hit reads the global map.
+//!
+//! Every light shoots photons, those at infinity included ([`super::infinite`]), so
+//! each light path is counted once: emission (or sky) seen from the camera directly or
+//! through specular bounces by the camera walk; light arriving straight from a light at
+//! the first non-specular vertex by light sampling (SPPM leaves the direct photons out,
+//! the final gather ray ignores the emission and sky it meets); all else by photons.
+//! Every number comes from the [`PixelSampler`] in a fixed order. It must not shoot
+//! photons or know about buckets.
 
 use glam::Vec3A;
 
@@ -164,8 +171,9 @@ pub fn li_final_gather(
         l += v.beta * reflected(caustic, &v);
     }
     // The gather ray: a BSDF sample, through specular surfaces, to a non-specular hit,
-    // whose outgoing radiance the global map estimates. Emission it meets is not counted:
-    // light sampling (seen directly) and the caustic map (through specular) hold it.
+    // whose outgoing radiance the global map estimates. Emission and sky it meets are not
+    // counted: light sampling (seen directly) and the caustic map (through specular) hold
+    // them.
     let uc = sampler.get_1d();
     let u = sampler.get_2d();
     let Some(bs) = v.bsdf.sample(v.wo, uc, u) else {

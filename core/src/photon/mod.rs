@@ -30,12 +30,14 @@
 //! - [`aim`]: emission directions towards the shapes a caustic can begin on.
 //! - [`record`]: the 21-byte photon and the map asset's bytes.
 //! - [`shoot`]: emission and the photon random walk; photon buckets.
+//! - [`infinite`]: photons from lights at infinity, and the light each photon leaves.
 //! - [`map`]: the hash grid and density estimate.
 //! - [`gather`]: the camera side of `sppm` and `photonmap` (`causticpath`'s is the path
 //!   tracer's, which borrows its density estimate).
 
 pub mod aim;
 pub mod gather;
+pub mod infinite;
 pub mod map;
 pub mod record;
 pub mod shoot;

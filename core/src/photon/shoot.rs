@@ -3,7 +3,8 @@
 //! with its first non-specular scattering, and leaves its light aimed at the shapes where
 //! a caustic can begin ([`super::aim`]).
 //!
-//! Owns photon emission (a point and direction on a light chosen by power) and the
+//! Owns photon emission (a point and direction on a light chosen by power; lights at
+//! infinity send theirs through [`super::infinite`]) and the
 //! random walk that follows, in importance transport (the radiance scaling of refraction
 //! undone). Photon `i` of pass `k` draws every number from a Sobol' sampler positioned
 //! at (pass `k`, index `i`, the scene's seed): it is a pure function of those three, so
@@ -15,8 +16,8 @@ use std::ops::Range;
 
 use glam::{Vec2, Vec3A};
 
-use super::aim;
 use super::record::Photon;
+use super::{aim, infinite};
 use crate::bsdf::{Frame, cosine_hemisphere};
 use crate::description::{Rgb, SamplerKind};
 use crate::geometry::{Ray, spawn_ray};
@@ -117,10 +118,10 @@ pub fn split_range(range: Range<u32>, n: u32) -> Vec<Range<u32>> {
 }
 
 /// A photon leaving a light.
-struct Emitted {
-    ray: Ray,
+pub(super) struct Emitted {
+    pub(super) ray: Ray,
     /// Power carried (Le · cos / pdfs).
-    beta: Rgb,
+    pub(super) beta: Rgb,
 }
 
 /// Photon `index` of `pass`; with `caustics_only`, aimed and stored only while caustic.
@@ -144,14 +145,17 @@ fn trace(
     let u_side = sampler.get_1d();
     let u_pos = sampler.get_2d();
     let u_dir = sampler.get_2d();
-    let Some((light, pmf)) = scene.chooser.sample(u_light) else {
+    let emitters = &scene.photon_lights;
+    let Some((light, pmf)) = emitters.chooser.sample(u_light) else {
         return;
     };
     let light = &scene.lights[light as usize];
-    let emitted = if caustics_only {
-        emit_aimed(light, &scene.photon_targets, u_side, u_pos, u_dir)
-    } else {
-        emit(light, u_side, u_pos, u_dir)
+    let targets = &scene.photon_targets;
+    let emitted = match (infinite::at_infinity(light), caustics_only) {
+        (true, false) => infinite::emit(light, emitters.center, u_pos, u_dir),
+        (true, true) => infinite::emit_aimed(light, emitters.center, targets, u_side, u_pos, u_dir),
+        (false, false) => emit(light, u_side, u_pos, u_dir),
+        (false, true) => emit_aimed(light, targets, u_side, u_pos, u_dir),
     };
     let Some(Emitted { mut ray, mut beta }) = emitted else {
         return;
@@ -234,8 +238,7 @@ struct Origin {
 }
 
 /// A point on `light` drawn by `u_pos` (uniform in area); `None` for lights at infinity
-/// (distant, environment), which shoot no photons: their light reaches the image by
-/// next-event estimation only.
+/// (distant, uniform, environment), whose photons are [`infinite`]'s.
 fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
     match *light {
         Light::Triangle {
