@@ -2,9 +2,11 @@
 //!
 //! Owns the closed set of light kinds (area triangles, spheres, disks; point, spot,
 //! distant, uniform infinite, environment maps in [`environment`]) and their solid-angle
-//! pdfs, which the path integrator needs for multiple importance sampling. It must not
-//! trace rays: visibility is the integrator's business.
+//! pdfs, which the path integrator needs for multiple importance sampling; the light
+//! chooser is [`chooser`]'s. It must not trace rays: visibility is the integrator's
+//! business.
 
+pub mod chooser;
 pub mod distribution;
 pub mod environment;
 pub mod portal;
@@ -12,6 +14,7 @@ pub mod portal;
 use std::f32::consts::PI;
 use std::sync::Arc;
 
+pub use chooser::LightChooser;
 pub use environment::EnvironmentMap;
 
 use glam::{Mat4, Vec2, Vec3A};
@@ -524,105 +527,6 @@ pub fn uniform_sphere(u: Vec2) -> Vec3A {
     Vec3A::new(r * phi.cos(), r * phi.sin(), z)
 }
 
-/// Chooses lights as pbrt-v4's default light sampler does between the two kinds: each
-/// light at infinity (distant, uniform, environment map) with probability 1 / (n + 1)
-/// for n of them (1 / n without other lights), the others in proportion to their
-/// power. By power alone a sky would take nearly every sample (its power is counted
-/// over the scene's whole bounding disk), leaving a room's lamps to a few.
-#[derive(Clone, Debug, Default)]
-pub struct LightChooser {
-    /// Cumulative probability, one entry per light plus a leading 0.
-    cdf: Vec<f32>,
-}
-
-impl LightChooser {
-    /// Builds the distribution (uniform over the others when each of their powers is zero).
-    pub fn new(lights: &[Light]) -> Self {
-        let at_infinity = |l: &Light| {
-            matches!(
-                l,
-                Light::Distant { .. } | Light::Infinite { .. } | Light::Environment { .. }
-            )
-        };
-        let n_inf = lights.iter().filter(|l| at_infinity(l)).count();
-        let n_other = lights.len() - n_inf;
-        let mut p: Vec<f64> = lights
-            .iter()
-            .map(|l| {
-                if at_infinity(l) {
-                    0.0
-                } else {
-                    l.power().max(0.0) as f64
-                }
-            })
-            .collect();
-        if p.iter().sum::<f64>() <= 0.0 {
-            for (x, l) in p.iter_mut().zip(lights) {
-                *x = if at_infinity(l) { 0.0 } else { 1.0 };
-            }
-        }
-        let others: f64 = p.iter().sum();
-        let share_inf = if n_other == 0 {
-            1.0 / n_inf.max(1) as f64
-        } else {
-            1.0 / (n_inf + 1) as f64
-        };
-        let share_others = 1.0 - share_inf * n_inf as f64;
-        for (x, l) in p.iter_mut().zip(lights) {
-            *x = if at_infinity(l) {
-                share_inf
-            } else {
-                *x / others * share_others
-            };
-        }
-        Self::from_weights(&p)
-    }
-
-    /// Chooses light `i` in proportion to `weights[i]` (negative ones count as 0; all
-    /// lights alike when none is positive).
-    pub fn from_weights(weights: &[f64]) -> Self {
-        let w: Vec<f64> = weights.iter().map(|&w| w.max(0.0)).collect();
-        let total: f64 = w.iter().sum();
-        let mut cdf = Vec::with_capacity(w.len() + 1);
-        let mut acc = 0.0;
-        cdf.push(0.0);
-        for x in &w {
-            acc += if total > 0.0 {
-                x / total
-            } else {
-                1.0 / w.len() as f64
-            };
-            cdf.push(acc as f32);
-        }
-        if let Some(last) = cdf.last_mut() {
-            *last = 1.0;
-        }
-        Self { cdf }
-    }
-
-    /// Picks a light: (index, probability).
-    pub fn sample(&self, u: f32) -> Option<(u32, f32)> {
-        let n = self.cdf.len().checked_sub(1).filter(|&n| n > 0)?;
-        let i = (self.cdf.partition_point(|&c| c <= u).clamp(1, n) - 1).min(n - 1);
-        let mut i = i;
-        // Skip zero-probability entries that a boundary value of u may land on.
-        while self.pmf(i as u32) == 0.0 && i + 1 < n {
-            i += 1;
-        }
-        Some((i as u32, self.pmf(i as u32)))
-    }
-
-    /// Probability of picking light `i`.
-    pub fn pmf(&self, i: u32) -> f32 {
-        let i = i as usize;
-        if i + 1 >= self.cdf.len() {
-            0.0
-        } else {
-            self.cdf[i + 1] - self.cdf[i]
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -683,35 +587,5 @@ mod tests {
         let l = sphere();
         assert_eq!(l.emitted(Vec3A::Z, Vec3A::Z, &Channels::Rgb), Rgb::ONE);
         assert_eq!(l.emitted(Vec3A::Z, -Vec3A::Z, &Channels::Rgb), Rgb::ZERO);
-    }
-
-    #[test]
-    fn chooser_follows_power_and_skips_dark_lights() {
-        let mk = |r: f32| Light::Point {
-            p: Vec3A::ZERO,
-            intensity: Emission::rgb(Rgb::splat(r)),
-        };
-        let c = LightChooser::new(&[mk(1.0), mk(0.0), mk(3.0)]);
-        assert!((c.pmf(0) - 0.25).abs() < 1e-6 && c.pmf(1) == 0.0);
-        assert_eq!(c.sample(0.25).unwrap().0, 2);
-        assert_eq!(c.sample(0.1).unwrap().0, 0);
-        assert!(LightChooser::new(&[]).sample(0.5).is_none());
-    }
-
-    #[test]
-    fn lights_at_infinity_take_their_share_whatever_their_power() {
-        let point = |r: f32| Light::Point {
-            p: Vec3A::ZERO,
-            intensity: Emission::rgb(Rgb::splat(r)),
-        };
-        let sky = Light::Infinite {
-            radiance: Emission::rgb(Rgb::ONE),
-            scene_radius: 1e3,
-        };
-        let c = LightChooser::new(&[point(1.0), sky.clone(), point(3.0)]);
-        assert!((c.pmf(1) - 0.5).abs() < 1e-6, "one sky: half");
-        assert!((c.pmf(0) - 0.125).abs() < 1e-6 && (c.pmf(2) - 0.375).abs() < 1e-6);
-        let c = LightChooser::new(&[sky.clone(), sky]);
-        assert!((c.pmf(0) - 0.5).abs() < 1e-6 && (c.pmf(1) - 0.5).abs() < 1e-6);
     }
 }
