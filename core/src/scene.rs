@@ -153,6 +153,8 @@ pub struct Scene {
     photons: Option<crate::photon::PhotonSetup>,
     /// `"causticpath"` only: where caustic photons are aimed ([`crate::photon::aim`]).
     pub(crate) photon_targets: Vec<crate::photon::aim::Target>,
+    /// Photon scenes only: the photon light chooser and the scene's centre.
+    pub(crate) photon_lights: crate::photon::infinite::PhotonLights,
     width: u32,
     height: u32,
     spp: u32,
@@ -377,6 +379,10 @@ impl Scene {
             }
             None => (width, height, (0, 0)),
         };
+        let photon_lights = match photons {
+            Some(_) => crate::photon::infinite::PhotonLights::new(&lights, accel.bounds()),
+            None => Default::default(),
+        };
         let camera = Camera::new(
             &CameraDesc {
                 camera_from_world: (desc.camera.camera_from_world.as_dmat4()
@@ -390,6 +396,7 @@ impl Scene {
         let bumped = materials.iter().any(crate::surface::bump::has_map);
         Ok(Scene {
             photon_targets,
+            photon_lights,
             accel,
             textures,
             bumped,
