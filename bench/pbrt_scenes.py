@@ -258,11 +258,15 @@ def render_table(rows, args, load0):
     lines = [f"{len(rows)} rows, {args.spp} spp, {args.threads} threads, size ÷ {args.divisor:g}; load "
              f"{load0[0]:.1f} at start, {os.getloadavg()[0]:.1f} at end", "", head,
              "|" + "---|" * (head.count("|") - 1)]
-    accepted = 0
+    accepted = within = 0
     for r in rows:
         rf, pb = r["rayfarm"], r["pbrt"]
         ok = "exr" in rf
         accepted += ok
+        # The issues' target: the mean within 2% of pbrt-v4 per channel, >= 90% of cells within 5%.
+        bias, cells = r.get("vs_pbrt"), r.get("cells_within")
+        within += bool(ok and bias and cells is not None and cells >= 0.9
+                       and all(b is not None and abs(b) <= 0.02 for b in bias))
         ratio = r["rf_msps"] / r["pbrt_msps"] if r["rf_msps"] and r["pbrt_msps"] else None
         cpu_ratio = pb["cpu_s"] / rf["cpu_s"] if ok and "exr" in pb and rf["cpu_s"] > 0 else None
         pb_s = f"{fmt(pb.get('render_s'), '.2f')} ({pb['cpu_s']:.1f})" + (" cached" if pb.get("cached") else "")
@@ -273,7 +277,8 @@ def render_table(rows, args, load0):
             f"{fmt_bias(r.get('vs_pbrt'))} | {fmt_bias(r.get('vs_tungsten'))} | {fmt_bias(r['pbrt_vs_tungsten'])} | "
             f"{fmt(r.get('cells_within'), '.0%')} | {fmt(rf['render_s'], '.2f')} ({rf['cpu_s']:.1f}) | {pb_s} | "
             f"{fmt(r['rf_msps'], '.3f')} | {fmt(r['pbrt_msps'], '.3f')} | {fmt(ratio, '.2f')} | {fmt(cpu_ratio, '.2f')} |")
-    lines += ["", f"accepted: {accepted} of {len(rows)}", ""]
+    lines += ["", f"accepted: {accepted} of {len(rows)}; within target (mean within 2% of pbrt-v4 "
+              f"per channel, >= 90% of 8x8 cells within 5%): {within}", ""]
     for r in rows:
         rf, pb = r["rayfarm"], r["pbrt"]
         notes = []
