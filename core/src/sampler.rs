@@ -62,6 +62,7 @@ impl PixelSampler {
     }
 
     /// One uniform value in [0, 1).
+    #[inline]
     pub fn get_1d(&mut self) -> f32 {
         let h = self.dim_hash();
         match self.kind {
@@ -75,6 +76,7 @@ impl PixelSampler {
     }
 
     /// Two uniform values in [0, 1)², stratified together (a (0,2) pair for Sobol').
+    #[inline]
     pub fn get_2d(&mut self) -> Vec2 {
         let h = self.dim_hash();
         match self.kind {
