@@ -132,23 +132,55 @@ async fn sigterm_drains_the_worker_process_and_it_exits_zero() {
     m.stop().await;
 }
 
+/// `rel` (from the repository root) loaded for the farm at `spp` and `res`, pixel buckets.
+fn load_repo_scene(
+    rel: &str,
+    spp: u32,
+    res: (u32, u32),
+    buckets: u32,
+) -> rayfarm_protocol::Submission {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(rel);
+    rayfarm_master::submission::load(&path, Some(spp), Some(res), Split::Pixels, buckets, 0)
+        .unwrap_or_else(|e| panic!("{rel} loads: {e}"))
+}
+
+/// How many image assets `sub` ships (each once).
+fn image_assets(sub: &rayfarm_protocol::Submission) -> usize {
+    sub.description
+        .referenced_assets()
+        .into_iter()
+        .filter(|(_, kind)| *kind == rayfarm_core::description::AssetKind::Image)
+        .count()
+}
+
+/// Submits `sub`, checks that every bucket was counted once and the film equals `local`,
+/// then drains `workers` and stops `m`.
+async fn farm_matches_local(
+    m: TestMaster,
+    workers: Vec<TestWorker>,
+    sub: rayfarm_protocol::Submission,
+    local: &rayfarm_core::Film,
+) {
+    let job = submit(&m.addr, sub).await;
+    m.wait_done(job).await;
+    m.assert_exactly_once(job);
+    assert_same_image(&m.master.film(job).unwrap(), local);
+    for w in workers {
+        w.drain().await.unwrap();
+    }
+    m.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_textured_scene_renders_on_the_farm_as_it_does_locally() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
     let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenes/textured/cornell-textured.pbrt");
-    let sub = rayfarm_master::submission::load(&path, Some(4), Some((40, 30)), Split::Pixels, 8, 0)
-        .expect("cornell-textured.pbrt loads");
+    let sub = load_repo_scene("scenes/textured/cornell-textured.pbrt", 4, (40, 30), 8);
     // Its two images travel as assets beside the meshes, each once.
-    let images: Vec<_> = sub
-        .description
-        .referenced_assets()
-        .into_iter()
-        .filter(|(_, kind)| *kind == rayfarm_core::description::AssetKind::Image)
-        .collect();
-    assert_eq!(images.len(), 2, "{images:?}");
+    assert_eq!(image_assets(&sub), 2);
     let all_bytes: u64 = sub.assets.iter().map(|(_, b)| b.len() as u64).sum();
     let local = local_film(&sub);
     let job = submit(&m.addr, sub).await;
@@ -174,27 +206,11 @@ async fn an_environment_map_seen_through_a_portal_renders_on_the_farm_as_locally
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();
     let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../core/tests/data/pbrt_v4/env_portal.pbrt");
-    let sub = rayfarm_master::submission::load(&path, Some(4), Some((24, 24)), Split::Pixels, 6, 0)
-        .expect("env_portal.pbrt loads");
+    let sub = load_repo_scene("core/tests/data/pbrt_v4/env_portal.pbrt", 4, (24, 24), 6);
     // The map travels as an image asset, once.
-    let images: Vec<_> = sub
-        .description
-        .referenced_assets()
-        .into_iter()
-        .filter(|(_, kind)| *kind == rayfarm_core::description::AssetKind::Image)
-        .collect();
-    assert_eq!(images.len(), 1, "{images:?}");
+    assert_eq!(image_assets(&sub), 1);
     let local = local_film(&sub);
-    let job = submit(&m.addr, sub).await;
-    m.wait_done(job).await;
-    m.assert_exactly_once(job);
-    assert_same_image(&m.master.film(job).unwrap(), &local);
-    for w in workers {
-        w.drain().await.unwrap();
-    }
-    m.stop().await;
+    farm_matches_local(m, workers, sub, &local).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -203,20 +219,14 @@ async fn a_scene_with_media_renders_on_three_workers_as_it_does_locally() {
     let cache = tempfile::tempdir().unwrap();
     let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
     // Smoke in an interface sphere under a spot light: volpath, spectral, per-segment RNGs.
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../core/tests/data/pbrt_v4/medium_sphere.pbrt");
-    let sub =
-        rayfarm_master::submission::load(&path, Some(8), Some((32, 32)), Split::Pixels, 12, 0)
-            .expect("medium_sphere.pbrt loads");
+    let sub = load_repo_scene(
+        "core/tests/data/pbrt_v4/medium_sphere.pbrt",
+        8,
+        (32, 32),
+        12,
+    );
     assert_eq!(sub.description.media.len(), 1);
     let local = local_film(&sub);
     assert!(local.mean_rgb()[0] > 0.1, "{:?}", local.mean_rgb());
-    let job = submit(&m.addr, sub).await;
-    m.wait_done(job).await;
-    m.assert_exactly_once(job);
-    assert_same_image(&m.master.film(job).unwrap(), &local);
-    for w in workers {
-        w.drain().await.unwrap();
-    }
-    m.stop().await;
+    farm_matches_local(m, workers, sub, &local).await;
 }

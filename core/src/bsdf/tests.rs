@@ -2,7 +2,7 @@ use glam::{Vec2, Vec3A};
 
 use super::*;
 
-fn dir(theta: f32, phi: f32) -> Vec3A {
+pub(super) fn dir(theta: f32, phi: f32) -> Vec3A {
     Vec3A::new(
         theta.sin() * phi.cos(),
         theta.sin() * phi.sin(),
@@ -11,7 +11,7 @@ fn dir(theta: f32, phi: f32) -> Vec3A {
 }
 
 /// Low-discrepancy-ish grid over [0,1)² for deterministic estimates.
-fn grid(n: usize) -> impl Iterator<Item = Vec2> {
+pub(super) fn grid(n: usize) -> impl Iterator<Item = Vec2> {
     (0..n * n).map(move |i| {
         Vec2::new(
             ((i % n) as f32 + 0.5) / n as f32,

@@ -1,8 +1,9 @@
 use std::f32::consts::PI;
 
-use glam::{Vec2, Vec3A};
+use glam::Vec3A;
 
 use super::*;
+use crate::bsdf::tests::{dir, grid};
 
 /// The red-leaning Lambertian the tests (and the pbrt-v4 reference) use.
 pub(super) const ALBEDO: [(f32, f32); 4] = [(400.0, 0.2), (500.0, 0.4), (600.0, 0.6), (700.0, 0.8)];
@@ -23,23 +24,6 @@ const GGX_RES: synth::Resolution = synth::Resolution {
 
 fn table() -> MeasuredTable {
     synth::lambertian(&ALBEDO, RES)
-}
-
-fn dir(theta: f32, phi: f32) -> Vec3A {
-    Vec3A::new(
-        theta.sin() * phi.cos(),
-        theta.sin() * phi.sin(),
-        theta.cos(),
-    )
-}
-
-fn grid(n: usize) -> impl Iterator<Item = Vec2> {
-    (0..n * n).map(move |i| {
-        Vec2::new(
-            ((i % n) as f32 + 0.5) / n as f32,
-            ((i / n) as f32 + 0.5) / n as f32,
-        )
-    })
 }
 
 #[test]
