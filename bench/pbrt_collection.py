@@ -140,8 +140,20 @@ STANDINS = {".pbrt": lambda: b"", ".ply": lambda: PLY, ".png": png_1x1, ".exr": 
             ".jpeg": jpeg_1x1, ".spd": lambda: b"400 1\n700 1\n", ".obj": lambda: b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}
 
 
-def standin(name):
+# Includes whose last directive the including file goes on with (pbrt-v4 splices an Include's tokens
+# into the stream): an empty stand-in would leave those parameters without a directive, so these get the
+# smallest text that plays the missing file's part.
+TEXT_STANDINS = {
+    ("smoke-plume", "geometry/density_big_0084.pbrt"):
+        b'MakeNamedMedium "smoke" "string type" "uniformgrid" "integer nx" 2 "integer ny" 2 "integer nz" 2\n'
+        b'    "float density" [0 1 1 0 0 1 1 0]\n',
+}
+
+
+def standin(name, folder=""):
     """Bytes of a stand-in for the file name (gzip-wrapped for .gz), or None when there is none."""
+    if (folder, name) in TEXT_STANDINS:
+        return TEXT_STANDINS[(folder, name)]
     gz = name.lower().endswith(".gz")
     ext = os.path.splitext(name[:-3] if gz else name)[1].lower()
     make = STANDINS.get(ext)
@@ -172,7 +184,7 @@ def stage(top, cache, work):
             if rel.endswith(".pbrt"):
                 queue.extend(referenced(open(src, errors="replace").read()))
             continue
-        data = standin(rel)
+        data = standin(rel, folder)
         if data is None:
             missing.append(rel)
         else:

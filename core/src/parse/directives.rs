@@ -195,20 +195,33 @@ impl Builder {
 
     /// Reads every directive of `src` (whose locations name `file`).
     pub(crate) fn parse_source(&mut self, src: &str, file: &Path) -> Result<(), ParseError> {
-        let mut lexer = Lexer::new(src, Arc::from(file));
-        while let Some(tok) = lexer.next_token()? {
+        self.parse_directives(&mut Lexer::new(src, Arc::from(file)))
+    }
+
+    /// Reads the directives of `lexer`'s own text (an included file's last directive may
+    /// take parameters from its includer's text: see [`Lexer::included`]).
+    fn parse_directives(&mut self, lexer: &mut Lexer<'_>) -> Result<(), ParseError> {
+        while !lexer.own_text_done()? {
+            let tok = lexer.next_token()?.expect("own text not done");
             if tok.kind != TokenKind::Word {
                 return Err(lexer
                     .loc(&tok)
                     .error(format!("expected a directive, found {}", tok.describe())));
             }
-            self.directive(&mut lexer, tok)?;
+            self.directive(lexer, tok)?;
         }
         Ok(())
     }
 
-    /// Reads the file `path` named by an `Include` at `loc` (or the top-level file).
-    fn include(&mut self, path: &Path, loc: &FileLoc) -> Result<(), ParseError> {
+    /// Reads the file `path` named by an `Include` at `loc` (or an `Import`): an `Include`
+    /// passes its file's lexer as `includer`, whose tokens follow the file's (pbrt-v4 splices
+    /// the included tokens into the stream), an `Import` none.
+    fn include(
+        &mut self,
+        path: &Path,
+        loc: &FileLoc,
+        includer: Option<&mut Lexer<'_>>,
+    ) -> Result<(), ParseError> {
         if self.include_depth >= MAX_INCLUDE_DEPTH {
             return Err(loc.error(format!(
                 "Include nested deeper than {MAX_INCLUDE_DEPTH} (a cycle?)"
@@ -224,7 +237,11 @@ impl Builder {
         let src = super::gz::read_text(path, self.max_gunzipped)
             .map_err(|e| loc.error(format!("cannot read \"{}\": {e}", path.display())))?;
         self.include_depth += 1;
-        let result = self.parse_source(&src, path);
+        let file: Arc<Path> = Arc::from(path);
+        let result = match includer {
+            Some(includer) => self.parse_directives(&mut Lexer::included(&src, file, includer)),
+            None => self.parse_directives(&mut Lexer::new(&src, file)),
+        };
         self.include_depth -= 1;
         result
     }
@@ -236,7 +253,7 @@ impl Builder {
     fn import(&mut self, path: &Path, loc: &FileLoc) -> Result<(), ParseError> {
         let saved = self.state.gs.clone();
         let depth = self.state.depth();
-        self.include(path, loc)?;
+        self.include(path, loc, None)?;
         if self.state.depth() != depth {
             let (opener, open) = self.state.open_scope().expect("deeper than before");
             return Err(open.error(format!(
@@ -273,7 +290,7 @@ impl Builder {
                 let path = self
                     .resolve(&file)
                     .map_err(|m| loc.error(format!("{name} {m}")))?;
-                self.include(&path, &loc)?;
+                self.include(&path, &loc, Some(lx))?;
             }
             "Import" => {
                 let (file, _) = expect_string(lx, name)?;

@@ -3,6 +3,13 @@
 //! Owns the character-level rules only: `#` comments, double-quoted strings (with pbrt's
 //! escapes), `[` `]`, and bare words (directive names, numbers, `true`/`false`). It borrows
 //! from the source and allocates nothing per token; it must not know what a directive means.
+//!
+//! pbrt-v4's `Include` splices the included file's tokens into the including file's stream,
+//! so the directive that ends an included file may take its parameters from the lines after
+//! the `Include` (pbrt-v4's smoke-plume does). A lexer over an included file is therefore
+//! made with its includer as a [`TokenSource`]: once its own text is used up it hands out
+//! the includer's tokens, and each token remembers which of the two it came from so that
+//! its location names the right file.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -67,6 +74,8 @@ pub(crate) struct Token<'a> {
     pub(crate) line: u32,
     /// 1-based column of its first character.
     pub(crate) column: u32,
+    /// Include depth of the lexer whose text it is (0: the top-level file).
+    pub(crate) depth: u32,
 }
 
 impl Token<'_> {
@@ -106,6 +115,33 @@ impl Token<'_> {
     }
 }
 
+/// What an included file's lexer reads once its own text is used up: the includer's stream.
+pub(crate) trait TokenSource<'a> {
+    /// The next token without consuming it.
+    fn peek_token(&mut self) -> Result<Option<Token<'a>>, ParseError>;
+    /// The next token.
+    fn take_token(&mut self) -> Result<Option<Token<'a>>, ParseError>;
+    /// The location of `token`, one of this source's (or its includers').
+    fn token_loc(&self, token: &Token<'_>) -> FileLoc;
+    /// The location just past the last token.
+    fn stream_end(&self) -> FileLoc;
+}
+
+impl<'a, 'p: 'a> TokenSource<'a> for Lexer<'p> {
+    fn peek_token(&mut self) -> Result<Option<Token<'a>>, ParseError> {
+        self.peek()
+    }
+    fn take_token(&mut self) -> Result<Option<Token<'a>>, ParseError> {
+        self.next_token()
+    }
+    fn token_loc(&self, token: &Token<'_>) -> FileLoc {
+        self.loc(token)
+    }
+    fn stream_end(&self) -> FileLoc {
+        self.end_loc()
+    }
+}
+
 /// Splits a source string into [`Token`]s.
 pub(crate) struct Lexer<'a> {
     src: &'a str,
@@ -113,7 +149,12 @@ pub(crate) struct Lexer<'a> {
     line: u32,
     column: u32,
     file: Arc<Path>,
+    /// Only ever one of this lexer's own tokens (the includer's stay in the includer).
     peeked: Option<Token<'a>>,
+    /// Include depth: 0 for the top-level file.
+    depth: u32,
+    /// The includer, whose tokens follow this file's.
+    includer: Option<&'a mut (dyn TokenSource<'a> + 'a)>,
 }
 
 impl<'a> Lexer<'a> {
@@ -126,24 +167,56 @@ impl<'a> Lexer<'a> {
             column: 1,
             file,
             peeked: None,
+            depth: 0,
+            includer: None,
         }
+    }
+
+    /// A lexer over the included file `src` (named `file`) whose stream continues with the
+    /// tokens of `includer` after its own.
+    pub(crate) fn included<'p: 'a>(
+        src: &'a str,
+        file: Arc<Path>,
+        includer: &'a mut Lexer<'p>,
+    ) -> Self {
+        let depth = includer.depth + 1;
+        Self {
+            depth,
+            includer: Some(includer),
+            ..Self::new(src, file)
+        }
+    }
+
+    /// Whether this lexer's own text holds no further token (the includer's may follow):
+    /// where the directives of an included file end.
+    pub(crate) fn own_text_done(&mut self) -> Result<bool, ParseError> {
+        if self.peeked.is_none() {
+            self.peeked = self.scan()?;
+        }
+        Ok(self.peeked.is_none())
     }
 
     /// The location of `token`.
     pub(crate) fn loc(&self, token: &Token<'_>) -> FileLoc {
-        FileLoc {
-            file: self.file.clone(),
-            line: token.line,
-            column: token.column,
+        match &self.includer {
+            Some(inc) if token.depth != self.depth => inc.token_loc(token),
+            _ => FileLoc {
+                file: self.file.clone(),
+                line: token.line,
+                column: token.column,
+            },
         }
     }
 
     /// The location just past the last token (for "unexpected end of file").
     pub(crate) fn end_loc(&self) -> FileLoc {
-        FileLoc {
-            file: self.file.clone(),
-            line: self.line,
-            column: self.column,
+        match &self.includer {
+            Some(inc) if self.pos >= self.src.len() => inc.stream_end(),
+            _ => FileLoc {
+                file: self.file.clone(),
+                line: self.line,
+                column: self.column,
+            },
         }
     }
 
@@ -152,14 +225,21 @@ impl<'a> Lexer<'a> {
         if self.peeked.is_none() {
             self.peeked = self.scan()?;
         }
-        Ok(self.peeked)
+        match (self.peeked, &mut self.includer) {
+            (None, Some(inc)) => inc.peek_token(),
+            (t, _) => Ok(t),
+        }
     }
 
     /// The next token.
     pub(crate) fn next_token(&mut self) -> Result<Option<Token<'a>>, ParseError> {
-        match self.peeked.take() {
-            Some(t) => Ok(Some(t)),
-            None => self.scan(),
+        let own = match self.peeked.take() {
+            Some(t) => Some(t),
+            None => self.scan()?,
+        };
+        match (own, &mut self.includer) {
+            (None, Some(inc)) => inc.take_token(),
+            (t, _) => Ok(t),
         }
     }
 
@@ -195,11 +275,13 @@ impl<'a> Lexer<'a> {
         let (line, column) = (self.line, self.column);
         let start = self.pos;
         let c = self.src[self.pos..].chars().next().expect("checked above");
+        let depth = self.depth;
         let token = |kind, text| Token {
             kind,
             text,
             line,
             column,
+            depth,
         };
         match c {
             '[' => {

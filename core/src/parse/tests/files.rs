@@ -288,3 +288,49 @@ fn a_measured_material_reads_its_file_once_into_an_asset_and_refuses_a_bad_one()
         "{e}"
     );
 }
+
+/// pbrt-v4 splices an included file's tokens into the includer's stream: the directive
+/// that ends the included file takes the parameters written after the `Include` (as
+/// pbrt-v4's smoke-plume gives its grid's `sigma_a` and `sigma_s`), and the includer's
+/// directives go on after them.
+#[test]
+fn an_included_files_last_directive_takes_the_parameters_after_the_include() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("part.pbrt"),
+        "Shape \"sphere\"\n# ends here\n",
+    )
+    .unwrap();
+    let p = load_in(
+        dir.path(),
+        "WorldBegin\nInclude \"part.pbrt\"\n  \"float radius\" 3\nShape \"sphere\"\n",
+    )
+    .unwrap();
+    let kinds: Vec<_> = p.description.shapes.iter().map(|s| &s.kind).collect();
+    assert_eq!(
+        kinds,
+        [
+            &ShapeKind::Sphere { radius: 3.0 },
+            &ShapeKind::Sphere { radius: 1.0 }
+        ]
+    );
+    // A bad parameter after the Include is reported in the includer, at its own line.
+    let e = load_in(
+        dir.path(),
+        "WorldBegin\nInclude \"part.pbrt\"\n  \"float radius\" \"big\"\n",
+    )
+    .unwrap_err();
+    assert!(e.file.ends_with("scene.pbrt"), "{e}");
+    assert_eq!(e.line, 3, "{e}");
+    // Nested: the innermost file's last directive reads through both includers.
+    std::fs::write(dir.path().join("outer.pbrt"), "Include \"part.pbrt\"\n").unwrap();
+    let p = load_in(
+        dir.path(),
+        "WorldBegin\nInclude \"outer.pbrt\" \"float radius\" 2\n",
+    )
+    .unwrap();
+    assert_eq!(
+        p.description.shapes[0].kind,
+        ShapeKind::Sphere { radius: 2.0 }
+    );
+}
