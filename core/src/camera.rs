@@ -1,13 +1,15 @@
-//! The perspective camera with a thin lens, in pbrt-v4's conventions.
+//! pbrt-v4's cameras: perspective (with a thin lens), orthographic (with a thin lens) and
+//! spherical (equal-area or equirectangular), in pbrt-v4's conventions.
 //!
-//! Camera space is left-handed: +z forward, +y up, +x towards raster +x. The field of
-//! view spans the shorter image axis. This module owns raster → world ray generation
-//! and pbrt-v4's approximate ray differentials ([`differentials`]); it must not know
-//! about samplers or films beyond their sizes.
+//! Camera space is left-handed: +z forward, +y up, +x towards raster +x. The perspective
+//! camera's field of view spans the shorter image axis; the orthographic camera's screen
+//! window is in camera-space units; the spherical camera spans the whole frame. This module
+//! owns raster → world ray generation and pbrt-v4's approximate ray differentials
+//! ([`differentials`]); it must not know about samplers or films beyond their sizes.
 
 use glam::{Mat4, Vec2, Vec3, Vec3A};
 
-use crate::description::CameraDesc;
+use crate::description::{CameraDesc, CameraProjection, SphericalMapping};
 use crate::geometry::Ray;
 
 mod differentials;
@@ -18,12 +20,14 @@ pub use differentials::{CameraDifferentials, rotate_from_to};
 #[derive(Clone, Debug)]
 pub struct Camera {
     world_from_camera: Mat4,
-    /// Screen window [x0, x1, y0, y1] on the z = 1 plane, already scaled by tan(fov/2).
+    /// Screen window [x0, x1, y0, y1]: on the z = 1 plane, already scaled by tan(fov/2),
+    /// for the perspective camera; on z = 0 in camera units for the orthographic one.
     window: [f32; 4],
     width: f32,
     height: f32,
     lens_radius: f32,
     focal_distance: f32,
+    projection: CameraProjection,
 }
 
 impl Camera {
@@ -35,14 +39,22 @@ impl Camera {
         } else {
             [-1.0, 1.0, -1.0 / aspect, 1.0 / aspect]
         });
-        let t = (desc.fov_deg.to_radians() * 0.5).tan();
+        let t = match desc.projection {
+            CameraProjection::Perspective => (desc.fov_deg.to_radians() * 0.5).tan(),
+            _ => 1.0,
+        };
         Self {
             world_from_camera: desc.camera_from_world.inverse(),
             window: [x0 * t, x1 * t, y0 * t, y1 * t],
             width: width as f32,
             height: height as f32,
-            lens_radius: desc.lens_radius,
+            // pbrt-v4's spherical camera takes `lensradius` and ignores it.
+            lens_radius: match desc.projection {
+                CameraProjection::Spherical(_) => 0.0,
+                _ => desc.lens_radius,
+            },
             focal_distance: desc.focal_distance,
+            projection: desc.projection,
         }
     }
 
@@ -52,19 +64,49 @@ impl Camera {
         self.lens_radius > 0.0
     }
 
+    /// The screen-window point (z = 1 for perspective, z = 0 for orthographic) under
+    /// raster point `film`.
+    #[inline]
+    fn on_screen(&self, film: Vec2) -> Vec2 {
+        let [x0, x1, y0, y1] = self.window;
+        Vec2::new(
+            x0 + (film.x / self.width) * (x1 - x0),
+            y1 - (film.y / self.height) * (y1 - y0),
+        )
+    }
+
+    /// The camera-space ray (origin, unnormalised direction) through raster point `film`
+    /// with lens sample `u_lens`.
+    #[inline]
+    fn camera_ray(&self, film: Vec2, u_lens: Vec2) -> (Vec3, Vec3) {
+        let (o, d) = match self.projection {
+            CameraProjection::Perspective => {
+                let s = self.on_screen(film);
+                (Vec3::ZERO, Vec3::new(s.x, s.y, 1.0))
+            }
+            CameraProjection::Orthographic => {
+                let s = self.on_screen(film);
+                (Vec3::new(s.x, s.y, 0.0), Vec3::Z)
+            }
+            CameraProjection::Spherical(mapping) => {
+                let uv = Vec2::new(film.x / self.width, film.y / self.height);
+                return (Vec3::ZERO, spherical_direction(mapping, uv));
+            }
+        };
+        if self.lens_radius > 0.0 {
+            // pbrt-v4: the point the lens centre's ray meets on the plane in focus, seen
+            // from the lens sample (which lies about the axis for both cameras).
+            let lens = concentric_disk(u_lens) * self.lens_radius;
+            let focus = o + d * (self.focal_distance / d.z);
+            let o = Vec3::new(lens.x, lens.y, 0.0);
+            return (o, focus - o);
+        }
+        (o, d)
+    }
+
     /// The world-space ray through raster point `film` (pixels, y down), with lens sample `u_lens`.
     pub fn ray(&self, film: Vec2, u_lens: Vec2) -> Ray {
-        let [x0, x1, y0, y1] = self.window;
-        let sx = x0 + (film.x / self.width) * (x1 - x0);
-        let sy = y1 - (film.y / self.height) * (y1 - y0);
-        let mut o = Vec3::ZERO;
-        let mut d = Vec3::new(sx, sy, 1.0);
-        if self.lens_radius > 0.0 {
-            let lens = concentric_disk(u_lens) * self.lens_radius;
-            let focus = d * self.focal_distance;
-            o = Vec3::new(lens.x, lens.y, 0.0);
-            d = focus - o;
-        }
+        let (o, d) = self.camera_ray(film, u_lens);
         let o = self.world_from_camera.transform_point3(o);
         let d = self.world_from_camera.transform_vector3(d).normalize();
         Ray {
@@ -72,6 +114,41 @@ impl Camera {
             d: Vec3A::from(d),
         }
     }
+}
+
+/// pbrt-v4's spherical camera: the camera-space direction at `uv` ∈ [0, 1]² of the frame
+/// (beyond it, where a filter reaches, the equal-area square wraps as the octahedron does).
+/// Both mappings put the poles on ±y, the camera's up.
+pub fn spherical_direction(mapping: SphericalMapping, uv: Vec2) -> Vec3 {
+    let d = match mapping {
+        SphericalMapping::Equirectangular => {
+            let (theta, phi) = (std::f32::consts::PI * uv.y, std::f32::consts::TAU * uv.x);
+            let (st, ct) = theta.sin_cos();
+            let (sp, cp) = phi.sin_cos();
+            Vec3::new(st * cp, st * sp, ct)
+        }
+        SphericalMapping::EqualArea => {
+            Vec3::from(crate::light::environment::square_to_sphere(wrap_square(uv)))
+        }
+    };
+    // pbrt-v4 swaps y and z, so that the maps' z-up poles stand on the camera's y.
+    Vec3::new(d.x, d.z, d.y)
+}
+
+/// pbrt-v4's `WrapEqualAreaSquare` for a point within one square of [0, 1]²: across an
+/// edge, mirrored along it.
+fn wrap_square(mut uv: Vec2) -> Vec2 {
+    if uv.x < 0.0 {
+        uv = Vec2::new(-uv.x, 1.0 - uv.y);
+    } else if uv.x > 1.0 {
+        uv = Vec2::new(2.0 - uv.x, 1.0 - uv.y);
+    }
+    if uv.y < 0.0 {
+        uv = Vec2::new(1.0 - uv.x, -uv.y);
+    } else if uv.y > 1.0 {
+        uv = Vec2::new(1.0 - uv.x, 2.0 - uv.y);
+    }
+    uv
 }
 
 /// Shirley–Chiu concentric map from [0,1)² to the unit disk.
@@ -163,6 +240,7 @@ mod tests {
             lens_radius: 0.0,
             focal_distance: 1e6,
             screen_window: None,
+            projection: Default::default(),
         };
         Camera::new(&desc, width, height)
     }
@@ -188,6 +266,7 @@ mod tests {
             lens_radius: 0.3,
             focal_distance: 5.0,
             screen_window: None,
+            projection: Default::default(),
         };
         let c = Camera::new(&desc, 64, 64);
         let film = Vec2::new(20.0, 40.0);

@@ -22,6 +22,7 @@ fn base(
             lens_radius: 0.0,
             focal_distance: 1e6,
             screen_window: None,
+            projection: Default::default(),
         },
         film: FilmDesc {
             width: 16,

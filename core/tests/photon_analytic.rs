@@ -20,6 +20,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             lens_radius: 0.0,
             focal_distance: 1e6,
             screen_window: None,
+            projection: Default::default(),
         },
         film: FilmDesc {
             width: 16,

@@ -147,7 +147,9 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
     // The filter, the depth and the photon count.
     rayfarm_core::bounds::check(d).map_err(bad)?;
     let fov = d.camera.fov_deg;
-    if !(fov > 0.0 && fov < 180.0) {
+    if d.camera.projection == rayfarm_core::description::CameraProjection::Perspective
+        && !(fov > 0.0 && fov < 180.0)
+    {
         return Err(bad(format!(
             "camera fov {fov}: must be in (0, 180) degrees"
         )));
@@ -476,6 +478,7 @@ pub(crate) mod tests {
                 lens_radius: 0.0,
                 focal_distance: 1e6,
                 screen_window: None,
+                projection: Default::default(),
             },
             film: FilmDesc {
                 width: 16,

@@ -421,6 +421,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
                 lens_radius: 0.0,
                 focal_distance: 1e6,
                 screen_window: None,
+                projection: Default::default(),
             },
             film: FilmDesc {
                 width: w,

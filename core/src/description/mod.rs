@@ -217,6 +217,30 @@ pub struct CameraDesc {
     pub focal_distance: f32,
     /// `screenwindow` [x0, x1, y0, y1], if the scene gave one.
     pub screen_window: Option<[f32; 4]>,
+    /// How the film maps to rays: pbrt-v4's camera type.
+    #[serde(default)]
+    pub projection: CameraProjection,
+}
+
+/// pbrt-v4's camera types (`realistic` is refused at parse).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum CameraProjection {
+    /// `perspective`: rays from the eye through the screen window on z = 1, scaled by the fov.
+    #[default]
+    Perspective,
+    /// `orthographic`: parallel rays along +z from the screen window on z = 0 (camera units).
+    Orthographic,
+    /// `spherical`: the whole sphere of directions over the full frame.
+    Spherical(SphericalMapping),
+}
+
+/// How a `spherical` camera lays the sphere of directions on the film.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SphericalMapping {
+    /// pbrt-v4's default, the equal-area octahedral square (every pixel the same solid angle).
+    EqualArea,
+    /// Longitude across, latitude down.
+    Equirectangular,
 }
 
 /// `Film "rgb"`.

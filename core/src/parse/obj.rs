@@ -154,6 +154,7 @@ fn framing_camera(lo: Vec3, hi: Vec3) -> Result<CameraDesc, &'static str> {
         lens_radius: 0.0,
         focal_distance: distance,
         screen_window: None,
+        projection: Default::default(),
     })
 }
 

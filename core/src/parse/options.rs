@@ -12,8 +12,9 @@ use super::lexer::FileLoc;
 use super::params::ParamList;
 use super::state;
 use crate::description::{
-    CameraDesc, CausticDesc, ColourMode, CropDesc, FilmDesc, FilterDesc, FilterKind,
-    IntegratorDesc, IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
+    CameraDesc, CameraProjection, CausticDesc, ColourMode, CropDesc, FilmDesc, FilterDesc,
+    FilterKind, IntegratorDesc, IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
+    SphericalMapping,
 };
 use crate::film::SensorDesc;
 
@@ -25,16 +26,50 @@ impl Builder {
         params: &ParamList,
         loc: &FileLoc,
     ) -> Result<(), ParseError> {
-        if ty != "perspective" {
-            return Err(loc.error(format!(
-                "camera \"{ty}\" is not supported (only \"perspective\")"
-            )));
-        }
+        let projection = match ty {
+            "perspective" => CameraProjection::Perspective,
+            "orthographic" => CameraProjection::Orthographic,
+            "spherical" => CameraProjection::Spherical(
+                match params.string("mapping")?.unwrap_or("equalarea") {
+                    "equalarea" => SphericalMapping::EqualArea,
+                    "equirectangular" => SphericalMapping::Equirectangular,
+                    other => {
+                        let p = params.find("mapping").expect("a mapping was given");
+                        return Err(p.error(format!(
+                        "unknown spherical camera mapping \"{other}\" (equalarea or equirectangular)"
+                    )));
+                    }
+                },
+            ),
+            "realistic" => {
+                return Err(loc.error(
+                    "camera \"realistic\" (lens systems) is not supported yet: perspective, orthographic or spherical",
+                ));
+            }
+            other => {
+                return Err(loc.error(format!(
+                    "unknown camera \"{other}\" (perspective, orthographic, spherical or realistic)"
+                )));
+            }
+        };
         let camera_from_world = self.state.gs.ctm;
         if !state::is_invertible(&camera_from_world) {
             return Err(loc.error("the camera transform (the CTM at Camera) is not invertible"));
         }
         let screen_window = match params.floats("screenwindow")? {
+            // pbrt-v4's `frameaspectratio` sets the window a film of that aspect would get.
+            None if params.find("frameaspectratio").is_some() => {
+                let f = params.float("frameaspectratio", 1.0)?;
+                if !(f > 0.0 && f.is_finite()) {
+                    let p = params.find("frameaspectratio").expect("just found");
+                    return Err(p.error(format!("frameaspectratio {f}: must be positive")));
+                }
+                Some(if f > 1.0 {
+                    [-f, f, -1.0, 1.0]
+                } else {
+                    [-1.0, 1.0, -1.0 / f, 1.0 / f]
+                })
+            }
             None => None,
             Some([x0, x1, y0, y1]) => Some([*x0 as f32, *x1 as f32, *y0 as f32, *y1 as f32]),
             Some(v) => {
@@ -42,7 +77,11 @@ impl Builder {
                 return Err(p.error(format!("expected 4 values, found {}", v.len())));
             }
         };
-        let fov_deg = params.float("fov", 90.0)?;
+        // Only the perspective camera has a field of view (the others ignore `fov`).
+        let fov_deg = match projection {
+            CameraProjection::Perspective => params.float("fov", 90.0)?,
+            _ => 90.0,
+        };
         if !(fov_deg > 0.0 && fov_deg < 180.0) {
             let p = params
                 .find("fov")
@@ -61,6 +100,7 @@ impl Builder {
             lens_radius,
             focal_distance,
             screen_window,
+            projection,
         });
         Ok(())
     }
@@ -73,6 +113,7 @@ impl Builder {
             lens_radius: 0.0,
             focal_distance: 1e6,
             screen_window: None,
+            projection: Default::default(),
         }
     }
 

@@ -28,6 +28,7 @@ pub(crate) fn scene(
             lens_radius: 0.0,
             focal_distance: 1e6,
             screen_window: None,
+            projection: Default::default(),
         },
         film: FilmDesc {
             width: size,

@@ -5,6 +5,31 @@ use super::*;
 // --- Options -------------------------------------------------------------------------
 
 #[test]
+fn cameras_pbrt_v4_has_are_read_or_refused_by_name() {
+    use crate::description::{CameraProjection, SphericalMapping};
+    let cam = |src: &str| parse(&format!("{src}\nWorldBegin")).description.camera;
+    assert_eq!(cam("Camera \"perspective\"").projection, CameraProjection::Perspective);
+    let o = cam("Camera \"orthographic\" \"float frameaspectratio\" 2");
+    assert_eq!(o.projection, CameraProjection::Orthographic);
+    assert_eq!(o.screen_window, Some([-2.0, 2.0, -1.0, 1.0]));
+    assert_eq!(
+        cam("Camera \"spherical\"").projection,
+        CameraProjection::Spherical(SphericalMapping::EqualArea)
+    );
+    assert_eq!(
+        cam("Camera \"spherical\" \"string mapping\" \"equirectangular\"").projection,
+        CameraProjection::Spherical(SphericalMapping::Equirectangular)
+    );
+    let e = parse_err("Camera \"spherical\" \"string mapping\" \"mercator\"\nWorldBegin");
+    assert!(e.message.contains("\"mercator\""), "{e}");
+    assert_eq!((e.line, e.column), (1, 20), "{e}");
+    let e = parse_err("Camera \"realistic\" \"string lensfile\" \"wide.dat\"\nWorldBegin");
+    assert!(e.message.contains("realistic"), "{e}");
+    let e = parse_err("Camera \"fisheye\"\nWorldBegin");
+    assert!(e.message.contains("unknown camera \"fisheye\""), "{e}");
+}
+
+#[test]
 fn defaults_when_the_scene_says_nothing() {
     let d = parse("WorldBegin").description;
     assert_eq!((d.film.width, d.film.height), (1280, 720));
