@@ -359,7 +359,14 @@ impl Builder {
             "ActiveTransform" => {
                 let t = expect_word(lx, name)?;
                 match t.text {
-                    "All" | "StartTime" => self.state.start_active = true,
+                    "All" => self.state.start_active = true,
+                    "StartTime" => {
+                        self.state.start_active = true;
+                        self.warn(
+                            &loc,
+                            "motion blur is not supported: start-time transforms are used for the whole shutter",
+                        );
+                    }
                     "EndTime" => {
                         self.state.start_active = false;
                         self.warn(

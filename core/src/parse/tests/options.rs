@@ -8,7 +8,10 @@ use super::*;
 fn cameras_pbrt_v4_has_are_read_or_refused_by_name() {
     use crate::description::{CameraProjection, SphericalMapping};
     let cam = |src: &str| parse(&format!("{src}\nWorldBegin")).description.camera;
-    assert_eq!(cam("Camera \"perspective\"").projection, CameraProjection::Perspective);
+    assert_eq!(
+        cam("Camera \"perspective\"").projection,
+        CameraProjection::Perspective
+    );
     let o = cam("Camera \"orthographic\" \"float frameaspectratio\" 2");
     assert_eq!(o.projection, CameraProjection::Orthographic);
     assert_eq!(o.screen_window, Some([-2.0, 2.0, -1.0, 1.0]));

@@ -240,3 +240,33 @@ fn trianglemesh_with_three_vertices_needs_no_indices() {
     let p = parse("WorldBegin Shape \"trianglemesh\" \"point3 P\" [0 0 0 1 0 0 0 1 0]");
     assert_eq!(mesh(&p, 0).indices, vec![0, 1, 2]);
 }
+
+/// Motion is not rendered: each `ActiveTransform` that would make a shape move says so
+/// (the start-time one as well as the end-time one), and the shape stays where its
+/// start-time transform puts it.
+#[test]
+fn active_transform_that_would_move_a_shape_warns() {
+    let p = parse(
+        "WorldBegin\nActiveTransform StartTime\nTranslate 1 0 0\nActiveTransform All\nShape \"sphere\"\n",
+    );
+    assert!(
+        has_warning(&p, "start-time transforms are used"),
+        "{:?}",
+        p.warnings
+    );
+    assert_eq!(origin_of(&p, 0), glam::Vec3::new(1.0, 0.0, 0.0));
+    let p = parse(
+        "WorldBegin\nActiveTransform EndTime\nTranslate 1 0 0\nActiveTransform All\nShape \"sphere\"\n",
+    );
+    assert!(
+        has_warning(&p, "end-time transforms are ignored"),
+        "{:?}",
+        p.warnings
+    );
+    assert_eq!(origin_of(&p, 0), glam::Vec3::ZERO);
+    assert!(
+        parse("WorldBegin\nActiveTransform All\nShape \"sphere\"\n")
+            .warnings
+            .is_empty()
+    );
+}
