@@ -238,6 +238,7 @@ fn check_media(d: &SceneDescription) -> Result<(), String> {
                 ));
             }
         }
+        crate::volume::check_kind(&m.kind).map_err(|e| format!("medium {i}: {e}"))?;
         if !m.world_from_medium.is_finite() {
             return Err(format!("medium {i} transform is not finite"));
         }

@@ -100,6 +100,14 @@ pub enum BuildError {
         /// What is wrong.
         reason: String,
     },
+    /// A medium's NanoVDB asset is missing or does not decode.
+    #[error("medium {medium}: {reason}")]
+    BadMedium {
+        /// Index of the medium in the description.
+        medium: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// The film has no pixels.
     #[error("film resolution {0}×{1} is empty")]
     EmptyFilm(u32, u32),
@@ -345,10 +353,12 @@ impl Scene {
         }
         let media = crate::volume::SceneMedia::build(
             desc,
+            assets,
             render_from_world,
             |rgb, s| emission_of(rgb, s, &desc.spectra, &mut emission),
             &mut warnings,
-        );
+        )
+        .map_err(|(medium, reason)| BuildError::BadMedium { medium, reason })?;
         let spectral = emission.map(|emission| {
             let srgb = crate::spectrum::ColorSpaceId::Srgb.get();
             let s = &desc.film.sensor;

@@ -208,6 +208,7 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
                 rayfarm_core::bsdf::measured::MeasuredTable::decode(bytes)
                     .map_err(|e| bad(format!("asset {}: not a measured BRDF: {e}", id.to_hex())))?;
             }
+            Some(AssetKind::NanoVdb) => check_nanovdb(d, id, bytes)?,
             None => {
                 return Err(bad(format!(
                     "asset {}: listed but no shape, texture or material uses it",
@@ -219,6 +220,24 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
     check_images(&images, limits)?;
     check_indices(d, &listed)?;
     Ok(store)
+}
+
+/// Checks a NanoVDB asset as each medium naming it reads it (its grids present and
+/// decoding, within the reader's bounds on what a file may make it allocate).
+fn check_nanovdb(
+    d: &SceneDescription,
+    id: &rayfarm_core::AssetId,
+    bytes: &[u8],
+) -> Result<(), Invalid> {
+    for m in &d.media {
+        if let rayfarm_core::description::MediumKind::NanoVdb(v) = &m.kind
+            && v.asset == *id
+        {
+            rayfarm_core::volume::nanovdb::check_file(bytes, &v.density_grid, &v.temperature_grid)
+                .map_err(|e| bad(format!("asset {}: not a NanoVDB medium: {e}", id.to_hex())))?;
+        }
+    }
+    Ok(())
 }
 
 /// Refuses images whose headers claim more than [`Limits::max_image_bytes`] together

@@ -294,6 +294,10 @@ pub struct SceneSize {
     /// The pixel filter's sampling tables (bytes): a few KiB for any filter within
     /// [`rayfarm_core::filter::MAX_FILTER_RADIUS`], which the build checks first.
     pub filter_bytes: u64,
+    /// Its media's grids once built (bytes): each NanoVDB grid's bricks and leaves (from
+    /// the file's grid headers) plus the largest grid's inflated buffer, held while it
+    /// decodes; `uniformgrid` and `rgbgrid` samples as the build copies them.
+    pub grid_bytes: u64,
 }
 
 /// What `description` is made of: each mesh asset in `assets` decoded once for its
@@ -338,6 +342,7 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
             size.image_bytes += header(&id).map_or(0, |h| h.built_bytes());
         }
     }
+    size.grid_bytes = grid_bytes(d, assets);
     // An environment map holds its texels as floats beside its sampling tables (and a
     // portal's rectified image), not as the file stored them.
     for light in &d.lights {
@@ -373,7 +378,38 @@ pub fn scene_memory_estimate(size: SceneSize) -> u64 {
         .saturating_add(size.image_bytes)
         .saturating_add(size.measured_bytes)
         .saturating_add(size.filter_bytes)
+        .saturating_add(size.grid_bytes)
         .saturating_add(FIXED)
+}
+
+/// [`SceneSize::grid_bytes`] of `d`.
+fn grid_bytes(d: &SceneDescription, assets: &AssetStore) -> u64 {
+    use rayfarm_core::description::MediumKind;
+    use rayfarm_core::volume::nanovdb;
+    let (mut total, mut inflated) = (0u64, 0u64);
+    for m in &d.media {
+        match &m.kind {
+            MediumKind::UniformGrid(g) => total += 4 * g.density.len() as u64 * 3,
+            MediumKind::RgbGrid(g) => {
+                let n: u64 = g.n.iter().map(|&v| u64::from(v)).product();
+                total += 32 * n * 3;
+            }
+            MediumKind::NanoVdb(v) => {
+                let Some(entries) = assets.get(&v.asset).and_then(|b| nanovdb::entries(b).ok())
+                else {
+                    continue;
+                };
+                for name in [&v.density_grid, &v.temperature_grid] {
+                    if let Some(e) = nanovdb::find(&entries, name) {
+                        total = total.saturating_add(e.built_bytes());
+                        inflated = inflated.max(e.grid_bytes);
+                    }
+                }
+            }
+            MediumKind::Homogeneous | MediumKind::Cloud(_) => {}
+        }
+    }
+    total.saturating_add(inflated)
 }
 
 /// Why a worker declines a job, or `None` when `needed` bytes fit: in the machine's
@@ -627,6 +663,7 @@ mod tests {
             image_bytes: 0,
             measured_bytes: 0,
             filter_bytes: 0,
+            grid_bytes: 0,
         });
         assert!(
             need > 430 * mib && need < 445 * mib,

@@ -31,6 +31,79 @@ pub enum MediumKind {
     /// the box `p0`–`p1` of the medium's space (trilinear between cell centres, zero
     /// outside the box).
     UniformGrid(DensityGrid),
+    /// pbrt-v4's `"rgbgrid"`: RGB `sigma_a`, `sigma_s` (and `Le`) sampled on a grid over
+    /// the box `p0`–`p1`; the medium's own `sigma_a`/`sigma_s` are unused.
+    RgbGrid(RgbGridDesc),
+    /// pbrt-v4's `"cloud"`: a procedural density (octaves of Perlin noise, fading with
+    /// height) in the box `p0`–`p1`, times the medium's coefficients.
+    Cloud(CloudDesc),
+    /// pbrt-v4's `"nanovdb"`: float grids read from a NanoVDB file (an asset).
+    NanoVdb(NanoVdbDesc),
+}
+
+/// A grid's emission by temperature: a blackbody at `(T − offset) · scale` kelvin where
+/// that exceeds 100 K (pbrt-v4's `temperatureoffset`/`temperaturecutoff` and
+/// `temperaturescale`), peak-normalised, times the emission scale.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Temperature {
+    /// Subtracted from the grid's temperature.
+    pub offset: f32,
+    /// Multiplies it after.
+    pub scale: f32,
+}
+
+/// `rgbgrid`: `n[0] · n[1] · n[2]` samples of each grid given, x fastest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RgbGridDesc {
+    /// Samples per axis.
+    pub n: [u32; 3],
+    /// Absorption per sample (linear RGB, ≥ 0); `None`: 1 everywhere.
+    pub sigma_a: Option<Vec<[f32; 3]>>,
+    /// Scattering per sample; `None`: 1 everywhere.
+    pub sigma_s: Option<Vec<[f32; 3]>>,
+    /// Emitted radiance per sample (an RGB illuminant); only with `sigma_a`.
+    pub le: Option<Vec<[f32; 3]>>,
+    /// `scale`: multiplies both coefficients.
+    pub scale: f32,
+    /// `Lescale`: multiplies `le`.
+    pub le_scale: f32,
+    /// The box's low corner in medium space.
+    pub p0: Vec3,
+    /// Its high corner.
+    pub p1: Vec3,
+}
+
+/// `cloud`'s parameters (pbrt-v4's defaults: density 1, wispiness 1, frequency 5).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CloudDesc {
+    /// Scales the noise's density before it is clamped to [0, 1].
+    pub density: f32,
+    /// How far the lookup point is perturbed by noise (0: not at all).
+    pub wispiness: f32,
+    /// The noise's frequency in medium space.
+    pub frequency: f32,
+    /// The box's low corner in medium space.
+    pub p0: Vec3,
+    /// Its high corner.
+    pub p1: Vec3,
+}
+
+/// `nanovdb`: the file, the names of its grids, and the emission parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NanoVdbDesc {
+    /// The file's bytes, as an asset ([`super::AssetKind::NanoVdb`]).
+    pub asset: crate::AssetId,
+    /// The file's name as the scene gave it (for messages).
+    pub file: String,
+    /// The density grid's name (`gridname`, default `"density"`).
+    pub density_grid: String,
+    /// The temperature grid's name (`temperaturename`, default `"temperature"`); a file
+    /// without it does not emit.
+    pub temperature_grid: String,
+    /// `Lescale`: multiplies the blackbody emission.
+    pub le_scale: f32,
+    /// How temperature becomes kelvin.
+    pub temperature: Temperature,
 }
 
 /// A density grid: `nx × ny × nz` values, x fastest.
@@ -44,6 +117,14 @@ pub struct DensityGrid {
     pub p0: Vec3,
     /// The box's high corner.
     pub p1: Vec3,
+    /// `Lescale` per sample, multiplying `Le` (or the blackbody); `None`: pbrt-v4's
+    /// default, a 1 × 1 × 1 grid of 1 (so interpolated like any grid of one sample).
+    #[serde(default)]
+    pub le_scale: Option<Vec<f32>>,
+    /// `temperature` per sample with its offset and scale: the medium emits as a
+    /// blackbody (pbrt-v4 refuses `Le` beside it).
+    #[serde(default)]
+    pub temperature: Option<(Vec<f32>, Temperature)>,
 }
 
 /// One `MakeNamedMedium`.
@@ -68,7 +149,7 @@ pub struct MediumDesc {
 }
 
 impl MediumDesc {
-    /// Whether it emits at all.
+    /// Whether its constant `Le` is non-zero (a grid may emit by temperature instead).
     pub fn emits(&self) -> bool {
         self.le != Rgb::ZERO
     }

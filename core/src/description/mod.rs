@@ -169,13 +169,15 @@ pub enum AssetKind {
     Image,
     /// A `measured` material's [`crate::bsdf::measured::MeasuredTable`].
     Measured,
+    /// A `nanovdb` medium's file, its own bytes ([`crate::volume::nanovdb`]).
+    NanoVdb,
 }
 
 impl SceneDescription {
     /// The assets its shapes, textures, lights and materials reference, each once:
     /// meshes in the order shapes first use them, then images in the order of the
     /// textures, then environment maps in the order of the lights, then measured BRDFs in
-    /// the order of the materials.
+    /// the order of the materials, then NanoVDB files in the order of the media.
     pub fn referenced_assets(&self) -> Vec<(AssetId, AssetKind)> {
         let mut seen = std::collections::HashSet::new();
         let meshes = self.shapes.iter().filter_map(|s| match s.kind {
@@ -194,10 +196,15 @@ impl SceneDescription {
             MaterialDesc::Measured { asset } => Some((*asset, AssetKind::Measured)),
             _ => None,
         });
+        let grids = self.media.iter().filter_map(|m| match &m.kind {
+            MediumKind::NanoVdb(v) => Some((v.asset, AssetKind::NanoVdb)),
+            _ => None,
+        });
         meshes
             .chain(images)
             .chain(environments)
             .chain(measured)
+            .chain(grids)
             .filter(|(id, _)| seen.insert(*id))
             .collect()
     }

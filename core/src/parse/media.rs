@@ -3,8 +3,11 @@
 //!
 //! Owns the parameters of each medium type and their defaults (pbrt-v4's: `sigma_a` and
 //! `sigma_s` 1, `scale` 1, `g` 0, `Le` 0, `Lescale` 1) and the resolution of medium names.
-//! `uniformgrid` reads its density grid; types rayfarm does not render (`rgbgrid`,
-//! `cloud`, `nanovdb`) are warned about and stand for vacuum. It must not build media ([`crate::volume`] does).
+//! `uniformgrid` reads its density grid (and its `Lescale` and `temperature` grids);
+//! `rgbgrid`, `cloud` and `nanovdb` read theirs in [`super::media_kinds`]. Like
+//! pbrt-v4, `cloud` reads no `scale` and `Le`, `rgbgrid` no `sigma_a`/`sigma_s` spectra
+//! (its grids carry them), `nanovdb` no `Le` (it emits by temperature). It must not
+//! build media ([`crate::volume`] does).
 
 use glam::Vec3;
 
@@ -14,10 +17,9 @@ use super::lexer::{FileLoc, Lexer, TokenKind};
 use super::params::ParamList;
 use super::spectra::Colour;
 use super::spectrum::SpectrumUse;
-use crate::description::{DensityGrid, LightSpectrum, MediumDesc, MediumKind, MediumSpectrum};
-
-/// pbrt-v4's heterogeneous media that rayfarm does not render.
-const UNSUPPORTED: [&str; 3] = ["rgbgrid", "cloud", "nanovdb"];
+use crate::description::{
+    DensityGrid, LightSpectrum, MediumDesc, MediumKind, MediumSpectrum, Temperature,
+};
 
 impl Builder {
     /// `MakeNamedMedium "name" "string type" ...`.
@@ -37,35 +39,41 @@ impl Builder {
         let kind = match ty.as_str() {
             "homogeneous" => MediumKind::Homogeneous,
             "uniformgrid" => MediumKind::UniformGrid(self.density_grid(name, params, loc)?),
-            t if UNSUPPORTED.contains(&t) => {
-                params.mark_all_used();
-                self.warn(
-                    loc,
-                    format!(
-                        "medium \"{name}\" of type \"{t}\" ignored (rayfarm renders \
-                         \"homogeneous\" and \"uniformgrid\" media, not {}): it stands for vacuum",
-                        UNSUPPORTED.join(", ")
-                    ),
-                );
-                self.state.named_media.insert(name.to_string(), None);
-                return Ok(());
-            }
+            "rgbgrid" => MediumKind::RgbGrid(self.rgb_grid(name, params, loc)?),
+            "cloud" => MediumKind::Cloud(self.cloud(name, params, loc)?),
+            "nanovdb" => MediumKind::NanoVdb(self.nanovdb(name, params, loc)?),
             other => return Err(loc.error(format!("unknown medium type \"{other}\""))),
         };
-        if let Some(p) = params.find("preset") {
+        if matches!(kind, MediumKind::Homogeneous)
+            && let Some(p) = params.find("preset")
+        {
             return Err(p.error(
                 "measured media presets are not supported: give sigma_a and sigma_s \
                  (pbrt-v4's GetMediumScatteringProperties values, in mm⁻¹)",
             ));
         }
-        let scale = params.float("scale", 1.0)?;
+        // pbrt-v4's cloud reads no scale; an rgbgrid's scale multiplies its grids.
+        let scale = match kind {
+            MediumKind::Cloud(_) | MediumKind::RgbGrid(_) => 1.0,
+            _ => params.float("scale", 1.0)?,
+        };
         if !(scale.is_finite() && scale >= 0.0) {
             return Err(loc.error(format!(
                 "medium \"{name}\": scale must be finite and non-negative, found {scale}"
             )));
         }
-        let sigma_a = self.coefficient(params, "sigma_a", scale)?;
-        let sigma_s = self.coefficient(params, "sigma_s", scale)?;
+        let (sigma_a, sigma_s) = if matches!(kind, MediumKind::RgbGrid(_)) {
+            let one = MediumSpectrum {
+                rgb: Vec3::ONE,
+                spectrum: None,
+            };
+            (one, one)
+        } else {
+            (
+                self.coefficient(params, "sigma_a", scale)?,
+                self.coefficient(params, "sigma_s", scale)?,
+            )
+        };
         let g = params.float("g", 0.0)?;
         if !(g > -1.0 && g < 1.0) {
             return Err(params
@@ -73,18 +81,30 @@ impl Builder {
                 .expect("given: the default is 0")
                 .error(format!("g must lie in (-1, 1), found {g}")));
         }
-        let le = self.colour_constant(
-            params,
-            "Le",
-            Colour::rgb(Vec3::ZERO),
-            SpectrumUse::Illuminant,
-        )?;
-        let le_scale = params.float("Lescale", 1.0)?;
-        let le_rgb = le.rgb * le_scale;
-        let le_spectrum = self.light_spectrum(le, le_scale);
-        if matches!(kind, MediumKind::UniformGrid(_)) && le_rgb != Vec3::ZERO {
+        // `Le` as a spectrum: the homogeneous medium's times its `Lescale`, a grid's times
+        // its `Lescale` grid (read with the grid); the other kinds read none.
+        let (le_rgb, le_spectrum) = match &kind {
+            MediumKind::Homogeneous | MediumKind::UniformGrid(_) => {
+                let le = self.colour_constant(
+                    params,
+                    "Le",
+                    Colour::rgb(Vec3::ZERO),
+                    SpectrumUse::Illuminant,
+                )?;
+                let le_scale = match kind {
+                    MediumKind::Homogeneous => params.float("Lescale", 1.0)?,
+                    _ => 1.0,
+                };
+                (le.rgb * le_scale, self.light_spectrum(le, le_scale))
+            }
+            _ => (Vec3::ZERO, None),
+        };
+        if let MediumKind::UniformGrid(grid) = &kind
+            && grid.temperature.is_some()
+            && params.has("Le")
+        {
             return Err(loc.error(format!(
-                "medium \"{name}\": emission (Le) of a grid medium is not supported"
+                "medium \"{name}\": both \"Le\" and \"temperature\" were given (pbrt-v4 refuses that)"
             )));
         }
         self.media.push(MediumDesc {
@@ -145,6 +165,29 @@ impl Builder {
                 "medium \"{name}\": density values must be finite and non-negative"
             )));
         }
+        let (p0, p1) = self.medium_box(name, params, loc)?;
+        let le_scale = self.samples(name, params, "Lescale", n, loc)?;
+        let temperature = match self.samples(name, params, "temperature", n, loc)? {
+            Some(v) => Some((v, self.temperature(name, params, loc)?)),
+            None => None,
+        };
+        Ok(DensityGrid {
+            n,
+            density,
+            p0,
+            p1,
+            le_scale,
+            temperature,
+        })
+    }
+
+    /// A box `p0`–`p1` (default the unit cube), refused when empty.
+    pub(super) fn medium_box(
+        &self,
+        name: &str,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<(Vec3, Vec3), ParseError> {
         let p0 = params.point3("p0", Vec3::ZERO)?;
         let p1 = params.point3("p1", Vec3::ONE)?;
         if !(p0.is_finite() && p1.is_finite() && p0.cmplt(p1).all()) {
@@ -152,11 +195,62 @@ impl Builder {
                 "medium \"{name}\": p0 {p0} must lie below p1 {p1} on every axis"
             )));
         }
-        Ok(DensityGrid { n, density, p0, p1 })
+        Ok((p0, p1))
+    }
+
+    /// An optional grid of `float` samples, as many as the grid has, each finite and
+    /// non-negative.
+    fn samples(
+        &self,
+        name: &str,
+        params: &ParamList,
+        param: &str,
+        n: [u32; 3],
+        loc: &FileLoc,
+    ) -> Result<Option<Vec<f32>>, ParseError> {
+        let Some(values) = params.floats(param)? else {
+            return Ok(None);
+        };
+        let count: u64 = n.iter().map(|&v| u64::from(v)).product();
+        if values.len() as u64 != count {
+            return Err(loc.error(format!(
+                "medium \"{name}\": {} \"{param}\" values for a {}×{}×{} grid",
+                values.len(),
+                n[0],
+                n[1],
+                n[2]
+            )));
+        }
+        let v: Vec<f32> = values.iter().map(|&v| v as f32).collect();
+        if v.iter().any(|d| !(d.is_finite() && *d >= 0.0)) {
+            return Err(loc.error(format!(
+                "medium \"{name}\": \"{param}\" values must be finite and non-negative"
+            )));
+        }
+        Ok(Some(v))
+    }
+
+    /// `temperatureoffset` (or its older name `temperaturecutoff`, default 0) and
+    /// `temperaturescale` (default 1), as pbrt-v4 reads them.
+    pub(super) fn temperature(
+        &self,
+        name: &str,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<Temperature, ParseError> {
+        let cutoff = params.float("temperaturecutoff", 0.0)?;
+        let offset = params.float("temperatureoffset", cutoff)?;
+        let scale = params.float("temperaturescale", 1.0)?;
+        if !(offset.is_finite() && scale.is_finite()) {
+            return Err(loc.error(format!(
+                "medium \"{name}\": temperature offset and scale must be finite"
+            )));
+        }
+        Ok(Temperature { offset, scale })
     }
 
     /// `sigma_a` or `sigma_s`, default 1, times `scale`.
-    fn coefficient(
+    pub(super) fn coefficient(
         &mut self,
         params: &ParamList,
         name: &str,

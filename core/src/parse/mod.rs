@@ -28,6 +28,7 @@ mod gz;
 mod lexer;
 mod materials;
 mod media;
+mod media_kinds;
 mod obj;
 mod options;
 mod params;

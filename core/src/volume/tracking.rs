@@ -67,37 +67,56 @@ pub fn beer(sigma: Rgb, d: f32) -> Rgb {
     .map(|x| if x.is_nan() { 1.0 } else { x })
 }
 
-/// Walks the segment [0, `length`) of a ray through a medium of majorant `sigma_maj`,
-/// sampling tentative collisions in lane `hero` (the first distance from `u`, the
-/// next from `rng`). At each one `event(distance, T_maj, rng)` is called, `T_maj` the
-/// majorant transmittance since the previous; it returns whether to go on. Returns the
-/// majorant transmittance from the last collision to the end, or 1 when `event` stopped
-/// the walk.
+/// A piece of a ray in a medium with one majorant: distances `t0`–`t1` along the ray's
+/// unit direction.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// Where it starts.
+    pub t0: f32,
+    /// Where it ends (may be infinite).
+    pub t1: f32,
+    /// The majorant over it, per lane.
+    pub sigma_maj: Rgb,
+}
+
+/// Walks a ray's majorant `segments` in order, sampling tentative collisions in lane
+/// `hero` (the first distance from `u`, the next from `rng`; pbrt-v4's `SampleT_maj`).
+/// At each one `event(t, sigma_maj, T_maj, rng)` is called, `T_maj` the majorant
+/// transmittance since the previous collision (across segments); it returns whether to
+/// go on. Returns the majorant transmittance from the last collision to the end, or 1
+/// when `event` stopped the walk.
 pub fn sample_majorant(
-    sigma_maj: Rgb,
-    length: f32,
+    segments: impl Iterator<Item = Segment>,
     hero: usize,
     mut u: f32,
     rng: &mut Rng,
-    mut event: impl FnMut(f32, Rgb, &mut Rng) -> bool,
+    mut event: impl FnMut(f32, Rgb, Rgb, &mut Rng) -> bool,
 ) -> Rgb {
-    let s = lane(sigma_maj, hero);
-    if s <= 0.0 {
-        return beer(sigma_maj, length);
-    }
-    let mut t = 0.0f32;
-    loop {
-        let dt = -(1.0 - u).ln() / s;
-        u = rng.uniform();
-        if t + dt < length && dt.is_finite() {
-            t += dt;
-            if !event(t, beer(sigma_maj, dt), rng) {
-                return Rgb::ONE;
+    let mut t_maj = Rgb::ONE;
+    for seg in segments {
+        let s = lane(seg.sigma_maj, hero);
+        if s <= 0.0 {
+            t_maj *= beer(seg.sigma_maj, seg.t1 - seg.t0);
+            continue;
+        }
+        let mut t0 = seg.t0;
+        loop {
+            let t = t0 - (1.0 - u).ln() / s;
+            u = rng.uniform();
+            if t < seg.t1 {
+                t_maj *= beer(seg.sigma_maj, t - t0);
+                if !event(t, seg.sigma_maj, t_maj, rng) {
+                    return Rgb::ONE;
+                }
+                t_maj = Rgb::ONE;
+                t0 = t;
+            } else {
+                t_maj *= beer(seg.sigma_maj, seg.t1 - t0);
+                break;
             }
-        } else {
-            return beer(sigma_maj, length - t);
         }
     }
+    t_maj
 }
 
 /// A shadow ray's estimate along segments through media: the transmittance and the
@@ -120,25 +139,25 @@ impl Transmittance {
         r_u: Rgb::ONE,
     };
 
-    /// Ratio tracking through `length` of a medium of coefficients `c` times
-    /// `density(distance)`, drawing from `rng` only; Russian roulette where the estimate
-    /// falls below 0.05. Returns false once the estimate is zero.
+    /// Ratio tracking along majorant `segments` of a medium whose coefficients at
+    /// distance `t` are `point(t)` (absorption, scattering), drawing from `rng` only;
+    /// Russian roulette where the estimate falls below 0.05. Returns false once the
+    /// estimate is zero.
     pub fn track(
         &mut self,
-        c: &super::Coefficients,
-        length: f32,
+        segments: impl Iterator<Item = Segment>,
         hero: usize,
         rng: &mut Rng,
-        density: impl Fn(f32) -> f32,
+        point: impl Fn(f32) -> (Rgb, Rgb),
     ) -> bool {
         let u = rng.uniform();
         let mut zero = false;
-        let t_maj = sample_majorant(c.sigma_maj, length, hero, u, rng, |t, t_maj, rng| {
-            let d = density(t);
-            let sigma_n = (c.sigma_maj - (c.sigma_a + c.sigma_s) * d).max(Rgb::ZERO);
-            let pdf = lane(t_maj, hero) * lane(c.sigma_maj, hero);
+        let t_maj = sample_majorant(segments, hero, u, rng, |t, sigma_maj, t_maj, rng| {
+            let (sigma_a, sigma_s) = point(t);
+            let sigma_n = (sigma_maj - sigma_a - sigma_s).max(Rgb::ZERO);
+            let pdf = lane(t_maj, hero) * lane(sigma_maj, hero);
             self.t_ray *= t_maj * sigma_n / pdf;
-            self.r_l *= t_maj * c.sigma_maj / pdf;
+            self.r_l *= t_maj * sigma_maj / pdf;
             self.r_u *= t_maj * sigma_n / pdf;
             let tr = self.t_ray / average(self.r_l + self.r_u);
             if tr.max_element() < 0.05 {
@@ -172,7 +191,6 @@ impl Transmittance {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::volume::Coefficients;
 
     #[test]
     fn beer_lambert_in_closed_form() {
@@ -189,18 +207,27 @@ mod tests {
             (Rgb::splat(0.3), Rgb::splat(0.5), 1.5f32),
             (Rgb::new(0.1, 0.6, 1.2), Rgb::new(0.4, 0.2, 0.0), 1.0),
         ] {
-            let c = Coefficients {
-                sigma_a,
-                sigma_s,
-                sigma_maj: sigma_a + sigma_s,
-            };
+            let sigma_t = sigma_a + sigma_s;
+            // A majorant twice the extinction, in two segments: null collisions too.
+            let segs = [
+                Segment {
+                    t0: 0.0,
+                    t1: 0.4 * d,
+                    sigma_maj: 2.0 * sigma_t,
+                },
+                Segment {
+                    t0: 0.4 * d,
+                    t1: d,
+                    sigma_maj: sigma_t + 0.5,
+                },
+            ];
             let n = 200_000u64;
             let (mut sum, mut sum2) = (glam::DVec3::ZERO, glam::DVec3::ZERO);
             for i in 0..n {
                 let mut rng = Rng::new(i, 7);
                 let hero = (rng.uniform() * 3.0) as usize % 3;
                 let mut tr = Transmittance::ONE;
-                tr.track(&c, d, hero, &mut rng, |_| 1.0);
+                tr.track(segs.into_iter(), hero, &mut rng, |_| (sigma_a, sigma_s));
                 // A shadow ray to a delta light: no unidirectional technique to weigh.
                 let est = (tr.t_ray / average(tr.r_l)).as_dvec3();
                 sum += est;
@@ -208,7 +235,7 @@ mod tests {
             }
             let mean = sum / n as f64;
             let var = sum2 / n as f64 - mean * mean;
-            let exact = beer(c.sigma_maj, d).as_dvec3();
+            let exact = beer(sigma_t, d).as_dvec3();
             for k in 0..3 {
                 let se = (var[k] / n as f64).sqrt().max(1e-9);
                 assert!(

@@ -104,26 +104,22 @@ pub fn li(
             let mut rng = Rng::from_floats(&[sampler.get_1d()], &[sampler.get_1d()]);
             let u = sampler.get_1d();
             let medium_ref = &media.media[m as usize];
-            let c = medium_ref.coefficients(ch);
-            let le = medium_ref.le.map(|e| e.at(ch));
+            let base = medium_ref.base(ch);
+            let emits = medium_ref.emits;
             let (mut scattered, mut terminated) = (None, false);
-            // A grid is empty outside its box: the walk covers the part of the ray inside.
-            let span = medium_ref.clip(ray.o, dir, length);
-            let walk = |t, t_maj: Rgb, rng: &mut Rng| {
-                let p = ray.o + dir * (span.map_or(0.0, |s| s.0) + t);
-                let density = medium_ref.density(p);
-                let (sigma_a, sigma_s) = (c.sigma_a * density, c.sigma_s * density);
-                let h = lane(c.sigma_maj, hero) * lane(t_maj, hero);
-                if let Some(le) = le
-                    && s.depth < scene.max_depth
-                {
-                    let r_e = s.r_u * c.sigma_maj * t_maj / h;
+            let walk = |t, sigma_maj: Rgb, t_maj: Rgb, rng: &mut Rng| {
+                let p = ray.o + dir * t;
+                let mp = medium_ref.point(p, &base, ch);
+                let (sigma_a, sigma_s) = (mp.sigma_a, mp.sigma_s);
+                let h = lane(sigma_maj, hero) * lane(t_maj, hero);
+                if emits && s.depth < scene.max_depth && mp.le != Rgb::ZERO {
+                    let r_e = s.r_u * sigma_maj * t_maj / h;
                     if r_e != Rgb::ZERO {
-                        s.l += s.beta * t_maj / h * sigma_a * le / average(r_e);
+                        s.l += s.beta * t_maj / h * sigma_a * mp.le / average(r_e);
                     }
                 }
-                let p_absorb = lane(sigma_a, hero) / lane(c.sigma_maj, hero);
-                let p_scatter = lane(sigma_s, hero) / lane(c.sigma_maj, hero);
+                let p_absorb = lane(sigma_a, hero) / lane(sigma_maj, hero);
+                let p_scatter = lane(sigma_s, hero) / lane(sigma_maj, hero);
                 let um = rng.uniform();
                 if um < p_absorb {
                     terminated = true;
@@ -142,21 +138,19 @@ pub fn li(
                     return false;
                 }
                 // A null collision (in a homogeneous medium, only by rounding).
-                let sigma_n = (c.sigma_maj - sigma_a - sigma_s).max(Rgb::ZERO);
+                let sigma_n = (sigma_maj - sigma_a - sigma_s).max(Rgb::ZERO);
                 let pdf = lane(t_maj, hero) * lane(sigma_n, hero);
                 if pdf == 0.0 {
                     s.beta = Rgb::ZERO;
                 } else {
                     s.beta *= t_maj * sigma_n / pdf;
                     s.r_u *= t_maj * sigma_n / pdf;
-                    s.r_l *= t_maj * c.sigma_maj / pdf;
+                    s.r_l *= t_maj * sigma_maj / pdf;
                 }
                 s.beta != Rgb::ZERO && s.r_u != Rgb::ZERO
             };
-            let t_maj = match span {
-                Some((t0, t1)) => sample_majorant(c.sigma_maj, t1 - t0, hero, u, &mut rng, walk),
-                None => Rgb::ONE,
-            };
+            let segments = medium_ref.majorants(ray.o, dir, length, &base);
+            let t_maj = sample_majorant(segments, hero, u, &mut rng, walk);
             if terminated || s.beta == Rgb::ZERO || s.r_u == Rgb::ZERO {
                 return s.l;
             }
@@ -413,13 +407,14 @@ fn shadow(
             let rng =
                 rng.get_or_insert_with(|| Rng::from_floats(&ray.o.to_array(), &ray.d.to_array()));
             let medium = &media.media[m as usize];
-            let c = medium.coefficients(ch);
+            let base = medium.base(ch);
             let dir = ray.d / len;
-            if let Some((t0, t1)) = medium.clip(ray.o, dir, length)
-                && !tr.track(&c, t1 - t0, hero, rng, |t| {
-                    medium.density(ray.o + dir * (t0 + t))
-                })
-            {
+            let segments = medium.majorants(ray.o, dir, length, &base);
+            let alive = tr.track(segments, hero, rng, |t| {
+                let mp = medium.point(ray.o + dir * t, &base, ch);
+                (mp.sigma_a, mp.sigma_s)
+            });
+            if !alive {
                 return None;
             }
         }
