@@ -15,7 +15,9 @@ For each top-level file in the cache it
       stand-in for each file it names that the cache lacks (recursively through cached includes): an empty
       file for an `Include`/`Import`, a one-triangle PLY for a mesh, a 1×1 image in the named format
       (PNG, EXR, PFM, TGA, HDR, BMP, QOI; JPEG only when Pillow is importable), a flat spectrum for
-      `.spd`; media (`.nvdb`), measured BSDFs (`.bsdf`) and ptex files get none and stay missing;
+      `.spd`, a NanoVDB file for `.nvdb` (a 16³-voxel ball of density and a hot core of temperature,
+      written by core/tests/data/pbrt_v4/nanovdb_writer.py); measured BSDFs (`.bsdf`) and ptex
+      files get none and stay missing;
   (b) renders it with `rayfarm render FILE --resolution 4x4 --spp 1 --threads 1` (parse, build and a
       16-sample render), so that a refusal at build time counts too;
   (c) prints accepted / refused with the first refusal (file:line:column kept) and the stand-ins it
@@ -36,6 +38,9 @@ import sys
 import zlib
 
 import pbrt_util as pu
+
+sys.path.insert(0, os.path.join(pu.ROOT, "core", "tests", "data", "pbrt_v4"))
+import nanovdb_writer  # noqa: E402
 
 LIST = os.path.join(pu.ROOT, "bench", "pbrt_collection_files.txt")
 CACHE = os.path.join(pu.ROOT, "target", "bench", "pbrt-v4-scenes")
@@ -133,11 +138,23 @@ def jpeg_1x1():
     return buf.getvalue()
 
 
+def nvdb_standin():
+    """A 16³ ball of density (and a temperature grid, hot at its core), ZIP codec, as bytes."""
+    import tempfile
+    d = nanovdb_writer.blob(16)
+    temp = {k: 10.0 * v for k, v in d.items() if v > 1.0}
+    with tempfile.TemporaryDirectory() as t:
+        path = os.path.join(t, "standin.nvdb")
+        nanovdb_writer.write(path, [nanovdb_writer.Grid("density", d, 1.0 / 16, (-0.5, -0.5, -0.5)),
+                                    nanovdb_writer.Grid("temperature", temp, 1.0 / 16, (-0.5, -0.5, -0.5))])
+        return open(path, "rb").read()
+
+
 PLY = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
        b"element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
 STANDINS = {".pbrt": lambda: b"", ".ply": lambda: PLY, ".png": png_1x1, ".exr": exr_1x1, ".pfm": pfm_1x1,
             ".tga": tga_1x1, ".hdr": hdr_1x1, ".bmp": bmp_1x1, ".qoi": qoi_1x1, ".jpg": jpeg_1x1,
-            ".jpeg": jpeg_1x1, ".spd": lambda: b"400 1\n700 1\n", ".obj": lambda: b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}
+            ".jpeg": jpeg_1x1, ".spd": lambda: b"400 1\n700 1\n", ".nvdb": nvdb_standin, ".obj": lambda: b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}
 
 
 def standin(name):

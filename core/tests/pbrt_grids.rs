@@ -13,7 +13,7 @@ use rayfarm_core::render::{Overrides, render_film};
 use rayfarm_core::{Bucket, SampleRange, Scene};
 
 fn agrees(name: &str, spp: u32, pbrt_spp: u32) {
-    let r = pbrt_support::reported(name, spp, pbrt_spp, None, &[]);
+    let r = pbrt_support::reported(name, spp, pbrt_spp, None, &["RGB transport uses an approximate"]);
     assert!(r.max_bias() < 0.02, "{name}: mean off by {:+.4?}", r.bias);
     assert!(r.mean_z2 < 1.3, "{name}: mean z² {}", r.mean_z2);
     assert!(r.outliers < 0.01, "{name}: {} beyond 4σ", r.outliers);
@@ -37,6 +37,53 @@ fn a_nanovdb_file_written_here_matches_pbrt() {
 #[test]
 fn a_grid_glowing_by_temperature_matches_pbrt() {
     agrees("medium_gridtemp", 256, 4096);
+}
+
+/// Each comparison fails with its feature taken out of the scene rayfarm renders:
+/// `rgbgrid` without its `Le` grid, the temperature grid's emission gone (its name
+/// changed on the `nanovdb` medium, its values zeroed on the `uniformgrid`), the cloud's
+/// noise at another frequency (6, not 5), its `density` left at the default, or the
+/// cloud gone.
+#[test]
+fn the_comparisons_fail_with_the_features_removed() {
+    let read = |name: &str| {
+        std::fs::read_to_string(pbrt_support::data_dir().join(format!("{name}.pbrt"))).unwrap()
+    };
+    let gridtemp = read("medium_gridtemp");
+    let start = gridtemp.find("\"float temperature\" [").unwrap();
+    let end = start + gridtemp[start..].find(']').unwrap() + 1;
+    let cold: String = gridtemp[start..end]
+        .split(' ')
+        .map(|w| if w.parse::<f32>().is_ok() { "0" } else { w })
+        .collect::<Vec<_>>()
+        .join(" ");
+    let rgb = read("medium_rgbgrid");
+    let le = rgb.find("\"rgb Le\"").unwrap();
+    let le_end = le + rgb[le..].find(']').unwrap() + 1;
+    let cases = [
+        ("medium_rgbgrid", format!("{}{}", &rgb[..le], &rgb[le_end..]), 64),
+        (
+            "medium_nanovdb",
+            read("medium_nanovdb").replace("\"nanovdb\"", "\"nanovdb\" \"string temperaturename\" \"none\""),
+            64,
+        ),
+        ("medium_gridtemp", format!("{}{cold}{}", &gridtemp[..start], &gridtemp[end..]), 64),
+        ("medium_cloud", read("medium_cloud").replace("\"float density\"", "\"float frequency\" [ 6 ] \"float density\""), 128),
+        ("medium_cloud", read("medium_cloud").replace("\"float density\" [ 2 ]", ""), 128),
+        ("medium_cloud", read("medium_cloud").replace("MediumInterface \"c\" \"\"", ""), 128),
+    ];
+    for (name, src, spp) in cases {
+        let pbrt_spp = if name == "medium_cloud" { 2048 } else { 4096 };
+        let r = pbrt_support::compare_src(name, &src, spp, pbrt_spp, None);
+        eprintln!(
+            "{name}, feature removed: bias {:+.4?} mean z² {:.2} outliers {:.4}",
+            r.bias, r.mean_z2, r.outliers
+        );
+        assert!(
+            r.max_bias() > 0.02 || r.mean_z2 > 1.3 || r.outliers > 0.01,
+            "{name}: the check does not see the feature"
+        );
+    }
 }
 
 /// A thin blob of density in a big `uniformgrid` box: 24³ samples, all zero but a ball
