@@ -32,7 +32,9 @@ fn blob(i: i32, j: i32, k: i32) -> f32 {
 #[test]
 fn every_voxel_reads_as_the_writer_wrote_it() {
     let f = file();
-    let g = FloatGrid::read(&f, "density").unwrap().expect("a density grid");
+    let g = FloatGrid::read(&f, "density")
+        .unwrap()
+        .expect("a density grid");
     for i in -2..22 {
         for j in -2..22 {
             for k in -2..22 {
@@ -45,7 +47,11 @@ fn every_voxel_reads_as_the_writer_wrote_it() {
     // World → index: origin (−0.6, 0.35, −0.6), 0.06 a voxel; values at integer indices,
     // trilinear between.
     let at = |i: f32, j: f32, k: f32| {
-        g.sample_world(glam::Vec3A::new(-0.6 + 0.06 * i, 0.35 + 0.06 * j, -0.6 + 0.06 * k))
+        g.sample_world(glam::Vec3A::new(
+            -0.6 + 0.06 * i,
+            0.35 + 0.06 * j,
+            -0.6 + 0.06 * k,
+        ))
     };
     assert!((at(10.0, 10.0, 10.0) - blob(10, 10, 10)).abs() < 1e-4);
     let mid = 0.5 * (blob(10, 10, 10) + blob(11, 10, 10));
@@ -113,10 +119,16 @@ fn refused(bytes: &[u8]) -> String {
 fn every_truncation_is_refused_without_a_panic() {
     for f in [file(), uncompressed(&file())] {
         let step = (f.len() / 400).max(1);
-        for n in (0..f.len()).step_by(step).chain([1, 15, 16, 191, 192, f.len() - 1]) {
+        for n in (0..f.len())
+            .step_by(step)
+            .chain([1, 15, 16, 191, 192, f.len() - 1])
+        {
             let e = refused(&f[..n]);
             assert!(
-                e.contains("truncated") || e.contains("empty") || e.contains("ZIP") || e.contains("inflates"),
+                e.contains("truncated")
+                    || e.contains("empty")
+                    || e.contains("ZIP")
+                    || e.contains("inflates"),
                 "{n} bytes: {e}"
             );
         }
@@ -128,13 +140,21 @@ fn headers_that_lie_are_refused_with_what_is_wrong() {
     let f = file();
     let mut bad = f.clone();
     bad[0] = b'X';
-    assert!(refused(&bad).contains("not a NanoVDB file"), "{}", refused(&bad));
+    assert!(
+        refused(&bad).contains("not a NanoVDB file"),
+        "{}",
+        refused(&bad)
+    );
     let mut swapped = f.clone();
     swapped[0..8].reverse();
     assert!(refused(&swapped).contains("byte order"));
     let mut v31 = f.clone();
     v31[8..12].copy_from_slice(&((31u32 << 21) | (1 << 10)).to_le_bytes());
-    assert!(refused(&v31).contains("version 31.1.0"), "{}", refused(&v31));
+    assert!(
+        refused(&v31).contains("version 31.1.0"),
+        "{}",
+        refused(&v31)
+    );
     let mut blosc = f.clone();
     blosc[14..16].copy_from_slice(&2u16.to_le_bytes());
     assert!(refused(&blosc).contains("BLOSC"));
@@ -151,7 +171,11 @@ fn headers_that_lie_are_refused_with_what_is_wrong() {
     let mut short = f.clone();
     let claimed = u64::from_le_bytes(short[16..24].try_into().unwrap());
     short[16..24].copy_from_slice(&(claimed + 4096).to_le_bytes());
-    assert!(refused(&short).contains("inflates to"), "{}", refused(&short));
+    assert!(
+        refused(&short).contains("inflates to"),
+        "{}",
+        refused(&short)
+    );
     // Uncompressed: a node offset out of the grid's bytes.
     let mut raw = uncompressed(&f);
     let name = u32::from_le_bytes(raw[152..156].try_into().unwrap()) as usize;
@@ -189,9 +213,15 @@ fn a_scene_naming_a_bad_file_is_refused_at_its_line() {
             .unwrap_or_default()
     };
     let e = parse(scene("half.nvdb", "density"));
-    assert!(e.contains("s.pbrt:2:") && e.contains("half.nvdb") && e.contains("truncated"), "{e}");
+    assert!(
+        e.contains("s.pbrt:2:") && e.contains("half.nvdb") && e.contains("truncated"),
+        "{e}"
+    );
     let e = parse(scene("good.nvdb", "smoke"));
-    assert!(e.contains("no grid named \"smoke\"") && e.contains("\"density\", \"temperature\""), "{e}");
+    assert!(
+        e.contains("no grid named \"smoke\"") && e.contains("\"density\", \"temperature\""),
+        "{e}"
+    );
     let e = parse(scene("none.nvdb", "density"));
     assert!(e.contains("none.nvdb") && e.contains("cannot read"), "{e}");
     assert_eq!(parse(scene("good.nvdb", "density")), "");

@@ -13,7 +13,13 @@ use rayfarm_core::render::{Overrides, render_film};
 use rayfarm_core::{Bucket, SampleRange, Scene};
 
 fn agrees(name: &str, spp: u32, pbrt_spp: u32) {
-    let r = pbrt_support::reported(name, spp, pbrt_spp, None, &["RGB transport uses an approximate"]);
+    let r = pbrt_support::reported(
+        name,
+        spp,
+        pbrt_spp,
+        None,
+        &["RGB transport uses an approximate"],
+    );
     assert!(r.max_bias() < 0.02, "{name}: mean off by {:+.4?}", r.bias);
     assert!(r.mean_z2 < 1.3, "{name}: mean z² {}", r.mean_z2);
     assert!(r.outliers < 0.01, "{name}: {} beyond 4σ", r.outliers);
@@ -61,16 +67,42 @@ fn the_comparisons_fail_with_the_features_removed() {
     let le = rgb.find("\"rgb Le\"").unwrap();
     let le_end = le + rgb[le..].find(']').unwrap() + 1;
     let cases = [
-        ("medium_rgbgrid", format!("{}{}", &rgb[..le], &rgb[le_end..]), 64),
         (
-            "medium_nanovdb",
-            read("medium_nanovdb").replace("\"nanovdb\"", "\"nanovdb\" \"string temperaturename\" \"none\""),
+            "medium_rgbgrid",
+            format!("{}{}", &rgb[..le], &rgb[le_end..]),
             64,
         ),
-        ("medium_gridtemp", format!("{}{cold}{}", &gridtemp[..start], &gridtemp[end..]), 64),
-        ("medium_cloud", read("medium_cloud").replace("\"float density\"", "\"float frequency\" [ 6 ] \"float density\""), 128),
-        ("medium_cloud", read("medium_cloud").replace("\"float density\" [ 2 ]", ""), 128),
-        ("medium_cloud", read("medium_cloud").replace("MediumInterface \"c\" \"\"", ""), 128),
+        (
+            "medium_nanovdb",
+            read("medium_nanovdb").replace(
+                "\"nanovdb\"",
+                "\"nanovdb\" \"string temperaturename\" \"none\"",
+            ),
+            64,
+        ),
+        (
+            "medium_gridtemp",
+            format!("{}{cold}{}", &gridtemp[..start], &gridtemp[end..]),
+            64,
+        ),
+        (
+            "medium_cloud",
+            read("medium_cloud").replace(
+                "\"float density\"",
+                "\"float frequency\" [ 6 ] \"float density\"",
+            ),
+            128,
+        ),
+        (
+            "medium_cloud",
+            read("medium_cloud").replace("\"float density\" [ 2 ]", ""),
+            128,
+        ),
+        (
+            "medium_cloud",
+            read("medium_cloud").replace("MediumInterface \"c\" \"\"", ""),
+            128,
+        ),
     ];
     for (name, src, spp) in cases {
         let pbrt_spp = if name == "medium_cloud" { 2048 } else { 4096 };

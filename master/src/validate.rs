@@ -397,6 +397,16 @@ fn check_indices(
             }
         }
     }
+    for (i, m) in d.media.iter().enumerate() {
+        if let rayfarm_core::description::MediumKind::NanoVdb(v) = &m.kind
+            && !listed.contains(&v.asset)
+        {
+            return Err(bad(format!(
+                "media[{i}]: NanoVDB asset {} is not in the description's asset list",
+                v.asset.to_hex()
+            )));
+        }
+    }
     for (i, m) in d.materials.iter().enumerate() {
         if let MaterialDesc::Measured { asset } = m
             && !listed.contains(asset)
@@ -612,6 +622,59 @@ pub(crate) mod tests {
             e.contains("listed but no shape, texture or material uses it"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_nanovdb_asset_is_checked_at_submit_and_a_bad_one_refused() {
+        use rayfarm_core::description::{MediumDesc, MediumKind, MediumSpectrum, NanoVdbDesc};
+        let file = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../core/tests/data/pbrt_v4/medium_nanovdb.nvdb"
+        ))
+        .unwrap();
+        let with_file = |bytes: Vec<u8>| {
+            let mut s = sample_submission();
+            let id = rayfarm_core::AssetId::of(&bytes);
+            let one = MediumSpectrum {
+                rgb: glam::Vec3::ONE,
+                spectrum: None,
+            };
+            s.description.media.push(MediumDesc {
+                name: "vdb".into(),
+                kind: MediumKind::NanoVdb(NanoVdbDesc {
+                    asset: id,
+                    file: "m.nvdb".into(),
+                    density_grid: "density".into(),
+                    temperature_grid: "temperature".into(),
+                    le_scale: 1.0,
+                    temperature: rayfarm_core::description::Temperature {
+                        offset: 0.0,
+                        scale: 1.0,
+                    },
+                }),
+                world_from_medium: glam::Mat4::IDENTITY,
+                sigma_a: one,
+                sigma_s: one,
+                g: 0.0,
+                le: glam::Vec3::ZERO,
+                le_spectrum: None,
+            });
+            s.description.assets.push(id);
+            s.assets.push((id, bytes));
+            s
+        };
+        assert!(validate(&with_file(file.clone()), &Limits::default()).is_ok());
+        let half = with_file(file[..file.len() / 2].to_vec());
+        let id = half.description.assets.last().unwrap().to_hex();
+        let e = validate(&half, &Limits::default()).unwrap_err().0;
+        assert!(
+            e.starts_with(&format!("asset {id}: not a NanoVDB medium")) && e.contains("truncated"),
+            "{e}"
+        );
+        let mut unlisted = with_file(file);
+        unlisted.description.assets.pop();
+        let e = validate(&unlisted, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("media[0]: NanoVDB asset"), "{e}");
     }
 
     #[test]

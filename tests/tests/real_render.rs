@@ -230,3 +230,27 @@ async fn a_scene_with_media_renders_on_three_workers_as_it_does_locally() {
     assert!(local.mean_rgb()[0] > 0.1, "{:?}", local.mean_rgb());
     farm_matches_local(m, workers, sub, &local).await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_nanovdb_medium_renders_on_three_workers_as_it_does_locally() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
+    // Density and temperature grids read from a NanoVDB file, which travels by hash.
+    let sub = load_repo_scene(
+        "core/tests/data/pbrt_v4/medium_nanovdb.pbrt",
+        8,
+        (24, 24),
+        9,
+    );
+    let grids: Vec<_> = sub
+        .description
+        .referenced_assets()
+        .into_iter()
+        .filter(|(_, kind)| *kind == rayfarm_core::description::AssetKind::NanoVdb)
+        .collect();
+    assert_eq!(grids.len(), 1);
+    assert!(sub.assets.iter().any(|(id, _)| *id == grids[0].0));
+    let local = local_film(&sub);
+    farm_matches_local(m, workers, sub, &local).await;
+}

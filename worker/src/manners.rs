@@ -622,6 +622,23 @@ mod tests {
     }
 
     #[test]
+    fn a_nanovdb_file_counts_its_built_grids() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../core/tests/data/pbrt_v4/medium_nanovdb.pbrt");
+        let parsed = rayfarm_core::parse::parse_pbrt_file(&path).unwrap();
+        let size = scene_size(&parsed.description, &parsed.assets);
+        // Its density grid alone: 27 leaves of 512 values on 3³ bricks.
+        assert!(size.grid_bytes > 27 * 2048, "{}", size.grid_bytes);
+        assert!(
+            scene_memory_estimate(size)
+                > scene_memory_estimate(SceneSize {
+                    grid_bytes: 0,
+                    ..size
+                })
+        );
+    }
+
+    #[test]
     fn a_measured_brdf_counts_its_built_tables_once() {
         use rayfarm_core::bsdf::measured::synth;
         let dir = tempfile::tempdir().unwrap();

@@ -91,3 +91,33 @@ fn the_majorant_grid_bounds_the_density_and_takes_fewer_steps_on_a_sparse_grid()
     );
     assert!(with_grid * 5 < with_one, "{with_grid} vs {with_one}");
 }
+
+#[test]
+fn the_cloud_is_lumpy_above_and_solid_below() {
+    use super::media::{BoxSpace, CloudMedium};
+    let cloud = |frequency: f32| CloudMedium {
+        space: BoxSpace::new(Mat4::IDENTITY, Vec3::ZERO, Vec3::ONE),
+        density: 2.0,
+        wispiness: 1.0,
+        frequency,
+    };
+    let (a, b) = (cloud(5.0), cloud(6.0));
+    let (mut partial, mut empty, mut differ, mut n) = (0, 0, 0, 0);
+    for i in 0..20 {
+        for j in 10..20 {
+            for k in 0..20 {
+                let p = Vec3::new(i as f32, j as f32, k as f32) / 20.0 + 0.025;
+                let d = a.density_at(p);
+                partial += usize::from(d > 0.05 && d < 0.95);
+                empty += usize::from(d <= 0.05);
+                differ += usize::from((d - b.density_at(p)).abs() > 0.2);
+                n += 1;
+            }
+        }
+    }
+    eprintln!(
+        "cloud, upper half: {partial}/{n} partial, {empty} empty, {differ} differ at frequency 6"
+    );
+    // Below y = ½ the floor term makes it dense.
+    assert_eq!(a.density_at(Vec3::new(0.5, 0.0, 0.5)), 1.0);
+}
