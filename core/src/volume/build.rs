@@ -134,7 +134,7 @@ pub fn check_kind(kind: &MediumKind) -> Result<(), String> {
             }
             if let Some((v, t)) = &g.temperature {
                 fits("temperature", &g.n, v.len())?;
-                if !finite(v) || !(t.offset.is_finite() && t.scale.is_finite()) {
+                if !(finite(v) && t.offset.is_finite() && t.scale.is_finite()) {
                     return Err("temperature values must be finite and non-negative".into());
                 }
             }

@@ -545,13 +545,13 @@ impl FloatGrid {
     pub fn value(&self, ijk: [i32; 3]) -> f32 {
         let mut at = 0usize;
         let mut stride = 1usize;
-        for a in 0..3 {
-            let b = (ijk[a] >> 3).wrapping_sub(self.brick0[a]);
-            if b < 0 || b as u32 >= self.nb[a] {
+        for ((&c, &b0), &nb) in ijk.iter().zip(&self.brick0).zip(&self.nb) {
+            let b = (c >> 3).wrapping_sub(b0);
+            if b < 0 || b as u32 >= nb {
                 return self.background;
             }
             at += b as usize * stride;
-            stride *= self.nb[a] as usize;
+            stride *= nb as usize;
         }
         let e = self.bricks[at];
         if e & CONST_BIT != 0 {
