@@ -210,6 +210,7 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
                 rayfarm_core::bsdf::measured::MeasuredTable::decode(bytes)
                     .map_err(|e| bad(format!("asset {}: not a measured BRDF: {e}", id.to_hex())))?;
             }
+            Some(AssetKind::NanoVdb) => check_nanovdb(d, id, bytes)?,
             None => {
                 return Err(bad(format!(
                     "asset {}: listed but no shape, texture or material uses it",
@@ -221,6 +222,24 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
     check_images(&images, limits)?;
     check_indices(d, &listed)?;
     Ok(store)
+}
+
+/// Checks a NanoVDB asset as each medium naming it reads it (its grids present and
+/// decoding, within the reader's bounds on what a file may make it allocate).
+fn check_nanovdb(
+    d: &SceneDescription,
+    id: &rayfarm_core::AssetId,
+    bytes: &[u8],
+) -> Result<(), Invalid> {
+    for m in &d.media {
+        if let rayfarm_core::description::MediumKind::NanoVdb(v) = &m.kind
+            && v.asset == *id
+        {
+            rayfarm_core::volume::nanovdb::check_file(bytes, &v.density_grid, &v.temperature_grid)
+                .map_err(|e| bad(format!("asset {}: not a NanoVDB medium: {e}", id.to_hex())))?;
+        }
+    }
+    Ok(())
 }
 
 /// Refuses images whose headers claim more than [`Limits::max_image_bytes`] together
@@ -378,6 +397,16 @@ fn check_indices(
                     "textures[{i}]: scale, mapping and gamma must be finite (gamma positive)"
                 )));
             }
+        }
+    }
+    for (i, m) in d.media.iter().enumerate() {
+        if let rayfarm_core::description::MediumKind::NanoVdb(v) = &m.kind
+            && !listed.contains(&v.asset)
+        {
+            return Err(bad(format!(
+                "media[{i}]: NanoVDB asset {} is not in the description's asset list",
+                v.asset.to_hex()
+            )));
         }
     }
     for (i, m) in d.materials.iter().enumerate() {
@@ -596,6 +625,59 @@ pub(crate) mod tests {
             e.contains("listed but no shape, texture or material uses it"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn a_nanovdb_asset_is_checked_at_submit_and_a_bad_one_refused() {
+        use rayfarm_core::description::{MediumDesc, MediumKind, MediumSpectrum, NanoVdbDesc};
+        let file = std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../core/tests/data/pbrt_v4/medium_nanovdb.nvdb"
+        ))
+        .unwrap();
+        let with_file = |bytes: Vec<u8>| {
+            let mut s = sample_submission();
+            let id = rayfarm_core::AssetId::of(&bytes);
+            let one = MediumSpectrum {
+                rgb: glam::Vec3::ONE,
+                spectrum: None,
+            };
+            s.description.media.push(MediumDesc {
+                name: "vdb".into(),
+                kind: MediumKind::NanoVdb(NanoVdbDesc {
+                    asset: id,
+                    file: "m.nvdb".into(),
+                    density_grid: "density".into(),
+                    temperature_grid: "temperature".into(),
+                    le_scale: 1.0,
+                    temperature: rayfarm_core::description::Temperature {
+                        offset: 0.0,
+                        scale: 1.0,
+                    },
+                }),
+                world_from_medium: glam::Mat4::IDENTITY,
+                sigma_a: one,
+                sigma_s: one,
+                g: 0.0,
+                le: glam::Vec3::ZERO,
+                le_spectrum: None,
+            });
+            s.description.assets.push(id);
+            s.assets.push((id, bytes));
+            s
+        };
+        assert!(validate(&with_file(file.clone()), &Limits::default()).is_ok());
+        let half = with_file(file[..file.len() / 2].to_vec());
+        let id = half.description.assets.last().unwrap().to_hex();
+        let e = validate(&half, &Limits::default()).unwrap_err().0;
+        assert!(
+            e.starts_with(&format!("asset {id}: not a NanoVDB medium")) && e.contains("truncated"),
+            "{e}"
+        );
+        let mut unlisted = with_file(file);
+        unlisted.description.assets.pop();
+        let e = validate(&unlisted, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("media[0]: NanoVDB asset"), "{e}");
     }
 
     #[test]
