@@ -136,6 +136,11 @@ fn check_spectra(d: &SceneDescription) -> Result<(), String> {
     for (i, s) in d.shapes.iter().enumerate() {
         if let Some(a) = &s.area_light {
             light(format!("shape {i}'s area light"), &a.spectrum)?;
+            if let Some(p) = a.power
+                && !(p.is_finite() && p > 0.0)
+            {
+                return Err(format!("shape {i}'s area light: power {p}"));
+            }
         }
     }
     for (i, l) in d.lights.iter().enumerate() {
@@ -148,8 +153,43 @@ fn check_spectra(d: &SceneDescription) -> Result<(), String> {
                 check_environment(e).map_err(|m| format!("light {i}: {m}"))?;
                 continue;
             }
+            LightDesc::Goniometric(g) => {
+                check_photometric(g.world_from_light, 1.0, 90.0, g.power)
+                    .map_err(|m| format!("light {i}: {m}"))?;
+                &g.spectrum
+            }
+            LightDesc::Projection(p) => {
+                check_photometric(p.world_from_light, p.scale, p.fov_deg, p.power)
+                    .map_err(|m| format!("light {i}: {m}"))?;
+                continue;
+            }
         };
         light(format!("light {i}"), s)?;
+    }
+    Ok(())
+}
+
+/// Refuses a goniometric or projection light's numbers that no such light has: a
+/// transform that is singular or not finite, a scale or power that is not finite, a
+/// field of view outside (0, 180) degrees.
+fn check_photometric(
+    world_from_light: glam::Mat4,
+    scale: f32,
+    fov_deg: f32,
+    power: Option<f32>,
+) -> Result<(), String> {
+    let m = glam::Mat3::from_mat4(world_from_light);
+    if !(world_from_light.is_finite() && m.determinant().is_normal()) {
+        return Err("light transform is singular or not finite".into());
+    }
+    if !scale.is_finite() {
+        return Err(format!("light scale {scale}"));
+    }
+    if !(fov_deg > 0.0 && fov_deg < 180.0) {
+        return Err(format!("projection fov {fov_deg}"));
+    }
+    if power.is_some_and(|p| !(p.is_finite() && p > 0.0)) {
+        return Err(format!("light power {power:?}"));
     }
     Ok(())
 }

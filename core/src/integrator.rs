@@ -47,6 +47,8 @@ fn power_heuristic(f: f32, g: f32) -> f32 {
 /// Where the previous scattering event happened, for MIS weights of emission found by BSDF sampling.
 struct Vertex {
     p: Vec3A,
+    /// Its shading normal (the light sampler's importance reads it).
+    ns: Vec3A,
     /// Solid-angle pdf of the BSDF sample that left it.
     bsdf_pdf: f32,
     /// The sample was a delta lobe (emission counts fully).
@@ -220,6 +222,7 @@ fn path(
         };
         prev = Some(Vertex {
             p: hit.p,
+            ns: hit.ns,
             bsdf_pdf: bs.pdf,
             specular: bs.specular,
         });
@@ -251,7 +254,8 @@ fn emission_weight(
         None => 1.0,
         Some(v) if v.specular => 1.0,
         Some(v) => {
-            let p_l = scene.chooser.pmf(index) * light_pdf(&scene.lights[index as usize]);
+            let p_l =
+                scene.chooser.pmf(v.p, v.ns, index) * light_pdf(&scene.lights[index as usize]);
             power_heuristic(v.bsdf_pdf, p_l)
         }
     }
@@ -288,7 +292,7 @@ pub(crate) fn sample_direct(
     mis: bool,
     ch: &Channels,
 ) -> Rgb {
-    let Some((index, pmf)) = scene.chooser.sample(u_choose) else {
+    let Some((index, pmf)) = scene.chooser.sample(hit.p, hit.ns, u_choose) else {
         return Rgb::ZERO;
     };
     let light = &scene.lights[index as usize];

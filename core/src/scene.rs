@@ -23,14 +23,17 @@ use crate::description::{
 };
 use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, SurfaceHit, TriangleMesh};
-use crate::light::{Light, LightChooser};
+use crate::light::{Light, LightSampler};
 use crate::material::Material;
 
 mod lights;
 mod measured;
 mod textures;
 use crate::texture::Texture;
-use lights::{add_area_lights, emission_of, environment_light, spectral_transport};
+use lights::{
+    add_area_lights, emission_of, environment_light, goniometric_light, projection_light,
+    spectral_transport,
+};
 use textures::build_textures;
 
 /// Why a description could not be built.
@@ -124,7 +127,7 @@ pub struct Scene {
     pub(crate) lights: Vec<Light>,
     /// Area lights on shapes with alpha ([`crate::surface::alpha`]); empty in most scenes.
     pub(crate) light_cutouts: crate::surface::alpha::LightCutouts,
-    pub(crate) chooser: LightChooser,
+    pub(crate) chooser: LightSampler,
     /// Indices of lights that a ray escaping the scene sees.
     pub(crate) infinite_lights: Vec<u32>,
     pub(crate) camera: Camera,
@@ -279,6 +282,7 @@ impl Scene {
                 &accel.shapes()[i],
                 emission_of(area.radiance, area.spectrum, &desc.spectra, &mut emission),
                 area.two_sided,
+                area.power,
                 &mut lights,
                 &mut warnings,
             );
@@ -341,6 +345,20 @@ impl Scene {
                         },
                     )?
                 }
+                LightDesc::Goniometric(ref g) => {
+                    let intensity = colour(g.intensity, g.spectrum);
+                    goniometric_light(g, intensity, assets, render_from_world).map_err(
+                        |reason| BuildError::BadLight {
+                            light: light_index,
+                            reason,
+                        },
+                    )?
+                }
+                LightDesc::Projection(ref p) => projection_light(p, assets, render_from_world)
+                    .map_err(|reason| BuildError::BadLight {
+                        light: light_index,
+                        reason,
+                    })?,
             });
         }
         let media = crate::volume::SceneMedia::build(
@@ -360,7 +378,7 @@ impl Scene {
             );
             crate::spectrum::SpectralScene::new(srgb, sensor, spectra, emission)
         });
-        let chooser = LightChooser::new(&lights);
+        let chooser = LightSampler::new(desc.integrator.light_sampler, &lights);
         if lights.is_empty() {
             warnings.push("the scene has no lights: the image will be black".into());
         }

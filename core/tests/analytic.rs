@@ -41,6 +41,7 @@ fn base(
         },
         integrator: IntegratorDesc {
             colour: rayfarm_core::description::ColourMode::Rgb,
+            light_sampler: Default::default(),
             kind: IntegratorKind::Path,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -86,6 +87,7 @@ fn furnace_emissive_diffuse_sphere_averages_one() {
     // Le = 0.5, albedo 0.5: L = Le / (1 − ρ) = 1 everywhere inside.
     let light = AreaLightDesc {
         spectrum: None,
+        power: None,
         radiance: Vec3::splat(0.5),
         two_sided: false,
     };
@@ -109,6 +111,7 @@ fn russian_roulette_from_any_depth_keeps_the_furnace_at_one_and_shortens_paths()
     // the earlier it starts the fewer rays the same samples trace.
     let light = AreaLightDesc {
         spectrum: None,
+        power: None,
         radiance: Vec3::splat(0.5),
         two_sided: false,
     };
@@ -173,6 +176,7 @@ fn two_spheres_scene() -> SceneDescription {
                 material: 0,
                 area_light: Some(AreaLightDesc {
                     spectrum: None,
+                    power: None,
                     radiance: Vec3::new(4.0, 3.0, 2.0),
                     two_sided: false,
                 }),

@@ -88,6 +88,7 @@ fn samples_that_are_nan_or_infinite_by_construction_are_counted_and_never_reach_
         let shapes = vec![ShapeDesc {
             area_light: Some(AreaLightDesc {
                 spectrum: None,
+                power: None,
                 radiance,
                 two_sided: true,
             }),

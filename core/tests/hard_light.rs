@@ -297,6 +297,7 @@ fn caustic_scene(ball: MaterialDesc) -> SceneDescription {
         ShapeDesc {
             area_light: Some(AreaLightDesc {
                 spectrum: None,
+                power: None,
                 radiance: Vec3::splat(1e3),
                 two_sided: false,
             }),

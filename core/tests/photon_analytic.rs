@@ -39,6 +39,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
         },
         integrator: IntegratorDesc {
             colour: rayfarm_core::description::ColourMode::Rgb,
+            light_sampler: Default::default(),
             kind,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -55,6 +56,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             material: 0,
             area_light: Some(AreaLightDesc {
                 spectrum: None,
+                power: None,
                 radiance: Vec3::splat(0.5),
                 two_sided: false,
             }),

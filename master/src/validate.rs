@@ -495,6 +495,7 @@ pub(crate) mod tests {
             },
             integrator: IntegratorDesc {
                 colour: rayfarm_core::description::ColourMode::Rgb,
+                light_sampler: Default::default(),
                 kind: IntegratorKind::Path,
                 max_depth: 5,
                 rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,

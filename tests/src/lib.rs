@@ -440,6 +440,7 @@ pub fn quad_submission(w: u32, h: u32, spp: u32, buckets: u32) -> Submission {
             },
             integrator: IntegratorDesc {
                 colour: rayfarm_core::description::ColourMode::Rgb,
+                light_sampler: Default::default(),
                 kind: IntegratorKind::Path,
                 max_depth: 5,
                 rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,

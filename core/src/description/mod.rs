@@ -174,8 +174,8 @@ pub enum AssetKind {
 impl SceneDescription {
     /// The assets its shapes, textures, lights and materials reference, each once:
     /// meshes in the order shapes first use them, then images in the order of the
-    /// textures, then environment maps in the order of the lights, then measured BRDFs in
-    /// the order of the materials.
+    /// textures, then the lights' images (environment, goniometric, projection) in their
+    /// order, then measured BRDFs in the order of the materials.
     pub fn referenced_assets(&self) -> Vec<(AssetId, AssetKind)> {
         let mut seen = std::collections::HashSet::new();
         let meshes = self.shapes.iter().filter_map(|s| match s.kind {
@@ -188,8 +188,11 @@ impl SceneDescription {
         });
         let environments = self.lights.iter().filter_map(|l| match l {
             LightDesc::Environment(e) => Some((e.asset, AssetKind::Image)),
+            LightDesc::Goniometric(g) => Some((g.asset, AssetKind::Image)),
+            LightDesc::Projection(p) => Some((p.asset, AssetKind::Image)),
             _ => None,
         });
+
         let measured = self.materials.iter().filter_map(|m| match m {
             MaterialDesc::Measured { asset } => Some((*asset, AssetKind::Measured)),
             _ => None,
@@ -400,6 +403,34 @@ pub struct IntegratorDesc {
     pub requested: Option<String>,
     /// How paths carry colour.
     pub colour: ColourMode,
+    /// pbrt-v4's `lightsampler`: how a shading point chooses the light it samples.
+    #[serde(default)]
+    pub light_sampler: LightSamplerKind,
+}
+
+/// pbrt-v4's `lightsampler` names.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LightSamplerKind {
+    /// `"bvh"` (pbrt-v4's default): a tree of the lights' bounds, chosen by importance
+    /// from the shading point; lights at infinity 1 / (n + 1) each.
+    #[default]
+    Bvh,
+    /// `"power"`: every light in proportion to its power.
+    Power,
+    /// `"uniform"`: every light alike.
+    Uniform,
+}
+
+impl LightSamplerKind {
+    /// By pbrt-v4's name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name {
+            "bvh" => Some(Self::Bvh),
+            "power" => Some(Self::Power),
+            "uniform" => Some(Self::Uniform),
+            _ => None,
+        }
+    }
 }
 
 /// How paths carry colour.
@@ -463,6 +494,10 @@ pub struct AreaLightDesc {
     pub two_sided: bool,
     /// The emission as a spectrum, when the file gave one.
     pub spectrum: Option<LightSpectrum>,
+    /// `power` (> 0): each shape's emission (each triangle's, as pbrt-v4 makes one light
+    /// a triangle) is scaled at build so that it emits this much, by luminance.
+    #[serde(default)]
+    pub power: Option<f32>,
 }
 
 /// Geometric kinds.
@@ -557,6 +592,41 @@ pub enum LightDesc {
     /// Environment map (`"infinite"` with a `filename`): a square image in pbrt-v4's
     /// equal-area octahedral parameterisation, as an [`AssetKind::Image`] asset.
     Environment(EnvironmentDesc),
+    /// `"goniometric"`: a point light whose intensity an equal-area square image shapes.
+    Goniometric(GoniometricDesc),
+    /// `"projection"`: a point light projecting an image.
+    Projection(ProjectionDesc),
+}
+
+/// A goniometric light's description ([`crate::light::GoniometricLight`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GoniometricDesc {
+    /// The square image ([`AssetKind::Image`]), equal-area octahedral.
+    pub asset: AssetId,
+    /// Light space → world (the CTM at the `LightSource`): its origin is the light's
+    /// position, its rotation the image's orientation.
+    pub world_from_light: Mat4,
+    /// `I` × `scale`.
+    pub intensity: Rgb,
+    /// `I` as a spectrum, when the file gave one.
+    pub spectrum: Option<LightSpectrum>,
+    /// `power` (> 0): the intensity is scaled at build to emit this much.
+    pub power: Option<f32>,
+}
+
+/// A projection light's description ([`crate::light::ProjectionLight`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProjectionDesc {
+    /// The projected image ([`AssetKind::Image`]).
+    pub asset: AssetId,
+    /// Light space → world (the CTM at the `LightSource`); the light looks down its +z.
+    pub world_from_light: Mat4,
+    /// `scale`.
+    pub scale: f32,
+    /// `fov`: full field of view in degrees on the image's shorter axis.
+    pub fov_deg: f32,
+    /// `power` (> 0): the image is scaled at build to emit this much.
+    pub power: Option<f32>,
 }
 
 /// An environment map's description: what [`crate::light::EnvironmentMap`] is built from.

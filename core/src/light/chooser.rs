@@ -1,11 +1,75 @@
-//! Choosing a light: camera-side light sampling's share between lights at infinity and
-//! the others ([`LightChooser::new`]), or any weights ([`LightChooser::from_weights`]:
-//! photons, by power).
+//! Choosing a light: the scene's [`LightSampler`] (pbrt-v4's `lightsampler`: `"bvh"`,
+//! its default, `"power"`, `"uniform"`), and the fixed distributions under it: camera-side
+//! light sampling's share between lights at infinity and the others
+//! ([`LightChooser::new`]), or any weights ([`LightChooser::from_weights`]: photons, by
+//! power).
 //!
-//! Owns the discrete distribution over a scene's lights. It must not sample points on
+//! Owns the discrete distributions over a scene's lights. It must not sample points on
 //! them or trace rays.
 
+use glam::Vec3A;
+
 use super::Light;
+use super::bvh::BvhLightSampler;
+use crate::description::LightSamplerKind;
+
+/// How a shading point chooses the light it samples.
+#[derive(Clone, Debug)]
+pub enum LightSampler {
+    /// The same distribution everywhere: `"power"`, `"uniform"`, and `"bvh"` where the
+    /// tree would hold at most one light (then it is [`LightChooser::new`]'s, which
+    /// pbrt-v4's tree of one light equals wherever that light can reach).
+    Fixed(LightChooser),
+    /// pbrt-v4's light tree: importance from the shading point.
+    Bvh(BvhLightSampler),
+}
+
+impl Default for LightSampler {
+    fn default() -> Self {
+        Self::Fixed(LightChooser::default())
+    }
+}
+
+impl LightSampler {
+    /// The sampler `kind` over `lights`.
+    pub fn new(kind: LightSamplerKind, lights: &[Light]) -> Self {
+        match kind {
+            LightSamplerKind::Power => Self::Fixed(LightChooser::from_weights(
+                &lights.iter().map(|l| l.power() as f64).collect::<Vec<_>>(),
+            )),
+            LightSamplerKind::Uniform => {
+                Self::Fixed(LightChooser::from_weights(&vec![1.0; lights.len()]))
+            }
+            LightSamplerKind::Bvh => {
+                let bvh = BvhLightSampler::new(lights);
+                if bvh.bounded_count() <= 1 {
+                    Self::Fixed(LightChooser::new(lights))
+                } else {
+                    Self::Bvh(bvh)
+                }
+            }
+        }
+    }
+
+    /// Picks a light for the point `p` with shading normal `n` (zero in a medium):
+    /// (index, probability).
+    #[inline(always)]
+    pub fn sample(&self, p: Vec3A, n: Vec3A, u: f32) -> Option<(u32, f32)> {
+        match self {
+            Self::Fixed(c) => c.sample(u),
+            Self::Bvh(b) => b.sample(p, n, u),
+        }
+    }
+
+    /// Probability that [`LightSampler::sample`] at (`p`, `n`) picks light `i`.
+    #[inline(always)]
+    pub fn pmf(&self, p: Vec3A, n: Vec3A, i: u32) -> f32 {
+        match self {
+            Self::Fixed(c) => c.pmf(i),
+            Self::Bvh(b) => b.pmf(p, n, i),
+        }
+    }
+}
 
 /// Chooses lights as pbrt-v4's default light sampler does between the two kinds: each
 /// light at infinity (distant, uniform, environment map) with probability 1 / (n + 1)

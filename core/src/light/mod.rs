@@ -6,16 +6,19 @@
 //! chooser is [`chooser`]'s. It must not trace rays: visibility is the integrator's
 //! business.
 
+pub mod bvh;
 pub mod chooser;
 pub mod distribution;
 pub mod environment;
+pub mod photometric;
 pub mod portal;
 
 use std::f32::consts::PI;
 use std::sync::Arc;
 
-pub use chooser::LightChooser;
+pub use chooser::{LightChooser, LightSampler};
 pub use environment::EnvironmentMap;
+pub use photometric::{GoniometricLight, ProjectionLight};
 
 use glam::{Mat4, Vec2, Vec3A};
 
@@ -25,13 +28,17 @@ use crate::geometry::gamma;
 use crate::spectrum::Channels;
 
 /// A light's colour: its RGB, for RGB transport, and the index of its dense spectrum in
-/// the scene's [`crate::spectrum::SpectralScene::emission`], for spectral transport.
+/// the scene's [`crate::spectrum::SpectralScene::emission`] with a factor on it, for
+/// spectral transport.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Emission {
     /// Linear sRGB radiance or intensity.
     pub rgb: Rgb,
     /// Index of its spectrum (unused in RGB transport).
     pub spectrum: u32,
+    /// Factor on the spectrum (not on `rgb`, which includes it): 1 but for the triangles
+    /// of a mesh that `power` scales one by one.
+    pub scale: f32,
 }
 
 impl Emission {
@@ -39,17 +46,34 @@ impl Emission {
     pub const BLACK: Emission = Emission {
         rgb: Rgb::ZERO,
         spectrum: 0,
+        scale: 1.0,
     };
 
     /// RGB only (a scene rendered in RGB, tests).
     pub fn rgb(rgb: Rgb) -> Self {
-        Self { rgb, spectrum: 0 }
+        Self {
+            rgb,
+            spectrum: 0,
+            scale: 1.0,
+        }
+    }
+
+    /// The same emission times `k`.
+    pub fn scaled(self, k: f32) -> Self {
+        Self {
+            rgb: self.rgb * k,
+            spectrum: self.spectrum,
+            scale: self.scale * k,
+        }
     }
 
     /// In the lanes `ch`.
     #[inline(always)]
     pub fn at(&self, ch: &Channels) -> Rgb {
-        ch.emission(self.spectrum, self.rgb)
+        match ch {
+            Channels::Rgb => self.rgb,
+            _ => ch.emission(self.spectrum, self.rgb) * self.scale,
+        }
     }
 }
 
@@ -144,6 +168,10 @@ pub enum Light {
         /// Scene bounding-sphere radius (for power).
         scene_radius: f32,
     },
+    /// Point light shaped by an equal-area image of intensities.
+    Goniometric(Arc<GoniometricLight>),
+    /// Point light projecting an image.
+    Projection(Arc<ProjectionLight>),
 }
 
 /// Incident radiance sampled from a light.
@@ -170,7 +198,11 @@ impl Light {
     pub fn is_delta(&self) -> bool {
         matches!(
             self,
-            Light::Point { .. } | Light::Spot { .. } | Light::Distant { .. }
+            Light::Point { .. }
+                | Light::Spot { .. }
+                | Light::Distant { .. }
+                | Light::Goniometric(_)
+                | Light::Projection(_)
         )
     }
 
@@ -259,6 +291,8 @@ impl Light {
                 ref map,
                 scene_radius,
             } => map.power(scene_radius),
+            Light::Goniometric(ref g) => g.power(),
+            Light::Projection(ref p) => p.power(),
         }
     }
 
@@ -399,6 +433,12 @@ impl Light {
                     at_infinity: false,
                 })
             }
+            Light::Goniometric(ref g) => {
+                point_sample(p, g.position, |w| g.intensity_towards(w, ch))
+            }
+            Light::Projection(ref pr) => {
+                point_sample(p, pr.position, |w| pr.intensity_towards(w, ch))
+            }
             Light::Distant { w, radiance, .. } => Some(LightSample {
                 li: radiance.at(ch),
                 wi: w,
@@ -458,6 +498,28 @@ impl Light {
             _ => 0.0,
         }
     }
+}
+
+/// A delta light's sample at `p` from a point light at `lp` whose intensity towards a
+/// unit direction is `intensity`.
+#[inline]
+fn point_sample(p: Vec3A, lp: Vec3A, intensity: impl Fn(Vec3A) -> Rgb) -> Option<LightSample> {
+    let d = lp - p;
+    let dist2 = d.length_squared();
+    if dist2 == 0.0 {
+        return None;
+    }
+    let wi = d / dist2.sqrt();
+    let i = intensity(-wi);
+    (i != Rgb::ZERO).then(|| LightSample {
+        li: i / dist2,
+        wi,
+        pdf: 1.0,
+        p: lp,
+        n: Vec3A::ZERO,
+        p_error: Vec3A::ZERO,
+        at_infinity: false,
+    })
 }
 
 /// 1 − cos θ from sin² θ without cancellation for small angles.

@@ -254,6 +254,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
                 radiance,
                 two_sided: false,
                 spectrum: None,
+                power: None,
             }),
             reverse_orientation: false,
             alpha: None,
@@ -302,6 +303,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
         max_component_value: None,
         requested: None,
         colour: ColourMode::Rgb,
+        light_sampler: Default::default(),
     });
     b.finish(path)
 }

@@ -13,7 +13,7 @@ use super::params::ParamList;
 use super::state;
 use crate::description::{
     CameraDesc, CausticDesc, ColourMode, CropDesc, FilmDesc, FilterDesc, FilterKind,
-    IntegratorDesc, IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
+    IntegratorDesc, IntegratorKind, LightSamplerKind, PhotonDesc, SamplerDesc, SamplerKind,
 };
 use crate::film::SensorDesc;
 
@@ -387,6 +387,7 @@ impl Builder {
         } else {
             ColourMode::Rgb
         };
+        let light_sampler = light_sampler(params, loc, self)?;
         Ok(IntegratorDesc {
             kind,
             max_depth,
@@ -394,8 +395,31 @@ impl Builder {
             max_component_value,
             requested,
             colour,
+            light_sampler,
         })
     }
+}
+
+/// `Integrator`'s `lightsampler`, by pbrt-v4's names (default `"bvh"`, as pbrt-v4's);
+/// `"exhaustive"` (pbrt-v4's reference sampler, importance over every light) is read as
+/// `"bvh"`, whose choices it approximates, with a warning.
+fn light_sampler(
+    params: &ParamList,
+    loc: &FileLoc,
+    parser: &mut Builder,
+) -> Result<LightSamplerKind, ParseError> {
+    let Some(name) = params.string("lightsampler")? else {
+        return Ok(LightSamplerKind::Bvh);
+    };
+    if name == "exhaustive" {
+        parser.warn(loc, "lightsampler \"exhaustive\" is rendered with \"bvh\"");
+        return Ok(LightSamplerKind::Bvh);
+    }
+    LightSamplerKind::from_name(name).ok_or_else(|| {
+        params.find("lightsampler").expect("given").error(format!(
+            "unknown lightsampler \"{name}\" (pbrt-v4's are \"bvh\", \"power\", \"uniform\", \"exhaustive\")"
+        ))
+    })
 }
 
 /// `Film`'s `cropwindow` (x0 x1 y0 y1 as fractions) or `pixelbounds` (x0 x1 y0 y1 in

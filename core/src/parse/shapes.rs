@@ -6,6 +6,8 @@
 //! spectra are normalised to luminance 1 as pbrt-v4 does) and multiplied by `scale`.
 //! It must not parse mesh file formats (`ply.rs`, `obj.rs` do).
 
+use std::f32::consts::PI;
+
 use glam::Vec3;
 
 use super::ParseError;
@@ -16,7 +18,8 @@ use super::spectra::Colour;
 use super::spectrum::SpectrumUse;
 use super::{obj, ply};
 use crate::description::{
-    AreaLightDesc, AssetId, EnvironmentDesc, LightDesc, LightSpectrum, MeshData, Rgb, ShapeKind,
+    AreaLightDesc, AssetId, EnvironmentDesc, GoniometricDesc, LightDesc, LightSpectrum, MeshData,
+    ProjectionDesc, Rgb, ShapeKind,
 };
 use crate::texture::{ImageFile, ImageFormat};
 
@@ -160,11 +163,12 @@ impl Builder {
         if params.find("filename").is_some() {
             return Err(loc.error("image area lights (\"filename\") are not supported"));
         }
-        let (radiance, spectrum) = self.light_colour(params, "L", loc)?;
+        let (radiance, spectrum) = self.light_colour(params, "L")?;
         Ok(AreaLightDesc {
             radiance,
             two_sided: params.bool("twosided", false)?,
             spectrum,
+            power: power(params)?,
         })
     }
 
@@ -178,7 +182,10 @@ impl Builder {
         let ctm = self.state.gs.ctm;
         match ty {
             "point" => {
-                let (intensity, spectrum) = self.light_colour(params, "I", loc)?;
+                let (mut intensity, mut spectrum) = self.light_colour(params, "I")?;
+                if let Some(phi) = power(params)? {
+                    scale_colour(&mut intensity, &mut spectrum, phi / (4.0 * PI));
+                }
                 let from = params.point3("from", Vec3::ZERO)?;
                 Ok(LightDesc::Point {
                     position: ctm.transform_point3(from),
@@ -187,24 +194,34 @@ impl Builder {
                 })
             }
             "spot" => {
-                let (intensity, spectrum) = self.light_colour(params, "I", loc)?;
+                let (mut intensity, mut spectrum) = self.light_colour(params, "I")?;
                 let from = params.point3("from", Vec3::ZERO)?;
                 let to = params.point3("to", Vec3::Z)?;
                 let direction = ctm
                     .transform_vector3(to - from)
                     .try_normalize()
                     .ok_or_else(|| loc.error("spot light: \"from\" and \"to\" coincide"))?;
+                let cone_angle_deg = params.float("coneangle", 30.0)?;
+                let cone_delta_deg = params.float("conedeltaangle", 5.0)?;
+                if let Some(phi) = power(params)? {
+                    // The cone's power per unit intensity: full inside, smoothstep's mean
+                    // over the falloff band.
+                    let cos_end = cone_angle_deg.to_radians().cos();
+                    let cos_start = (cone_angle_deg - cone_delta_deg).to_radians().cos();
+                    let k_e = 2.0 * PI * ((1.0 - cos_start) + (cos_start - cos_end) / 2.0);
+                    scale_colour(&mut intensity, &mut spectrum, phi / k_e);
+                }
                 Ok(LightDesc::Spot {
                     position: ctm.transform_point3(from),
                     direction,
                     intensity,
                     spectrum,
-                    cone_angle_deg: params.float("coneangle", 30.0)?,
-                    cone_delta_deg: params.float("conedeltaangle", 5.0)?,
+                    cone_angle_deg,
+                    cone_delta_deg,
                 })
             }
             "distant" => {
-                let (radiance, spectrum) = self.light_colour(params, "L", loc)?;
+                let (radiance, spectrum) = self.light_colour(params, "L")?;
                 let from = params.point3("from", Vec3::ZERO)?;
                 let to = params.point3("to", Vec3::Z)?;
                 let to_light = ctm
@@ -218,8 +235,33 @@ impl Builder {
                 })
             }
             "infinite" => self.infinite_light(params, loc),
-            "goniometric" | "projection" => {
-                Err(loc.error(format!("light \"{ty}\" is not supported")))
+            "goniometric" => {
+                let (intensity, spectrum) = self.light_colour(params, "I")?;
+                let asset = self.light_image(params, "goniometric light", loc, true)?;
+                Ok(LightDesc::Goniometric(GoniometricDesc {
+                    asset,
+                    world_from_light: ctm,
+                    intensity,
+                    spectrum,
+                    power: power(params)?,
+                }))
+            }
+            "projection" => {
+                let fov_deg = params.float("fov", 90.0)?;
+                if !(fov_deg > 0.0 && fov_deg < 180.0) {
+                    return Err(params
+                        .find("fov")
+                        .expect("the default is in range")
+                        .error(format!("must be in (0, 180) degrees, found {fov_deg}")));
+                }
+                let asset = self.light_image(params, "projection light", loc, false)?;
+                Ok(LightDesc::Projection(ProjectionDesc {
+                    asset,
+                    world_from_light: ctm,
+                    scale: params.float("scale", 1.0)?,
+                    fov_deg,
+                    power: power(params)?,
+                }))
             }
             other => Err(loc.error(format!("unknown light \"{other}\""))),
         }
@@ -249,7 +291,7 @@ impl Builder {
             _ => None,
         };
         if filename.is_none() && portal.is_none() {
-            let (mut radiance, mut spectrum) = self.light_colour(params, "L", loc)?;
+            let (mut radiance, mut spectrum) = self.light_colour(params, "L")?;
             if let Some(e) = illuminance {
                 // A uniform radiance L gives an upward patch π L.
                 let k = e / std::f32::consts::PI;
@@ -303,13 +345,45 @@ impl Builder {
         }))
     }
 
+    /// The image `filename` of a goniometric (`square`: it must be an equal-area square)
+    /// or projection light, as pbrt-v4 requires: given, finite, and with R, G and B
+    /// channels unless `square` (a goniometric light reads one channel, or RGB's mean).
+    fn light_image(
+        &mut self,
+        params: &ParamList,
+        what: &str,
+        loc: &FileLoc,
+        square: bool,
+    ) -> Result<AssetId, ParseError> {
+        let Some(name) = params.string("filename")? else {
+            return Err(loc.error(format!("{what}: \"filename\" must be given")));
+        };
+        let name = name.to_owned();
+        let (id, _, verified) = self.image_file(what, &name, loc, false)?;
+        let h = verified.header;
+        let at = params.find("filename").expect("given");
+        if square && h.width != h.height {
+            return Err(at.error(format!(
+                "\"{name}\": {}×{} is not square, so not an equal-area map of \
+                 directions (pbrt-v4 reads no other)",
+                h.width, h.height
+            )));
+        }
+        if !square && h.channels < 3 {
+            return Err(at.error(format!(
+                "\"{name}\": {what} images must have R, G and B channels (this one has {})",
+                h.channels
+            )));
+        }
+        Ok(id)
+    }
+
     /// A light's colour `name` (default white: the colour space's illuminant) times
-    /// `scale`, with its spectrum when the file gave one; `power` is reported ignored.
+    /// `scale`, with its spectrum when the file gave one.
     fn light_colour(
         &mut self,
         params: &ParamList,
         name: &str,
-        loc: &FileLoc,
     ) -> Result<(Rgb, Option<LightSpectrum>), ParseError> {
         let colour = self.colour_constant(
             params,
@@ -318,14 +392,22 @@ impl Builder {
             SpectrumUse::Illuminant,
         )?;
         let scale = params.float("scale", 1.0)?;
-        if params.find("power").is_some() {
-            self.warn(
-                loc,
-                "light \"power\" ignored: the light's colour and scale are used as given",
-            );
-        }
         let rgb = colour.rgb * scale;
         Ok((rgb, self.light_spectrum(colour, scale)))
+    }
+}
+
+/// `power`, pbrt-v4's target power (by luminance) of a light, when positive (pbrt-v4
+/// reads 0 and below as "not given").
+fn power(params: &ParamList) -> Result<Option<f32>, ParseError> {
+    Ok(Some(params.float("power", -1.0)?).filter(|&p| p > 0.0))
+}
+
+/// Multiplies a light's colour and its spectrum by `k`.
+fn scale_colour(rgb: &mut Rgb, spectrum: &mut Option<LightSpectrum>, k: f32) {
+    *rgb *= k;
+    if let Some(s) = spectrum.as_mut() {
+        s.scale *= k;
     }
 }
 

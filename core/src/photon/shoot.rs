@@ -304,6 +304,20 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
             two_sided: false,
             scale: intensity.rgb,
         }),
+        Light::Goniometric(ref g) => Some(Origin {
+            p: g.position,
+            err: Vec3A::ZERO,
+            n: None,
+            two_sided: false,
+            scale: Rgb::ONE,
+        }),
+        Light::Projection(ref pr) => Some(Origin {
+            p: pr.position,
+            err: Vec3A::ZERO,
+            n: None,
+            two_sided: false,
+            scale: Rgb::ONE,
+        }),
         Light::Distant { .. } | Light::Infinite { .. } | Light::Environment { .. } => None,
     }
 }
@@ -324,7 +338,8 @@ fn leave(o: &Origin, d: Vec3A) -> Ray {
 
 /// A photon's first ray and power from `light`, before dividing by the light's pmf: a
 /// cosine-weighted direction from a surface (either side, by `u_side`, if two-sided),
-/// uniform from a point, uniform in the cone of a spot.
+/// uniform from a point, uniform in the cone of a spot, by the image from a goniometric
+/// or projection light.
 fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted> {
     let o = origin(light, u_pos)?;
     let (d, weight) = match (o.n, light) {
@@ -338,8 +353,10 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
                 }
                 w *= 2.0;
             }
-            (d, w)
+            (d, Rgb::splat(w))
         }
+        (None, Light::Goniometric(g)) => g.sample_emission(u_dir)?,
+        (None, Light::Projection(p)) => p.sample_emission(u_dir)?,
         (
             None,
             &Light::Spot {
@@ -354,9 +371,9 @@ fn emit(light: &Light, u_side: f32, u_pos: Vec2, u_dir: Vec2) -> Option<Emitted>
             let f = Frame::new(axis, axis.any_orthonormal_vector());
             let d = f.to_world(local);
             let w = spot_falloff(local.z, cos_total, cos_start) * 2.0 * PI * (1.0 - cos_total);
-            (d, w)
+            (d, Rgb::splat(w))
         }
-        (None, _) => (uniform_sphere(u_dir), 4.0 * PI),
+        (None, _) => (uniform_sphere(u_dir), Rgb::splat(4.0 * PI)),
     };
     Some(Emitted {
         ray: leave(&o, d),
@@ -383,7 +400,7 @@ fn emit_aimed(
             if cos <= 0.0 && !o.two_sided {
                 return None;
             }
-            cos.abs()
+            Rgb::splat(cos.abs())
         }
         (
             None,
@@ -393,10 +410,12 @@ fn emit_aimed(
                 cos_start,
                 ..
             },
-        ) => spot_falloff(d.dot(axis), cos_total, cos_start),
-        (None, _) => 1.0,
+        ) => Rgb::splat(spot_falloff(d.dot(axis), cos_total, cos_start)),
+        (None, Light::Goniometric(g)) => g.intensity_towards(d, &Channels::Rgb),
+        (None, Light::Projection(p)) => p.intensity_towards(d, &Channels::Rgb),
+        (None, _) => Rgb::ONE,
     };
-    if per_sr <= 0.0 {
+    if per_sr.max_element() <= 0.0 {
         return None;
     }
     Some(Emitted {

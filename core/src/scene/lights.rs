@@ -7,11 +7,11 @@ use std::sync::Arc;
 use glam::{DMat4, Mat3A, Vec3, Vec3A};
 
 use crate::description::{
-    AssetStore, ColorEncoding, ColourMode, EnvironmentDesc, IntegratorKind, LightSpectrum,
-    SceneDescription,
+    AssetId, AssetStore, ColorEncoding, ColourMode, EnvironmentDesc, GoniometricDesc,
+    IntegratorKind, LightSpectrum, ProjectionDesc, Rgb, SceneDescription,
 };
 use crate::geometry::Shape;
-use crate::light::{Emission, EnvironmentMap, Light};
+use crate::light::{Emission, EnvironmentMap, GoniometricLight, Light, ProjectionLight};
 use crate::spectrum::{DenseSpectrum, Spectrum};
 use crate::texture::{ImageFile, ImageMap};
 
@@ -62,6 +62,7 @@ pub(super) fn emission_of(
     Emission {
         rgb,
         spectrum: index as u32,
+        scale: 1.0,
     }
 }
 
@@ -114,10 +115,113 @@ pub(super) fn environment_light(
     })
 }
 
+/// A light image's texels (linear RGB; integer texels as sRGB, as pbrt-v4 reads them),
+/// `what` naming it in errors: (width, height, texels).
+fn light_texels(
+    what: &str,
+    id: AssetId,
+    assets: &AssetStore,
+) -> Result<(u32, u32, Vec<Rgb>), String> {
+    let bytes = assets
+        .get(&id)
+        .ok_or_else(|| format!("{what} image asset {} was not provided", id.to_hex()))?;
+    let decoded = ImageFile::from_asset(bytes)
+        .and_then(|f| f.decode())
+        .map_err(|r| format!("{what} image asset {}: {r}", id.to_hex()))?;
+    if decoded.non_finite > 0 {
+        return Err(format!(
+            "{what}: {} NaN or infinite values: not suitable as a light",
+            decoded.non_finite
+        ));
+    }
+    let data = decoded.data;
+    let texels = ImageMap::build(&data, ColorEncoding::Srgb).rgb_texels();
+    Ok((data.width, data.height, texels))
+}
+
+/// A goniometric light: its square image's channels averaged, `power` normalised over
+/// the image's mean (pbrt-v4's 4π × mean), the light at the CTM's origin.
+pub(super) fn goniometric_light(
+    g: &GoniometricDesc,
+    intensity: Emission,
+    assets: &AssetStore,
+    render_from_world: DMat4,
+) -> Result<Light, String> {
+    let (w, h, rgb) = light_texels("goniometric light", g.asset, assets)?;
+    if w != h {
+        return Err(format!(
+            "goniometric light: {w}×{h} is not square, so not an equal-area map"
+        ));
+    }
+    let texels: Vec<f32> = rgb.iter().map(|t| (t.x + t.y + t.z) / 3.0).collect();
+    let mut intensity = intensity;
+    if let Some(phi) = g.power {
+        let k_e = 4.0 * std::f32::consts::PI * GoniometricLight::mean_texel(&texels);
+        if k_e > 0.0 {
+            intensity = intensity.scaled(phi / k_e);
+        }
+    }
+    let position = render_from_world
+        .transform_point3(g.world_from_light.transform_point3(Vec3::ZERO).as_dvec3())
+        .as_vec3();
+    let light = GoniometricLight::new(
+        Vec3A::from(position),
+        Mat3A::from_mat4(g.world_from_light),
+        intensity,
+        w,
+        texels,
+    )?;
+    Ok(Light::Goniometric(Arc::new(light)))
+}
+
+/// A projection light: its image times `scale`, `power` normalised over the image's
+/// luminance × cos³ (pbrt-v4's), the light at the CTM's origin looking down its +z.
+pub(super) fn projection_light(
+    p: &ProjectionDesc,
+    assets: &AssetStore,
+    render_from_world: DMat4,
+) -> Result<Light, String> {
+    let (w, h, texels) = light_texels("projection light", p.asset, assets)?;
+    let mut scale = p.scale;
+    if let Some(phi) = p.power {
+        let k_e = crate::light::photometric::projection_power_unit(&texels, w, h, p.fov_deg);
+        if k_e > 0.0 {
+            scale *= (phi as f64 / k_e) as f32;
+        }
+    }
+    let texels = texels.iter().map(|&t| t * scale).collect();
+    let position = render_from_world
+        .transform_point3(p.world_from_light.transform_point3(Vec3::ZERO).as_dvec3())
+        .as_vec3();
+    let light = ProjectionLight::new(
+        Vec3A::from(position),
+        Mat3A::from_mat4(p.world_from_light),
+        p.fov_deg,
+        w,
+        h,
+        texels,
+    )?;
+    Ok(Light::Projection(Arc::new(light)))
+}
+
+/// The emission of one area light of a shape that `power` (`Some`) sets: pbrt-v4 makes
+/// each shape, and each triangle of a mesh, a light of its own, each scaled to emit
+/// `power` over its own area.
+fn powered(radiance: Emission, power: Option<f32>, area: f32, two_sided: bool) -> Emission {
+    match power {
+        Some(phi) if area > 0.0 => {
+            let sides = if two_sided { 2.0 } else { 1.0 };
+            radiance.scaled(phi / (sides * area * std::f32::consts::PI))
+        }
+        _ => radiance,
+    }
+}
+
 pub(super) fn add_area_lights(
     shape: &Shape,
     radiance: Emission,
     two_sided: bool,
+    power: Option<f32>,
     lights: &mut Vec<Light>,
     warnings: &mut Vec<String>,
 ) {
@@ -152,7 +256,7 @@ pub(super) fn add_area_lights(
                     p,
                     n,
                     area,
-                    radiance,
+                    radiance: powered(radiance, power, area, two_sided),
                     two_sided,
                 });
             }
@@ -168,11 +272,13 @@ pub(super) fn add_area_lights(
                     s.radius * sx
                 ));
             }
+            let radius = s.radius * sx;
+            let area = 4.0 * std::f32::consts::PI * radius * radius;
             lights.push(Light::Sphere {
                 center,
-                radius: s.radius * sx,
+                radius,
                 inward: s.flip_normals,
-                radiance,
+                radiance: powered(radiance, power, area, two_sided),
                 two_sided,
             });
         }
@@ -197,7 +303,7 @@ pub(super) fn add_area_lights(
                 radius: d.radius,
                 inner_radius: d.inner_radius,
                 area,
-                radiance,
+                radiance: powered(radiance, power, area, two_sided),
                 two_sided,
             });
         }

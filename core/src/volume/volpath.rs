@@ -52,6 +52,8 @@ enum Scatter<'a> {
 #[derive(Clone, Copy)]
 struct Prev {
     p: Vec3A,
+    /// Its shading normal (zero in a medium), for the light sampler's importance.
+    n: Vec3A,
 }
 
 /// What the path carries between events.
@@ -177,7 +179,7 @@ pub fn li(
                     let (wi, pdf) = phase::sample(wo, g, sampler.get_2d());
                     // Exact sampling: p / pdf = 1.
                     s.r_l = s.r_u / pdf;
-                    s.prev = Some(Prev { p });
+                    s.prev = Some(Prev { p, n: Vec3A::ZERO });
                     s.specular = false;
                     ray = Ray { o: p, d: wi };
                     let u_rr = sampler.get_1d();
@@ -209,9 +211,10 @@ pub fn li(
                 if s.depth == 0 || s.specular {
                     s.l += s.beta * le / average(s.r_u);
                 } else {
-                    let from = s.prev.map_or(Vec3A::ZERO, |v| v.p);
+                    let (from, from_n) = s.prev.map_or((Vec3A::ZERO, Vec3A::ZERO), |v| (v.p, v.n));
                     let dist = (hit.p - from).length();
-                    let p_l = scene.chooser.pmf(index) * light.pdf_li(from, -wo, hit.n, dist);
+                    let p_l = scene.chooser.pmf(from, from_n, index)
+                        * light.pdf_li(from, -wo, hit.n, dist);
                     let r_l = s.r_l * p_l;
                     s.l += s.beta * le / average(s.r_u + r_l);
                 }
@@ -263,7 +266,10 @@ pub fn li(
         s.r_l = s.r_u / bs.pdf;
         s.specular = bs.specular;
         eta_scale *= bs.eta * bs.eta;
-        s.prev = Some(Prev { p: hit.p });
+        s.prev = Some(Prev {
+            p: hit.p,
+            n: hit.ns,
+        });
         medium = media.after(hit.shape, medium, hit.n, wi);
         ray = spawn_ray(hit.p, hit.p_error, hit.n, wi);
         if !roulette(&mut s, scene, eta_scale, u_rr) {
@@ -298,8 +304,8 @@ fn escaped(scene: &Scene, ray: &Ray, s: &mut State, ch: &Channels) {
         if s.depth == 0 || s.specular {
             s.l += s.beta * le / average(s.r_u);
         } else {
-            let from = s.prev.map_or(Vec3A::ZERO, |v| v.p);
-            let p_l = scene.chooser.pmf(i) * light.pdf_li(from, d, Vec3A::ZERO, 0.0);
+            let (from, from_n) = s.prev.map_or((Vec3A::ZERO, Vec3A::ZERO), |v| (v.p, v.n));
+            let p_l = scene.chooser.pmf(from, from_n, i) * light.pdf_li(from, d, Vec3A::ZERO, 0.0);
             s.l += s.beta * le / average(s.r_u + s.r_l * p_l);
         }
     }
@@ -322,14 +328,14 @@ fn sample_ld(
 ) -> Rgb {
     let u_choose = sampler.get_1d();
     let u = sampler.get_2d();
-    let Some((index, pmf)) = scene.chooser.sample(u_choose) else {
+    let (p, n) = match at {
+        Scatter::Surface { hit, .. } => (hit.p, hit.ns),
+        Scatter::Medium { p, .. } => (*p, Vec3A::ZERO),
+    };
+    let Some((index, pmf)) = scene.chooser.sample(p, n, u_choose) else {
         return Rgb::ZERO;
     };
     let light = &scene.lights[index as usize];
-    let p = match at {
-        Scatter::Surface { hit, .. } => hit.p,
-        Scatter::Medium { p, .. } => *p,
-    };
     let Some(ls) = light.sample_li(p, u, true, ch) else {
         return Rgb::ZERO;
     };

@@ -47,6 +47,7 @@ pub(crate) fn scene(
         },
         integrator: IntegratorDesc {
             colour: rayfarm_core::description::ColourMode::Rgb,
+            light_sampler: Default::default(),
             kind: IntegratorKind::Path,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
