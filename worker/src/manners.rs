@@ -351,6 +351,17 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
             size.image_bytes +=
                 header(&e.asset).map_or(0, |h| u64::from(h.width) * u64::from(h.height) * per);
         }
+        // So does a goniometric or projection light, beside its photon distribution.
+        let photometric = match light {
+            LightDesc::Goniometric(g) => Some(g.asset),
+            LightDesc::Projection(p) => Some(p.asset),
+            _ => None,
+        };
+        if let Some(id) = photometric {
+            let per = rayfarm_core::light::photometric::BYTES_PER_TEXEL;
+            size.image_bytes +=
+                header(&id).map_or(0, |h| u64::from(h.width) * u64::from(h.height) * per);
+        }
     }
     size
 }
