@@ -12,9 +12,10 @@ it wrote per scene and its pbrt-cache/, keyed by the copy's sha256, size, spp an
 reference is the cache's render at the most spp. Each variant (the copy with `"string lightsampler"`
 added to its Integrator) is written under target/bench/light_samplers/<scene>/ beside links to the
 scene folder's models/ and textures/. relMSE is the mean over pixels and channels of
-(x − ref)² / (ref² + 0.01); the reference's own noise adds the same to every row (estimated from
-pbrt-v4's cached render at --spp: relMSE(low, ref) × r / (1 + r) with r = spp / reference spp, as
-variance goes with 1/spp). Figures only; nothing asserts.
+(x − ref)² / (ref² + 0.01); the reference's own noise adds the same to every rayfarm row. pbrt-v4's
+row, where the cache has its render at --spp, is shown for scale only: its samples are the
+reference's first ones (same sampler, same seed), so its error against it is too low.
+Figures only; nothing asserts.
 """
 import argparse
 import glob
@@ -56,7 +57,7 @@ def main():
     ap.add_argument("--timeout", type=float, default=900)
     args = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
-    log = open(os.path.join(OUT, "commands.log"), "a")
+    log = os.path.join(OUT, "commands.log")
     rows = []
     for scene in args.scenes.split(","):
         copies = glob.glob(os.path.join(args.bench, scene, "scene-*x*.pbrt"))
@@ -80,13 +81,10 @@ def main():
             if os.path.isdir(os.path.join(src, entry)) and not os.path.lexists(link):
                 os.symlink(os.path.join(src, entry), link)
         same = cached(args.bench, text, size, args.spp, args.threads)
-        floor = None
         if same and args.spp < ref_spp:
-            # E relMSE(low, high) = v_low + v_high with v ∝ 1/spp: the reference's share is v_high.
-            r = args.spp / ref_spp
-            floor = rel_mse(pu.read_exr(same), ref) * r / (1 + r)
             img = pu.read_exr(same)
-            rows.append((scene, "pbrt-v4 (bvh)", rel_mse(img, ref), bias(img, ref), None))
+            rows.append((scene, "pbrt-v4 (bvh; the reference's first samples)", rel_mse(img, ref),
+                         bias(img, ref), None))
         for sampler in SAMPLERS:
             variant, n = re.subn(r'^(Integrator "[a-z]+")', rf'\1 "string lightsampler" "{sampler}"', text,
                                  count=1, flags=re.M)
@@ -103,9 +101,7 @@ def main():
             render_s = pu.rayfarm_timing(out)[0]
             img = pu.read_exr(exr)
             rows.append((scene, f"rayfarm {sampler}", rel_mse(img, ref), bias(img, ref), render_s))
-        print(f"{scene} {size}: reference pbrt-v4 {ref_spp} spp ({os.path.basename(ref_path)}); "
-              f"its own noise adds about {floor:.2e} to every relMSE" if floor is not None else
-              f"{scene} {size}: reference pbrt-v4 {ref_spp} spp", flush=True)
+        print(f"{scene} {size}: reference pbrt-v4 {ref_spp} spp ({os.path.basename(ref_path)})", flush=True)
     print(f"\n| scene | renderer, lightsampler | spp | relMSE | bias R G B (%) | render s |")
     print("|---|---|---|---|---|---|")
     for scene, label, e, b, s in rows:

@@ -296,13 +296,13 @@ pub(crate) fn sample_direct(
         return Rgb::ZERO;
     };
     let light = &scene.lights[index as usize];
-    let Some(ls) = light.sample_li(hit.p, u, mis, ch) else {
+    let Some(mut ls) = light.sample_li(hit.p, u, mis, ch) else {
         return Rgb::ZERO;
     };
     if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {
         return Rgb::ZERO;
     }
-    let cut = crate::surface::alpha::light_sample(scene, index, &ls);
+    let cut = crate::surface::alpha::light_sample(scene, index, &mut ls, ch);
     if cut == crate::surface::alpha::SampleCut::Masked {
         return Rgb::ZERO;
     }

@@ -13,6 +13,8 @@
 //! to the f32 spacing at 1e5 (1/128), and hit points' error bounds, hence ray-spawn
 //! offsets, stay proportional to the distance from the camera.
 
+use std::sync::Arc;
+
 use glam::{DMat4, DVec3, Mat4, Vec3, Vec3A};
 use thiserror::Error;
 
@@ -31,8 +33,8 @@ mod measured;
 mod textures;
 use crate::texture::Texture;
 use lights::{
-    add_area_lights, emission_of, environment_light, goniometric_light, projection_light,
-    spectral_transport,
+    add_area_lights, emission_of, emitter_image, environment_light, goniometric_light,
+    projection_light, spectral_transport,
 };
 use textures::build_textures;
 
@@ -100,6 +102,14 @@ pub enum BuildError {
     BadLight {
         /// Index of the light in the description.
         light: usize,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An area light's emission image is missing or does not decode.
+    #[error("shape {shape}'s area light: {reason}")]
+    BadAreaLight {
+        /// Index of the shape.
+        shape: usize,
         /// What is wrong.
         reason: String,
     },
@@ -278,16 +288,31 @@ impl Scene {
             let Some(area) = &s.area_light else { continue };
             let first = lights.len() as u32;
             shape_light[i] = Some(first);
+            let image = match area.image {
+                Some(id) => {
+                    Some(Arc::new(emitter_image(id, assets).map_err(|reason| {
+                        BuildError::BadAreaLight { shape: i, reason }
+                    })?))
+                }
+                None => None,
+            };
+            // `power` counts the image's mean luminance as pbrt-v4's does.
+            let power = area.power.map(|p| {
+                p / image
+                    .as_ref()
+                    .map_or(1.0, |im| im.mean_luminance())
+                    .max(f32::MIN_POSITIVE)
+            });
             add_area_lights(
                 &accel.shapes()[i],
                 emission_of(area.radiance, area.spectrum, &desc.spectra, &mut emission),
                 area.two_sided,
-                area.power,
+                power,
                 &mut lights,
                 &mut warnings,
             );
-            if let Some(alpha) = s.alpha {
-                light_cutouts.add(first, lights.len() as u32 - first, i as u32, alpha);
+            if s.alpha.is_some() || image.is_some() {
+                light_cutouts.add(first, lights.len() as u32 - first, i as u32, s.alpha, image);
             }
         }
         let mut infinite_lights = Vec::new();

@@ -88,6 +88,7 @@ fn furnace_emissive_diffuse_sphere_averages_one() {
     let light = AreaLightDesc {
         spectrum: None,
         power: None,
+        image: None,
         radiance: Vec3::splat(0.5),
         two_sided: false,
     };
@@ -112,6 +113,7 @@ fn russian_roulette_from_any_depth_keeps_the_furnace_at_one_and_shortens_paths()
     let light = AreaLightDesc {
         spectrum: None,
         power: None,
+        image: None,
         radiance: Vec3::splat(0.5),
         two_sided: false,
     };
@@ -177,6 +179,7 @@ fn two_spheres_scene() -> SceneDescription {
                 area_light: Some(AreaLightDesc {
                     spectrum: None,
                     power: None,
+                    image: None,
                     radiance: Vec3::new(4.0, 3.0, 2.0),
                     two_sided: false,
                 }),

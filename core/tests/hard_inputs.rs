@@ -89,6 +89,7 @@ fn samples_that_are_nan_or_infinite_by_construction_are_counted_and_never_reach_
             area_light: Some(AreaLightDesc {
                 spectrum: None,
                 power: None,
+                image: None,
                 radiance,
                 two_sided: true,
             }),

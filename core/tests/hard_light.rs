@@ -298,6 +298,7 @@ fn caustic_scene(ball: MaterialDesc) -> SceneDescription {
             area_light: Some(AreaLightDesc {
                 spectrum: None,
                 power: None,
+                image: None,
                 radiance: Vec3::splat(1e3),
                 two_sided: false,
             }),

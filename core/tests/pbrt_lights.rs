@@ -73,6 +73,18 @@ fn power_sets_each_area_light_and_each_triangle_as_in_pbrt() {
 }
 
 #[test]
+fn area_lights_emit_their_images_as_in_pbrt() {
+    agrees("light_area_image", 128);
+    // With v flipped the image lands upside down: the comparison must see it.
+    let flipped = variant(
+        "light_area_image",
+        "\"point2 uv\" [ 0 0  1 0  1 1  0 1 ]",
+        "\"point2 uv\" [ 0 1  1 1  1 0  0 0 ]",
+    );
+    disagrees("light_area_image", &flipped, 64);
+}
+
+#[test]
 fn every_light_sampler_renders_many_lights_as_pbrt_does() {
     agrees("light_bvh", 128);
     for sampler in ["power", "uniform"] {
@@ -93,6 +105,26 @@ fn every_light_sampler_renders_many_lights_as_pbrt_does() {
         );
         assert!(r.mean_z2 < 1.3, "{sampler}: mean z² {}", r.mean_z2);
     }
+}
+
+/// A directory holding a one-channel image, `grey.pfm`.
+fn dir_for_area() -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("rayfarm-lights-area-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut grey = b"Pf\n1 1\n-1.0\n".to_vec();
+    grey.extend_from_slice(&1.0f32.to_le_bytes());
+    std::fs::write(dir.join("grey.pfm"), &grey).unwrap();
+    dir
+}
+
+/// The error parsing a grey-image area light in `dir` (removed after).
+fn in_dir_area(dir: &std::path::Path) -> String {
+    let src = "Camera \"perspective\"\nWorldBegin\nAreaLightSource \"diffuse\" \"string filename\" \"grey.pfm\"\nShape \"sphere\"\n";
+    let e = parse_pbrt_str(src, &dir.join("s.pbrt"))
+        .map(|_| ())
+        .expect_err("a grey emitter");
+    std::fs::remove_dir_all(dir).ok();
+    e.to_string()
 }
 
 /// Parses `body` after a minimal header, in the test data directory (so that the images
@@ -154,6 +186,16 @@ fn bad_light_images_and_parameters_are_refused_with_their_place() {
     assert!(e.contains("R, G and B"), "{e}");
     in_dir("LightSource \"goniometric\" \"string filename\" \"grey.pfm\"").expect("grey gonio");
     std::fs::remove_dir_all(&dir).ok();
+    // An area light takes L or an image, and an image with R, G and B.
+    let e = refused(
+        "AreaLightSource \"diffuse\" \"string filename\" \"emit4x4.pfm\" \"rgb L\" [ 1 1 1 ]",
+    );
+    assert!(
+        e.contains("refusal.pbrt:4") && e.contains("not both"),
+        "{e}"
+    );
+    let e = in_dir_area(&dir_for_area());
+    assert!(e.contains("R, G and B"), "{e}");
     // An unknown light sampler.
     let src = "Integrator \"path\" \"string lightsampler\" \"best\"\nCamera \"perspective\"\nWorldBegin\n";
     let e = parse_pbrt_str(src, &pbrt_support::data_dir().join("s.pbrt")).expect_err("unknown");

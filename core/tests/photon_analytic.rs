@@ -57,6 +57,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             area_light: Some(AreaLightDesc {
                 spectrum: None,
                 power: None,
+                image: None,
                 radiance: Vec3::splat(0.5),
                 two_sided: false,
             }),

@@ -175,7 +175,8 @@ impl SceneDescription {
     /// The assets its shapes, textures, lights and materials reference, each once:
     /// meshes in the order shapes first use them, then images in the order of the
     /// textures, then the lights' images (environment, goniometric, projection) in their
-    /// order, then measured BRDFs in the order of the materials.
+    /// order, then area lights' images in the order of the shapes, then measured BRDFs in
+    /// the order of the materials.
     pub fn referenced_assets(&self) -> Vec<(AssetId, AssetKind)> {
         let mut seen = std::collections::HashSet::new();
         let meshes = self.shapes.iter().filter_map(|s| match s.kind {
@@ -193,6 +194,10 @@ impl SceneDescription {
             _ => None,
         });
 
+        let emitters = self.shapes.iter().filter_map(|s| {
+            let image = s.area_light.as_ref()?.image?;
+            Some((image, AssetKind::Image))
+        });
         let measured = self.materials.iter().filter_map(|m| match m {
             MaterialDesc::Measured { asset } => Some((*asset, AssetKind::Measured)),
             _ => None,
@@ -200,6 +205,7 @@ impl SceneDescription {
         meshes
             .chain(images)
             .chain(environments)
+            .chain(emitters)
             .chain(measured)
             .filter(|(id, _)| seen.insert(*id))
             .collect()
@@ -498,6 +504,11 @@ pub struct AreaLightDesc {
     /// a triangle) is scaled at build so that it emits this much, by luminance.
     #[serde(default)]
     pub power: Option<f32>,
+    /// `filename`: an image ([`AssetKind::Image`]) whose texels, at the surface's
+    /// (u, 1 − v) bilinearly, are the emitted radiance times `scale`, which `radiance`
+    /// then holds as (scale, scale, scale).
+    #[serde(default)]
+    pub image: Option<AssetId>,
 }
 
 /// Geometric kinds.

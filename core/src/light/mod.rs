@@ -10,6 +10,7 @@ pub mod bvh;
 pub mod chooser;
 pub mod distribution;
 pub mod environment;
+pub mod image;
 pub mod photometric;
 pub mod portal;
 

@@ -255,6 +255,7 @@ pub(crate) fn load_obj_model(path: &Path, confine: bool) -> Result<Parsed, Parse
                 two_sided: false,
                 spectrum: None,
                 power: None,
+                image: None,
             }),
             reverse_orientation: false,
             alpha: None,

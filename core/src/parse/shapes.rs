@@ -160,15 +160,34 @@ impl Builder {
         if ty != "diffuse" {
             return Err(loc.error(format!("unknown area light \"{ty}\" (only \"diffuse\")")));
         }
-        if params.find("filename").is_some() {
-            return Err(loc.error("image area lights (\"filename\") are not supported"));
-        }
-        let (radiance, spectrum) = self.light_colour(params, "L")?;
+        let (radiance, spectrum, image) = match params.string("filename")? {
+            None => {
+                let (radiance, spectrum) = self.light_colour(params, "L")?;
+                (radiance, spectrum, None)
+            }
+            Some(name) => {
+                if let Some(l) = params.find("L") {
+                    return Err(l.error("an area light takes \"L\" or \"filename\", not both"));
+                }
+                let name = name.to_owned();
+                let (id, _, verified) = self.image_file("area light", &name, loc, false)?;
+                if verified.header.channels < 3 {
+                    return Err(params.find("filename").expect("given").error(format!(
+                        "\"{name}\": area light images must have R, G and B channels (this \
+                         one has {})",
+                        verified.header.channels
+                    )));
+                }
+                let scale = params.float("scale", 1.0)?;
+                (Rgb::splat(scale), None, Some(id))
+            }
+        };
         Ok(AreaLightDesc {
             radiance,
             two_sided: params.bool("twosided", false)?,
             spectrum,
             power: power(params)?,
+            image,
         })
     }
 

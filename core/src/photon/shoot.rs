@@ -146,10 +146,10 @@ fn trace(
     let u_pos = sampler.get_2d();
     let u_dir = sampler.get_2d();
     let emitters = &scene.photon_lights;
-    let Some((light, pmf)) = emitters.chooser.sample(u_light) else {
+    let Some((index, pmf)) = emitters.chooser.sample(u_light) else {
         return;
     };
-    let light = &scene.lights[light as usize];
+    let light = &scene.lights[index as usize];
     let targets = &scene.photon_targets;
     let emitted = match (infinite::at_infinity(light), caustics_only) {
         (true, false) => infinite::emit(light, emitters.center, u_pos, u_dir),
@@ -160,6 +160,14 @@ fn trace(
     let Some(Emitted { mut ray, mut beta }) = emitted else {
         return;
     };
+    if let Some(image) = scene.light_cutouts.image(index) {
+        // The emitter's image at the photon's origin, over the (s, s, s) it left with.
+        let (shape, prim) = scene.light_cutouts.shape_of(index).expect("in the table");
+        let Some(hit) = scene.accel.hit_at(shape, prim, ray.o) else {
+            return;
+        };
+        beta *= image.lookup(hit.uv);
+    }
     beta /= pmf;
     if !beta.is_finite() || beta == Rgb::ZERO {
         return;

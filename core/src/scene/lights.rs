@@ -204,6 +204,15 @@ pub(super) fn projection_light(
     Ok(Light::Projection(Arc::new(light)))
 }
 
+/// An area light's emission image.
+pub(super) fn emitter_image(
+    id: AssetId,
+    assets: &AssetStore,
+) -> Result<crate::light::image::EmitterImage, String> {
+    let (w, h, texels) = light_texels("area light", id, assets)?;
+    crate::light::image::EmitterImage::new(w, h, texels)
+}
+
 /// The emission of one area light of a shape that `power` (`Some`) sets: pbrt-v4 makes
 /// each shape, and each triangle of a mesh, a light of its own, each scaled to emit
 /// `power` over its own area.

@@ -10,10 +10,13 @@
 //! light's, as pbrt-v4 does. Scenes without alpha pay one empty check per light sample
 //! and per emitter met. It must not trace rays.
 
+use std::sync::Arc;
+
 use glam::Vec3A;
 
 use crate::description::{FloatTexture, Rgb};
 use crate::geometry::{HitFilter, Ray, SurfaceHit};
+use crate::light::image::EmitterImage;
 use crate::light::{Light, LightSample};
 use crate::scene::Scene;
 use crate::spectrum::Channels;
@@ -85,19 +88,22 @@ impl HitFilter for AlphaTest {
     }
 }
 
-/// The area lights on shapes with alpha: light indices `first..first + count` are
-/// shape `shape`'s (a mesh's triangles in order).
+/// The area lights on shapes with alpha or with an emission image: light indices
+/// `first..first + count` are shape `shape`'s (a mesh's triangles in order).
 #[derive(Clone, Debug)]
 struct CutLight {
     first: u32,
     count: u32,
     shape: u32,
-    alpha: FloatTexture,
+    alpha: Option<FloatTexture>,
     /// Constant alpha 0: no ray meets it, and it emits everywhere.
     invisible: bool,
+    /// The emission image, if any.
+    image: Option<Arc<EmitterImage>>,
 }
 
-/// Every area light whose shape has alpha, by light index; empty in most scenes.
+/// Every area light whose shape has alpha or an emission image, by light index; empty
+/// in most scenes.
 #[derive(Clone, Debug, Default)]
 pub struct LightCutouts {
     /// Sorted by `first`, ranges disjoint.
@@ -105,17 +111,36 @@ pub struct LightCutouts {
 }
 
 impl LightCutouts {
-    /// Adds shape `shape`'s lights `first..first + count`, with `alpha`. A constant alpha
-    /// of 0 masks nothing: such a light is invisible to rays but emits fully.
-    pub fn add(&mut self, first: u32, count: u32, shape: u32, alpha: FloatTexture) {
+    /// Adds shape `shape`'s lights `first..first + count`, with `alpha` and an emission
+    /// `image` (at least one of them). A constant alpha of 0 masks nothing: such a light
+    /// is invisible to rays but emits fully.
+    pub fn add(
+        &mut self,
+        first: u32,
+        count: u32,
+        shape: u32,
+        alpha: Option<FloatTexture>,
+        image: Option<Arc<EmitterImage>>,
+    ) {
         self.lights.push(CutLight {
             first,
             count,
             shape,
             alpha,
-            invisible: alpha.constant().is_some_and(|a| a <= 0.0),
+            invisible: alpha.and_then(|a| a.constant()).is_some_and(|a| a <= 0.0),
+            image,
         });
         self.lights.sort_by_key(|l| l.first);
+    }
+
+    /// The emission image of light `index`, if it has one.
+    pub fn image(&self, index: u32) -> Option<&EmitterImage> {
+        self.find(index).and_then(|(l, _)| l.image.as_deref())
+    }
+
+    /// Light `index`'s shape and primitive, if it is in the table.
+    pub fn shape_of(&self, index: u32) -> Option<(u32, u32)> {
+        self.find(index).map(|(l, prim)| (l.shape, prim))
     }
 
     /// Whether there is none (the common case: nothing to check).
@@ -148,12 +173,33 @@ pub enum SampleCut {
 
 /// Whether the emitter `hit` (on `l`'s shape) is masked there.
 fn masked_at(scene: &Scene, l: &CutLight, hit: &SurfaceHit) -> bool {
+    let Some(alpha) = &l.alpha else {
+        return false;
+    };
     if l.invisible {
         return false;
     }
     let ctx = TextureCtx::of_hit(hit, Vec3A::ZERO);
-    let a = eval_float(&l.alpha, &ctx, &scene.textures);
+    let a = eval_float(alpha, &ctx, &scene.textures);
     !(a >= 1.0 || (a > 0.0 && passes(a, point_hash(hit.p))))
+}
+
+/// The emission `le` of `light` (not zero: the point faces the right way) where its
+/// image gives it: the image at the hit's uv times the light's scale (its radiance's
+/// channel, (s, s, s)), as an illuminant in spectral lanes.
+fn image_emission(light: &Light, image: &EmitterImage, hit: &SurfaceHit, ch: &Channels) -> Rgb {
+    let scale = match *light {
+        Light::Triangle { radiance, .. }
+        | Light::Sphere { radiance, .. }
+        | Light::Disk { radiance, .. } => radiance.rgb.x,
+        _ => 0.0,
+    };
+    let rgb = image.lookup(hit.uv) * scale;
+    if rgb == Rgb::ZERO {
+        rgb
+    } else {
+        ch.illuminant(rgb)
+    }
 }
 
 /// Emission of `light` (index `index`) that a ray meets at `hit` towards `wo`: the
@@ -169,31 +215,48 @@ pub fn emitted(
 ) -> Rgb {
     if !scene.light_cutouts.is_empty()
         && let Some((l, _)) = scene.light_cutouts.find(index)
-        && masked_at(scene, l, hit)
     {
-        return Rgb::ZERO;
+        if masked_at(scene, l, hit) {
+            return Rgb::ZERO;
+        }
+        if let Some(image) = &l.image {
+            let le = light.emitted(hit.n, wo, &Channels::Rgb);
+            return if le == Rgb::ZERO {
+                le
+            } else {
+                image_emission(light, image, hit, ch)
+            };
+        }
     }
     light.emitted(hit.n, wo, ch)
 }
 
-/// What alpha does to the sample `ls` of light `index`.
+/// What alpha does to the sample `ls` of light `index`; an emission image sets its
+/// radiance (in lanes `ch`) there.
 #[inline]
-pub fn light_sample(scene: &Scene, index: u32, ls: &LightSample) -> SampleCut {
+pub fn light_sample(scene: &Scene, index: u32, ls: &mut LightSample, ch: &Channels) -> SampleCut {
     if scene.light_cutouts.is_empty() {
         return SampleCut::Counts;
     }
-    light_sample_cut(scene, index, ls)
+    light_sample_cut(scene, index, ls, ch)
 }
 
 #[inline(never)]
-fn light_sample_cut(scene: &Scene, index: u32, ls: &LightSample) -> SampleCut {
+fn light_sample_cut(scene: &Scene, index: u32, ls: &mut LightSample, ch: &Channels) -> SampleCut {
     let Some((l, prim)) = scene.light_cutouts.find(index) else {
         return SampleCut::Counts;
     };
+    let hit = scene.accel.hit_at(l.shape, prim, ls.p);
+    if let (Some(image), Some(hit)) = (&l.image, &hit) {
+        ls.li = image_emission(&scene.lights[index as usize], image, hit, ch);
+        if ls.li == Rgb::ZERO {
+            return SampleCut::Masked;
+        }
+    }
     if l.invisible {
         return SampleCut::Alone;
     }
-    match scene.accel.hit_at(l.shape, prim, ls.p) {
+    match hit {
         Some(hit) if masked_at(scene, l, &hit) => SampleCut::Masked,
         _ => SampleCut::Counts,
     }
@@ -224,8 +287,8 @@ mod tests {
     #[test]
     fn light_ranges_are_found_by_index() {
         let mut c = LightCutouts::default();
-        c.add(10, 4, 3, FloatTexture::Constant(0.5));
-        c.add(2, 1, 1, FloatTexture::Texture(0));
+        c.add(10, 4, 3, Some(FloatTexture::Constant(0.5)), None);
+        c.add(2, 1, 1, Some(FloatTexture::Texture(0)), None);
         assert!(c.find(1).is_none() && c.find(3).is_none() && c.find(14).is_none());
         assert_eq!(c.find(2).map(|(l, p)| (l.shape, p)), Some((1, 0)));
         assert_eq!(c.find(13).map(|(l, p)| (l.shape, p)), Some((3, 3)));

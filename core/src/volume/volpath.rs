@@ -336,13 +336,13 @@ fn sample_ld(
         return Rgb::ZERO;
     };
     let light = &scene.lights[index as usize];
-    let Some(ls) = light.sample_li(p, u, true, ch) else {
+    let Some(mut ls) = light.sample_li(p, u, true, ch) else {
         return Rgb::ZERO;
     };
     if ls.pdf <= 0.0 || ls.li == Rgb::ZERO {
         return Rgb::ZERO;
     }
-    let cut = crate::surface::alpha::light_sample(scene, index, &ls);
+    let cut = crate::surface::alpha::light_sample(scene, index, &mut ls, ch);
     if cut == crate::surface::alpha::SampleCut::Masked {
         return Rgb::ZERO;
     }

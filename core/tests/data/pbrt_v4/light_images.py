@@ -56,3 +56,17 @@ for y in range(H):
         row.append(c)
     slide.append(row)
 write_pfm("slide8x6.pfm", W, H, slide)
+
+E = 4
+emit = []
+for y in range(E):
+    row = []
+    for x in range(E):
+        # One hue at 16 levels: bilinear lookups stay on one chromaticity, so spectral
+        # upsampling fits few of the RGB-to-spectrum table's columns (the test stays fast).
+        k = 0.1 + 1.9 * ((3 * x + 5 * y) % 16) / 15
+        if (x, y) == (1, 2):
+            k = 0.0
+        row.append((k, 0.75 * k, 0.5 * k))
+    emit.append(row)
+write_pfm("emit4x4.pfm", E, E, emit)
