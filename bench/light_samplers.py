@@ -40,10 +40,9 @@ def bias(x, ref):
     return [100.0 * (x[..., c].mean() - ref[..., c].mean()) / ref[..., c].mean() for c in range(3)]
 
 
-def cached(bench, text, size, spp, threads):
-    key = f"{pu.sha256_text(text)[:16]}_{size}_{spp}spp_{threads}t.exr"
-    p = os.path.join(bench, "pbrt-cache", key)
-    return p if os.path.exists(p) else None
+def cached(bench, text, size, spp):
+    found = glob.glob(os.path.join(bench, "pbrt-cache", f"{pu.sha256_text(text)[:16]}_{size}_{spp}spp_*t.exr"))
+    return found[0] if found else None
 
 
 def main():
@@ -54,7 +53,12 @@ def main():
     ap.add_argument("--bench", default=os.path.join(os.path.dirname(pu.ROOT), "main", "target", "bench",
                                                      "pbrt_scenes"))
     ap.add_argument("--rayfarm", default=pu.RAYFARM)
+    ap.add_argument("--seeds", default="0", help="comma-separated sampler seeds: one render each, "
+                    "relMSE averaged over them")
     ap.add_argument("--timeout", type=float, default=900)
+    ap.add_argument("--ref", action="append", default=[],
+                    help="SCENE=EXR: a pbrt-v4 render of the copy to use as that scene's reference "
+                         "instead of the cache's (same size; say its spp in the name as _NNNspp)")
     args = ap.parse_args()
     os.makedirs(OUT, exist_ok=True)
     log = os.path.join(OUT, "commands.log")
@@ -66,12 +70,13 @@ def main():
         text = open(copies[0]).read()
         size = re.search(r"scene-(\d+x\d+)\.pbrt", copies[0]).group(1)
         refs = sorted(glob.glob(os.path.join(args.bench, "pbrt-cache",
-                                             f"{pu.sha256_text(text)[:16]}_{size}_*spp_{args.threads}t.exr")),
+                                             f"{pu.sha256_text(text)[:16]}_{size}_*spp_*t.exr")),
                       key=lambda p: int(re.search(r"_(\d+)spp_", p).group(1)))
-        if not refs:
+        if not refs and scene not in dict(r.split("=", 1) for r in args.ref):
             sys.exit(f"{scene}: no pbrt-v4 render of the copy in {args.bench}/pbrt-cache")
-        ref_path = refs[-1]
-        ref_spp = int(re.search(r"_(\d+)spp_", ref_path).group(1))
+        given = dict(r.split("=", 1) for r in args.ref)
+        ref_path = given.get(scene) or refs[-1]
+        ref_spp = int(re.search(r"_?(\d+)spp", ref_path).group(1))
         ref = pu.read_exr(ref_path)
         d = os.path.join(OUT, scene)
         os.makedirs(d, exist_ok=True)
@@ -80,7 +85,7 @@ def main():
             link = os.path.join(d, entry)
             if os.path.isdir(os.path.join(src, entry)) and not os.path.lexists(link):
                 os.symlink(os.path.join(src, entry), link)
-        same = cached(args.bench, text, size, args.spp, args.threads)
+        same = cached(args.bench, text, size, args.spp)
         if same and args.spp < ref_spp:
             img = pu.read_exr(same)
             rows.append((scene, "pbrt-v4 (bvh; the reference's first samples)", rel_mse(img, ref),
@@ -92,16 +97,23 @@ def main():
                 sys.exit(f"{scene}: no Integrator line")
             path = os.path.join(d, f"scene-{sampler}.pbrt")
             open(path, "w").write(variant)
-            exr = os.path.join(d, f"rayfarm-{sampler}-{args.spp}spp.exr")
-            cmd = [args.rayfarm, "render", path, "--spp", str(args.spp), "--threads", str(args.threads),
-                   "-o", exr]
-            rc, out, err, wall, cpu = pu.run(cmd, log, args.timeout, cwd=d)
-            if rc != 0:
-                sys.exit(f"{scene} {sampler}: rayfarm failed: {err[-2000:]}")
-            render_s = pu.rayfarm_timing(out)[0]
-            img = pu.read_exr(exr)
-            rows.append((scene, f"rayfarm {sampler}", rel_mse(img, ref), bias(img, ref), render_s))
+            errs, biases, secs = [], [], []
+            for seed in args.seeds.split(","):
+                exr = os.path.join(d, f"rayfarm-{sampler}-{args.spp}spp-seed{seed}.exr")
+                cmd = [args.rayfarm, "render", path, "--spp", str(args.spp), "--threads",
+                       str(args.threads), "--seed", seed, "-o", exr]
+                rc, out, err, wall, cpu = pu.run(cmd, log, args.timeout, cwd=d)
+                if rc != 0:
+                    sys.exit(f"{scene} {sampler}: rayfarm failed: {err[-2000:]}")
+                secs.append(pu.rayfarm_timing(out)[0] or 0.0)
+                img = pu.read_exr(exr)
+                errs.append(rel_mse(img, ref))
+                biases.append(bias(img, ref))
+            render_s = sum(secs) / len(secs)
+            rows.append((scene, f"rayfarm {sampler}", sum(errs) / len(errs),
+                         list(np.mean(biases, axis=0)), render_s))
         print(f"{scene} {size}: reference pbrt-v4 {ref_spp} spp ({os.path.basename(ref_path)})", flush=True)
+    print(f"\nseeds {args.seeds} (rayfarm rows: means over them)")
     print(f"\n| scene | renderer, lightsampler | spp | relMSE | bias R G B (%) | render s |")
     print("|---|---|---|---|---|---|")
     for scene, label, e, b, s in rows:

@@ -315,6 +315,7 @@ impl Scene {
                 light_cutouts.add(first, lights.len() as u32 - first, i as u32, s.alpha, image);
             }
         }
+        let area_light_end = lights.len();
         let mut infinite_lights = Vec::new();
         let light_base = lights.len();
         let to_render =
@@ -403,7 +404,14 @@ impl Scene {
             );
             crate::spectrum::SpectralScene::new(srgb, sensor, spectra, emission)
         });
-        let chooser = LightSampler::new(desc.integrator.light_sampler, &lights);
+        // Which shape each light belongs to: a mesh's triangles share their first index.
+        let mut emitter: Vec<u32> = (0..lights.len() as u32).collect();
+        let mut firsts: Vec<u32> = shape_light.iter().flatten().copied().collect();
+        firsts.push(area_light_end as u32);
+        for w in firsts.windows(2) {
+            emitter[w[0] as usize..w[1] as usize].fill(w[0]);
+        }
+        let chooser = LightSampler::new(desc.integrator.light_sampler, &lights, &emitter);
         if lights.is_empty() {
             warnings.push("the scene has no lights: the image will be black".into());
         }

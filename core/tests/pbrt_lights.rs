@@ -34,6 +34,10 @@ fn variant(name: &str, from: &str, to: &str) -> String {
 /// A variant of `name` must disagree with pbrt-v4's render by far.
 fn disagrees(name: &str, src: &str, spp: u32) {
     let r = pbrt_support::compare_src(name, src, spp, PBRT_SPP, None);
+    eprintln!(
+        "{name}, changed: bias {:+.4?} mean z² {:.1}",
+        r.bias, r.mean_z2
+    );
     assert!(
         r.mean_z2 > 5.0,
         "{name}: a changed scene agrees: z² {}",

@@ -214,6 +214,32 @@ async fn an_environment_map_seen_through_a_portal_renders_on_the_farm_as_locally
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn image_lights_and_the_light_tree_render_on_the_farm_as_locally() {
+    // A goniometric and a projection light (their images as assets), a point and a spot,
+    // each with `power`: the light tree (bvh) chooses among them.
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 3, Arc::new(CoreRenderer), cache.path());
+    let sub = load_repo_scene("core/tests/data/pbrt_v4/light_power.pbrt", 4, (24, 24), 6);
+    assert_eq!(image_assets(&sub), 2);
+    let local = local_film(&sub);
+    farm_matches_local(m, workers, sub, &local).await;
+    // Area lights emitting an image (an asset too).
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
+    let sub = load_repo_scene(
+        "core/tests/data/pbrt_v4/light_area_image.pbrt",
+        4,
+        (24, 24),
+        6,
+    );
+    assert_eq!(image_assets(&sub), 1);
+    let local = local_film(&sub);
+    farm_matches_local(m, workers, sub, &local).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_scene_with_media_renders_on_three_workers_as_it_does_locally() {
     let m = TestMaster::start(Duration::from_millis(200)).await;
     let cache = tempfile::tempdir().unwrap();

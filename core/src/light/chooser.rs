@@ -24,6 +24,37 @@ pub enum LightSampler {
     Bvh(BvhLightSampler),
 }
 
+/// Whether every light with a position is a triangle of one flat emitter (one shape, one
+/// plane; a Cornell box's lamp): the tree's importance could then tell its triangles apart
+/// by distance alone, barely, at a cost on every sample, so the fixed distribution (by
+/// area, as the tree at a distance) serves; lights at infinity keep their 1 / (n + 1).
+fn one_flat_emitter(lights: &[Light], emitter: &[u32]) -> bool {
+    let mut plane: Option<(Vec3A, f32, u32)> = None;
+    for (i, l) in lights.iter().enumerate() {
+        match *l {
+            Light::Triangle { p, n, area, .. } => {
+                if area == 0.0 {
+                    continue;
+                }
+                let id = emitter.get(i).copied().unwrap_or(i as u32);
+                let d = n.dot(p[0]);
+                match plane {
+                    None => plane = Some((n, d, id)),
+                    Some((n0, d0, id0)) => {
+                        let scale = p[0].abs().max_element().max(1.0);
+                        if id != id0 || n.dot(n0) < 1.0 - 1e-6 || (d - d0).abs() > 1e-5 * scale {
+                            return false;
+                        }
+                    }
+                }
+            }
+            Light::Distant { .. } | Light::Infinite { .. } | Light::Environment { .. } => {}
+            _ => return false,
+        }
+    }
+    plane.is_some()
+}
+
 impl Default for LightSampler {
     fn default() -> Self {
         Self::Fixed(LightChooser::default())
@@ -31,8 +62,9 @@ impl Default for LightSampler {
 }
 
 impl LightSampler {
-    /// The sampler `kind` over `lights`.
-    pub fn new(kind: LightSamplerKind, lights: &[Light]) -> Self {
+    /// The sampler `kind` over `lights`; `emitter[i]` names the shape light `i` belongs to
+    /// (equal for the triangles of one mesh, distinct otherwise).
+    pub fn new(kind: LightSamplerKind, lights: &[Light], emitter: &[u32]) -> Self {
         match kind {
             LightSamplerKind::Power => Self::Fixed(LightChooser::from_weights(
                 &lights.iter().map(|l| l.power() as f64).collect::<Vec<_>>(),
@@ -41,6 +73,9 @@ impl LightSampler {
                 Self::Fixed(LightChooser::from_weights(&vec![1.0; lights.len()]))
             }
             LightSamplerKind::Bvh => {
+                if one_flat_emitter(lights, emitter) {
+                    return Self::Fixed(LightChooser::new(lights));
+                }
                 let bvh = BvhLightSampler::new(lights);
                 if bvh.bounded_count() <= 1 {
                     Self::Fixed(LightChooser::new(lights))
@@ -206,5 +241,35 @@ mod tests {
         assert!((c.pmf(0) - 0.125).abs() < 1e-6 && (c.pmf(2) - 0.375).abs() < 1e-6);
         let c = LightChooser::new(&[sky.clone(), sky]);
         assert!((c.pmf(0) - 0.5).abs() < 1e-6 && (c.pmf(1) - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn one_flat_lamp_keeps_the_fixed_distribution_and_two_lamps_get_the_tree() {
+        let tri = |x: f32| Light::Triangle {
+            p: [
+                Vec3A::new(x, 2.0, 0.0),
+                Vec3A::new(x + 1.0, 2.0, 0.0),
+                Vec3A::new(x, 2.0, 1.0),
+            ],
+            n: -Vec3A::Y,
+            area: 0.5,
+            radiance: Emission::rgb(Rgb::ONE),
+            two_sided: false,
+        };
+        let bvh = |l: &[Light], e: &[u32]| {
+            matches!(
+                LightSampler::new(LightSamplerKind::Bvh, l, e),
+                LightSampler::Bvh(_)
+            )
+        };
+        // A quad of one shape: fixed; the same triangles as two shapes, or beside a point
+        // light: the tree.
+        assert!(!bvh(&[tri(0.0), tri(1.0)], &[0, 0]));
+        assert!(bvh(&[tri(0.0), tri(1.0)], &[0, 1]));
+        let point = Light::Point {
+            p: Vec3A::ZERO,
+            intensity: Emission::rgb(Rgb::ONE),
+        };
+        assert!(bvh(&[tri(0.0), tri(1.0), point], &[0, 0, 2]));
     }
 }

@@ -1,10 +1,11 @@
-//! Lights: emission, sampling of incident radiance, and the power-based light chooser.
+//! Lights: emission, sampling of incident radiance, and the light samplers.
 //!
 //! Owns the closed set of light kinds (area triangles, spheres, disks; point, spot,
-//! distant, uniform infinite, environment maps in [`environment`]) and their solid-angle
-//! pdfs, which the path integrator needs for multiple importance sampling; the light
-//! chooser is [`chooser`]'s. It must not trace rays: visibility is the integrator's
-//! business.
+//! goniometric and projection ([`photometric`]), distant, uniform infinite, environment
+//! maps in [`environment`]) and their solid-angle pdfs, which the path integrator needs
+//! for multiple importance sampling; which light a shading point samples is [`chooser`]'s
+//! and [`bvh`]'s; an area light's emission image is [`image`]'s. It must not trace rays:
+//! visibility is the integrator's business.
 
 pub mod bvh;
 pub mod chooser;
