@@ -205,3 +205,40 @@ fn bad_light_images_and_parameters_are_refused_with_their_place() {
     let e = parse_pbrt_str(src, &pbrt_support::data_dir().join("s.pbrt")).expect_err("unknown");
     assert!(e.to_string().contains("lightsampler"), "{e}");
 }
+
+/// `name` rendered by rayfarm's `sppm` (its photons carry RGB) in place of the file's path
+/// tracer, against pbrt-v4's path-traced reference.
+fn by_photons(name: &str, spp: u32) -> pbrt_support::Report {
+    let src = variant(
+        name,
+        "Integrator \"path\"",
+        "Integrator \"sppm\" \"float radius\" [ 0.05 ]",
+    );
+    let r = pbrt_support::compare_src(name, &src, spp, PBRT_SPP, None);
+    eprintln!(
+        "{name} by sppm: bias {:+.4?} mean z² {:.3} outliers {:.4}",
+        r.bias, r.mean_z2, r.outliers
+    );
+    r
+}
+
+#[test]
+fn photons_leave_goniometric_projection_and_image_area_lights_as_light_does() {
+    // Point, spot, goniometric and projection lights with power: the photon map's indirect
+    // light and the direct light sampled at the gather points.
+    let r = by_photons("light_power", 64);
+    assert!(
+        r.max_bias() < 0.02,
+        "light_power: mean off by {:+.4?}",
+        r.bias
+    );
+    assert!(r.mean_z2 < 2.0, "light_power: mean z² {}", r.mean_z2);
+    // Photons from an emission image carry its texels.
+    let r = by_photons("light_area_image", 64);
+    assert!(
+        r.max_bias() < 0.02,
+        "light_area_image: mean off by {:+.4?}",
+        r.bias
+    );
+    assert!(r.mean_z2 < 2.0, "light_area_image: mean z² {}", r.mean_z2);
+}

@@ -85,7 +85,8 @@ impl LightBounds {
         let pc = self.centroid();
         let d2 = p
             .distance_squared(pc)
-            .max((self.hi - self.lo).length() * 0.5);
+            .max((self.hi - self.lo).length() * 0.5)
+            .max(f32::MIN_POSITIVE);
         let wi = (p - pc).normalize_or_zero();
         let mut cos_w = self.w.dot(wi);
         if self.two_sided {

@@ -469,7 +469,10 @@ fn lights_follow_the_ctm_and_pbrt_defaults() {
             radiance: Vec3::splat(0.5)
         }
     );
-    assert!(has_warning(&p, "\"power\" ignored"), "{:?}", p.warnings);
+    // pbrt-v4's `power` on an area light: scaled at build, per shape.
+    let area = p.description.shapes[0].area_light.as_ref().unwrap();
+    assert_eq!(area.power, Some(10.0));
+    assert!(!has_warning(&p, "power"), "{:?}", p.warnings);
 }
 
 /// A `w × h` PFM of `v` in a fresh directory, and that directory.
