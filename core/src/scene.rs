@@ -13,6 +13,8 @@
 //! to the f32 spacing at 1e5 (1/128), and hit points' error bounds, hence ray-spawn
 //! offsets, stay proportional to the distance from the camera.
 
+use std::sync::Arc;
+
 use glam::{DMat4, DVec3, Mat4, Vec3, Vec3A};
 use thiserror::Error;
 
@@ -23,14 +25,17 @@ use crate::description::{
 };
 use crate::filter::Filter;
 use crate::geometry::{Accel, Disk, Shape, Sphere, SurfaceHit, TriangleMesh};
-use crate::light::{Light, LightChooser};
+use crate::light::{Light, LightSampler};
 use crate::material::Material;
 
 mod lights;
 mod measured;
 mod textures;
 use crate::texture::Texture;
-use lights::{add_area_lights, emission_of, environment_light, spectral_transport};
+use lights::{
+    add_area_lights, emission_of, emitter_image, environment_light, goniometric_light,
+    projection_light, spectral_transport,
+};
 use textures::build_textures;
 
 /// Why a description could not be built.
@@ -108,6 +113,14 @@ pub enum BuildError {
         /// What is wrong.
         reason: String,
     },
+    /// An area light's emission image is missing or does not decode.
+    #[error("shape {shape}'s area light: {reason}")]
+    BadAreaLight {
+        /// Index of the shape.
+        shape: usize,
+        /// What is wrong.
+        reason: String,
+    },
     /// The film has no pixels.
     #[error("film resolution {0}×{1} is empty")]
     EmptyFilm(u32, u32),
@@ -132,7 +145,7 @@ pub struct Scene {
     pub(crate) lights: Vec<Light>,
     /// Area lights on shapes with alpha ([`crate::surface::alpha`]); empty in most scenes.
     pub(crate) light_cutouts: crate::surface::alpha::LightCutouts,
-    pub(crate) chooser: LightChooser,
+    pub(crate) chooser: LightSampler,
     /// Indices of lights that a ray escaping the scene sees.
     pub(crate) infinite_lights: Vec<u32>,
     pub(crate) camera: Camera,
@@ -283,17 +296,34 @@ impl Scene {
             let Some(area) = &s.area_light else { continue };
             let first = lights.len() as u32;
             shape_light[i] = Some(first);
+            let image = match area.image {
+                Some(id) => {
+                    Some(Arc::new(emitter_image(id, assets).map_err(|reason| {
+                        BuildError::BadAreaLight { shape: i, reason }
+                    })?))
+                }
+                None => None,
+            };
+            // `power` counts the image's mean luminance as pbrt-v4's does.
+            let power = area.power.map(|p| {
+                p / image
+                    .as_ref()
+                    .map_or(1.0, |im| im.mean_luminance())
+                    .max(f32::MIN_POSITIVE)
+            });
             add_area_lights(
                 &accel.shapes()[i],
                 emission_of(area.radiance, area.spectrum, &desc.spectra, &mut emission),
                 area.two_sided,
+                power,
                 &mut lights,
                 &mut warnings,
             );
-            if let Some(alpha) = s.alpha {
-                light_cutouts.add(first, lights.len() as u32 - first, i as u32, alpha);
+            if s.alpha.is_some() || image.is_some() {
+                light_cutouts.add(first, lights.len() as u32 - first, i as u32, s.alpha, image);
             }
         }
+        let area_light_end = lights.len();
         let mut infinite_lights = Vec::new();
         let light_base = lights.len();
         let to_render =
@@ -349,6 +379,20 @@ impl Scene {
                         },
                     )?
                 }
+                LightDesc::Goniometric(ref g) => {
+                    let intensity = colour(g.intensity, g.spectrum);
+                    goniometric_light(g, intensity, assets, render_from_world).map_err(
+                        |reason| BuildError::BadLight {
+                            light: light_index,
+                            reason,
+                        },
+                    )?
+                }
+                LightDesc::Projection(ref p) => projection_light(p, assets, render_from_world)
+                    .map_err(|reason| BuildError::BadLight {
+                        light: light_index,
+                        reason,
+                    })?,
             });
         }
         let media = crate::volume::SceneMedia::build(
@@ -370,7 +414,14 @@ impl Scene {
             );
             crate::spectrum::SpectralScene::new(srgb, sensor, spectra, emission)
         });
-        let chooser = LightChooser::new(&lights);
+        // Which shape each light belongs to: a mesh's triangles share their first index.
+        let mut emitter: Vec<u32> = (0..lights.len() as u32).collect();
+        let mut firsts: Vec<u32> = shape_light.iter().flatten().copied().collect();
+        firsts.push(area_light_end as u32);
+        for w in firsts.windows(2) {
+            emitter[w[0] as usize..w[1] as usize].fill(w[0]);
+        }
+        let chooser = LightSampler::new(desc.integrator.light_sampler, &lights, &emitter);
         if lights.is_empty() {
             warnings.push("the scene has no lights: the image will be black".into());
         }

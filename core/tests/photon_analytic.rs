@@ -40,6 +40,7 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
         },
         integrator: IntegratorDesc {
             colour: rayfarm_core::description::ColourMode::Rgb,
+            light_sampler: Default::default(),
             kind,
             max_depth: 100,
             rr_depth: IntegratorDesc::DEFAULT_RR_DEPTH,
@@ -56,6 +57,8 @@ fn furnace(kind: IntegratorKind, spp: u32) -> SceneDescription {
             material: 0,
             area_light: Some(AreaLightDesc {
                 spectrum: None,
+                power: None,
+                image: None,
                 radiance: Vec3::splat(0.5),
                 two_sided: false,
             }),

@@ -1,11 +1,110 @@
-//! Choosing a light: camera-side light sampling's share between lights at infinity and
-//! the others ([`LightChooser::new`]), or any weights ([`LightChooser::from_weights`]:
-//! photons, by power).
+//! Choosing a light: the scene's [`LightSampler`] (pbrt-v4's `lightsampler`: `"bvh"`,
+//! its default, `"power"`, `"uniform"`), and the fixed distributions under it: camera-side
+//! light sampling's share between lights at infinity and the others
+//! ([`LightChooser::new`]), or any weights ([`LightChooser::from_weights`]: photons, by
+//! power).
 //!
-//! Owns the discrete distribution over a scene's lights. It must not sample points on
+//! Owns the discrete distributions over a scene's lights. It must not sample points on
 //! them or trace rays.
 
+use glam::Vec3A;
+
 use super::Light;
+use super::bvh::BvhLightSampler;
+use crate::description::LightSamplerKind;
+
+/// How a shading point chooses the light it samples.
+#[derive(Clone, Debug)]
+pub enum LightSampler {
+    /// The same distribution everywhere: `"power"`, `"uniform"`, and `"bvh"` where the
+    /// tree would hold at most one light (then it is [`LightChooser::new`]'s, which
+    /// pbrt-v4's tree of one light equals wherever that light can reach).
+    Fixed(LightChooser),
+    /// pbrt-v4's light tree: importance from the shading point.
+    Bvh(BvhLightSampler),
+}
+
+/// Whether every light with a position is a triangle of one flat emitter (one shape, one
+/// plane; a Cornell box's lamp): the tree's importance could then tell its triangles apart
+/// by distance alone, barely, at a cost on every sample, so the fixed distribution (by
+/// area, as the tree at a distance) serves; lights at infinity keep their 1 / (n + 1).
+fn one_flat_emitter(lights: &[Light], emitter: &[u32]) -> bool {
+    let mut plane: Option<(Vec3A, f32, u32)> = None;
+    for (i, l) in lights.iter().enumerate() {
+        match *l {
+            Light::Triangle { p, n, area, .. } => {
+                if area == 0.0 {
+                    continue;
+                }
+                let id = emitter.get(i).copied().unwrap_or(i as u32);
+                let d = n.dot(p[0]);
+                match plane {
+                    None => plane = Some((n, d, id)),
+                    Some((n0, d0, id0)) => {
+                        let scale = p[0].abs().max_element().max(1.0);
+                        if id != id0 || n.dot(n0) < 1.0 - 1e-6 || (d - d0).abs() > 1e-5 * scale {
+                            return false;
+                        }
+                    }
+                }
+            }
+            Light::Distant { .. } | Light::Infinite { .. } | Light::Environment { .. } => {}
+            _ => return false,
+        }
+    }
+    plane.is_some()
+}
+
+impl Default for LightSampler {
+    fn default() -> Self {
+        Self::Fixed(LightChooser::default())
+    }
+}
+
+impl LightSampler {
+    /// The sampler `kind` over `lights`; `emitter[i]` names the shape light `i` belongs to
+    /// (equal for the triangles of one mesh, distinct otherwise).
+    pub fn new(kind: LightSamplerKind, lights: &[Light], emitter: &[u32]) -> Self {
+        match kind {
+            LightSamplerKind::Power => Self::Fixed(LightChooser::from_weights(
+                &lights.iter().map(|l| l.power() as f64).collect::<Vec<_>>(),
+            )),
+            LightSamplerKind::Uniform => {
+                Self::Fixed(LightChooser::from_weights(&vec![1.0; lights.len()]))
+            }
+            LightSamplerKind::Bvh => {
+                if one_flat_emitter(lights, emitter) {
+                    return Self::Fixed(LightChooser::new(lights));
+                }
+                let bvh = BvhLightSampler::new(lights);
+                if bvh.bounded_count() <= 1 {
+                    Self::Fixed(LightChooser::new(lights))
+                } else {
+                    Self::Bvh(bvh)
+                }
+            }
+        }
+    }
+
+    /// Picks a light for the point `p` with shading normal `n` (zero in a medium):
+    /// (index, probability).
+    #[inline(always)]
+    pub fn sample(&self, p: Vec3A, n: Vec3A, u: f32) -> Option<(u32, f32)> {
+        match self {
+            Self::Fixed(c) => c.sample(u),
+            Self::Bvh(b) => b.sample(p, n, u),
+        }
+    }
+
+    /// Probability that [`LightSampler::sample`] at (`p`, `n`) picks light `i`.
+    #[inline(always)]
+    pub fn pmf(&self, p: Vec3A, n: Vec3A, i: u32) -> f32 {
+        match self {
+            Self::Fixed(c) => c.pmf(i),
+            Self::Bvh(b) => b.pmf(p, n, i),
+        }
+    }
+}
 
 /// Chooses lights as pbrt-v4's default light sampler does between the two kinds: each
 /// light at infinity (distant, uniform, environment map) with probability 1 / (n + 1)
@@ -142,5 +241,35 @@ mod tests {
         assert!((c.pmf(0) - 0.125).abs() < 1e-6 && (c.pmf(2) - 0.375).abs() < 1e-6);
         let c = LightChooser::new(&[sky.clone(), sky]);
         assert!((c.pmf(0) - 0.5).abs() < 1e-6 && (c.pmf(1) - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn one_flat_lamp_keeps_the_fixed_distribution_and_two_lamps_get_the_tree() {
+        let tri = |x: f32| Light::Triangle {
+            p: [
+                Vec3A::new(x, 2.0, 0.0),
+                Vec3A::new(x + 1.0, 2.0, 0.0),
+                Vec3A::new(x, 2.0, 1.0),
+            ],
+            n: -Vec3A::Y,
+            area: 0.5,
+            radiance: Emission::rgb(Rgb::ONE),
+            two_sided: false,
+        };
+        let bvh = |l: &[Light], e: &[u32]| {
+            matches!(
+                LightSampler::new(LightSamplerKind::Bvh, l, e),
+                LightSampler::Bvh(_)
+            )
+        };
+        // A quad of one shape: fixed; the same triangles as two shapes, or beside a point
+        // light: the tree.
+        assert!(!bvh(&[tri(0.0), tri(1.0)], &[0, 0]));
+        assert!(bvh(&[tri(0.0), tri(1.0)], &[0, 1]));
+        let point = Light::Point {
+            p: Vec3A::ZERO,
+            intensity: Emission::rgb(Rgb::ONE),
+        };
+        assert!(bvh(&[tri(0.0), tri(1.0), point], &[0, 0, 2]));
     }
 }
