@@ -3,8 +3,11 @@
 //!
 //! That purity is what lets any split of an image into buckets, in any order, on any
 //! number of threads or machines, give the same image bit for bit. This module owns the
-//! sequences (Owen-scrambled Sobol' (0,2) points padded per dimension pair, and
-//! independent random numbers); it must not know what the dimensions are used for.
+//! default sequence (Owen-scrambled Sobol' (0,2) points padded per dimension pair) and,
+//! in [`sequences`], the others a file may name; it must not know what the dimensions
+//! are used for.
+
+mod sequences;
 
 use glam::Vec2;
 
@@ -21,6 +24,13 @@ pub struct PixelSampler {
     kind: SamplerKind,
     /// Hash of (pixel, seed): decorrelates pixels.
     pixel_hash: u64,
+    /// The job's seed (the image-wide sequences randomize every pixel alike).
+    seed: u64,
+    /// The pixel (the image-wide sequences place a pixel's samples by it).
+    x: u32,
+    y: u32,
+    /// Samples per pixel (the strata of the stratified ones).
+    spp: u32,
     /// Sample index within the pixel.
     index: u32,
     /// `index` bit-reversed: where every Sobol' draw starts (see [`scramble_reversed`]).
@@ -31,15 +41,19 @@ pub struct PixelSampler {
 
 impl PixelSampler {
     /// Positions the sampler at sample `index` of pixel (x, y) for a job of `spp` samples
-    /// per pixel. Values do not depend on `spp`: any aligned power-of-two block of a
-    /// pixel's samples is stratified, so an adaptive job may stop at a power of two or
-    /// at three times one (a net of 2^k followed by a net of 2^(k−1)).
+    /// per pixel. The default's values do not depend on `spp`: any aligned power-of-two
+    /// block of a pixel's samples is stratified, so an adaptive job may stop at a power
+    /// of two or at three times one (a net of 2^k followed by a net of 2^(k−1)). The
+    /// stratified, pmj02bn and zsobol samplers stratify the job's `spp` as a whole.
     pub fn new(kind: SamplerKind, spp: u32, seed: u64, x: u32, y: u32, index: u32) -> Self {
-        let _ = spp;
         let pixel_hash = mix64(mix64(seed ^ 0x9E37_79B9_7F4A_7C15) ^ ((x as u64) << 32 | y as u64));
         Self {
             kind,
             pixel_hash,
+            seed,
+            x,
+            y,
+            spp,
             index,
             index_rev: index.reverse_bits(),
             dim: 0,
@@ -66,12 +80,12 @@ impl PixelSampler {
     pub fn get_1d(&mut self) -> f32 {
         let h = self.dim_hash();
         match self.kind {
-            SamplerKind::Independent => unit(mix64(h ^ self.index as u64) as u32),
             SamplerKind::Sobol => {
                 // owen_scramble(sobol_dim0(i)) with the reversals that cancel left out.
                 let i = self.shuffled(h as u32);
                 unit(scramble_reversed(i, (h >> 32) as u32).reverse_bits())
             }
+            _ => self.other_1d(h),
         }
     }
 
@@ -80,10 +94,6 @@ impl PixelSampler {
     pub fn get_2d(&mut self) -> Vec2 {
         let h = self.dim_hash();
         match self.kind {
-            SamplerKind::Independent => {
-                let r = mix64(h ^ self.index as u64);
-                Vec2::new(unit(r as u32), unit((r >> 32) as u32))
-            }
             SamplerKind::Sobol => {
                 // owen_scramble(sobol_dim0(i)) and owen_scramble(sobol_dim1(i)), with
                 // the bit reversals that cancel left out (x86 has no instruction for
@@ -95,6 +105,7 @@ impl PixelSampler {
                     unit(scramble_reversed(pascal(i), h2 as u32).reverse_bits()),
                 )
             }
+            _ => self.other_2d(h),
         }
     }
 
@@ -102,6 +113,26 @@ impl PixelSampler {
     #[inline]
     fn shuffled(&self, seed: u32) -> u32 {
         scramble_reversed(self.index_rev, seed).reverse_bits()
+    }
+}
+
+/// `kind` for a job of `spp` samples per pixel: a stratified sampler whose strata are not
+/// `spp` (a count given over the file's) takes pbrt-v4's nearly square factorisation of it.
+pub(crate) fn for_spp(kind: SamplerKind, spp: u32) -> SamplerKind {
+    match kind {
+        SamplerKind::Stratified { jitter, x, y } if x.checked_mul(y) != Some(spp) && spp > 0 => {
+            let mut div = (spp as f64).sqrt() as u32;
+            while !spp.is_multiple_of(div) {
+                div -= 1;
+            }
+            let y = spp / div;
+            SamplerKind::Stratified {
+                jitter,
+                x: spp / y,
+                y,
+            }
+        }
+        other => other,
     }
 }
 

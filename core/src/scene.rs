@@ -132,6 +132,8 @@ pub struct Scene {
     /// ([`crate::differentials`]).
     /// The frame's pixel a cropped film's (0, 0) is ((0, 0) uncropped).
     pub(crate) crop_origin: (u32, u32),
+    /// The film's crop, if it is part of a frame.
+    crop: Option<crate::description::CropDesc>,
     pub(crate) footprints: Option<crate::camera::CameraDifferentials>,
     pub(crate) filter: Filter,
     pub(crate) sampler: SamplerKind,
@@ -417,8 +419,9 @@ impl Scene {
             .then(|| camera.differentials(desc.sampler.samples_per_pixel)),
             camera,
             crop_origin,
+            crop: desc.film.crop,
             filter,
-            sampler: desc.sampler.kind,
+            sampler: crate::sampler::for_spp(desc.sampler.kind, desc.sampler.samples_per_pixel),
             seed: desc.sampler.seed,
             max_depth: desc.integrator.max_depth,
             rr_depth: desc.integrator.rr_depth,
@@ -438,6 +441,11 @@ impl Scene {
     /// Film size in pixels.
     pub fn resolution(&self) -> (u32, u32) {
         (self.width, self.height)
+    }
+
+    /// The film's crop when the image is part of a larger frame.
+    pub fn crop(&self) -> Option<&crate::description::CropDesc> {
+        self.crop.as_ref()
     }
 
     /// Samples per pixel the job asks for.

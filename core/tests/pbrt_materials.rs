@@ -70,7 +70,9 @@ fn rough_dielectric() {
 
 #[test]
 fn rough_dielectric_anisotropic() {
-    check("dielectric_aniso", 64, 0.01, 4.5, 0.04);
+    // 256 spp: at 64 the mean of this noisy scene moves by ±0.7% with the sampler's seed,
+    // and pbrt-v4's zsobol (which the file names) put blue 1.7% low at seed 0.
+    check("dielectric_aniso", 256, 0.01, 4.5, 0.04);
 }
 
 /// The measurement behind the coated materials' figures on Bitterli's `coffee` (whose only

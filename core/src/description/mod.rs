@@ -276,14 +276,55 @@ impl CropDesc {
     }
 }
 
-/// Sampler kinds we implement. Unknown pbrt samplers map to the nearest, with a warning.
+/// The sequence a pixel's samples come from (pbrt-v4's samplers; `sampler::sequences`
+/// says how each is built).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SamplerKind {
-    /// Owen-scrambled Sobol' (0,2) points, padded per dimension pair (pbrt's "sobol",
-    /// "zsobol", "paddedsobol", "pmj02bn" all map here).
+    /// The default: Owen-scrambled Sobol' (0,2) points, padded per dimension pair
+    /// (pbrt's "sobol", and "paddedsobol" with its default randomization).
     Sobol,
     /// Independent uniform random samples.
     Independent,
+    /// pbrt's "paddedsobol" with another randomization than the default's.
+    PaddedSobol {
+        /// How the Sobol' values are randomized.
+        randomization: Randomization,
+    },
+    /// pbrt's "zsobol": Morton-ordered Sobol' indices (blue noise across pixels).
+    ZSobol {
+        /// How the Sobol' values are randomized.
+        randomization: Randomization,
+    },
+    /// pbrt's "halton": the Halton sequence over the image.
+    Halton {
+        /// How the digits are randomized (`FastOwen` is not one of Halton's).
+        randomization: Randomization,
+    },
+    /// pbrt's "pmj02bn": progressive multi-jittered (0,2) points, without the blue-noise
+    /// ordering of pbrt-v4's tables.
+    Pmj02,
+    /// pbrt's "stratified": `x` × `y` strata, jittered or centred.
+    Stratified {
+        /// Whether a sample is jittered within its stratum (else at its centre).
+        jitter: bool,
+        /// Strata across.
+        x: u32,
+        /// Strata down.
+        y: u32,
+    },
+}
+
+/// pbrt-v4's `randomization` of a sampler: how a low-discrepancy sequence is scrambled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Randomization {
+    /// `"none"`: the sequence itself (the same in every pixel where it is per pixel).
+    None,
+    /// `"permutedigits"`: a random permutation of each digit position's values.
+    PermuteDigits,
+    /// `"fastowen"`: nested uniform scrambling by a hash of the reversed bits.
+    FastOwen,
+    /// `"owen"`: nested uniform scrambling, a hash per digit and prefix.
+    Owen,
 }
 
 /// `Sampler`.

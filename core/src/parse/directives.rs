@@ -651,7 +651,9 @@ impl Builder {
         film.sensor.imaging_ratio *= self.exposure_time;
         let sampler = match self.sampler.take() {
             Some(s) => s,
-            None => self.sampler_from("zsobol", &ParamList::default(), &eof)?,
+            // pbrt-v4's default is "zsobol"; rayfarm's default sequence gives each pixel
+            // the same (0,2) nets, faster, without zsobol's blue noise across pixels.
+            None => self.sampler_from("sobol", &ParamList::default(), &eof)?,
         };
         let filter = match self.filter.take() {
             Some(f) => f,

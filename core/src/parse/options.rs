@@ -13,7 +13,7 @@ use super::params::ParamList;
 use super::state;
 use crate::description::{
     CameraDesc, CausticDesc, ColourMode, CropDesc, FilmDesc, FilterDesc, FilterKind,
-    IntegratorDesc, IntegratorKind, PhotonDesc, SamplerDesc, SamplerKind,
+    IntegratorDesc, IntegratorKind, PhotonDesc, Randomization, SamplerDesc, SamplerKind,
 };
 use crate::film::SensorDesc;
 
@@ -201,23 +201,14 @@ impl Builder {
         params: &ParamList,
         loc: &FileLoc,
     ) -> Result<SamplerDesc, ParseError> {
-        let kind = match ty {
-            "sobol" | "zsobol" => SamplerKind::Sobol,
-            "independent" => SamplerKind::Independent,
-            "paddedsobol" | "pmj02bn" | "halton" | "stratified" => {
-                self.warn(loc, format!("Sampler \"{ty}\" substituted by \"sobol\""));
-                // Their sequence-specific parameters have no meaning for Sobol'.
-                params.mark_all_used();
-                SamplerKind::Sobol
-            }
-            other => return Err(loc.error(format!("unknown sampler \"{other}\""))),
-        };
-        let samples_per_pixel = if ty == "stratified" {
-            let x = positive(params, "xsamples", 4)?;
-            let y = positive(params, "ysamples", 4)?;
-            x * y
-        } else {
-            positive(params, "pixelsamples", 16)?
+        let kind = self.sampler_kind(ty, params, loc)?;
+        let samples_per_pixel = match kind {
+            SamplerKind::Stratified { x, y, .. } => x.checked_mul(y).ok_or_else(|| {
+                loc.error(format!(
+                    "{x} × {y} strata are more samples than a pixel may take"
+                ))
+            })?,
+            _ => positive(params, "pixelsamples", 16)?,
         };
         let seed = params.int("seed", 0)?;
         let seed = u64::try_from(seed).map_err(|_| {
@@ -226,16 +217,64 @@ impl Builder {
                 .expect("negative means given")
                 .error("the seed must not be negative")
         })?;
-        if params.find("randomization").is_some() && kind == SamplerKind::Sobol {
-            self.warn(
-                loc,
-                "Sampler \"randomization\" ignored: rayfarm always uses Owen scrambling",
-            );
-        }
         Ok(SamplerDesc {
             kind,
             samples_per_pixel,
             seed,
+        })
+    }
+
+    /// The sequence `ty` names, with its parameters (pbrt-v4's names and defaults).
+    fn sampler_kind(
+        &mut self,
+        ty: &str,
+        params: &ParamList,
+        loc: &FileLoc,
+    ) -> Result<SamplerKind, ParseError> {
+        let randomization = |default: Randomization| -> Result<Randomization, ParseError> {
+            let Some(name) = params.string("randomization")? else {
+                return Ok(default);
+            };
+            let p = params.find("randomization").expect("given");
+            match name {
+                "none" => Ok(Randomization::None),
+                "permutedigits" => Ok(Randomization::PermuteDigits),
+                "fastowen" => Ok(Randomization::FastOwen),
+                "owen" => Ok(Randomization::Owen),
+                other => Err(p.error(format!("unknown randomization \"{other}\""))),
+            }
+        };
+        Ok(match ty {
+            "sobol" | "paddedsobol" => match randomization(Randomization::FastOwen)? {
+                Randomization::FastOwen => SamplerKind::Sobol,
+                r => SamplerKind::PaddedSobol { randomization: r },
+            },
+            "zsobol" => SamplerKind::ZSobol {
+                randomization: randomization(Randomization::FastOwen)?,
+            },
+            "halton" => match randomization(Randomization::PermuteDigits)? {
+                Randomization::FastOwen => {
+                    return Err(params
+                        .find("randomization")
+                        .expect("given")
+                        .error("the halton sampler has no \"fastowen\" randomization (pbrt-v4 refuses it too): use \"permutedigits\", \"owen\" or \"none\""));
+                }
+                r => SamplerKind::Halton { randomization: r },
+            },
+            "independent" => SamplerKind::Independent,
+            "pmj02bn" => {
+                self.warn(
+                    loc,
+                    "Sampler \"pmj02bn\": pmj02 points without pbrt-v4's blue-noise ordering across pixels",
+                );
+                SamplerKind::Pmj02
+            }
+            "stratified" => SamplerKind::Stratified {
+                jitter: params.bool("jitter", true)?,
+                x: positive(params, "xsamples", 4)?,
+                y: positive(params, "ysamples", 4)?,
+            },
+            other => return Err(loc.error(format!("unknown sampler \"{other}\""))),
         })
     }
 

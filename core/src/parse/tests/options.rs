@@ -26,7 +26,7 @@ fn defaults_when_the_scene_says_nothing() {
 #[test]
 fn option_substitutions_warn() {
     let p = parse(
-        "Sampler \"halton\" \"integer pixelsamples\" 8 \"integer seed\" 3\n\
+        "Sampler \"sobol\" \"integer pixelsamples\" 8 \"integer seed\" 3\n\
          PixelFilter \"lanczos\"\nFilm \"gbuffer\" \"float cropwindow\" [0 1 0 1]\n\
          Integrator \"volpath\" \"integer maxdepth\" 3\nWorldBegin",
     );
@@ -37,14 +37,115 @@ fn option_substitutions_warn() {
     assert_eq!(d.integrator.max_depth, 3);
     assert_eq!(d.integrator.requested, None);
     assert_eq!(d.film.crop.map(|c| c.window), Some([0.0, 1.0, 0.0, 1.0]));
-    for w in [
-        "\"halton\" substituted",
-        "\"lanczos\" substituted",
-        "\"gbuffer\" rendered as \"rgb\"",
-    ] {
+    for w in ["\"lanczos\" substituted", "\"gbuffer\" rendered as \"rgb\""] {
         assert!(has_warning(&p, w), "missing {w}: {:?}", p.warnings);
     }
     assert!(!has_warning(&p, "volpath"));
+}
+
+#[test]
+fn every_pbrt_sampler_is_read_with_its_parameters() {
+    use crate::description::Randomization as R;
+    let kind = |src: &str| {
+        let p = parse(&format!("Sampler {src}\nWorldBegin"));
+        (
+            p.description.sampler.kind,
+            p.description.sampler.samples_per_pixel,
+        )
+    };
+    assert_eq!(
+        kind("\"halton\""),
+        (
+            SamplerKind::Halton {
+                randomization: R::PermuteDigits
+            },
+            16
+        )
+    );
+    assert_eq!(
+        kind("\"halton\" \"string randomization\" \"owen\" \"integer pixelsamples\" 9"),
+        (
+            SamplerKind::Halton {
+                randomization: R::Owen
+            },
+            9
+        )
+    );
+    assert_eq!(
+        kind("\"zsobol\""),
+        (
+            SamplerKind::ZSobol {
+                randomization: R::FastOwen
+            },
+            16
+        )
+    );
+    assert_eq!(
+        kind("\"zsobol\" \"string randomization\" \"none\""),
+        (
+            SamplerKind::ZSobol {
+                randomization: R::None
+            },
+            16
+        )
+    );
+    // paddedsobol's default is the default sampler itself; "sobol" is read as it.
+    assert_eq!(kind("\"paddedsobol\""), (SamplerKind::Sobol, 16));
+    assert_eq!(
+        kind("\"paddedsobol\" \"string randomization\" \"permutedigits\""),
+        (
+            SamplerKind::PaddedSobol {
+                randomization: R::PermuteDigits
+            },
+            16
+        )
+    );
+    assert_eq!(
+        kind("\"sobol\" \"integer pixelsamples\" 4"),
+        (SamplerKind::Sobol, 4)
+    );
+    assert_eq!(
+        kind("\"pmj02bn\" \"integer pixelsamples\" 64"),
+        (SamplerKind::Pmj02, 64)
+    );
+    assert_eq!(
+        kind("\"stratified\" \"integer xsamples\" 3 \"integer ysamples\" 5 \"bool jitter\" false"),
+        (
+            SamplerKind::Stratified {
+                jitter: false,
+                x: 3,
+                y: 5
+            },
+            15
+        )
+    );
+    assert_eq!(
+        kind("\"stratified\""),
+        (
+            SamplerKind::Stratified {
+                jitter: true,
+                x: 4,
+                y: 4
+            },
+            16
+        )
+    );
+    assert_eq!(kind("\"independent\""), (SamplerKind::Independent, 16));
+    let p = parse("Sampler \"halton\"\nWorldBegin");
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+    let p = parse("Sampler \"pmj02bn\"\nWorldBegin");
+    assert!(has_warning(&p, "blue-noise"), "{:?}", p.warnings);
+}
+
+#[test]
+fn a_sampler_refuses_a_randomization_it_has_not() {
+    let e = parse_err("Sampler \"halton\"\n  \"string randomization\" \"fastowen\"\nWorldBegin");
+    assert!(e.to_string().contains("fastowen"), "{e}");
+    assert!(e.to_string().contains(":2:"), "{e}");
+    let e = parse_err("Sampler \"zsobol\" \"string randomization\" \"scrambled\"\nWorldBegin");
+    assert!(e.to_string().contains("unknown randomization"), "{e}");
+    let e = parse_err("Sampler \"stratified\" \"integer xsamples\" 0\nWorldBegin");
+    assert!(e.to_string().contains("positive"), "{e}");
 }
 
 #[test]
