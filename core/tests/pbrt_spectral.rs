@@ -49,6 +49,13 @@ fn measured_copper_and_gold_match_pbrt() {
 }
 
 #[test]
+fn measured_brass_matches_pbrt() {
+    // Querry's brass (pbrt-v4's `metal-CuZn`), smooth and rough; before its table was in
+    // rayfarm the spectra were upsampled from pbrt-v4's RGB fit of them.
+    agrees("spectral_brass", 256);
+}
+
+#[test]
 fn a_dispersive_glass_matches_pbrt() {
     agrees("spectral_glass", 256);
 }

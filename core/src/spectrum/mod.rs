@@ -59,6 +59,8 @@ pub mod cie;
 mod cie_tables;
 pub mod color;
 #[rustfmt::skip]
+mod brass_table;
+#[rustfmt::skip]
 #[allow(clippy::approx_constant)] // measured data, not π
 mod metal_tables;
 pub mod named;

@@ -9,10 +9,12 @@
 //! N-SF5, N-SF10, N-SF11; coefficients from SCHOTT's catalogue as republished by
 //! refractiveindex.info), not pbrt-v4's piecewise-linear samples of them. Metals: Ag, Au, Cu, Al, MgO, TiO2
 //! from the luxpop.com tables ([`super::metal_tables`]; rendered against pbrt-v4 copper agrees
-//! to 0.2% and Johnson & Christy's gold, used before, was 3% darker in green); CuZn (brass) is refused with
-//! [`NamedSpectrumError::NoData`] until a measured table is added (the parser then upsamples
-//! its RGB fit, with a warning).
+//! to 0.2% and Johnson & Christy's gold, used before, was 3% darker in green); CuZn (brass) from
+//! Querry's (1985) measurements of Cu70Zn30 ([`super::brass_table`], the data pbrt-v4's RGB fit of
+//! it samples). Camera sensors are refused with [`NamedSpectrumError::NoData`] (the parser then
+//! substitutes, with a warning).
 
+use super::brass_table as querry;
 use super::metal_tables as lux;
 use super::spectra::{PiecewiseLinear, Sellmeier, Spectrum, StdIlluminant};
 
@@ -91,7 +93,7 @@ fn tabulated(lambda: &[f32], values: &[f32]) -> Spectrum {
     })
 }
 
-/// pbrt-v4 names whose data rayfarm lacks: brass (CuZn), F-series and D50 illuminants, ACES D60
+/// pbrt-v4 names whose data rayfarm lacks: F-series and D50 illuminants, ACES D60
 /// as pbrt-v4 tabulates it, camera sensors.
 fn known_without_data(name: &str) -> bool {
     if let Some(rest) = name.strip_prefix("metal-") {
@@ -127,6 +129,8 @@ pub fn named_spectrum(name: &str) -> Result<Spectrum, NamedSpectrumError> {
         "metal-MgO-k" => Ok(tabulated(&lux::MGO_LAMBDA, &lux::MGO_K)),
         "metal-TiO2-eta" => Ok(tabulated(&lux::TIO2_LAMBDA, &lux::TIO2_N)),
         "metal-TiO2-k" => Ok(tabulated(&lux::TIO2_LAMBDA, &lux::TIO2_K)),
+        "metal-CuZn-eta" => Ok(tabulated(&querry::CUZN_LAMBDA, &querry::CUZN_N)),
+        "metal-CuZn-k" => Ok(tabulated(&querry::CUZN_LAMBDA, &querry::CUZN_K)),
         _ if known_without_data(name) => Err(NamedSpectrumError::NoData(name.to_string())),
         _ => Err(NamedSpectrumError::Unknown(name.to_string())),
     }

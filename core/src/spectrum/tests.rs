@@ -244,8 +244,23 @@ fn glass_indices_at_the_d_line() {
     }
     let bk7 = named_spectrum("glass-BK7").unwrap();
     assert!(bk7.eval(400.0) > bk7.eval(700.0), "normal dispersion");
+    // Brass (Querry): pbrt-v4's RGB fit of it is its values at 650, 550 and 450 nm.
+    let (n, k) = (
+        named_spectrum("metal-CuZn-eta").unwrap(),
+        named_spectrum("metal-CuZn-k").unwrap(),
+    );
+    for (l, want_n, want_k) in [
+        (650.0, 0.444, 3.695),
+        (550.0, 0.527, 2.765),
+        (450.0, 1.094, 1.829),
+    ] {
+        assert!(
+            (n.eval(l) - want_n).abs() < 1e-3 && (k.eval(l) - want_k).abs() < 1e-3,
+            "{l}"
+        );
+    }
     assert!(matches!(
-        named_spectrum("metal-CuZn-eta"),
+        named_spectrum("canon_eos_100d_r"),
         Err(NamedSpectrumError::NoData(_))
     ));
     // Copper (luxpop) reflects red far more than blue at normal incidence: ≈ 0.96 at 700 nm,
