@@ -39,12 +39,13 @@ pub struct Written {
 /// `estimated`, the figure its status reports, or else the pixel variance's
 /// ([`rayfarm_core::estimate::estimate`]) over the film's
 /// pixels (read while the PNG is written: each pixel is read twice in all, whatever the
-/// film's size). With `keep`, also returns the whole film.
+/// film's size). With `keep`, also returns the whole film. A cropped film's EXR is its
+/// part inside the frame (`window`), as pbrt-v4 writes it.
 pub fn write(
     exr: &Path,
     png: &Path,
     rows: &mut dyn FilmRows,
-    attributes: Vec<(String, String)>,
+    (attributes, window): (Vec<(String, String)>, Option<image::ExrWindow>),
     estimated: Option<ErrorEstimate>,
     keep: bool,
 ) -> Result<Written, String> {
@@ -80,7 +81,7 @@ pub fn write(
         image::write_png_rows(png, &mut tee).map_err(|e| e.to_string())?;
     }
     let estimate = estimated.unwrap_or_else(|| sum.estimate());
-    let mut meta = image::ExrMeta { attributes };
+    let mut meta = image::ExrMeta { attributes, window };
     meta.push_estimate(&estimate);
     image::write_exr_rows(exr, rows, &meta).map_err(|e| e.to_string())?;
     Ok(Written { estimate, film })

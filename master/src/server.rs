@@ -181,7 +181,10 @@ impl Shared {
                     let j = &st.jobs[&job];
                     let (c, _) = st.counters(job).unwrap_or_default();
                     let buckets = st.bucket_count(job).unwrap_or(j.buckets);
-                    let attrs = output::attributes(job, j, buckets, &c);
+                    let attrs = (
+                        output::attributes(job, j, buckets, &c),
+                        rayfarm_core::image::ExrWindow::of_crop(j.description.film.crop.as_ref()),
+                    );
                     // A film the finished budget keeps is read back whole only if some of
                     // it is in the data dir; one held whole is kept as it is.
                     let keep = j.film.full_bytes() <= shared.config.finished_films_bytes

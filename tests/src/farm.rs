@@ -250,7 +250,7 @@ const IMAGE_CHANNELS: [&str; 7] = [
 pub fn assert_exr_is_film(exr: &Path, film: &Film) {
     let dir = tempfile::tempdir().unwrap();
     let (want, png) = (dir.path().join("want.exr"), dir.path().join("want.png"));
-    rayfarm_master::output::write(&want, &png, &mut &*film, vec![], None, false).unwrap();
+    rayfarm_master::output::write(&want, &png, &mut &*film, (vec![], None), None, false).unwrap();
     for ch in IMAGE_CHANNELS {
         let (w1, h1, a) = rayfarm_core::image::read_exr_channel(exr, ch).unwrap();
         let (w2, h2, b) = rayfarm_core::image::read_exr_channel(&want, ch).unwrap();

@@ -35,6 +35,31 @@ pub struct ExrMeta {
     /// Names must be non-empty, unique, and not an attribute OpenEXR reserves
     /// (`channels`, `owner`, `comments`, …); names and values must be Latin-1.
     pub attributes: Vec<(String, String)>,
+    /// Where the image lies in a larger frame (a cropped film's part), or `None` when it
+    /// is the whole frame.
+    pub window: Option<ExrWindow>,
+}
+
+/// A part of a frame as pbrt-v4 writes a cropped render: the pixels are the data window,
+/// at `origin` inside a display window of the frame's `size` (PNG output stays the part).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ExrWindow {
+    /// The part's top-left pixel in the frame.
+    pub origin: (u32, u32),
+    /// The whole frame's width and height.
+    pub size: (u32, u32),
+}
+
+impl ExrWindow {
+    /// The window of a cropped film's part (`None` for a whole frame).
+    pub fn of_crop(crop: Option<&crate::description::CropDesc>) -> Option<Self> {
+        let c = crop?;
+        let [x0, _, y0, _] = c.pixel_bounds();
+        Some(Self {
+            origin: (x0, y0),
+            size: (c.full_width, c.full_height),
+        })
+    }
 }
 
 /// Attribute holding [`ErrorEstimate::rel_mse`]: the image's relative MSE against the
@@ -125,14 +150,22 @@ pub fn write_exr_rows(
         .map(|&n| ChannelDescription::named(n, SampleType::F32))
         .collect();
     let encoding = Encoding::SMALL_LOSSLESS;
-    let header = Header::new(Text::default(), size, channels)
+    let (origin, display) = match meta.window {
+        Some(w) => (
+            exr::math::Vec2(w.origin.0 as i32, w.origin.1 as i32),
+            (w.size.0 as usize, w.size.1 as usize),
+        ),
+        None => (exr::math::Vec2(0, 0), size),
+    };
+    let mut header = Header::new(Text::default(), size, channels)
         .with_encoding(
             encoding.compression,
             BlockDescription::ScanLines,
             encoding.line_order,
         )
         .with_attributes(attributes)
-        .with_shared_attributes(ImageAttributes::new(IntegerBounds::new((0, 0), size)));
+        .with_shared_attributes(ImageAttributes::new(IntegerBounds::new((0, 0), display)));
+    header.own_attributes.layer_position = origin;
     let file = std::fs::File::create(path).map_err(|source| ImageError::Io {
         path: path.to_owned(),
         source,
@@ -516,7 +549,60 @@ mod tests {
                     "0.0125".into(),
                 ),
             ],
+            window: None,
         }
+    }
+
+    #[test]
+    fn a_cropped_part_is_the_data_window_inside_its_frames_display_window() {
+        // pbrt-v4's crop of pixels x 3..7, y 5..8 of a 32 × 32 frame: data window
+        // (3, 5)–(6, 7) inclusive, display window (0, 0)–(31, 31).
+        let film = known_film();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("part.exr");
+        let crop = crate::description::CropDesc {
+            full_width: 32,
+            full_height: 32,
+            window: [3.0 / 32.0, 7.0 / 32.0, 5.0 / 32.0, 8.0 / 32.0],
+        };
+        let window = ExrWindow::of_crop(Some(&crop));
+        assert_eq!(
+            window,
+            Some(ExrWindow {
+                origin: (3, 5),
+                size: (32, 32)
+            })
+        );
+        let meta = ExrMeta { window, ..meta() };
+        write_exr(&path, &film, &meta).unwrap();
+        let header = &exr::meta::MetaData::read_from_file(&path, false)
+            .unwrap()
+            .headers[0];
+        let data = header.data_window();
+        assert_eq!((data.position.x(), data.position.y()), (3, 5));
+        assert_eq!((data.size.width(), data.size.height()), (4, 3));
+        let display = header.shared_attributes.display_window;
+        assert_eq!((display.position.x(), display.position.y()), (0, 0));
+        assert_eq!((display.size.width(), display.size.height()), (32, 32));
+        // The pixels are the part's, read back as they were written.
+        let back = read_exr_rgb(&path).unwrap();
+        assert_eq!((back.width, back.height), (4, 3));
+        assert_eq!(back, RgbImage::from_film(&film));
+        // Uncropped: both windows are the image.
+        write_exr(
+            &path,
+            &film,
+            &super::ExrMeta {
+                window: None,
+                ..meta
+            },
+        )
+        .unwrap();
+        let header = &exr::meta::MetaData::read_from_file(&path, false)
+            .unwrap()
+            .headers[0];
+        assert_eq!(header.shared_attributes.display_window.size.width(), 4);
+        assert_eq!(header.own_attributes.layer_position.x(), 0);
     }
 
     #[test]
@@ -655,6 +741,7 @@ mod tests {
                     .into_iter()
                     .map(|(k, v)| (k.to_owned(), v.to_owned()))
                     .collect(),
+                window: None,
             };
             match write_exr(&path, &film, &meta) {
                 Err(ImageError::Attribute { name: n, .. }) => assert_eq!(n, name),

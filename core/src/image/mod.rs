@@ -25,8 +25,8 @@ use thiserror::Error;
 use crate::film::{Film, PixelSums};
 
 pub use self::exr::{
-    ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta, attribute,
-    estimate_from_attributes, read_exr_attributes, read_exr_channel, read_exr_rgb,
+    ESTIMATED_REL_ERROR_95, ESTIMATED_REL_MSE, ESTIMATED_UNKNOWN_PIXELS, ExrMeta, ExrWindow,
+    attribute, estimate_from_attributes, read_exr_attributes, read_exr_channel, read_exr_rgb,
     read_exr_rgb_from, write_exr, write_exr_rows,
 };
 pub use self::png::{write_png, write_png_rgb8, write_png_rows};

@@ -136,6 +136,7 @@ pub(crate) fn measure_local(
         let estimated = estimate(film.pixels());
         let mut meta = ExrMeta {
             attributes: vec![("rayfarm.spp".into(), spp.to_string())],
+            window: None,
         };
         meta.push_estimate(&estimated);
         write_exr(&args.output.join(format!("spp{spp}.exr")), &film, &meta)?;

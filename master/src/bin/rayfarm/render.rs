@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayfarm_core::description::ColourMode;
-use rayfarm_core::image::{ExrMeta, write_exr, write_png};
+use rayfarm_core::image::{ExrMeta, ExrWindow, write_exr, write_png};
 use rayfarm_core::render::{Overrides, default_threads, render_film_with_stats};
 use rayfarm_core::{SampleRange, Scene};
 
@@ -182,6 +182,8 @@ pub(crate) fn run(args: Args) -> anyhow::Result<()> {
             ("rayfarm.spp".into(), spp.to_string()),
             ("rayfarm.render_seconds".into(), format!("{render_s:.3}")),
         ],
+        // A cropped film's part, inside its frame, as pbrt-v4 writes it.
+        window: ExrWindow::of_crop(scene.crop()),
     };
     meta.push_estimate(&estimated);
     if let Some(p) = &plan {

@@ -579,7 +579,14 @@ fn done_job_after_a_restart(sub: rayfarm_protocol::Submission, assets: AssetStor
     let (exr, png) = crate::output::paths(dir.path(), job);
     let snap = j.film.snapshot();
     let mut rows = crate::output::SnapshotRows::new(snap, dir.path(), job);
-    let w = crate::output::write(&exr, &png, &mut rows, attrs, j.estimated_error, false);
+    let w = crate::output::write(
+        &exr,
+        &png,
+        &mut rows,
+        (attrs, None),
+        j.estimated_error,
+        false,
+    );
     st.images_written(job, Ok(w.unwrap()));
     st.flush();
     let before = st.status().jobs.into_iter().find(|s| s.id == job).unwrap();
