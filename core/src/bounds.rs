@@ -10,8 +10,8 @@
 //! a worker. It must not know about files.
 
 use crate::description::{
-    ConductorSpec, EnvironmentDesc, IntegratorKind, LayerDesc, LightDesc, LightSpectrum,
-    MaterialDesc, MediumKind, SceneDescription,
+    ConductorSpec, EnvironmentDesc, FloatTexture, IntegratorKind, LayerDesc, LightDesc,
+    LightSpectrum, MaterialDesc, MediumKind, RgbTexture, Roughness, SceneDescription,
 };
 
 /// Largest `maxdepth`: bounces per path, hence the loop of every sample (pbrt-v4 has no
@@ -84,6 +84,7 @@ pub fn check(d: &SceneDescription) -> Result<(), String> {
         }
     }
     check_spectra(d)?;
+    check_texture_references(d)?;
     check_media(d)?;
     if let Some(n) = photons
         && !(1..=MAX_PHOTONS_PER_PASS).contains(&n)
@@ -150,6 +151,96 @@ fn check_spectra(d: &SceneDescription) -> Result<(), String> {
             }
         };
         light(format!("light {i}"), s)?;
+    }
+    Ok(())
+}
+
+/// Refuses references to textures the description does not hold, by materials and by
+/// shapes' alpha (and a bumped material's to a material): the render would read them as
+/// 0. The parser makes only references that hold; a description from elsewhere meets
+/// this. Textures' references to textures are [`crate::texture::check_references`]'.
+fn check_texture_references(d: &SceneDescription) -> Result<(), String> {
+    let n = d.textures.len();
+    let rgb = |t: &RgbTexture| match t {
+        RgbTexture::Texture(i) => Some(*i),
+        RgbTexture::Constant(_) => None,
+    };
+    let float = |t: &FloatTexture| match t {
+        FloatTexture::Texture(i) => Some(*i),
+        FloatTexture::Constant(_) => None,
+    };
+    let rough = |r: &Roughness| [float(&r.u), float(&r.v)];
+    let layer = |l: &LayerDesc| [float(&l.thickness), rgb(&l.albedo), float(&l.g)];
+    let spec = |s: &ConductorSpec| match s {
+        ConductorSpec::Reflectance(t) => rgb(t),
+        ConductorSpec::EtaK { .. }
+        | ConductorSpec::ScaledEtaK { .. }
+        | ConductorSpec::Measured { .. } => None,
+    };
+    for (i, m) in d.materials.iter().enumerate() {
+        let refs: Vec<Option<u32>> = match m {
+            MaterialDesc::Diffuse { reflectance } => vec![rgb(reflectance)],
+            MaterialDesc::Dielectric { roughness, .. } => rough(roughness).to_vec(),
+            MaterialDesc::ThinDielectric { .. }
+            | MaterialDesc::Interface
+            | MaterialDesc::Measured { .. } => vec![],
+            MaterialDesc::Conductor {
+                spec: s, roughness, ..
+            } => [vec![spec(s)], rough(roughness).to_vec()].concat(),
+            MaterialDesc::Mix { amount, .. } => vec![float(amount)],
+            MaterialDesc::DiffuseTransmission {
+                reflectance,
+                transmittance,
+                ..
+            } => vec![rgb(reflectance), rgb(transmittance)],
+            MaterialDesc::CoatedDiffuse {
+                reflectance,
+                roughness,
+                layer: l,
+                ..
+            } => [
+                vec![rgb(reflectance)],
+                rough(roughness).to_vec(),
+                layer(l).to_vec(),
+            ]
+            .concat(),
+            MaterialDesc::CoatedConductor {
+                interface_roughness,
+                conductor,
+                conductor_roughness,
+                layer: l,
+                ..
+            } => [
+                vec![spec(conductor)],
+                rough(interface_roughness).to_vec(),
+                rough(conductor_roughness).to_vec(),
+                layer(l).to_vec(),
+            ]
+            .concat(),
+            MaterialDesc::Bumped {
+                material,
+                displacement,
+                normal_map,
+            } => {
+                if *material as usize >= d.materials.len() {
+                    return Err(format!(
+                        "material {i} bumps material {material} of {}",
+                        d.materials.len()
+                    ));
+                }
+                vec![displacement.as_ref().and_then(float), *normal_map]
+            }
+        };
+        if let Some(t) = refs.into_iter().flatten().find(|&t| t as usize >= n) {
+            return Err(format!("material {i} names texture {t} of {n}"));
+        }
+    }
+    for (i, s) in d.shapes.iter().enumerate() {
+        if let Some(t) = s.alpha.as_ref().and_then(float)
+            && t as usize >= n
+        {
+            return Err(format!("shape {i}'s alpha names texture {t} of {n}"));
+        }
     }
     Ok(())
 }
@@ -312,6 +403,55 @@ mod tests {
                 })
             },
             "medium 0 sigma_s names spectrum 9",
+        );
+    }
+
+    #[test]
+    fn textures_a_description_lacks_are_refused_not_read_as_zero() {
+        let src = "Camera \"perspective\" WorldBegin \
+                   Texture \"c\" \"spectrum\" \"checkerboard\" \
+                   Material \"diffuse\" \"texture reflectance\" \"c\" \
+                   Material \"coateddiffuse\" Shape \"sphere\"";
+        let d = crate::parse::parse_pbrt_str(src, std::path::Path::new("t.pbrt"))
+            .unwrap()
+            .description;
+        assert_eq!(check(&d), Ok(()));
+        let n = d.textures.len() as u32;
+        assert!(matches!(
+            d.materials[0],
+            MaterialDesc::Diffuse {
+                reflectance: RgbTexture::Texture(_)
+            }
+        ));
+        let refused = |f: &dyn Fn(&mut SceneDescription), needle: &str| {
+            let mut bad = d.clone();
+            f(&mut bad);
+            let e = check(&bad).unwrap_err();
+            assert!(e.contains(needle), "{e} lacks {needle}");
+        };
+        refused(&|d| d.textures.clear(), "material 0 names texture 0 of 0");
+        refused(
+            &|d| match &mut d.materials[1] {
+                MaterialDesc::CoatedDiffuse { layer, .. } => {
+                    layer.thickness = FloatTexture::Texture(n)
+                }
+                _ => unreachable!("coateddiffuse"),
+            },
+            &format!("material 1 names texture {n} of {n}"),
+        );
+        refused(
+            &|d| d.shapes[0].alpha = Some(FloatTexture::Texture(n + 3)),
+            &format!("shape 0's alpha names texture {} of {n}", n + 3),
+        );
+        refused(
+            &|d| {
+                d.materials.push(MaterialDesc::Bumped {
+                    material: 9,
+                    displacement: None,
+                    normal_map: None,
+                })
+            },
+            "bumps material 9",
         );
     }
 
