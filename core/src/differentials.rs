@@ -125,6 +125,15 @@ pub fn partials(shape: &Shape, hit: &SurfaceHit) -> (Vec3A, Vec3A) {
                 to_render(&s.world_from_object, dpdv),
             )
         }
+        Shape::Quadric(q) => {
+            let p = crate::geometry::quadric::QuadricAccel::new(q).partials(hit.p);
+            (p.dpdu, p.dpdv)
+        }
+        Shape::Bilinear(m) if hit.prim < m.patch_count() => {
+            let p = crate::geometry::bilinear::partials(m, hit.prim, hit.p);
+            (p.dpdu, p.dpdv)
+        }
+        Shape::Bilinear(_) => coordinate_system(hit.n),
         Shape::Disk(d) => {
             let q = object(&d.world_from_object);
             let r = (q.x * q.x + q.y * q.y).sqrt().max(f32::MIN_POSITIVE);

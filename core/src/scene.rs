@@ -22,12 +22,15 @@ use crate::description::{
     TextureDesc,
 };
 use crate::filter::Filter;
-use crate::geometry::{Accel, Disk, Shape, Sphere, SurfaceHit, TriangleMesh};
+use crate::geometry::{
+    Accel, BilinearMesh, Disk, QuadricShape, Shape, Sphere, SurfaceHit, TriangleMesh,
+};
 use crate::light::{Light, LightChooser};
 use crate::material::Material;
 
 mod lights;
 mod measured;
+pub mod subdivide;
 mod textures;
 use crate::texture::Texture;
 use lights::{add_area_lights, emission_of, environment_light, spectral_transport};
@@ -215,7 +218,7 @@ impl Scene {
                         shape: i,
                         reason: e.to_string(),
                     })?;
-                    check_mesh(&mesh).map_err(|reason| BuildError::BadMesh {
+                    check_mesh(&mesh, 3).map_err(|reason| BuildError::BadMesh {
                         id: *asset,
                         shape: i,
                         reason,
@@ -245,6 +248,59 @@ impl Scene {
                     inner_radius: *inner_radius,
                     flip_normals: flip,
                 }),
+                ShapeKind::Quadric(kind) => Shape::Quadric(QuadricShape {
+                    world_from_object: render_from_object.as_mat4(),
+                    kind: *kind,
+                    flip_normals: flip,
+                }),
+                ShapeKind::LoopSubdiv { asset, levels } => {
+                    let bytes = assets
+                        .get(asset)
+                        .ok_or(BuildError::MissingAsset(*asset, i))?;
+                    let bad = |reason: String| BuildError::BadMesh {
+                        id: *asset,
+                        shape: i,
+                        reason,
+                    };
+                    let control = MeshData::decode(bytes).map_err(|e| bad(e.to_string()))?;
+                    check_mesh(&control, 3).map_err(bad)?;
+                    let mut mesh = subdivide::loop_subdivide(&control, *levels)
+                        .map_err(|e| bad(format!("loopsubdiv: {e}")))?;
+                    if s.reverse_orientation {
+                        // pbrt-v4 reverses a mesh's normals with its orientation.
+                        mesh.normals.iter_mut().for_each(|n| *n = -*n);
+                    }
+                    triangles += mesh.triangle_count();
+                    Shape::Mesh(to_render(
+                        &mesh,
+                        &render_from_object,
+                        flip,
+                        i,
+                        &mut warnings,
+                    ))
+                }
+                ShapeKind::Bilinear { asset } => {
+                    let bytes = assets
+                        .get(asset)
+                        .ok_or(BuildError::MissingAsset(*asset, i))?;
+                    let bad = |reason: String| BuildError::BadMesh {
+                        id: *asset,
+                        shape: i,
+                        reason,
+                    };
+                    let mesh = MeshData::decode(bytes).map_err(|e| bad(e.to_string()))?;
+                    check_mesh(&mesh, 4).map_err(bad)?;
+                    // A patch costs about what its two triangles would.
+                    triangles += 2 * mesh.indices.len() / 4;
+                    Shape::Bilinear(patches_to_render(
+                        &mesh,
+                        &render_from_object,
+                        flip,
+                        s.reverse_orientation,
+                        i,
+                        &mut warnings,
+                    ))
+                }
             };
             shapes.push(shape);
             shape_material.push(s.material);
@@ -496,11 +552,12 @@ fn swaps_handedness(m: &Mat4) -> bool {
     glam::Mat3::from_mat4(*m).determinant() < 0.0
 }
 
-fn check_mesh(m: &MeshData) -> Result<(), String> {
+/// Checks a mesh asset whose faces have `arity` vertices (3, or 4 for patches).
+fn check_mesh(m: &MeshData, arity: usize) -> Result<(), String> {
     let n = m.positions.len();
-    if !m.indices.len().is_multiple_of(3) {
+    if !m.indices.len().is_multiple_of(arity) {
         return Err(format!(
-            "{} indices is not a multiple of 3",
+            "{} indices is not a multiple of {arity}",
             m.indices.len()
         ));
     }
@@ -576,6 +633,50 @@ fn to_render(
             .map(|p| Vec3A::from(xf.transform_point3(p.as_dvec3()).as_vec3()))
             .collect(),
         normals: normals.into_iter().map(Vec3A::from).collect(),
+        uvs,
+        indices: m.indices.clone(),
+        flip_normals: flip,
+    }
+}
+
+/// A patch mesh in rendering space: positions through `xf` in f64, normals through its
+/// inverse transpose and, as pbrt-v4 does, reversed by `ReverseOrientation`. Normals or
+/// uvs that are not all finite (or normals of zero length) are dropped with a warning.
+fn patches_to_render(
+    m: &MeshData,
+    xf: &DMat4,
+    flip: bool,
+    reverse: bool,
+    shape: usize,
+    warnings: &mut Vec<String>,
+) -> BilinearMesh {
+    let normal_xf = glam::Mat3::from_mat4(xf.as_mat4()).inverse().transpose();
+    let sign = if reverse { -1.0 } else { 1.0 };
+    let mut normals: Vec<Vec3A> = m
+        .normals
+        .iter()
+        .map(|n| Vec3A::from((normal_xf * *n).normalize_or_zero() * sign))
+        .collect();
+    if normals.iter().any(|n| *n == Vec3A::ZERO || !n.is_finite()) {
+        warnings.push(format!(
+            "shape {shape}: some vertex normals are not finite or zero; the patches are shaded with their geometric normals"
+        ));
+        normals.clear();
+    }
+    let mut uvs = m.uvs.clone();
+    if uvs.iter().any(|uv| !uv.is_finite()) {
+        warnings.push(format!(
+            "shape {shape}: some uvs are not finite; the patches use their (u, v)"
+        ));
+        uvs.clear();
+    }
+    BilinearMesh {
+        positions: m
+            .positions
+            .iter()
+            .map(|p| Vec3A::from(xf.transform_point3(p.as_dvec3()).as_vec3()))
+            .collect(),
+        normals,
         uvs,
         indices: m.indices.clone(),
         flip_normals: flip,

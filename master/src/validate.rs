@@ -193,10 +193,11 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             ))
         })?;
         match kinds.get(id) {
-            Some(AssetKind::Mesh) => {
+            Some(kind @ (AssetKind::Mesh | AssetKind::Patches)) => {
                 let mesh = MeshData::decode(bytes)
                     .map_err(|e| bad(format!("asset {}: not a mesh: {e}", id.to_hex())))?;
-                check_mesh(&mesh).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
+                let arity = if *kind == AssetKind::Patches { 4 } else { 3 };
+                check_mesh(&mesh, arity).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
             }
             Some(AssetKind::Image) => {
                 let not_image = |e| bad(format!("asset {}: not an image: {e}", id.to_hex()));
@@ -328,10 +329,11 @@ pub fn check_block(block: &PixelBlock) -> Result<(), Invalid> {
     Ok(())
 }
 
-fn check_mesh(m: &MeshData) -> Result<(), String> {
-    if !m.indices.len().is_multiple_of(3) {
+/// A mesh asset's invariants; faces have `arity` vertices (4 for bilinear patches).
+fn check_mesh(m: &MeshData, arity: usize) -> Result<(), String> {
+    if !m.indices.len().is_multiple_of(arity) {
         return Err(format!(
-            "{} indices is not a multiple of 3",
+            "{} indices is not a multiple of {arity}",
             m.indices.len()
         ));
     }
@@ -429,7 +431,9 @@ fn check_indices(
                 s.material
             )));
         }
-        if let ShapeKind::Mesh { asset } = &s.kind
+        if let ShapeKind::Mesh { asset }
+        | ShapeKind::Bilinear { asset }
+        | ShapeKind::LoopSubdiv { asset, .. } = &s.kind
             && !listed.contains(asset)
         {
             return Err(bad(format!(

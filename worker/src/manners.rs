@@ -311,18 +311,31 @@ pub fn scene_size(description: &SceneDescription, assets: &AssetStore) -> SceneS
         ..SceneSize::default()
     };
     for shape in &d.shapes {
-        if let ShapeKind::Mesh { asset } = &shape.kind {
-            let (t, v) = *counts.entry(*asset).or_insert_with(|| {
-                assets
-                    .get(asset)
-                    .and_then(|b| MeshData::decode(b).ok())
-                    .map_or((0, 0), |m| {
-                        (m.triangle_count() as u64, m.positions.len() as u64)
-                    })
-            });
-            size.triangles += t;
-            size.vertices += v;
-        }
+        // A patch as two triangles; a subdivision surface as what it will be built to
+        // (each level quadruples the faces, and adds about as many vertices per face).
+        let (asset, per_face, growth) = match &shape.kind {
+            ShapeKind::Mesh { asset } => (asset, 3, 1),
+            ShapeKind::Bilinear { asset } => (asset, 2, 1),
+            ShapeKind::LoopSubdiv { asset, levels } => {
+                (asset, 3, 4u64.saturating_pow((*levels).min(16)))
+            }
+            _ => continue,
+        };
+        let (t, v) = *counts.entry(*asset).or_insert_with(|| {
+            assets
+                .get(asset)
+                .and_then(|b| MeshData::decode(b).ok())
+                .map_or((0, 0), |m| {
+                    (m.indices.len() as u64, m.positions.len() as u64)
+                })
+        });
+        let faces = if per_face == 2 { t / 4 * 2 } else { t / 3 };
+        size.triangles += faces.saturating_mul(growth);
+        size.vertices += if growth > 1 {
+            (faces / 2).saturating_mul(growth).max(v)
+        } else {
+            v
+        };
     }
     let header = |id: &AssetId| {
         assets

@@ -169,6 +169,9 @@ pub enum AssetKind {
     Image,
     /// A `measured` material's [`crate::bsdf::measured::MeasuredTable`].
     Measured,
+    /// A bilinear patch mesh: a [`MeshData`] whose `indices` hold four vertices a
+    /// patch (p00, p10, p01, p11).
+    Patches,
 }
 
 impl SceneDescription {
@@ -180,6 +183,8 @@ impl SceneDescription {
         let mut seen = std::collections::HashSet::new();
         let meshes = self.shapes.iter().filter_map(|s| match s.kind {
             ShapeKind::Mesh { asset } => Some((asset, AssetKind::Mesh)),
+            ShapeKind::Bilinear { asset } => Some((asset, AssetKind::Patches)),
+            ShapeKind::LoopSubdiv { asset, .. } => Some((asset, AssetKind::Mesh)),
             _ => None,
         });
         let images = self.textures.iter().filter_map(|t| match t {
@@ -473,7 +478,7 @@ pub enum ShapeKind {
         /// The mesh's [`MeshData`] bytes.
         asset: AssetId,
     },
-    /// Full sphere about the object-space origin (partial spheres are refused at parse time).
+    /// Full sphere about the object-space origin (a partial one is a [`ShapeKind::Quadric`]).
     Sphere {
         /// Radius.
         radius: f32,
@@ -486,6 +491,61 @@ pub enum ShapeKind {
         radius: f32,
         /// Inner radius.
         inner_radius: f32,
+    },
+    /// A partial sphere or disk, or a cylinder ([`Quadric`]).
+    Quadric(Quadric),
+    /// Bilinear patches: an [`AssetKind::Patches`] asset.
+    Bilinear {
+        /// The patches' [`MeshData`] bytes (four indices a patch).
+        asset: AssetId,
+    },
+    /// pbrt-v4's `loopsubdiv`: a control mesh subdivided `levels` times where the scene
+    /// is built ([`crate::scene`]), to its limit positions and normals.
+    LoopSubdiv {
+        /// The control mesh's [`MeshData`] bytes (triangles, positions only).
+        asset: AssetId,
+        /// Subdivision levels.
+        levels: u32,
+    },
+}
+
+/// pbrt-v4's quadrics beyond the full sphere and disk, in object space; angles in
+/// radians, already clamped to [0, 2π], z ranges ordered.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Quadric {
+    /// The part of a sphere about the origin with z in [z_min, z_max] and φ ≤ φ_max.
+    Sphere {
+        /// Radius.
+        radius: f32,
+        /// Lowest z (≥ −radius).
+        z_min: f32,
+        /// Highest z (≤ radius).
+        z_max: f32,
+        /// Largest φ.
+        phi_max: f32,
+    },
+    /// The part of the cylinder x² + y² = r² about the z axis with z in [z_min, z_max]
+    /// and φ ≤ φ_max (no caps).
+    Cylinder {
+        /// Radius.
+        radius: f32,
+        /// Lowest z.
+        z_min: f32,
+        /// Highest z.
+        z_max: f32,
+        /// Largest φ.
+        phi_max: f32,
+    },
+    /// A sector of an annulus in the plane z = height, normal +z.
+    Disk {
+        /// z of the plane.
+        height: f32,
+        /// Outer radius.
+        radius: f32,
+        /// Inner radius.
+        inner_radius: f32,
+        /// Largest φ.
+        phi_max: f32,
     },
 }
 

@@ -17,6 +17,7 @@ use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 use super::disk::DiskAccel;
 use super::huge::HugeArray;
 use super::node::{ChildTest, LEAF, LeafRef, NodeRay, WideNode, robust};
+use super::quadric::QuadricAccel;
 use super::sphere::SphereAccel;
 use super::stack::{INLINE_STACK, SpillStack, TraversalStack};
 use super::triangle::{TriangleBlock, TriangleHit, WatertightRay, surface_hit};
@@ -25,13 +26,16 @@ use super::{Ray, Shape, SurfaceHit};
 
 /// Marks a [`PrimRef::prim`] that indexes [`Accel::analytic`] rather than a triangle.
 pub(super) const ANALYTIC: u32 = 1 << 31;
+/// With [`ANALYTIC`]: the rest indexes [`Accel::patches`] instead.
+pub(super) const PATCH: u32 = 1 << 30;
 
 /// What a leaf lane refers to.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct PrimRef {
     /// Index into [`Accel::shapes`].
     pub(super) shape: u32,
-    /// Triangle index in the mesh, or `ANALYTIC | index into Accel::analytic`.
+    /// Triangle index in the mesh, `ANALYTIC | index into Accel::analytic`, or
+    /// `ANALYTIC | PATCH | index into Accel::patches`.
     pub(super) prim: u32,
 }
 
@@ -40,6 +44,7 @@ pub(super) struct PrimRef {
 pub(super) enum Analytic {
     Sphere(SphereAccel),
     Disk(DiskAccel),
+    Quadric(QuadricAccel),
 }
 
 impl Analytic {
@@ -47,8 +52,16 @@ impl Analytic {
         match self {
             Analytic::Sphere(s) => s.intersect_t(ray, t_max),
             Analytic::Disk(d) => d.intersect_t(ray, t_max),
+            Analytic::Quadric(q) => q.intersect_t(ray, t_max),
         }
     }
+}
+
+/// One bilinear patch in a leaf: its corners and its index in its mesh.
+#[derive(Clone, Debug)]
+pub(super) struct PatchRef {
+    corners: [Vec3A; 4],
+    prim: u32,
 }
 
 /// The scene's acceleration structure: answers closest-hit and any-hit queries.
@@ -64,8 +77,10 @@ pub struct Accel {
     /// Per block lane ("slot" 4·b + lane): what it refers to (`refs[0]`'s value in
     /// lanes that hold nothing, never read).
     pub(super) refs: HugeArray<PrimRef>,
-    /// Spheres and disks, referenced from `refs`.
+    /// Spheres, disks and partial quadrics, referenced from `refs`.
     pub(super) analytic: Vec<Analytic>,
+    /// Bilinear patches, referenced from `refs` (kept apart: they are many and small).
+    pub(super) patches: Vec<PatchRef>,
     /// Alpha cutouts, `None` when no shape has one: queries then take the path they
     /// always took ([`super::cutout`]).
     pub(super) cutouts: Option<super::cutout::Cutouts>,
@@ -79,6 +94,7 @@ pub struct Accel {
 #[derive(Clone, Copy, Debug)]
 pub(super) enum Candidate {
     Triangle(TriangleHit),
+    /// An analytic shape's t and object-space point, or a patch's t and (u, v, 0).
     Analytic(f32, DVec3),
 }
 
@@ -99,6 +115,7 @@ impl Accel {
         let mut refs = Vec::new();
         let mut tris = Vec::new();
         let mut analytic = Vec::new();
+        let mut patches = Vec::new();
         for (si, shape) in shapes.iter().enumerate() {
             let si = si as u32;
             match shape {
@@ -147,6 +164,45 @@ impl Accel {
                         Analytic::Disk(a),
                     );
                 }
+                Shape::Quadric(q) => {
+                    let a = QuadricAccel::new(q);
+                    push_analytic(
+                        &mut aabbs,
+                        &mut refs,
+                        &mut tris,
+                        &mut analytic,
+                        si,
+                        a.bounds(),
+                        Analytic::Quadric(a),
+                    );
+                }
+                Shape::Bilinear(m) => {
+                    for i in 0..m.patch_count() {
+                        if m.indices[4 * i as usize..4 * i as usize + 4]
+                            .iter()
+                            .any(|&v| v as usize >= m.positions.len())
+                        {
+                            continue;
+                        }
+                        let c = m.patch(i);
+                        if !c.iter().all(|p| p.is_finite()) {
+                            continue;
+                        }
+                        let lo = c[0].min(c[1]).min(c[2].min(c[3]));
+                        let hi = c[0].max(c[1]).max(c[2].max(c[3]));
+                        let pad = (hi - lo).max_element() * 1e-6;
+                        aabbs.push(Aabb::new(lo - pad, hi + pad));
+                        refs.push(PrimRef {
+                            shape: si,
+                            prim: ANALYTIC | PATCH | patches.len() as u32,
+                        });
+                        tris.push([Vec3A::splat(f32::NAN); 3]);
+                        patches.push(PatchRef {
+                            corners: c,
+                            prim: i,
+                        });
+                    }
+                }
             }
         }
         let mut bounds = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
@@ -154,7 +210,9 @@ impl Accel {
             bounds = (bounds.0.min(b.min), bounds.1.max(b.max));
         }
         let bvh2 = build_bvh2(&aabbs);
-        Self::assemble(shapes, &bvh2, &tris, &refs, analytic, bounds)
+        let mut accel = Self::assemble(shapes, &bvh2, &tris, &refs, analytic, bounds);
+        accel.patches = patches;
+        accel
     }
 
     /// Collapses `bvh2` (over the primitives described by `tris` and `refs`) to the
@@ -190,6 +248,7 @@ impl Accel {
             blocks: HugeArray::new(&blocks),
             refs: HugeArray::new(&lane_refs),
             analytic,
+            patches: Vec::new(),
             cutouts: None,
             bounds,
             avx2: super::node::has_avx2(),
@@ -241,9 +300,14 @@ impl Accel {
         let r = self.refs[slot as usize];
         match (c, &self.shapes[r.shape as usize]) {
             (Candidate::Triangle(h), Shape::Mesh(mesh)) => surface_hit(mesh, r.shape, r.prim, h),
+            (Candidate::Analytic(t, p), Shape::Bilinear(mesh)) if r.prim & PATCH != 0 => {
+                let prim = self.patches[(r.prim & !(ANALYTIC | PATCH)) as usize].prim;
+                super::bilinear::surface_hit(mesh, r.shape, prim, *t, p.x as f32, p.y as f32)
+            }
             (Candidate::Analytic(t, p), _) => match &self.analytic[(r.prim & !ANALYTIC) as usize] {
                 Analytic::Sphere(s) => s.surface_hit(*t, *p, r.shape),
                 Analytic::Disk(d) => d.surface_hit(*t, *p, r.shape),
+                Analytic::Quadric(q) => q.surface_hit(*t, *p, r.shape),
             },
             _ => unreachable!("leaf slot kind matches its shape"),
         }
@@ -285,14 +349,24 @@ impl Accel {
         while m != 0 {
             let slot = base + m.trailing_zeros();
             m &= m - 1;
-            let r = self.refs[slot as usize];
-            let a = &self.analytic[(r.prim & !ANALYTIC) as usize];
-            if let Some((t, p)) = a.intersect_t(ray, t_max) {
+            if let Some((t, p)) = self.analytic_t(self.refs[slot as usize].prim, ray, t_max) {
                 t_max = t;
                 best = Some((slot, Candidate::Analytic(t, p)));
             }
         }
         best
+    }
+
+    /// The nearest hit below `t_max` of the analytic shape or patch that `prim` (a
+    /// [`PrimRef::prim`] with [`ANALYTIC`]) names.
+    #[inline(always)]
+    pub(super) fn analytic_t(&self, prim: u32, ray: &Ray, t_max: f32) -> Option<(f32, DVec3)> {
+        if prim & PATCH != 0 {
+            let p = &self.patches[(prim & !(ANALYTIC | PATCH)) as usize];
+            let (t, u, v) = super::bilinear::intersect_patch(ray, t_max, &p.corners)?;
+            return Some((t, DVec3::new(u, v, 0.0)));
+        }
+        self.analytic[(prim & !ANALYTIC) as usize].intersect_t(ray, t_max)
     }
 
     /// Runs [`Accel::traverse`] with the fastest node test this CPU has.
@@ -473,7 +547,7 @@ impl Accel {
             let [a, b, c] = self.blocks[slot as usize / LANES].get(slot as usize % LANES);
             wr.intersect(a, b, c, t_max).map(Candidate::Triangle)
         } else {
-            let (t, p) = self.analytic[(r.prim & !ANALYTIC) as usize].intersect_t(ray, t_max)?;
+            let (t, p) = self.analytic_t(r.prim, ray, t_max)?;
             Some(Candidate::Analytic(t, p))
         }
     }
@@ -629,6 +703,26 @@ mod tests {
                 ),
                 Vec3::from(rng.v() * 10.0 - 5.0),
             );
+            if i % 6 == 5 {
+                // Partial quadrics and a bent patch mesh share the tree.
+                out.push(Shape::Quadric(crate::geometry::QuadricShape {
+                    world_from_object: m,
+                    kind: crate::description::Quadric::Cylinder {
+                        radius: 0.5 + rng.f(),
+                        z_min: -0.5,
+                        z_max: rng.f(),
+                        phi_max: 1.0 + 5.0 * rng.f(),
+                    },
+                    flip_normals: false,
+                }));
+                let c = rng.v() * 10.0 - 5.0;
+                out.push(Shape::Bilinear(crate::geometry::BilinearMesh {
+                    positions: (0..6).map(|_| c + rng.v() * 2.0).collect(),
+                    indices: vec![0, 1, 2, 3, 2, 3, 4, 5],
+                    ..Default::default()
+                }));
+                continue;
+            }
             out.push(if i % 2 == 0 {
                 Shape::Sphere(Sphere {
                     world_from_object: m,

@@ -111,11 +111,11 @@ impl Accel {
     /// keeps: after a passed hit the ray goes on from it (pbrt-v4 spawns a new ray there
     /// and adds the two segments' t).
     fn analytic_kept(&self, cut: &Cutouts, slot: u32, ray: &Ray, t_max: f32) -> Option<Candidate> {
-        let shape = &self.analytic[(self.refs[slot as usize].prim & !ANALYTIC) as usize];
+        let prim = self.refs[slot as usize].prim;
         let mut r = *ray;
         let mut t0 = 0.0f32;
         for _ in 0..MAX_PASSES {
-            let (t, p) = shape.intersect_t(&r, t_max - t0)?;
+            let (t, p) = self.analytic_t(prim, &r, t_max - t0)?;
             let c = Candidate::Analytic(t0 + t, p);
             let hit = self.surface_hit(slot, &c);
             if cut.filter.keep(&r, &hit) {
@@ -158,6 +158,13 @@ impl Accel {
             Shape::Disk(d) => {
                 let p_obj = d.world_from_object.inverse().transform_point3(p.into());
                 DiskAccel::new(d).surface_hit(0.0, p_obj.as_dvec3(), shape)
+            }
+            Shape::Quadric(q) => super::quadric::QuadricAccel::new(q).hit_at(p, shape),
+            Shape::Bilinear(m) => {
+                if prim >= m.patch_count() {
+                    return None;
+                }
+                super::bilinear::hit_at(m, shape, prim, p)
             }
         })
     }

@@ -10,6 +10,7 @@
 //! - [`triangle`]: Woop–Benthin–Wald watertight ray–triangle test (one triangle, or four
 //!   in SoA at once) and triangle hits.
 //! - [`sphere`], [`disk`]: analytic quadrics, intersected in object space.
+//! - [`quadric`]: partial spheres and disks, cylinders; [`bilinear`]: bilinear patches.
 //! - [`transform`]: object ↔ world with pbrt-v4's error bounds.
 //! - [`bvh`]: [`Accel`], one 8-wide BVH over every primitive, and its traversal; `wide`
 //!   collapses obvhs' binary tree into it, `node` holds the wide node and the ray–node
@@ -21,12 +22,14 @@
 
 use glam::{Mat4, Vec2, Vec3A};
 
+pub mod bilinear;
 pub mod bvh;
 pub mod cutout;
 pub mod disk;
 mod huge;
 mod node;
 pub mod partials;
+pub mod quadric;
 pub mod spawn;
 pub mod sphere;
 mod stack;
@@ -58,8 +61,10 @@ mod test_rng {
     }
 }
 
+pub use bilinear::BilinearMesh;
 pub use bvh::Accel;
 pub use cutout::HitFilter;
+pub use quadric::QuadricShape;
 pub use spawn::{offset_ray_origin, spawn_ray, spawn_ray_between};
 
 /// pbrt's γ(n) = nε / (1 − nε), ε = 2⁻²⁴: the bound on relative error after n roundings.
@@ -157,6 +162,10 @@ pub enum Shape {
     Sphere(Sphere),
     /// Analytic disk.
     Disk(Disk),
+    /// Partial sphere or disk, or cylinder.
+    Quadric(QuadricShape),
+    /// Bilinear patches.
+    Bilinear(BilinearMesh),
 }
 
 /// Where a ray met a surface, with what the shading code needs.
@@ -179,6 +188,6 @@ pub struct SurfaceHit {
     pub dpdu: Vec3A,
     /// Index of the shape in the list given to [`Accel::build`].
     pub shape: u32,
-    /// Triangle index within the mesh (0 for analytic shapes).
+    /// Triangle or patch index within the mesh (0 for analytic shapes).
     pub prim: u32,
 }

@@ -40,6 +40,10 @@ impl Accel {
             Some(Shape::Mesh(m)) if hit.prim < m.triangle_count() => triangle(m, hit),
             Some(Shape::Sphere(s)) => sphere(&s.world_from_object, s.radius, hit.p),
             Some(Shape::Disk(d)) => disk(&d.world_from_object, d.radius, d.inner_radius, hit.p),
+            Some(Shape::Quadric(q)) => super::quadric::QuadricAccel::new(q).partials(hit.p),
+            Some(Shape::Bilinear(m)) if hit.prim < m.patch_count() => {
+                super::bilinear::partials(m, hit.prim, hit.p)
+            }
             _ => return fallback(),
         };
         let finite = [p.dpdu, p.dpdv, p.dndu, p.dndv]

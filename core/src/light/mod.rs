@@ -1,6 +1,7 @@
 //! Lights: emission, sampling of incident radiance, and the power-based light chooser.
 //!
-//! Owns the closed set of light kinds (area triangles, spheres, disks; point, spot,
+//! Owns the closed set of light kinds (area triangles, spheres, disks, other surfaces
+//! sampled by area ([`SurfaceSampler`]); point, spot,
 //! distant, uniform infinite, environment maps in [`environment`]) and their solid-angle
 //! pdfs, which the path integrator needs for multiple importance sampling; the light
 //! chooser is [`chooser`]'s. It must not trace rays: visibility is the integrator's
@@ -21,7 +22,9 @@ use glam::{Mat4, Vec2, Vec3A};
 
 use crate::bsdf::Frame;
 use crate::description::Rgb;
+use crate::geometry::bilinear::PatchSampler;
 use crate::geometry::gamma;
+use crate::geometry::quadric::QuadricAccel;
 use crate::spectrum::Channels;
 
 /// A light's colour: its RGB, for RGB transport, and the index of its dense spectrum in
@@ -101,6 +104,15 @@ pub enum Light {
         /// Emits on both sides.
         two_sided: bool,
     },
+    /// An emissive partial quadric or bilinear patch, sampled by area.
+    Surface {
+        /// Its sampler, shared by every clone of the light.
+        shape: Arc<SurfaceSampler>,
+        /// Emitted radiance.
+        radiance: Emission,
+        /// Emits on both sides.
+        two_sided: bool,
+    },
     /// Point light.
     Point {
         /// Position.
@@ -144,6 +156,41 @@ pub enum Light {
         /// Scene bounding-sphere radius (for power).
         scene_radius: f32,
     },
+}
+
+/// The surface of a [`Light::Surface`].
+#[derive(Clone, Debug)]
+pub enum SurfaceSampler {
+    /// A partial sphere or disk, or a cylinder.
+    Quadric(QuadricAccel),
+    /// One bilinear patch.
+    Patch(PatchSampler),
+}
+
+impl SurfaceSampler {
+    /// A point by area: (point, oriented unit normal, error bound, pdf per unit area).
+    pub fn sample_area(&self, u: Vec2) -> Option<(Vec3A, Vec3A, Vec3A, f32)> {
+        match self {
+            SurfaceSampler::Quadric(q) => Some(q.sample_area(u)),
+            SurfaceSampler::Patch(p) => p.sample_area(u),
+        }
+    }
+
+    /// The pdf per unit area of [`SurfaceSampler::sample_area`] at `q` on the surface.
+    pub fn pdf_area(&self, q: Vec3A) -> f32 {
+        match self {
+            SurfaceSampler::Quadric(s) => s.pdf_area(q),
+            SurfaceSampler::Patch(p) => p.pdf_area(q),
+        }
+    }
+
+    /// Area (world).
+    pub fn area(&self) -> f32 {
+        match self {
+            SurfaceSampler::Quadric(q) => q.area(),
+            SurfaceSampler::Patch(p) => p.area(),
+        }
+    }
 }
 
 /// Incident radiance sampled from a light.
@@ -193,6 +240,11 @@ impl Light {
                 radiance,
                 two_sided,
                 ..
+            }
+            | Light::Surface {
+                radiance,
+                two_sided,
+                ..
             } => {
                 if two_sided || n.dot(w) > 0.0 {
                     radiance.at(ch)
@@ -239,6 +291,11 @@ impl Light {
             } => {
                 lum(radiance) * 4.0 * PI * radius * radius * PI * if two_sided { 2.0 } else { 1.0 }
             }
+            Light::Surface {
+                ref shape,
+                radiance,
+                two_sided,
+            } => lum(radiance) * shape.area() * PI * if two_sided { 2.0 } else { 1.0 },
             Light::Point { intensity, .. } => 4.0 * PI * lum(intensity),
             Light::Spot {
                 intensity,
@@ -307,6 +364,10 @@ impl Light {
             } => {
                 let q = disk_point(&world_from_object, height, radius, inner_radius, u);
                 area_sample(q, n, q.abs() * gamma(6), 1.0 / area)
+            }
+            Light::Surface { ref shape, .. } => {
+                let (q, n, err, pdf) = shape.sample_area(u)?;
+                area_sample(q, n, err, pdf)
             }
             Light::Sphere {
                 center,
@@ -451,6 +512,14 @@ impl Light {
                     by_area(4.0 * PI * radius * radius)
                 } else {
                     1.0 / (2.0 * PI * one_minus_cos_from_sin2(radius * radius / dc2))
+                }
+            }
+            Light::Surface { ref shape, .. } => {
+                let cos = n.dot(-wi).abs();
+                if cos == 0.0 {
+                    0.0
+                } else {
+                    shape.pdf_area(p + wi * dist) * dist * dist / cos
                 }
             }
             Light::Infinite { .. } => 1.0 / (4.0 * PI),

@@ -73,7 +73,7 @@ pub(crate) struct Builder {
     /// Every mesh read so far, by content hash.
     pub(crate) assets: AssetStore,
     /// Mesh files already read (each is read once however often it is used).
-    pub(crate) mesh_files: HashMap<PathBuf, AssetId>,
+    pub(crate) mesh_files: HashMap<PathBuf, Vec<ShapeKind>>,
     /// Image files already read, with the kind of file each was.
     pub(crate) image_files: HashMap<
         PathBuf,
@@ -456,9 +456,12 @@ impl Builder {
                 let (ty, _) = expect_string(lx, name)?;
                 let params = ParamList::parse(lx)?;
                 self.room_for_shapes(1, &loc)?;
-                let kind = self.shape(&ty, &params, &loc)?;
+                let kinds = self.shape(&ty, &params, &loc)?;
+                self.room_for_shapes(kinds.len(), &loc)?;
                 let alpha = self.shape_alpha(&params)?;
-                self.add_shape(kind, alpha);
+                for kind in kinds {
+                    self.add_shape(kind, alpha);
+                }
                 params.report_unused(&format!("Shape \"{ty}\""), &mut self.warnings);
             }
             "LightSource" => {

@@ -33,6 +33,7 @@ mod options;
 mod params;
 mod ply;
 mod procedural;
+mod shape_kinds;
 mod shapes;
 mod spectra;
 mod spectrum;

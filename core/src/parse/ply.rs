@@ -15,10 +15,20 @@ use crate::description::MeshData;
 
 /// Reads the PLY file at `path` (decompressed when its name ends in `.gz`, to at most
 /// `max_gunzipped` bytes).
-pub(crate) fn read_ply(path: &Path, max_gunzipped: u64) -> Result<MeshData, String> {
+/// A PLY file as pbrt-v4 reads it: its triangles (larger polygons as fans) and,
+/// apart, its quads as bilinear patches (p00, p10, p01, p11: a quad's corners 0, 1, 3,
+/// 2), both over the same vertices.
+pub(crate) fn read_ply(path: &Path, max_gunzipped: u64) -> Result<(MeshData, Vec<u32>), String> {
     let bytes = super::gz::read(path, max_gunzipped)
         .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-    parse_ply(&bytes)
+    let mut quads = Vec::new();
+    let mesh = parse(&bytes, Some(&mut quads))?;
+    Ok((mesh, quads))
+}
+
+/// A PLY file's mesh with every face as triangles (quads split in two).
+pub(crate) fn parse_ply(bytes: &[u8]) -> Result<MeshData, String> {
+    parse(bytes, None)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -270,7 +280,8 @@ fn decode(b: &[u8], ty: Scalar, big_endian: bool) -> f64 {
 }
 
 /// Parses a whole PLY file held in memory.
-pub(crate) fn parse_ply(bytes: &[u8]) -> Result<MeshData, String> {
+/// The mesh; with `quads`, four-sided faces go there as patches instead.
+fn parse(bytes: &[u8], mut quads: Option<&mut Vec<u32>>) -> Result<MeshData, String> {
     let header = parse_header(bytes)?;
     let mut body = match header.format {
         Format::Ascii => Body::Ascii {
@@ -302,7 +313,8 @@ pub(crate) fn parse_ply(bytes: &[u8]) -> Result<MeshData, String> {
                 saw_vertices = true;
             }
             "face" => {
-                read_faces(el, &mut body, &mut mesh).map_err(|e| format!("face element: {e}"))?;
+                read_faces(el, &mut body, &mut mesh, quads.as_deref_mut())
+                    .map_err(|e| format!("face element: {e}"))?;
                 saw_faces = true;
             }
             _ => skip_element(el, &mut body).map_err(|e| format!("{} element: {e}", el.name))?,
@@ -414,7 +426,12 @@ fn read_vertices(el: &Element, body: &mut Body<'_>, mesh: &mut MeshData) -> Resu
     Ok(())
 }
 
-fn read_faces(el: &Element, body: &mut Body<'_>, mesh: &mut MeshData) -> Result<(), String> {
+fn read_faces(
+    el: &Element,
+    body: &mut Body<'_>,
+    mesh: &mut MeshData,
+    mut quads: Option<&mut Vec<u32>>,
+) -> Result<(), String> {
     let is_indices = |p: &Property| matches!(p, Property::List { name, .. } if name == "vertex_indices" || name == "vertex_index");
     if !el.props.iter().any(is_indices) {
         return Err("faces need a vertex_indices list".into());
@@ -449,6 +466,12 @@ fn read_faces(el: &Element, body: &mut Body<'_>, mesh: &mut MeshData) -> Result<
                 }
                 Ok(v as u32)
             };
+            if n == 4
+                && let Some(q) = quads.as_deref_mut()
+            {
+                q.extend_from_slice(&[at(0)?, at(1)?, at(3)?, at(2)?]);
+                continue;
+            }
             let v0 = at(0)?;
             for k in 2..n {
                 mesh.indices.extend_from_slice(&[v0, at(k - 1)?, at(k)?]);
@@ -467,6 +490,13 @@ fn read_faces(el: &Element, body: &mut Body<'_>, mesh: &mut MeshData) -> Result<
                     }
                     let v0 = body.read_index(*item)?;
                     let mut prev = body.read_index(*item)?;
+                    if n == 4
+                        && let Some(q) = quads.as_deref_mut()
+                    {
+                        let (v2, v3) = (body.read_index(*item)?, body.read_index(*item)?);
+                        q.extend_from_slice(&[v0, prev, v3, v2]);
+                        continue;
+                    }
                     for _ in 2..n {
                         let v = body.read_index(*item)?;
                         mesh.indices.extend_from_slice(&[v0, prev, v]);
@@ -582,6 +612,25 @@ mod tests {
             assert_eq!(m.normals.len(), 5);
             assert_eq!(m.normals[4], Vec3::Z);
             assert_eq!(m.indices, vec![0, 1, 2, 0, 2, 3, 0, 1, 2, 0, 2, 3, 0, 3, 4]);
+        }
+    }
+
+    #[test]
+    fn quads_become_patches_in_pbrt_v4_corner_order() {
+        for (bytes, ascii) in [
+            (ASCII_QUAD.as_bytes().to_vec(), true),
+            (binary(false), false),
+        ] {
+            let mut quads = Vec::new();
+            let m = parse(&bytes, Some(&mut quads)).unwrap();
+            assert_eq!(quads, vec![0, 1, 3, 2], "ascii: {ascii}");
+            // The pentagon of the binary file stays a fan of triangles.
+            let tris: Vec<u32> = if ascii {
+                vec![]
+            } else {
+                vec![0, 1, 2, 0, 2, 3, 0, 3, 4]
+            };
+            assert_eq!(m.indices, tris);
         }
     }
 

@@ -1,8 +1,8 @@
 //! Shapes and lights: `Shape`, `AreaLightSource`, `LightSource`.
 //!
 //! Owns pbrt-v4's shape and light parameters and defaults, turning every mesh (inline or
-//! from a file) into a validated [`MeshData`] asset, and refusing partial spheres and
-//! disks by name. Light colours are read as illuminants (an `rgb` is used as is; other
+//! from a file) into a validated [`MeshData`] asset (a PLY file's quads into bilinear
+//! patches); the quadrics, patches and subdivision surfaces are [`super::shape_kinds`]'. Light colours are read as illuminants (an `rgb` is used as is; other
 //! spectra are normalised to luminance 1 as pbrt-v4 does) and multiplied by `scale`.
 //! It must not parse mesh file formats (`ply.rs`, `obj.rs` do).
 
@@ -21,13 +21,14 @@ use crate::description::{
 use crate::texture::{ImageFile, ImageFormat};
 
 impl Builder {
-    /// The geometry of `Shape "ty"`.
+    /// The geometry of `Shape "ty"`: one shape, or for a PLY file with triangles and
+    /// quads two (the triangles, then the quads as bilinear patches, as pbrt-v4 splits it).
     pub(crate) fn shape(
         &mut self,
         ty: &str,
         params: &ParamList,
         loc: &FileLoc,
-    ) -> Result<ShapeKind, ParseError> {
+    ) -> Result<Vec<ShapeKind>, ParseError> {
         match ty {
             "trianglemesh" => {
                 let positions = params
@@ -58,9 +59,9 @@ impl Builder {
                     uvs,
                     indices,
                 };
-                Ok(ShapeKind::Mesh {
+                Ok(vec![ShapeKind::Mesh {
                     asset: self.add_mesh(&mesh, loc, "trianglemesh")?,
-                })
+                }])
             }
             "plymesh" | "objmesh" => {
                 let name = params
@@ -77,61 +78,39 @@ impl Builder {
                 let path = self
                     .resolve(&name)
                     .map_err(|m| loc.error(format!("{ty} {m}")))?;
-                if let Some(id) = self.mesh_files.get(&path) {
-                    return Ok(ShapeKind::Mesh { asset: *id });
+                if let Some(kinds) = self.mesh_files.get(&path) {
+                    return Ok(kinds.clone());
                 }
-                let mesh = if ty == "plymesh" {
+                let (mesh, quads) = if ty == "plymesh" {
                     ply::read_ply(&path, self.max_gunzipped)
                 } else {
-                    obj::read_obj_mesh(&path)
+                    obj::read_obj_mesh(&path).map(|m| (m, Vec::new()))
                 }
                 .map_err(|e| loc.error(format!("{name}: {e}")))?;
-                let id = self.add_mesh(&mesh, loc, &name)?;
-                self.mesh_files.insert(path, id);
-                Ok(ShapeKind::Mesh { asset: id })
+                let mut kinds = Vec::new();
+                if !mesh.indices.is_empty() || quads.is_empty() {
+                    kinds.push(ShapeKind::Mesh {
+                        asset: self.add_mesh(&mesh, loc, &name)?,
+                    });
+                }
+                if !quads.is_empty() {
+                    let patches = MeshData {
+                        indices: quads,
+                        ..mesh
+                    };
+                    kinds.push(ShapeKind::Bilinear {
+                        asset: self.add_patches(&patches, loc, &name)?,
+                    });
+                }
+                self.mesh_files.insert(path, kinds.clone());
+                Ok(kinds)
             }
-            "sphere" => {
-                let radius = params.float("radius", 1.0)?;
-                if !(radius > 0.0 && radius.is_finite()) {
-                    return Err(
-                        loc.error(format!("sphere radius must be positive, found {radius}"))
-                    );
-                }
-                let zmin = params.float("zmin", -radius)?;
-                let zmax = params.float("zmax", radius)?;
-                let phimax = params.float("phimax", 360.0)?;
-                if zmin > -radius {
-                    return Err(partial(params, "zmin", "sphere"));
-                }
-                if zmax < radius {
-                    return Err(partial(params, "zmax", "sphere"));
-                }
-                if phimax < 360.0 {
-                    return Err(partial(params, "phimax", "sphere"));
-                }
-                Ok(ShapeKind::Sphere { radius })
-            }
-            "disk" => {
-                let height = params.float("height", 0.0)?;
-                let radius = params.float("radius", 1.0)?;
-                let inner_radius = params.float("innerradius", 0.0)?;
-                if params.float("phimax", 360.0)? < 360.0 {
-                    return Err(partial(params, "phimax", "disk"));
-                }
-                if !(radius > 0.0 && inner_radius >= 0.0 && inner_radius < radius) {
-                    return Err(loc.error(format!(
-                        "disk needs 0 <= innerradius < radius, found {inner_radius} and {radius}"
-                    )));
-                }
-                Ok(ShapeKind::Disk {
-                    height,
-                    radius,
-                    inner_radius,
-                })
-            }
-            "bilinearmesh" | "curve" | "cylinder" | "loopsubdiv" => {
-                Err(loc.error(format!("shape \"{ty}\" is not supported")))
-            }
+            "sphere" => Ok(vec![self.sphere_shape(params)?]),
+            "disk" => Ok(vec![self.disk_shape(params, loc)?]),
+            "cylinder" => Ok(vec![self.cylinder_shape(params)?]),
+            "bilinearmesh" => Ok(vec![self.bilinear_shape(params, loc)?]),
+            "loopsubdiv" => Ok(vec![self.loop_subdiv_shape(params, loc)?]),
+            "curve" => Err(loc.error(format!("shape \"{ty}\" is not supported"))),
             other => Err(loc.error(format!("unknown shape \"{other}\""))),
         }
     }
@@ -339,13 +318,6 @@ fn uniform_pfm(rgb: Vec3) -> ImageFile {
         format: ImageFormat::Pfm,
         bytes,
     }
-}
-
-fn partial(params: &ParamList, name: &str, shape: &str) -> ParseError {
-    let p = params
-        .find(name)
-        .expect("a partial value means it was given");
-    p.error(format!("partial {shape}s are not supported"))
 }
 
 /// Checks the invariants of [`MeshData`].

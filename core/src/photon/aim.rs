@@ -93,6 +93,23 @@ fn bounding_sphere(shape: &Shape) -> Option<Target> {
                 .into(),
             radius: d.radius.abs() * stretch(&d.world_from_object),
         },
+        Shape::Quadric(q) => {
+            let (lo, hi) = crate::geometry::quadric::QuadricAccel::new(q).bounds();
+            Target {
+                center: (lo + hi) * 0.5,
+                radius: (hi - lo).length() * 0.5,
+            }
+        }
+        Shape::Bilinear(m) => {
+            let finite = || m.positions.iter().filter(|p| p.is_finite());
+            let (lo, hi) = finite().fold(
+                (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY)),
+                |(lo, hi), &p| (lo.min(p), hi.max(p)),
+            );
+            let center = (lo + hi) * 0.5;
+            let radius = finite().map(|&p| (p - center).length()).fold(0.0, f32::max);
+            Target { center, radius }
+        }
         Shape::Mesh(m) => {
             let finite = || m.positions.iter().filter(|p| p.is_finite());
             let (lo, hi) = finite().fold(

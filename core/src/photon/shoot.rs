@@ -297,6 +297,20 @@ fn origin(light: &Light, u_pos: Vec2) -> Option<Origin> {
                 scale: radiance.rgb * (4.0 * PI * radius * radius),
             })
         }
+        Light::Surface {
+            ref shape,
+            radiance,
+            two_sided,
+        } => {
+            let (q, n, err, pdf) = shape.sample_area(u_pos)?;
+            Some(Origin {
+                p: q,
+                err,
+                n: Some(n),
+                two_sided,
+                scale: radiance.rgb / pdf,
+            })
+        }
         Light::Point { p, intensity } | Light::Spot { p, intensity, .. } => Some(Origin {
             p,
             err: Vec3A::ZERO,

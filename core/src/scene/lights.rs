@@ -11,7 +11,7 @@ use crate::description::{
     SceneDescription,
 };
 use crate::geometry::Shape;
-use crate::light::{Emission, EnvironmentMap, Light};
+use crate::light::{Emission, EnvironmentMap, Light, SurfaceSampler};
 use crate::spectrum::{DenseSpectrum, Spectrum};
 use crate::texture::{ImageFile, ImageMap};
 
@@ -175,6 +175,26 @@ pub(super) fn add_area_lights(
                 radiance,
                 two_sided,
             });
+        }
+        Shape::Quadric(q) => lights.push(Light::Surface {
+            shape: Arc::new(SurfaceSampler::Quadric(
+                crate::geometry::quadric::QuadricAccel::new(q),
+            )),
+            radiance,
+            two_sided,
+        }),
+        Shape::Bilinear(m) => {
+            // One light a patch, as a mesh has one a triangle: a hit's light is
+            // `first + prim`.
+            for i in 0..m.patch_count() {
+                lights.push(Light::Surface {
+                    shape: Arc::new(SurfaceSampler::Patch(
+                        crate::geometry::bilinear::PatchSampler::new(m, i),
+                    )),
+                    radiance,
+                    two_sided,
+                });
+            }
         }
         Shape::Disk(d) => {
             let xf = d.world_from_object;

@@ -5,7 +5,7 @@ use super::*;
 // --- Meshes and assets ---------------------------------------------------------------
 
 #[test]
-fn plymesh_ascii_and_binary_quads_give_the_same_triangles() {
+fn plymesh_ascii_and_binary_quads_give_the_same_patches() {
     let src = format!(
         "WorldBegin\nShape \"plymesh\" \"string filename\" \"{}\"\nShape \"plymesh\" \"string filename\" \"{}\"\n\
          Shape \"plymesh\" \"string filename\" \"{}\"",
@@ -14,8 +14,15 @@ fn plymesh_ascii_and_binary_quads_give_the_same_triangles() {
         testdata("quad_ascii.ply").display(),
     );
     let p = parse(&src);
-    let (a, b) = (mesh(&p, 0), mesh(&p, 1));
-    assert_eq!(a.triangle_count(), 4);
+    // pbrt-v4 reads a PLY file's quads as bilinear patches (corners 0, 1, 3, 2).
+    let patches = |i: usize| {
+        let ShapeKind::Bilinear { asset } = p.description.shapes[i].kind else {
+            panic!("shape {i} is not a bilinear mesh");
+        };
+        MeshData::decode(p.assets.get(&asset).expect("asset held")).unwrap()
+    };
+    let (a, b) = (patches(0), patches(1));
+    assert_eq!(a.indices, vec![0, 1, 3, 4, 1, 2, 4, 5]);
     assert_eq!(a.indices, b.indices);
     assert_eq!(a.positions, b.positions);
     assert_eq!(a.uvs.len(), 6);

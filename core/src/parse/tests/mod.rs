@@ -9,6 +9,7 @@ mod fuzzed;
 mod meshes;
 mod options;
 mod procedural;
+mod shape_kinds;
 mod surface;
 mod syntax;
 mod textures;

@@ -183,15 +183,6 @@ fn unknown_directive_shape_and_material_are_errors() {
 }
 
 #[test]
-fn partial_spheres_and_disks_name_the_parameter() {
-    let err = parse_err("WorldBegin\nShape \"sphere\" \"float radius\" 2 \"float zmax\" 1");
-    assert_eq!((err.line, err.column), (2, 33));
-    assert!(err.message.contains("\"float zmax\""), "{err}");
-    let err = parse_err("WorldBegin\nShape \"disk\" \"float phimax\" 90");
-    assert!(err.message.contains("\"float phimax\""), "{err}");
-}
-
-#[test]
 fn unused_parameters_warn_with_location() {
     let p = parse("WorldBegin\nShape \"sphere\" \"float radius\" 1\n   \"float bogus\" 2");
     assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
