@@ -927,4 +927,35 @@ pub(crate) mod tests {
         let e = validate(&s, &Limits::default()).unwrap_err().0;
         assert!(e.contains("index 17 but only 4 vertices"), "{e}");
     }
+
+    #[test]
+    fn patches_are_checked_four_indices_a_patch_and_subdivision_meshes_as_meshes() {
+        let mut s = sample_submission();
+        let mut mesh = MeshData::decode(&s.assets[0].1).unwrap();
+        // The quad as one bilinear patch (p00, p10, p01, p11), and as its control mesh.
+        let tris = mesh.encode();
+        let tri_id = rayfarm_core::AssetId::of(&tris);
+        mesh.indices = vec![0, 1, 3, 2];
+        let patch = mesh.encode();
+        let patch_id = rayfarm_core::AssetId::of(&patch);
+        s.assets = vec![(patch_id, patch), (tri_id, tris)];
+        s.description.assets = vec![patch_id, tri_id];
+        s.description.shapes[0].kind = ShapeKind::Bilinear { asset: patch_id };
+        let mut sub = s.description.shapes[0].clone();
+        sub.kind = ShapeKind::LoopSubdiv {
+            asset: tri_id,
+            levels: 2,
+        };
+        s.description.shapes.push(sub);
+        assert!(validate(&s, &Limits::default()).is_ok());
+        // Six indices are no whole number of patches.
+        mesh.indices = vec![0, 1, 3, 2, 0, 1];
+        let bad = mesh.encode();
+        let bad_id = rayfarm_core::AssetId::of(&bad);
+        s.assets[0] = (bad_id, bad);
+        s.description.assets[0] = bad_id;
+        s.description.shapes[0].kind = ShapeKind::Bilinear { asset: bad_id };
+        let e = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("not a multiple of 4"), "{e}");
+    }
 }

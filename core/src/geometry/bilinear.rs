@@ -103,7 +103,7 @@ pub fn intersect_patch(ray: &Ray, t_max: f32, p: &[Vec3A; 4]) -> Option<(f32, f6
     let t_max = t_max as f64;
     let mut best: Option<(f64, f64, f64)> = None;
     for u in roots {
-        if !(u >= -EDGE_SLACK && u <= 1.0 + EDGE_SLACK) {
+        if !(-EDGE_SLACK..=1.0 + EDGE_SLACK).contains(&u) {
             continue;
         }
         let pa = lerp(u, q00, q10);
@@ -116,10 +116,12 @@ pub fn intersect_patch(ray: &Ray, t_max: f32, p: &[Vec3A; 4]) -> Option<(f32, f6
         let n = n.cross(pa);
         let t = n.dot(pb) / det;
         let v = n.dot(d) / det;
-        if t > 0.0 && t < t_max && (-EDGE_SLACK..=1.0 + EDGE_SLACK).contains(&v) {
-            if best.is_none_or(|b| t < b.0) {
-                best = Some((t, u.clamp(0.0, 1.0), v.clamp(0.0, 1.0)));
-            }
+        if t > 0.0
+            && t < t_max
+            && (-EDGE_SLACK..=1.0 + EDGE_SLACK).contains(&v)
+            && best.is_none_or(|b| t < b.0)
+        {
+            best = Some((t, u.clamp(0.0, 1.0), v.clamp(0.0, 1.0)));
         }
     }
     let (t, u, v) = best?;

@@ -161,8 +161,8 @@ pub enum Light {
 /// The surface of a [`Light::Surface`].
 #[derive(Clone, Debug)]
 pub enum SurfaceSampler {
-    /// A partial sphere or disk, or a cylinder.
-    Quadric(QuadricAccel),
+    /// A partial sphere or disk, or a cylinder (boxed: its transforms are large).
+    Quadric(Box<QuadricAccel>),
     /// One bilinear patch.
     Patch(PatchSampler),
 }

@@ -177,9 +177,9 @@ pub(super) fn add_area_lights(
             });
         }
         Shape::Quadric(q) => lights.push(Light::Surface {
-            shape: Arc::new(SurfaceSampler::Quadric(
+            shape: Arc::new(SurfaceSampler::Quadric(Box::new(
                 crate::geometry::quadric::QuadricAccel::new(q),
-            )),
+            ))),
             radiance,
             two_sided,
         }),
