@@ -230,3 +230,37 @@ async fn a_scene_with_media_renders_on_three_workers_as_it_does_locally() {
     assert!(local.mean_rgb()[0] > 0.1, "{:?}", local.mean_rgb());
     farm_matches_local(m, workers, sub, &local).await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn patches_and_subdivision_surfaces_render_on_the_farm_as_locally() {
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let cache = tempfile::tempdir().unwrap();
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
+    // A PLY file's quads travel as a patch asset beside its triangle's mesh asset.
+    let sub = load_repo_scene(
+        "core/tests/data/pbrt_v4/shapes_bilinear.pbrt",
+        4,
+        (24, 24),
+        6,
+    );
+    let kinds: Vec<_> = sub
+        .description
+        .referenced_assets()
+        .into_iter()
+        .map(|(_, k)| k)
+        .collect();
+    assert!(kinds.contains(&rayfarm_core::description::AssetKind::Patches));
+    let local = local_film(&sub);
+    farm_matches_local(m, workers, sub, &local).await;
+    // Control meshes travel; each worker subdivides them as the local build does.
+    let m = TestMaster::start(Duration::from_millis(200)).await;
+    let workers = TestWorker::start_many(&m.addr, 2, Arc::new(CoreRenderer), cache.path());
+    let sub = load_repo_scene(
+        "core/tests/data/pbrt_v4/shapes_loopsubdiv.pbrt",
+        4,
+        (24, 24),
+        6,
+    );
+    let local = local_film(&sub);
+    farm_matches_local(m, workers, sub, &local).await;
+}

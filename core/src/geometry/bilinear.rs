@@ -5,7 +5,10 @@
 //! blend, (u, v) the texture coordinates unless the mesh has `uv`s (then ∂p/∂u, ∂p/∂v
 //! are re-expressed per texture coordinate), shading normals blended from `N`, and the
 //! area sampling with a bilinear warp towards the corners' differential areas (uniform
-//! for rectangles). The intersection is pbrt-v4's (Reshetov's), in f64 and with the
+//! for rectangles), and for a rectangle that subtends more than 10⁻⁴ sr, sampling
+//! uniform in solid angle (Ureña et al.'s spherical rectangles; pbrt-v4 also warps that
+//! sample by the receiver's cosine, which rayfarm's light interface, given no normal,
+//! leaves out: the same expectation, a little more noise). The intersection is pbrt-v4's (Reshetov's), in f64 and with the
 //! (u, v) range widened by 1e-9, so that a ray through the shared edge of two patches
 //! finds one of them. It must not know about lights or materials.
 
@@ -417,6 +420,131 @@ impl PatchSampler {
         let (_, du, dv) = eval(&self.p, u, v);
         let jac = du.cross(dv).length();
         if jac > 0.0 { pdf / jac } else { 0.0 }
+    }
+}
+
+/// Below this solid angle a rectangle is sampled by area (pbrt-v4's threshold).
+const MIN_SPHERICAL_AREA: f32 = 1e-4;
+
+/// A rectangular patch as seen from one point: the frame and constants of Ureña et
+/// al.'s spherical rectangle sampling (2013).
+struct SphericalRect {
+    o: Vec3A,
+    x: Vec3A,
+    y: Vec3A,
+    z: Vec3A,
+    x0: f32,
+    x1: f32,
+    y0: f32,
+    y1: f32,
+    z0: f32,
+    b0: f32,
+    b1: f32,
+    k: f32,
+    /// The solid angle.
+    area: f32,
+}
+
+impl SphericalRect {
+    fn new(o: Vec3A, corner: Vec3A, ex: Vec3A, ey: Vec3A) -> Option<Self> {
+        let (lx, ly) = (ex.length(), ey.length());
+        let (x, y) = (ex / lx, ey / ly);
+        let mut z = x.cross(y);
+        let d = corner - o;
+        let (x0, y0, mut z0) = (d.dot(x), d.dot(y), d.dot(z));
+        if z0 > 0.0 {
+            z = -z;
+            z0 = -z0;
+        }
+        let (x1, y1) = (x0 + lx, y0 + ly);
+        let v = [
+            Vec3A::new(x0, y0, z0),
+            Vec3A::new(x1, y0, z0),
+            Vec3A::new(x1, y1, z0),
+            Vec3A::new(x0, y1, z0),
+        ];
+        let n = [0, 1, 2, 3].map(|i| v[i].cross(v[(i + 1) % 4]).normalize_or_zero());
+        let g = [0, 1, 2, 3].map(|i| (-n[i].dot(n[(i + 1) % 4])).clamp(-1.0, 1.0).acos());
+        let k = std::f32::consts::TAU - g[2] - g[3];
+        let area = g[0] + g[1] - k;
+        (area > MIN_SPHERICAL_AREA && area.is_finite()).then_some(Self {
+            o,
+            x,
+            y,
+            z,
+            x0,
+            x1,
+            y0,
+            y1,
+            z0,
+            b0: n[0].z,
+            b1: n[2].z,
+            k,
+            area,
+        })
+    }
+
+    /// The point of the rectangle in the direction `u` picks uniformly by solid angle.
+    fn sample(&self, u: Vec2) -> Vec3A {
+        let au = u.x * self.area + self.k;
+        let fu = (au.cos() * self.b0 - self.b1) / au.sin();
+        let cu = (1.0 / (fu * fu + self.b0 * self.b0).sqrt())
+            .copysign(fu)
+            .clamp(-1.0, 1.0);
+        let xu = (-(cu * self.z0) / (1.0 - cu * cu).max(0.0).sqrt()).clamp(self.x0, self.x1);
+        let xu = if xu.is_finite() { xu } else { self.x1 };
+        let d = (xu * xu + self.z0 * self.z0).sqrt();
+        let h0 = self.y0 / (d * d + self.y0 * self.y0).sqrt();
+        let h1 = self.y1 / (d * d + self.y1 * self.y1).sqrt();
+        let hv = h0 + u.y * (h1 - h0);
+        let hv2 = hv * hv;
+        let yv = if hv2 < 1.0 - 1e-6 {
+            hv * d / (1.0 - hv2).sqrt()
+        } else {
+            self.y1
+        };
+        self.o + self.x * xu + self.y * yv.clamp(self.y0, self.y1) + self.z * self.z0
+    }
+}
+
+impl PatchSampler {
+    fn spherical(&self, p: Vec3A) -> Option<SphericalRect> {
+        if !self.rectangle {
+            return None;
+        }
+        let [p00, p10, p01, _] = self.p;
+        SphericalRect::new(p, p00, p10 - p00, p01 - p00)
+    }
+
+    /// pbrt-v4's sampling from `p`: uniform in solid angle over a rectangle that
+    /// subtends more than 10⁻⁴ sr, else [`PatchSampler::sample_area`]. Returns (point,
+    /// oriented unit normal, error bound, pdf) with the pdf per steradian for the first
+    /// and per unit area for the second, and which it is (`true`: solid angle).
+    pub fn sample_from(&self, p: Vec3A, u: Vec2) -> Option<(Vec3A, Vec3A, Vec3A, f32, bool)> {
+        let Some(rect) = self.spherical(p) else {
+            let (q, n, err, pdf) = self.sample_area(u)?;
+            return Some((q, n, err, pdf, false));
+        };
+        let q = rect.sample(u);
+        let [p00, p10, p01, _] = self.p;
+        let (e1, e2) = (p10 - p00, p01 - p00);
+        let uv = Vec2::new(
+            ((q - p00).dot(e1) / e1.length_squared()).clamp(0.0, 1.0),
+            ((q - p00).dot(e2) / e2.length_squared()).clamp(0.0, 1.0),
+        );
+        let n = self.oriented_normal(uv.x, uv.y, e1, e2);
+        let err =
+            gamma(6) * (self.p[0].abs() + self.p[1].abs() + self.p[2].abs() + self.p[3].abs());
+        Some((q, n, err, 1.0 / rect.area, true))
+    }
+
+    /// The pdf of [`PatchSampler::sample_from`] from `p` for the point `q` of the patch:
+    /// per steradian (`true`) or per unit area (`false`).
+    pub fn pdf_from(&self, p: Vec3A, q: Vec3A) -> (f32, bool) {
+        match self.spherical(p) {
+            Some(rect) => (1.0 / rect.area, true),
+            None => (self.pdf_area(q), false),
+        }
     }
 }
 

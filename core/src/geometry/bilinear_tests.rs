@@ -212,3 +212,75 @@ fn texture_uvs_reparameterise_and_normals_orient_the_patch() {
     mesh.flip_normals = true;
     assert!(surface_hit(&mesh, 0, 0, 1.0, 0.25, 0.5).n.z < 0.0);
 }
+
+#[test]
+fn rectangles_seen_from_near_are_sampled_uniformly_in_solid_angle() {
+    let rect = [
+        Vec3A::new(-1.0, -0.5, 2.0),
+        Vec3A::new(1.5, -0.5, 2.0),
+        Vec3A::new(-1.0, 0.5, 2.5),
+        Vec3A::new(1.5, 0.5, 2.5),
+    ];
+    let s = PatchSampler::new(&one(rect), 0);
+    let mut rng = Rng(2);
+    for o in [
+        Vec3A::new(0.1, 0.2, 0.0),
+        Vec3A::new(3.0, -2.0, 4.0),
+        Vec3A::new(0.0, 0.0, 2.2),
+    ] {
+        // The solid angle by area sampling: E[cos / (d² pdf_area)].
+        let k = 300;
+        let mut omega = 0.0f64;
+        for i in 0..k {
+            for j in 0..k {
+                let u = Vec2::new((i as f32 + 0.5) / k as f32, (j as f32 + 0.5) / k as f32);
+                let (q, n, _, pdf) = s.sample_area(u).unwrap();
+                let d = q - o;
+                omega += (n.dot(d).abs() / d.length().powi(3) / pdf) as f64 / (k * k) as f64;
+            }
+        }
+        let (pdf, solid) = s.pdf_from(o, rect[0]);
+        assert!(solid);
+        assert!(
+            ((1.0 / pdf) as f64 - omega).abs() < 2e-3 * omega,
+            "{} vs {omega}",
+            1.0 / pdf
+        );
+        // Samples lie on the rectangle, and the ray towards each meets it there.
+        for _ in 0..2000 {
+            let (q, _, _, _, _) = s.sample_from(o, Vec2::new(rng.f(), rng.f())).unwrap();
+            let ray = Ray { o, d: q - o };
+            let (t, _, _) = intersect_patch(&ray, 2.0, &rect).expect("sample on the patch");
+            assert!((t - 1.0).abs() < 1e-3, "t {t}");
+        }
+    }
+    // Uniform in solid angle: the mean of a function of the direction over the samples
+    // is its integral over the rectangle's solid angle (by area sampling) over Ω.
+    let o = Vec3A::new(0.1, 0.2, 0.0);
+    let f = |w: Vec3A| w.x * w.x + 0.5 * w.y;
+    let k = 300;
+    let (mut omega, mut integral) = (0.0f64, 0.0f64);
+    for i in 0..k {
+        for j in 0..k {
+            let u = Vec2::new((i as f32 + 0.5) / k as f32, (j as f32 + 0.5) / k as f32);
+            let (q, n, _, pdf) = s.sample_area(u).unwrap();
+            let d = q - o;
+            let dw = (n.dot(d).abs() / d.length().powi(3) / pdf) as f64;
+            omega += dw;
+            integral += f(d.normalize()) as f64 * dw;
+        }
+    }
+    let mut mean = 0.0f64;
+    for i in 0..k {
+        for j in 0..k {
+            let u = Vec2::new((i as f32 + 0.5) / k as f32, (j as f32 + 0.5) / k as f32);
+            let q = s.sample_from(o, u).unwrap().0;
+            mean += f((q - o).normalize()) as f64 / (k * k) as f64;
+        }
+    }
+    assert!(
+        (mean - integral / omega).abs() < 1e-3 * (integral / omega).abs(),
+        "{mean} vs {}",
+        integral / omega
+    );
+}

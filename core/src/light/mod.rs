@@ -366,6 +366,25 @@ impl Light {
                 area_sample(q, n, q.abs() * gamma(6), 1.0 / area)
             }
             Light::Surface { ref shape, .. } => {
+                if let SurfaceSampler::Patch(patch) = &**shape {
+                    let (q, n, err, pdf, solid) = patch.sample_from(p, u)?;
+                    if solid {
+                        let wi = (q - p).normalize_or_zero();
+                        if wi == Vec3A::ZERO || n.dot(wi) == 0.0 {
+                            return None;
+                        }
+                        return Some(LightSample {
+                            li: self.emitted(n, -wi, ch),
+                            wi,
+                            pdf,
+                            p: q,
+                            n,
+                            p_error: err,
+                            at_infinity: false,
+                        });
+                    }
+                    return area_sample(q, n, err, pdf);
+                }
                 let (q, n, err, pdf) = shape.sample_area(u)?;
                 area_sample(q, n, err, pdf)
             }
@@ -515,11 +534,18 @@ impl Light {
                 }
             }
             Light::Surface { ref shape, .. } => {
+                let q = p + wi * dist;
+                let (pdf, solid) = match &**shape {
+                    SurfaceSampler::Patch(patch) => patch.pdf_from(p, q),
+                    s => (s.pdf_area(q), false),
+                };
                 let cos = n.dot(-wi).abs();
-                if cos == 0.0 {
+                if solid {
+                    pdf
+                } else if cos == 0.0 {
                     0.0
                 } else {
-                    shape.pdf_area(p + wi * dist) * dist * dist / cos
+                    pdf * dist * dist / cos
                 }
             }
             Light::Infinite { .. } => 1.0 / (4.0 * PI),
