@@ -195,10 +195,11 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             ))
         })?;
         match kinds.get(id) {
-            Some(AssetKind::Mesh) => {
+            Some(kind @ (AssetKind::Mesh | AssetKind::Patches)) => {
                 let mesh = MeshData::decode(bytes)
                     .map_err(|e| bad(format!("asset {}: not a mesh: {e}", id.to_hex())))?;
-                check_mesh(&mesh).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
+                let arity = if *kind == AssetKind::Patches { 4 } else { 3 };
+                check_mesh(&mesh, arity).map_err(|e| bad(format!("asset {}: {e}", id.to_hex())))?;
             }
             Some(AssetKind::Image) => {
                 let not_image = |e| bad(format!("asset {}: not an image: {e}", id.to_hex()));
@@ -349,10 +350,11 @@ pub fn check_block(block: &PixelBlock) -> Result<(), Invalid> {
     Ok(())
 }
 
-fn check_mesh(m: &MeshData) -> Result<(), String> {
-    if !m.indices.len().is_multiple_of(3) {
+/// A mesh asset's invariants; faces have `arity` vertices (4 for bilinear patches).
+fn check_mesh(m: &MeshData, arity: usize) -> Result<(), String> {
+    if !m.indices.len().is_multiple_of(arity) {
         return Err(format!(
-            "{} indices is not a multiple of 3",
+            "{} indices is not a multiple of {arity}",
             m.indices.len()
         ));
     }
@@ -460,7 +462,9 @@ fn check_indices(
                 s.material
             )));
         }
-        if let ShapeKind::Mesh { asset } = &s.kind
+        if let ShapeKind::Mesh { asset }
+        | ShapeKind::Bilinear { asset }
+        | ShapeKind::LoopSubdiv { asset, .. } = &s.kind
             && !listed.contains(asset)
         {
             return Err(bad(format!(
@@ -1008,5 +1012,36 @@ pub(crate) mod tests {
         s.description.shapes[0].kind = ShapeKind::Mesh { asset: id };
         let e = validate(&s, &Limits::default()).unwrap_err().0;
         assert!(e.contains("index 17 but only 4 vertices"), "{e}");
+    }
+
+    #[test]
+    fn patches_are_checked_four_indices_a_patch_and_subdivision_meshes_as_meshes() {
+        let mut s = sample_submission();
+        let mut mesh = MeshData::decode(&s.assets[0].1).unwrap();
+        // The quad as one bilinear patch (p00, p10, p01, p11), and as its control mesh.
+        let tris = mesh.encode();
+        let tri_id = rayfarm_core::AssetId::of(&tris);
+        mesh.indices = vec![0, 1, 3, 2];
+        let patch = mesh.encode();
+        let patch_id = rayfarm_core::AssetId::of(&patch);
+        s.assets = vec![(patch_id, patch), (tri_id, tris)];
+        s.description.assets = vec![patch_id, tri_id];
+        s.description.shapes[0].kind = ShapeKind::Bilinear { asset: patch_id };
+        let mut sub = s.description.shapes[0].clone();
+        sub.kind = ShapeKind::LoopSubdiv {
+            asset: tri_id,
+            levels: 2,
+        };
+        s.description.shapes.push(sub);
+        assert!(validate(&s, &Limits::default()).is_ok());
+        // Six indices are no whole number of patches.
+        mesh.indices = vec![0, 1, 3, 2, 0, 1];
+        let bad = mesh.encode();
+        let bad_id = rayfarm_core::AssetId::of(&bad);
+        s.assets[0] = (bad_id, bad);
+        s.description.assets[0] = bad_id;
+        s.description.shapes[0].kind = ShapeKind::Bilinear { asset: bad_id };
+        let e = validate(&s, &Limits::default()).unwrap_err().0;
+        assert!(e.contains("not a multiple of 4"), "{e}");
     }
 }

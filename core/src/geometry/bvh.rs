@@ -17,6 +17,7 @@ use obvhs::ploc::{PlocBuilder, PlocSearchDistance, SortPrecision};
 use super::disk::DiskAccel;
 use super::huge::HugeArray;
 use super::node::{ChildTest, LEAF, LeafRef, NodeRay, WideNode, robust};
+use super::quadric::QuadricAccel;
 use super::sphere::SphereAccel;
 use super::stack::{INLINE_STACK, SpillStack, TraversalStack};
 use super::triangle::{TriangleBlock, TriangleHit, WatertightRay, surface_hit};
@@ -25,13 +26,16 @@ use super::{Ray, Shape, SurfaceHit};
 
 /// Marks a [`PrimRef::prim`] that indexes [`Accel::analytic`] rather than a triangle.
 pub(super) const ANALYTIC: u32 = 1 << 31;
+/// With [`ANALYTIC`]: the rest indexes [`Accel::patches`] instead.
+pub(super) const PATCH: u32 = 1 << 30;
 
 /// What a leaf lane refers to.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct PrimRef {
     /// Index into [`Accel::shapes`].
     pub(super) shape: u32,
-    /// Triangle index in the mesh, or `ANALYTIC | index into Accel::analytic`.
+    /// Triangle index in the mesh, `ANALYTIC | index into Accel::analytic`, or
+    /// `ANALYTIC | PATCH | index into Accel::patches`.
     pub(super) prim: u32,
 }
 
@@ -40,6 +44,7 @@ pub(super) struct PrimRef {
 pub(super) enum Analytic {
     Sphere(SphereAccel),
     Disk(DiskAccel),
+    Quadric(QuadricAccel),
 }
 
 impl Analytic {
@@ -47,8 +52,16 @@ impl Analytic {
         match self {
             Analytic::Sphere(s) => s.intersect_t(ray, t_max),
             Analytic::Disk(d) => d.intersect_t(ray, t_max),
+            Analytic::Quadric(q) => q.intersect_t(ray, t_max),
         }
     }
+}
+
+/// One bilinear patch in a leaf: its corners and its index in its mesh.
+#[derive(Clone, Debug)]
+pub(super) struct PatchRef {
+    corners: [Vec3A; 4],
+    prim: u32,
 }
 
 /// The scene's acceleration structure: answers closest-hit and any-hit queries.
@@ -64,8 +77,10 @@ pub struct Accel {
     /// Per block lane ("slot" 4·b + lane): what it refers to (`refs[0]`'s value in
     /// lanes that hold nothing, never read).
     pub(super) refs: HugeArray<PrimRef>,
-    /// Spheres and disks, referenced from `refs`.
+    /// Spheres, disks and partial quadrics, referenced from `refs`.
     pub(super) analytic: Vec<Analytic>,
+    /// Bilinear patches, referenced from `refs` (kept apart: they are many and small).
+    pub(super) patches: Vec<PatchRef>,
     /// Alpha cutouts, `None` when no shape has one: queries then take the path they
     /// always took ([`super::cutout`]).
     pub(super) cutouts: Option<super::cutout::Cutouts>,
@@ -79,6 +94,7 @@ pub struct Accel {
 #[derive(Clone, Copy, Debug)]
 pub(super) enum Candidate {
     Triangle(TriangleHit),
+    /// An analytic shape's t and object-space point, or a patch's t and (u, v, 0).
     Analytic(f32, DVec3),
 }
 
@@ -99,6 +115,7 @@ impl Accel {
         let mut refs = Vec::new();
         let mut tris = Vec::new();
         let mut analytic = Vec::new();
+        let mut patches = Vec::new();
         for (si, shape) in shapes.iter().enumerate() {
             let si = si as u32;
             match shape {
@@ -147,6 +164,45 @@ impl Accel {
                         Analytic::Disk(a),
                     );
                 }
+                Shape::Quadric(q) => {
+                    let a = QuadricAccel::new(q);
+                    push_analytic(
+                        &mut aabbs,
+                        &mut refs,
+                        &mut tris,
+                        &mut analytic,
+                        si,
+                        a.bounds(),
+                        Analytic::Quadric(a),
+                    );
+                }
+                Shape::Bilinear(m) => {
+                    for i in 0..m.patch_count() {
+                        if m.indices[4 * i as usize..4 * i as usize + 4]
+                            .iter()
+                            .any(|&v| v as usize >= m.positions.len())
+                        {
+                            continue;
+                        }
+                        let c = m.patch(i);
+                        if !c.iter().all(|p| p.is_finite()) {
+                            continue;
+                        }
+                        let lo = c[0].min(c[1]).min(c[2].min(c[3]));
+                        let hi = c[0].max(c[1]).max(c[2].max(c[3]));
+                        let pad = (hi - lo).max_element() * 1e-6;
+                        aabbs.push(Aabb::new(lo - pad, hi + pad));
+                        refs.push(PrimRef {
+                            shape: si,
+                            prim: ANALYTIC | PATCH | patches.len() as u32,
+                        });
+                        tris.push([Vec3A::splat(f32::NAN); 3]);
+                        patches.push(PatchRef {
+                            corners: c,
+                            prim: i,
+                        });
+                    }
+                }
             }
         }
         let mut bounds = (Vec3A::splat(f32::INFINITY), Vec3A::splat(f32::NEG_INFINITY));
@@ -154,7 +210,9 @@ impl Accel {
             bounds = (bounds.0.min(b.min), bounds.1.max(b.max));
         }
         let bvh2 = build_bvh2(&aabbs);
-        Self::assemble(shapes, &bvh2, &tris, &refs, analytic, bounds)
+        let mut accel = Self::assemble(shapes, &bvh2, &tris, &refs, analytic, bounds);
+        accel.patches = patches;
+        accel
     }
 
     /// Collapses `bvh2` (over the primitives described by `tris` and `refs`) to the
@@ -190,6 +248,7 @@ impl Accel {
             blocks: HugeArray::new(&blocks),
             refs: HugeArray::new(&lane_refs),
             analytic,
+            patches: Vec::new(),
             cutouts: None,
             bounds,
             avx2: super::node::has_avx2(),
@@ -241,9 +300,14 @@ impl Accel {
         let r = self.refs[slot as usize];
         match (c, &self.shapes[r.shape as usize]) {
             (Candidate::Triangle(h), Shape::Mesh(mesh)) => surface_hit(mesh, r.shape, r.prim, h),
+            (Candidate::Analytic(t, p), Shape::Bilinear(mesh)) if r.prim & PATCH != 0 => {
+                let prim = self.patches[(r.prim & !(ANALYTIC | PATCH)) as usize].prim;
+                super::bilinear::surface_hit(mesh, r.shape, prim, *t, p.x as f32, p.y as f32)
+            }
             (Candidate::Analytic(t, p), _) => match &self.analytic[(r.prim & !ANALYTIC) as usize] {
                 Analytic::Sphere(s) => s.surface_hit(*t, *p, r.shape),
                 Analytic::Disk(d) => d.surface_hit(*t, *p, r.shape),
+                Analytic::Quadric(q) => q.surface_hit(*t, *p, r.shape),
             },
             _ => unreachable!("leaf slot kind matches its shape"),
         }
@@ -285,14 +349,24 @@ impl Accel {
         while m != 0 {
             let slot = base + m.trailing_zeros();
             m &= m - 1;
-            let r = self.refs[slot as usize];
-            let a = &self.analytic[(r.prim & !ANALYTIC) as usize];
-            if let Some((t, p)) = a.intersect_t(ray, t_max) {
+            if let Some((t, p)) = self.analytic_t(self.refs[slot as usize].prim, ray, t_max) {
                 t_max = t;
                 best = Some((slot, Candidate::Analytic(t, p)));
             }
         }
         best
+    }
+
+    /// The nearest hit below `t_max` of the analytic shape or patch that `prim` (a
+    /// [`PrimRef::prim`] with [`ANALYTIC`]) names.
+    #[inline(always)]
+    pub(super) fn analytic_t(&self, prim: u32, ray: &Ray, t_max: f32) -> Option<(f32, DVec3)> {
+        if prim & PATCH != 0 {
+            let p = &self.patches[(prim & !(ANALYTIC | PATCH)) as usize];
+            let (t, u, v) = super::bilinear::intersect_patch(ray, t_max, &p.corners)?;
+            return Some((t, DVec3::new(u, v, 0.0)));
+        }
+        self.analytic[(prim & !ANALYTIC) as usize].intersect_t(ray, t_max)
     }
 
     /// Runs [`Accel::traverse`] with the fastest node test this CPU has.
@@ -473,7 +547,7 @@ impl Accel {
             let [a, b, c] = self.blocks[slot as usize / LANES].get(slot as usize % LANES);
             wr.intersect(a, b, c, t_max).map(Candidate::Triangle)
         } else {
-            let (t, p) = self.analytic[(r.prim & !ANALYTIC) as usize].intersect_t(ray, t_max)?;
+            let (t, p) = self.analytic_t(r.prim, ray, t_max)?;
             Some(Candidate::Analytic(t, p))
         }
     }
@@ -572,331 +646,5 @@ fn build_bvh2(aabbs: &[Aabb]) -> Bvh2 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::geometry::node::{Lanes4, Scalar};
-    use crate::geometry::{Disk, Sphere, TriangleMesh};
-    use glam::UVec2;
-    use glam::{Mat4, Quat, Vec3};
-    use obvhs::bvh2::node::Bvh2Node;
-
-    use crate::geometry::test_rng::Rng;
-
-    /// A stack that records how deep it got.
-    struct CountingStack {
-        inner: SpillStack<INLINE_STACK>,
-        len: usize,
-        high_water: usize,
-    }
-    impl TraversalStack for CountingStack {
-        fn push(&mut self, v: UVec2) {
-            self.len += 1;
-            self.high_water = self.high_water.max(self.len);
-            self.inner.push(v);
-        }
-        fn pop(&mut self) -> Option<UVec2> {
-            self.len = self.len.saturating_sub(1);
-            self.inner.pop()
-        }
-    }
-
-    fn soup(rng: &mut Rng, n: usize) -> TriangleMesh {
-        let mut positions = Vec::new();
-        for _ in 0..n {
-            let c = rng.v() * 10.0 - 5.0;
-            let s = 0.05 + 1.5 * rng.f() * rng.f();
-            for _ in 0..3 {
-                positions.push(c + (rng.v() - 0.5) * s);
-            }
-        }
-        TriangleMesh {
-            indices: (0..3 * n as u32).collect(),
-            positions,
-            ..Default::default()
-        }
-    }
-
-    fn quadrics(rng: &mut Rng) -> Vec<Shape> {
-        let mut out = Vec::new();
-        for i in 0..24 {
-            let m = Mat4::from_scale_rotation_translation(
-                Vec3::new(0.2 + rng.f(), 0.2 + 2.0 * rng.f(), 0.1 + rng.f()),
-                Quat::from_euler(
-                    glam::EulerRot::XYZ,
-                    rng.f() * 6.0,
-                    rng.f() * 6.0,
-                    rng.f() * 6.0,
-                ),
-                Vec3::from(rng.v() * 10.0 - 5.0),
-            );
-            out.push(if i % 2 == 0 {
-                Shape::Sphere(Sphere {
-                    world_from_object: m,
-                    radius: 0.3 + rng.f(),
-                    flip_normals: i % 4 == 0,
-                })
-            } else {
-                Shape::Disk(Disk {
-                    world_from_object: m,
-                    height: rng.f() - 0.5,
-                    radius: 0.5 + rng.f(),
-                    inner_radius: 0.3 * rng.f(),
-                    flip_normals: i % 3 == 0,
-                })
-            });
-        }
-        out
-    }
-
-    fn random_ray(rng: &mut Rng) -> Ray {
-        let o = rng.v() * 16.0 - 8.0;
-        let d = (rng.v() - 0.5) * (0.1 + 3.0 * rng.f());
-        Ray { o, d }
-    }
-
-    fn same_hit(a: &Option<SurfaceHit>, b: &Option<SurfaceHit>) -> bool {
-        match (a, b) {
-            (None, None) => true,
-            // Equal t: the same primitive, or a genuine tie (then either is right).
-            (Some(a), Some(b)) => a.t == b.t,
-            _ => false,
-        }
-    }
-
-    #[test]
-    fn closest_hit_matches_brute_force_on_a_soup_with_quadrics() {
-        let mut rng = Rng(7);
-        let mut shapes = vec![Shape::Mesh(soup(&mut rng, 3000))];
-        shapes.extend(quadrics(&mut rng));
-        shapes.push(Shape::Mesh(soup(&mut rng, 500)));
-        let accel = Accel::build(shapes);
-        let (mut hits, mut analytic) = (0, 0);
-        for i in 0..6000 {
-            let ray = random_ray(&mut rng);
-            let t_max = if i % 3 == 0 {
-                f32::INFINITY
-            } else {
-                20.0 * rng.f()
-            };
-            let fast = accel.intersect(&ray, t_max);
-            let slow = accel.intersect_brute(&ray, t_max);
-            assert!(same_hit(&fast, &slow), "ray {i}: {fast:?} vs {slow:?}");
-            // Every node-test variant finds the same closest t.
-            let t = |h: Option<(u32, Candidate)>| h.map(|(_, c)| c.t());
-            let mut st = SpillStack::<INLINE_STACK>::new();
-            assert_eq!(
-                t(accel.traverse::<false, _, Scalar>(&ray, t_max, &mut st)),
-                fast.map(|h| h.t)
-            );
-            assert_eq!(
-                t(accel.traverse::<false, _, Lanes4>(&ray, t_max, &mut st)),
-                fast.map(|h| h.t)
-            );
-            assert_eq!(accel.occluded(&ray, t_max), fast.is_some(), "ray {i}");
-            if let Some(h) = fast {
-                hits += 1;
-                assert!(h.t > 0.0 && h.t < t_max);
-                if !matches!(accel.shapes()[h.shape as usize], Shape::Mesh(_)) {
-                    analytic += 1;
-                }
-            }
-        }
-        assert!(
-            hits > 600 && analytic > 200,
-            "{hits} hits, {analytic} on quadrics"
-        );
-    }
-
-    #[test]
-    fn spilling_stack_gives_the_same_answers_as_the_inline_one() {
-        let mut rng = Rng(11);
-        let accel = Accel::build(vec![Shape::Mesh(soup(&mut rng, 5000))]);
-        for _ in 0..3000 {
-            let ray = random_ray(&mut rng);
-            let a = accel.traverse::<false, _, Scalar>(
-                &ray,
-                f32::INFINITY,
-                &mut SpillStack::<1>::new(),
-            );
-            let b = accel.traverse::<false, _, Scalar>(
-                &ray,
-                f32::INFINITY,
-                &mut SpillStack::<INLINE_STACK>::new(),
-            );
-            assert_eq!(a.map(|(s, c)| (s, c.t())), b.map(|(s, c)| (s, c.t())));
-        }
-    }
-
-    /// A chain of `levels` inner nodes, each with a 32-leaf balanced subtree beside the
-    /// rest of the chain: after CWBVH collapse every wide level has several inner
-    /// children on the ray, so the stack grows with depth.
-    fn deep_chain(levels: usize) -> Accel {
-        const PER: usize = 32;
-        let mut tris = Vec::new();
-        for k in 0..levels {
-            for j in 0..PER {
-                let z = -(k as f32) - j as f32 / PER as f32;
-                let w = 1.0 + 0.01 * j as f32;
-                tris.push([
-                    Vec3A::new(-w, -w, z),
-                    Vec3A::new(w, -w, z),
-                    Vec3A::new(0.0, w, z),
-                ]);
-            }
-        }
-        let aabbs: Vec<Aabb> = tris
-            .iter()
-            .map(|t| Aabb::new(t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2])))
-            .collect();
-        let mut nodes = vec![Bvh2Node::default()];
-        let mut prims = Vec::new();
-        fn balanced(
-            nodes: &mut Vec<Bvh2Node>,
-            prims: &mut Vec<u32>,
-            aabbs: &[Aabb],
-            at: usize,
-            lo: usize,
-            hi: usize,
-        ) -> Aabb {
-            if hi - lo == 1 {
-                prims.push(lo as u32);
-                nodes[at] = Bvh2Node::new(aabbs[lo], 1, prims.len() as u32 - 1);
-                return aabbs[lo];
-            }
-            let first = nodes.len();
-            nodes.extend([Bvh2Node::default(); 2]);
-            let mid = (lo + hi) / 2;
-            let a = balanced(nodes, prims, aabbs, first, lo, mid);
-            let b = balanced(nodes, prims, aabbs, first + 1, mid, hi);
-            let u = a.union(&b);
-            nodes[at] = Bvh2Node::new(u, 0, first as u32);
-            u
-        }
-        let mut at = 0;
-        for k in 0..levels {
-            let sub = (k * PER, (k + 1) * PER);
-            if k + 1 == levels {
-                balanced(&mut nodes, &mut prims, &aabbs, at, sub.0, sub.1);
-                break;
-            }
-            let first = nodes.len();
-            nodes.extend([Bvh2Node::default(); 2]);
-            balanced(&mut nodes, &mut prims, &aabbs, first, sub.0, sub.1);
-            // The chain node's box: everything from this level down.
-            let rest = aabbs[sub.0..].iter().fold(Aabb::INVALID, |a, b| a.union(b));
-            nodes[at] = Bvh2Node::new(rest, 0, first as u32);
-            at = first + 1;
-        }
-        let bvh2 = Bvh2 {
-            nodes,
-            primitive_indices: prims,
-            ..Default::default()
-        };
-        let mesh = TriangleMesh {
-            positions: tris.iter().flatten().copied().collect(),
-            indices: (0..3 * tris.len() as u32).collect(),
-            ..Default::default()
-        };
-        let refs: Vec<PrimRef> = (0..tris.len() as u32)
-            .map(|i| PrimRef { shape: 0, prim: i })
-            .collect();
-        let bounds = (Vec3A::splat(-1e3), Vec3A::splat(1e3));
-        Accel::assemble(
-            vec![Shape::Mesh(mesh)],
-            &bvh2,
-            &tris,
-            &refs,
-            Vec::new(),
-            bounds,
-        )
-    }
-
-    #[test]
-    fn pathological_deep_tree_needs_a_deep_stack_and_loses_no_hit() {
-        let levels = 700;
-        let accel = deep_chain(levels);
-        let mut deepest = 0;
-        for (i, (o, d)) in [
-            (Vec3A::new(0.1, 0.1, 5.0), -Vec3A::Z),
-            (Vec3A::new(0.1, 0.1, -(levels as f32) - 5.0), Vec3A::Z),
-            (
-                Vec3A::new(-0.2, 0.3, -(levels as f32) - 5.0),
-                Vec3A::new(0.0001, 0.0, 1.0),
-            ),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            let ray = Ray { o, d };
-            let mut st = CountingStack {
-                inner: SpillStack::new(),
-                len: 0,
-                high_water: 0,
-            };
-            let got = accel
-                .traverse::<false, _, Scalar>(&ray, f32::INFINITY, &mut st)
-                .map(|(_, c)| c.t());
-            let want = accel.intersect_brute(&ray, f32::INFINITY).map(|h| h.t);
-            assert_eq!(got, want, "ray {i}");
-            assert!(got.is_some());
-            deepest = deepest.max(st.high_water);
-            // Any-hit must also find something whatever the order.
-            assert!(accel.occluded(&ray, f32::INFINITY));
-        }
-        assert!(
-            deepest > 32,
-            "the tree should need more than 32 stack entries, got {deepest}"
-        );
-        assert!(
-            deepest > INLINE_STACK,
-            "and spill past the inline part, got {deepest}"
-        );
-    }
-
-    #[test]
-    fn empty_and_single_shape_scenes_work() {
-        let empty = Accel::build(Vec::new());
-        let ray = Ray {
-            o: Vec3A::ZERO,
-            d: Vec3A::X,
-        };
-        assert!(
-            empty.intersect(&ray, f32::INFINITY).is_none() && !empty.occluded(&ray, f32::INFINITY)
-        );
-        let one = Accel::build(vec![Shape::Sphere(Sphere {
-            world_from_object: Mat4::from_translation(Vec3::new(5.0, 0.0, 0.0)),
-            radius: 1.0,
-            flip_normals: false,
-        })]);
-        let h = one.intersect(&ray, f32::INFINITY).unwrap();
-        assert!((h.t - 4.0).abs() < 1e-5 && h.shape == 0);
-        assert!(
-            (one.bounds().0 - Vec3A::new(4.0, -1.0, -1.0))
-                .abs()
-                .max_element()
-                < 1e-3
-        );
-        // A degenerate triangle and a NaN one are harmless.
-        let bad = TriangleMesh {
-            positions: vec![
-                Vec3A::ZERO,
-                Vec3A::X,
-                Vec3A::X * 2.0,
-                Vec3A::splat(f32::NAN),
-            ],
-            indices: vec![0, 1, 2, 0, 1, 3, 0, 1, 9],
-            ..Default::default()
-        };
-        let a = Accel::build(vec![Shape::Mesh(bad)]);
-        assert!(
-            a.intersect(
-                &Ray {
-                    o: Vec3A::new(0.5, 0.0, 1.0),
-                    d: -Vec3A::Z
-                },
-                f32::INFINITY
-            )
-            .is_none()
-        );
-    }
-}
+#[path = "bvh_tests.rs"]
+mod tests;

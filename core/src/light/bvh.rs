@@ -259,6 +259,24 @@ impl Light {
             Light::Point { p, intensity } => {
                 point(p, Vec3A::Z, 4.0 * PI * max(intensity), -1.0, 0.0)
             }
+            // A partial quadric or a patch: its box, emitting every way (a curved surface's
+            // normals span more than one cone worth bounding here).
+            Light::Surface {
+                ref shape,
+                radiance,
+                two_sided,
+            } => {
+                let (lo, hi) = shape.bounds();
+                LightBounds {
+                    lo,
+                    hi,
+                    w: Vec3A::Z,
+                    phi: max(radiance) * shape.area() * PI,
+                    cos_o: -1.0,
+                    cos_e: 0.0,
+                    two_sided,
+                }
+            }
             Light::Spot {
                 p,
                 axis,

@@ -1,11 +1,12 @@
 //! Lights: emission, sampling of incident radiance, and the light samplers.
 //!
-//! Owns the closed set of light kinds (area triangles, spheres, disks; point, spot,
-//! goniometric and projection ([`photometric`]), distant, uniform infinite, environment
-//! maps in [`environment`]) and their solid-angle pdfs, which the path integrator needs
-//! for multiple importance sampling; which light a shading point samples is [`chooser`]'s
-//! and [`bvh`]'s; an area light's emission image is [`image`]'s. It must not trace rays:
-//! visibility is the integrator's business.
+//! Owns the closed set of light kinds (area triangles, spheres, disks, other surfaces
+//! sampled by area ([`SurfaceSampler`]); point, spot, goniometric and projection
+//! ([`photometric`]), distant, uniform infinite, environment maps in [`environment`]) and
+//! their solid-angle pdfs, which the path integrator needs for multiple importance
+//! sampling; which light a shading point samples is [`chooser`]'s and [`bvh`]'s; an area
+//! light's emission image is [`image`]'s. It must not trace rays: visibility is the
+//! integrator's business.
 
 pub mod bvh;
 pub mod chooser;
@@ -26,7 +27,9 @@ use glam::{Mat4, Vec2, Vec3A};
 
 use crate::bsdf::Frame;
 use crate::description::Rgb;
+use crate::geometry::bilinear::PatchSampler;
 use crate::geometry::gamma;
+use crate::geometry::quadric::QuadricAccel;
 use crate::spectrum::Channels;
 
 /// A light's colour: its RGB, for RGB transport, and the index of its dense spectrum in
@@ -127,6 +130,15 @@ pub enum Light {
         /// Emits on both sides.
         two_sided: bool,
     },
+    /// An emissive partial quadric or bilinear patch, sampled by area.
+    Surface {
+        /// Its sampler, shared by every clone of the light.
+        shape: Arc<SurfaceSampler>,
+        /// Emitted radiance.
+        radiance: Emission,
+        /// Emits on both sides.
+        two_sided: bool,
+    },
     /// Point light.
     Point {
         /// Position.
@@ -174,6 +186,49 @@ pub enum Light {
     Goniometric(Arc<GoniometricLight>),
     /// Point light projecting an image.
     Projection(Arc<ProjectionLight>),
+}
+
+/// The surface of a [`Light::Surface`].
+#[derive(Clone, Debug)]
+pub enum SurfaceSampler {
+    /// A partial sphere or disk, or a cylinder (boxed: its transforms are large).
+    Quadric(Box<QuadricAccel>),
+    /// One bilinear patch.
+    Patch(PatchSampler),
+}
+
+impl SurfaceSampler {
+    /// A point by area: (point, oriented unit normal, error bound, pdf per unit area).
+    pub fn sample_area(&self, u: Vec2) -> Option<(Vec3A, Vec3A, Vec3A, f32)> {
+        match self {
+            SurfaceSampler::Quadric(q) => Some(q.sample_area(u)),
+            SurfaceSampler::Patch(p) => p.sample_area(u),
+        }
+    }
+
+    /// The pdf per unit area of [`SurfaceSampler::sample_area`] at `q` on the surface.
+    pub fn pdf_area(&self, q: Vec3A) -> f32 {
+        match self {
+            SurfaceSampler::Quadric(s) => s.pdf_area(q),
+            SurfaceSampler::Patch(p) => p.pdf_area(q),
+        }
+    }
+
+    /// Area (world).
+    pub fn area(&self) -> f32 {
+        match self {
+            SurfaceSampler::Quadric(q) => q.area(),
+            SurfaceSampler::Patch(p) => p.area(),
+        }
+    }
+
+    /// World bounding box (low, high corners), for the light tree.
+    pub fn bounds(&self) -> (Vec3A, Vec3A) {
+        match self {
+            SurfaceSampler::Quadric(q) => q.bounds(),
+            SurfaceSampler::Patch(p) => p.bounds(),
+        }
+    }
 }
 
 /// Incident radiance sampled from a light.
@@ -227,6 +282,11 @@ impl Light {
                 radiance,
                 two_sided,
                 ..
+            }
+            | Light::Surface {
+                radiance,
+                two_sided,
+                ..
             } => {
                 if two_sided || n.dot(w) > 0.0 {
                     radiance.at(ch)
@@ -273,6 +333,11 @@ impl Light {
             } => {
                 lum(radiance) * 4.0 * PI * radius * radius * PI * if two_sided { 2.0 } else { 1.0 }
             }
+            Light::Surface {
+                ref shape,
+                radiance,
+                two_sided,
+            } => lum(radiance) * shape.area() * PI * if two_sided { 2.0 } else { 1.0 },
             Light::Point { intensity, .. } => 4.0 * PI * lum(intensity),
             Light::Spot {
                 intensity,
@@ -343,6 +408,29 @@ impl Light {
             } => {
                 let q = disk_point(&world_from_object, height, radius, inner_radius, u);
                 area_sample(q, n, q.abs() * gamma(6), 1.0 / area)
+            }
+            Light::Surface { ref shape, .. } => {
+                if let SurfaceSampler::Patch(patch) = &**shape {
+                    let (q, n, err, pdf, solid) = patch.sample_from(p, u)?;
+                    if solid {
+                        let wi = (q - p).normalize_or_zero();
+                        if wi == Vec3A::ZERO || n.dot(wi) == 0.0 {
+                            return None;
+                        }
+                        return Some(LightSample {
+                            li: self.emitted(n, -wi, ch),
+                            wi,
+                            pdf,
+                            p: q,
+                            n,
+                            p_error: err,
+                            at_infinity: false,
+                        });
+                    }
+                    return area_sample(q, n, err, pdf);
+                }
+                let (q, n, err, pdf) = shape.sample_area(u)?;
+                area_sample(q, n, err, pdf)
             }
             Light::Sphere {
                 center,
@@ -493,6 +581,21 @@ impl Light {
                     by_area(4.0 * PI * radius * radius)
                 } else {
                     1.0 / (2.0 * PI * one_minus_cos_from_sin2(radius * radius / dc2))
+                }
+            }
+            Light::Surface { ref shape, .. } => {
+                let q = p + wi * dist;
+                let (pdf, solid) = match &**shape {
+                    SurfaceSampler::Patch(patch) => patch.pdf_from(p, q),
+                    s => (s.pdf_area(q), false),
+                };
+                let cos = n.dot(-wi).abs();
+                if solid {
+                    pdf
+                } else if cos == 0.0 {
+                    0.0
+                } else {
+                    pdf * dist * dist / cos
                 }
             }
             Light::Infinite { .. } => 1.0 / (4.0 * PI),

@@ -11,7 +11,9 @@ use crate::description::{
     IntegratorKind, LightSpectrum, ProjectionDesc, Rgb, SceneDescription,
 };
 use crate::geometry::Shape;
-use crate::light::{Emission, EnvironmentMap, GoniometricLight, Light, ProjectionLight};
+use crate::light::{
+    Emission, EnvironmentMap, GoniometricLight, Light, ProjectionLight, SurfaceSampler,
+};
 use crate::spectrum::{DenseSpectrum, Spectrum};
 use crate::texture::{ImageFile, ImageMap};
 
@@ -290,6 +292,26 @@ pub(super) fn add_area_lights(
                 radiance: powered(radiance, power, area, two_sided),
                 two_sided,
             });
+        }
+        Shape::Quadric(q) => lights.push(Light::Surface {
+            shape: Arc::new(SurfaceSampler::Quadric(Box::new(
+                crate::geometry::quadric::QuadricAccel::new(q),
+            ))),
+            radiance,
+            two_sided,
+        }),
+        Shape::Bilinear(m) => {
+            // One light a patch, as a mesh has one a triangle: a hit's light is
+            // `first + prim`.
+            for i in 0..m.patch_count() {
+                lights.push(Light::Surface {
+                    shape: Arc::new(SurfaceSampler::Patch(
+                        crate::geometry::bilinear::PatchSampler::new(m, i),
+                    )),
+                    radiance,
+                    two_sided,
+                });
+            }
         }
         Shape::Disk(d) => {
             let xf = d.world_from_object;
