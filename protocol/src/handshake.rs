@@ -32,7 +32,7 @@ use crate::auth::{Key, Nonce, Side, Tag, fresh_nonce, transcript};
 use crate::frame::FrameCodec;
 
 /// Version of the message set. Bumped whenever any message changes shape.
-pub const PROTOCOL_VERSION: u32 = 15;
+pub const PROTOCOL_VERSION: u32 = 16;
 
 /// Version of the renderer whose blocks may be merged together. The workspace
 /// shares one version number, so this tracks `rayfarm-core`'s.

@@ -80,8 +80,12 @@ pub(crate) struct Recovered {
 /// (`LightDesc::Environment`), cropped films (`FilmDesc::crop`), participating media
 /// (`SceneDescription::media`, `camera_medium`, `ShapeDesc::medium_interface`), the
 /// `volpath` integrator, and `measured` materials (`MaterialDesc::Measured`) with their
-/// table assets.
-pub(crate) const DATA_FORMAT: u32 = 7;
+/// table assets. 8: orthographic and spherical cameras (`CameraDesc::projection`), the
+/// samplers pbrt-v4 has (`SamplerKind`, `Randomization`), goniometric and projection lights,
+/// area lights' `power` and images, the integrator's `lightsampler`, grid media (`rgbgrid`,
+/// `cloud`, `nanovdb` with its asset kind), quadrics, bilinear patches and Loop subdivision
+/// surfaces (`ShapeKind::Quadric`, `Bilinear`, `LoopSubdiv`, `AssetKind::Patches`).
+pub(crate) const DATA_FORMAT: u32 = 8;
 
 /// Checks `DATA_DIR/format` against [`DATA_FORMAT`], writing it in a data dir that holds
 /// no journal yet. A data dir of another format (or of format 1, which had no such file)
