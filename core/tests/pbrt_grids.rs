@@ -30,6 +30,20 @@ fn an_rgb_grid_with_emission_matches_pbrt() {
     agrees("medium_rgbgrid", 256, 4096);
 }
 
+/// RGB transport too: an RGB grid's coefficients and emission as given (its emission
+/// times the illuminant's luminance, as pbrt-v4's spectral emission has it).
+#[test]
+fn an_rgb_grid_matches_pbrt_in_rgb_transport() {
+    let r = pbrt_support::reported(
+        "medium_rgbgrid",
+        256,
+        4096,
+        Some(rayfarm_core::description::ColourMode::Rgb),
+        &[],
+    );
+    assert!(r.max_bias() < 0.03, "mean off by {:+.4?}", r.bias);
+}
+
 #[test]
 fn the_procedural_cloud_matches_pbrt() {
     agrees("medium_cloud", 128, 2048);

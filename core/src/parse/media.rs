@@ -48,8 +48,10 @@ impl Builder {
             && let Some(p) = params.find("preset")
         {
             return Err(p.error(
-                "measured media presets are not supported: give sigma_a and sigma_s \
-                 (pbrt-v4's GetMediumScatteringProperties values, in mm⁻¹)",
+                "measured media presets are not supported (the published measurements, \
+                 Jensen et al. 2001 and Narasimhan et al. 2006, were not available to rayfarm \
+                 apart from pbrt-v4's own table, which it does not copy): give sigma_a and \
+                 sigma_s in mm⁻¹ instead",
             ));
         }
         // pbrt-v4's cloud reads no scale; an rgbgrid's scale multiplies its grids.

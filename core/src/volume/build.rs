@@ -15,6 +15,13 @@ use super::media::{
 use super::nanovdb::FloatGrid;
 use crate::description::{MediumDesc, MediumKind};
 
+/// Majorant cells per axis for a grid of `n` samples: pbrt-v4's 16, or fewer where the
+/// grid has fewer samples (cells finer than the samples bound hardly tighter, and each
+/// cell a ray crosses costs a segment).
+fn majorant_res(n: [u32; 3]) -> [u32; 3] {
+    n.map(|v| v.clamp(1, MAJORANT_RES))
+}
+
 /// The render-time form of `m`'s density, `medium_from_render` placing its box.
 pub(super) fn kind(
     m: &MediumDesc,
@@ -50,7 +57,13 @@ pub(super) fn kind(
                     .map(|v| SampledGrid::new(g.n, v.iter().map(|&c| RgbSample::new(c)).collect()))
             };
             let (sigma_a, sigma_s, le) = (grid(&g.sigma_a), grid(&g.sigma_s), grid(&g.le));
-            let majorant = RgbGridMedium::majorants(sigma_a.as_ref(), sigma_s.as_ref(), g.scale);
+            let majorant = RgbGridMedium::majorants(
+                majorant_res(g.n),
+                sigma_a.as_ref(),
+                sigma_s.as_ref(),
+                g.scale,
+            );
+            let illuminant = &crate::spectrum::ColorSpaceId::Srgb.get().illuminant;
             Kind::RgbGrid(Box::new(RgbGridMedium {
                 space: BoxSpace::new(medium_from_render, g.p0, g.p1),
                 sigma_a,
@@ -58,7 +71,8 @@ pub(super) fn kind(
                 le,
                 scale: g.scale,
                 le_scale: g.le_scale,
-                illuminant: &crate::spectrum::ColorSpaceId::Srgb.get().illuminant,
+                illuminant,
+                rgb_le_factor: crate::spectrum::photometric(|l| illuminant.eval(l)),
                 majorant,
             }))
         }

@@ -17,7 +17,7 @@ use super::tracking::Segment;
 use crate::description::{Rgb, Temperature};
 use crate::spectrum::{BlackbodySpectrum, Channels, RgbUnboundedSpectrum, SigmoidPolynomial};
 
-/// Cells per axis of a grid medium's majorant grid (pbrt-v4's).
+/// Most cells per axis of a grid medium's majorant grid (pbrt-v4's 16).
 pub const MAJORANT_RES: u32 = 16;
 /// Cells per axis of a NanoVDB medium's majorant grid (pbrt-v4's).
 pub const NANOVDB_MAJORANT_RES: u32 = 64;
@@ -290,9 +290,12 @@ pub struct RgbGridMedium {
     pub le: Option<SampledGrid<RgbSample>>,
     /// `scale`.
     pub scale: f32,
-    /// `Lescale` times, in spectral transport, the photometric normalisation pbrt-v4
-    /// leaves out here (so RGB and spectral transport agree).
+    /// `Lescale`.
     pub le_scale: f32,
+    /// What RGB transport multiplies `le` by: the illuminant's photometric integral,
+    /// which pbrt-v4 does not divide an RGB grid's emission by (as it does a light's), so
+    /// that both transports see the same luminance.
+    pub rgb_le_factor: f32,
     /// The colour space's illuminant, which multiplies `le` in spectral transport.
     pub illuminant: &'static crate::spectrum::DenseSpectrum,
     /// `scale` × the largest absorption plus scattering per cell.
@@ -303,11 +306,12 @@ impl RgbGridMedium {
     /// Majorant cells: `scale` × (largest `sigma_a` + largest `sigma_s`) of the samples
     /// weighing in, either transport.
     pub fn majorants(
+        res: [u32; 3],
         sigma_a: Option<&SampledGrid<RgbSample>>,
         sigma_s: Option<&SampledGrid<RgbSample>>,
         scale: f32,
     ) -> MajorantGrid {
-        MajorantGrid::new([MAJORANT_RES; 3], |lo, hi| {
+        MajorantGrid::new(res, |lo, hi| {
             let m = |g: Option<&SampledGrid<RgbSample>>| {
                 g.map_or(1.0, |g| g.max_in(lo, hi, RgbSample::max_value))
             };
@@ -327,7 +331,7 @@ impl RgbGridMedium {
             Some(g) if self.le_scale > 0.0 => {
                 let v = g.lookup_with(u, |s| s.at(l)) * self.le_scale;
                 match l {
-                    None => v,
+                    None => v * self.rgb_le_factor,
                     Some(l) => v * Rgb::from(l.map(|l| self.illuminant.eval(l))),
                 }
             }

@@ -92,11 +92,14 @@ pub fn sample_majorant(
     rng: &mut Rng,
     mut event: impl FnMut(f32, Rgb, Rgb, &mut Rng) -> bool,
 ) -> Rgb {
-    let mut t_maj = Rgb::ONE;
+    // The majorant's optical depth since the last collision, summed over segments and
+    // turned into a transmittance once (one exponential per collision and per walk, not
+    // per majorant cell).
+    let mut tau = Rgb::ZERO;
     for seg in segments {
         let s = lane(seg.sigma_maj, hero);
         if s <= 0.0 {
-            t_maj *= beer(seg.sigma_maj, seg.t1 - seg.t0);
+            tau += depth(seg.sigma_maj, seg.t1 - seg.t0);
             continue;
         }
         let mut t0 = seg.t0;
@@ -104,19 +107,33 @@ pub fn sample_majorant(
             let t = t0 - (1.0 - u).ln() / s;
             u = rng.uniform();
             if t < seg.t1 {
-                t_maj *= beer(seg.sigma_maj, t - t0);
+                let t_maj = transmittance(tau + depth(seg.sigma_maj, t - t0));
                 if !event(t, seg.sigma_maj, t_maj, rng) {
                     return Rgb::ONE;
                 }
-                t_maj = Rgb::ONE;
+                tau = Rgb::ZERO;
                 t0 = t;
             } else {
-                t_maj *= beer(seg.sigma_maj, seg.t1 - t0);
+                tau += depth(seg.sigma_maj, seg.t1 - t0);
                 break;
             }
         }
     }
-    t_maj
+    transmittance(tau)
+}
+
+/// `σ d` per lane, an infinite distance counted as the largest float, a zero majorant
+/// over it as zero depth.
+#[inline]
+fn depth(sigma: Rgb, d: f32) -> Rgb {
+    let d = if d.is_finite() { d } else { f32::MAX };
+    (sigma * d).map(|x| if x.is_nan() { 0.0 } else { x })
+}
+
+/// `exp(−τ)` per lane.
+#[inline]
+fn transmittance(tau: Rgb) -> Rgb {
+    Rgb::new((-tau.x).exp(), (-tau.y).exp(), (-tau.z).exp())
 }
 
 /// A shadow ray's estimate along segments through media: the transmittance and the

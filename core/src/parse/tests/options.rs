@@ -109,8 +109,8 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
          MediumInterface \"fog\"\nCamera \"perspective\"\nWorldBegin\n\
          Shape \"sphere\"\n\
          AttributeBegin MediumInterface \"ink\" \"fog\" Material \"interface\" Shape \"sphere\" AttributeEnd\n\
-         MakeNamedMedium \"grid\" \"string type\" \"nanovdb\" \"string filename\" \"x.nvdb\"\n\
-         MediumInterface \"grid\" \"\" Shape \"sphere\"",
+         MakeNamedMedium \"puff\" \"string type\" \"cloud\" \"float scale\" 3\n\
+         MediumInterface \"puff\" \"\" Shape \"sphere\"",
     );
     let d = &p.description;
     assert_eq!(
@@ -118,7 +118,7 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
         IntegratorKind::VolPath,
         "pbrt-v4's default"
     );
-    assert_eq!(d.media.len(), 2);
+    assert_eq!(d.media.len(), 3);
     assert_eq!(
         d.media[0].sigma_a.rgb,
         Vec3::splat(2.0),
@@ -129,7 +129,7 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
     assert_eq!(d.media[1].sigma_a.rgb, Vec3::new(1.0, 2.0, 3.0));
     assert_eq!(d.media[1].le, Vec3::splat(0.5));
     assert_eq!(d.camera_medium, Some(0), "one name is both sides");
-    // fog on both sides is no interface; ink inside fog; the grid stands for vacuum.
+    // fog on both sides is no interface; ink inside fog; the cloud inside vacuum.
     let faces: Vec<_> = d.shapes.iter().map(|s| s.medium_interface).collect();
     assert_eq!(
         faces,
@@ -139,10 +139,24 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
                 inside: Some(1),
                 outside: Some(0)
             }),
-            None,
+            Some(MediumInterfaceDesc {
+                inside: Some(2),
+                outside: None
+            }),
         ]
     );
-    assert!(has_warning(&p, "\"nanovdb\" ignored"), "{:?}", p.warnings);
+    // pbrt-v4's cloud: its defaults, and no `scale` (unused, as pbrt-v4 reports it).
+    let crate::description::MediumKind::Cloud(c) = &d.media[2].kind else {
+        panic!("{:?}", d.media[2].kind);
+    };
+    assert_eq!((c.density, c.wispiness, c.frequency), (1.0, 1.0, 5.0));
+    assert_eq!((c.p0, c.p1), (Vec3::ZERO, Vec3::ONE));
+    assert_eq!(d.media[2].sigma_a.rgb, Vec3::ONE);
+    assert!(
+        has_warning(&p, "unused parameter \"float scale\""),
+        "{:?}",
+        p.warnings
+    );
     let p = parse(
         "WorldBegin Translate 1 2 3 MakeNamedMedium \"g\" \"string type\" \"uniformgrid\" \
          \"integer nx\" 2 \"integer ny\" 1 \"integer nz\" 1 \"float density\" [0.5 2] \
@@ -180,6 +194,66 @@ fn media_are_described_with_pbrt_defaults_and_interfaces_attach_to_shapes_and_ca
     assert!(e.message.contains("presets are not supported"), "{e}");
     let e = parse_err("MakeNamedMedium \"m\" \"string type\" \"homogeneous\" \"float g\" 1");
     assert!(e.message.contains("g must lie in (-1, 1)"), "{e}");
+}
+
+#[test]
+fn grid_media_read_pbrt_parameters_and_refuse_what_pbrt_refuses() {
+    use crate::description::MediumKind;
+    let p = parse(
+        "WorldBegin MakeNamedMedium \"c\" \"string type\" \"rgbgrid\" \"integer nx\" 2 \
+         \"rgb sigma_a\" [1 2 3 4 5 6] \"rgb Le\" [1 1 1 0 0 0] \"float scale\" 2 \"float Lescale\" 0.5\n\
+         MakeNamedMedium \"t\" \"string type\" \"uniformgrid\" \"integer nx\" 2 \
+         \"float density\" [1 2] \"float temperature\" [900 1200] \"float Lescale\" [0.5 1] \
+         \"float temperaturecutoff\" 100 \"float temperaturescale\" 2",
+    );
+    let MediumKind::RgbGrid(g) = &p.description.media[0].kind else {
+        panic!();
+    };
+    assert_eq!(
+        g.sigma_a.as_deref(),
+        Some(&[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]][..])
+    );
+    assert_eq!((g.sigma_s.is_none(), g.scale, g.le_scale), (true, 2.0, 0.5));
+    let MediumKind::UniformGrid(g) = &p.description.media[1].kind else {
+        panic!();
+    };
+    let (temperature, t) = g.temperature.as_ref().unwrap();
+    assert_eq!(
+        (&temperature[..], t.offset, t.scale),
+        (&[900.0, 1200.0][..], 100.0, 2.0)
+    );
+    assert_eq!(g.le_scale.as_deref(), Some(&[0.5, 1.0][..]));
+    for (src, wanted) in [
+        (
+            "\"rgbgrid\"",
+            "needs \"rgb sigma_a\" and/or \"rgb sigma_s\"",
+        ),
+        (
+            "\"rgbgrid\" \"rgb sigma_s\" [1 1 1] \"rgb Le\" [1 1 1]",
+            "with \"Le\" needs \"sigma_a\"",
+        ),
+        (
+            "\"rgbgrid\" \"rgb sigma_a\" [1 1 1] \"integer nx\" 2",
+            "1 samples for a 2×1×1 grid",
+        ),
+        (
+            "\"rgbgrid\" \"spectrum sigma_a\" [400 1 700 1]",
+            "must be \"rgb\" values",
+        ),
+        (
+            "\"uniformgrid\" \"float density\" [1] \"float temperature\" [1] \"rgb Le\" [1 1 1]",
+            "both \"Le\" and \"temperature\"",
+        ),
+        (
+            "\"uniformgrid\" \"float density\" [1] \"float Lescale\" [1 2]",
+            "2 \"Lescale\" values",
+        ),
+        ("\"nanovdb\"", "needs \"string filename\""),
+        ("\"cloud\" \"point3 p0\" [1 1 1]", "must lie below p1"),
+    ] {
+        let e = parse_err(&format!("MakeNamedMedium \"m\" \"string type\" {src}"));
+        assert!(e.message.contains(wanted), "{src}: {e}");
+    }
 }
 
 // --- Materials and textures ----------------------------------------------------------
