@@ -33,7 +33,7 @@ pub(super) fn kind(
         MediumKind::UniformGrid(g) => {
             let density = SampledGrid::new(g.n, g.density.clone());
             let majorant =
-                MajorantGrid::new([MAJORANT_RES; 3], |lo, hi| density.max_in(lo, hi, |v| *v));
+                MajorantGrid::new(majorant_res(g.n), |lo, hi| density.max_in(lo, hi, |v| *v));
             let le_scale = match &g.le_scale {
                 Some(v) => SampledGrid::new(g.n, v.clone()),
                 None => SampledGrid::new([1, 1, 1], vec![1.0]),
