@@ -697,11 +697,16 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         // A new dir gets the format file; reading it again is fine.
         check_format(&dir).unwrap();
-        assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), "7\n");
+        let this = read::DATA_FORMAT;
+        assert_eq!(
+            std::fs::read_to_string(dir.join("format")).unwrap(),
+            format!("{this}\n")
+        );
         check_format(&dir).unwrap();
         // Another format (the last one's, or a later one's): refused, naming the dir and
         // both formats, and left as it is.
-        for other in ["6\n", "8\n"] {
+        for other in [format!("{}\n", this - 1), format!("{}\n", this + 1)] {
+            let other = other.as_str();
             std::fs::write(dir.join("format"), other).unwrap();
             let e = check_format(&dir).unwrap_err();
             assert!(
@@ -709,7 +714,7 @@ mod tests {
                     && e.contains(&format!("format {}", other.trim())),
                 "{e}"
             );
-            assert!(e.contains("reads format 7"), "{e}");
+            assert!(e.contains(&format!("reads format {this}")), "{e}");
             assert_eq!(std::fs::read_to_string(dir.join("format")).unwrap(), other);
         }
         // Format 1: a journal and no format file; the journal is not touched.
