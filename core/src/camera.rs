@@ -1,5 +1,6 @@
-//! pbrt-v4's cameras: perspective (with a thin lens), orthographic (with a thin lens) and
-//! spherical (equal-area or equirectangular), in pbrt-v4's conventions.
+//! pbrt-v4's cameras: perspective (with a thin lens), orthographic (with a thin lens),
+//! spherical (equal-area or equirectangular) and realistic (a lens system, [`realistic`]),
+//! in pbrt-v4's conventions.
 //!
 //! Camera space is left-handed: +z forward, +y up, +x towards raster +x. The perspective
 //! camera's field of view spans the shorter image axis; the orthographic camera's screen
@@ -13,8 +14,10 @@ use crate::description::{CameraDesc, CameraProjection, SphericalMapping};
 use crate::geometry::Ray;
 
 mod differentials;
+pub mod realistic;
 
 pub use differentials::{CameraDifferentials, rotate_from_to};
+use realistic::LensSystem;
 
 /// A camera ready to generate rays for a `width × height` film.
 #[derive(Clone, Debug)]
@@ -28,10 +31,23 @@ pub struct Camera {
     lens_radius: f32,
     focal_distance: f32,
     projection: CameraProjection,
+    /// The realistic camera's lens system.
+    lens: Option<Box<LensSystem>>,
 }
 
 impl Camera {
-    /// Builds the camera for a film of the given size.
+    /// Builds the camera for a film of the given size; `Err` for a realistic camera whose
+    /// lens system cannot focus or passes no light.
+    pub fn build(desc: &CameraDesc, width: u32, height: u32) -> Result<Self, String> {
+        let mut camera = Self::new(desc, width, height);
+        if let CameraProjection::Realistic(r) = &desc.projection {
+            camera.lens = Some(Box::new(LensSystem::new(r, width, height)?));
+        }
+        Ok(camera)
+    }
+
+    /// Builds a camera other than a realistic one for a film of the given size (a
+    /// realistic camera needs [`Camera::build`]).
     pub fn new(desc: &CameraDesc, width: u32, height: u32) -> Self {
         let aspect = width as f32 / height as f32;
         let [x0, x1, y0, y1] = desc.screen_window.unwrap_or(if aspect > 1.0 {
@@ -54,14 +70,16 @@ impl Camera {
                 _ => desc.lens_radius,
             },
             focal_distance: desc.focal_distance,
-            projection: desc.projection,
+            projection: desc.projection.clone(),
+            lens: None,
         }
     }
 
-    /// Whether rays depend on the lens sample (a thin lens; a pinhole's do not).
+    /// Whether rays depend on the lens sample (a thin lens or a lens system; a pinhole's
+    /// do not).
     #[inline]
     pub fn has_lens(&self) -> bool {
-        self.lens_radius > 0.0
+        self.lens_radius > 0.0 || self.lens.is_some()
     }
 
     /// The screen-window point (z = 1 for perspective, z = 0 for orthographic) under
@@ -75,11 +93,11 @@ impl Camera {
         )
     }
 
-    /// The camera-space ray (origin, unnormalised direction) through raster point `film`
-    /// with lens sample `u_lens`.
+    /// The camera-space ray (origin, unnormalised direction, weight) through raster point
+    /// `film` with lens sample `u_lens`; `None` where a lens system blocks it.
     #[inline]
-    fn camera_ray(&self, film: Vec2, u_lens: Vec2) -> (Vec3, Vec3) {
-        let (o, d) = match self.projection {
+    fn camera_ray(&self, film: Vec2, u_lens: Vec2) -> Option<(Vec3, Vec3, f32)> {
+        let (o, d) = match &self.projection {
             CameraProjection::Perspective => {
                 let s = self.on_screen(film);
                 (Vec3::ZERO, Vec3::new(s.x, s.y, 1.0))
@@ -90,7 +108,11 @@ impl Camera {
             }
             CameraProjection::Spherical(mapping) => {
                 let uv = Vec2::new(film.x / self.width, film.y / self.height);
-                return (Vec3::ZERO, spherical_direction(mapping, uv));
+                return Some((Vec3::ZERO, spherical_direction(*mapping, uv), 1.0));
+            }
+            CameraProjection::Realistic(_) => {
+                let lens = self.lens.as_ref().expect("a realistic camera is built with its lens");
+                return lens.ray(film, Vec2::new(self.width, self.height), u_lens);
             }
         };
         if self.lens_radius > 0.0 {
@@ -99,20 +121,26 @@ impl Camera {
             let lens = concentric_disk(u_lens) * self.lens_radius;
             let focus = o + d * (self.focal_distance / d.z);
             let o = Vec3::new(lens.x, lens.y, 0.0);
-            return (o, focus - o);
+            return Some((o, focus - o, 1.0));
         }
-        (o, d)
+        Some((o, d, 1.0))
     }
 
-    /// The world-space ray through raster point `film` (pixels, y down), with lens sample `u_lens`.
-    pub fn ray(&self, film: Vec2, u_lens: Vec2) -> Ray {
-        let (o, d) = self.camera_ray(film, u_lens);
+    /// The world-space ray through raster point `film` (pixels, y down), with lens sample
+    /// `u_lens`, and its weight (1 but for a lens system's); `None` where a lens system
+    /// blocks it (the sample counts as black, as pbrt-v4's).
+    #[inline]
+    pub fn ray(&self, film: Vec2, u_lens: Vec2) -> Option<(Ray, f32)> {
+        let (o, d, w) = self.camera_ray(film, u_lens)?;
         let o = self.world_from_camera.transform_point3(o);
         let d = self.world_from_camera.transform_vector3(d).normalize();
-        Ray {
-            o: Vec3A::from(o),
-            d: Vec3A::from(d),
-        }
+        Some((
+            Ray {
+                o: Vec3A::from(o),
+                d: Vec3A::from(d),
+            },
+            w,
+        ))
     }
 }
 
@@ -249,12 +277,12 @@ mod tests {
     fn fov_spans_the_shorter_axis() {
         // 90° on the shorter (vertical) axis: the top edge ray has y/z = 1.
         let c = pinhole(200, 100);
-        let top = c.ray(Vec2::new(100.0, 0.0), Vec2::ZERO).d;
+        let top = c.ray(Vec2::new(100.0, 0.0), Vec2::ZERO).unwrap().0.d;
         assert!((top.y / top.z - 1.0).abs() < 1e-5, "{top}");
-        let right = c.ray(Vec2::new(200.0, 50.0), Vec2::ZERO).d;
+        let right = c.ray(Vec2::new(200.0, 50.0), Vec2::ZERO).unwrap().0.d;
         assert!((right.x / right.z - 2.0).abs() < 1e-5, "{right}");
         let tall = pinhole(100, 200);
-        let r = tall.ray(Vec2::new(100.0, 100.0), Vec2::ZERO).d;
+        let r = tall.ray(Vec2::new(100.0, 100.0), Vec2::ZERO).unwrap().0.d;
         assert!((r.x / r.z - 1.0).abs() < 1e-5, "{r}");
     }
 
@@ -270,8 +298,8 @@ mod tests {
         };
         let c = Camera::new(&desc, 64, 64);
         let film = Vec2::new(20.0, 40.0);
-        let a = c.ray(film, Vec2::new(0.1, 0.9));
-        let b = c.ray(film, Vec2::new(0.8, 0.2));
+        let a = c.ray(film, Vec2::new(0.1, 0.9)).unwrap().0;
+        let b = c.ray(film, Vec2::new(0.8, 0.2)).unwrap().0;
         let at = |r: Ray| r.o + r.d * ((5.0 - r.o.z) / r.d.z);
         assert!((at(a) - at(b)).length() < 1e-4);
         assert!((a.o - b.o).length() > 0.05);

@@ -401,7 +401,12 @@ fn render_samples(
                     sampler.skip(1);
                     Vec2::ZERO
                 };
-                let ray = scene.camera.ray(film, u_lens);
+                let Some((ray, weight)) = scene.camera.ray(film, u_lens) else {
+                    // A lens system blocked it: a black sample, as pbrt-v4 counts it.
+                    luminances.push(0.0);
+                    px.add_sample([0.0; 3], fs.weight);
+                    continue;
+                };
                 if let Some(spectral) = &scene.spectral {
                     // One more dimension, after the camera's (RGB transport draws none).
                     let path = SpectralPath::new(spectral, sampler.get_1d());
@@ -410,7 +415,8 @@ fn render_samples(
                         Some(media) => volpath::li(scene, media, ray, &mut sampler, stats, &ch),
                         None => li(scene, ray, &mut sampler, stats, &ch),
                     };
-                    let l = clamp_sample(spectral.film_rgb(l, &path), scene.max_component_value);
+                    let l = spectral.film_rgb(l, &path) * weight;
+                    let l = clamp_sample(l, scene.max_component_value);
                     luminances.push(luminance(l));
                     px.add_sample(l.to_array(), fs.weight);
                     continue;
@@ -436,8 +442,8 @@ fn render_samples(
                     },
                 };
                 let l = match scene.sensor {
-                    Some(m) => m * l,
-                    None => l,
+                    Some(m) => m * (l * weight),
+                    None => l * weight,
                 };
                 let l = clamp_sample(l, scene.max_component_value);
                 luminances.push(luminance(l));

@@ -121,6 +121,9 @@ pub enum BuildError {
         /// What is wrong.
         reason: String,
     },
+    /// A realistic camera's lens system cannot focus where asked or passes no light.
+    #[error("camera: {0}")]
+    BadCamera(String),
     /// The film has no pixels.
     #[error("film resolution {0}×{1} is empty")]
     EmptyFilm(u32, u32),
@@ -444,7 +447,7 @@ impl Scene {
             Some(_) => crate::photon::infinite::PhotonLights::new(&lights, accel.bounds()),
             None => Default::default(),
         };
-        let camera = Camera::new(
+        let camera = Camera::build(
             &CameraDesc {
                 camera_from_world: (desc.camera.camera_from_world.as_dmat4()
                     * render_from_world.inverse())
@@ -453,7 +456,8 @@ impl Scene {
             },
             frame_w,
             frame_h,
-        );
+        )
+        .map_err(BuildError::BadCamera)?;
         let bumped = materials.iter().any(crate::surface::bump::has_map);
         Ok(Scene {
             photon_targets,

@@ -1,4 +1,4 @@
-//! The orthographic and spherical cameras against pbrt-v4 itself: each scene of
+//! The orthographic, spherical and realistic cameras against pbrt-v4 itself: each scene of
 //! `core/tests/data/pbrt_v4/` named `camera_*` was rendered once by pbrt-v4 at 1024 spp
 //! (the command is in `tests/data/pbrt_v4/README.md`); rayfarm's render must give pbrt-v4's
 //! mean per channel within 1% and differ from it per pixel by noise only. A camera that
@@ -51,4 +51,19 @@ fn spherical_camera_equal_area() {
         "camera_equalarea",
         "Camera \"spherical\" \"string mapping\" \"equirectangular\"",
     );
+}
+
+#[test]
+fn realistic_camera_with_a_singlet_lens() {
+    check("camera_realistic", 128);
+    // Focused elsewhere, the wall's checkers blur: far from pbrt-v4's image.
+    wrong_camera_is_seen(
+        "camera_realistic",
+        "Camera \"realistic\" \"string lensfile\" \"singlet.dat\" \"float aperturediameter\" [ 10 ] \"float focusdistance\" [ 0.6 ]",
+    );
+}
+
+#[test]
+fn realistic_camera_with_a_pentagonal_aperture() {
+    check("camera_realistic_pentagon", 128);
 }

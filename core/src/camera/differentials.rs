@@ -37,27 +37,30 @@ pub struct CameraDifferentials {
 }
 
 impl Camera {
-    /// The camera-space ray through raster point `film` from the lens centre.
-    fn centre_ray(&self, film: Vec2) -> (Vec3, Vec3) {
+    /// The camera-space ray through raster point `film` from the lens centre (`None`
+    /// where a lens system blocks it).
+    fn centre_ray(&self, film: Vec2) -> Option<(Vec3, Vec3)> {
         match self.projection {
             // Focusing from the lens centre keeps the direction: the pinhole's.
             CameraProjection::Perspective => {
                 let s = self.on_screen(film);
-                (Vec3::ZERO, Vec3::new(s.x, s.y, 1.0))
+                Some((Vec3::ZERO, Vec3::new(s.x, s.y, 1.0)))
             }
-            _ => self.camera_ray(film, Vec2::splat(0.5)),
+            _ => self
+                .camera_ray(film, Vec2::splat(0.5))
+                .map(|(o, d, _)| (o, d.normalize())),
         }
     }
 
     /// The differential ray of the centre ray at `film` one pixel along `step` (a unit
     /// raster axis): the ray through the next pixel for the projective cameras, pbrt-v4's
-    /// finite difference extrapolated to a pixel for the spherical one.
-    fn pixel_step_ray(&self, film: Vec2, step: Vec2) -> (Vec3, Vec3) {
+    /// finite difference extrapolated to a pixel for the spherical and realistic ones.
+    fn pixel_step_ray(&self, film: Vec2, step: Vec2) -> Option<(Vec3, Vec3)> {
         match self.projection {
-            CameraProjection::Spherical(_) => {
-                let (o, d) = self.centre_ray(film);
-                let (_, ds) = self.centre_ray(film + step * FINITE_STEP);
-                (o, d + (ds - d) / FINITE_STEP)
+            CameraProjection::Spherical(_) | CameraProjection::Realistic(_) => {
+                let (o, d) = self.centre_ray(film)?;
+                let (os, ds) = self.centre_ray(film + step * FINITE_STEP)?;
+                Some((o + (os - o) / FINITE_STEP, d + (ds - d) / FINITE_STEP))
             }
             _ => self.centre_ray(film + step),
         }
@@ -73,13 +76,17 @@ impl Camera {
         for i in 0..n {
             let f = i as f32 / (n - 1) as f32;
             let film = Vec2::new(f * self.width, f * self.height);
-            let (o, d) = self.centre_ray(film);
+            let (Some((o, d)), Some((ox, dx)), Some((oy, dy))) = (
+                self.centre_ray(film),
+                self.pixel_step_ray(film, Vec2::X),
+                self.pixel_step_ray(film, Vec2::Y),
+            ) else {
+                continue;
+            };
             let d = d.normalize();
             let (fx, fy) = coordinate_system(Vec3A::from(d));
             let local = |v: Vec3| Vec3::new(v.dot(fx.into()), v.dot(fy.into()), v.dot(d));
             let df = local(d);
-            let (ox, dx) = self.pixel_step_ray(film, Vec2::X);
-            let (oy, dy) = self.pixel_step_ray(film, Vec2::Y);
             let (dx, dy) = (
                 local(dx.normalize()).normalize() - df,
                 local(dy.normalize()).normalize() - df,
@@ -131,7 +138,7 @@ impl CameraDifferentials {
     /// without a lens or a spherical camera ([`Self::camera_ray_dp_dxy`]), by the camera's
     /// minimum ones otherwise ([`Self::dp_dxy`]).
     pub fn footprint(&self, p: Vec3A, n: Vec3A, wo: Vec3A) -> (Vec3A, Vec3A) {
-        let camera_ray = match self.camera.projection {
+        let camera_ray = match &self.camera.projection {
             // Render space has the camera at its origin: a camera ray's wo points back there.
             CameraProjection::Perspective | CameraProjection::Spherical(_) => {
                 let back = -p.normalize_or_zero();
@@ -141,6 +148,7 @@ impl CameraDifferentials {
                 let back = -Vec3A::from(self.render_from_camera.transform_vector3(Vec3::Z));
                 (wo - back.normalize()).length_squared() < 1e-10
             }
+            CameraProjection::Realistic(_) => false,
         };
         if camera_ray
             && !self.camera.has_lens()
@@ -169,6 +177,7 @@ impl CameraDifferentials {
             (cos != 0.0 && v.is_finite()).then_some(Vec3A::from(v))
         };
         match cam.projection {
+            CameraProjection::Realistic(_) => None,
             CameraProjection::Perspective => {
                 let on_screen = pc / pc.z;
                 let d = pc.normalize();

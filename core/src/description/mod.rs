@@ -238,8 +238,8 @@ pub struct CameraDesc {
     pub projection: CameraProjection,
 }
 
-/// pbrt-v4's camera types (`realistic` is refused at parse).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// pbrt-v4's camera types.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub enum CameraProjection {
     /// `perspective`: rays from the eye through the screen window on z = 1, scaled by the fov.
     #[default]
@@ -248,6 +248,39 @@ pub enum CameraProjection {
     Orthographic,
     /// `spherical`: the whole sphere of directions over the full frame.
     Spherical(SphericalMapping),
+    /// `realistic`: a lens system traced from the film.
+    Realistic(RealisticDesc),
+}
+
+/// pbrt-v4's `realistic` camera as read: its lens file's elements and its aperture.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RealisticDesc {
+    /// The lens file's rows, front (scene side) to back: curvature radius, thickness, index
+    /// of refraction, aperture diameter (mm; a radius of 0 is the aperture stop).
+    pub elements: Vec<[f32; 4]>,
+    /// `aperturediameter` (mm): the stop's opening, at most the file's.
+    pub aperture_diameter_mm: f32,
+    /// `focusdistance` (m).
+    pub focus_distance: f32,
+    /// The film's `diagonal` (mm).
+    pub film_diagonal_mm: f32,
+    /// `aperture`: the stop's shape.
+    pub aperture: ApertureShape,
+}
+
+/// The shape of a realistic camera's aperture stop (pbrt-v4's built-in ones).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ApertureShape {
+    /// The stop's circle (no `aperture` given).
+    Circle,
+    /// A Gaussian falloff towards the rim.
+    Gaussian,
+    /// A square of half the stop's width.
+    Square,
+    /// A regular pentagon.
+    Pentagon,
+    /// A five-pointed star.
+    Star,
 }
 
 /// How a `spherical` camera lays the sphere of directions on the film.

@@ -125,6 +125,8 @@ pub(crate) struct Builder {
     /// Spectra the file gave, referenced by index from lights and materials.
     pub(crate) spectra: Vec<crate::spectrum::Spectrum>,
     include_depth: u32,
+    /// The film's `diagonal` (mm), which a realistic camera's film has.
+    pub(crate) film_diagonal: f32,
     /// `Include`s and `Import`s read so far, at any depth ([`crate::bounds::MAX_INCLUDES`]).
     includes: u32,
     /// Most shapes the scene may hold: [`crate::bounds::MAX_SHAPES`] (tests lower it).
@@ -167,6 +169,7 @@ impl Builder {
             lights: Vec::new(),
             spectra: Vec::new(),
             include_depth: 0,
+            film_diagonal: 35.0,
             includes: 0,
             max_shapes: crate::bounds::MAX_SHAPES,
             max_gunzipped: crate::bounds::MAX_GUNZIPPED_BYTES,
@@ -664,10 +667,13 @@ impl Builder {
             line: 1,
             column: 1,
         };
-        let camera = match self.camera.take() {
+        let mut camera = match self.camera.take() {
             Some(c) => c,
             None => self.default_camera(),
         };
+        if let crate::description::CameraProjection::Realistic(r) = &mut camera.projection {
+            r.film_diagonal_mm = self.film_diagonal;
+        }
         let mut film = match self.film.take() {
             Some(f) => f,
             None => self.film_from("rgb", &ParamList::default(), &eof)?,

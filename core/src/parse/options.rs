@@ -16,6 +16,7 @@ use crate::description::{
     FilterKind, IntegratorDesc, IntegratorKind, LightSamplerKind, PhotonDesc, SamplerDesc,
     SamplerKind, SphericalMapping,
 };
+use crate::description::{ApertureShape, RealisticDesc};
 use crate::film::SensorDesc;
 
 impl Builder {
@@ -41,11 +42,7 @@ impl Builder {
                     }
                 },
             ),
-            "realistic" => {
-                return Err(loc.error(
-                    "camera \"realistic\" (lens systems) is not supported yet: perspective, orthographic or spherical",
-                ));
-            }
+            "realistic" => CameraProjection::Realistic(self.realistic(params, loc)?),
             other => {
                 return Err(loc.error(format!(
                     "unknown camera \"{other}\" (perspective, orthographic, spherical or realistic)"
@@ -105,6 +102,50 @@ impl Builder {
         Ok(())
     }
 
+    /// The `realistic` camera's lens file (read now: its elements travel in the
+    /// description), `aperturediameter`, `focusdistance` and built-in `aperture`; the film's
+    /// diagonal is filled in when the scene is finished.
+    fn realistic(&mut self, params: &ParamList, loc: &FileLoc) -> Result<RealisticDesc, ParseError> {
+        let Some(name) = params.string("lensfile")? else {
+            return Err(loc.error("camera \"realistic\" needs a \"string lensfile\""));
+        };
+        let p = params.find("lensfile").expect("just read");
+        let path = self
+            .resolve(name)
+            .map_err(|m| p.error(format!("lensfile {m}")))?;
+        let text = super::gz::read_text(&path, self.max_gunzipped)
+            .map_err(|e| p.error(format!("cannot read lens file \"{}\": {e}", path.display())))?;
+        let elements = lens_elements(&text).map_err(|m| p.error(format!("lens file \"{}\": {m}", path.display())))?;
+        let aperture = match params.string("aperture")? {
+            None => ApertureShape::Circle,
+            Some("gaussian") => ApertureShape::Gaussian,
+            Some("square") => ApertureShape::Square,
+            Some("pentagon") => ApertureShape::Pentagon,
+            Some("star") => ApertureShape::Star,
+            Some(other) => {
+                let p = params.find("aperture").expect("just read");
+                return Err(p.error(format!(
+                    "aperture \"{other}\": only pbrt-v4's built-in gaussian, square, pentagon and star are supported (aperture images are not yet)"
+                )));
+            }
+        };
+        let aperture_diameter_mm = params.float("aperturediameter", 1.0)?;
+        let focus_distance = params.float("focusdistance", 10.0)?;
+        for (name, v) in [("aperturediameter", aperture_diameter_mm), ("focusdistance", focus_distance)] {
+            if !(v > 0.0 && v.is_finite()) {
+                let p = params.find(name).expect("only a given value can be bad");
+                return Err(p.error(format!("{name} {v}: must be positive")));
+            }
+        }
+        Ok(RealisticDesc {
+            elements,
+            aperture_diameter_mm,
+            focus_distance,
+            film_diagonal_mm: 35.0,
+            aperture,
+        })
+    }
+
     /// pbrt's camera when the scene has no `Camera`: perspective at the origin, fov 90.
     pub(crate) fn default_camera(&self) -> CameraDesc {
         CameraDesc {
@@ -146,7 +187,8 @@ impl Builder {
         let height = positive(params, "yresolution", 720)?;
         let filename = params.string("filename")?.unwrap_or("pbrt.exr").to_string();
         let crop = film_crop(params, width, height)?;
-        for ignored in ["diagonal", "savefp16"] {
+        self.film_diagonal = params.float("diagonal", 35.0)?;
+        for ignored in ["savefp16"] {
             if params.find(ignored).is_some() {
                 self.warn(
                     loc,
@@ -559,4 +601,41 @@ fn positive(params: &ParamList, name: &str, default: u32) -> Result<u32, ParseEr
             .expect("an invalid value means it was given")
             .error(format!("expected a positive integer, found {v}"))),
     }
+}
+
+/// Most elements a lens file may list (real lenses have a few dozen).
+const MAX_LENS_ELEMENTS: usize = 256;
+
+/// A lens file's numbers (`#` comments, whitespace) as rows of four: curvature radius,
+/// thickness, index of refraction, aperture diameter (mm).
+fn lens_elements(text: &str) -> Result<Vec<[f32; 4]>, String> {
+    let mut values = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        for word in line.split('#').next().unwrap_or("").split_whitespace() {
+            let v: f32 = word
+                .parse()
+                .map_err(|_| format!("line {}: \"{word}\" is not a number", i + 1))?;
+            if !v.is_finite() {
+                return Err(format!("line {}: {v} is not finite", i + 1));
+            }
+            values.push(v);
+        }
+        if values.len() > 4 * MAX_LENS_ELEMENTS {
+            return Err(format!("more than {MAX_LENS_ELEMENTS} elements"));
+        }
+    }
+    if values.is_empty() || values.len() % 4 != 0 {
+        return Err(format!(
+            "{} values: expected rows of four (radius, thickness, eta, aperture diameter)",
+            values.len()
+        ));
+    }
+    let rows: Vec<[f32; 4]> = values.chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+    if !rows.iter().any(|r| r[0] == 0.0) {
+        return Err("no aperture stop (a row of curvature radius 0)".into());
+    }
+    if rows.iter().any(|r| r[1] < 0.0 || r[3] <= 0.0) {
+        return Err("an element with negative thickness or no aperture".into());
+    }
+    Ok(rows)
 }
