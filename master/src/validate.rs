@@ -154,6 +154,20 @@ pub fn validate(sub: &Submission, limits: &Limits) -> Result<AssetStore, Invalid
             "camera fov {fov}: must be in (0, 180) degrees"
         )));
     }
+    if let rayfarm_core::description::CameraProjection::Realistic(r) = &d.camera.projection {
+        let finite = r.elements.iter().flatten().all(|v| v.is_finite());
+        if r.elements.is_empty() || r.elements.len() > 256 || !finite {
+            return Err(bad("realistic camera: 1 to 256 finite lens elements"));
+        }
+        if ![r.aperture_diameter_mm, r.focus_distance, r.film_diagonal_mm]
+            .iter()
+            .all(|v| *v > 0.0 && v.is_finite())
+        {
+            return Err(bad(
+                "realistic camera: aperture, focus distance and film diagonal must be positive",
+            ));
+        }
+    }
     if !d.camera.camera_from_world.is_finite() {
         return Err(bad("camera transform: not finite"));
     }

@@ -5,6 +5,59 @@ use super::*;
 // --- Options -------------------------------------------------------------------------
 
 #[test]
+fn a_realistic_camera_reads_its_lens_file_and_refuses_bad_ones() {
+    use crate::description::{ApertureShape, CameraProjection};
+    let dir = tempfile::tempdir().unwrap();
+    let scene = |lens: &str, extra: &str| {
+        std::fs::write(dir.path().join("lens.dat"), lens).unwrap();
+        let path = dir.path().join("scene.pbrt");
+        std::fs::write(
+            &path,
+            format!("Camera \"realistic\" \"string lensfile\" \"lens.dat\" {extra}\nFilm \"rgb\" \"float diagonal\" 43\nWorldBegin\n"),
+        )
+        .unwrap();
+        crate::parse::parse_pbrt_file(&path)
+    };
+    let p = scene(
+        "# r t eta d\n0 2 0 20\n51.7 4 1.5 24\n-51.7 48 1 24\n",
+        "\"string aperture\" \"star\"",
+    )
+    .unwrap();
+    match &p.description.camera.projection {
+        CameraProjection::Realistic(r) => {
+            assert_eq!(r.elements.len(), 3);
+            assert_eq!(r.elements[1], [51.7, 4.0, 1.5, 24.0]);
+            assert_eq!(r.film_diagonal_mm, 43.0);
+            assert_eq!(r.aperture, ApertureShape::Star);
+            assert_eq!((r.aperture_diameter_mm, r.focus_distance), (1.0, 10.0));
+        }
+        other => panic!("{other:?}"),
+    }
+    for (lens, extra, says) in [
+        ("0 2 0 20\n51.7 4 1.5\n", "", "7 values"),
+        ("51.7 4 1.5 24\n-51.7 48 1 24\n", "", "no aperture stop"),
+        (
+            "0 2 0 20\n51.7 x 1.5 24\n",
+            "",
+            "line 2: \"x\" is not a number",
+        ),
+        (
+            "0 2 0 20\n",
+            "\"string aperture\" \"bokeh.png\"",
+            "aperture images are not",
+        ),
+        (
+            "0 2 0 20\n",
+            "\"float focusdistance\" -1",
+            "focusdistance -1",
+        ),
+    ] {
+        let e = scene(lens, extra).unwrap_err();
+        assert!(e.message.contains(says), "{says}: {e}");
+    }
+}
+
+#[test]
 fn cameras_pbrt_v4_has_are_read_or_refused_by_name() {
     use crate::description::{CameraProjection, SphericalMapping};
     let cam = |src: &str| parse(&format!("{src}\nWorldBegin")).description.camera;
@@ -26,8 +79,11 @@ fn cameras_pbrt_v4_has_are_read_or_refused_by_name() {
     let e = parse_err("Camera \"spherical\" \"string mapping\" \"mercator\"\nWorldBegin");
     assert!(e.message.contains("\"mercator\""), "{e}");
     assert_eq!((e.line, e.column), (1, 20), "{e}");
+    let e = parse_err("Camera \"realistic\"\nWorldBegin");
+    assert!(e.message.contains("needs a \"string lensfile\""), "{e}");
     let e = parse_err("Camera \"realistic\" \"string lensfile\" \"wide.dat\"\nWorldBegin");
-    assert!(e.message.contains("realistic"), "{e}");
+    assert!(e.message.contains("cannot read lens file"), "{e}");
+    assert_eq!((e.line, e.column), (1, 20), "{e}");
     let e = parse_err("Camera \"fisheye\"\nWorldBegin");
     assert!(e.message.contains("unknown camera \"fisheye\""), "{e}");
 }
