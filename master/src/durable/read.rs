@@ -80,7 +80,7 @@ pub(crate) struct Recovered {
 /// (`LightDesc::Environment`), cropped films (`FilmDesc::crop`), participating media
 /// (`SceneDescription::media`, `camera_medium`, `ShapeDesc::medium_interface`), the
 /// `volpath` integrator, and `measured` materials (`MaterialDesc::Measured`) with their
-/// table assets. 8: orthographic and spherical cameras (`CameraDesc::projection`), the
+/// table assets. 8: orthographic, spherical and realistic cameras (`CameraDesc::projection`), the
 /// samplers pbrt-v4 has (`SamplerKind`, `Randomization`), goniometric and projection lights,
 /// area lights' `power` and images, the integrator's `lightsampler`, grid media (`rgbgrid`,
 /// `cloud`, `nanovdb` with its asset kind), quadrics, bilinear patches and Loop subdivision
