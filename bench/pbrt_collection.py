@@ -16,8 +16,9 @@ For each top-level file in the cache it
       file for an `Include`/`Import`, a one-triangle PLY for a mesh, a 1×1 image in the named format
       (PNG, EXR, PFM, TGA, HDR, BMP, QOI; JPEG only when Pillow is importable), a flat spectrum for
       `.spd`, a NanoVDB file for `.nvdb` (a 16³-voxel ball of density and a hot core of temperature,
-      written by core/tests/data/pbrt_v4/nanovdb_writer.py); measured BSDFs (`.bsdf`) and ptex
-      files get none and stay missing;
+      written by core/tests/data/pbrt_v4/nanovdb_writer.py), a measured BSDF (`.bsdf`: the tests'
+      measured_lambert.bsdf), a singlet lens for a lens file (`.dat`); ptex files get none and stay
+      missing;
   (b) renders it with `rayfarm render FILE --resolution 4x4 --spp 1 --threads 1` (parse, build and a
       16-sample render), so that a refusal at build time counts too;
   (c) prints accepted / refused with the first refusal (file:line:column kept) and the stand-ins it
@@ -47,7 +48,7 @@ CACHE = os.path.join(pu.ROOT, "target", "bench", "pbrt-v4-scenes")
 OUT = os.path.join(pu.ROOT, "target", "bench", "pbrt_collection")
 # Quoted file names a pbrt-v4 file may reference, by what follows the last dot (".gz" keeps the one before);
 # names may hold spaces (kroken's "textures/Fabric - Chaise longue.png").
-NAME = re.compile(r'"([^"\n]+?\.(?:pbrt|ply|png|exr|pfm|tga|hdr|bmp|qoi|jpe?g|spd|nvdb|bsdf|ptx|obj)(?:\.gz)?)"',
+NAME = re.compile(r'"([^"\n]+?\.(?:pbrt|ply|png|exr|pfm|tga|hdr|bmp|qoi|jpe?g|spd|nvdb|bsdf|ptx|obj|dat)(?:\.gz)?)"',
                   re.IGNORECASE)
 
 
@@ -154,7 +155,9 @@ PLY = (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty flo
        b"element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n")
 STANDINS = {".pbrt": lambda: b"", ".ply": lambda: PLY, ".png": png_1x1, ".exr": exr_1x1, ".pfm": pfm_1x1,
             ".tga": tga_1x1, ".hdr": hdr_1x1, ".bmp": bmp_1x1, ".qoi": qoi_1x1, ".jpg": jpeg_1x1,
-            ".jpeg": jpeg_1x1, ".spd": lambda: b"400 1\n700 1\n", ".nvdb": nvdb_standin, ".obj": lambda: b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}
+            ".jpeg": jpeg_1x1, ".spd": lambda: b"400 1\n700 1\n", ".nvdb": nvdb_standin,
+            ".bsdf": lambda: open(os.path.join(pu.ROOT, "core", "tests", "data", "pbrt_v4", "measured_lambert.bsdf"), "rb").read(),
+            ".dat": lambda: b"0 2 0 20\n51.7 4 1.5 24\n-51.7 48 1 24\n", ".obj": lambda: b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"}
 
 
 # Includes whose last directive the including file goes on with (pbrt-v4 splices an Include's tokens
