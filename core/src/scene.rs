@@ -236,19 +236,7 @@ impl Scene {
             let render_from_object = render_from_world * s.world_from_object.as_dmat4();
             let shape = match &s.kind {
                 ShapeKind::Mesh { asset } => {
-                    let bytes = assets
-                        .get(asset)
-                        .ok_or(BuildError::MissingAsset(*asset, i))?;
-                    let mesh = MeshData::decode(bytes).map_err(|e| BuildError::BadMesh {
-                        id: *asset,
-                        shape: i,
-                        reason: e.to_string(),
-                    })?;
-                    check_mesh(&mesh, 3).map_err(|reason| BuildError::BadMesh {
-                        id: *asset,
-                        shape: i,
-                        reason,
-                    })?;
+                    let mesh = mesh_asset(assets, *asset, i, 3)?;
                     triangles += mesh.triangle_count();
                     Shape::Mesh(to_render(
                         &mesh,
@@ -280,18 +268,14 @@ impl Scene {
                     flip_normals: flip,
                 }),
                 ShapeKind::LoopSubdiv { asset, levels } => {
-                    let bytes = assets
-                        .get(asset)
-                        .ok_or(BuildError::MissingAsset(*asset, i))?;
-                    let bad = |reason: String| BuildError::BadMesh {
-                        id: *asset,
-                        shape: i,
-                        reason,
-                    };
-                    let control = MeshData::decode(bytes).map_err(|e| bad(e.to_string()))?;
-                    check_mesh(&control, 3).map_err(bad)?;
-                    let mut mesh = subdivide::loop_subdivide(&control, *levels)
-                        .map_err(|e| bad(format!("loopsubdiv: {e}")))?;
+                    let control = mesh_asset(assets, *asset, i, 3)?;
+                    let mut mesh = subdivide::loop_subdivide(&control, *levels).map_err(|e| {
+                        BuildError::BadMesh {
+                            id: *asset,
+                            shape: i,
+                            reason: format!("loopsubdiv: {e}"),
+                        }
+                    })?;
                     if s.reverse_orientation {
                         // pbrt-v4 reverses a mesh's normals with its orientation.
                         mesh.normals.iter_mut().for_each(|n| *n = -*n);
@@ -306,16 +290,7 @@ impl Scene {
                     ))
                 }
                 ShapeKind::Bilinear { asset } => {
-                    let bytes = assets
-                        .get(asset)
-                        .ok_or(BuildError::MissingAsset(*asset, i))?;
-                    let bad = |reason: String| BuildError::BadMesh {
-                        id: *asset,
-                        shape: i,
-                        reason,
-                    };
-                    let mesh = MeshData::decode(bytes).map_err(|e| bad(e.to_string()))?;
-                    check_mesh(&mesh, 4).map_err(bad)?;
+                    let mesh = mesh_asset(assets, *asset, i, 4)?;
                     // A patch costs about what its two triangles would.
                     triangles += 2 * mesh.indices.len() / 4;
                     Shape::Bilinear(patches_to_render(
@@ -626,6 +601,21 @@ fn swaps_handedness(m: &Mat4) -> bool {
 }
 
 /// Checks a mesh asset whose faces have `arity` vertices (3, or 4 for patches).
+/// Shape `shape`'s mesh asset `id`, decoded and checked for `arity` indices a face (3 for
+/// triangles, 4 for bilinear patches).
+fn mesh_asset(
+    assets: &AssetStore,
+    id: AssetId,
+    shape: usize,
+    arity: usize,
+) -> Result<MeshData, BuildError> {
+    let bytes = assets.get(&id).ok_or(BuildError::MissingAsset(id, shape))?;
+    let bad = |reason: String| BuildError::BadMesh { id, shape, reason };
+    let mesh = MeshData::decode(bytes).map_err(|e| bad(e.to_string()))?;
+    check_mesh(&mesh, arity).map_err(bad)?;
+    Ok(mesh)
+}
+
 fn check_mesh(m: &MeshData, arity: usize) -> Result<(), String> {
     let n = m.positions.len();
     if !m.indices.len().is_multiple_of(arity) {

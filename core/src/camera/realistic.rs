@@ -120,7 +120,38 @@ fn hit_element(radius: f32, z_centre: f32, o: Vec3, d: Vec3) -> Option<(f32, Vec
     Some((t, n))
 }
 
+impl Element {
+    /// The index of refraction behind the interface (towards the film; 0 reads as air).
+    fn eta_behind(&self) -> f32 {
+        if self.eta == 0.0 { 1.0 } else { self.eta }
+    }
+}
+
+/// Where the lens-space ray (o, d) meets element `e` whose vertex lies at `z`: the point
+/// and the normal facing the ray (zero on the aperture stop's plane), or `None`.
+fn meet_element(e: &Element, z: f32, o: Vec3, d: Vec3) -> Option<(Vec3, Vec3)> {
+    let (t, n) = if e.curvature == 0.0 {
+        let t = (z - o.z) / d.z;
+        if t.is_nan() || t < 0.0 {
+            return None;
+        }
+        (t, Vec3::ZERO)
+    } else {
+        hit_element(e.curvature, z + e.curvature, o, d)?
+    };
+    Some((o + d * t, n))
+}
+
 impl LensSystem {
+    /// The index of refraction in front of element `i` (towards the scene): its
+    /// predecessor's, air in front of the first.
+    fn eta_before(&self, i: usize) -> f32 {
+        match i {
+            0 => 1.0,
+            _ => self.elements[i - 1].eta_behind(),
+        }
+    }
+
     /// The lens system of `desc` for a film of `width × height` pixels, focused at its
     /// focus distance; `Err` when it cannot focus there or lets no light through.
     pub fn new(desc: &RealisticDesc, width: u32, height: u32) -> Result<Self, String> {
@@ -197,16 +228,7 @@ impl LensSystem {
         for i in (0..self.elements.len()).rev() {
             let e = self.elements[i];
             z -= e.thickness;
-            let (t, n) = if e.curvature == 0.0 {
-                let t = (z - o.z) / d.z;
-                if t.is_nan() || t < 0.0 {
-                    return None;
-                }
-                (t, Vec3::ZERO)
-            } else {
-                hit_element(e.curvature, z + e.curvature, o, d)?
-            };
-            let p = o + d * t;
+            let (p, n) = meet_element(&e, z, o, d)?;
             if e.curvature == 0.0 {
                 weight = self.stop_weight(p, e.aperture_radius);
                 if weight == 0.0 {
@@ -217,14 +239,7 @@ impl LensSystem {
             }
             o = p;
             if e.curvature != 0.0 {
-                let eta_i = e.eta;
-                let eta_t = match i {
-                    0 => 1.0,
-                    _ if self.elements[i - 1].eta == 0.0 => 1.0,
-                    _ => self.elements[i - 1].eta,
-                };
-                let eta_i = if eta_i == 0.0 { 1.0 } else { eta_i };
-                d = refract((-d).normalize(), n, eta_t / eta_i)?;
+                d = refract((-d).normalize(), n, self.eta_before(i) / e.eta_behind())?;
             }
         }
         Some((Vec3::new(o.x, o.y, -o.z), Vec3::new(d.x, d.y, -d.z), weight))
@@ -236,28 +251,13 @@ impl LensSystem {
         let (mut o, mut d) = (Vec3::new(o.x, o.y, -o.z), Vec3::new(d.x, d.y, -d.z));
         let mut z = -self.front_z();
         for (i, e) in self.elements.iter().enumerate() {
-            let (t, n) = if e.curvature == 0.0 {
-                let t = (z - o.z) / d.z;
-                if t.is_nan() || t < 0.0 {
-                    return None;
-                }
-                (t, Vec3::ZERO)
-            } else {
-                hit_element(e.curvature, z + e.curvature, o, d)?
-            };
-            let p = o + d * t;
+            let (p, n) = meet_element(e, z, o, d)?;
             if p.x * p.x + p.y * p.y > e.aperture_radius * e.aperture_radius {
                 return None;
             }
             o = p;
             if e.curvature != 0.0 {
-                let eta_i = match i {
-                    0 => 1.0,
-                    _ if self.elements[i - 1].eta == 0.0 => 1.0,
-                    _ => self.elements[i - 1].eta,
-                };
-                let eta_t = if e.eta == 0.0 { 1.0 } else { e.eta };
-                d = refract((-d).normalize(), n, eta_t / eta_i)?;
+                d = refract((-d).normalize(), n, e.eta_behind() / self.eta_before(i))?;
             }
             z += e.thickness;
         }

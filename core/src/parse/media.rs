@@ -133,15 +133,7 @@ impl Builder {
         params: &ParamList,
         loc: &FileLoc,
     ) -> Result<DensityGrid, ParseError> {
-        let mut n = [0u32; 3];
-        for (i, axis) in ["nx", "ny", "nz"].iter().enumerate() {
-            let v = params.int(axis, 1)?;
-            n[i] = u32::try_from(v).ok().filter(|&v| v >= 1).ok_or_else(|| {
-                loc.error(format!(
-                    "medium \"{name}\": {axis} must be positive, found {v}"
-                ))
-            })?;
-        }
+        let n = grid_dims(name, params, loc)?;
         let count = n.iter().map(|&v| v as u64).product::<u64>();
         if count > crate::bounds::MAX_GRID_VALUES {
             return Err(loc.error(format!(
@@ -303,4 +295,22 @@ impl Builder {
             ))),
         }
     }
+}
+
+/// A grid medium's `nx`, `ny`, `nz` (1 each by default), each at least 1.
+pub(super) fn grid_dims(
+    name: &str,
+    params: &ParamList,
+    loc: &FileLoc,
+) -> Result<[u32; 3], ParseError> {
+    let mut n = [0u32; 3];
+    for (i, axis) in ["nx", "ny", "nz"].iter().enumerate() {
+        let v = params.int(axis, 1)?;
+        n[i] = u32::try_from(v).ok().filter(|&v| v >= 1).ok_or_else(|| {
+            loc.error(format!(
+                "medium \"{name}\": {axis} must be positive, found {v}"
+            ))
+        })?;
+    }
+    Ok(n)
 }

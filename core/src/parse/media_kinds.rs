@@ -77,15 +77,7 @@ impl Builder {
                 )));
             }
         }
-        let mut n = [0u32; 3];
-        for (i, axis) in ["nx", "ny", "nz"].iter().enumerate() {
-            let v = params.int(axis, 1)?;
-            n[i] = u32::try_from(v).ok().filter(|&v| v >= 1).ok_or_else(|| {
-                loc.error(format!(
-                    "medium \"{name}\": {axis} must be positive, found {v}"
-                ))
-            })?;
-        }
+        let n = super::media::grid_dims(name, params, loc)?;
         let cells: u64 = n.iter().map(|&v| u64::from(v)).product();
         if cells != count as u64 {
             return Err(loc.error(format!(

@@ -206,34 +206,5 @@ impl Builder {
 /// Checks a patch mesh: four indices a patch, in range, matching `N` and `uv` counts,
 /// finite positions.
 pub(crate) fn validate_patches(mesh: &MeshData) -> Result<(), String> {
-    let n = mesh.positions.len();
-    if mesh.indices.is_empty() {
-        return Err("the mesh has no patches".into());
-    }
-    if !mesh.indices.len().is_multiple_of(4) {
-        return Err(format!(
-            "{} indices is not a multiple of 4",
-            mesh.indices.len()
-        ));
-    }
-    if let Some((i, &bad)) = mesh
-        .indices
-        .iter()
-        .enumerate()
-        .find(|&(_, &v)| v as usize >= n)
-    {
-        return Err(format!(
-            "index {bad} (entry {i}) is out of range for {n} vertices"
-        ));
-    }
-    if !mesh.normals.is_empty() && mesh.normals.len() != n {
-        return Err(format!("{} normals for {n} vertices", mesh.normals.len()));
-    }
-    if !mesh.uvs.is_empty() && mesh.uvs.len() != n {
-        return Err(format!("{} uvs for {n} vertices", mesh.uvs.len()));
-    }
-    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
-        return Err(format!("vertex {i} is not finite"));
-    }
-    Ok(())
+    super::shapes::validate_faces(mesh, 4, "patches")
 }

@@ -421,15 +421,21 @@ fn uniform_pfm(rgb: Vec3) -> ImageFile {
     }
 }
 
-/// Checks the invariants of [`MeshData`].
+/// Checks the invariants of [`MeshData`] as a triangle mesh.
 pub(crate) fn validate_mesh(mesh: &MeshData) -> Result<(), String> {
+    validate_faces(mesh, 3, "triangles")
+}
+
+/// Checks the invariants of [`MeshData`] with `arity` indices a face (`faces` names them):
+/// indices in range, `N` and `uv` counts matching, finite positions.
+pub(crate) fn validate_faces(mesh: &MeshData, arity: usize, faces: &str) -> Result<(), String> {
     let n = mesh.positions.len();
     if mesh.indices.is_empty() {
-        return Err("the mesh has no triangles".into());
+        return Err(format!("the mesh has no {faces}"));
     }
-    if !mesh.indices.len().is_multiple_of(3) {
+    if !mesh.indices.len().is_multiple_of(arity) {
         return Err(format!(
-            "{} indices is not a multiple of 3",
+            "{} indices is not a multiple of {arity}",
             mesh.indices.len()
         ));
     }
